@@ -1,0 +1,503 @@
+"""Pure functions on quaternions stored as numpy arrays of shape ``(..., 4)``.
+
+Conventions (fixed for all of posekit):
+
+* order ``[w, x, y, z]`` (scalar first); :func:`from_xyzw` / :func:`to_xyzw` convert at the edges;
+* Hamilton product, ``i² = j² = k² = ijk = −1``; ``multiply(a, b)`` applies ``b`` first, then ``a``
+  (as the matrices ``A @ B`` do);
+* active rotation: ``rotate(q, v) = q ⊗ [0, v] ⊗ q*`` equals ``to_matrix(q) @ v``;
+* ``q`` and ``−q`` are the same rotation; :func:`canonical` picks ``w ≥ 0``, :func:`unwrap` makes neighbours
+  in a sequence share a hemisphere;
+* angles in radians unless ``degrees=True``.
+
+Leading dimensions broadcast like numpy ufuncs. float32 in gives float32 out; any other real input is
+computed in float64. Functions that need a rotation accept non-unit quaternions and use ``q / |q|``; a zero,
+NaN or infinite quaternion raises :class:`~posekit.errors.PosekitError` (a ``ValueError``) naming the argument
+and the index of the first bad element. The hot loops are compiled with numba (:mod:`posekit._kernels`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+
+from . import _kernels as K
+from ._checks import as_float_array, as_matrices, as_quat, as_vectors, check_finite, float_dtype, where
+from .errors import PosekitError
+
+__all__ = [
+    "identity",
+    "multiply",
+    "conjugate",
+    "inverse",
+    "norm",
+    "normalize",
+    "dot",
+    "exp",
+    "log",
+    "power",
+    "rotate",
+    "angle",
+    "angle_between",
+    "from_xyzw",
+    "to_xyzw",
+    "canonical",
+    "unwrap",
+    "from_matrix",
+    "to_matrix",
+    "from_rotvec",
+    "to_rotvec",
+    "from_axis_angle",
+    "to_axis_angle",
+    "from_euler",
+    "to_euler",
+    "random",
+    "GimbalLockWarning",
+]
+
+
+class GimbalLockWarning(UserWarning):
+    """:func:`to_euler` met a gimbal lock: one outer angle was set to zero (the rotation is still exact)."""
+
+
+# ---------------------------------------------------------------------------------------------- plumbing
+def _limits(dtype: np.dtype) -> tuple[float, float]:
+    """Range of |q|² that can be normalised without under/overflow, for kernels computing in ``dtype``."""
+    if dtype == np.float32:
+        return 1e-37, 1e37
+    return K._TINY64, K._HUGE64
+
+
+def _flat(arr: np.ndarray, batch: tuple[int, ...], core: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
+    """Broadcast ``arr`` to ``batch + core`` and return a C-contiguous ``(n, *core)`` array of ``dtype``."""
+    if arr.shape[: arr.ndim - len(core)] != batch:
+        arr = np.broadcast_to(arr, batch + core)
+    return np.ascontiguousarray(arr, dtype=dtype).reshape((-1,) + core)
+
+
+def _batch(name_a: str, a: np.ndarray, ka: int, name_b: str, b: np.ndarray, kb: int) -> tuple[int, ...]:
+    try:
+        return np.broadcast_shapes(a.shape[: a.ndim - ka], b.shape[: b.ndim - kb])
+    except ValueError:
+        raise PosekitError(
+            f"{name_a} and {name_b}: leading shapes {a.shape[: a.ndim - ka]} and {b.shape[: b.ndim - kb]} "
+            "do not broadcast"
+        ) from None
+
+
+def _raise_bad_quat(q: np.ndarray, batch: tuple[int, ...], index: int, name: str, need_rotation: bool) -> None:
+    """Turn a kernel's bad index into a message; returns silently on a false alarm (overflowing sum)."""
+    flat = np.broadcast_to(q, batch + (4,)).reshape(-1, 4)
+    qi = flat[index]
+    if not np.isfinite(qi).all():
+        raise PosekitError(f"{name}: contains NaN or infinity{where(batch, index)}: {qi.tolist()}")
+    if need_rotation:
+        n = float(np.sqrt(np.sum(qi.astype(np.float64) ** 2)))
+        raise PosekitError(
+            f"{name}: quaternion of norm {n:.3g}{where(batch, index)} is not a rotation "
+            "(zero or out of the range that can be normalised)"
+        )
+
+
+def _check_result(bad: int, checks: list[tuple[np.ndarray, str, bool]], batch: tuple[int, ...]) -> None:
+    if bad < 0:
+        return
+    for arr, name, need_rotation in checks:
+        if arr.shape[-1] == 4:
+            _raise_bad_quat(arr, batch, bad, name, need_rotation)
+        else:
+            flat = np.broadcast_to(arr, batch + arr.shape[-1:]).reshape(-1, arr.shape[-1])
+            if not np.isfinite(flat[bad]).all():
+                raise PosekitError(f"{name}: contains NaN or infinity{where(batch, bad)}")
+
+
+def _unary(kernel: Any, q: Any, name: str, core_out: tuple[int, ...], need_rotation: bool = True) -> np.ndarray:
+    arr = as_quat(q, name)
+    dtype = float_dtype(arr)
+    batch = arr.shape[:-1]
+    flat = _flat(arr, batch, (4,), dtype)
+    out = np.empty((flat.shape[0],) + core_out, dtype=dtype)
+    if need_rotation:
+        bad = kernel(flat, out, *_limits(dtype))
+    else:
+        bad = kernel(flat, out)
+    _check_result(bad, [(arr, name, need_rotation)], batch)
+    return out.reshape(batch + core_out)
+
+
+# ---------------------------------------------------------------------------------------------- algebra
+def identity(shape: int | tuple[int, ...] = (), dtype: Any = np.float64) -> np.ndarray:
+    """Identity quaternions ``[1, 0, 0, 0]`` of shape ``shape + (4,)``."""
+    shape = (shape,) if isinstance(shape, int) else tuple(shape)
+    out = np.zeros(shape + (4,), dtype=dtype)
+    out[..., 0] = 1
+    return out
+
+
+def multiply(a: Any, b: Any) -> np.ndarray:
+    """Hamilton product ``a ⊗ b`` of ``(..., 4)`` arrays (broadcasting): the rotation "apply b, then a".
+
+    ``to_matrix(multiply(a, b)) == to_matrix(a) @ to_matrix(b)``. Any quaternions (not only unit ones);
+    NaN or infinity raises.
+    """
+    a = as_quat(a, "a")
+    b = as_quat(b, "b")
+    batch = _batch("a", a, 1, "b", b, 1)
+    dtype = float_dtype(a, b)
+    fa, fb = _flat(a, batch, (4,), dtype), _flat(b, batch, (4,), dtype)
+    out = np.empty_like(fa)
+    bad = K.multiply(fa, fb, out)
+    _check_result(bad, [(a, "a", False), (b, "b", False)], batch)
+    return out.reshape(batch + (4,))
+
+
+def conjugate(q: Any) -> np.ndarray:
+    """``[w, −x, −y, −z]``: the inverse rotation of a unit quaternion."""
+    arr = as_quat(q, "q", finite=True)
+    out = arr.astype(float_dtype(arr), copy=True)
+    out[..., 1:] *= -1
+    return out
+
+
+def norm(q: Any) -> np.ndarray:
+    """Euclidean norm ``|q|``, shape ``(...)``."""
+    arr = as_quat(q, "q", finite=True)
+    return np.sqrt(np.einsum("...i,...i->...", arr, arr))
+
+
+def dot(a: Any, b: Any) -> np.ndarray:
+    """Four-dimensional dot product ``a · b``, shape ``(...)`` (``cos(θ/2)`` up to sign for unit inputs)."""
+    a = as_quat(a, "a", finite=True)
+    b = as_quat(b, "b", finite=True)
+    _batch("a", a, 1, "b", b, 1)
+    return np.sum(a * b, axis=-1)
+
+
+def normalize(q: Any) -> np.ndarray:
+    """``q / |q|``; a zero or non-finite quaternion raises."""
+    return _unary(K.normalize, q, "q", (4,))
+
+
+def inverse(q: Any) -> np.ndarray:
+    """Multiplicative inverse ``q* / |q|²``; a zero quaternion raises."""
+    arr = as_quat(q, "q")
+    n = _unary(K.normalize, arr, "q", (4,))  # validates
+    n2 = np.einsum("...i,...i->...", arr, arr)[..., None]
+    out = (arr / n2).astype(n.dtype, copy=False)
+    out[..., 1:] *= -1
+    return out
+
+
+def exp(q: Any) -> np.ndarray:
+    """Quaternion exponential ``e^w (cos|v|, sin|v| · v/|v|)`` of ``q = (w, v)``, shape ``(..., 4)``.
+
+    For a pure quaternion ``(0, θ/2 · axis)`` this is the unit quaternion of the rotation by θ about axis.
+    Series branch for ``|v| < 1e-3``.
+    """
+    return _unary(K.exp, q, "q", (4,), need_rotation=False)
+
+
+def log(q: Any) -> np.ndarray:
+    """Quaternion logarithm ``(ln|q|, atan2(|v|, w) · v/|v|)``, shape ``(..., 4)``; zero raises.
+
+    For a unit quaternion of a rotation by θ about ``axis`` (with ``w ≥ 0``) it is ``(0, θ/2 · axis)``. No
+    sign is flipped: ``log(−q)`` differs from ``log(q)``. A negative real ``q`` returns the ``x`` axis.
+    """
+    return _unary(K.log, q, "q", (4,))
+
+
+def power(q: Any, t: Any) -> np.ndarray:
+    """``q^t = exp(t · log q)``; ``t`` broadcasts against the leading dimensions of ``q``.
+
+    For unit ``q`` this is the rotation about the same axis by ``t`` times the angle of the chosen sign.
+    """
+    arr = as_quat(q, "q")
+    tt = as_float_array(t, "t")
+    batch = _batch("q", arr, 1, "t", tt, 0)
+    dtype = float_dtype(arr, tt)
+    fq = _flat(arr, batch, (4,), dtype)
+    ft = _flat(tt, batch, (), dtype)
+    out = np.empty_like(fq)
+    bad = K.power(fq, ft, out, *_limits(dtype))
+    if bad >= 0:
+        check_finite(np.broadcast_to(tt, batch), "t", core_ndim=0)
+        _raise_bad_quat(arr, batch, bad, "q", True)
+    return out.reshape(batch + (4,))
+
+
+def rotate(q: Any, v: Any) -> np.ndarray:
+    """Rotate vectors ``v`` ``(..., 3)`` by ``q`` ``(..., 4)``: ``q ⊗ [0, v] ⊗ q*`` (with ``q/|q|``)."""
+    arr = as_quat(q, "q")
+    vec = as_vectors(v, "v", finite=False)
+    batch = _batch("q", arr, 1, "v", vec, 1)
+    dtype = float_dtype(arr, vec)
+    fq, fv = _flat(arr, batch, (4,), dtype), _flat(vec, batch, (3,), dtype)
+    out = np.empty_like(fv)
+    bad = K.rotate(fq, fv, out, *_limits(dtype))
+    _check_result(bad, [(arr, "q", True), (vec, "v", False)], batch)
+    return out.reshape(batch + (3,))
+
+
+def angle(q: Any) -> np.ndarray:
+    """Rotation angle ``2·atan2(|v|, |w|)`` in ``[0, π]`` radians, shape ``(...)``."""
+    return _unary(K.angle, q, "q", ())
+
+
+def angle_between(a: Any, b: Any) -> np.ndarray:
+    """Geodesic distance between rotations, ``angle(a* ⊗ b)`` in ``[0, π]`` radians, shape ``(...)``.
+
+    Computed with ``atan2`` (not ``arccos`` of the dot product), so it stays accurate for tiny angles;
+    insensitive to the sign and norm of either input.
+    """
+    a = as_quat(a, "a")
+    b = as_quat(b, "b")
+    batch = _batch("a", a, 1, "b", b, 1)
+    dtype = float_dtype(a, b)
+    fa, fb = _flat(a, batch, (4,), dtype), _flat(b, batch, (4,), dtype)
+    out = np.empty(fa.shape[0], dtype=dtype)
+    bad = K.angle_between(fa, fb, out, *_limits(dtype))
+    _check_result(bad, [(a, "a", True), (b, "b", True)], batch)
+    return out.reshape(batch)
+
+
+# ---------------------------------------------------------------------------------------------- conventions
+def from_xyzw(q_xyzw: Any) -> np.ndarray:
+    """Reorder scalar-last ``[x, y, z, w]`` (scipy, pycolmap ``Rotation3d.quat``, ROS, TUM) to ``[w, x, y, z]``."""
+    arr = as_quat(q_xyzw, "q_xyzw")
+    return np.ascontiguousarray(arr[..., [3, 0, 1, 2]])
+
+
+def to_xyzw(q: Any) -> np.ndarray:
+    """Reorder ``[w, x, y, z]`` to scalar-last ``[x, y, z, w]``."""
+    arr = as_quat(q, "q")
+    return np.ascontiguousarray(arr[..., [1, 2, 3, 0]])
+
+
+def canonical(q: Any) -> np.ndarray:
+    """The sign representative with ``w > 0`` (ties broken by the first non-zero of x, y, z being positive).
+
+    Use it for output meant for people or files; it makes ``canonical(q) == canonical(−q)`` exactly.
+    """
+    arr = as_quat(q, "q", finite=True)
+    out = arr.astype(float_dtype(arr), copy=True)
+    # first non-zero component decides; all-zero stays as is
+    nz = out != 0
+    first = np.argmax(nz, axis=-1)
+    lead = np.take_along_axis(out, first[..., None], axis=-1)[..., 0]
+    out[lead < 0] *= -1
+    return out
+
+
+def unwrap(q: Any, axis: int = 0) -> np.ndarray:
+    """Flip signs along ``axis`` so that each quaternion has a non-negative dot product with its predecessor.
+
+    The first element keeps its sign. Interpolation and smoothing of a sequence need this: without it, a
+    sign change between neighbours reads as a turn of nearly 360 degrees.
+    """
+    arr = as_quat(q, "q", finite=True)
+    arr = arr.astype(float_dtype(arr), copy=False)
+    if arr.ndim < 2:
+        raise PosekitError(f"q: unwrap needs a sequence of quaternions (..., N, 4), got shape {arr.shape}")
+    ax = axis if axis >= 0 else axis + arr.ndim - 1
+    if not 0 <= ax < arr.ndim - 1:
+        raise PosekitError(f"axis: {axis} is out of range for quaternions of shape {arr.shape}")
+    a = np.moveaxis(arr, ax, 0)
+    d = np.sum(a[1:] * a[:-1], axis=-1)
+    step = np.where(d < 0, -1.0, 1.0).astype(arr.dtype)
+    sign = np.concatenate([np.ones_like(step[:1]), np.cumprod(step, axis=0)], axis=0)
+    return np.moveaxis(a * sign[..., None], 0, ax)
+
+
+# ---------------------------------------------------------------------------------------------- conversions
+def to_matrix(q: Any) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` of quaternions ``(..., 4)`` (normalised first)."""
+    return _unary(K.to_matrix, q, "q", (3, 3))
+
+
+def from_matrix(R: Any, orthonormal_tol: float = 1e-3) -> np.ndarray:
+    """Unit quaternions ``(..., 4)``, canonical (``w ≥ 0``), of rotation matrices ``(..., 3, 3)``.
+
+    Shepperd's method (1978): the largest of ``w, x, y, z`` is computed from the diagonal and the others
+    from off-diagonal sums, so it is accurate everywhere, 180 degrees included. A matrix within
+    ``orthonormal_tol`` of orthonormal (max. entry of ``RᵀR − I``) is first projected to the nearest
+    rotation (polar decomposition); one further off, or with ``det ≤ 0`` (a reflection), raises.
+    """
+    m = as_matrices(R, "R", (3, 3), finite=False)
+    dtype = float_dtype(m)
+    batch = m.shape[:-2]
+    flat = _flat(m, batch, (3, 3), dtype)
+    out = np.empty((flat.shape[0], 4), dtype=dtype)
+    exact = 1e-13 if dtype == np.float64 else 1e-6
+    bad = K.from_matrix(flat, out, float(orthonormal_tol), exact)
+    if bad >= 0:
+        mi = flat[bad].astype(np.float64)
+        if not np.isfinite(mi).all():
+            raise PosekitError(f"R: contains NaN or infinity{where(batch, bad)}")
+        err = float(np.abs(mi.T @ mi - np.eye(3)).max())
+        det = float(np.linalg.det(mi))
+        raise PosekitError(
+            f"R: not a rotation matrix{where(batch, bad)}: max |RᵀR − I| = {err:.3g} "
+            f"(tolerance {orthonormal_tol:g}), det = {det:.6g}"
+        )
+    return out.reshape(batch + (4,))
+
+
+def to_rotvec(q: Any) -> np.ndarray:
+    """Rotation vectors ``θ · axis`` ``(..., 3)`` with ``θ ∈ [0, π]`` (OpenCV's ``rvec``); series at tiny θ."""
+    return _unary(K.to_rotvec, q, "q", (3,))
+
+
+def from_rotvec(rotvec: Any) -> np.ndarray:
+    """Unit quaternions ``(cos(θ/2), sin(θ/2) · axis)`` of rotation vectors ``θ · axis`` ``(..., 3)``.
+
+    Not canonicalised: ``θ > π`` gives ``w < 0``, which keeps the map smooth.
+    """
+    vec = as_vectors(rotvec, "rotvec", finite=False)
+    dtype = float_dtype(vec)
+    batch = vec.shape[:-1]
+    flat = _flat(vec, batch, (3,), dtype)
+    out = np.empty((flat.shape[0], 4), dtype=dtype)
+    bad = K.from_rotvec(flat, out)
+    _check_result(bad, [(vec, "rotvec", False)], batch)
+    return out.reshape(batch + (4,))
+
+
+def from_axis_angle(axis: Any, angle: Any, degrees: bool = False) -> np.ndarray:
+    """Unit quaternions of rotations by ``angle`` ``(...)`` about ``axis`` ``(..., 3)`` (normalised first)."""
+    ax = as_vectors(axis, "axis")
+    ang = as_float_array(angle, "angle")
+    check_finite(ang, "angle", core_ndim=0)
+    n = np.linalg.norm(ax, axis=-1)
+    if (n == 0).any():
+        first = int(np.flatnonzero((n == 0).ravel())[0])
+        raise PosekitError(f"axis: zero-length axis{where(n.shape, first)}")
+    if degrees:
+        ang = np.deg2rad(ang)
+    dtype = float_dtype(ax, ang)
+    return from_rotvec((ax / n[..., None] * np.asarray(ang)[..., None]).astype(dtype, copy=False))
+
+
+def to_axis_angle(q: Any, degrees: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """``(axis (..., 3), angle (...))`` with angle in ``[0, π]``; the identity gets the axis ``[1, 0, 0]``."""
+    rv = to_rotvec(q)
+    ang = np.linalg.norm(rv, axis=-1)
+    safe = np.where(ang > 0, ang, 1.0)
+    axis = rv / safe[..., None]
+    axis[ang == 0] = np.array([1.0, 0.0, 0.0], dtype=rv.dtype)
+    if degrees:
+        ang = np.rad2deg(ang)
+    return axis, ang
+
+
+# ---------------------------------------------------------------------------------------------- Euler angles
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def _parse_seq(seq: Any) -> tuple[list[int], bool]:
+    if not isinstance(seq, str) or len(seq) != 3:
+        raise PosekitError(f"seq: expected three axis letters such as 'xyz' or 'ZYX', got {seq!r}")
+    if seq.islower():
+        extrinsic = True
+    elif seq.isupper():
+        extrinsic = False
+    else:
+        raise PosekitError(f"seq: use all lowercase (extrinsic) or all uppercase (intrinsic), got {seq!r}")
+    low = seq.lower()
+    if any(c not in _AXES for c in low):
+        raise PosekitError(f"seq: axes must be x, y or z, got {seq!r}")
+    if low[0] == low[1] or low[1] == low[2]:
+        raise PosekitError(f"seq: consecutive axes must differ, got {seq!r}")
+    return [_AXES[c] for c in low], extrinsic
+
+
+def from_euler(seq: str, angles: Any, degrees: bool = False) -> np.ndarray:
+    """Unit quaternions from Euler angles ``(..., 3)`` about the axes of ``seq``.
+
+    Lowercase ``seq`` (``'xyz'``) is extrinsic: rotations about the fixed axes, applied first to last, so
+    ``'xyz'`` with ``(a, b, c)`` is ``Rz(c) Ry(b) Rx(a)``. Uppercase (``'XYZ'``) is intrinsic: about the
+    rotating axes, ``Rx(a) Ry(b) Rz(c)``. All 12 sequences (6 Tait-Bryan, 6 proper Euler). This is the
+    convention of scipy's ``Rotation.from_euler``.
+    """
+    axes, extrinsic = _parse_seq(seq)
+    ang = as_vectors(angles, "angles")
+    ang = ang.astype(float_dtype(ang), copy=False)
+    if degrees:
+        ang = np.deg2rad(ang)
+    elem = []
+    for k in range(3):
+        e = np.zeros(ang.shape[:-1] + (4,), dtype=ang.dtype)
+        e[..., 0] = np.cos(ang[..., k] / 2)
+        e[..., 1 + axes[k]] = np.sin(ang[..., k] / 2)
+        elem.append(e)
+    if extrinsic:
+        return multiply(elem[2], multiply(elem[1], elem[0]))
+    return multiply(elem[0], multiply(elem[1], elem[2]))
+
+
+def to_euler(q: Any, seq: str, degrees: bool = False) -> np.ndarray:
+    """Euler angles ``(..., 3)`` of ``q`` for the sequence ``seq`` (see :func:`from_euler`), inverse of it.
+
+    First and third angles in ``(−π, π]``; the second in ``[−π/2, π/2]`` (Tait-Bryan, e.g. ``'xyz'``) or
+    ``[0, π]`` (proper Euler, e.g. ``'zxz'``). At a gimbal lock (second angle within 1e-7 rad of its limit)
+    only the sum or difference of the first and third is defined: one of them is set to 0 (the third for
+    extrinsic, lowercase ``seq``; the first for intrinsic, uppercase ``seq``), the other carries the whole
+    rotation, and a :class:`GimbalLockWarning` is issued. ``from_euler(seq, to_euler(q, seq))``
+    is the rotation ``q`` in every case. Method: Bernardes & Viollet, PLoS ONE 2022.
+    """
+    axes, extrinsic = _parse_seq(seq)
+    qn = normalize(q)
+    if not extrinsic:  # intrinsic ABC == extrinsic cba with reversed angles
+        axes = axes[::-1]
+    i, j, k = axes
+    symmetric = i == k
+    if symmetric:
+        k = 3 - i - j
+    sign = (i - j) * (j - k) * (k - i) // 2
+    w = qn[..., 0]
+    qi, qj, qk = qn[..., 1 + i], qn[..., 1 + j], qn[..., 1 + k] * sign
+    if symmetric:
+        a, b, c, d = w, qi, qj, qk
+    else:
+        a, b, c, d = w - qj, qi + qk, qj + w, qk - qi
+    second = 2 * np.arctan2(np.hypot(c, d), np.hypot(a, b))
+    half_sum = np.arctan2(b, a)
+    half_diff = np.arctan2(d, c)
+    eps = 1e-7
+    lock0 = np.abs(second) <= eps
+    lockpi = np.abs(second - np.pi) <= eps
+    first = half_sum - half_diff
+    third = half_sum + half_diff
+    locked = lock0 | lockpi
+    if np.any(locked):
+        warnings.warn(
+            f"to_euler: gimbal lock for seq {seq!r}; one outer angle is set to zero", GimbalLockWarning, stacklevel=2
+        )
+        third = np.where(locked, 0.0, third)
+        first = np.where(lock0, 2 * half_sum, np.where(lockpi, -2 * half_diff, first))
+    if not symmetric:
+        third = third * sign
+        second = second - np.pi / 2
+    out = np.stack([first, second, third], axis=-1)
+    if not extrinsic:
+        out = out[..., ::-1]
+    out = (out + np.pi) % (2 * np.pi) - np.pi  # wrap to [-pi, pi)
+    out = np.where(out == -np.pi, np.pi, out)
+    if degrees:
+        out = np.rad2deg(out)
+    return np.ascontiguousarray(out).astype(qn.dtype, copy=False)
+
+
+# ---------------------------------------------------------------------------------------------- random
+def random(shape: int | tuple[int, ...] = (), rng: np.random.Generator | int | None = None) -> np.ndarray:
+    """Uniformly distributed random rotations, ``shape + (4,)`` float64 (Shoemake, Graphics Gems III, 1992).
+
+    ``rng`` is a ``numpy.random.Generator`` or a seed. Both signs occur; use :func:`canonical` for ``w ≥ 0``.
+    """
+    shape = (shape,) if isinstance(shape, int) else tuple(shape)
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    u1, u2, u3 = gen.random((3,) + shape)
+    r1, r2 = np.sqrt(1 - u1), np.sqrt(u1)
+    t1, t2 = 2 * np.pi * u2, 2 * np.pi * u3
+    return np.stack([r2 * np.cos(t2), r1 * np.sin(t1), r1 * np.cos(t1), r2 * np.sin(t2)], axis=-1)

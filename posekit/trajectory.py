@@ -1,0 +1,158 @@
+"""`Trajectory`: timestamps plus ``world_from_cam`` poses, with optional per-frame data.
+
+A trajectory holds ``world_from_cam`` (camera centre and orientation in the world), because the smoothness of
+a camera path is a property of that direction. Timestamps are seconds, finite and strictly increasing.
+
+Optional per-frame data, all with first dimension ``N``:
+
+* ``covariance`` ``(N, 6, 6)``: covariance of the pose error ``[δθ, δc]`` where ``δθ`` (radians) is a rotation
+  vector in the world frame, ``R_true = exp(δθ) R_est`` (left perturbation of ``world_from_cam``), and ``δc``
+  (metres) is the camera-centre error in the world frame, ``c_true = c_est + δc``;
+* ``names``: one string per frame (image file names, say);
+* ``extras``: a dict of named arrays (e.g. ``"rms_reprojection_px"``, ``"n_corners"``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from . import quat as Q
+from ._checks import as_float_array, as_timestamps, check_finite
+from .errors import PosekitError
+from .pose import Pose
+
+__all__ = ["Trajectory"]
+
+
+class Trajectory:
+    """Timestamps ``(N,)`` in seconds and ``world_from_cam`` poses of batch shape ``(N,)``.
+
+    Args:
+        timestamps: strictly increasing finite times, seconds.
+        world_from_cam: a :class:`~posekit.pose.Pose` of shape ``(N,)``.
+        covariance: optional ``(N, 6, 6)``, see the module docstring for its frame and units.
+        names: optional sequence of ``N`` strings.
+        extras: optional mapping of name to array with first dimension ``N``.
+    """
+
+    __slots__ = ("timestamps", "world_from_cam", "covariance", "names", "extras")
+
+    def __init__(
+        self,
+        timestamps: Any,
+        world_from_cam: Pose,
+        covariance: Any = None,
+        names: Sequence[str] | None = None,
+        extras: Mapping[str, Any] | None = None,
+    ):
+        t = as_timestamps(timestamps, "timestamps")
+        if not isinstance(world_from_cam, Pose):
+            raise PosekitError(f"world_from_cam: expected a posekit.Pose, got {type(world_from_cam).__name__}")
+        if world_from_cam.shape != t.shape:
+            raise PosekitError(
+                f"world_from_cam: expected batch shape {t.shape} to match the timestamps, got {world_from_cam.shape}"
+            )
+        n = t.shape[0]
+        cov = None
+        if covariance is not None:
+            cov = as_float_array(covariance, "covariance").astype(np.float64, copy=False)
+            if cov.shape != (n, 6, 6):
+                raise PosekitError(f"covariance: expected shape ({n}, 6, 6), got {cov.shape}")
+            check_finite(cov, "covariance", core_ndim=2)
+        nm = None
+        if names is not None:
+            nm = [str(s) for s in names]
+            if len(nm) != n:
+                raise PosekitError(f"names: expected {n} names, got {len(nm)}")
+        ex: dict[str, np.ndarray] = {}
+        for key, val in (extras or {}).items():
+            arr = np.asarray(val)
+            if arr.ndim == 0 or arr.shape[0] != n:
+                raise PosekitError(f"extras[{key!r}]: expected first dimension {n}, got shape {arr.shape}")
+            ex[str(key)] = arr
+        self.timestamps = t
+        self.world_from_cam = world_from_cam
+        self.covariance = cov
+        self.names = nm
+        self.extras = ex
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def from_arrays(
+        cls, timestamps: Any, quat_wxyz: Any, position: Any, **kwargs: Any
+    ) -> Trajectory:
+        """From timestamps ``(N,)``, ``world_from_cam`` quaternions ``(N, 4)`` and camera centres ``(N, 3)``."""
+        return cls(timestamps, Pose(quat_wxyz, position), **kwargs)
+
+    @classmethod
+    def from_cam_from_world(cls, timestamps: Any, cam_from_world: Pose, **kwargs: Any) -> Trajectory:
+        """From ``cam_from_world`` poses (COLMAP's and OpenCV's direction); stores their inverse."""
+        return cls(timestamps, cam_from_world.inverse(), **kwargs)
+
+    # ------------------------------------------------------------------ views
+    def __len__(self) -> int:
+        return int(self.timestamps.shape[0])
+
+    @property
+    def quats(self) -> np.ndarray:
+        """``world_from_cam`` quaternions ``[w, x, y, z]``, ``(N, 4)``."""
+        return self.world_from_cam.quat
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Camera centres in the world, ``(N, 3)``."""
+        return self.world_from_cam.translation
+
+    @property
+    def cam_from_world(self) -> Pose:
+        """The inverse poses, ``(N,)``."""
+        return self.world_from_cam.inverse()
+
+    @property
+    def duration(self) -> float:
+        """Last minus first timestamp, seconds."""
+        return float(self.timestamps[-1] - self.timestamps[0])
+
+    def __getitem__(self, index: Any) -> Trajectory:
+        """Frames selected by a slice, an integer array or a boolean mask (always a ``Trajectory``)."""
+        if isinstance(index, (int, np.integer)):
+            index = slice(int(index), int(index) + 1 if int(index) != -1 else None)
+        idx = np.arange(len(self))[index]
+        return Trajectory(
+            self.timestamps[idx],
+            self.world_from_cam[idx],
+            covariance=None if self.covariance is None else self.covariance[idx],
+            names=None if self.names is None else [self.names[i] for i in np.atleast_1d(idx)],
+            extras={k: v[idx] for k, v in self.extras.items()},
+        )
+
+    def replace(self, **changes: Any) -> Trajectory:
+        """A copy with some of ``timestamps``, ``world_from_cam``, ``covariance``, ``names``, ``extras`` replaced."""
+        fields = {
+            "timestamps": self.timestamps,
+            "world_from_cam": self.world_from_cam,
+            "covariance": self.covariance,
+            "names": self.names,
+            "extras": self.extras,
+        }
+        unknown = set(changes) - set(fields)
+        if unknown:
+            raise PosekitError(f"replace: unknown field(s) {sorted(unknown)}")
+        fields.update(changes)
+        return Trajectory(**fields)
+
+    def unwrapped(self) -> Trajectory:
+        """A copy whose quaternions are sign-unwrapped along time (neighbours share a hemisphere)."""
+        return self.replace(world_from_cam=Pose(Q.unwrap(self.quats), self.positions))
+
+    def __repr__(self) -> str:
+        if len(self) == 0:
+            return "Trajectory(0 frames)"
+        return (
+            f"Trajectory({len(self)} frames, t = {self.timestamps[0]:.6g} .. {self.timestamps[-1]:.6g} s"
+            + (", with covariance" if self.covariance is not None else "")
+            + ")"
+        )
