@@ -1,0 +1,60 @@
+"""TUM RGB-D trajectory files: ``timestamp tx ty tz qx qy qz qw`` per line, ``world_from_cam``.
+
+Lines starting with ``#`` and blank lines are ignored. The quaternion is scalar-last in the file and
+converted to posekit's ``[w, x, y, z]`` here, at the edge.
+"""
+
+from __future__ import annotations
+
+import io as _io
+import os
+
+import numpy as np
+
+from .. import quat as Q
+from ..errors import PosekitError
+from ..pose import Pose
+from ..trajectory import Trajectory
+from ._common import atomic_write_text, check_increasing, check_unit_quats, parse_numeric_rows, read_text
+
+__all__ = ["read_tum", "write_tum", "parse_tum", "format_tum"]
+
+_FIELDS = "timestamp tx ty tz qx qy qz qw"
+
+
+def parse_tum(text: str, path: object = "<string>") -> Trajectory:
+    """Parse TUM text into a Trajectory; errors name ``path`` and the line."""
+    lines = [
+        (i + 1, ln)
+        for i, ln in enumerate(text.splitlines())
+        if ln.strip() and not ln.lstrip().startswith("#")
+    ]
+    if not lines:
+        raise PosekitError(f"{path}: no poses found (expected lines of '{_FIELDS}')")
+    arr = parse_numeric_rows(lines, path, 8, _FIELDS)
+    lineno = np.array([n for n, _ in lines])
+    t = arr[:, 0]
+    check_increasing(t, path, lineno)
+    q = check_unit_quats(Q.from_xyzw(arr[:, 4:8]), path, lineno)
+    return Trajectory(t, Pose(q, arr[:, 1:4]))
+
+
+def read_tum(path: str | os.PathLike[str]) -> Trajectory:
+    """Read a TUM file (``timestamp tx ty tz qx qy qz qw``, world_from_cam)."""
+    return parse_tum(read_text(path), path)
+
+
+def format_tum(trajectory: Trajectory) -> str:
+    """TUM text: timestamps to 1 ns, positions to 1 nm, canonical (``qw ≥ 0``) quaternions to 1e-12."""
+    q = Q.to_xyzw(Q.canonical(trajectory.quats))
+    buf = _io.StringIO()
+    buf.write(f"# {_FIELDS}\n")
+    data = np.column_stack([trajectory.timestamps, trajectory.positions, q])
+    np.savetxt(buf, data, fmt=["%.9f"] + ["%.9f"] * 3 + ["%.12f"] * 4)
+    return buf.getvalue()
+
+
+def write_tum(path: str | os.PathLike[str], trajectory: Trajectory) -> None:
+    """Write a TUM file atomically (see :func:`format_tum` for the precision)."""
+    atomic_write_text(path, format_tum(trajectory))
+
