@@ -1,10 +1,12 @@
 """Compiled loops behind :mod:`posekit.quat` (numba, cached on disk).
 
-Every kernel works on C-contiguous 2-D arrays ``(n, 4)`` / ``(n, 3)`` / ``(n, 3, 3)`` prepared by the wrappers
-in :mod:`posekit.quat` (which handle broadcasting and dtype), writes into ``out`` and returns the index of
-the first input element that was not a valid input (NaN, infinity, or a zero-norm quaternion where a rotation
-is needed), or -1. The wrappers turn that index into an error message. The loops are written so that one pass
-over memory does all the work: validation costs no extra pass.
+Every kernel works on flat C-contiguous 1-D views (``4n`` quaternion entries, ``3n`` vector entries, ``9n``
+matrix entries) prepared by the wrappers in :mod:`posekit.quat`, which handle broadcasting and dtype. Flat
+indexing with no data-dependent branches lets LLVM vectorise the loops (SIMD), so one pass over memory does
+the arithmetic and the validation together. Each kernel writes into ``out`` and returns the number of input
+elements that were not valid (NaN, infinity, or a quaternion whose norm cannot be normalised where a rotation
+is needed); the wrappers locate the first one and raise. Selections use conditional expressions, which
+compile to SIMD blends.
 """
 
 from __future__ import annotations
@@ -12,211 +14,281 @@ from __future__ import annotations
 import math
 
 import numba as nb
-import numpy as np
 
 _jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
-# Norm² below this (or above _HUGE) cannot be normalised reliably: treated as a zero / invalid quaternion.
+# Norm² below this (or above _HUGE64) cannot be normalised reliably: treated as a zero / invalid quaternion.
 _TINY64 = 1e-300
 _HUGE64 = 1e300
+
+# Cephes atan (S. L. Moshier): rational approximation on |x| <= 0.66 after range reduction, ~1 ulp.
+_P0, _P1, _P2, _P3, _P4 = (
+    -8.750608600031904122785e-1,
+    -1.615753718733365076637e1,
+    -7.500855792314704667340e1,
+    -1.228866684490136173410e2,
+    -6.485021904942025371773e1,
+)
+_Q0, _Q1, _Q2, _Q3, _Q4 = (
+    2.485846490142306297962e1,
+    1.650270098316988542046e2,
+    4.328810604912902668951e2,
+    4.853903996359136964868e2,
+    1.945506571482613964425e2,
+)
+_MOREBITS = 6.123233995736765886130e-17
+_T3P8 = 2.41421356237309504880  # tan(3 pi / 8)
+
+
+@_jit
+def _atan_parts(s, c):
+    """Range reduction of atan2(s, c) for s, c >= 0: (y0, more, x, r) with atan2 = y0 + ((x + x r) + more)."""
+    big = s > _T3P8 * c
+    mid = s > 0.66 * c
+    num = -c if big else (s - c if mid else s)
+    den = s if big else (s + c if mid else c)
+    y0 = 0.5 * math.pi if big else (0.25 * math.pi if mid else 0.0)
+    more = _MOREBITS if big else (0.5 * _MOREBITS if mid else 0.0)
+    x = num / den
+    z = x * x
+    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
+    q = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
+    return y0, more, x, z * p / q
+
+
+@_jit
+def atan_pos(s, c):
+    """atan2(s, c) for s, c >= 0, branch-free (vectorisable), accurate to about 1 ulp."""
+    y0, more, x, r = _atan_parts(s, c)
+    return y0 + ((x + x * r) + more)
+
+
+@_jit
+def atan_div(s, c):
+    """atan2(s, c) / s for s, c >= 0 (and 1 / c at s = 0), without cancellation at tiny s."""
+    small = not (s > 0.66 * c)
+    y0, more, x, r = _atan_parts(s, c)
+    # small branch: x = s / c, so (x + x r) / s = (1 + r) / c exactly; other branches: s is not small
+    return (1.0 + r) / c if small else (y0 + ((x + x * r) + more)) / s
 
 
 @_jit
 def multiply(a, b, out):
-    bad = -1
-    for i in range(a.shape[0]):
-        aw, ax, ay, az = a[i, 0], a[i, 1], a[i, 2], a[i, 3]
-        bw, bx, by, bz = b[i, 0], b[i, 1], b[i, 2], b[i, 3]
-        out[i, 0] = aw * bw - ax * bx - ay * by - az * bz
-        out[i, 1] = aw * bx + ax * bw + ay * bz - az * by
-        out[i, 2] = aw * by - ax * bz + ay * bw + az * bx
-        out[i, 3] = aw * bz + ax * by - ay * bx + az * bw
+    nbad = 0
+    for i in range(a.shape[0] // 4):
+        k = 4 * i
+        aw, ax, ay, az = a[k], a[k + 1], a[k + 2], a[k + 3]
+        bw, bx, by, bz = b[k], b[k + 1], b[k + 2], b[k + 3]
+        out[k] = aw * bw - ax * bx - ay * by - az * bz
+        out[k + 1] = aw * bx + ax * bw + ay * bz - az * by
+        out[k + 2] = aw * by - ax * bz + ay * bw + az * bx
+        out[k + 3] = aw * bz + ax * by - ay * bx + az * bw
         s = aw + ax + ay + az + bw + bx + by + bz
-        if bad < 0 and not (abs(s) < np.inf):
-            bad = i
-    return bad
+        nbad += 0 if s - s == 0.0 else 1
+    return nbad
 
 
 @_jit
 def rotate(q, v, out, tiny, huge):
-    bad = -1
-    for i in range(q.shape[0]):
-        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-        vx, vy, vz = v[i, 0], v[i, 1], v[i, 2]
+    nbad = 0
+    for i in range(v.shape[0] // 3):
+        k, j = 4 * i, 3 * i
+        w, x, y, z = q[k], q[k + 1], q[k + 2], q[k + 3]
+        vx, vy, vz = v[j], v[j + 1], v[j + 2]
         n2 = w * w + x * x + y * y + z * z
-        if not (n2 > tiny and n2 < huge and abs(vx + vy + vz) < np.inf):
-            if bad < 0:
-                bad = i
-            n2 = 1.0
+        sv = vx + vy + vz
+        ok = (n2 > tiny) & (n2 < huge) & (sv - sv == 0.0)
+        nbad += 0 if ok else 1
         s = 2.0 / n2
-        # v' = v + w t + u x t, t = 2 u x v / |q|^2  (u = vector part)
+        # v' = v + w t + u x t with t = 2 (u x v) / |q|^2, u the vector part
         tx = s * (y * vz - z * vy)
         ty = s * (z * vx - x * vz)
         tz = s * (x * vy - y * vx)
-        out[i, 0] = vx + w * tx + (y * tz - z * ty)
-        out[i, 1] = vy + w * ty + (z * tx - x * tz)
-        out[i, 2] = vz + w * tz + (x * ty - y * tx)
-    return bad
+        out[j] = vx + w * tx + (y * tz - z * ty)
+        out[j + 1] = vy + w * ty + (z * tx - x * tz)
+        out[j + 2] = vz + w * tz + (x * ty - y * tx)
+    return nbad
 
 
 @_jit
 def to_matrix(q, out, tiny, huge):
-    bad = -1
-    for i in range(q.shape[0]):
-        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+    nbad = 0
+    for i in range(q.shape[0] // 4):
+        k, m = 4 * i, 9 * i
+        w, x, y, z = q[k], q[k + 1], q[k + 2], q[k + 3]
         n2 = w * w + x * x + y * y + z * z
-        if not (n2 > tiny and n2 < huge):
-            if bad < 0:
-                bad = i
-            n2 = 1.0
+        ok = (n2 > tiny) & (n2 < huge)
+        nbad += 0 if ok else 1
         s = 2.0 / n2
         xx, yy, zz = s * x * x, s * y * y, s * z * z
         xy, xz, yz = s * x * y, s * x * z, s * y * z
         wx, wy, wz = s * w * x, s * w * y, s * w * z
-        out[i, 0, 0] = 1.0 - (yy + zz)
-        out[i, 0, 1] = xy - wz
-        out[i, 0, 2] = xz + wy
-        out[i, 1, 0] = xy + wz
-        out[i, 1, 1] = 1.0 - (xx + zz)
-        out[i, 1, 2] = yz - wx
-        out[i, 2, 0] = xz - wy
-        out[i, 2, 1] = yz + wx
-        out[i, 2, 2] = 1.0 - (xx + yy)
-    return bad
+        out[m] = 1.0 - (yy + zz)
+        out[m + 1] = xy - wz
+        out[m + 2] = xz + wy
+        out[m + 3] = xy + wz
+        out[m + 4] = 1.0 - (xx + zz)
+        out[m + 5] = yz - wx
+        out[m + 6] = xz - wy
+        out[m + 7] = yz + wx
+        out[m + 8] = 1.0 - (xx + yy)
+    return nbad
 
 
 @_jit
 def _shepperd(m00, m01, m02, m10, m11, m12, m20, m21, m22):
+    """Shepperd (1978), branch-free: the largest of 4w², 4x², 4y², 4z² is taken from the diagonal, the other
+    three components from off-diagonal sums; canonical sign (w >= 0), normalised."""
     tr = m00 + m11 + m22
-    if tr >= m00 and tr >= m11 and tr >= m22:
-        r = math.sqrt(1.0 + tr)
-        s = 0.5 / r
-        w, x, y, z = 0.5 * r, (m21 - m12) * s, (m02 - m20) * s, (m10 - m01) * s
-    elif m00 >= m11 and m00 >= m22:
-        r = math.sqrt(1.0 + m00 - m11 - m22)
-        s = 0.5 / r
-        w, x, y, z = (m21 - m12) * s, 0.5 * r, (m01 + m10) * s, (m02 + m20) * s
-    elif m11 >= m22:
-        r = math.sqrt(1.0 - m00 + m11 - m22)
-        s = 0.5 / r
-        w, x, y, z = (m02 - m20) * s, (m01 + m10) * s, 0.5 * r, (m12 + m21) * s
-    else:
-        r = math.sqrt(1.0 - m00 - m11 + m22)
-        s = 0.5 / r
-        w, x, y, z = (m10 - m01) * s, (m02 + m20) * s, (m12 + m21) * s, 0.5 * r
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    return w / n, x / n, y / n, z / n
+    dw, dx, dy, dz = 1.0 + tr, 1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22
+    a1, a2, a3 = m21 - m12, m02 - m20, m10 - m01
+    s1, s2, s3 = m01 + m10, m02 + m20, m12 + m21
+    cw = (dw >= dx) & (dw >= dy) & (dw >= dz)
+    cx = (not cw) & (dx >= dy) & (dx >= dz)
+    cy = (not cw) & (not cx) & (dy >= dz)
+    d = dw if cw else (dx if cx else (dy if cy else dz))
+    r = math.sqrt(d)
+    h = 0.5 * r
+    f = 0.5 / r
+    w = h if cw else (a1 * f if cx else (a2 * f if cy else a3 * f))
+    x = a1 * f if cw else (h if cx else (s1 * f if cy else s2 * f))
+    y = a2 * f if cw else (s1 * f if cx else (h if cy else s3 * f))
+    z = a3 * f if cw else (s2 * f if cx else (s3 * f if cy else h))
+    g = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    g = -g if w < 0.0 else g
+    return w * g, x * g, y * g, z * g
+
+
+@_jit
+def _orthonormality(m00, m01, m02, m10, m11, m12, m20, m21, m22):
+    """(max |RᵀR − I| entry, det R)."""
+    e = max(
+        abs(m00 * m00 + m10 * m10 + m20 * m20 - 1.0),
+        abs(m01 * m01 + m11 * m11 + m21 * m21 - 1.0),
+        abs(m02 * m02 + m12 * m12 + m22 * m22 - 1.0),
+        abs(m00 * m01 + m10 * m11 + m20 * m21),
+        abs(m00 * m02 + m10 * m12 + m20 * m22),
+        abs(m01 * m02 + m11 * m12 + m21 * m22),
+    )
+    det = m00 * (m11 * m22 - m12 * m21) - m01 * (m10 * m22 - m12 * m20) + m02 * (m10 * m21 - m11 * m20)
+    return e, det
 
 
 @_jit
 def from_matrix(m, out, tol, exact_tol):
-    """Shepperd's method; matrices off orthonormal by more than ``exact_tol`` are first projected onto
-    SO(3) by Newton's iteration for the polar factor, those off by more than ``tol`` (or with det <= 0) are
-    reported as bad."""
-    bad = -1
-    for i in range(m.shape[0]):
-        m00, m01, m02 = m[i, 0, 0], m[i, 0, 1], m[i, 0, 2]
-        m10, m11, m12 = m[i, 1, 0], m[i, 1, 1], m[i, 1, 2]
-        m20, m21, m22 = m[i, 2, 0], m[i, 2, 1], m[i, 2, 2]
-        # columns' Gram matrix minus identity
-        e = max(
-            abs(m00 * m00 + m10 * m10 + m20 * m20 - 1.0),
-            abs(m01 * m01 + m11 * m11 + m21 * m21 - 1.0),
-            abs(m02 * m02 + m12 * m12 + m22 * m22 - 1.0),
-            abs(m00 * m01 + m10 * m11 + m20 * m21),
-            abs(m00 * m02 + m10 * m12 + m20 * m22),
-            abs(m01 * m02 + m11 * m12 + m21 * m22),
-        )
-        det = m00 * (m11 * m22 - m12 * m21) - m01 * (m10 * m22 - m12 * m20) + m02 * (m10 * m21 - m11 * m20)
-        if not (e <= tol and det > 0.0):
-            if bad < 0:
-                bad = i
-            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = 1.0, 0.0, 0.0, 0.0
-            continue
-        if e > exact_tol:
-            # Newton polar iteration X <- (X + X^-T) / 2 converges quadratically to the nearest rotation.
-            for _ in range(20):
-                d = m00 * (m11 * m22 - m12 * m21) - m01 * (m10 * m22 - m12 * m20) + m02 * (m10 * m21 - m11 * m20)
-                h = 0.5 / d
-                # inverse-transpose = cofactor matrix / det
-                c00 = (m11 * m22 - m12 * m21) * h
-                c01 = (m12 * m20 - m10 * m22) * h
-                c02 = (m10 * m21 - m11 * m20) * h
-                c10 = (m02 * m21 - m01 * m22) * h
-                c11 = (m00 * m22 - m02 * m20) * h
-                c12 = (m01 * m20 - m00 * m21) * h
-                c20 = (m01 * m12 - m02 * m11) * h
-                c21 = (m02 * m10 - m00 * m12) * h
-                c22 = (m00 * m11 - m01 * m10) * h
-                n00, n01, n02 = 0.5 * m00 + c00, 0.5 * m01 + c01, 0.5 * m02 + c02
-                n10, n11, n12 = 0.5 * m10 + c10, 0.5 * m11 + c11, 0.5 * m12 + c12
-                n20, n21, n22 = 0.5 * m20 + c20, 0.5 * m21 + c21, 0.5 * m22 + c22
-                step = max(abs(n00 - m00), abs(n11 - m11), abs(n22 - m22), abs(n01 - m01), abs(n10 - m10))
-                m00, m01, m02, m10, m11, m12, m20, m21, m22 = n00, n01, n02, n10, n11, n12, n20, n21, n22
-                if step < 1e-15:
-                    break
+    """Fast pass: Shepperd on every matrix. Returns (n_bad, n_inexact): bad = non-finite, off orthonormal by
+    more than ``tol`` or det <= 0; inexact = off by more than ``exact_tol`` (refined by from_matrix_project)."""
+    nbad = 0
+    ninexact = 0
+    for i in range(m.shape[0] // 9):
+        k, j = 9 * i, 4 * i
+        m00, m01, m02 = m[k], m[k + 1], m[k + 2]
+        m10, m11, m12 = m[k + 3], m[k + 4], m[k + 5]
+        m20, m21, m22 = m[k + 6], m[k + 7], m[k + 8]
+        e, det = _orthonormality(m00, m01, m02, m10, m11, m12, m20, m21, m22)
+        ok = (e <= tol) & (det > 0.0)
+        nbad += 0 if ok else 1
+        ninexact += 1 if e > exact_tol else 0
         w, x, y, z = _shepperd(m00, m01, m02, m10, m11, m12, m20, m21, m22)
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = w, x, y, z
-    return bad
+        out[j], out[j + 1], out[j + 2], out[j + 3] = w, x, y, z
+    return nbad, ninexact
+
+
+@_jit
+def from_matrix_project(m, out, exact_tol):
+    """Second pass for matrices off orthonormal by more than ``exact_tol``: project onto SO(3) by Newton's
+    iteration for the polar factor, X <- (X + X^-T) / 2 (quadratic convergence to the nearest rotation in the
+    Frobenius norm for det > 0), then Shepperd."""
+    for i in range(m.shape[0] // 9):
+        k, j = 9 * i, 4 * i
+        m00, m01, m02 = m[k], m[k + 1], m[k + 2]
+        m10, m11, m12 = m[k + 3], m[k + 4], m[k + 5]
+        m20, m21, m22 = m[k + 6], m[k + 7], m[k + 8]
+        e, det = _orthonormality(m00, m01, m02, m10, m11, m12, m20, m21, m22)
+        if not (e > exact_tol and det > 0.0):
+            continue
+        for _ in range(30):
+            h = 0.5 / (m00 * (m11 * m22 - m12 * m21) - m01 * (m10 * m22 - m12 * m20) + m02 * (m10 * m21 - m11 * m20))
+            n00 = 0.5 * m00 + (m11 * m22 - m12 * m21) * h
+            n01 = 0.5 * m01 + (m12 * m20 - m10 * m22) * h
+            n02 = 0.5 * m02 + (m10 * m21 - m11 * m20) * h
+            n10 = 0.5 * m10 + (m02 * m21 - m01 * m22) * h
+            n11 = 0.5 * m11 + (m00 * m22 - m02 * m20) * h
+            n12 = 0.5 * m12 + (m01 * m20 - m00 * m21) * h
+            n20 = 0.5 * m20 + (m01 * m12 - m02 * m11) * h
+            n21 = 0.5 * m21 + (m02 * m10 - m00 * m12) * h
+            n22 = 0.5 * m22 + (m00 * m11 - m01 * m10) * h
+            step = max(abs(n00 - m00), abs(n01 - m01), abs(n02 - m02), abs(n10 - m10), abs(n11 - m11),
+                       abs(n12 - m12), abs(n20 - m20), abs(n21 - m21), abs(n22 - m22))
+            m00, m01, m02, m10, m11, m12, m20, m21, m22 = n00, n01, n02, n10, n11, n12, n20, n21, n22
+            if step < 1e-15:
+                break
+        w, x, y, z = _shepperd(m00, m01, m02, m10, m11, m12, m20, m21, m22)
+        out[j], out[j + 1], out[j + 2], out[j + 3] = w, x, y, z
 
 
 @_jit
 def angle_between(a, b, out, tiny, huge):
-    bad = -1
-    for i in range(a.shape[0]):
-        aw, ax, ay, az = a[i, 0], a[i, 1], a[i, 2], a[i, 3]
-        bw, bx, by, bz = b[i, 0], b[i, 1], b[i, 2], b[i, 3]
+    nbad = 0
+    for i in range(out.shape[0]):
+        k = 4 * i
+        aw, ax, ay, az = a[k], a[k + 1], a[k + 2], a[k + 3]
+        bw, bx, by, bz = b[k], b[k + 1], b[k + 2], b[k + 3]
         na = aw * aw + ax * ax + ay * ay + az * az
-        nb_ = bw * bw + bx * bx + by * by + bz * bz
-        if not (na > tiny and na < huge and nb_ > tiny and nb_ < huge):
-            if bad < 0:
-                bad = i
+        nb = bw * bw + bx * bx + by * by + bz * bz
+        ok = (na > tiny) & (na < huge) & (nb > tiny) & (nb < huge)
+        nbad += 0 if ok else 1
         # conj(a) * b
         w = aw * bw + ax * bx + ay * by + az * bz
         x = aw * bx - ax * bw - ay * bz + az * by
         y = aw * by + ax * bz - ay * bw - az * bx
         z = aw * bz - ax * by + ay * bx - az * bw
-        out[i] = 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
-    return bad
+        out[i] = 2.0 * atan_pos(math.sqrt(x * x + y * y + z * z), abs(w))
+    return nbad
 
 
 @_jit
 def angle(q, out, tiny, huge):
-    bad = -1
-    for i in range(q.shape[0]):
-        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+    nbad = 0
+    for i in range(out.shape[0]):
+        k = 4 * i
+        w, x, y, z = q[k], q[k + 1], q[k + 2], q[k + 3]
         n2 = w * w + x * x + y * y + z * z
-        if not (n2 > tiny and n2 < huge):
-            if bad < 0:
-                bad = i
-        out[i] = 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
-    return bad
+        ok = (n2 > tiny) & (n2 < huge)
+        nbad += 0 if ok else 1
+        out[i] = 2.0 * atan_pos(math.sqrt(x * x + y * y + z * z), abs(w))
+    return nbad
 
 
 @_jit
 def normalize(q, out, tiny, huge):
-    bad = -1
-    for i in range(q.shape[0]):
-        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+    nbad = 0
+    for i in range(q.shape[0] // 4):
+        k = 4 * i
+        w, x, y, z = q[k], q[k + 1], q[k + 2], q[k + 3]
         n2 = w * w + x * x + y * y + z * z
-        if not (n2 > tiny and n2 < huge):
-            if bad < 0:
-                bad = i
-            n2 = 1.0
+        ok = (n2 > tiny) & (n2 < huge)
+        nbad += 0 if ok else 1
         s = 1.0 / math.sqrt(n2)
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = w * s, x * s, y * s, z * s
-    return bad
+        out[k], out[k + 1], out[k + 2], out[k + 3] = w * s, x * s, y * s, z * s
+    return nbad
 
 
 @_jit
-def _atan_ratio(n, w):
-    """atan2(n, w) / n for n >= 0, with the series of atan(x)/x when n << |w| (w > 0)."""
-    if w > 0.0 and n < 1e-3 * w:
-        x2 = (n / w) * (n / w)
-        return (1.0 - x2 / 3.0 + x2 * x2 / 5.0 - x2 * x2 * x2 / 7.0) / w
-    return math.atan2(n, w) / n
+def to_rotvec(q, out, tiny, huge):
+    """Rotation vector θ·axis with θ in [0, π] (the w >= 0 representative): 2 atan2(|v|, w) / |v| · v."""
+    nbad = 0
+    for i in range(out.shape[0] // 3):
+        k, j = 4 * i, 3 * i
+        w, x, y, z = q[k], q[k + 1], q[k + 2], q[k + 3]
+        n2 = w * w + x * x + y * y + z * z
+        ok = (n2 > tiny) & (n2 < huge)
+        nbad += 0 if ok else 1
+        sg = -1.0 if w < 0.0 else 1.0
+        n = math.sqrt(x * x + y * y + z * z)
+        s = 2.0 * sg * atan_div(n, sg * w)
+        out[j], out[j + 1], out[j + 2] = s * x, s * y, s * z
+    return nbad
 
 
 @_jit
@@ -229,101 +301,78 @@ def _sinc(n):
 
 
 @_jit
-def to_rotvec(q, out, tiny, huge):
-    """Rotation vector θ·axis with θ in [0, π] (the w >= 0 representative)."""
-    bad = -1
-    for i in range(q.shape[0]):
-        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-        n2 = w * w + x * x + y * y + z * z
-        if not (n2 > tiny and n2 < huge):
-            if bad < 0:
-                bad = i
-            out[i, 0], out[i, 1], out[i, 2] = 0.0, 0.0, 0.0
-            continue
-        if w < 0.0:
-            w, x, y, z = -w, -x, -y, -z
-        n = math.sqrt(x * x + y * y + z * z)
-        s = 2.0 * _atan_ratio(n, w) if n > 0.0 else 2.0 / w
-        out[i, 0], out[i, 1], out[i, 2] = s * x, s * y, s * z
-    return bad
+def from_rotvec(v, out):
+    nbad = 0
+    for i in range(v.shape[0] // 3):
+        k, j = 4 * i, 3 * i
+        x, y, z = v[j], v[j + 1], v[j + 2]
+        sv = x + y + z
+        nbad += 0 if sv - sv == 0.0 else 1
+        h = 0.5 * math.sqrt(x * x + y * y + z * z)
+        s = 0.5 * _sinc(h)
+        out[k], out[k + 1], out[k + 2], out[k + 3] = math.cos(h), s * x, s * y, s * z
+    return nbad
 
 
 @_jit
-def from_rotvec(v, out):
-    bad = -1
-    for i in range(v.shape[0]):
-        x, y, z = v[i, 0], v[i, 1], v[i, 2]
-        if bad < 0 and not (abs(x + y + z) < np.inf):
-            bad = i
-        t = math.sqrt(x * x + y * y + z * z)
-        h = 0.5 * t
-        s = 0.5 * _sinc(h)
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = math.cos(h), s * x, s * y, s * z
-    return bad
+def _log_vec(w, x, y, z):
+    """Vector part of log(q) for q = (w, v): atan2(|v|, w) v / |v|; the x axis times pi for a negative real."""
+    n = math.sqrt(x * x + y * y + z * z)
+    if n > 0.0:
+        s = atan_div(n, w) if w >= 0.0 else math.atan2(n, w) / n
+        return s * x, s * y, s * z
+    if w >= 0.0:
+        return 0.0, 0.0, 0.0
+    return math.pi, 0.0, 0.0
 
 
 @_jit
 def log(q, out, tiny, huge):
     """General quaternion logarithm (ln|q|, atan2(|v|, w) v/|v|)."""
-    bad = -1
-    for i in range(q.shape[0]):
-        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+    nbad = 0
+    for i in range(q.shape[0] // 4):
+        k = 4 * i
+        w, x, y, z = q[k], q[k + 1], q[k + 2], q[k + 3]
         n2 = w * w + x * x + y * y + z * z
-        if not (n2 > tiny and n2 < huge):
-            if bad < 0:
-                bad = i
-            n2 = 1.0
-        n = math.sqrt(x * x + y * y + z * z)
-        if n > 0.0:
-            s = _atan_ratio(n, w)
-            out[i, 1], out[i, 2], out[i, 3] = s * x, s * y, s * z
-        elif w >= 0.0:
-            out[i, 1], out[i, 2], out[i, 3] = 0.0, 0.0, 0.0
-        else:  # negative real: log is ln|w| + pi * (any unit vector); x is chosen
-            out[i, 1], out[i, 2], out[i, 3] = math.pi, 0.0, 0.0
-        out[i, 0] = 0.5 * math.log(n2)
-    return bad
+        ok = (n2 > tiny) & (n2 < huge)
+        nbad += 0 if ok else 1
+        lx, ly, lz = _log_vec(w, x, y, z)
+        out[k], out[k + 1], out[k + 2], out[k + 3] = 0.5 * math.log(n2), lx, ly, lz
+    return nbad
 
 
 @_jit
 def exp(q, out):
     """General quaternion exponential e^w (cos|v|, sin|v| v/|v|)."""
-    bad = -1
-    for i in range(q.shape[0]):
-        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-        if bad < 0 and not (abs(w + x + y + z) < np.inf):
-            bad = i
+    nbad = 0
+    for i in range(q.shape[0] // 4):
+        k = 4 * i
+        w, x, y, z = q[k], q[k + 1], q[k + 2], q[k + 3]
+        sv = w + x + y + z
+        nbad += 0 if sv - sv == 0.0 else 1
         n = math.sqrt(x * x + y * y + z * z)
         e = math.exp(w)
         s = e * _sinc(n)
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = e * math.cos(n), s * x, s * y, s * z
-    return bad
+        out[k], out[k + 1], out[k + 2], out[k + 3] = e * math.cos(n), s * x, s * y, s * z
+    return nbad
 
 
 @_jit
 def power(q, t, out, tiny, huge):
-    """q^t = exp(t log q), with t one scalar per quaternion."""
-    bad = -1
-    for i in range(q.shape[0]):
-        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+    """q^t = exp(t log q), with one exponent t per quaternion."""
+    nbad = 0
+    for i in range(t.shape[0]):
+        k = 4 * i
+        w, x, y, z = q[k], q[k + 1], q[k + 2], q[k + 3]
         ti = t[i]
         n2 = w * w + x * x + y * y + z * z
-        if not (n2 > tiny and n2 < huge and abs(ti) < np.inf):
-            if bad < 0:
-                bad = i
-            n2 = 1.0
-        n = math.sqrt(x * x + y * y + z * z)
-        if n > 0.0:
-            s = _atan_ratio(n, w)
-            lx, ly, lz = s * x, s * y, s * z
-        elif w >= 0.0:
-            lx, ly, lz = 0.0, 0.0, 0.0
-        else:
-            lx, ly, lz = math.pi, 0.0, 0.0
+        ok = (n2 > tiny) & (n2 < huge) & (ti - ti == 0.0)
+        nbad += 0 if ok else 1
+        lx, ly, lz = _log_vec(w, x, y, z)
         lw = 0.5 * math.log(n2) * ti
         lx, ly, lz = lx * ti, ly * ti, lz * ti
         m = math.sqrt(lx * lx + ly * ly + lz * lz)
         e = math.exp(lw)
-        s2 = e * _sinc(m)
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = e * math.cos(m), s2 * lx, s2 * ly, s2 * lz
-    return bad
+        s = e * _sinc(m)
+        out[k], out[k + 1], out[k + 2], out[k + 3] = e * math.cos(m), s * lx, s * ly, s * lz
+    return nbad

@@ -71,10 +71,10 @@ def _limits(dtype: np.dtype) -> tuple[float, float]:
 
 
 def _flat(arr: np.ndarray, batch: tuple[int, ...], core: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
-    """Broadcast ``arr`` to ``batch + core`` and return a C-contiguous ``(n, *core)`` array of ``dtype``."""
+    """Broadcast ``arr`` to ``batch + core`` and return it as a flat C-contiguous 1-D array of ``dtype``."""
     if arr.shape[: arr.ndim - len(core)] != batch:
         arr = np.broadcast_to(arr, batch + core)
-    return np.ascontiguousarray(arr, dtype=dtype).reshape((-1,) + core)
+    return np.ascontiguousarray(arr, dtype=dtype).reshape(-1)
 
 
 def _batch(name_a: str, a: np.ndarray, ka: int, name_b: str, b: np.ndarray, kb: int) -> tuple[int, ...]:
@@ -87,30 +87,38 @@ def _batch(name_a: str, a: np.ndarray, ka: int, name_b: str, b: np.ndarray, kb: 
         ) from None
 
 
-def _raise_bad_quat(q: np.ndarray, batch: tuple[int, ...], index: int, name: str, need_rotation: bool) -> None:
-    """Turn a kernel's bad index into a message; returns silently on a false alarm (overflowing sum)."""
-    flat = np.broadcast_to(q, batch + (4,)).reshape(-1, 4)
-    qi = flat[index]
-    if not np.isfinite(qi).all():
-        raise PosekitError(f"{name}: contains NaN or infinity{where(batch, index)}: {qi.tolist()}")
-    if need_rotation:
-        n = float(np.sqrt(np.sum(qi.astype(np.float64) ** 2)))
-        raise PosekitError(
-            f"{name}: quaternion of norm {n:.3g}{where(batch, index)} is not a rotation "
-            "(zero or out of the range that can be normalised)"
-        )
+def _first(mask: np.ndarray, batch: tuple[int, ...]) -> int | None:
+    full = np.broadcast_to(mask, batch).ravel()
+    hits = np.flatnonzero(full)
+    return int(hits[0]) if hits.size else None
 
 
-def _check_result(bad: int, checks: list[tuple[np.ndarray, str, bool]], batch: tuple[int, ...]) -> None:
-    if bad < 0:
+def _check_result(nbad: int, checks: list[tuple[np.ndarray, str, int, bool]], batch: tuple[int, ...]) -> None:
+    """Raise for the first invalid element once a kernel counted ``nbad > 0`` of them.
+
+    ``checks`` holds ``(array, name, core_ndim, need_rotation)``. A count can be a false alarm (a sum of
+    finite inputs that overflowed): then nothing is raised and the kernel's result stands.
+    """
+    if nbad == 0:
         return
-    for arr, name, need_rotation in checks:
-        if arr.shape[-1] == 4:
-            _raise_bad_quat(arr, batch, bad, name, need_rotation)
-        else:
-            flat = np.broadcast_to(arr, batch + arr.shape[-1:]).reshape(-1, arr.shape[-1])
-            if not np.isfinite(flat[bad]).all():
-                raise PosekitError(f"{name}: contains NaN or infinity{where(batch, bad)}")
+    for arr, name, core_ndim, need_rotation in checks:
+        axes = tuple(range(arr.ndim - core_ndim, arr.ndim))
+        finite = np.isfinite(arr).all(axis=axes) if core_ndim else np.isfinite(arr)
+        i = _first(~finite, batch)
+        if i is not None:
+            core = arr.shape[arr.ndim - core_ndim :]
+            bad = np.broadcast_to(arr, batch + core).reshape((-1,) + core)[i]
+            raise PosekitError(f"{name}: contains NaN or infinity{where(batch, i)}: {np.asarray(bad).tolist()}")
+        if need_rotation:
+            n2 = np.einsum("...i,...i->...", arr.astype(np.float64), arr.astype(np.float64))
+            lo, hi = _limits(arr.dtype if arr.dtype == np.float32 else np.dtype(np.float64))
+            i = _first(~((n2 > lo) & (n2 < hi)), batch)
+            if i is not None:
+                n = float(np.sqrt(np.broadcast_to(n2, batch).ravel()[i]))
+                raise PosekitError(
+                    f"{name}: quaternion of norm {n:.3g}{where(batch, i)} is not a rotation "
+                    "(zero, or out of the range that can be normalised)"
+                )
 
 
 def _unary(kernel: Any, q: Any, name: str, core_out: tuple[int, ...], need_rotation: bool = True) -> np.ndarray:
@@ -118,13 +126,13 @@ def _unary(kernel: Any, q: Any, name: str, core_out: tuple[int, ...], need_rotat
     dtype = float_dtype(arr)
     batch = arr.shape[:-1]
     flat = _flat(arr, batch, (4,), dtype)
-    out = np.empty((flat.shape[0],) + core_out, dtype=dtype)
+    out = np.empty(batch + core_out, dtype=dtype)
     if need_rotation:
-        bad = kernel(flat, out, *_limits(dtype))
+        nbad = kernel(flat, out.reshape(-1), *_limits(dtype))
     else:
-        bad = kernel(flat, out)
-    _check_result(bad, [(arr, name, need_rotation)], batch)
-    return out.reshape(batch + core_out)
+        nbad = kernel(flat, out.reshape(-1))
+    _check_result(nbad, [(arr, name, 1, need_rotation)], batch)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------- algebra
@@ -147,10 +155,10 @@ def multiply(a: Any, b: Any) -> np.ndarray:
     batch = _batch("a", a, 1, "b", b, 1)
     dtype = float_dtype(a, b)
     fa, fb = _flat(a, batch, (4,), dtype), _flat(b, batch, (4,), dtype)
-    out = np.empty_like(fa)
-    bad = K.multiply(fa, fb, out)
-    _check_result(bad, [(a, "a", False), (b, "b", False)], batch)
-    return out.reshape(batch + (4,))
+    out = np.empty(batch + (4,), dtype=dtype)
+    nbad = K.multiply(fa, fb, out.reshape(-1))
+    _check_result(nbad, [(a, "a", 1, False), (b, "b", 1, False)], batch)
+    return out
 
 
 def conjugate(q: Any) -> np.ndarray:
@@ -219,12 +227,10 @@ def power(q: Any, t: Any) -> np.ndarray:
     dtype = float_dtype(arr, tt)
     fq = _flat(arr, batch, (4,), dtype)
     ft = _flat(tt, batch, (), dtype)
-    out = np.empty_like(fq)
-    bad = K.power(fq, ft, out, *_limits(dtype))
-    if bad >= 0:
-        check_finite(np.broadcast_to(tt, batch), "t", core_ndim=0)
-        _raise_bad_quat(arr, batch, bad, "q", True)
-    return out.reshape(batch + (4,))
+    out = np.empty(batch + (4,), dtype=dtype)
+    nbad = K.power(fq, ft, out.reshape(-1), *_limits(dtype))
+    _check_result(nbad, [(arr, "q", 1, True), (tt, "t", 0, False)], batch)
+    return out
 
 
 def rotate(q: Any, v: Any) -> np.ndarray:
@@ -234,10 +240,10 @@ def rotate(q: Any, v: Any) -> np.ndarray:
     batch = _batch("q", arr, 1, "v", vec, 1)
     dtype = float_dtype(arr, vec)
     fq, fv = _flat(arr, batch, (4,), dtype), _flat(vec, batch, (3,), dtype)
-    out = np.empty_like(fv)
-    bad = K.rotate(fq, fv, out, *_limits(dtype))
-    _check_result(bad, [(arr, "q", True), (vec, "v", False)], batch)
-    return out.reshape(batch + (3,))
+    out = np.empty(batch + (3,), dtype=dtype)
+    nbad = K.rotate(fq, fv, out.reshape(-1), *_limits(dtype))
+    _check_result(nbad, [(arr, "q", 1, True), (vec, "v", 1, False)], batch)
+    return out
 
 
 def angle(q: Any) -> np.ndarray:
@@ -256,10 +262,10 @@ def angle_between(a: Any, b: Any) -> np.ndarray:
     batch = _batch("a", a, 1, "b", b, 1)
     dtype = float_dtype(a, b)
     fa, fb = _flat(a, batch, (4,), dtype), _flat(b, batch, (4,), dtype)
-    out = np.empty(fa.shape[0], dtype=dtype)
-    bad = K.angle_between(fa, fb, out, *_limits(dtype))
-    _check_result(bad, [(a, "a", True), (b, "b", True)], batch)
-    return out.reshape(batch)
+    out = np.empty(batch, dtype=dtype)
+    nbad = K.angle_between(fa, fb, out.reshape(-1), *_limits(dtype))
+    _check_result(nbad, [(a, "a", 1, True), (b, "b", 1, True)], batch)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------- conventions
@@ -328,20 +334,24 @@ def from_matrix(R: Any, orthonormal_tol: float = 1e-3) -> np.ndarray:
     dtype = float_dtype(m)
     batch = m.shape[:-2]
     flat = _flat(m, batch, (3, 3), dtype)
-    out = np.empty((flat.shape[0], 4), dtype=dtype)
+    out = np.empty(batch + (4,), dtype=dtype)
     exact = 1e-13 if dtype == np.float64 else 1e-6
-    bad = K.from_matrix(flat, out, float(orthonormal_tol), exact)
-    if bad >= 0:
-        mi = flat[bad].astype(np.float64)
-        if not np.isfinite(mi).all():
-            raise PosekitError(f"R: contains NaN or infinity{where(batch, bad)}")
-        err = float(np.abs(mi.T @ mi - np.eye(3)).max())
-        det = float(np.linalg.det(mi))
+    nbad, ninexact = K.from_matrix(flat, out.reshape(-1), float(orthonormal_tol), exact)
+    if nbad:
+        mats = flat.reshape(-1, 3, 3).astype(np.float64)
+        finite = np.isfinite(mats).all(axis=(1, 2))
+        if not finite.all():
+            raise PosekitError(f"R: contains NaN or infinity{where(batch, int(np.flatnonzero(~finite)[0]))}")
+        err = np.abs(np.einsum("nji,njk->nik", mats, mats) - np.eye(3)).max(axis=(1, 2))
+        det = np.linalg.det(mats)
+        i = int(np.flatnonzero(~((err <= orthonormal_tol) & (det > 0)))[0])
         raise PosekitError(
-            f"R: not a rotation matrix{where(batch, bad)}: max |RᵀR − I| = {err:.3g} "
-            f"(tolerance {orthonormal_tol:g}), det = {det:.6g}"
+            f"R: not a rotation matrix{where(batch, i)}: max |RᵀR − I| = {err[i]:.3g} "
+            f"(tolerance {orthonormal_tol:g}), det = {det[i]:.6g}"
         )
-    return out.reshape(batch + (4,))
+    if ninexact:
+        K.from_matrix_project(flat, out.reshape(-1), exact)
+    return out
 
 
 def to_rotvec(q: Any) -> np.ndarray:
@@ -358,10 +368,10 @@ def from_rotvec(rotvec: Any) -> np.ndarray:
     dtype = float_dtype(vec)
     batch = vec.shape[:-1]
     flat = _flat(vec, batch, (3,), dtype)
-    out = np.empty((flat.shape[0], 4), dtype=dtype)
-    bad = K.from_rotvec(flat, out)
-    _check_result(bad, [(vec, "rotvec", False)], batch)
-    return out.reshape(batch + (4,))
+    out = np.empty(batch + (4,), dtype=dtype)
+    nbad = K.from_rotvec(flat, out.reshape(-1))
+    _check_result(nbad, [(vec, "rotvec", 1, False)], batch)
+    return out
 
 
 def from_axis_angle(axis: Any, angle: Any, degrees: bool = False) -> np.ndarray:
