@@ -1,0 +1,162 @@
+"""posekit.Pose and posekit.Trajectory: group axioms, conversions (OpenCV, matrices), validation."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from posekit import Pose, Trajectory
+from posekit import quat as Q
+from posekit.errors import PosekitError
+
+
+@pytest.mark.parametrize("shape", [(), (6,), (2, 3)])
+def test_group_axioms(shape):
+    rng = np.random.default_rng(200)
+    a, b, c = (Pose(Q.random(shape, rng), rng.normal(size=shape + (3,))) for _ in range(3))
+    p = rng.normal(size=shape + (3,))
+    assert ((a @ b) @ c).allclose(a @ (b @ c), atol=1e-12)
+    assert (a @ a.inverse()).allclose(Pose.identity(shape), atol=1e-12)
+    assert (a.inverse() @ a).allclose(Pose.identity(shape), atol=1e-12)
+    np.testing.assert_allclose((a @ b) @ p, a @ (b @ p), atol=1e-12)
+    np.testing.assert_allclose(a.inverse() @ (a @ p), p, atol=1e-12)
+    assert (a @ b).shape == shape
+
+
+def test_composition_reads_right_to_left_like_matrices():
+    rng = np.random.default_rng(201)
+    a_from_b = Pose(Q.random((), rng), rng.normal(size=3))
+    b_from_c = Pose(Q.random((), rng), rng.normal(size=3))
+    np.testing.assert_allclose((a_from_b @ b_from_c).to_matrix(), a_from_b.to_matrix() @ b_from_c.to_matrix(),
+                               atol=1e-14)
+    p_c = rng.normal(size=3)
+    np.testing.assert_allclose(a_from_b @ b_from_c @ p_c, a_from_b.to_matrix()[:3] @ np.append(b_from_c @ p_c, 1),
+                               atol=1e-14)
+
+
+def test_world_from_cam_translation_is_the_camera_centre():
+    rng = np.random.default_rng(202)
+    world_from_cam = Pose(Q.random(5, rng), rng.normal(size=(5, 3)))
+    cam_from_world = world_from_cam.inverse()
+    np.testing.assert_allclose(cam_from_world @ world_from_cam.translation, 0, atol=1e-14)
+
+
+def test_matrix_round_trips():
+    rng = np.random.default_rng(203)
+    a = Pose(Q.random(50, rng), rng.normal(size=(50, 3)))
+    T = a.to_matrix()
+    assert T.shape == (50, 4, 4)
+    np.testing.assert_array_equal(T[:, 3], np.broadcast_to([0, 0, 0, 1], (50, 4)))
+    assert Pose.from_matrix(T).allclose(a, atol=1e-14)
+    assert Pose.from_matrix(a.to_matrix3x4()).allclose(a, atol=1e-14)
+    bad = T.copy()
+    bad[7, 3, 0] = 0.5
+    with pytest.raises(PosekitError, match=r"last row of a 4x4 pose"):
+        Pose.from_matrix(bad)
+    with pytest.raises(PosekitError, match=r"shape \(\.\.\., 3, 4\)"):
+        Pose.from_matrix(np.eye(3))
+
+
+def test_opencv_rvec_tvec_matches_rodrigues_and_project_points():
+    rng = np.random.default_rng(204)
+    cam_from_world = Pose(Q.random(20, rng), rng.normal(size=(20, 3)) + [0, 0, 5])
+    rvec, tvec = cam_from_world.to_rvec_tvec()
+    pts = rng.normal(size=(30, 3))
+    K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
+    for i in range(20):
+        R_cv, _ = cv2.Rodrigues(rvec[i])
+        np.testing.assert_allclose(R_cv, cam_from_world.rotation_matrix[i], atol=1e-12)
+        uv, _ = cv2.projectPoints(pts, rvec[i], tvec[i], K, None)
+        p_cam = cam_from_world[i] @ pts
+        uv_ours = (p_cam[:, :2] / p_cam[:, 2:]) * 500 + [320, 240]
+        np.testing.assert_allclose(uv[:, 0], uv_ours, atol=1e-9)
+    back = Pose.from_rvec_tvec(rvec[:, :, None], tvec[:, :, None])  # OpenCV's (3, 1) column form
+    assert back.allclose(cam_from_world, atol=1e-13)
+
+
+def test_indexing_iteration_stack_and_canonical():
+    rng = np.random.default_rng(205)
+    a = Pose(-np.abs(Q.random(4, rng)), rng.normal(size=(4, 3)))
+    assert len(a) == 4 and a[1:3].shape == (2,) and a[2].shape == ()
+    assert Pose.stack(list(a)).allclose(a, atol=1e-15)
+    c = a.canonical()
+    assert np.all(c.quat[:, 0] >= 0) and c.allclose(a, atol=1e-15)
+    with pytest.raises(TypeError):
+        len(a[0])
+    assert "Pose(" in repr(a[0]) and "batch shape (4,)" in repr(a)
+
+
+def test_pose_validation():
+    with pytest.raises(PosekitError, match=r"norm 0 at index 1"):
+        Pose([[1, 0, 0, 0], [0, 0, 0, 0]], np.zeros((2, 3)))
+    with pytest.raises(PosekitError, match=r"translation: contains NaN"):
+        Pose(Q.identity(2), [[0, 0, 0], [np.nan, 0, 0]])
+    with pytest.raises(PosekitError, match="do not broadcast"):
+        Pose(Q.identity(2), np.zeros((3, 3)))
+    with pytest.raises(PosekitError, match="empty"):
+        Pose.stack([])
+    q = np.array([2.0, 0, 0, 0])
+    np.testing.assert_array_equal(Pose(q).quat, [1, 0, 0, 0])  # normalised on construction
+
+
+# ------------------------------------------------------------------------------------------------ Trajectory
+def make_traj(n=10, seed=206):
+    rng = np.random.default_rng(seed)
+    return Trajectory(np.arange(n) / 30.0, Pose(Q.random(n, rng), rng.normal(size=(n, 3))))
+
+
+def test_trajectory_views_and_slicing():
+    tr = make_traj()
+    assert len(tr) == 10
+    np.testing.assert_array_equal(tr.quats, tr.world_from_cam.quat)
+    np.testing.assert_array_equal(tr.positions, tr.world_from_cam.translation)
+    sub = tr[2:5]
+    assert len(sub) == 3 and sub.timestamps[0] == tr.timestamps[2]
+    assert len(tr[3]) == 1 and len(tr[-1]) == 1 and tr[-1].timestamps[0] == tr.timestamps[-1]
+    mask = np.zeros(10, bool)
+    mask[[1, 4]] = True
+    assert np.array_equal(tr[mask].timestamps, tr.timestamps[[1, 4]])
+    assert tr.duration == pytest.approx(9 / 30)
+    assert tr.cam_from_world.allclose(tr.world_from_cam.inverse(), atol=1e-15)
+    back = Trajectory.from_cam_from_world(tr.timestamps, tr.cam_from_world)
+    assert back.world_from_cam.allclose(tr.world_from_cam, atol=1e-14)
+
+
+def test_trajectory_keeps_per_frame_data_through_slicing():
+    tr = make_traj()
+    cov = np.broadcast_to(np.eye(6), (10, 6, 6)) * np.arange(1, 11)[:, None, None]
+    full = tr.replace(covariance=cov, names=[f"{i:06d}.png" for i in range(10)], extras={"rms": np.arange(10.0)})
+    sub = full[[2, 5]]
+    assert sub.names == ["000002.png", "000005.png"]
+    np.testing.assert_array_equal(sub.extras["rms"], [2, 5])
+    np.testing.assert_array_equal(sub.covariance[:, 0, 0], [3, 6])
+
+
+def test_trajectory_unwrapped():
+    tr = make_traj(50)
+    u = tr.unwrapped()
+    assert np.all(np.sum(u.quats[1:] * u.quats[:-1], axis=1) >= 0)
+    assert u.world_from_cam.allclose(tr.world_from_cam, atol=1e-15)
+
+
+def test_trajectory_validation():
+    pose = Pose(Q.identity(3), np.zeros((3, 3)))
+    with pytest.raises(PosekitError, match=r"duplicate time at index 2"):
+        Trajectory([0.0, 1.0, 1.0], pose)
+    with pytest.raises(PosekitError, match=r"decreasing time at index 1"):
+        Trajectory([0.0, -1.0, 2.0], pose)
+    with pytest.raises(PosekitError, match=r"timestamps: contains NaN"):
+        Trajectory([0.0, np.nan, 2.0], pose)
+    with pytest.raises(PosekitError, match=r"expected batch shape \(4,\)"):
+        Trajectory([0.0, 1, 2, 3], pose)
+    with pytest.raises(PosekitError, match=r"covariance: expected shape \(3, 6, 6\)"):
+        Trajectory([0.0, 1, 2], pose, covariance=np.zeros((3, 3, 3)))
+    with pytest.raises(PosekitError, match="names: expected 3 names"):
+        Trajectory([0.0, 1, 2], pose, names=["a"])
+    with pytest.raises(PosekitError, match=r"extras\['x'\]: expected first dimension 3"):
+        Trajectory([0.0, 1, 2], pose, extras={"x": np.zeros(2)})
+    with pytest.raises(PosekitError, match="expected a posekit.Pose"):
+        Trajectory([0.0, 1, 2], np.zeros((3, 7)))
+    with pytest.raises(PosekitError, match="unknown field"):
+        make_traj().replace(speed=1)
