@@ -1,0 +1,747 @@
+"""Averages of rotations and poses, plain and robust, and rotation averaging over a view graph.
+
+* :func:`average_rotations`: the mean of many unit quaternions ``[w, x, y, z]`` by one of five methods
+  (``markley``, ``chordal``, ``geodesic``, ``median``, ``robust``), batched over groups.
+* :func:`average_poses`: the same for :class:`~posekit.pose.Pose` batches (rotation as above, translation by the
+  matching Euclidean estimator).
+* :func:`rotation_graph`: absolute rotations of the nodes of a view graph from relative rotations on its
+  edges (chordal initialisation, then robust IRLS in the tangent space; Chatterjee & Govindu, ICCV 2013 /
+  TPAMI 2018).
+
+Every result is a unit quaternion in the canonical hemisphere (``w ≥ 0``). Angles, spreads, residuals and
+scales are in radians. Sources: Markley, Cheng, Crassidis & Oshman, JGCD 30(4) 2007; Hartley, Trumpf, Dai &
+Li, "Rotation averaging", IJCV 2013; Hartley, Aftab & Trumpf, CVPR 2011 (L1 on SO(3)). The compiled loops are
+in :mod:`posekit._average_kernels`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import _average_kernels as AK
+from . import quat as Q
+from ._checks import as_float_array, as_quat, as_weights
+from .errors import ConvergenceError, PosekitError
+from .pose import Pose
+
+__all__ = ["average_rotations", "average_poses", "rotation_graph", "RotationGraphResult", "METHODS", "LOSSES"]
+
+METHODS = ("markley", "chordal", "geodesic", "median", "robust")
+LOSSES = ("huber", "cauchy")
+_LOSS_CODE = {"huber": AK.HUBER, "cauchy": AK.CAUCHY}
+_TINY, _HUGE = 1e-300, 1e300
+_SCALE_FLOOR = 1e-9  # radians: the default robust scale never goes below this
+_MAXWELL_MEDIAN = 1.5382  # median of |n| for n ~ N(0, I₃): median residual angle ≈ 1.54 σ per axis
+
+
+# ---------------------------------------------------------------------------------------------- plumbing
+def _check_choice(value: Any, name: str, choices: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise PosekitError(f"{name}: expected one of {', '.join(repr(c) for c in choices)}, got {value!r}")
+    return value
+
+
+def _check_iter_args(tol: Any, max_iter: Any) -> tuple[float, int]:
+    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating, np.integer)) or not tol >= 0:
+        raise PosekitError(f"tol: expected a non-negative number, got {tol!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise PosekitError(f"max_iter: expected a positive integer, got {max_iter!r}")
+    return float(tol), int(max_iter)
+
+
+def _group_axis(shape: tuple[int, ...], axis: Any, core: int, name: str) -> int:
+    """Normalise ``axis`` over the leading (non-core) dimensions of an array of ``shape``."""
+    nb = len(shape) - core
+    if nb < 1:
+        raise PosekitError(f"{name}: expected a batch (..., N, ...) to average over, got shape {shape}")
+    if isinstance(axis, bool) or not isinstance(axis, (int, np.integer)):
+        raise PosekitError(f"axis: expected an integer, got {axis!r}")
+    ax = int(axis) + nb if axis < 0 else int(axis)
+    if not 0 <= ax < nb:
+        raise PosekitError(f"axis: {axis} is out of range for {name} of batch shape {shape[:nb]}")
+    if shape[ax] == 0:
+        raise PosekitError(f"{name}: nothing to average: axis {axis} has length 0 (shape {shape})")
+    return ax
+
+
+def _grouped_weights(weights: Any, batch: tuple[int, ...], ax: int) -> np.ndarray | None:
+    """Validated weights moved to ``(G, N)`` (C-contiguous float64), or None."""
+    if weights is None:
+        return None
+    w = as_float_array(weights, "weights")
+    n = batch[ax]
+    if w.ndim == 1 and len(batch) > 1 and w.shape[0] == n:  # one weight per member, shared by all groups
+        shape = [1] * len(batch)
+        shape[ax] = n
+        w = w.reshape(shape)
+    w = as_weights(w, batch, "weights")
+    w = np.moveaxis(w, ax, -1)
+    gshape = w.shape[:-1]
+    w2 = np.ascontiguousarray(w, dtype=np.float64).reshape(-1, n)
+    total = w2.sum(axis=1)
+    zero = np.flatnonzero(~(total > 0))
+    if zero.size:
+        g = int(zero[0])
+        at = f" in group {tuple(int(i) for i in np.unravel_index(g, gshape))}" if gshape else ""
+        raise PosekitError(f"weights: all {n} weights are zero{at}; at least one must be positive")
+    return w2
+
+
+def _origin(batch: tuple[int, ...], ax: int, flat: int) -> str:
+    """Position in the user's array of member ``flat = g * N + i`` of the grouped array."""
+    n = batch[ax]
+    g, i = divmod(int(flat), n)
+    rest = batch[:ax] + batch[ax + 1 :]
+    gi = list(np.unravel_index(g, rest)) if rest else []
+    gi.insert(ax, i)
+    idx = tuple(int(x) for x in gi)
+    return f" at index {idx if len(idx) > 1 else idx[0]}"
+
+
+def _wmedian(x: np.ndarray, w: np.ndarray | None) -> np.ndarray:
+    """Row-wise (weighted) median of ``x`` (G, N): the smallest value at which the cumulative weight reaches half."""
+    if w is None:
+        return np.median(x, axis=1)
+    order = np.argsort(x, axis=1)
+    xs = np.take_along_axis(x, order, axis=1)
+    cw = np.cumsum(np.take_along_axis(w, order, axis=1), axis=1)
+    k = np.argmax(cw >= 0.5 * cw[:, -1:], axis=1)
+    return xs[np.arange(x.shape[0]), k]
+
+
+def _scale_array(scale: Any, gshape: tuple[int, ...], name: str) -> np.ndarray:
+    s = as_float_array(scale, name).astype(np.float64, copy=False)
+    try:
+        s = np.broadcast_to(s, gshape)
+    except ValueError:
+        raise PosekitError(f"{name}: expected a number or an array of group shape {gshape}, got {s.shape}") from None
+    if not (np.isfinite(s) & (s > 0)).all():
+        raise PosekitError(f"{name}: must be positive and finite, got {scale!r}")
+    return np.ascontiguousarray(s, dtype=np.float64).reshape(-1)
+
+
+def _raise_unconverged(what: str, iters: np.ndarray, steps: np.ndarray, tol: float, gshape: tuple[int, ...]) -> None:
+    bad = np.flatnonzero(~(steps <= tol))
+    if not bad.size:
+        return
+    g = int(bad[0])
+    at = f" for group {tuple(int(i) for i in np.unravel_index(g, gshape))}" if gshape else ""
+    raise ConvergenceError(
+        f"{what}: did not converge{at} in {int(iters[g])} iterations: last step {float(steps[g]):.3g} "
+        f"(tol {tol:g}); {bad.size} of {steps.size} group(s) unconverged. Raise max_iter or tol."
+    )
+
+
+class _Grouped:
+    """Quaternions ``(..., N, ..., 4)`` validated and arranged as ``(G, N, 4)`` with their moments."""
+
+    def __init__(self, quats: Any, weights: Any, axis: Any):
+        arr = as_quat(quats, "quats")
+        self.dtype = arr.dtype
+        batch = arr.shape[:-1]
+        ax = _group_axis(arr.shape, axis, 1, "quats")
+        q = np.moveaxis(arr, ax, -2)
+        self.gshape = q.shape[:-2]
+        self.n = q.shape[-2]
+        self.q = np.ascontiguousarray(q).reshape(-1, self.n, 4)
+        self.w = _grouped_weights(weights, batch, ax)
+        self.use_w = self.w is not None
+        self.wk = self.w if self.w is not None else np.ones((1, 1))
+        G = self.q.shape[0]
+        self.mom = np.empty((G, 11))
+        bad = AK.moments(self.q, self.wk, self.use_w, self.mom, _TINY, _HUGE)
+        if bad >= 0:
+            qi = self.q.reshape(-1, 4)[bad]
+            pos = _origin(batch, ax, bad)
+            if not np.isfinite(qi).all():
+                raise PosekitError(f"quats: contains NaN or infinity{pos}: {qi.tolist()}")
+            raise PosekitError(f"quats: quaternion of norm {float(np.linalg.norm(qi)):.3g}{pos} is not a rotation")
+
+    def markley(self) -> np.ndarray:
+        a = self.mom[:, :10] / self.mom[:, 10:11]
+        M = np.empty((a.shape[0], 4, 4))
+        iu = np.triu_indices(4)
+        M[:, iu[0], iu[1]] = a
+        M[:, iu[1], iu[0]] = a
+        _, vec = np.linalg.eigh(M)
+        return np.ascontiguousarray(vec[:, :, -1])
+
+    def chordal(self) -> np.ndarray:
+        a = self.mom[:, :10] / self.mom[:, 10:11]
+        ww, wx, wy, wz, xx, xy, xz, yy, yz, zz = a.T
+        R = np.empty((a.shape[0], 3, 3))  # Σ w R(q) / Σ w, R(q) quadratic in q
+        R[:, 0, 0] = ww + xx - yy - zz
+        R[:, 1, 1] = ww - xx + yy - zz
+        R[:, 2, 2] = ww - xx - yy + zz
+        R[:, 0, 1] = 2 * (xy - wz)
+        R[:, 1, 0] = 2 * (xy + wz)
+        R[:, 0, 2] = 2 * (xz + wy)
+        R[:, 2, 0] = 2 * (xz - wy)
+        R[:, 1, 2] = 2 * (yz - wx)
+        R[:, 2, 1] = 2 * (yz + wx)
+        return Q.from_matrix(_project_so3(R))
+
+    def iterate(self, start: np.ndarray, code: int, scale: np.ndarray, tol: float, max_iter: int, what: str):
+        G = self.q.shape[0]
+        out = np.empty((G, 4))
+        iters = np.empty(G, dtype=np.int64)
+        steps = np.empty(G)
+        AK.rot_iterate(self.q, self.wk, self.use_w, start, code, scale, tol, max_iter, out, iters, steps)
+        _raise_unconverged(what, iters, steps, tol, self.gshape)
+        return out
+
+    def angles(self, mean: np.ndarray) -> np.ndarray:
+        out = np.empty(self.q.shape[:2])
+        AK.angles(self.q, mean, out)
+        return out
+
+    def spread(self, mean: np.ndarray) -> np.ndarray:
+        out = np.empty(self.q.shape[0])
+        AK.spread(self.q, self.wk, self.use_w, mean, out)
+        return out
+
+
+def _project_so3(M: np.ndarray) -> np.ndarray:
+    """Nearest rotation (Frobenius) to each ``(..., 3, 3)`` matrix: ``U diag(1, 1, det(UVᵀ)) Vᵀ``."""
+    U, _, Vt = np.linalg.svd(M)
+    d = np.sign(np.linalg.det(U @ Vt))
+    d = np.where(d == 0, 1.0, d)
+    U = U.copy()
+    U[..., :, 2] *= d[..., None]
+    return U @ Vt
+
+
+# ---------------------------------------------------------------------------------------------- rotations
+def average_rotations(
+    quats: Any,
+    weights: Any = None,
+    method: str = "markley",
+    axis: int = 0,
+    return_spread: bool = False,
+    *,
+    loss: str = "huber",
+    scale: Any = None,
+    tol: float = 1e-12,
+    max_iter: int = 100,
+) -> Any:
+    """Weighted average of rotations given as quaternions ``[w, x, y, z]``, along ``axis``.
+
+    Args:
+        quats: ``(..., N, ..., 4)``; any norm and sign per member (each is used as ``±q/|q|``).
+        weights: ``None`` (all 1), an array broadcastable to ``quats.shape[:-1]``, or ``(N,)`` shared by all
+            groups; non-negative and finite, not all zero within a group. Zero weights drop members.
+        method: one of
+            * ``"markley"``: the eigenvector of the largest eigenvalue of ``M = Σ wᵢ qᵢqᵢᵀ/|qᵢ|²`` (Markley et al.
+              2007); the sign of each ``qᵢ`` does not matter;
+            * ``"chordal"``: ``proj_SO(3)(Σ wᵢ Rᵢ / Σ wᵢ)`` by SVD (Hartley et al. 2013), the minimiser of
+              ``Σ wᵢ ‖R − Rᵢ‖_F²``. Since ``‖R − Rᵢ‖_F² = 8 (1 − (q·qᵢ)²)`` it is the same rotation as ``markley``
+              (computed independently, from the same one-pass moments);
+            * ``"geodesic"``: the Karcher mean, minimiser of ``Σ wᵢ θᵢ²`` with ``θᵢ = d(R, Rᵢ)`` the geodesic angle;
+            * ``"median"``: the geodesic L1 median, minimiser of ``Σ wᵢ θᵢ`` (Hartley, Aftab & Trumpf 2011);
+            * ``"robust"``: the M-estimator minimising ``Σ wᵢ ρ(θᵢ)`` with ``loss`` ``"huber"``
+              (``ρ = θ²/2`` for ``θ ≤ s``, ``sθ − s²/2`` beyond) or ``"cauchy"`` (``ρ = s²/2 · log(1 + θ²/s²)``),
+              started from the median; it withstands 30 % of gross outliers.
+            The iterative methods (``geodesic`` from ``markley``, ``median`` from ``markley``, ``robust`` from
+            ``median``) take Newton steps ``R ← R exp(δ)`` in the tangent space with the exact Hessian on SO(3),
+            safeguarded by the IRLS step ``δ = Σ wᵢ ρ'(θᵢ) uᵢ / Σ wᵢ ρ'(θᵢ)/θᵢ`` (``uᵢ`` the unit residual
+            direction; for L1 this is the Weiszfeld step of Hartley et al.) whenever Newton would not descend.
+        axis: the axis of ``quats``' leading dimensions to reduce over.
+        return_spread: also return the weighted RMS geodesic deviation ``sqrt(Σ wᵢ θᵢ² / Σ wᵢ)`` from the mean
+            (radians), of the group shape.
+        loss: robust loss for ``method="robust"``.
+        scale: robust scale ``s`` in radians (a number or an array of the group shape) for ``method="robust"``.
+            Default: the weighted median of the residual angles from the L1 median (≈ 1.54 σ for isotropic
+            Gaussian noise of σ per axis), floored at 1e-9 rad.
+        tol: the iterative methods stop when a step is at most ``tol`` radians.
+        max_iter: iteration cap; reaching it with a step above ``tol`` raises :class:`ConvergenceError`.
+
+    Returns:
+        Unit quaternions of ``quats.shape`` without ``axis``, canonical (``w ≥ 0``); with ``return_spread`` a
+        tuple ``(mean, spread)``. float32 input gives float32 output (computed in float64).
+
+    Raises:
+        PosekitError: no members along ``axis``, bad ``axis``, weights of the wrong shape, negative,
+            non-finite or all zero within a group, NaN / infinite / zero quaternions, unknown ``method`` or ``loss``,
+            non-positive ``scale``. :class:`ConvergenceError` (a PosekitError) as above.
+
+    When the two largest eigenvalues of ``M`` coincide (e.g. two rotations 180° apart) the mean is not unique
+    and one of the minimisers is returned.
+    """
+    _check_choice(method, "method", METHODS)
+    _check_choice(loss, "loss", LOSSES)
+    tol, max_iter = _check_iter_args(tol, max_iter)
+    grp = _Grouped(quats, weights, axis)
+    gshape = grp.gshape
+    if scale is not None:
+        scale_arr = _scale_array(scale, gshape, "scale")
+    mean = _rotation_mean(grp, method, loss, None if scale is None else scale_arr, tol, max_iter)
+    out = Q.canonical(mean).reshape(gshape + (4,)).astype(grp.dtype, copy=False)
+    if return_spread:
+        return out, grp.spread(mean).reshape(gshape)
+    return out
+
+
+def _rotation_mean(grp: _Grouped, method: str, loss: str, scale: np.ndarray | None, tol: float, max_iter: int):
+    if method == "markley":
+        return grp.markley()
+    if method == "chordal":
+        return grp.chordal()
+    G = grp.q.shape[0]
+    ones = np.ones(G)
+    start = grp.markley()
+    if method == "geodesic":
+        return grp.iterate(start, AK.L2, ones, tol, max_iter, "average_rotations(method='geodesic')")
+    med = grp.iterate(start, AK.L1, ones, tol, max_iter, f"average_rotations(method={method!r}), L1 median")
+    if method == "median":
+        return med
+    if scale is None:
+        scale = np.maximum(_wmedian(grp.angles(med), grp.w), _SCALE_FLOOR)
+    return grp.iterate(
+        med, _LOSS_CODE[loss], scale, tol, max_iter, f"average_rotations(method='robust', loss={loss!r})"
+    )
+
+
+# ---------------------------------------------------------------------------------------------- poses
+def average_poses(
+    poses: Pose,
+    weights: Any = None,
+    method: str = "markley",
+    axis: int = 0,
+    return_spread: bool = False,
+    **kw: Any,
+) -> Any:
+    """Weighted average of rigid transforms ``b_from_a`` along ``axis`` of their batch shape.
+
+    The rotation is :func:`average_rotations` of ``poses.quat`` with the same ``weights``, ``method``, ``axis``
+    and keywords (``loss``, ``scale``, ``tol``, ``max_iter``). The translation is averaged in the target frame
+    ``b`` as a point of R³, by the matching estimator:
+
+    * ``markley``, ``chordal``, ``geodesic``: the weighted mean ``Σ wᵢ tᵢ / Σ wᵢ``;
+    * ``median``: the weighted geometric median ``argmin Σ wᵢ |t − tᵢ|`` (rotation-invariant, unlike a
+      coordinate-wise median), by safeguarded Newton / Weiszfeld steps from the mean;
+    * ``robust``: ``argmin Σ wᵢ ρ(|t − tᵢ|)`` with the same ``loss``, started from the geometric median, with
+      scale ``translation_scale`` (same units as the translations; default: the weighted median distance
+      from the geometric median, floored at ``1e-12 · (1 + |median|)``).
+
+    The frame matters: averaging ``world_from_cam`` poses (a Trajectory's) averages camera orientations and
+    camera centres in the world; averaging ``cam_from_world`` poses averages ``t = −R c``, which mixes the
+    rotations into the positions. Average ``world_from_cam`` unless you mean the latter. Translation steps
+    stop at ``tol · (|start| + rms distance from the start)``.
+
+    Returns:
+        A :class:`Pose` of the batch shape without ``axis``; with ``return_spread``, ``(pose, spread)`` where
+        ``spread`` is the rotation spread of :func:`average_rotations` (radians).
+    """
+    if not isinstance(poses, Pose):
+        raise PosekitError(f"poses: expected a posekit.Pose, got {type(poses).__name__}")
+    rot_kw = {k: kw.pop(k) for k in ("loss", "scale", "tol", "max_iter") if k in kw}
+    t_scale = kw.pop("translation_scale", None)
+    if kw:
+        raise PosekitError(f"average_poses: unexpected keyword(s) {', '.join(sorted(kw))}")
+    res = average_rotations(poses.quat, weights, method, axis, return_spread, **rot_kw)
+    rot, spr = res if return_spread else (res, None)
+    tol, max_iter = _check_iter_args(rot_kw.get("tol", 1e-12), rot_kw.get("max_iter", 100))
+    loss = rot_kw.get("loss", "huber")
+
+    t = poses.translation
+    batch = t.shape[:-1]
+    ax = _group_axis(t.shape, axis, 1, "poses")
+    tt = np.ascontiguousarray(np.moveaxis(t, ax, -2), dtype=np.float64)
+    gshape, n = tt.shape[:-2], tt.shape[-2]
+    t3 = tt.reshape(-1, n, 3)
+    w = _grouped_weights(weights, batch, ax)
+    wk = w if w is not None else np.ones((1, 1))
+    mean = (np.einsum("gn,gnk->gk", w, t3) / w.sum(axis=1)[:, None]) if w is not None else t3.mean(axis=1)
+    if method in ("median", "robust"):
+        G = t3.shape[0]
+        dist = np.empty((G, n))
+        AK.distances(t3, mean, dist)
+        rms = np.sqrt(np.mean(dist**2, axis=1)) if w is None else np.sqrt((w * dist**2).sum(1) / w.sum(1))
+        tol_abs = tol * (np.linalg.norm(mean, axis=1) + rms)
+        mean = _vec_iterate(t3, wk, w is not None, mean, AK.L1, np.ones(G), tol_abs, max_iter, gshape, "median")
+        if method == "robust":
+            if t_scale is None:
+                AK.distances(t3, mean, dist)
+                floor = 1e-12 * (1.0 + np.linalg.norm(mean, axis=1))
+                s = np.maximum(_wmedian(dist, w), floor)
+            else:
+                s = _scale_array(t_scale, gshape, "translation_scale")
+            mean = _vec_iterate(t3, wk, w is not None, mean, _LOSS_CODE[loss], s, tol_abs, max_iter, gshape, "robust")
+    pose = Pose(rot, mean.reshape(gshape + (3,)).astype(rot.dtype, copy=False))
+    return (pose, spr) if return_spread else pose
+
+
+def _vec_iterate(t3, wk, use_w, start, code, scale, tol_abs, max_iter, gshape, name):
+    G = t3.shape[0]
+    out = np.empty((G, 3))
+    iters = np.empty(G, dtype=np.int64)
+    steps = np.empty(G)
+    AK.vec_iterate(t3, wk, use_w, np.ascontiguousarray(start), code, scale, tol_abs, max_iter, out, iters, steps)
+    bad = np.flatnonzero(~(steps <= tol_abs))
+    if bad.size:
+        g = int(bad[0])
+        at = f" for group {tuple(int(i) for i in np.unravel_index(g, gshape))}" if gshape else ""
+        raise ConvergenceError(
+            f"average_poses(method={name!r}): translation did not converge{at} in {int(iters[g])} iterations: "
+            f"last step {float(steps[g]):.3g} (tol {float(tol_abs[g]):.3g})"
+        )
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- view graph
+@dataclass(frozen=True)
+class RotationGraphResult:
+    """Result of :func:`rotation_graph`.
+
+    Attributes:
+        cam_from_ref: ``(N, 4)`` unit quaternions, canonical: ``cam_from_ref[i] = R_i R_0⁻¹`` with ``R_i`` the
+            ``cam_i_from_world`` rotation, so node 0 is the identity (the reference frame is camera 0's).
+        residuals_rad: ``(E,)`` edge residual angles ``d(Q_e, R_j R_i⁻¹)`` of the result, radians.
+        inlier_mask: ``(E,)`` bool, ``residuals_rad <= scale_rad`` (and weight > 0).
+        iterations: IRLS iterations taken (all scale stages together).
+        converged: whether the last IRLS stage met ``tol``.
+        chordal_init: ``(N, 4)`` the chordal initial solution, same convention as ``cam_from_ref``.
+        scale_rad: the robust scale used in the last stage, radians.
+    """
+
+    cam_from_ref: np.ndarray
+    residuals_rad: np.ndarray
+    inlier_mask: np.ndarray
+    iterations: int
+    converged: bool
+    chordal_init: np.ndarray
+    scale_rad: float = float("nan")
+
+
+_DENSE_MAX_NODES = 400  # above this the linear systems are solved by preconditioned conjugate gradients
+
+
+def _components(n: int, src: np.ndarray, dst: np.ndarray) -> list[np.ndarray]:
+    """Connected components (sorted node lists, ordered by smallest node) by label propagation."""
+    label = np.arange(n)
+    while True:
+        low = np.minimum(label[src], label[dst])
+        new = label.copy()
+        np.minimum.at(new, src, low)
+        np.minimum.at(new, dst, low)
+        new = new[new]  # pointer jumping
+        if np.array_equal(new, label):
+            break
+        label = new
+    roots = np.unique(label)
+    return [np.flatnonzero(label == r) for r in roots]
+
+
+def _fmt_component(c: np.ndarray, limit: int = 10) -> str:
+    items = ", ".join(str(int(i)) for i in c[:limit])
+    return f"[{items}{', ...' if c.size > limit else ''}]" + (f" ({c.size} nodes)" if c.size > limit else "")
+
+
+def _validate_graph(edges: Any, relative_quats: Any, weights: Any, n_nodes: Any):
+    e = np.asarray(edges)
+    if e.ndim != 2 or e.shape[1] != 2:
+        raise PosekitError(f"edges: expected an integer array of shape (E, 2), got shape {e.shape}")
+    if e.shape[0] == 0:
+        raise PosekitError("edges: the graph has no edges")
+    if e.dtype.kind not in "iu":
+        if e.dtype.kind == "f" and np.isfinite(e).all() and (e == np.round(e)).all():
+            e = e.astype(np.int64)
+        else:
+            raise PosekitError(f"edges: expected integer node indices, got dtype {e.dtype}")
+    e = e.astype(np.int64)
+    rq = as_quat(relative_quats, "relative_quats")
+    if rq.shape != (e.shape[0], 4):
+        raise PosekitError(f"relative_quats: expected shape ({e.shape[0]}, 4), one per edge, got shape {rq.shape}")
+    if (e < 0).any():
+        k = int(np.flatnonzero((e < 0).any(axis=1))[0])
+        raise PosekitError(f"edges: negative node index in edge {k}: {e[k].tolist()}")
+    if n_nodes is None:
+        n = int(e.max()) + 1
+    else:
+        if isinstance(n_nodes, bool) or not isinstance(n_nodes, (int, np.integer)) or n_nodes < 1:
+            raise PosekitError(f"n_nodes: expected a positive integer, got {n_nodes!r}")
+        n = int(n_nodes)
+        if (e >= n).any():
+            k = int(np.flatnonzero((e >= n).any(axis=1))[0])
+            raise PosekitError(f"edges: node index out of range in edge {k}: {e[k].tolist()} (n_nodes = {n})")
+    loops = np.flatnonzero(e[:, 0] == e[:, 1])
+    if loops.size:
+        k = int(loops[0])
+        raise PosekitError(f"edges: self-loop in edge {k}: {e[k].tolist()}")
+    rq = rq.astype(np.float64, copy=False)
+    with np.errstate(all="ignore"):
+        n2 = np.einsum("ij,ij->i", rq, rq)
+    badq = np.flatnonzero(~(np.isfinite(rq).all(axis=1) & (n2 > _TINY) & (n2 < _HUGE)))
+    if badq.size:
+        k = int(badq[0])
+        raise PosekitError(f"relative_quats: edge {k} has a zero or non-finite quaternion {rq[k].tolist()}")
+    Qn = rq / np.sqrt(n2)[:, None]
+    if weights is None:
+        w = np.ones(e.shape[0])
+    else:
+        wa = as_float_array(weights, "weights")
+        if wa.shape != (e.shape[0],):
+            raise PosekitError(f"weights: expected shape ({e.shape[0]},), one per edge, got shape {wa.shape}")
+        w = np.ascontiguousarray(as_weights(wa, (e.shape[0],), "weights"))
+    if n < 2:
+        raise PosekitError(f"n_nodes: a view graph needs at least 2 nodes, got {n}")
+    live = w > 0
+    comps = _components(n, e[live, 0], e[live, 1])
+    if len(comps) > 1:
+        shown = ", ".join(_fmt_component(c) for c in comps[:5])
+        more = f", ... ({len(comps)} components)" if len(comps) > 5 else ""
+        raise PosekitError(f"graph is disconnected: components {shown}{more}")
+    return e, Qn, w, n
+
+
+def _pcg(matvec, b: np.ndarray, diag: np.ndarray, tol: float = 1e-12, max_iter: int | None = None) -> np.ndarray:
+    """Jacobi-preconditioned conjugate gradients for SPD ``matvec``, columns of ``b`` (n, k) solved together."""
+    x = np.zeros_like(b)
+    r = b.copy()
+    z = r / diag[:, None]
+    p = z.copy()
+    rz = np.einsum("ik,ik->k", r, z)
+    bnorm = np.sqrt(np.einsum("ik,ik->k", b, b))
+    bnorm = np.where(bnorm > 0, bnorm, 1.0)
+    for _ in range(max_iter or 10 * b.shape[0]):
+        Ap = matvec(p)
+        pAp = np.einsum("ik,ik->k", p, Ap)
+        alpha = np.where(pAp > 0, rz / np.where(pAp > 0, pAp, 1.0), 0.0)
+        x += alpha * p
+        r -= alpha * Ap
+        if (np.sqrt(np.einsum("ik,ik->k", r, r)) <= tol * bnorm).all():
+            break
+        z = r / diag[:, None]
+        rz_new = np.einsum("ik,ik->k", r, z)
+        beta = np.where(rz > 0, rz_new / np.where(rz > 0, rz, 1.0), 0.0)
+        p = z + beta * p
+        rz = rz_new
+    return x
+
+
+def _chordal_graph(e: np.ndarray, Qm: np.ndarray, w: np.ndarray, n: int) -> np.ndarray:
+    """argmin Σ wₑ ‖R_j − Qₑ R_i‖_F² over 3x3 matrices with R_0 = I, each block projected to SO(3): (N, 3, 3)."""
+    i, j = e[:, 0], e[:, 1]
+    deg = np.bincount(i, w, n) + np.bincount(j, w, n)
+    wQ = w[:, None, None] * Qm
+    wQt = np.ascontiguousarray(np.swapaxes(wQ, 1, 2))
+    if n <= _DENSE_MAX_NODES:
+        A = np.zeros((n, n, 3, 3))
+        A[np.arange(n), np.arange(n)] = deg[:, None, None] * np.eye(3)
+        np.add.at(A, (j, i), -wQ)
+        np.add.at(A, (i, j), -wQt)
+        A = A.transpose(0, 2, 1, 3).reshape(3 * n, 3 * n)
+        rhs = -A[3:, :3]  # R_0 = I moved to the right-hand side
+        X = np.linalg.solve(A[3:, 3:], rhs).reshape(n - 1, 3, 3)
+        X = np.concatenate([np.eye(3)[None], X])
+    else:
+
+        def full(Xf: np.ndarray) -> np.ndarray:  # (N, 3, 3) -> A X
+            Y = deg[:, None, None] * Xf
+            cj = -np.einsum("eab,ebc->eac", wQ, Xf[i])
+            ci = -np.einsum("eab,ebc->eac", wQt, Xf[j])
+            Y += _scatter(j, cj, n) + _scatter(i, ci, n)
+            return Y
+
+        def mv(p: np.ndarray) -> np.ndarray:
+            Xf = p.reshape(n, 3, 3).copy()
+            Xf[0] = 0
+            Y = full(Xf)
+            Y[0] = 0
+            return Y.reshape(3 * n, 3)
+
+        X0 = np.zeros((n, 3, 3))
+        X0[0] = np.eye(3)
+        b = -full(X0)
+        b[0] = 0
+        dg = np.repeat(np.where(np.arange(n) == 0, 1.0, deg), 3)
+        X = _pcg(mv, b.reshape(3 * n, 3), dg).reshape(n, 3, 3)
+        X[0] = np.eye(3)
+    return _project_so3(X)
+
+
+def _scatter(idx: np.ndarray, vals: np.ndarray, n: int) -> np.ndarray:
+    """``out[k] = Σ_{e: idx[e] = k} vals[e]`` for vals of shape (E, ...)."""
+    flat = vals.reshape(vals.shape[0], -1)
+    out = np.stack([np.bincount(idx, flat[:, c], n) for c in range(flat.shape[1])], axis=1)
+    return out.reshape((n,) + vals.shape[1:])
+
+
+def _edge_residuals(R: np.ndarray, e: np.ndarray, Qn: np.ndarray) -> np.ndarray:
+    """Rotation vectors ``log(R_j⁻¹ Qₑ R_i)`` (E, 3) (zero for a consistent edge)."""
+    return Q.to_rotvec(Q.multiply(Q.conjugate(R[e[:, 1]]), Q.multiply(Qn, R[e[:, 0]])))
+
+
+def _laplacian_solve(e: np.ndarray, phi: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+    """Solve L_φ x = b with x_0 = 0 (L_φ the weighted graph Laplacian), b (N, 3)."""
+    i, j = e[:, 0], e[:, 1]
+    deg = np.bincount(i, phi, n) + np.bincount(j, phi, n)
+    if n <= 4 * _DENSE_MAX_NODES:
+        L = np.zeros((n, n))
+        L[np.arange(n), np.arange(n)] = deg
+        np.add.at(L, (i, j), -phi)
+        np.add.at(L, (j, i), -phi)
+        x = np.zeros((n, 3))
+        x[1:] = np.linalg.solve(L[1:, 1:], b[1:])
+        return x
+
+    def mv(p: np.ndarray) -> np.ndarray:
+        p = p.copy()
+        p[0] = 0
+        d = phi[:, None] * (p[i] - p[j])
+        y = _scatter(i, d, n) - _scatter(j, d, n)
+        y[0] = 0
+        return y
+
+    bb = b.copy()
+    bb[0] = 0
+    return _pcg(mv, bb, np.where(np.arange(n) == 0, 1.0, np.maximum(deg, 1e-300)))
+
+
+def _default_graph_scale(R: np.ndarray, e: np.ndarray, Qn: np.ndarray, live: np.ndarray) -> float:
+    """3 × the median residual angle of the live edges, floored at 1e-6 rad."""
+    r = np.linalg.norm(_edge_residuals(R, e[live], Qn[live]), axis=1)
+    return max(3.0 * float(np.median(r)), 1e-6)
+
+
+def rotation_graph(
+    edges: Any,
+    relative_quats: Any,
+    weights: Any = None,
+    n_nodes: int | None = None,
+    *,
+    loss: str = "cauchy",
+    scale: float | None = None,
+    max_iter: int = 100,
+    tol: float = 1e-10,
+) -> RotationGraphResult:
+    """Absolute rotations of the nodes of a view graph from relative rotations on its edges.
+
+    Args:
+        edges: ``(E, 2)`` integer node indices; edge ``e = (i, j)`` carries ``relative_quats[e]``.
+        relative_quats: ``(E, 4)`` quaternions ``[w, x, y, z]`` of ``cam_j_from_cam_i = R_j R_i⁻¹``, where
+            ``R_i`` is ``cam_i_from_world``. Any norm or sign.
+        weights: ``(E,)`` non-negative edge weights (default 1); a zero-weight edge is ignored.
+        n_nodes: number of nodes ``N`` (default ``edges.max() + 1``); every node must be connected.
+        loss: ``"cauchy"`` (default) or ``"huber"``, the robust loss ρ of the refinement.
+        scale: robust scale ``s`` in radians (Cauchy ``ρ = s²/2 · log(1 + r²/s²)``, Huber corner ``s``). Default:
+            3 × the median edge residual of the chordal solution, re-estimated once the same way from the
+            refined solution when that is smaller by more than a third (a second stage from the first one's
+            result); floored at 1e-6 rad. Edges with residual ``≤ s`` are reported as inliers.
+        max_iter: IRLS iteration cap per stage. tol: stop when every node's update is at most ``tol`` rad.
+
+    Method (Chatterjee & Govindu, ICCV 2013 / TPAMI 2018):
+
+    1. chordal initialisation: ``argmin Σ wₑ ‖R_j − Qₑ R_i‖_F²`` over 3x3 matrices with ``R_0 = I`` (a sparse
+       linear least-squares problem, solved densely up to 400 nodes and by preconditioned conjugate gradients
+       beyond), each block then projected to SO(3) by SVD;
+    2. robust refinement of ``f = Σ wₑ ρ(|dₑ|)``, ``dₑ = log(R_j⁻¹ Qₑ R_i)`` (world-frame residual): IRLS with
+       weights ``φₑ = wₑ ρ'(|dₑ|)/|dₑ|`` solves the weighted graph-Laplacian system
+       ``min Σ φₑ |dₑ + x_i − x_j|²`` (``x_0 = 0``) and updates ``R_i ← R_i exp(x_i)``, until
+       ``max |x_i| ≤ tol``. On the dense path each iteration first tries the Newton step with the per-edge
+       curvature ``ρ'' ûûᵀ + ψ (I − ûûᵀ)`` instead of ``ψ I`` and keeps it when that system is positive
+       definite and the step lowers ``f`` (plain IRLS crawls where Cauchy's curvature flattens). The fixed
+       point is a stationary point of ``f`` (the gradient of the linearisation is exact).
+
+    Returns:
+        :class:`RotationGraphResult`. Non-convergence is reported by ``converged = False``, not raised.
+
+    Raises:
+        PosekitError: bad shapes, non-integer / negative / out-of-range node indices, self-loops, zero or
+            non-finite quaternions, bad weights, a disconnected graph (the message lists its components).
+    """
+    _check_choice(loss, "loss", LOSSES)
+    tol_f, max_iter = _check_iter_args(tol, max_iter)
+    e, Qn, w, n = _validate_graph(edges, relative_quats, weights, n_nodes)
+    if scale is not None:
+        if isinstance(scale, bool) or not isinstance(scale, (int, float, np.floating)) or not (0 < scale < np.inf):
+            raise PosekitError(f"scale: expected a positive number of radians, got {scale!r}")
+    Qm = Q.to_matrix(Qn)
+    R = Q.from_matrix(_chordal_graph(e, Qm, w, n))
+    init = Q.canonical(R)
+    live = w > 0
+    s = float(scale) if scale is not None else _default_graph_scale(R, e, Qn, live)
+    total = 0
+    converged = False
+    for stage in range(2):
+        R, it, converged = _irls_graph(R, e, Qn, w, n, loss, s, tol_f, max_iter)
+        total += it
+        if scale is not None or stage == 1:
+            break
+        s_new = _default_graph_scale(R, e, Qn, live)
+        if not s_new < s * (2.0 / 3.0):
+            break
+        s = s_new
+    R = Q.canonical(Q.multiply(R, Q.conjugate(R[0])))
+    res = np.linalg.norm(_edge_residuals(R, e, Qn), axis=1)
+    return RotationGraphResult(
+        cam_from_ref=R,
+        residuals_rad=res,
+        inlier_mask=(res <= s) & live,
+        iterations=total,
+        converged=converged,
+        chordal_init=init,
+        scale_rad=s,
+    )
+
+
+def _graph_loss(r: np.ndarray, loss: str, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ρ(r), ψ = ρ'(r)/r, ρ''(r)) per edge."""
+    if loss == "cauchy":
+        t2 = (r / s) ** 2
+        return 0.5 * s * s * np.log1p(t2), 1.0 / (1.0 + t2), (1.0 - t2) / (1.0 + t2) ** 2
+    inside = r <= s
+    rho = np.where(inside, 0.5 * r * r, s * r - 0.5 * s * s)
+    return rho, np.where(inside, 1.0, s / np.maximum(r, _TINY)), inside.astype(np.float64)
+
+
+def _irls_graph(R, e, Qn, w, n, loss, s, tol, max_iter):
+    """Minimise Σ wₑ ρ(|log(R_j⁻¹ Qₑ R_i)|) from R (node 0 fixed); returns (R, iterations, converged)."""
+    i, j = e[:, 0], e[:, 1]
+
+    def evaluate(Rc):
+        d = _edge_residuals(Rc, e, Qn)
+        r = np.linalg.norm(d, axis=1)
+        rho, psi, d2 = _graph_loss(r, loss, s)
+        return float(np.sum(w * rho)), d, r, psi, d2
+
+    f, d, r, psi, d2 = evaluate(R)
+    for it in range(1, max_iter + 1):
+        phi = w * psi
+        b = _scatter(j, phi[:, None] * d, n) - _scatter(i, phi[:, None] * d, n)
+        step = None
+        if n <= _DENSE_MAX_NODES:
+            # Newton: per-edge Hessian ρ'' ûûᵀ + ψ (I − ûûᵀ) of ρ(|dₑ + x_i − x_j|), taken when positive definite
+            # and lowering the cost; otherwise the IRLS (Laplacian) step below.
+            u = d / np.maximum(r, _TINY)[:, None]
+            He = w[:, None, None] * (
+                (d2 - psi)[:, None, None] * u[:, :, None] * u[:, None, :] + psi[:, None, None] * np.eye(3)
+            )
+            H = np.zeros((n, n, 3, 3))
+            np.add.at(H, (i, i), He)
+            np.add.at(H, (j, j), He)
+            np.add.at(H, (i, j), -He)
+            np.add.at(H, (j, i), -He)
+            H = H.transpose(0, 2, 1, 3).reshape(3 * n, 3 * n)[3:, 3:]
+            try:
+                np.linalg.cholesky(H)
+                x = np.zeros((n, 3))
+                x[1:] = np.linalg.solve(H, b[1:].reshape(-1)).reshape(n - 1, 3)
+                R_try = Q.multiply(R, Q.from_rotvec(x))
+                trial = evaluate(R_try)
+                if trial[0] <= f + 1e-12 * abs(f):
+                    step = x
+            except np.linalg.LinAlgError:
+                pass
+        if step is None:
+            step = _laplacian_solve(e, phi, b, n)
+            R_try = Q.multiply(R, Q.from_rotvec(step))
+            trial = evaluate(R_try)
+        R = R_try
+        f, d, r, psi, d2 = trial
+        if float(np.max(np.linalg.norm(step, axis=1))) <= tol:
+            return R, it, True
+    return R, max_iter, False
