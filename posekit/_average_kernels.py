@@ -29,29 +29,81 @@ _jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 L2, L1, HUBER, CAUCHY = 0, 1, 2, 3
 
 
+# Reductions over members: written branch-free on flat arrays so that LLVM vectorises them; "reassoc" lets it
+# reorder the sums (pairs of SIMD lanes), "contract" allows fused multiply-adds. No NaN/Inf assumptions are made.
+_vjit = nb.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}, error_model="numpy")
+
+_T3P8 = 2.41421356237309504880  # tan(3π/8)
+_MOREBITS = 6.123233995736765886130e-17
+_P0, _P1, _P2, _P3, _P4 = (
+    -8.750608600031904122785e-1,
+    -1.615753718733365076637e1,
+    -7.500855792314704667340e1,
+    -1.228866684490136173410e2,
+    -6.485021904942025371773e1,
+)
+_Q0, _Q1, _Q2, _Q3, _Q4 = (
+    2.485846490142306297962e1,
+    1.650270098316988542046e2,
+    4.328810604912902668951e2,
+    4.853903996359136964868e2,
+    1.945506571482613964425e2,
+)
+
+
 @_jit
-def moments(q, w, use_w, out, tiny, huge):
+def atan_pos(x):
+    """atan(x) for x in [0, inf], to about 1 ulp (Cephes' atan, branch-free so that it vectorises)."""
+    big = x > _T3P8
+    mid = x > 0.66
+    r1 = -1.0 / x  # all candidates first, then selects: no branches in the loops that call this
+    r2 = (x - 1.0) / (x + 1.0)
+    xr = r1 if big else (r2 if mid else x)
+    y0 = 0.5 * math.pi if big else (0.25 * math.pi if mid else 0.0)
+    extra = _MOREBITS if big else (0.5 * _MOREBITS if mid else 0.0)
+    z = xr * xr
+    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
+    qq = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
+    return y0 + ((xr + xr * (z * p / qq)) + extra)
+
+
+@_jit
+def half_angle(s, c, rs, rc):
+    """atan2(s, c) for s, c ≥ 0 (not both 0), given rs = 1/s and rc = 1/c (either may be inf): Cephes' atan
+    with its three ranges picked by selects, one division."""
+    big = s > _T3P8 * c
+    mid = s > 0.66 * c
+    r2 = (s - c) / (s + c)
+    xr = -c * rs if big else (r2 if mid else s * rc)
+    y0 = 0.5 * math.pi if big else (0.25 * math.pi if mid else 0.0)
+    extra = _MOREBITS if big else (0.5 * _MOREBITS if mid else 0.0)
+    z = xr * xr
+    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
+    qq = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
+    return y0 + ((xr + xr * (z * p / qq)) + extra)
+
+
+@_vjit
+def moments(qf, w, use_w, G, N, out, tiny, huge):
     """``out[g] = Σ wᵢ qᵢqᵢᵀ/|qᵢ|²`` as its 10 upper entries (ww wx wy wz xx xy xz yy yz zz) and Σ wᵢ in [10].
 
-    Returns the flat index ``g * N + i`` of the first zero / non-finite quaternion, or -1.
+    ``qf`` is the flat ``(G·N·4,)`` view, ``w`` the flat ``(G·N,)`` weights. Returns the flat index ``g·N + i``
+    of the first zero / non-finite quaternion, or -1.
     """
-    bad = -1
-    G, N = q.shape[0], q.shape[1]
+    nbad = 0
     for g in range(G):
         a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = a8 = a9 = 0.0
         ws = 0.0
-        for i in range(N):
-            qw, qx, qy, qz = q[g, i, 0], q[g, i, 1], q[g, i, 2], q[g, i, 3]
+        o = g * N
+        for j in range(N):
+            i = o + j
+            qw, qx, qy, qz = qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3]
             n2 = qw * qw + qx * qx + qy * qy + qz * qz
-            if not (n2 > tiny and n2 < huge):
-                if bad < 0:
-                    bad = g * N + i
-                continue
-            s = 1.0 / n2
-            if use_w:
-                wi = w[g, i]
-                s *= wi
-                ws += wi
+            ok = (n2 > tiny) & (n2 < huge)
+            nbad += 0 if ok else 1
+            wi = w[i] if use_w else 1.0
+            s = wi / n2 if ok else 0.0
+            ws += wi
             sw, sx, sy = s * qw, s * qx, s * qy
             a0 += sw * qw
             a1 += sw * qx
@@ -63,12 +115,17 @@ def moments(q, w, use_w, out, tiny, huge):
             a7 += sy * qy
             a8 += sy * qz
             a9 += s * qz * qz
-        if not use_w:
-            ws = float(N)
         out[g, 0], out[g, 1], out[g, 2], out[g, 3], out[g, 4] = a0, a1, a2, a3, a4
         out[g, 5], out[g, 6], out[g, 7], out[g, 8], out[g, 9] = a5, a6, a7, a8, a9
         out[g, 10] = ws
-    return bad
+    if nbad == 0:
+        return -1
+    for i in range(G * N):
+        qw, qx, qy, qz = qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3]
+        n2 = qw * qw + qx * qx + qy * qy + qz * qz
+        if not ((n2 > tiny) & (n2 < huge)):
+            return i
+    return -1
 
 
 @_jit
@@ -78,32 +135,36 @@ def _residual(mw, mx, my, mz, qw, qx, qy, qz):
     vx = mw * qx - mx * qw - my * qz + mz * qy
     vy = mw * qy + mx * qz - my * qw - mz * qx
     vz = mw * qz - mx * qy + my * qx - mz * qw
-    if c < 0.0:
-        c, vx, vy, vz = -c, -vx, -vy, -vz
+    sg = 1.0 if c >= 0.0 else -1.0
+    c, vx, vy, vz = sg * c, sg * vx, sg * vy, sg * vz
     return c, vx, vy, vz, math.sqrt(vx * vx + vy * vy + vz * vz)
 
 
-@_jit
-def angles(q, mean, out):
-    """Geodesic angles ``out[g, i] = d(mean[g], q[g, i])`` in radians."""
-    for g in range(q.shape[0]):
+@_vjit
+def angles(qf, G, N, mean, out):
+    """Geodesic angles ``out[g·N + i] = d(mean[g], q[g, i])`` in radians (flat in, flat out)."""
+    for g in range(G):
         mw, mx, my, mz = mean[g, 0], mean[g, 1], mean[g, 2], mean[g, 3]
-        for i in range(q.shape[1]):
-            c, vx, vy, vz, s = _residual(mw, mx, my, mz, q[g, i, 0], q[g, i, 1], q[g, i, 2], q[g, i, 3])
-            out[g, i] = 2.0 * math.atan2(s, c)
+        o = g * N
+        for j in range(N):
+            i = o + j
+            c, vx, vy, vz, s = _residual(mw, mx, my, mz, qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3])
+            out[i] = 2.0 * atan_pos(s / c)
 
 
-@_jit
-def spread(q, w, use_w, mean, out):
+@_vjit
+def spread(qf, w, use_w, G, N, mean, out):
     """``out[g] = sqrt(Σ wᵢ θᵢ² / Σ wᵢ)``: weighted RMS geodesic deviation from ``mean[g]`` (radians)."""
-    for g in range(q.shape[0]):
+    for g in range(G):
         mw, mx, my, mz = mean[g, 0], mean[g, 1], mean[g, 2], mean[g, 3]
         acc = 0.0
         ws = 0.0
-        for i in range(q.shape[1]):
-            c, vx, vy, vz, s = _residual(mw, mx, my, mz, q[g, i, 0], q[g, i, 1], q[g, i, 2], q[g, i, 3])
-            th = 2.0 * math.atan2(s, c)
-            wi = w[g, i] if use_w else 1.0
+        o = g * N
+        for j in range(N):
+            i = o + j
+            c, vx, vy, vz, s = _residual(mw, mx, my, mz, qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3])
+            th = 2.0 * atan_pos(s / c)
+            wi = w[i] if use_w else 1.0
             acc += wi * th * th
             ws += wi
         out[g] = math.sqrt(acc / ws)
@@ -111,7 +172,7 @@ def spread(q, w, use_w, mean, out):
 
 @_jit
 def _loss(th, code, k):
-    """(ρ(θ), ρ'(θ), ρ''(θ)) of the loss ``code`` with scale ``k``."""
+    """(ρ(θ), ρ'(θ), ρ''(θ)) of the loss ``code`` with scale ``k`` (used by the R³ kernels)."""
     if code == L2:
         return 0.5 * th * th, th, 1.0
     if code == L1:
@@ -153,44 +214,99 @@ def _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz):
     return True, x0, x1, x2
 
 
+def _make_rot_pass(code, weighted):
+    """The member pass specialised for one loss (``code`` is a compile-time constant, so the loop has no
+    dispatch and vectorises)."""
+
+    @_vjit
+    def rot_pass(qf, w, use_w, o, N, mw, mx, my, mz, k):
+        """One pass over members o..o+N at mean m: cost, gradient (3), Hessian (6), IRLS denominator.
+
+        Per member, with θ the residual angle, v = θu its rotation vector, ψ = ρ'(θ)/θ: cost wρ, gradient wψv,
+        Hessian w[ρ'' uuᵀ + ψ (θ/2)cot(θ/2) (I − uuᵀ)], denominator wψ. For L1 a member exactly at m is skipped.
+        """
+        f = 0.0
+        gx = gy = gz = 0.0
+        hs = 0.0  # coefficient of I
+        h00 = h01 = h02 = h11 = h12 = h22 = 0.0  # coefficient matrix of u uᵀ
+        den = 0.0
+        kk = k * k
+        for j in range(N):
+            i = o + j
+            c, vx, vy, vz, s = _residual(mw, mx, my, mz, qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3])
+            if weighted:
+                wi = w[i]
+            else:
+                wi = 1.0
+            pos = s > 0.0
+            inv0 = 1.0 / s
+            rc = 1.0 / c
+            th = 2.0 * half_angle(s, c, inv0, rc)
+            ts0 = th * inv0
+            ts1 = 2.0 * rc
+            inv = inv0 if pos else 0.0
+            ts = ts0 if pos else ts1  # θ / s, smooth through s = 0
+            if code == L2:
+                psi, d2, rho = 1.0, 1.0, 0.5 * th * th
+            elif code == L1:
+                wi = wi if pos else 0.0
+                p0 = inv / ts0  # 1/θ
+                psi, d2, rho = (p0 if pos else 0.0), 0.0, th
+            elif code == HUBER:
+                inside = th <= k
+                p0 = k / th
+                r0 = 0.5 * th * th
+                r1 = k * th - 0.5 * kk
+                psi = 1.0 if inside else p0
+                d2 = 1.0 if inside else 0.0
+                rho = r0 if inside else r1
+            else:
+                t2 = th * th / kk
+                psi = 1.0 / (1.0 + t2)
+                d2 = (1.0 - t2) * psi * psi
+                rho = 0.5 * kk * math.log1p(t2)
+            wp = wi * psi
+            f += wi * rho
+            gs = wp * ts
+            gx += gs * vx
+            gy += gs * vy
+            gz += gs * vz
+            beta = wp * ts * c * 0.5  # ψ (θ/2) cot(θ/2)
+            a = (wi * d2 - beta) * inv * inv
+            hs += beta
+            h00 += a * vx * vx
+            h01 += a * vx * vy
+            h02 += a * vx * vz
+            h11 += a * vy * vy
+            h12 += a * vy * vz
+            h22 += a * vz * vz
+            den += wp
+        return f, gx, gy, gz, hs + h00, h01, h02, hs + h11, h12, hs + h22, den
+
+    return rot_pass
+
+
+_p_l2, _p_l1, _p_hu, _p_ca = (_make_rot_pass(c, False) for c in (L2, L1, HUBER, CAUCHY))
+_pw_l2, _pw_l1, _pw_hu, _pw_ca = (_make_rot_pass(c, True) for c in (L2, L1, HUBER, CAUCHY))
+
+
 @_jit
-def _rot_pass(q, w, use_w, g, mw, mx, my, mz, code, k):
-    """One pass over group g at mean m: cost, gradient, Hessian (6), IRLS denominator."""
-    f = 0.0
-    gx = gy = gz = 0.0
-    hs = 0.0  # coefficient of I
-    h00 = h01 = h02 = h11 = h12 = h22 = 0.0  # coefficient matrix of u uᵀ
-    den = 0.0
-    for i in range(q.shape[1]):
-        c, vx, vy, vz, s = _residual(mw, mx, my, mz, q[g, i, 0], q[g, i, 1], q[g, i, 2], q[g, i, 3])
-        wi = w[g, i] if use_w else 1.0
-        if wi == 0.0:
-            continue
-        if s <= 1e-150 * c:  # exactly at m: ρ is smooth there except for L1, whose term is skipped
-            if code != L1:
-                hs += wi
-                den += wi
-            continue
-        th = 2.0 * math.atan2(s, c)
-        phi, d1, d2 = _loss(th, code, k)
-        f += wi * phi
-        inv = 1.0 / s
-        ux, uy, uz = vx * inv, vy * inv, vz * inv
-        gs = wi * d1
-        gx += gs * ux
-        gy += gs * uy
-        gz += gs * uz
-        beta = wi * d1 * 0.5 * c * inv  # ρ'(θ) · ½cot(θ/2)
-        a = wi * d2 - beta
-        hs += beta
-        h00 += a * ux * ux
-        h01 += a * ux * uy
-        h02 += a * ux * uz
-        h11 += a * uy * uy
-        h12 += a * uy * uz
-        h22 += a * uz * uz
-        den += wi * d1 / th
-    return f, gx, gy, gz, hs + h00, h01, h02, hs + h11, h12, hs + h22, den
+def _rot_pass(qf, w, use_w, o, N, mw, mx, my, mz, code, k):
+    if use_w:
+        if code == L2:
+            return _pw_l2(qf, w, use_w, o, N, mw, mx, my, mz, k)
+        if code == L1:
+            return _pw_l1(qf, w, use_w, o, N, mw, mx, my, mz, k)
+        if code == HUBER:
+            return _pw_hu(qf, w, use_w, o, N, mw, mx, my, mz, k)
+        return _pw_ca(qf, w, use_w, o, N, mw, mx, my, mz, k)
+    if code == L2:
+        return _p_l2(qf, w, use_w, o, N, mw, mx, my, mz, k)
+    if code == L1:
+        return _p_l1(qf, w, use_w, o, N, mw, mx, my, mz, k)
+    if code == HUBER:
+        return _p_hu(qf, w, use_w, o, N, mw, mx, my, mz, k)
+    return _p_ca(qf, w, use_w, o, N, mw, mx, my, mz, k)
 
 
 @_jit
@@ -212,13 +328,13 @@ def _right_exp(mw, mx, my, mz, dx, dy, dz):
 
 
 @_jit
-def rot_iterate(q, w, use_w, start, code, scale, tol, max_iter, out, iters, steps):
+def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, max_iter, out, iters, steps):
     """Minimise Σ wᵢ ρ(d(m, qᵢ)) per group from ``start`` (unit (G, 4)); see the module docstring.
 
     Writes the minimiser to ``out[g]``, the number of passes to ``iters[g]`` and the last accepted step
     (radians) to ``steps[g]``; a group converged when ``steps[g] <= tol``.
     """
-    for g in range(q.shape[0]):
+    for g in range(G):
         k = scale[g]
         mw, mx, my, mz = start[g, 0], start[g, 1], start[g, 2], start[g, 3]
         pw, px, py, pz = mw, mx, my, mz
@@ -229,7 +345,9 @@ def rot_iterate(q, w, use_w, start, code, scale, tol, max_iter, out, iters, step
         it = 0
         while it < max_iter:
             it += 1
-            f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _rot_pass(q, w, use_w, g, mw, mx, my, mz, code, k)
+            f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _rot_pass(
+                qf, w, use_w, g * N, N, mw, mx, my, mz, code, k
+            )
             if last_newton and f > f_prev + 1e-10 * abs(f_prev):
                 # the Newton step raised the cost: undo it and take the IRLS step from the previous point
                 mw, mx, my, mz = _right_exp(pw, px, py, pz, fdx, fdy, fdz)
@@ -346,3 +464,58 @@ def vec_iterate(t, w, use_w, start, code, scale, tol, max_iter, out, iters, step
         out[g, 0], out[g, 1], out[g, 2] = mx, my, mz
         iters[g] = it
         steps[g] = step
+
+
+@_jit
+def weighted_lower_median(x, w, use_w, G, N, out):
+    """Per row g of the flat ``(G·N,)`` values ``x``: the smallest value at which the cumulative weight of the
+    values below or at it reaches half the row's total (the lower median for equal weights). Expected O(N)
+    (quickselect with a median-of-three pivot, carrying the weights along)."""
+    vals = np.empty(N)
+    wts = np.empty(N)
+    for g in range(G):
+        o = g * N
+        total = 0.0
+        for j in range(N):
+            vals[j] = x[o + j]
+            wts[j] = w[o + j] if use_w else 1.0
+            total += wts[j]
+        target = 0.5 * total
+        lo, hi = 0, N - 1
+        below = 0.0  # weight of the elements known to lie below vals[lo:hi+1]
+        while True:
+            if lo == hi:
+                out[g] = vals[lo]
+                break
+            mid = (lo + hi) // 2
+            a, b, c = vals[lo], vals[mid], vals[hi]
+            pivot = max(min(a, b), min(max(a, b), c))
+            # three-way partition of [lo, hi] into < pivot, == pivot, > pivot
+            lt, i, gt = lo, lo, hi
+            while i <= gt:
+                v = vals[i]
+                if v < pivot:
+                    vals[lt], vals[i] = vals[i], vals[lt]
+                    wts[lt], wts[i] = wts[i], wts[lt]
+                    lt += 1
+                    i += 1
+                elif v > pivot:
+                    vals[gt], vals[i] = vals[i], vals[gt]
+                    wts[gt], wts[i] = wts[i], wts[gt]
+                    gt -= 1
+                else:
+                    i += 1
+            wl = 0.0
+            for j in range(lo, lt):
+                wl += wts[j]
+            we = 0.0
+            for j in range(lt, gt + 1):
+                we += wts[j]
+            if lt > lo and below + wl >= target:
+                hi = lt - 1
+            elif below + wl + we >= target or gt == hi:
+                out[g] = pivot
+                break
+            else:
+                below += wl + we
+                lo = gt + 1

@@ -33,6 +33,7 @@ METHODS = ("markley", "chordal", "geodesic", "median", "robust")
 LOSSES = ("huber", "cauchy")
 _LOSS_CODE = {"huber": AK.HUBER, "cauchy": AK.CAUCHY}
 _TINY, _HUGE = 1e-300, 1e300
+_START_TOL = 1e-6  # radians: tolerance of the L1 median that starts method="robust"
 _SCALE_FLOOR = 1e-9  # radians: the default robust scale never goes below this
 _MAXWELL_MEDIAN = 1.5382  # median of |n| for n ~ N(0, I₃): median residual angle ≈ 1.54 σ per axis
 
@@ -102,14 +103,16 @@ def _origin(batch: tuple[int, ...], ax: int, flat: int) -> str:
 
 
 def _wmedian(x: np.ndarray, w: np.ndarray | None) -> np.ndarray:
-    """Row-wise (weighted) median of ``x`` (G, N): the smallest value at which the cumulative weight reaches half."""
+    """Row-wise weighted lower median of ``x`` (G, N): the smallest value at which the cumulative weight of the
+    values at or below it reaches half the row's total. With ``w = None`` (equal weights) the same definition,
+    i.e. the ``ceil(N/2)``-th smallest value."""
+    G, N = x.shape
     if w is None:
-        return np.median(x, axis=1)
-    order = np.argsort(x, axis=1)
-    xs = np.take_along_axis(x, order, axis=1)
-    cw = np.cumsum(np.take_along_axis(w, order, axis=1), axis=1)
-    k = np.argmax(cw >= 0.5 * cw[:, -1:], axis=1)
-    return xs[np.arange(x.shape[0]), k]
+        k = (N + 1) // 2 - 1
+        return np.partition(x, k, axis=1)[:, k]
+    out = np.empty(G)
+    AK.weighted_lower_median(np.ascontiguousarray(x).reshape(-1), w.reshape(-1), True, G, N, out)
+    return out
 
 
 def _scale_array(scale: Any, gshape: tuple[int, ...], name: str) -> np.ndarray:
@@ -149,10 +152,12 @@ class _Grouped:
         self.q = np.ascontiguousarray(q).reshape(-1, self.n, 4)
         self.w = _grouped_weights(weights, batch, ax)
         self.use_w = self.w is not None
-        self.wk = self.w if self.w is not None else np.ones((1, 1))
+        self.qf = self.q.reshape(-1)
+        self.wk = self.w.reshape(-1) if self.w is not None else np.ones(1)
         G = self.q.shape[0]
+        self.G = G
         self.mom = np.empty((G, 11))
-        bad = AK.moments(self.q, self.wk, self.use_w, self.mom, _TINY, _HUGE)
+        bad = AK.moments(self.qf, self.wk, self.use_w, G, self.n, self.mom, _TINY, _HUGE)
         if bad >= 0:
             qi = self.q.reshape(-1, 4)[bad]
             pos = _origin(batch, ax, bad)
@@ -189,18 +194,18 @@ class _Grouped:
         out = np.empty((G, 4))
         iters = np.empty(G, dtype=np.int64)
         steps = np.empty(G)
-        AK.rot_iterate(self.q, self.wk, self.use_w, start, code, scale, tol, max_iter, out, iters, steps)
+        AK.rot_iterate(self.qf, self.wk, self.use_w, G, self.n, start, code, scale, tol, max_iter, out, iters, steps)
         _raise_unconverged(what, iters, steps, tol, self.gshape)
         return out
 
     def angles(self, mean: np.ndarray) -> np.ndarray:
         out = np.empty(self.q.shape[:2])
-        AK.angles(self.q, mean, out)
+        AK.angles(self.qf, self.G, self.n, mean, out.reshape(-1))
         return out
 
     def spread(self, mean: np.ndarray) -> np.ndarray:
         out = np.empty(self.q.shape[0])
-        AK.spread(self.q, self.wk, self.use_w, mean, out)
+        AK.spread(self.qf, self.wk, self.use_w, self.G, self.n, mean, out)
         return out
 
 
@@ -253,8 +258,8 @@ def average_rotations(
             (radians), of the group shape.
         loss: robust loss for ``method="robust"``.
         scale: robust scale ``s`` in radians (a number or an array of the group shape) for ``method="robust"``.
-            Default: the weighted median of the residual angles from the L1 median (≈ 1.54 σ for isotropic
-            Gaussian noise of σ per axis), floored at 1e-9 rad.
+            Default: the weighted (lower) median of the residual angles from the L1 median (computed to 1e-6 rad
+            for this purpose), ≈ 1.54 σ for isotropic Gaussian noise of σ per axis; floored at 1e-9 rad.
         tol: the iterative methods stop when a step is at most ``tol`` radians.
         max_iter: iteration cap; reaching it with a step above ``tol`` raises :class:`ConvergenceError`.
 
@@ -294,9 +299,12 @@ def _rotation_mean(grp: _Grouped, method: str, loss: str, scale: np.ndarray | No
     start = grp.markley()
     if method == "geodesic":
         return grp.iterate(start, AK.L2, ones, tol, max_iter, "average_rotations(method='geodesic')")
-    med = grp.iterate(start, AK.L1, ones, tol, max_iter, f"average_rotations(method={method!r}), L1 median")
     if method == "median":
-        return med
+        return grp.iterate(start, AK.L1, ones, tol, max_iter, "average_rotations(method='median')")
+    # the robust start and scale need the median only roughly: 1e-6 rad saves a pass on large groups
+    med = grp.iterate(
+        start, AK.L1, ones, max(tol, _START_TOL), max_iter, "average_rotations(method='robust'), median start"
+    )
     if scale is None:
         scale = np.maximum(_wmedian(grp.angles(med), grp.w), _SCALE_FLOOR)
     return grp.iterate(
