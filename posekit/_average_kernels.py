@@ -328,6 +328,41 @@ def _right_exp(mw, mx, my, mz, dx, dy, dz):
 
 
 @_jit
+def _nearest(qf, o, N, mw, mx, my, mz):
+    """Index (0..N-1) of the member nearest to m: largest |cos(θ/2)| relative to |q|."""
+    best, kbest = -1.0, 0
+    for j in range(N):
+        i = o + j
+        qw, qx, qy, qz = qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3]
+        c = abs(mw * qw + mx * qx + my * qy + mz * qz) / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        if c > best:
+            best, kbest = c, j
+    return kbest
+
+
+@_jit
+def _rot_vertex(qf, w, use_w, o, N, k):
+    """Is member k the L1 median? At x_k the subgradient condition is |Σ_{i away} wᵢ uᵢ| ≤ Σ_{i at x_k} wᵢ."""
+    i0 = o + k
+    qw, qx, qy, qz = qf[4 * i0], qf[4 * i0 + 1], qf[4 * i0 + 2], qf[4 * i0 + 3]
+    n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    mw, mx, my, mz = qw * n, qx * n, qy * n, qz * n
+    gx = gy = gz = 0.0
+    at = 0.0
+    for j in range(N):
+        i = o + j
+        c, vx, vy, vz, s = _residual(mw, mx, my, mz, qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3])
+        wi = w[i] if use_w else 1.0
+        if s <= 1e-14 * c:
+            at += wi
+        else:
+            gx += wi * vx / s
+            gy += wi * vy / s
+            gz += wi * vz / s
+    return math.sqrt(gx * gx + gy * gy + gz * gz) <= at, mw, mx, my, mz
+
+
+@_jit
 def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, max_iter, out, iters, steps):
     """Minimise Σ wᵢ ρ(d(m, qᵢ)) per group from ``start`` (unit (G, 4)); see the module docstring.
 
@@ -370,6 +405,13 @@ def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, max_iter, out, iter
             step = math.sqrt(dx * dx + dy * dy + dz * dz)
             if step <= tol:
                 break
+            if code == L1 and it % 5 == 0:
+                # Newton and Weiszfeld crawl towards a median that sits on a member: test the nearest one
+                ok, vw, vx, vy, vz = _rot_vertex(qf, w, use_w, g * N, N, _nearest(qf, g * N, N, mw, mx, my, mz))
+                if ok:
+                    mw, mx, my, mz = vw, vx, vy, vz
+                    step = 0.0
+                    break
         out[g, 0], out[g, 1], out[g, 2], out[g, 3] = mw, mx, my, mz
         iters[g] = it
         steps[g] = step
@@ -426,6 +468,30 @@ def _vec_pass(t, w, use_w, g, mx, my, mz, code, k):
 
 
 @_jit
+def _vec_vertex(t, w, use_w, g, mx, my, mz):
+    """Nearest member k to m and whether it is the geometric median: |Σ_{i ≠ x_k} wᵢ uᵢ| ≤ Σ_{i = x_k} wᵢ."""
+    best, k = np.inf, 0
+    for i in range(t.shape[1]):
+        d = (t[g, i, 0] - mx) ** 2 + (t[g, i, 1] - my) ** 2 + (t[g, i, 2] - mz) ** 2
+        if d < best:
+            best, k = d, i
+    px, py, pz = t[g, k, 0], t[g, k, 1], t[g, k, 2]
+    gx = gy = gz = 0.0
+    at = 0.0
+    for i in range(t.shape[1]):
+        wi = w[g, i] if use_w else 1.0
+        vx, vy, vz = t[g, i, 0] - px, t[g, i, 1] - py, t[g, i, 2] - pz
+        r = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if r == 0.0:
+            at += wi
+        else:
+            gx += wi * vx / r
+            gy += wi * vy / r
+            gz += wi * vz / r
+    return math.sqrt(gx * gx + gy * gy + gz * gz) <= at, px, py, pz
+
+
+@_jit
 def vec_iterate(t, w, use_w, start, code, scale, tol, max_iter, out, iters, steps):
     """Minimise Σ wᵢ ρ(|m − tᵢ|) per group in R³ from ``start`` (G, 3); ``tol[g]`` is absolute per group."""
     for g in range(t.shape[0]):
@@ -461,6 +527,12 @@ def vec_iterate(t, w, use_w, start, code, scale, tol, max_iter, out, iters, step
             step = math.sqrt(dx * dx + dy * dy + dz * dz)
             if step <= tol[g]:
                 break
+            if code == L1 and it % 5 == 0:
+                ok, vx, vy, vz = _vec_vertex(t, w, use_w, g, mx, my, mz)
+                if ok:
+                    mx, my, mz = vx, vy, vz
+                    step = 0.0
+                    break
         out[g, 0], out[g, 1], out[g, 2] = mx, my, mz
         iters[g] = it
         steps[g] = step
@@ -480,7 +552,7 @@ def weighted_lower_median(x, w, use_w, G, N, out):
             vals[j] = x[o + j]
             wts[j] = w[o + j] if use_w else 1.0
             total += wts[j]
-        target = 0.5 * total
+        target = 0.5 * total * (1.0 - 1e-12)  # equal weights must give the same member as no weights
         lo, hi = 0, N - 1
         below = 0.0  # weight of the elements known to lie below vals[lo:hi+1]
         while True:

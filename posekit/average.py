@@ -248,7 +248,9 @@ def average_rotations(
             * ``"median"``: the geodesic L1 median, minimiser of ``Σ wᵢ θᵢ`` (Hartley, Aftab & Trumpf 2011);
             * ``"robust"``: the M-estimator minimising ``Σ wᵢ ρ(θᵢ)`` with ``loss`` ``"huber"``
               (``ρ = θ²/2`` for ``θ ≤ s``, ``sθ − s²/2`` beyond) or ``"cauchy"`` (``ρ = s²/2 · log(1 + θ²/s²)``),
-              started from the median; it withstands 30 % of gross outliers.
+              started from the median; it withstands 30 % of gross outliers. The monotone losses (L1 median,
+              Huber) are still pulled towards a *coherent* outlier cluster by about the inlier noise σ;
+              Cauchy, which redescends, is not.
             The iterative methods (``geodesic`` from ``markley``, ``median`` from ``markley``, ``robust`` from
             ``median``) take Newton steps ``R ← R exp(δ)`` in the tangent space with the exact Hessian on SO(3),
             safeguarded by the IRLS step ``δ = Σ wᵢ ρ'(θᵢ) uᵢ / Σ wᵢ ρ'(θᵢ)/θᵢ`` (``uᵢ`` the unit residual
