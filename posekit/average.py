@@ -426,7 +426,9 @@ class RotationGraphResult:
     scale_rad: float = float("nan")
 
 
-_DENSE_MAX_NODES = 400  # above this the linear systems are solved by preconditioned conjugate gradients
+# Above this many nodes the linear systems are solved by preconditioned conjugate gradients (sparse, O(E) per
+# product) instead of dense LAPACK; CG also avoids multi-threaded BLAS, which crawls on a loaded machine.
+_DENSE_MAX_NODES = 50
 
 
 def _components(n: int, src: np.ndarray, dst: np.ndarray) -> list[np.ndarray]:
@@ -507,8 +509,10 @@ def _validate_graph(edges: Any, relative_quats: Any, weights: Any, n_nodes: Any)
     return e, Qn, w, n
 
 
-def _pcg(matvec, b: np.ndarray, diag: np.ndarray, tol: float = 1e-12, max_iter: int | None = None) -> np.ndarray:
-    """Jacobi-preconditioned conjugate gradients for SPD ``matvec``, columns of ``b`` (n, k) solved together."""
+def _pcg(matvec, b: np.ndarray, diag: np.ndarray, tol: float = 1e-13, max_iter: int | None = None):
+    """Jacobi-preconditioned conjugate gradients for a symmetric ``matvec``; the columns of ``b`` (n, k) are solved
+    together. Returns ``(x, ok)``; ``ok`` is False when a direction of non-positive curvature shows up (the
+    operator is not positive definite) or the iteration cap is hit."""
     x = np.zeros_like(b)
     r = b.copy()
     z = r / diag[:, None]
@@ -517,19 +521,22 @@ def _pcg(matvec, b: np.ndarray, diag: np.ndarray, tol: float = 1e-12, max_iter: 
     bnorm = np.sqrt(np.einsum("ik,ik->k", b, b))
     bnorm = np.where(bnorm > 0, bnorm, 1.0)
     for _ in range(max_iter or 10 * b.shape[0]):
+        if (np.sqrt(np.einsum("ik,ik->k", r, r)) <= tol * bnorm).all():
+            return x, True
         Ap = matvec(p)
         pAp = np.einsum("ik,ik->k", p, Ap)
-        alpha = np.where(pAp > 0, rz / np.where(pAp > 0, pAp, 1.0), 0.0)
+        active = rz > 0
+        if (pAp[active] <= 0).any():
+            return x, False
+        alpha = np.where(active, rz / np.where(active, pAp, 1.0), 0.0)
         x += alpha * p
         r -= alpha * Ap
-        if (np.sqrt(np.einsum("ik,ik->k", r, r)) <= tol * bnorm).all():
-            break
         z = r / diag[:, None]
         rz_new = np.einsum("ik,ik->k", r, z)
-        beta = np.where(rz > 0, rz_new / np.where(rz > 0, rz, 1.0), 0.0)
+        beta = np.where(active, rz_new / np.where(active, rz, 1.0), 0.0)
         p = z + beta * p
         rz = rz_new
-    return x
+    return x, bool((np.sqrt(np.einsum("ik,ik->k", r, r)) <= 1e3 * tol * bnorm).all())
 
 
 def _chordal_graph(e: np.ndarray, Qm: np.ndarray, w: np.ndarray, n: int) -> np.ndarray:
@@ -568,7 +575,7 @@ def _chordal_graph(e: np.ndarray, Qm: np.ndarray, w: np.ndarray, n: int) -> np.n
         b = -full(X0)
         b[0] = 0
         dg = np.repeat(np.where(np.arange(n) == 0, 1.0, deg), 3)
-        X = _pcg(mv, b.reshape(3 * n, 3), dg).reshape(n, 3, 3)
+        X = _pcg(mv, b.reshape(3 * n, 3), dg)[0].reshape(n, 3, 3)
         X[0] = np.eye(3)
     return _project_so3(X)
 
@@ -589,7 +596,7 @@ def _laplacian_solve(e: np.ndarray, phi: np.ndarray, b: np.ndarray, n: int) -> n
     """Solve L_φ x = b with x_0 = 0 (L_φ the weighted graph Laplacian), b (N, 3)."""
     i, j = e[:, 0], e[:, 1]
     deg = np.bincount(i, phi, n) + np.bincount(j, phi, n)
-    if n <= 4 * _DENSE_MAX_NODES:
+    if n <= _DENSE_MAX_NODES:
         L = np.zeros((n, n))
         L[np.arange(n), np.arange(n)] = deg
         np.add.at(L, (i, j), -phi)
@@ -608,7 +615,7 @@ def _laplacian_solve(e: np.ndarray, phi: np.ndarray, b: np.ndarray, n: int) -> n
 
     bb = b.copy()
     bb[0] = 0
-    return _pcg(mv, bb, np.where(np.arange(n) == 0, 1.0, np.maximum(deg, 1e-300)))
+    return _pcg(mv, bb, np.where(np.arange(n) == 0, 1.0, np.maximum(deg, 1e-300)))[0]
 
 
 def _default_graph_scale(R: np.ndarray, e: np.ndarray, Qn: np.ndarray, live: np.ndarray) -> float:
@@ -646,12 +653,12 @@ def rotation_graph(
     Method (Chatterjee & Govindu, ICCV 2013 / TPAMI 2018):
 
     1. chordal initialisation: ``argmin Σ wₑ ‖R_j − Qₑ R_i‖_F²`` over 3x3 matrices with ``R_0 = I`` (a sparse
-       linear least-squares problem, solved densely up to 400 nodes and by preconditioned conjugate gradients
+       linear least-squares problem, solved densely up to 50 nodes and by preconditioned conjugate gradients
        beyond), each block then projected to SO(3) by SVD;
     2. robust refinement of ``f = Σ wₑ ρ(|dₑ|)``, ``dₑ = log(R_j⁻¹ Qₑ R_i)`` (world-frame residual): IRLS with
        weights ``φₑ = wₑ ρ'(|dₑ|)/|dₑ|`` solves the weighted graph-Laplacian system
        ``min Σ φₑ |dₑ + x_i − x_j|²`` (``x_0 = 0``) and updates ``R_i ← R_i exp(x_i)``, until
-       ``max |x_i| ≤ tol``. On the dense path each iteration first tries the Newton step with the per-edge
+       ``max |x_i| ≤ tol``. Each iteration first tries the Newton step with the per-edge
        curvature ``ρ'' ûûᵀ + ψ (I − ûûᵀ)`` instead of ``ψ I`` and keeps it when that system is positive
        definite and the step lowers ``f`` (plain IRLS crawls where Cauchy's curvature flattens). The fixed
        point is a stationary point of ``f`` (the gradient of the linearisation is exact).
@@ -708,6 +715,40 @@ def _graph_loss(r: np.ndarray, loss: str, s: float) -> tuple[np.ndarray, np.ndar
     return rho, np.where(inside, 1.0, s / np.maximum(r, _TINY)), inside.astype(np.float64)
 
 
+def _newton_solve(e: np.ndarray, He: np.ndarray, phi: np.ndarray, b: np.ndarray, n: int):
+    """Solve Σₑ Bₑᵀ Hₑ Bₑ x = b (Bₑ x = x_i − x_j, x_0 = 0) for x (N, 3); ok = False if not positive definite."""
+    i, j = e[:, 0], e[:, 1]
+    if n <= _DENSE_MAX_NODES:
+        H = np.zeros((n, n, 3, 3))
+        np.add.at(H, (i, i), He)
+        np.add.at(H, (j, j), He)
+        np.add.at(H, (i, j), -He)
+        np.add.at(H, (j, i), -He)
+        H = H.transpose(0, 2, 1, 3).reshape(3 * n, 3 * n)[3:, 3:]
+        try:
+            np.linalg.cholesky(H)
+        except np.linalg.LinAlgError:
+            return None, False
+        x = np.zeros((n, 3))
+        x[1:] = np.linalg.solve(H, b[1:].reshape(-1)).reshape(n - 1, 3)
+        return x, True
+
+    def mv(p: np.ndarray) -> np.ndarray:
+        xx = p.reshape(n, 3).copy()
+        xx[0] = 0
+        d = np.einsum("eab,eb->ea", He, xx[i] - xx[j])
+        y = _scatter(i, d, n) - _scatter(j, d, n)
+        y[0] = 0
+        return y.reshape(3 * n, 1)
+
+    bb = b.copy()
+    bb[0] = 0
+    deg = np.bincount(i, phi, n) + np.bincount(j, phi, n)
+    diag = np.repeat(np.where(np.arange(n) == 0, 1.0, np.maximum(deg, _TINY)), 3)
+    x, ok = _pcg(mv, bb.reshape(3 * n, 1), diag)
+    return x.reshape(n, 3), ok
+
+
 def _irls_graph(R, e, Qn, w, n, loss, s, tol, max_iter):
     """Minimise Σ wₑ ρ(|log(R_j⁻¹ Qₑ R_i)|) from R (node 0 fixed); returns (R, iterations, converged)."""
     i, j = e[:, 0], e[:, 1]
@@ -723,29 +764,18 @@ def _irls_graph(R, e, Qn, w, n, loss, s, tol, max_iter):
         phi = w * psi
         b = _scatter(j, phi[:, None] * d, n) - _scatter(i, phi[:, None] * d, n)
         step = None
-        if n <= _DENSE_MAX_NODES:
-            # Newton: per-edge Hessian ρ'' ûûᵀ + ψ (I − ûûᵀ) of ρ(|dₑ + x_i − x_j|), taken when positive definite
-            # and lowering the cost; otherwise the IRLS (Laplacian) step below.
-            u = d / np.maximum(r, _TINY)[:, None]
-            He = w[:, None, None] * (
-                (d2 - psi)[:, None, None] * u[:, :, None] * u[:, None, :] + psi[:, None, None] * np.eye(3)
-            )
-            H = np.zeros((n, n, 3, 3))
-            np.add.at(H, (i, i), He)
-            np.add.at(H, (j, j), He)
-            np.add.at(H, (i, j), -He)
-            np.add.at(H, (j, i), -He)
-            H = H.transpose(0, 2, 1, 3).reshape(3 * n, 3 * n)[3:, 3:]
-            try:
-                np.linalg.cholesky(H)
-                x = np.zeros((n, 3))
-                x[1:] = np.linalg.solve(H, b[1:].reshape(-1)).reshape(n - 1, 3)
-                R_try = Q.multiply(R, Q.from_rotvec(x))
-                trial = evaluate(R_try)
-                if trial[0] <= f + 1e-12 * abs(f):
-                    step = x
-            except np.linalg.LinAlgError:
-                pass
+        # Newton: per-edge Hessian ρ'' ûûᵀ + ψ (I − ûûᵀ) of ρ(|dₑ + x_i − x_j|), taken when positive definite and
+        # lowering the cost; otherwise the IRLS (Laplacian) step below.
+        u = d / np.maximum(r, _TINY)[:, None]
+        He = w[:, None, None] * (
+            (d2 - psi)[:, None, None] * u[:, :, None] * u[:, None, :] + psi[:, None, None] * np.eye(3)
+        )
+        x, ok = _newton_solve(e, He, phi, b, n)
+        if ok:
+            R_try = Q.multiply(R, Q.from_rotvec(x))
+            trial = evaluate(R_try)
+            if trial[0] <= f + 1e-12 * abs(f):
+                step = x
         if step is None:
             step = _laplacian_solve(e, phi, b, n)
             R_try = Q.multiply(R, Q.from_rotvec(step))

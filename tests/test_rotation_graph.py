@@ -1,0 +1,204 @@
+"""Tests of posekit.average.rotation_graph: rotation averaging over a view graph."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from posekit import average as A
+from posekit import quat as Q
+from posekit.average import RotationGraphResult, average_rotations, rotation_graph
+from posekit.errors import PosekitError
+
+DEG = np.pi / 180
+
+
+def make_graph(rng, n=200, m=1000, noise_deg=0.0, outlier_frac=0.0):
+    """A connected random graph: a random spanning tree plus random extra edges, random directions.
+
+    ``R`` (N, 4) are ``cam_i_from_world``; edge (i, j) carries ``R_j R_i⁻¹`` perturbed on the left by a rotation
+    vector ~ N(0, σ² I) with σ = noise_deg/√3 (RMS noise angle noise_deg); a fraction of edges is replaced by
+    uniformly random rotations. Returns edges, relative quats, R, outlier mask.
+    """
+    perm = rng.permutation(n)
+    pairs = {tuple(sorted((int(perm[k]), int(perm[rng.integers(0, k)])))) for k in range(1, n)}
+    while len(pairs) < m:
+        a, b = (int(x) for x in rng.integers(0, n, 2))
+        if a != b:
+            pairs.add((min(a, b), max(a, b)))
+    e = np.array(sorted(pairs))[rng.permutation(m)]
+    flip = rng.random(m) < 0.5
+    e[flip] = e[flip][:, ::-1]
+    R = Q.random(n, rng)
+    rel = Q.multiply(R[e[:, 1]], Q.conjugate(R[e[:, 0]]))
+    if noise_deg:
+        rel = Q.multiply(Q.from_rotvec(rng.normal(scale=noise_deg * DEG / np.sqrt(3), size=(m, 3))), rel)
+    out = rng.random(m) < outlier_frac
+    rel[out] = Q.random(int(out.sum()), rng)
+    return e, rel * rng.choice([-1.0, 1.0], size=(m, 1)), R, out
+
+
+def aligned_errors(est, R):
+    """Angles (rad) between est_i and R_i G after the best global alignment G (est_i ≈ R_i G, G = R_0⁻¹)."""
+    G = average_rotations(Q.multiply(Q.conjugate(R), est), method="median")
+    return Q.angle_between(Q.multiply(R, G), est)
+
+
+def test_noisy_graph_with_outliers_200_nodes_1000_edges():
+    rng = np.random.default_rng(0)
+    e, rel, R, out = make_graph(rng, noise_deg=2.0, outlier_frac=0.1)
+    res = rotation_graph(e, rel)
+    assert isinstance(res, RotationGraphResult)
+    assert res.cam_from_ref.shape == (200, 4) and res.chordal_init.shape == (200, 4)
+    assert res.residuals_rad.shape == (1000,) and res.inlier_mask.dtype == bool
+    assert res.converged and 1 <= res.iterations <= 200
+    err = aligned_errors(res.cam_from_ref, R)
+    assert np.median(err) < 1.0 * DEG, np.median(err) / DEG
+    # the robust refinement beats the (outlier-sensitive) chordal initialisation
+    assert np.median(err) < np.median(aligned_errors(res.chordal_init, R))
+    # outlier edges are found
+    assert np.mean(res.inlier_mask == ~out) > 0.95
+    # node 0 is the reference; outputs are canonical unit quaternions
+    assert np.allclose(res.cam_from_ref[0], [1, 0, 0, 0], atol=1e-12)
+    assert np.all(res.cam_from_ref[:, 0] >= 0)
+    assert np.allclose(np.linalg.norm(res.cam_from_ref, axis=1), 1, atol=1e-12)
+
+
+def test_exact_graph_recovers_cam_from_ref():
+    rng = np.random.default_rng(1)
+    e, rel, R, _ = make_graph(rng, n=30, m=80)
+    res = rotation_graph(e, rel)
+    expect = Q.multiply(R, Q.conjugate(R[0]))  # cam_from_ref[i] = R_i R_0⁻¹
+    assert np.max(Q.angle_between(res.cam_from_ref, expect)) < 1e-9
+    assert np.max(Q.angle_between(res.chordal_init, expect)) < 1e-9
+    assert np.max(res.residuals_rad) < 1e-9 and res.inlier_mask.all()
+
+
+def test_tree_and_direction_conventions():
+    """Three cameras on a path 0 -> 1 <- 2: edge (i, j) carries cam_j_from_cam_i."""
+    rng = np.random.default_rng(2)
+    R = Q.random(3, rng)
+    e = np.array([[0, 1], [2, 1]])
+    rel = Q.multiply(R[e[:, 1]], Q.conjugate(R[e[:, 0]]))
+    res = rotation_graph(e, rel)
+    assert np.max(Q.angle_between(res.cam_from_ref, Q.multiply(R, Q.conjugate(R[0])))) < 1e-12
+    # the inverse reading must not fit
+    bad = rotation_graph(e, Q.conjugate(rel))
+    assert np.max(Q.angle_between(bad.cam_from_ref, Q.multiply(R, Q.conjugate(R[0])))) > 1e-3
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_edge_reversal_sign_and_order_invariance(seed):
+    rng = np.random.default_rng(seed)
+    e, rel, _, _ = make_graph(rng, n=12, m=30, noise_deg=3.0, outlier_frac=0.1)
+    w = rng.uniform(0.5, 2.0, len(e))
+    base = rotation_graph(e, rel, w)
+    # reversing some edges (and inverting their rotation), flipping signs and shuffling edges changes nothing
+    rev = rng.random(len(e)) < 0.5
+    e2, rel2 = e.copy(), rel.copy()
+    e2[rev] = e2[rev][:, ::-1]
+    rel2[rev] = -Q.conjugate(rel2[rev])
+    p = rng.permutation(len(e))
+    other = rotation_graph(e2[p], rel2[p], w[p])
+    assert np.max(Q.angle_between(other.cam_from_ref, base.cam_from_ref)) < 1e-8
+    assert np.allclose(other.residuals_rad, base.residuals_rad[p], atol=1e-8)
+
+
+def test_world_frame_does_not_matter_and_reference_is_node_0():
+    rng = np.random.default_rng(7)
+    e, rel, R, _ = make_graph(rng, n=15, m=40, noise_deg=2.0)
+    base = rotation_graph(e, rel, scale=5 * DEG)  # a fixed scale: the default depends on the anchored chordal init
+    # R_i -> R_i G (another world frame) leaves every relative rotation unchanged: check the data generator
+    G = Q.random((), rng)
+    RG = Q.multiply(R, G)
+    rel_g = Q.multiply(RG[e[:, 1]], Q.conjugate(RG[e[:, 0]]))
+    clean = Q.multiply(R[e[:, 1]], Q.conjugate(R[e[:, 0]]))
+    assert np.max(Q.angle_between(rel_g, clean)) < 1e-12
+    # relabelling nodes 0 <-> 3 re-expresses the result in camera 3's frame
+    swap = np.arange(15)
+    swap[[0, 3]] = [3, 0]
+    other = rotation_graph(swap[e], rel, scale=5 * DEG)
+    expect = Q.multiply(base.cam_from_ref, Q.conjugate(base.cam_from_ref[3]))[swap.argsort()]
+    assert np.max(Q.angle_between(other.cam_from_ref, expect)) < 1e-8
+
+
+def test_conjugate_gradient_path_matches_dense(monkeypatch):
+    rng = np.random.default_rng(3)
+    e, rel, R, _ = make_graph(rng, n=60, m=240, noise_deg=2.0, outlier_frac=0.1)
+    monkeypatch.setattr(A, "_DENSE_MAX_NODES", 100)
+    dense = rotation_graph(e, rel)
+    monkeypatch.setattr(A, "_DENSE_MAX_NODES", 5)
+    sparse = rotation_graph(e, rel)
+    assert np.max(Q.angle_between(sparse.chordal_init, dense.chordal_init)) < 1e-8
+    assert np.max(Q.angle_between(sparse.cam_from_ref, dense.cam_from_ref)) < 1e-7
+    assert sparse.converged
+
+
+def test_weights_zero_edge_is_ignored_and_huber_loss():
+    rng = np.random.default_rng(4)
+    e, rel, R, _ = make_graph(rng, n=20, m=60, noise_deg=1.0)
+    rel_bad = rel.copy()
+    rel_bad[5] = Q.random((), rng)
+    w = np.ones(60)
+    w[5] = 0.0
+    a = rotation_graph(e, rel_bad, w)
+    keep = np.arange(60) != 5
+    b = rotation_graph(e[keep], rel[keep], n_nodes=20)
+    assert np.max(Q.angle_between(a.cam_from_ref, b.cam_from_ref)) < 1e-8
+    assert not a.inlier_mask[5]
+    h = rotation_graph(e, rel, loss="huber", scale=2 * DEG)
+    assert h.converged and np.median(aligned_errors(h.cam_from_ref, R)) < 1 * DEG
+
+
+def test_non_convergence_is_reported():
+    rng = np.random.default_rng(5)
+    e, rel, _, _ = make_graph(rng, n=20, m=60, noise_deg=3.0, outlier_frac=0.2)
+    res = rotation_graph(e, rel, max_iter=1, tol=1e-14)
+    assert not res.converged and res.iterations >= 1
+
+
+def test_errors():
+    rng = np.random.default_rng(6)
+    e, rel, _, _ = make_graph(rng, n=6, m=8)
+    with pytest.raises(PosekitError, match=r"graph is disconnected: components \[0, 1, 2\], \[3, 4\]"):
+        rotation_graph([[0, 1], [1, 2], [3, 4]], Q.random(3, rng))
+    with pytest.raises(PosekitError, match=r"graph is disconnected: components \[0, 1\], \[2\]"):
+        rotation_graph([[0, 1]], Q.random(1, rng), n_nodes=3)
+    with pytest.raises(PosekitError, match=r"graph is disconnected: components \[0, 1\], \[2, 3\]"):
+        rotation_graph([[0, 1], [1, 2], [2, 3]], Q.random(3, rng), weights=[1.0, 0.0, 1.0])
+    with pytest.raises(PosekitError, match=r"edges: self-loop in edge 1: \[2, 2\]"):
+        rotation_graph([[0, 1], [2, 2]], Q.random(2, rng))
+    with pytest.raises(PosekitError, match=r"edges: node index out of range in edge 0: \[0, 6\] \(n_nodes = 6\)"):
+        rotation_graph([[0, 6]], Q.random(1, rng), n_nodes=6)
+    with pytest.raises(PosekitError, match=r"edges: negative node index in edge 0"):
+        rotation_graph([[-1, 0]], Q.random(1, rng))
+    with pytest.raises(PosekitError, match=r"edges: expected an integer array of shape \(E, 2\)"):
+        rotation_graph(np.zeros((3, 3), dtype=int), Q.random(3, rng))
+    with pytest.raises(PosekitError, match=r"edges: the graph has no edges"):
+        rotation_graph(np.zeros((0, 2), dtype=int), np.zeros((0, 4)))
+    with pytest.raises(PosekitError, match=r"edges: expected integer node indices"):
+        rotation_graph(np.array([[0, 1.5]]), Q.random(1, rng))
+    with pytest.raises(PosekitError, match=r"relative_quats: expected shape \(8, 4\), one per edge"):
+        rotation_graph(e, rel[:7])
+    bad = rel.copy()
+    bad[3] = 0.0
+    with pytest.raises(PosekitError, match=r"relative_quats: edge 3 has a zero or non-finite quaternion"):
+        rotation_graph(e, bad)
+    bad[3] = np.nan
+    with pytest.raises(PosekitError, match=r"relative_quats: edge 3 has a zero or non-finite"):
+        rotation_graph(e, bad)
+    with pytest.raises(PosekitError, match=r"weights: expected shape \(8,\), one per edge"):
+        rotation_graph(e, rel, weights=np.ones(7))
+    with pytest.raises(PosekitError, match=r"weights: must be non-negative"):
+        rotation_graph(e, rel, weights=-np.ones(8))
+    with pytest.raises(PosekitError, match=r"n_nodes: expected a positive integer"):
+        rotation_graph(e, rel, n_nodes=0)
+    with pytest.raises(PosekitError, match=r"loss: expected one of"):
+        rotation_graph(e, rel, loss="l2")
+    with pytest.raises(PosekitError, match=r"scale: expected a positive number"):
+        rotation_graph(e, rel, scale=0.0)
+    with pytest.raises(PosekitError, match=r"max_iter: expected a positive integer"):
+        rotation_graph(e, rel, max_iter=0)
