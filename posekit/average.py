@@ -105,11 +105,12 @@ def _origin(batch: tuple[int, ...], ax: int, flat: int) -> str:
 def _wmedian(x: np.ndarray, w: np.ndarray | None) -> np.ndarray:
     """Row-wise weighted lower median of ``x`` (G, N): the smallest value at which the cumulative weight of the
     values at or below it reaches half the row's total. With ``w = None`` (equal weights) the same definition,
-    i.e. the ``ceil(N/2)``-th smallest value."""
+    i.e. the ``ceil(N/2)``-th smallest value. ``x`` is used as scratch space (reordered)."""
     G, N = x.shape
     if w is None:
         k = (N + 1) // 2 - 1
-        return np.partition(x, k, axis=1)[:, k]
+        x.partition(k, axis=1)  # in place: x is a scratch array of the callers
+        return x[:, k].copy()
     out = np.empty(G)
     AK.weighted_lower_median(np.ascontiguousarray(x).reshape(-1), w.reshape(-1), True, G, N, out)
     return out
