@@ -35,7 +35,6 @@ _LOSS_CODE = {"huber": AK.HUBER, "cauchy": AK.CAUCHY}
 _TINY, _HUGE = 1e-300, 1e300
 _START_TOL = 1e-6  # radians: tolerance of the L1 median that starts method="robust"
 _SCALE_FLOOR = 1e-9  # radians: the default robust scale never goes below this
-_MAXWELL_MEDIAN = 1.5382  # median of |n| for n ~ N(0, I₃): median residual angle ≈ 1.54 σ per axis
 
 
 # ---------------------------------------------------------------------------------------------- plumbing
@@ -150,7 +149,7 @@ class _Grouped:
         q = np.moveaxis(arr, ax, -2)
         self.gshape = q.shape[:-2]
         self.n = q.shape[-2]
-        self.q = np.ascontiguousarray(q).reshape(-1, self.n, 4)
+        self.q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, self.n, 4)  # float32 is computed in float64
         self.w = _grouped_weights(weights, batch, ax)
         self.use_w = self.w is not None
         self.qf = self.q.reshape(-1)
@@ -619,6 +618,13 @@ def _laplacian_solve(e: np.ndarray, phi: np.ndarray, b: np.ndarray, n: int) -> n
     return _pcg(mv, bb, np.where(np.arange(n) == 0, 1.0, np.maximum(deg, 1e-300)))[0]
 
 
+def _to_reference(R: np.ndarray) -> np.ndarray:
+    """``canonical(R_i R_0⁻¹)`` with node 0 exactly the identity."""
+    out = Q.canonical(Q.normalize(Q.multiply(R, Q.conjugate(R[0]))))
+    out[0] = [1.0, 0.0, 0.0, 0.0]
+    return out
+
+
 def _default_graph_scale(R: np.ndarray, e: np.ndarray, Qn: np.ndarray, live: np.ndarray) -> float:
     """3 × the median residual angle of the live edges, floored at 1e-6 rad."""
     r = np.linalg.norm(_edge_residuals(R, e[live], Qn[live]), axis=1)
@@ -679,7 +685,7 @@ def rotation_graph(
             raise PosekitError(f"scale: expected a positive number of radians, got {scale!r}")
     Qm = Q.to_matrix(Qn)
     R = Q.from_matrix(_chordal_graph(e, Qm, w, n))
-    init = Q.canonical(R)
+    init = _to_reference(R)
     live = w > 0
     s = float(scale) if scale is not None else _default_graph_scale(R, e, Qn, live)
     total = 0
@@ -693,7 +699,7 @@ def rotation_graph(
         if not s_new < s * (2.0 / 3.0):
             break
         s = s_new
-    R = Q.canonical(Q.multiply(R, Q.conjugate(R[0])))
+    R = _to_reference(R)
     res = np.linalg.norm(_edge_residuals(R, e, Qn), axis=1)
     return RotationGraphResult(
         cam_from_ref=R,
