@@ -33,6 +33,7 @@ METHODS = ("markley", "chordal", "geodesic", "median", "robust")
 LOSSES = ("huber", "cauchy")
 _LOSS_CODE = {"huber": AK.HUBER, "cauchy": AK.CAUCHY}
 _TINY, _HUGE = 1e-300, 1e300
+_PARALLEL_MIN = 1 << 15  # members (in all, or per group) from which the iterative methods use threads
 _START_TOL = 1e-6  # radians: tolerance of the L1 median that starts method="robust"
 _SCALE_FLOOR = 1e-9  # radians: the default robust scale never goes below this
 
@@ -80,7 +81,7 @@ def _grouped_weights(weights: Any, batch: tuple[int, ...], ax: int) -> np.ndarra
     w = as_weights(w, batch, "weights")
     w = np.moveaxis(w, ax, -1)
     gshape = w.shape[:-1]
-    w2 = np.ascontiguousarray(w, dtype=np.float64).reshape(-1, n)
+    w2 = np.array(w, dtype=np.float64, order="C").reshape(-1, n)  # writable: numba types read-only arrays apart
     total = w2.sum(axis=1)
     zero = np.flatnonzero(~(total > 0))
     if zero.size:
@@ -123,7 +124,7 @@ def _scale_array(scale: Any, gshape: tuple[int, ...], name: str) -> np.ndarray:
         raise PosekitError(f"{name}: expected a number or an array of group shape {gshape}, got {s.shape}") from None
     if not (np.isfinite(s) & (s > 0)).all():
         raise PosekitError(f"{name}: must be positive and finite, got {scale!r}")
-    return np.ascontiguousarray(s, dtype=np.float64).reshape(-1)
+    return np.array(s, dtype=np.float64, order="C").reshape(-1)
 
 
 def _raise_unconverged(what: str, iters: np.ndarray, steps: np.ndarray, tol: float, gshape: tuple[int, ...]) -> None:
@@ -194,7 +195,13 @@ class _Grouped:
         out = np.empty((G, 4))
         iters = np.empty(G, dtype=np.int64)
         steps = np.empty(G)
-        AK.rot_iterate(self.qf, self.wk, self.use_w, G, self.n, start, code, scale, tol, max_iter, out, iters, steps)
+        if G * self.n < _PARALLEL_MIN:
+            kernel = AK.rot_iterate
+        elif self.n >= _PARALLEL_MIN:
+            kernel = AK.rot_iterate_chunked
+        else:
+            kernel = AK.rot_iterate_groups
+        kernel(self.qf, self.wk, self.use_w, G, self.n, start, code, scale, tol, max_iter, out, iters, steps)
         _raise_unconverged(what, iters, steps, tol, self.gshape)
         return out
 
