@@ -350,32 +350,16 @@ def _rot_vertex(qf, w, use_w, o, N, k):
     return math.sqrt(gx * gx + gy * gy + gz * gz) <= at, mw, mx, my, mz
 
 
-_NCHUNK = 16  # fixed number of member chunks of a parallel pass (not the thread count: results are reproducible)
+@_jit
+def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, max_iter, out, iters, steps):
+    """Minimise Σ wᵢ ρ(d(m, qᵢ)) per group from ``start`` (unit (G, 4)); see the module docstring.
 
-
-@nb.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
-def _rot_pass_chunked(qf, w, use_w, o, N, mw, mx, my, mz, code, k):
-    """:func:`_rot_pass` over _NCHUNK chunks in parallel, summed in a fixed order."""
-    part = np.zeros((_NCHUNK, 11))
-    size = (N + _NCHUNK - 1) // _NCHUNK
-    for c in nb.prange(_NCHUNK):
-        a = min(N, c * size)
-        b = min(N, a + size)
-        r = _rot_pass(qf, w, use_w, o + a, b - a, mw, mx, my, mz, code, k)
-        for t in range(11):
-            part[c, t] = r[t]
-    tot = np.zeros(11)
-    for c in range(_NCHUNK):
-        for t in range(11):
-            tot[t] += part[c, t]
-    return tot[0], tot[1], tot[2], tot[3], tot[4], tot[5], tot[6], tot[7], tot[8], tot[9], tot[10]
-
-
-def _make_iterate(pass_fn):
-    """The iteration of one group, with the member pass ``pass_fn`` (serial or chunked-parallel)."""
-
-    @_jit
-    def iterate_one(qf, w, use_w, g, N, mw, mx, my, mz, code, k, tol, max_iter):
+    Writes the minimiser to ``out[g]``, the number of passes to ``iters[g]`` and the last accepted step
+    (radians) to ``steps[g]``; a group converged when ``steps[g] <= tol``.
+    """
+    for g in range(G):
+        k = scale[g]
+        mw, mx, my, mz = start[g, 0], start[g, 1], start[g, 2], start[g, 3]
         pw, px, py, pz = mw, mx, my, mz
         f_prev = np.inf
         fdx = fdy = fdz = 0.0
@@ -384,7 +368,9 @@ def _make_iterate(pass_fn):
         it = 0
         while it < max_iter:
             it += 1
-            f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = pass_fn(qf, w, use_w, g * N, N, mw, mx, my, mz, code, k)
+            f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _rot_pass(
+                qf, w, use_w, g * N, N, mw, mx, my, mz, code, k
+            )
             if last_newton and f > f_prev + 1e-10 * abs(f_prev):
                 # the Newton step raised the cost: undo it and take the IRLS step from the previous point
                 mw, mx, my, mz = _right_exp(pw, px, py, pz, fdx, fdy, fdz)
@@ -414,53 +400,9 @@ def _make_iterate(pass_fn):
                     mw, mx, my, mz = vw, vx, vy, vz
                     step = 0.0
                     break
-        return mw, mx, my, mz, it, step
-
-    return iterate_one
-
-
-_iterate_serial = _make_iterate(_rot_pass)
-_iterate_chunked = _make_iterate(_rot_pass_chunked)
-
-
-@_jit
-def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, max_iter, out, iters, steps):
-    """Minimise Σ wᵢ ρ(d(m, qᵢ)) per group from ``start`` (unit (G, 4)); see the module docstring.
-
-    Writes the minimiser to ``out[g]``, the number of passes to ``iters[g]`` and the last accepted step
-    (radians) to ``steps[g]``; a group converged when ``steps[g] <= tol``. Serial.
-    """
-    for g in range(G):
-        r = _iterate_serial(
-            qf, w, use_w, g, N, start[g, 0], start[g, 1], start[g, 2], start[g, 3], code, scale[g], tol, max_iter
-        )
-        out[g, 0], out[g, 1], out[g, 2], out[g, 3] = r[0], r[1], r[2], r[3]
-        iters[g] = r[4]
-        steps[g] = r[5]
-
-
-@nb.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
-def rot_iterate_groups(qf, w, use_w, G, N, start, code, scale, tol, max_iter, out, iters, steps):
-    """:func:`rot_iterate` with the groups shared out between threads (same results)."""
-    for g in nb.prange(G):
-        r = _iterate_serial(
-            qf, w, use_w, g, N, start[g, 0], start[g, 1], start[g, 2], start[g, 3], code, scale[g], tol, max_iter
-        )
-        out[g, 0], out[g, 1], out[g, 2], out[g, 3] = r[0], r[1], r[2], r[3]
-        iters[g] = r[4]
-        steps[g] = r[5]
-
-
-@_jit
-def rot_iterate_chunked(qf, w, use_w, G, N, start, code, scale, tol, max_iter, out, iters, steps):
-    """:func:`rot_iterate` with each pass over a group's members shared out between threads (for large N)."""
-    for g in range(G):
-        r = _iterate_chunked(
-            qf, w, use_w, g, N, start[g, 0], start[g, 1], start[g, 2], start[g, 3], code, scale[g], tol, max_iter
-        )
-        out[g, 0], out[g, 1], out[g, 2], out[g, 3] = r[0], r[1], r[2], r[3]
-        iters[g] = r[4]
-        steps[g] = r[5]
+        out[g, 0], out[g, 1], out[g, 2], out[g, 3] = mw, mx, my, mz
+        iters[g] = it
+        steps[g] = step
 
 
 @_jit

@@ -33,7 +33,6 @@ METHODS = ("markley", "chordal", "geodesic", "median", "robust")
 LOSSES = ("huber", "cauchy")
 _LOSS_CODE = {"huber": AK.HUBER, "cauchy": AK.CAUCHY}
 _TINY, _HUGE = 1e-300, 1e300
-_PARALLEL_MIN = 1 << 15  # members (in all, or per group) from which the iterative methods use threads
 _START_TOL = 1e-6  # radians: tolerance of the L1 median that starts method="robust"
 _SCALE_FLOOR = 1e-9  # radians: the default robust scale never goes below this
 
@@ -195,13 +194,7 @@ class _Grouped:
         out = np.empty((G, 4))
         iters = np.empty(G, dtype=np.int64)
         steps = np.empty(G)
-        if G * self.n < _PARALLEL_MIN:
-            kernel = AK.rot_iterate
-        elif self.n >= _PARALLEL_MIN:
-            kernel = AK.rot_iterate_chunked
-        else:
-            kernel = AK.rot_iterate_groups
-        kernel(self.qf, self.wk, self.use_w, G, self.n, start, code, scale, tol, max_iter, out, iters, steps)
+        AK.rot_iterate(self.qf, self.wk, self.use_w, G, self.n, start, code, scale, tol, max_iter, out, iters, steps)
         _raise_unconverged(what, iters, steps, tol, self.gshape)
         return out
 

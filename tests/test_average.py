@@ -350,17 +350,3 @@ def test_average_poses_errors():
         average_poses(P, np.ones(3))
     with pytest.raises(PosekitError, match=r"expected a batch"):
         average_poses(P[0])
-
-
-@pytest.mark.parametrize("method", ["median", "robust"])
-def test_threaded_paths_agree_with_serial(method, monkeypatch):
-    import posekit.average as avg
-
-    rng = np.random.default_rng(18)
-    q = cloud(rng, 40 * 30, sigma=0.3, outliers=200).reshape(40, 30, 4)
-    w = rng.uniform(0.5, 1.5, (40, 30))
-    serial = average_rotations(q, w, method=method, axis=1)
-    one = average_rotations(q.reshape(-1, 4), w.reshape(-1), method=method)
-    monkeypatch.setattr(avg, "_PARALLEL_MIN", 16)  # groups in parallel, and chunked passes for the big group
-    assert close(average_rotations(q, w, method=method, axis=1), serial, 1e-12)
-    assert close(average_rotations(q.reshape(-1, 4), w.reshape(-1), method=method), one, 1e-10)
