@@ -351,14 +351,17 @@ def _rot_vertex(qf, w, use_w, o, N, k):
 
 
 @_jit
-def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, max_iter, out, iters, steps):
+def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_iter, out, iters, steps, conv):
     """Minimise Σ wᵢ ρ(d(m, qᵢ)) per group from ``start`` (unit (G, 4)); see the module docstring.
 
-    Writes the minimiser to ``out[g]``, the number of passes to ``iters[g]`` and the last accepted step
-    (radians) to ``steps[g]``; a group converged when ``steps[g] <= tol``.
+    A group has converged when a step is at most ``max(tol, rel_tol · f / wsum[g])`` radians, ``f`` the cost at
+    the point the step starts from (for L1, ``f / Σw`` is the mean residual angle). Writes the minimiser to
+    ``out[g]``, the number of passes to ``iters[g]``, the last step (radians) to ``steps[g]`` and whether it
+    converged to ``conv[g]``.
     """
     for g in range(G):
         k = scale[g]
+        conv[g] = False
         mw, mx, my, mz = start[g, 0], start[g, 1], start[g, 2], start[g, 3]
         pw, px, py, pz = mw, mx, my, mz
         f_prev = np.inf
@@ -371,12 +374,14 @@ def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, max_iter, out, iter
             f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _rot_pass(
                 qf, w, use_w, g * N, N, mw, mx, my, mz, code, k
             )
+            tol_g = max(tol, rel_tol * f / wsum[g])
             if last_newton and f > f_prev + 1e-10 * abs(f_prev):
                 # the Newton step raised the cost: undo it and take the IRLS step from the previous point
                 mw, mx, my, mz = _right_exp(pw, px, py, pz, fdx, fdy, fdz)
                 step = math.sqrt(fdx * fdx + fdy * fdy + fdz * fdz)
                 last_newton = False
-                if step <= tol:
+                if step <= tol_g:
+                    conv[g] = True
                     break
                 continue
             if den > 0.0:
@@ -391,7 +396,8 @@ def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, max_iter, out, iter
             last_newton = ok
             mw, mx, my, mz = _right_exp(mw, mx, my, mz, dx, dy, dz)
             step = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if step <= tol:
+            if step <= tol_g:
+                conv[g] = True
                 break
             if code == L1 and it % 5 == 0:
                 # Newton and Weiszfeld crawl towards a median that sits on a member: test the nearest one
@@ -399,6 +405,7 @@ def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, max_iter, out, iter
                 if ok:
                     mw, mx, my, mz = vw, vx, vy, vz
                     step = 0.0
+                    conv[g] = True
                     break
         out[g, 0], out[g, 1], out[g, 2], out[g, 3] = mw, mx, my, mz
         iters[g] = it

@@ -33,7 +33,7 @@ METHODS = ("markley", "chordal", "geodesic", "median", "robust")
 LOSSES = ("huber", "cauchy")
 _LOSS_CODE = {"huber": AK.HUBER, "cauchy": AK.CAUCHY}
 _TINY, _HUGE = 1e-300, 1e300
-_START_TOL = 1e-6  # radians: tolerance of the L1 median that starts method="robust"
+_START_RTOL = 1e-3  # the L1 median that starts method="robust" is located to 1e-3 of the mean residual angle
 _SCALE_FLOOR = 1e-9  # radians: the default robust scale never goes below this
 
 
@@ -126,8 +126,10 @@ def _scale_array(scale: Any, gshape: tuple[int, ...], name: str) -> np.ndarray:
     return np.array(s, dtype=np.float64, order="C").reshape(-1)
 
 
-def _raise_unconverged(what: str, iters: np.ndarray, steps: np.ndarray, tol: float, gshape: tuple[int, ...]) -> None:
-    bad = np.flatnonzero(~(steps <= tol))
+def _raise_unconverged(
+    what: str, iters: np.ndarray, steps: np.ndarray, conv: np.ndarray, tol: float, gshape: tuple[int, ...]
+) -> None:
+    bad = np.flatnonzero(~conv)
     if not bad.size:
         return
     g = int(bad[0])
@@ -189,13 +191,27 @@ class _Grouped:
         R[:, 2, 1] = 2 * (yz + wx)
         return Q.from_matrix(_project_so3(R))
 
-    def iterate(self, start: np.ndarray, code: int, scale: np.ndarray, tol: float, max_iter: int, what: str):
+    def iterate(
+        self,
+        start: np.ndarray,
+        code: int,
+        scale: np.ndarray,
+        tol: float,
+        max_iter: int,
+        what: str,
+        rel_tol: float = 0.0,
+    ):
         G = self.q.shape[0]
         out = np.empty((G, 4))
         iters = np.empty(G, dtype=np.int64)
         steps = np.empty(G)
-        AK.rot_iterate(self.qf, self.wk, self.use_w, G, self.n, start, code, scale, tol, max_iter, out, iters, steps)
-        _raise_unconverged(what, iters, steps, tol, self.gshape)
+        conv = np.empty(G, dtype=np.bool_)
+        wsum = np.ascontiguousarray(self.mom[:, 10])
+        AK.rot_iterate(
+            self.qf, self.wk, self.use_w, G, self.n, start, code, scale, tol, rel_tol, wsum, max_iter,
+            out, iters, steps, conv,
+        )  # fmt: skip
+        _raise_unconverged(what, iters, steps, conv, tol, self.gshape)
         return out
 
     def angles(self, mean: np.ndarray) -> np.ndarray:
@@ -260,8 +276,9 @@ def average_rotations(
             (radians), of the group shape.
         loss: robust loss for ``method="robust"``.
         scale: robust scale ``s`` in radians (a number or an array of the group shape) for ``method="robust"``.
-            Default: the weighted (lower) median of the residual angles from the L1 median (computed to 1e-6 rad
-            for this purpose), ≈ 1.54 σ for isotropic Gaussian noise of σ per axis; floored at 1e-9 rad.
+            Default: the weighted (lower) median of the residual angles from the L1 median (located, for this
+            purpose, to 1e-3 of the mean residual angle), ≈ 1.54 σ for isotropic Gaussian noise of σ per axis;
+            floored at 1e-9 rad.
         tol: the iterative methods stop when a step is at most ``tol`` radians.
         max_iter: iteration cap; reaching it with a step above ``tol`` raises :class:`ConvergenceError`.
 
@@ -303,9 +320,9 @@ def _rotation_mean(grp: _Grouped, method: str, loss: str, scale: np.ndarray | No
         return grp.iterate(start, AK.L2, ones, tol, max_iter, "average_rotations(method='geodesic')")
     if method == "median":
         return grp.iterate(start, AK.L1, ones, tol, max_iter, "average_rotations(method='median')")
-    # the robust start and scale need the median only roughly: 1e-6 rad saves a pass on large groups
+    # the robust start and scale need the median only roughly: to 1e-3 of the mean residual angle
     med = grp.iterate(
-        start, AK.L1, ones, max(tol, _START_TOL), max_iter, "average_rotations(method='robust'), median start"
+        start, AK.L1, ones, tol, max_iter, "average_rotations(method='robust'), median start", rel_tol=_START_RTOL
     )
     if scale is None:
         scale = np.maximum(_wmedian(grp.angles(med), grp.w), _SCALE_FLOOR)
