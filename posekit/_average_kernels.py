@@ -534,55 +534,72 @@ def vec_iterate(t, w, use_w, start, code, scale, tol, max_iter, out, iters, step
 
 
 @_jit
-def weighted_lower_median(x, w, use_w, G, N, out):
-    """Per row g of the flat ``(G·N,)`` values ``x``: the smallest value at which the cumulative weight of the
-    values below or at it reaches half the row's total (the lower median for equal weights). Expected O(N)
-    (quickselect with a median-of-three pivot, carrying the weights along)."""
+def hist_lower_median(x, w, use_w, G, N, out):
+    """Per row g of the flat ``(G·N,)`` finite values ``x``: the smallest value at which the cumulative weight of
+    the values at or below it reaches half the row's total (the lower median for equal weights; a relative
+    slack of 1e-12 on the half makes equal weights agree with ``use_w = False``). In about two passes: the
+    weight is binned into 4096 bins over [min, max], the bin holding the half-weight point is kept, and so on
+    (on the kept members only) until at most 256 remain, which are sorted."""
+    B = 4096
+    cnt = np.zeros(B)
     vals = np.empty(N)
     wts = np.empty(N)
     for g in range(G):
         o = g * N
         total = 0.0
+        lo, hi = x[o], x[o]
         for j in range(N):
-            vals[j] = x[o + j]
-            wts[j] = w[o + j] if use_w else 1.0
-            total += wts[j]
+            v = x[o + j]
+            lo = min(lo, v)
+            hi = max(hi, v)
+            total += w[o + j] if use_w else 1.0
         target = 0.5 * total * (1.0 - 1e-12)  # equal weights must give the same member as no weights
-        lo, hi = 0, N - 1
-        below = 0.0  # weight of the elements known to lie below vals[lo:hi+1]
+        below = 0.0  # weight of the members already known to lie below the kept ones
+        m = N  # kept members; the first level reads x directly
+        first = True
         while True:
-            if lo == hi:
-                out[g] = vals[lo]
+            if m <= 256 or not (hi > lo):
+                if first:
+                    for j in range(N):
+                        vals[j] = x[o + j]
+                        wts[j] = w[o + j] if use_w else 1.0
+                if not (hi > lo):
+                    out[g] = lo
+                    break
+                order = np.argsort(vals[:m], kind="mergesort")
+                acc = below
+                res = vals[order[m - 1]]
+                for t in range(m):
+                    acc += wts[order[t]]
+                    if acc >= target:
+                        res = vals[order[t]]
+                        break
+                out[g] = res
                 break
-            mid = (lo + hi) // 2
-            a, b, c = vals[lo], vals[mid], vals[hi]
-            pivot = max(min(a, b), min(max(a, b), c))
-            # three-way partition of [lo, hi] into < pivot, == pivot, > pivot
-            lt, i, gt = lo, lo, hi
-            while i <= gt:
-                v = vals[i]
-                if v < pivot:
-                    vals[lt], vals[i] = vals[i], vals[lt]
-                    wts[lt], wts[i] = wts[i], wts[lt]
-                    lt += 1
-                    i += 1
-                elif v > pivot:
-                    vals[gt], vals[i] = vals[i], vals[gt]
-                    wts[gt], wts[i] = wts[i], wts[gt]
-                    gt -= 1
-                else:
-                    i += 1
-            wl = 0.0
-            for j in range(lo, lt):
-                wl += wts[j]
-            we = 0.0
-            for j in range(lt, gt + 1):
-                we += wts[j]
-            if lt > lo and below + wl >= target:
-                hi = lt - 1
-            elif below + wl + we >= target or gt == hi:
-                out[g] = pivot
-                break
-            else:
-                below += wl + we
-                lo = gt + 1
+            cnt[:] = 0.0
+            sc = B / (hi - lo)
+            for j in range(m):
+                v = x[o + j] if first else vals[j]
+                wj = (w[o + j] if use_w else 1.0) if first else wts[j]
+                b = min(int((v - lo) * sc), B - 1)
+                cnt[b] += wj
+            acc = below
+            b = 0
+            while b < B - 1 and acc + cnt[b] < target:
+                acc += cnt[b]
+                b += 1
+            below = acc
+            k = 0
+            nlo, nhi = np.inf, -np.inf
+            for j in range(m):
+                v = x[o + j] if first else vals[j]
+                wj = (w[o + j] if use_w else 1.0) if first else wts[j]
+                if min(int((v - lo) * sc), B - 1) == b:
+                    vals[k] = v
+                    wts[k] = wj
+                    k += 1
+                    nlo = min(nlo, v)
+                    nhi = max(nhi, v)
+            m = k
+            lo, hi = nlo, nhi
+            first = False

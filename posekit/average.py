@@ -106,12 +106,13 @@ def _wmedian(x: np.ndarray, w: np.ndarray | None) -> np.ndarray:
     values at or below it reaches half the row's total. With ``w = None`` (equal weights) the same definition,
     i.e. the ``ceil(N/2)``-th smallest value. ``x`` is used as scratch space (reordered)."""
     G, N = x.shape
-    if w is None:
+    if w is None and N <= 4096:
         k = (N + 1) // 2 - 1
         x.partition(k, axis=1)  # in place: x is a scratch array of the callers
         return x[:, k].copy()
     out = np.empty(G)
-    AK.weighted_lower_median(np.ascontiguousarray(x).reshape(-1), w.reshape(-1), True, G, N, out)
+    wk = np.ones(1) if w is None else w.reshape(-1)
+    AK.hist_lower_median(np.ascontiguousarray(x).reshape(-1), wk, w is not None, G, N, out)
     return out
 
 

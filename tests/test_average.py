@@ -350,3 +350,20 @@ def test_average_poses_errors():
         average_poses(P, np.ones(3))
     with pytest.raises(PosekitError, match=r"expected a batch"):
         average_poses(P[0])
+
+
+def test_weighted_lower_median_helper():
+    from posekit.average import _wmedian
+
+    rng = np.random.default_rng(19)
+    for trial in range(60):
+        n = int(rng.integers(1, 6000))
+        x = rng.integers(0, 7, n).astype(float) if trial % 3 == 0 else rng.random(n) ** 4
+        w = rng.random(n) * (rng.random(n) > 0.3)
+        w[0] += 0.1
+        order = np.argsort(x, kind="stable")
+        for ww in (w, None):
+            cw = np.cumsum((np.ones(n) if ww is None else ww)[order])
+            expect = x[order][np.argmax(cw >= 0.5 * cw[-1] * (1 - 1e-12))]
+            got = _wmedian(x[None].copy(), None if ww is None else ww[None].copy())
+            assert got[0] == expect, (trial, n)
