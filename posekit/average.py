@@ -272,6 +272,8 @@ def average_rotations(
             ``median``) take Newton steps ``R ← R exp(δ)`` in the tangent space with the exact Hessian on SO(3),
             safeguarded by the IRLS step ``δ = Σ wᵢ ρ'(θᵢ) uᵢ / Σ wᵢ ρ'(θᵢ)/θᵢ`` (``uᵢ`` the unit residual
             direction; for L1 this is the Weiszfeld step of Hartley et al.) whenever Newton would not descend.
+            An L1 median that sits on a member is recognised by its subgradient condition (tested every 5
+            iterations on the nearest member) and returned exactly.
         axis: the axis of ``quats``' leading dimensions to reduce over.
         return_spread: also return the weighted RMS geodesic deviation ``sqrt(Σ wᵢ θᵢ² / Σ wᵢ)`` from the mean
             (radians), of the group shape.
