@@ -40,7 +40,7 @@ _SCALE_FLOOR = 1e-9  # radians: the default robust scale never goes below this
 # ---------------------------------------------------------------------------------------------- plumbing
 def _check_choice(value: Any, name: str, choices: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in choices:
-        raise PosekitError(f"{name}: expected one of {', '.join(repr(c) for c in choices)}, got {value!r}")
+        raise PosekitError(f"{name}: unknown {name} {value!r}; expected one of {', '.join(repr(c) for c in choices)}")
     return value
 
 
@@ -63,7 +63,7 @@ def _group_axis(shape: tuple[int, ...], axis: Any, core: int, name: str) -> int:
     if not 0 <= ax < nb:
         raise PosekitError(f"axis: {axis} is out of range for {name} of batch shape {shape[:nb]}")
     if shape[ax] == 0:
-        raise PosekitError(f"{name}: nothing to average: axis {axis} has length 0 (shape {shape})")
+        raise PosekitError(f"{name}: empty input, nothing to average: axis {axis} has length 0 (shape {shape})")
     return ax
 
 
@@ -166,7 +166,8 @@ class _Grouped:
             pos = _origin(batch, ax, bad)
             if not np.isfinite(qi).all():
                 raise PosekitError(f"quats: contains NaN or infinity{pos}: {qi.tolist()}")
-            raise PosekitError(f"quats: quaternion of norm {float(np.linalg.norm(qi)):.3g}{pos} is not a rotation")
+            n = float(np.linalg.norm(qi))
+            raise PosekitError(f"quats: zero or unnormalisable quaternion (norm {n:.3g}){pos} is not a rotation")
 
     def markley(self) -> np.ndarray:
         a = self.mom[:, :10] / self.mom[:, 10:11]

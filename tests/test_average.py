@@ -229,7 +229,7 @@ def test_thirty_percent_coherent_outliers():
 def test_errors():
     rng = np.random.default_rng(11)
     q = cloud(rng, 5)
-    with pytest.raises(PosekitError, match="nothing to average"):
+    with pytest.raises(PosekitError, match="empty input, nothing to average"):
         average_rotations(np.zeros((0, 4)))
     with pytest.raises(PosekitError, match=r"quats: expected a batch"):
         average_rotations(q[0])
@@ -251,11 +251,13 @@ def test_errors():
         average_rotations(bad)
     bad = np.stack([q, q], axis=1)  # (5, 2, 4), average over axis 0
     bad[4, 1] = 0.0
-    with pytest.raises(PosekitError, match=r"quats: quaternion of norm 0 at index \(4, 1\) is not a rotation"):
+    with pytest.raises(
+        PosekitError, match=r"quats: zero or unnormalisable quaternion \(norm 0\) at index \(4, 1\) is not a rotation"
+    ):
         average_rotations(bad, method="median")
-    with pytest.raises(PosekitError, match=r"method: expected one of .*got 'mean'"):
+    with pytest.raises(PosekitError, match=r"method: unknown method 'mean'; expected one of 'markley'"):
         average_rotations(q, method="mean")
-    with pytest.raises(PosekitError, match=r"loss: expected one of .*got 'l1'"):
+    with pytest.raises(PosekitError, match=r"loss: unknown loss 'l1'; expected one of 'huber', 'cauchy'"):
         average_rotations(q, method="robust", loss="l1")
     with pytest.raises(PosekitError, match=r"scale: must be positive"):
         average_rotations(q, method="robust", scale=-1.0)

@@ -196,7 +196,7 @@ def test_errors():
         rotation_graph(e, rel, weights=-np.ones(8))
     with pytest.raises(PosekitError, match=r"n_nodes: expected a positive integer"):
         rotation_graph(e, rel, n_nodes=0)
-    with pytest.raises(PosekitError, match=r"loss: expected one of"):
+    with pytest.raises(PosekitError, match=r"loss: unknown loss 'l2'"):
         rotation_graph(e, rel, loss="l2")
     with pytest.raises(PosekitError, match=r"scale: expected a positive number"):
         rotation_graph(e, rel, scale=0.0)
