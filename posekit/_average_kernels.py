@@ -1,0 +1,605 @@
+"""Compiled loops behind :mod:`posekit.average` (numba, cached on disk).
+
+Arrays come in grouped and C-contiguous from the wrappers: quaternions ``(G, N, 4)``, translations
+``(G, N, 3)``, weights ``(G, N)`` (or a ``(1, 1)`` dummy with ``use_w = False``). Quaternions need not be unit:
+every formula here is invariant to the norm and sign of each input (the moment kernel divides by ``|q|²``, the
+residual kernels use ``atan2`` and directions only), so no normalised copy of the input is ever made.
+
+Loss codes (``code``): 0 = L2 (``ρ = θ²/2``), 1 = L1 (``ρ = θ``), 2 = Huber, 3 = Cauchy, with scale ``k``:
+
+* Huber: ``ρ = θ²/2`` for ``θ ≤ k``, ``kθ − k²/2`` beyond;
+* Cauchy: ``ρ = (k²/2) log(1 + θ²/k²)``.
+
+The iterative kernels minimise ``f(m) = Σ wᵢ ρ(d(m, xᵢ))`` by Newton steps with the exact Riemannian Hessian
+(on SO(3), constant curvature 1/4: ``Hess = ρ''(θ) uuᵀ + ρ'(θ) · ½cot(θ/2) (I − uuᵀ)``; in R³ the last factor
+is ``1/r``), safeguarded: a Newton step that raises ``f`` is undone and replaced by the IRLS (Weiszfeld for
+L1) step ``δ = Σ wᵢ ρ'(θᵢ) uᵢ / Σ wᵢ ρ'(θᵢ)/θᵢ``, which is also taken whenever the Hessian is not positive
+definite. Steps are applied on the right: ``m ← m ⊗ exp(δ)`` (rotation vector ``δ``, radians).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+_jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+L2, L1, HUBER, CAUCHY = 0, 1, 2, 3
+
+
+# Reductions over members: written branch-free on flat arrays so that LLVM vectorises them; "reassoc" lets it
+# reorder the sums (pairs of SIMD lanes), "contract" allows fused multiply-adds. No NaN/Inf assumptions are made.
+_vjit = nb.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}, error_model="numpy")
+
+_T3P8 = 2.41421356237309504880  # tan(3π/8)
+_MOREBITS = 6.123233995736765886130e-17
+_P0, _P1, _P2, _P3, _P4 = (
+    -8.750608600031904122785e-1,
+    -1.615753718733365076637e1,
+    -7.500855792314704667340e1,
+    -1.228866684490136173410e2,
+    -6.485021904942025371773e1,
+)
+_Q0, _Q1, _Q2, _Q3, _Q4 = (
+    2.485846490142306297962e1,
+    1.650270098316988542046e2,
+    4.328810604912902668951e2,
+    4.853903996359136964868e2,
+    1.945506571482613964425e2,
+)
+
+
+@_jit
+def atan_pos(x):
+    """atan(x) for x in [0, inf], to about 1 ulp (Cephes' atan, branch-free so that it vectorises)."""
+    big = x > _T3P8
+    mid = x > 0.66
+    r1 = -1.0 / x  # all candidates first, then selects: no branches in the loops that call this
+    r2 = (x - 1.0) / (x + 1.0)
+    xr = r1 if big else (r2 if mid else x)
+    y0 = 0.5 * math.pi if big else (0.25 * math.pi if mid else 0.0)
+    extra = _MOREBITS if big else (0.5 * _MOREBITS if mid else 0.0)
+    z = xr * xr
+    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
+    qq = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
+    return y0 + ((xr + xr * (z * p / qq)) + extra)
+
+
+@_jit
+def half_angle(s, c, rs, rc):
+    """atan2(s, c) for s, c ≥ 0 (not both 0), given rs = 1/s and rc = 1/c (either may be inf): Cephes' atan
+    with its three ranges picked by selects, one division."""
+    big = s > _T3P8 * c
+    mid = s > 0.66 * c
+    r2 = (s - c) / (s + c)
+    xr = -c * rs if big else (r2 if mid else s * rc)
+    y0 = 0.5 * math.pi if big else (0.25 * math.pi if mid else 0.0)
+    extra = _MOREBITS if big else (0.5 * _MOREBITS if mid else 0.0)
+    z = xr * xr
+    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
+    qq = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
+    return y0 + ((xr + xr * (z * p / qq)) + extra)
+
+
+@_vjit
+def moments(qf, w, use_w, G, N, out, tiny, huge):
+    """``out[g] = Σ wᵢ qᵢqᵢᵀ/|qᵢ|²`` as its 10 upper entries (ww wx wy wz xx xy xz yy yz zz) and Σ wᵢ in [10].
+
+    ``qf`` is the flat ``(G·N·4,)`` view, ``w`` the flat ``(G·N,)`` weights. Returns the flat index ``g·N + i``
+    of the first zero / non-finite quaternion, or -1.
+    """
+    nbad = 0
+    for g in range(G):
+        a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = a8 = a9 = 0.0
+        ws = 0.0
+        o = g * N
+        for j in range(N):
+            i = o + j
+            qw, qx, qy, qz = qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3]
+            n2 = qw * qw + qx * qx + qy * qy + qz * qz
+            ok = (n2 > tiny) & (n2 < huge)
+            nbad += 0 if ok else 1
+            wi = w[i] if use_w else 1.0
+            s = wi / n2 if ok else 0.0
+            ws += wi
+            sw, sx, sy = s * qw, s * qx, s * qy
+            a0 += sw * qw
+            a1 += sw * qx
+            a2 += sw * qy
+            a3 += sw * qz
+            a4 += sx * qx
+            a5 += sx * qy
+            a6 += sx * qz
+            a7 += sy * qy
+            a8 += sy * qz
+            a9 += s * qz * qz
+        out[g, 0], out[g, 1], out[g, 2], out[g, 3], out[g, 4] = a0, a1, a2, a3, a4
+        out[g, 5], out[g, 6], out[g, 7], out[g, 8], out[g, 9] = a5, a6, a7, a8, a9
+        out[g, 10] = ws
+    if nbad == 0:
+        return -1
+    for i in range(G * N):
+        qw, qx, qy, qz = qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3]
+        n2 = qw * qw + qx * qx + qy * qy + qz * qz
+        if not ((n2 > tiny) & (n2 < huge)):
+            return i
+    return -1
+
+
+@_jit
+def _residual(mw, mx, my, mz, qw, qx, qy, qz):
+    """conj(m) ⊗ q flipped to c ≥ 0: returns (c, vx, vy, vz, s = |v|) (not normalised)."""
+    c = mw * qw + mx * qx + my * qy + mz * qz
+    vx = mw * qx - mx * qw - my * qz + mz * qy
+    vy = mw * qy + mx * qz - my * qw - mz * qx
+    vz = mw * qz - mx * qy + my * qx - mz * qw
+    sg = 1.0 if c >= 0.0 else -1.0
+    c, vx, vy, vz = sg * c, sg * vx, sg * vy, sg * vz
+    return c, vx, vy, vz, math.sqrt(vx * vx + vy * vy + vz * vz)
+
+
+@_vjit
+def angles(qf, G, N, mean, out):
+    """Geodesic angles ``out[g·N + i] = d(mean[g], q[g, i])`` in radians (flat in, flat out)."""
+    for g in range(G):
+        mw, mx, my, mz = mean[g, 0], mean[g, 1], mean[g, 2], mean[g, 3]
+        o = g * N
+        for j in range(N):
+            i = o + j
+            c, vx, vy, vz, s = _residual(mw, mx, my, mz, qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3])
+            out[i] = 2.0 * atan_pos(s / c)
+
+
+@_vjit
+def spread(qf, w, use_w, G, N, mean, out):
+    """``out[g] = sqrt(Σ wᵢ θᵢ² / Σ wᵢ)``: weighted RMS geodesic deviation from ``mean[g]`` (radians)."""
+    for g in range(G):
+        mw, mx, my, mz = mean[g, 0], mean[g, 1], mean[g, 2], mean[g, 3]
+        acc = 0.0
+        ws = 0.0
+        o = g * N
+        for j in range(N):
+            i = o + j
+            c, vx, vy, vz, s = _residual(mw, mx, my, mz, qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3])
+            th = 2.0 * atan_pos(s / c)
+            wi = w[i] if use_w else 1.0
+            acc += wi * th * th
+            ws += wi
+        out[g] = math.sqrt(acc / ws)
+
+
+@_jit
+def _loss(th, code, k):
+    """(ρ(θ), ρ'(θ), ρ''(θ)) of the loss ``code`` with scale ``k`` (used by the R³ kernels)."""
+    if code == L2:
+        return 0.5 * th * th, th, 1.0
+    if code == L1:
+        return th, 1.0, 0.0
+    if code == HUBER:
+        if th <= k:
+            return 0.5 * th * th, th, 1.0
+        return k * th - 0.5 * k * k, k, 0.0
+    t2 = (th / k) * (th / k)
+    d = 1.0 + t2
+    return 0.5 * k * k * math.log1p(t2), th / d, (1.0 - t2) / (d * d)
+
+
+@_jit
+def _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz):
+    """Solve the SPD 3x3 system H δ = g by Cholesky; ok = False when a pivot is not clearly positive."""
+    tr = h00 + h11 + h22
+    eps = 1e-12 * tr
+    if not (tr > 0.0) or h00 <= eps:
+        return False, 0.0, 0.0, 0.0
+    l00 = math.sqrt(h00)
+    l10 = h01 / l00
+    l20 = h02 / l00
+    d1 = h11 - l10 * l10
+    if d1 <= eps:
+        return False, 0.0, 0.0, 0.0
+    l11 = math.sqrt(d1)
+    l21 = (h12 - l20 * l10) / l11
+    d2 = h22 - l20 * l20 - l21 * l21
+    if d2 <= eps:
+        return False, 0.0, 0.0, 0.0
+    l22 = math.sqrt(d2)
+    y0 = gx / l00
+    y1 = (gy - l10 * y0) / l11
+    y2 = (gz - l20 * y0 - l21 * y1) / l22
+    x2 = y2 / l22
+    x1 = (y1 - l21 * x2) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2) / l00
+    return True, x0, x1, x2
+
+
+def _make_rot_pass(code):
+    """The member pass specialised for one loss (``code`` is a compile-time constant, so the loop has no
+    dispatch and vectorises)."""
+
+    @_vjit
+    def rot_pass(qf, w, use_w, o, N, mw, mx, my, mz, k):
+        """One pass over members o..o+N at mean m: cost, gradient (3), Hessian (6), IRLS denominator.
+
+        Per member, with θ the residual angle, v = θu its rotation vector, ψ = ρ'(θ)/θ: cost wρ, gradient wψv,
+        Hessian w[ρ'' uuᵀ + ψ (θ/2)cot(θ/2) (I − uuᵀ)], denominator wψ. For L1 a member exactly at m is skipped.
+        """
+        f = 0.0
+        gx = gy = gz = 0.0
+        hs = 0.0  # coefficient of I
+        h00 = h01 = h02 = h11 = h12 = h22 = 0.0  # coefficient matrix of u uᵀ
+        den = 0.0
+        kk = k * k
+        for j in range(N):
+            i = o + j
+            c, vx, vy, vz, s = _residual(mw, mx, my, mz, qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3])
+            wi = w[i] if use_w else 1.0
+            pos = s > 0.0
+            inv0 = 1.0 / s
+            rc = 1.0 / c
+            th = 2.0 * half_angle(s, c, inv0, rc)
+            ts0 = th * inv0
+            ts1 = 2.0 * rc
+            inv = inv0 if pos else 0.0
+            ts = ts0 if pos else ts1  # θ / s, smooth through s = 0
+            if code == L2:
+                psi, d2, rho = 1.0, 1.0, 0.5 * th * th
+            elif code == L1:
+                wi = wi if pos else 0.0
+                p0 = inv / ts0  # 1/θ
+                psi, d2, rho = (p0 if pos else 0.0), 0.0, th
+            elif code == HUBER:
+                inside = th <= k
+                p0 = k / th
+                r0 = 0.5 * th * th
+                r1 = k * th - 0.5 * kk
+                psi = 1.0 if inside else p0
+                d2 = 1.0 if inside else 0.0
+                rho = r0 if inside else r1
+            else:
+                t2 = th * th / kk
+                psi = 1.0 / (1.0 + t2)
+                d2 = (1.0 - t2) * psi * psi
+                rho = 0.5 * kk * math.log1p(t2)
+            wp = wi * psi
+            f += wi * rho
+            gs = wp * ts
+            gx += gs * vx
+            gy += gs * vy
+            gz += gs * vz
+            beta = wp * ts * c * 0.5  # ψ (θ/2) cot(θ/2)
+            a = (wi * d2 - beta) * inv * inv
+            hs += beta
+            h00 += a * vx * vx
+            h01 += a * vx * vy
+            h02 += a * vx * vz
+            h11 += a * vy * vy
+            h12 += a * vy * vz
+            h22 += a * vz * vz
+            den += wp
+        return f, gx, gy, gz, hs + h00, h01, h02, hs + h11, h12, hs + h22, den
+
+    return rot_pass
+
+
+_p_l2, _p_l1, _p_hu, _p_ca = (_make_rot_pass(c) for c in (L2, L1, HUBER, CAUCHY))
+
+
+@_jit
+def _rot_pass(qf, w, use_w, o, N, mw, mx, my, mz, code, k):
+    if code == L2:
+        return _p_l2(qf, w, use_w, o, N, mw, mx, my, mz, k)
+    if code == L1:
+        return _p_l1(qf, w, use_w, o, N, mw, mx, my, mz, k)
+    if code == HUBER:
+        return _p_hu(qf, w, use_w, o, N, mw, mx, my, mz, k)
+    return _p_ca(qf, w, use_w, o, N, mw, mx, my, mz, k)
+
+
+@_jit
+def _right_exp(mw, mx, my, mz, dx, dy, dz):
+    """m ⊗ exp(δ) for the rotation vector δ, renormalised."""
+    t = math.sqrt(dx * dx + dy * dy + dz * dz)
+    h = 0.5 * t
+    if h < 1e-4:
+        sc = 0.5 * (1.0 - h * h / 6.0)
+    else:
+        sc = 0.5 * math.sin(h) / h
+    ew, ex, ey, ez = math.cos(h), sc * dx, sc * dy, sc * dz
+    rw = mw * ew - mx * ex - my * ey - mz * ez
+    rx = mw * ex + mx * ew + my * ez - mz * ey
+    ry = mw * ey - mx * ez + my * ew + mz * ex
+    rz = mw * ez + mx * ey - my * ex + mz * ew
+    n = 1.0 / math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
+    return rw * n, rx * n, ry * n, rz * n
+
+
+@_jit
+def _nearest(qf, o, N, mw, mx, my, mz):
+    """Index (0..N-1) of the member nearest to m: largest |cos(θ/2)| relative to |q|."""
+    best, kbest = -1.0, 0
+    for j in range(N):
+        i = o + j
+        qw, qx, qy, qz = qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3]
+        c = abs(mw * qw + mx * qx + my * qy + mz * qz) / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        if c > best:
+            best, kbest = c, j
+    return kbest
+
+
+@_jit
+def _rot_vertex(qf, w, use_w, o, N, k):
+    """Is member k the L1 median? At x_k the subgradient condition is |Σ_{i away} wᵢ uᵢ| ≤ Σ_{i at x_k} wᵢ."""
+    i0 = o + k
+    qw, qx, qy, qz = qf[4 * i0], qf[4 * i0 + 1], qf[4 * i0 + 2], qf[4 * i0 + 3]
+    n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    mw, mx, my, mz = qw * n, qx * n, qy * n, qz * n
+    gx = gy = gz = 0.0
+    at = 0.0
+    for j in range(N):
+        i = o + j
+        c, vx, vy, vz, s = _residual(mw, mx, my, mz, qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3])
+        wi = w[i] if use_w else 1.0
+        if s <= 1e-14 * c:
+            at += wi
+        else:
+            gx += wi * vx / s
+            gy += wi * vy / s
+            gz += wi * vz / s
+    return math.sqrt(gx * gx + gy * gy + gz * gz) <= at, mw, mx, my, mz
+
+
+@_jit
+def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_iter, out, iters, steps, conv):
+    """Minimise Σ wᵢ ρ(d(m, qᵢ)) per group from ``start`` (unit (G, 4)); see the module docstring.
+
+    A group has converged when a step is at most ``max(tol, rel_tol · f / wsum[g])`` radians, ``f`` the cost at
+    the point the step starts from (for L1, ``f / Σw`` is the mean residual angle). Writes the minimiser to
+    ``out[g]``, the number of passes to ``iters[g]``, the last step (radians) to ``steps[g]`` and whether it
+    converged to ``conv[g]``.
+    """
+    for g in range(G):
+        k = scale[g]
+        conv[g] = False
+        mw, mx, my, mz = start[g, 0], start[g, 1], start[g, 2], start[g, 3]
+        pw, px, py, pz = mw, mx, my, mz
+        f_prev = np.inf
+        fdx = fdy = fdz = 0.0
+        last_newton = False
+        step = np.inf
+        it = 0
+        while it < max_iter:
+            it += 1
+            f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _rot_pass(
+                qf, w, use_w, g * N, N, mw, mx, my, mz, code, k
+            )
+            tol_g = max(tol, rel_tol * f / wsum[g])
+            if last_newton and f > f_prev + 1e-10 * abs(f_prev):
+                # the Newton step raised the cost: undo it and take the IRLS step from the previous point
+                mw, mx, my, mz = _right_exp(pw, px, py, pz, fdx, fdy, fdz)
+                step = math.sqrt(fdx * fdx + fdy * fdy + fdz * fdz)
+                last_newton = False
+                if step <= tol_g:
+                    conv[g] = True
+                    break
+                continue
+            if den > 0.0:
+                fdx, fdy, fdz = gx / den, gy / den, gz / den
+            else:
+                fdx = fdy = fdz = 0.0
+            ok, dx, dy, dz = _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz)
+            if not ok:
+                dx, dy, dz = fdx, fdy, fdz
+            pw, px, py, pz = mw, mx, my, mz
+            f_prev = f
+            last_newton = ok
+            mw, mx, my, mz = _right_exp(mw, mx, my, mz, dx, dy, dz)
+            step = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if step <= tol_g:
+                conv[g] = True
+                break
+            if code == L1 and it % 5 == 0:
+                # Newton and Weiszfeld crawl towards a median that sits on a member: test the nearest one
+                ok, vw, vx, vy, vz = _rot_vertex(qf, w, use_w, g * N, N, _nearest(qf, g * N, N, mw, mx, my, mz))
+                if ok:
+                    mw, mx, my, mz = vw, vx, vy, vz
+                    step = 0.0
+                    conv[g] = True
+                    break
+        out[g, 0], out[g, 1], out[g, 2], out[g, 3] = mw, mx, my, mz
+        iters[g] = it
+        steps[g] = step
+
+
+@_jit
+def distances(t, mean, out):
+    """Euclidean distances ``out[g, i] = |t[g, i] − mean[g]|``."""
+    for g in range(t.shape[0]):
+        for i in range(t.shape[1]):
+            dx = t[g, i, 0] - mean[g, 0]
+            dy = t[g, i, 1] - mean[g, 1]
+            dz = t[g, i, 2] - mean[g, 2]
+            out[g, i] = math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@_jit
+def _vec_pass(t, w, use_w, g, mx, my, mz, code, k):
+    f = 0.0
+    gx = gy = gz = 0.0
+    hs = 0.0
+    h00 = h01 = h02 = h11 = h12 = h22 = 0.0
+    den = 0.0
+    for i in range(t.shape[1]):
+        wi = w[g, i] if use_w else 1.0
+        if wi == 0.0:
+            continue
+        vx, vy, vz = t[g, i, 0] - mx, t[g, i, 1] - my, t[g, i, 2] - mz
+        r = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if r == 0.0:
+            if code != L1:
+                hs += wi
+                den += wi
+            continue
+        phi, d1, d2 = _loss(r, code, k)
+        f += wi * phi
+        inv = 1.0 / r
+        ux, uy, uz = vx * inv, vy * inv, vz * inv
+        gs = wi * d1
+        gx += gs * ux
+        gy += gs * uy
+        gz += gs * uz
+        beta = wi * d1 * inv
+        a = wi * d2 - beta
+        hs += beta
+        h00 += a * ux * ux
+        h01 += a * ux * uy
+        h02 += a * ux * uz
+        h11 += a * uy * uy
+        h12 += a * uy * uz
+        h22 += a * uz * uz
+        den += beta
+    return f, gx, gy, gz, hs + h00, h01, h02, hs + h11, h12, hs + h22, den
+
+
+@_jit
+def _vec_vertex(t, w, use_w, g, mx, my, mz):
+    """Nearest member k to m and whether it is the geometric median: |Σ_{i ≠ x_k} wᵢ uᵢ| ≤ Σ_{i = x_k} wᵢ."""
+    best, k = np.inf, 0
+    for i in range(t.shape[1]):
+        d = (t[g, i, 0] - mx) ** 2 + (t[g, i, 1] - my) ** 2 + (t[g, i, 2] - mz) ** 2
+        if d < best:
+            best, k = d, i
+    px, py, pz = t[g, k, 0], t[g, k, 1], t[g, k, 2]
+    gx = gy = gz = 0.0
+    at = 0.0
+    for i in range(t.shape[1]):
+        wi = w[g, i] if use_w else 1.0
+        vx, vy, vz = t[g, i, 0] - px, t[g, i, 1] - py, t[g, i, 2] - pz
+        r = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if r == 0.0:
+            at += wi
+        else:
+            gx += wi * vx / r
+            gy += wi * vy / r
+            gz += wi * vz / r
+    return math.sqrt(gx * gx + gy * gy + gz * gz) <= at, px, py, pz
+
+
+@_jit
+def vec_iterate(t, w, use_w, start, code, scale, tol, max_iter, out, iters, steps):
+    """Minimise Σ wᵢ ρ(|m − tᵢ|) per group in R³ from ``start`` (G, 3); ``tol[g]`` is absolute per group."""
+    for g in range(t.shape[0]):
+        k = scale[g]
+        mx, my, mz = start[g, 0], start[g, 1], start[g, 2]
+        px, py, pz = mx, my, mz
+        f_prev = np.inf
+        fdx = fdy = fdz = 0.0
+        last_newton = False
+        step = np.inf
+        it = 0
+        while it < max_iter:
+            it += 1
+            f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _vec_pass(t, w, use_w, g, mx, my, mz, code, k)
+            if last_newton and f > f_prev + 1e-10 * abs(f_prev):
+                mx, my, mz = px + fdx, py + fdy, pz + fdz
+                step = math.sqrt(fdx * fdx + fdy * fdy + fdz * fdz)
+                last_newton = False
+                if step <= tol[g]:
+                    break
+                continue
+            if den > 0.0:
+                fdx, fdy, fdz = gx / den, gy / den, gz / den
+            else:
+                fdx = fdy = fdz = 0.0
+            ok, dx, dy, dz = _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz)
+            if not ok:
+                dx, dy, dz = fdx, fdy, fdz
+            px, py, pz = mx, my, mz
+            f_prev = f
+            last_newton = ok
+            mx, my, mz = mx + dx, my + dy, mz + dz
+            step = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if step <= tol[g]:
+                break
+            if code == L1 and it % 5 == 0:
+                ok, vx, vy, vz = _vec_vertex(t, w, use_w, g, mx, my, mz)
+                if ok:
+                    mx, my, mz = vx, vy, vz
+                    step = 0.0
+                    break
+        out[g, 0], out[g, 1], out[g, 2] = mx, my, mz
+        iters[g] = it
+        steps[g] = step
+
+
+@_jit
+def hist_lower_median(x, w, use_w, G, N, out):
+    """Per row g of the flat ``(G·N,)`` finite values ``x``: the smallest value at which the cumulative weight of
+    the values at or below it reaches half the row's total (the lower median for equal weights; a relative
+    slack of 1e-12 on the half makes equal weights agree with ``use_w = False``). In about two passes: the
+    weight is binned into 4096 bins over [min, max], the bin holding the half-weight point is kept, and so on
+    (on the kept members only) until at most 256 remain, which are sorted."""
+    B = 4096
+    cnt = np.zeros(B)
+    vals = np.empty(N)
+    wts = np.empty(N)
+    for g in range(G):
+        o = g * N
+        total = 0.0
+        lo, hi = x[o], x[o]
+        for j in range(N):
+            v = x[o + j]
+            lo = min(lo, v)
+            hi = max(hi, v)
+            total += w[o + j] if use_w else 1.0
+        target = 0.5 * total * (1.0 - 1e-12)  # equal weights must give the same member as no weights
+        below = 0.0  # weight of the members already known to lie below the kept ones
+        m = N  # kept members; the first level reads x directly
+        first = True
+        while True:
+            if m <= 256 or not (hi > lo):
+                if first:
+                    for j in range(N):
+                        vals[j] = x[o + j]
+                        wts[j] = w[o + j] if use_w else 1.0
+                if not (hi > lo):
+                    out[g] = lo
+                    break
+                order = np.argsort(vals[:m], kind="mergesort")
+                acc = below
+                res = vals[order[m - 1]]
+                for t in range(m):
+                    acc += wts[order[t]]
+                    if acc >= target:
+                        res = vals[order[t]]
+                        break
+                out[g] = res
+                break
+            cnt[:] = 0.0
+            sc = B / (hi - lo)
+            for j in range(m):
+                v = x[o + j] if first else vals[j]
+                wj = (w[o + j] if use_w else 1.0) if first else wts[j]
+                b = min(int((v - lo) * sc), B - 1)
+                cnt[b] += wj
+            acc = below
+            b = 0
+            while b < B - 1 and acc + cnt[b] < target:
+                acc += cnt[b]
+                b += 1
+            below = acc
+            k = 0
+            nlo, nhi = np.inf, -np.inf
+            for j in range(m):
+                v = x[o + j] if first else vals[j]
+                wj = (w[o + j] if use_w else 1.0) if first else wts[j]
+                if min(int((v - lo) * sc), B - 1) == b:
+                    vals[k] = v
+                    wts[k] = wj
+                    k += 1
+                    nlo = min(nlo, v)
+                    nhi = max(nhi, v)
+            m = k
+            lo, hi = nlo, nhi
+            first = False
