@@ -38,6 +38,7 @@ _LAZY = {
     "average_rotations": "posekit.average:average_rotations",
     "average_poses": "posekit.average:average_poses",
     "rotation_graph": "posekit.average:rotation_graph",
+    "RotationGraphResult": "posekit.average:RotationGraphResult",
     "read_trajectory": "posekit.io:read_trajectory",
     "write_trajectory": "posekit.io:write_trajectory",
 }
