@@ -1,0 +1,848 @@
+"""Compiled loops behind :mod:`posekit.interp` (numba, cached on disk).
+
+Conventions as in :mod:`posekit._kernels`: C-contiguous inputs prepared by the Python wrappers, results written
+into ``out``, and the return value is the index of the first bad input element (or -1).
+
+Three kinds of code live here:
+
+* scalar helpers: branch-light polynomial ``sin``/``cos`` on ``[-pi/2, pi/2]`` (Taylor to degree 17/18) and
+  Cephes' rational ``atan`` (S. L. Moshier, *Methods and programs for mathematical functions*, 1989), which keep
+  the two-key slerp free of library calls on its fast path (1 ulp against ``math``);
+* second-order jets (value, first and second derivative along one parameter) of the quaternion product,
+  exponential and logarithm, which give the curves' angular velocity and acceleration analytically;
+* the per-curve build and evaluation loops, and a block-tridiagonal (3x3 blocks) Newton solver for the C2
+  rotation spline, plus a scalar Thomas solver for the natural cubic position spline.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+_jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+_QUARTER_PI = math.pi / 4
+_HALF_PI = math.pi / 2
+_PIO2_HI = 1.5707963267948966
+_PIO2_LO = 6.123233995736766e-17
+
+# Cephes atan (range [0, 0.66] after reduction): atan(x) = x + x z P(z) / Q(z), z = x^2.
+_AP0, _AP1, _AP2, _AP3, _AP4 = (
+    -8.750608600031904122785e-1,
+    -1.615753718733365076637e1,
+    -7.500855792314704667340e1,
+    -1.228866684490136173410e2,
+    -6.485021904942025371773e1,
+)
+_AQ0, _AQ1, _AQ2, _AQ3, _AQ4 = (
+    2.485846490142306297962e1,
+    1.650270098316988542046e2,
+    4.328810604912902668951e2,
+    4.853903996359136964868e2,
+    1.945506571482613964425e2,
+)
+_MOREBITS = 6.123233995736765886130e-17
+
+
+def _series(f, n):
+    return np.array([f(k) for k in range(n)], dtype=np.float64)
+
+
+# Power series in s = x^2 (ascending coefficients). sinc(x) = sin(x)/x and its first two derivatives in s.
+_SN1 = _series(lambda k: (-1) ** (k + 1) * (k + 1) / math.factorial(2 * k + 3), 12)
+_SN2 = _series(lambda k: (-1) ** (k + 2) * (k + 2) * (k + 1) / math.factorial(2 * k + 5), 12)
+# Rotation-vector Jacobian functions of s = phi^2: A = (1 - cos phi)/phi^2, B = (phi - sin phi)/phi^3,
+# E = (1 - (phi/2) cot(phi/2))/phi^2, and the derivatives A'(s), B'(s).
+_A = _series(lambda k: (-1) ** k / math.factorial(2 * k + 2), 12)
+_B = _series(lambda k: (-1) ** k / math.factorial(2 * k + 3), 12)
+_A1 = _series(lambda k: (-1) ** (k + 1) * (k + 1) / math.factorial(2 * k + 4), 12)
+_B1 = _series(lambda k: (-1) ** (k + 1) * (k + 1) / math.factorial(2 * k + 5), 12)
+# fmt: off
+_E = np.array([0.08333333333333333, 0.001388888888888889, 3.306878306878307e-05, 8.267195767195768e-07,
+               2.08767569878681e-08, 5.284190138687493e-10, 1.3382536530684679e-11, 3.3896802963225827e-13,
+               8.586062056277845e-15, 2.174868698558062e-16, 5.5090028283602295e-18])
+# log of a unit quaternion (w, v) is g(w) v with g = theta / sin(theta), w = cos(theta); series of dg/dw and
+# d2g/dw2 in theta^2 (generated with sympy from (theta cos - sin)/sin^3 and (g + 3 w g_w)/sin^2).
+_GW = np.array([-0.3333333333333333, -0.13333333333333333, -0.031746031746031744, -0.005925925925925926,
+                -0.000962000962000962, -0.00014285068253322222, -1.995261254520514e-05, -2.6657530547975617e-06,
+                -3.4437005170717757e-07, -4.332978728872515e-08, -5.337585930369606e-09, -6.461631082271668e-10,
+                -7.709330655075938e-11, -9.085008995990314e-12, -1.0593100002694766e-12])
+_GWW = np.array([0.26666666666666666, 0.17142857142857143, 0.06190476190476191, 0.01663780663780664,
+                 0.003718880326023183, 0.0007324133097942622, 0.00013153356935453108, 2.2022285402747236e-05,
+                 3.4896828587870013e-06, 5.290166198517803e-07, 7.732912818066843e-08, 1.0964845805238458e-08,
+                 1.5151532492759912e-09, 2.0478174541302912e-10, 2.7150633951779133e-11])
+# fmt: on
+_SERIES_S = 0.5  # below this s = angle^2 the series are used (closed forms lose ~eps/s there)
+
+
+# ---------------------------------------------------------------------------------------------- scalar helpers
+@_jit
+def _horner(c, x):
+    r = 0.0
+    for i in range(c.shape[0] - 1, -1, -1):
+        r = r * x + c[i]
+    return r
+
+
+@_jit
+def _sin_poly(x):
+    """sin(x) for |x| <= pi/4 (Taylor to x^17, error below 1 ulp)."""
+    z = x * x
+    p = 1.0 / 355687428096000.0
+    p = p * z - 1.0 / 1307674368000.0
+    p = p * z + 1.0 / 6227020800.0
+    p = p * z - 1.0 / 39916800.0
+    p = p * z + 1.0 / 362880.0
+    p = p * z - 1.0 / 5040.0
+    p = p * z + 1.0 / 120.0
+    p = p * z - 1.0 / 6.0
+    return x + x * z * p
+
+
+@_jit
+def _cos_poly(x):
+    """cos(x) for |x| <= pi/4 (Taylor to x^18)."""
+    z = x * x
+    p = -1.0 / 6402373705728000.0
+    p = p * z + 1.0 / 20922789888000.0
+    p = p * z - 1.0 / 87178291200.0
+    p = p * z + 1.0 / 479001600.0
+    p = p * z - 1.0 / 3628800.0
+    p = p * z + 1.0 / 40320.0
+    p = p * z - 1.0 / 720.0
+    p = p * z + 1.0 / 24.0
+    return 1.0 - 0.5 * z + z * z * p
+
+
+@_jit
+def _sin(x):
+    a = abs(x)
+    if a <= _QUARTER_PI:
+        return _sin_poly(x)
+    if a <= _HALF_PI:
+        c = _cos_poly((_PIO2_HI - a) + _PIO2_LO)
+        return c if x > 0 else -c
+    return math.sin(x)
+
+
+@_jit
+def _sin_cos(x):
+    a = abs(x)
+    if a <= _QUARTER_PI:
+        return _sin_poly(x), _cos_poly(x)
+    if a <= _HALF_PI:
+        r = (_PIO2_HI - a) + _PIO2_LO
+        s = _cos_poly(r)
+        return (s if x > 0 else -s), _sin_poly(r)
+    return math.sin(x), math.cos(x)
+
+
+@_jit
+def _atan01(x):
+    """atan(x) for 0 <= x <= 1 (Cephes)."""
+    if x > 0.66:
+        y = _QUARTER_PI
+        x = (x - 1.0) / (x + 1.0)
+        mb = 0.5 * _MOREBITS
+    else:
+        y = 0.0
+        mb = 0.0
+    z = x * x
+    p = (((_AP0 * z + _AP1) * z + _AP2) * z + _AP3) * z + _AP4
+    q = ((((z + _AQ0) * z + _AQ1) * z + _AQ2) * z + _AQ3) * z + _AQ4
+    return y + (x + x * z * p / q + mb)
+
+
+@_jit
+def _angle4(aw, ax, ay, az, bw, bx, by, bz):
+    """Angle between two unit 4-vectors, 2 atan2(|a - b|, |a + b|), accurate at both ends of [0, pi]."""
+    m = math.sqrt((aw - bw) ** 2 + (ax - bx) ** 2 + (ay - by) ** 2 + (az - bz) ** 2)
+    p = math.sqrt((aw + bw) ** 2 + (ax + bx) ** 2 + (ay + by) ** 2 + (az + bz) ** 2)
+    if m <= p:
+        return 2.0 * _atan01(m / p)
+    return 2.0 * math.atan2(m, p)
+
+
+@_jit
+def _slerp_coefs(phi, t):
+    """(sin((1-t) phi), sin(t phi)) / sin(phi): slerp weights for an arc of angle phi (0 <= phi < pi)."""
+    if t == 0.0:
+        return 1.0, 0.0
+    if t == 1.0:
+        return 0.0, 1.0
+    sp = _sin(phi)
+    if sp == 0.0:
+        return 1.0 - t, t
+    return _sin((1.0 - t) * phi) / sp, _sin(t * phi) / sp
+
+
+# ---------------------------------------------------------------------------------------------- two-key slerp
+@_jit
+def _load_unit(q, i, tiny, huge, unit_tol):
+    w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+    n2 = w * w + x * x + y * y + z * z
+    ok = n2 > tiny and n2 < huge
+    if ok and abs(n2 - 1.0) > unit_tol:
+        s = 1.0 / math.sqrt(n2)
+        w, x, y, z = w * s, x * s, y * s, z * s
+    return ok, w, x, y, z
+
+
+@_jit
+def slerp_pairs(q0, q1, t, out, tiny, huge, unit_tol):
+    bad = -1
+    for i in range(q0.shape[0]):
+        ok0, aw, ax, ay, az = _load_unit(q0, i, tiny, huge, unit_tol)
+        ok1, bw, bx, by, bz = _load_unit(q1, i, tiny, huge, unit_tol)
+        ti = t[i]
+        if not (ok0 and ok1 and abs(ti) < np.inf):
+            if bad < 0:
+                bad = i
+            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = 1.0, 0.0, 0.0, 0.0
+            continue
+        if aw * bw + ax * bx + ay * by + az * bz < 0.0:
+            bw, bx, by, bz = -bw, -bx, -by, -bz
+        c0, c1 = _slerp_coefs(_angle4(aw, ax, ay, az, bw, bx, by, bz), ti)
+        out[i, 0] = c0 * aw + c1 * bw
+        out[i, 1] = c0 * ax + c1 * bx
+        out[i, 2] = c0 * ay + c1 * by
+        out[i, 3] = c0 * az + c1 * bz
+    return bad
+
+
+@_jit
+def nlerp_pairs(q0, q1, t, out, tiny, huge, unit_tol):
+    bad = -1
+    for i in range(q0.shape[0]):
+        ok0, aw, ax, ay, az = _load_unit(q0, i, tiny, huge, unit_tol)
+        ok1, bw, bx, by, bz = _load_unit(q1, i, tiny, huge, unit_tol)
+        ti = t[i]
+        if not (ok0 and ok1 and abs(ti) < np.inf):
+            if bad < 0:
+                bad = i
+            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = 1.0, 0.0, 0.0, 0.0
+            continue
+        if aw * bw + ax * bx + ay * by + az * bz < 0.0:
+            bw, bx, by, bz = -bw, -bx, -by, -bz
+        if ti == 0.0:
+            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = aw, ax, ay, az
+            continue
+        if ti == 1.0:
+            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = bw, bx, by, bz
+            continue
+        s = 1.0 - ti
+        w, x, y, z = s * aw + ti * bw, s * ax + ti * bx, s * ay + ti * by, s * az + ti * bz
+        r = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = w * r, x * r, y * r, z * r
+    return bad
+
+
+@_jit
+def lerp_pass(q0, q1, t, out):
+    """Reference memory pass for the benchmark: reads the same data as slerp_pairs, writes q0 + t (q1 - q0)."""
+    for i in range(q0.shape[0]):
+        ti = t[i]
+        for j in range(4):
+            out[i, j] = q0[i, j] + ti * (q1[i, j] - q0[i, j])
+    return -1
+
+
+# ---------------------------------------------------------------------------------------------- tuples & jets
+@_jit
+def _qmul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+@_jit
+def _qconj(a):
+    return (a[0], -a[1], -a[2], -a[3])
+
+
+@_jit
+def _qadd(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3])
+
+
+@_jit
+def _qscale(a, s):
+    return (a[0] * s, a[1] * s, a[2] * s, a[3] * s)
+
+
+@_jit
+def _jmul(a0, a1, a2, b0, b1, b2):
+    """Product rule to second order: (a b)' = a' b + a b', (a b)'' = a'' b + 2 a' b' + a b''."""
+    c0 = _qmul(a0, b0)
+    c1 = _qadd(_qmul(a1, b0), _qmul(a0, b1))
+    c2 = _qadd(_qadd(_qmul(a2, b0), _qscale(_qmul(a1, b1), 2.0)), _qmul(a0, b2))
+    return c0, c1, c2
+
+
+@_jit
+def _sinc_fns(s):
+    """cos(x), sinc(x), d sinc/ds, d2 sinc/ds2 at s = x^2 >= 0."""
+    x = math.sqrt(s)
+    sx, cx = _sin_cos(x)
+    sn = sx / x if x > 0.0 else 1.0
+    if s < _SERIES_S:
+        sn1 = _horner(_SN1, s)
+        sn2 = _horner(_SN2, s)
+    else:
+        sn1 = (cx - sn) / (2.0 * s)
+        sn2 = (-0.5 * sn - 3.0 * sn1) / (2.0 * s)
+    return cx, sn, sn1, sn2
+
+
+@_jit
+def _jexp(v0, v1, v2):
+    """Jet of exp((0, v)) = (cos|v|, sinc|v| v) for a 3-vector jet v (value, first, second derivative)."""
+    s = v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2]
+    s1 = 2.0 * (v0[0] * v1[0] + v0[1] * v1[1] + v0[2] * v1[2])
+    s2 = 2.0 * (v1[0] * v1[0] + v1[1] * v1[1] + v1[2] * v1[2] + v0[0] * v2[0] + v0[1] * v2[1] + v0[2] * v2[2])
+    c, sn, sn1, sn2 = _sinc_fns(s)
+    c1 = -0.5 * sn
+    c2 = -0.5 * sn1
+    w0, w1, w2 = c, c1 * s1, c2 * s1 * s1 + c1 * s2
+    f0, f1, f2 = sn, sn1 * s1, sn2 * s1 * s1 + sn1 * s2
+    e0 = (w0, f0 * v0[0], f0 * v0[1], f0 * v0[2])
+    e1 = (w1, f1 * v0[0] + f0 * v1[0], f1 * v0[1] + f0 * v1[1], f1 * v0[2] + f0 * v1[2])
+    e2 = (
+        w2,
+        f2 * v0[0] + 2.0 * f1 * v1[0] + f0 * v2[0],
+        f2 * v0[1] + 2.0 * f1 * v1[1] + f0 * v2[1],
+        f2 * v0[2] + 2.0 * f1 * v1[2] + f0 * v2[2],
+    )
+    return e0, e1, e2
+
+
+@_jit
+def _jlog(x0, x1, x2):
+    """Jet of log of a unit quaternion jet: log(w, v) = g(w) v, g = theta / sin(theta), w = cos(theta)."""
+    w = x0[0]
+    n = math.sqrt(x0[1] * x0[1] + x0[2] * x0[2] + x0[3] * x0[3])
+    th = math.atan2(n, w)
+    g = th / n if n > 0.0 else 1.0
+    tau = th * th
+    if tau < _SERIES_S:
+        gw = _horner(_GW, tau)
+        gww = _horner(_GWW, tau)
+    else:
+        gw = (th * w - n) / (n * n * n)
+        gww = (g + 3.0 * w * gw) / (n * n)
+    w1, w2 = x1[0], x2[0]
+    a = gww * w1 * w1 + gw * w2
+    b = 2.0 * gw * w1
+    c = gw * w1
+    l0 = (g * x0[1], g * x0[2], g * x0[3])
+    l1 = (c * x0[1] + g * x1[1], c * x0[2] + g * x1[2], c * x0[3] + g * x1[3])
+    l2 = (
+        a * x0[1] + b * x1[1] + g * x2[1],
+        a * x0[2] + b * x1[2] + g * x2[2],
+        a * x0[3] + b * x1[3] + g * x2[3],
+    )
+    return l0, l1, l2
+
+
+@_jit
+def _write_rates(out, i, s0, s1, s2, deriv, scale):
+    """out[i] = body angular velocity 2 vec(s* s') (deriv 1) or acceleration 2 vec(s* s'') (deriv 2), times scale."""
+    if deriv == 1:
+        r = _qmul(_qconj(s0), s1)
+    else:
+        r = _qmul(_qconj(s0), s2)
+    out[i, 0] = 2.0 * scale * r[1]
+    out[i, 1] = 2.0 * scale * r[2]
+    out[i, 2] = 2.0 * scale * r[3]
+
+
+# ---------------------------------------------------------------------------------------------- intervals
+@_jit
+def _locate(times, x, k):
+    """Segment index j in [0, n-2] with times[j] <= x < times[j+1] (clamped at both ends); k is a hint."""
+    last = times.shape[0] - 2
+    if k >= 0 and times[k] <= x:
+        if x < times[k + 1]:
+            return k
+        if k + 1 <= last and x < times[k + 2]:
+            return k + 1
+    if x < times[1]:
+        return 0
+    if x >= times[last]:
+        return last
+    lo, hi = 1, last
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if times[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@_jit
+def _check_query(x, lo, hi, extrapolate):
+    if not (abs(x) < np.inf):
+        return False
+    return extrapolate or (x >= lo and x <= hi)
+
+
+# ---------------------------------------------------------------------------------------------- Slerp curve
+@_jit
+def slerp_curve(times, q, phi, lvec, x, out, deriv, extrapolate):
+    bad = -1
+    lo, hi = times[0], times[-1]
+    k = -1
+    for i in range(x.shape[0]):
+        xi = x[i]
+        if not _check_query(xi, lo, hi, extrapolate):
+            if bad < 0:
+                bad = i
+            for j in range(out.shape[1]):
+                out[i, j] = 0.0
+            continue
+        k = _locate(times, xi, k)
+        dt = times[k + 1] - times[k]
+        if deriv == 0:
+            h = (xi - times[k]) / dt
+            c0, c1 = _slerp_coefs(phi[k], h)
+            for j in range(4):
+                out[i, j] = c0 * q[k, j] + c1 * q[k + 1, j]
+        elif deriv == 1:
+            for j in range(3):
+                out[i, j] = 2.0 * lvec[k, j] / dt
+        else:
+            for j in range(3):
+                out[i, j] = 0.0
+    return bad
+
+
+# ---------------------------------------------------------------------------------------------- Squad curve
+@_jit
+def squad_curve(times, q, a, b, phi_l, lvec, phi_m, mvec, x, out, deriv, extrapolate):
+    """Segment k: S(h) = slerp(slerp(q_k, q_k+1, h), slerp(a_k, b_k, h), 2h(1-h)), without sign flips.
+
+    ``lvec[k] = log(q_k* q_k+1)``, ``mvec[k] = log(a_k* b_k)`` (angles ``phi_l``, ``phi_m``); ``b_k`` is the
+    incoming control point of key k+1.
+    """
+    bad = -1
+    lo, hi = times[0], times[-1]
+    k = -1
+    zero3 = (0.0, 0.0, 0.0)
+    for i in range(x.shape[0]):
+        xi = x[i]
+        if not _check_query(xi, lo, hi, extrapolate):
+            if bad < 0:
+                bad = i
+            for j in range(out.shape[1]):
+                out[i, j] = 0.0
+            continue
+        k = _locate(times, xi, k)
+        dt = times[k + 1] - times[k]
+        h = (xi - times[k]) / dt
+        u = 2.0 * h * (1.0 - h)
+        if deriv == 0:
+            c0, c1 = _slerp_coefs(phi_l[k], h)
+            aw = c0 * q[k, 0] + c1 * q[k + 1, 0]
+            ax = c0 * q[k, 1] + c1 * q[k + 1, 1]
+            ay = c0 * q[k, 2] + c1 * q[k + 1, 2]
+            az = c0 * q[k, 3] + c1 * q[k + 1, 3]
+            c0, c1 = _slerp_coefs(phi_m[k], h)
+            bw = c0 * a[k, 0] + c1 * b[k, 0]
+            bx = c0 * a[k, 1] + c1 * b[k, 1]
+            by = c0 * a[k, 2] + c1 * b[k, 2]
+            bz = c0 * a[k, 3] + c1 * b[k, 3]
+            c0, c1 = _slerp_coefs(_angle4(aw, ax, ay, az, bw, bx, by, bz), u)
+            out[i, 0] = c0 * aw + c1 * bw
+            out[i, 1] = c0 * ax + c1 * bx
+            out[i, 2] = c0 * ay + c1 * by
+            out[i, 3] = c0 * az + c1 * bz
+            continue
+        lv = (lvec[k, 0], lvec[k, 1], lvec[k, 2])
+        mv = (mvec[k, 0], mvec[k, 1], mvec[k, 2])
+        e0, e1, e2 = _jexp((h * lv[0], h * lv[1], h * lv[2]), lv, zero3)
+        qk = (q[k, 0], q[k, 1], q[k, 2], q[k, 3])
+        A0, A1, A2 = _qmul(qk, e0), _qmul(qk, e1), _qmul(qk, e2)
+        e0, e1, e2 = _jexp((h * mv[0], h * mv[1], h * mv[2]), mv, zero3)
+        ak = (a[k, 0], a[k, 1], a[k, 2], a[k, 3])
+        B0, B1, B2 = _qmul(ak, e0), _qmul(ak, e1), _qmul(ak, e2)
+        X0, X1, X2 = _jmul(_qconj(A0), _qconj(A1), _qconj(A2), B0, B1, B2)
+        W0, W1, W2 = _jlog(X0, X1, X2)
+        u1 = 2.0 - 4.0 * h
+        u2 = -4.0
+        V0 = (u * W0[0], u * W0[1], u * W0[2])
+        V1 = (u1 * W0[0] + u * W1[0], u1 * W0[1] + u * W1[1], u1 * W0[2] + u * W1[2])
+        V2 = (
+            u2 * W0[0] + 2.0 * u1 * W1[0] + u * W2[0],
+            u2 * W0[1] + 2.0 * u1 * W1[1] + u * W2[1],
+            u2 * W0[2] + 2.0 * u1 * W1[2] + u * W2[2],
+        )
+        e0, e1, e2 = _jexp(V0, V1, V2)
+        S0, S1, S2 = _jmul(A0, A1, A2, e0, e1, e2)
+        _write_rates(out, i, S0, S1, S2, deriv, 1.0 / dt if deriv == 1 else 1.0 / (dt * dt))
+    return bad
+
+
+# ---------------------------------------------------------------------------------------------- rotation spline
+@_jit
+def _rv_fns(s):
+    """A, B, E, A'(s), B'(s) of the rotation-vector Jacobians at s = phi^2."""
+    if s < _SERIES_S:
+        return _horner(_A, s), _horner(_B, s), _horner(_E, s), _horner(_A1, s), _horner(_B1, s)
+    phi = math.sqrt(s)
+    sp, cp = math.sin(phi), math.cos(phi)
+    sn = sp / phi
+    sn1 = (cp - sn) / (2.0 * s)
+    fa = (1.0 - cp) / s
+    fb = (1.0 - sn) / s
+    half = 0.5 * phi
+    fe = (1.0 - half * math.cos(half) / math.sin(half)) / s
+    return fa, fb, fe, (0.5 * sn - fa) / s, (-sn1 - fb) / s
+
+
+@_jit
+def _cross(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@_jit
+def _jr_mats(r, jr, jinv, kfn):
+    """Right Jacobian J_r(r) (maps d r/dt to body angular velocity), its inverse, and k1, k2, k3 of the
+    angular-acceleration term, for each rotation vector r[k]."""
+    for k in range(r.shape[0]):
+        x, y, z = r[k, 0], r[k, 1], r[k, 2]
+        s = x * x + y * y + z * z
+        fa, fb, fe, fa1, fb1 = _rv_fns(s)
+        # [r]x and [r]x^2 = r r^T - s I
+        hat = ((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0))
+        rr = (x, y, z)
+        for i in range(3):
+            for j in range(3):
+                h2 = rr[i] * rr[j] - (s if i == j else 0.0)
+                idm = 1.0 if i == j else 0.0
+                jr[k, i, j] = idm - fa * hat[i][j] + fb * h2
+                jinv[k, i, j] = idm + 0.5 * hat[i][j] + fe * h2
+        kfn[k, 0] = -2.0 * fa1
+        kfn[k, 1] = 2.0 * fb1
+        kfn[k, 2] = fb
+
+
+@_jit
+def _nonlin(r0, r1, r2, p0, p1, p2, k1, k2, k3):
+    """Angular-acceleration term (d/dt J_r(r)) rdot for rdot = p:
+    k1 (r.p)(r x p) + k2 (r.p) r x (r x p) + k3 p x (r x p)."""
+    dp = r0 * p0 + r1 * p1 + r2 * p2
+    c0, c1, c2 = _cross(r0, r1, r2, p0, p1, p2)
+    cc0, cc1, cc2 = _cross(r0, r1, r2, c0, c1, c2)
+    d0, d1, d2 = _cross(p0, p1, p2, c0, c1, c2)
+    return (
+        dp * (k1 * c0 + k2 * cc0) + k3 * d0,
+        dp * (k1 * c1 + k2 * cc1) + k3 * d1,
+        dp * (k1 * c2 + k2 * cc2) + k3 * d2,
+    )
+
+
+@_jit
+def _inv3(m, out):
+    a, b, c = m[0, 0], m[0, 1], m[0, 2]
+    d, e, f = m[1, 0], m[1, 1], m[1, 2]
+    g, h, i = m[2, 0], m[2, 1], m[2, 2]
+    A = e * i - f * h
+    B = f * g - d * i
+    C = d * h - e * g
+    det = a * A + b * B + c * C
+    r = 1.0 / det
+    out[0, 0], out[0, 1], out[0, 2] = A * r, (c * h - b * i) * r, (b * f - c * e) * r
+    out[1, 0], out[1, 1], out[1, 2] = B * r, (a * i - c * g) * r, (c * d - a * f) * r
+    out[2, 0], out[2, 1], out[2, 2] = C * r, (b * g - a * h) * r, (a * e - b * d) * r
+    return det
+
+
+@_jit
+def spline_rates(dt, r, omega, max_iter, tol):
+    """Body angular velocities ``omega`` (N, 3) at the keys of the C2 rotation spline; returns the number of
+    Newton steps taken, or -1 if ``max_iter`` steps did not reach ``tol``.
+
+    Segment k is ``q_k exp(theta_k(tau))``, ``theta_k`` the cubic Hermite polynomial (in rotation-vector space)
+    with ``theta(0) = 0``, ``theta'(0) = omega_k``, ``theta(dt_k) = r_k``, ``theta'(dt_k) = J_r(r_k)^-1 omega_k+1``.
+    Row k of the system equates the angular acceleration ``J_r theta'' + (d/dt J_r) theta'`` at both sides of
+    key k (C2); rows 0 and N-1 set it to zero at the end keys (natural spline). The system is block tridiagonal
+    with 3x3 blocks and quadratic in omega; Newton's method solves it with a block Thomas sweep per step.
+    """
+    m = r.shape[0]
+    n = m + 1
+    jr = np.empty((m, 3, 3))
+    jinv = np.empty((m, 3, 3))
+    kfn = np.empty((m, 3))
+    _jr_mats(r, jr, jinv, kfn)
+    diag = np.empty(n)
+    rhs0 = np.zeros((n, 3))
+    for k in range(n):
+        d = 0.0
+        if k >= 1:
+            d += 4.0 / dt[k - 1]
+            for j in range(3):
+                rhs0[k, j] += 6.0 * r[k - 1, j] / (dt[k - 1] * dt[k - 1])
+        if k <= m - 1:
+            d += 4.0 / dt[k]
+            for j in range(3):
+                rhs0[k, j] += 6.0 * r[k, j] / (dt[k] * dt[k])
+        diag[k] = d
+    for k in range(n):
+        for j in range(3):
+            omega[k, j] = 0.0
+    dinv = np.empty((n, 3, 3))
+    y = np.empty((n, 3))
+    dk = np.empty((3, 3))
+    wm = np.empty((3, 3))
+    delta = np.empty((n, 3))
+    for it in range(max_iter):
+        # residual F = M omega + N(omega) - b and the Jacobian's diagonal blocks
+        for k in range(n):
+            f0 = diag[k] * omega[k, 0] - rhs0[k, 0]
+            f1 = diag[k] * omega[k, 1] - rhs0[k, 1]
+            f2 = diag[k] * omega[k, 2] - rhs0[k, 2]
+            if k >= 1:
+                s = 2.0 / dt[k - 1]
+                for j in range(3):
+                    v = s * (jr[k - 1, j, 0] * omega[k - 1, 0] + jr[k - 1, j, 1] * omega[k - 1, 1]
+                             + jr[k - 1, j, 2] * omega[k - 1, 2])
+                    if j == 0:
+                        f0 += v
+                    elif j == 1:
+                        f1 += v
+                    else:
+                        f2 += v
+            if k <= m - 1:
+                s = 2.0 / dt[k]
+                for j in range(3):
+                    v = s * (jinv[k, j, 0] * omega[k + 1, 0] + jinv[k, j, 1] * omega[k + 1, 1]
+                             + jinv[k, j, 2] * omega[k + 1, 2])
+                    if j == 0:
+                        f0 += v
+                    elif j == 1:
+                        f1 += v
+                    else:
+                        f2 += v
+            for i in range(3):
+                for j in range(3):
+                    dk[i, j] = diag[k] if i == j else 0.0
+            if k >= 1:
+                c = k - 1
+                r0, r1, r2 = r[c, 0], r[c, 1], r[c, 2]
+                k1, k2, k3 = kfn[c, 0], kfn[c, 1], kfn[c, 2]
+                p0 = jinv[c, 0, 0] * omega[k, 0] + jinv[c, 0, 1] * omega[k, 1] + jinv[c, 0, 2] * omega[k, 2]
+                p1 = jinv[c, 1, 0] * omega[k, 0] + jinv[c, 1, 1] * omega[k, 1] + jinv[c, 1, 2] * omega[k, 2]
+                p2 = jinv[c, 2, 0] * omega[k, 0] + jinv[c, 2, 1] * omega[k, 1] + jinv[c, 2, 2] * omega[k, 2]
+                n0, n1, n2 = _nonlin(r0, r1, r2, p0, p1, p2, k1, k2, k3)
+                f0 += n0
+                f1 += n1
+                f2 += n2
+                # dN/dp (bilinear form B(a, b) = N-like term, derivative B(e, p) + B(p, e)); times J^-1
+                for j in range(3):
+                    e0 = 1.0 if j == 0 else 0.0
+                    e1 = 1.0 if j == 1 else 0.0
+                    e2 = 1.0 if j == 2 else 0.0
+                    rd = r0 * e0 + r1 * e1 + r2 * e2
+                    rp = r0 * p0 + r1 * p1 + r2 * p2
+                    cp0, cp1, cp2 = _cross(r0, r1, r2, p0, p1, p2)
+                    ce0, ce1, ce2 = _cross(r0, r1, r2, e0, e1, e2)
+                    ccp0, ccp1, ccp2 = _cross(r0, r1, r2, cp0, cp1, cp2)
+                    cce0, cce1, cce2 = _cross(r0, r1, r2, ce0, ce1, ce2)
+                    a0, a1, a2 = _cross(e0, e1, e2, cp0, cp1, cp2)
+                    b0, b1, b2 = _cross(p0, p1, p2, ce0, ce1, ce2)
+                    g0 = k1 * (rd * cp0 + rp * ce0) + k2 * (rd * ccp0 + rp * cce0) + k3 * (a0 + b0)
+                    g1 = k1 * (rd * cp1 + rp * ce1) + k2 * (rd * ccp1 + rp * cce1) + k3 * (a1 + b1)
+                    g2 = k1 * (rd * cp2 + rp * ce2) + k2 * (rd * ccp2 + rp * cce2) + k3 * (a2 + b2)
+                    wm[0, j], wm[1, j], wm[2, j] = g0, g1, g2
+                for i in range(3):
+                    for j in range(3):
+                        dk[i, j] += wm[i, 0] * jinv[c, 0, j] + wm[i, 1] * jinv[c, 1, j] + wm[i, 2] * jinv[c, 2, j]
+            # block Thomas, forward sweep: D'_k = D_k - L_k D'_{k-1}^-1 U_{k-1}, y_k = -F_k - L_k D'^-1 y_{k-1}
+            y0, y1, y2 = -f0, -f1, -f2
+            if k >= 1:
+                s = 2.0 / dt[k - 1]
+                su = 2.0 / dt[k - 1]
+                # W = L_k D'^-1_{k-1} with L_k = s J_r(r_{k-1})
+                for i in range(3):
+                    for j in range(3):
+                        wm[i, j] = s * (jr[k - 1, i, 0] * dinv[k - 1, 0, j] + jr[k - 1, i, 1] * dinv[k - 1, 1, j]
+                                        + jr[k - 1, i, 2] * dinv[k - 1, 2, j])
+                # U_{k-1} = su J_r^-1(r_{k-1})
+                for i in range(3):
+                    for j in range(3):
+                        dk[i, j] -= su * (wm[i, 0] * jinv[k - 1, 0, j] + wm[i, 1] * jinv[k - 1, 1, j]
+                                          + wm[i, 2] * jinv[k - 1, 2, j])
+                y0 -= wm[0, 0] * y[k - 1, 0] + wm[0, 1] * y[k - 1, 1] + wm[0, 2] * y[k - 1, 2]
+                y1 -= wm[1, 0] * y[k - 1, 0] + wm[1, 1] * y[k - 1, 1] + wm[1, 2] * y[k - 1, 2]
+                y2 -= wm[2, 0] * y[k - 1, 0] + wm[2, 1] * y[k - 1, 1] + wm[2, 2] * y[k - 1, 2]
+            y[k, 0], y[k, 1], y[k, 2] = y0, y1, y2
+            _inv3(dk, dinv[k])
+        # back substitution
+        for k in range(n - 1, -1, -1):
+            z0, z1, z2 = y[k, 0], y[k, 1], y[k, 2]
+            if k <= m - 1:
+                s = 2.0 / dt[k]
+                for i in range(3):
+                    v = s * (jinv[k, i, 0] * delta[k + 1, 0] + jinv[k, i, 1] * delta[k + 1, 1]
+                             + jinv[k, i, 2] * delta[k + 1, 2])
+                    if i == 0:
+                        z0 -= v
+                    elif i == 1:
+                        z1 -= v
+                    else:
+                        z2 -= v
+            for i in range(3):
+                delta[k, i] = dinv[k, i, 0] * z0 + dinv[k, i, 1] * z1 + dinv[k, i, 2] * z2
+        step = 0.0
+        size = 0.0
+        for k in range(n):
+            for j in range(3):
+                omega[k, j] += delta[k, j]
+                step = max(step, abs(delta[k, j]))
+                size = max(size, abs(omega[k, j]))
+        if not (step < np.inf):
+            return -1
+        if step <= tol * size:
+            return it + 1
+    return -1
+
+
+@_jit
+def spline_coefs(dt, r, omega, coef):
+    """coef[k] = (c1, c2, c3): theta_k(tau) = c1 tau + c2 tau^2 + c3 tau^3 (Hermite form, see spline_rates)."""
+    m = r.shape[0]
+    jr = np.empty((m, 3, 3))
+    jinv = np.empty((m, 3, 3))
+    kfn = np.empty((m, 3))
+    _jr_mats(r, jr, jinv, kfn)
+    for k in range(m):
+        d = dt[k]
+        for j in range(3):
+            rho = jinv[k, j, 0] * omega[k + 1, 0] + jinv[k, j, 1] * omega[k + 1, 1] + jinv[k, j, 2] * omega[k + 1, 2]
+            coef[k, 0, j] = omega[k, j]
+            coef[k, 1, j] = (3.0 * r[k, j] - 2.0 * d * omega[k, j] - d * rho) / (d * d)
+            coef[k, 2, j] = (-2.0 * r[k, j] + d * omega[k, j] + d * rho) / (d * d * d)
+
+
+@_jit
+def spline_curve(times, q, coef, x, out, deriv, extrapolate):
+    bad = -1
+    lo, hi = times[0], times[-1]
+    k = -1
+    for i in range(x.shape[0]):
+        xi = x[i]
+        if not _check_query(xi, lo, hi, extrapolate):
+            if bad < 0:
+                bad = i
+            for j in range(out.shape[1]):
+                out[i, j] = 0.0
+            continue
+        k = _locate(times, xi, k)
+        tau = xi - times[k]
+        # half the rotation vector: v = theta / 2
+        v0 = 0.5 * (((coef[k, 2, 0] * tau + coef[k, 1, 0]) * tau + coef[k, 0, 0]) * tau)
+        v1 = 0.5 * (((coef[k, 2, 1] * tau + coef[k, 1, 1]) * tau + coef[k, 0, 1]) * tau)
+        v2 = 0.5 * (((coef[k, 2, 2] * tau + coef[k, 1, 2]) * tau + coef[k, 0, 2]) * tau)
+        qk = (q[k, 0], q[k, 1], q[k, 2], q[k, 3])
+        if deriv == 0:
+            n = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+            sn, cn = _sin_cos(n)
+            f = sn / n if n > 0.0 else 1.0
+            r = _qmul(qk, (cn, f * v0, f * v1, f * v2))
+            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = r
+            continue
+        d1 = (
+            0.5 * ((3.0 * coef[k, 2, 0] * tau + 2.0 * coef[k, 1, 0]) * tau + coef[k, 0, 0]),
+            0.5 * ((3.0 * coef[k, 2, 1] * tau + 2.0 * coef[k, 1, 1]) * tau + coef[k, 0, 1]),
+            0.5 * ((3.0 * coef[k, 2, 2] * tau + 2.0 * coef[k, 1, 2]) * tau + coef[k, 0, 2]),
+        )
+        d2 = (
+            3.0 * coef[k, 2, 0] * tau + coef[k, 1, 0],
+            3.0 * coef[k, 2, 1] * tau + coef[k, 1, 1],
+            3.0 * coef[k, 2, 2] * tau + coef[k, 1, 2],
+        )
+        e0, e1, e2 = _jexp((v0, v1, v2), d1, d2)
+        _write_rates(out, i, e0, e1, e2, deriv, 1.0)
+    return bad
+
+
+# ---------------------------------------------------------------------------------------------- positions
+@_jit
+def natural_second_derivs(dt, p, m2):
+    """Second derivatives m2 (N, D) of the natural cubic spline through p (N, D) (m2[0] = m2[-1] = 0), by the
+    Thomas algorithm on  dt[k-1] m_{k-1} + 2 (dt[k-1] + dt[k]) m_k + dt[k] m_{k+1} = 6 (slope_k - slope_{k-1})."""
+    n, dim = p.shape
+    for j in range(dim):
+        m2[0, j] = 0.0
+        m2[n - 1, j] = 0.0
+    if n < 3:
+        return
+    cp = np.empty(n)
+    dp = np.empty((n, dim))
+    cp[0] = 0.0
+    for j in range(dim):
+        dp[0, j] = 0.0
+    for k in range(1, n - 1):
+        a = dt[k - 1]
+        b = 2.0 * (dt[k - 1] + dt[k])
+        c = dt[k]
+        den = b - a * cp[k - 1]
+        cp[k] = c / den
+        for j in range(dim):
+            rhs = 6.0 * ((p[k + 1, j] - p[k, j]) / dt[k] - (p[k, j] - p[k - 1, j]) / dt[k - 1])
+            dp[k, j] = (rhs - a * dp[k - 1, j]) / den
+    for k in range(n - 2, 0, -1):
+        for j in range(dim):
+            m2[k, j] = dp[k, j] - cp[k] * m2[k + 1, j]
+
+
+@_jit
+def hermite_curve(times, p, m0, m1, x, out, deriv, extrapolate):
+    """Cubic Hermite segments: p_k, p_k+1 with end tangents m0[k], m1[k] (units per second)."""
+    bad = -1
+    lo, hi = times[0], times[-1]
+    k = -1
+    dim = p.shape[1]
+    for i in range(x.shape[0]):
+        xi = x[i]
+        if not _check_query(xi, lo, hi, extrapolate):
+            if bad < 0:
+                bad = i
+            for j in range(dim):
+                out[i, j] = 0.0
+            continue
+        k = _locate(times, xi, k)
+        d = times[k + 1] - times[k]
+        s = (xi - times[k]) / d
+        if deriv == 0:
+            s2 = s * s
+            s3 = s2 * s
+            h00 = 2.0 * s3 - 3.0 * s2 + 1.0
+            h10 = s3 - 2.0 * s2 + s
+            h01 = -2.0 * s3 + 3.0 * s2
+            h11 = s3 - s2
+            for j in range(dim):
+                out[i, j] = h00 * p[k, j] + h01 * p[k + 1, j] + d * (h10 * m0[k, j] + h11 * m1[k, j])
+        elif deriv == 1:
+            s2 = s * s
+            g00 = (6.0 * s2 - 6.0 * s) / d
+            g10 = 3.0 * s2 - 4.0 * s + 1.0
+            g01 = -g00
+            g11 = 3.0 * s2 - 2.0 * s
+            for j in range(dim):
+                out[i, j] = g00 * p[k, j] + g01 * p[k + 1, j] + g10 * m0[k, j] + g11 * m1[k, j]
+        else:
+            g00 = (12.0 * s - 6.0) / (d * d)
+            g10 = (6.0 * s - 4.0) / d
+            g11 = (6.0 * s - 2.0) / d
+            for j in range(dim):
+                out[i, j] = g00 * (p[k, j] - p[k + 1, j]) + g10 * m0[k, j] + g11 * m1[k, j]
+    return bad
