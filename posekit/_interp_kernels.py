@@ -22,6 +22,7 @@ import numba as nb
 import numpy as np
 
 _jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+_inl = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
 
 _QUARTER_PI = math.pi / 4
 _HALF_PI = math.pi / 2
@@ -179,64 +180,177 @@ def _slerp_coefs(phi, t):
 
 
 # ---------------------------------------------------------------------------------------------- two-key slerp
+# The pairwise kernels work in blocks: gather a block into structure-of-arrays scratch, run a branch-free loop
+# over it (which LLVM vectorises: no calls, selects only), then scatter and fix up the rare elements that need
+# the general path (t outside [0, 1]) or are invalid. Interleaved (n, 4) loads and stores in one loop body keep
+# LLVM from vectorising, hence the three loops.
+_BLOCK = 1024
+
+
+@_inl
+def _poly_sin(x):
+    z = x * x
+    p = 1.0 / 355687428096000.0
+    p = p * z - 1.0 / 1307674368000.0
+    p = p * z + 1.0 / 6227020800.0
+    p = p * z - 1.0 / 39916800.0
+    p = p * z + 1.0 / 362880.0
+    p = p * z - 1.0 / 5040.0
+    p = p * z + 1.0 / 120.0
+    p = p * z - 1.0 / 6.0
+    return x + x * z * p
+
+
+@_inl
+def _poly_cos(x):
+    z = x * x
+    p = -1.0 / 6402373705728000.0
+    p = p * z + 1.0 / 20922789888000.0
+    p = p * z - 1.0 / 87178291200.0
+    p = p * z + 1.0 / 479001600.0
+    p = p * z - 1.0 / 3628800.0
+    p = p * z + 1.0 / 40320.0
+    p = p * z - 1.0 / 720.0
+    p = p * z + 1.0 / 24.0
+    return 1.0 - 0.5 * z + z * z * p
+
+
+@_inl
+def _atan01_sel(x):
+    """Branch-free Cephes atan on [0, 1] (the reduction is selected, not branched)."""
+    big = x > 0.66
+    xr = (x - 1.0) / (x + 1.0)
+    x = xr if big else x
+    y = _QUARTER_PI + 0.5 * _MOREBITS if big else 0.0
+    z = x * x
+    p = (((_AP0 * z + _AP1) * z + _AP2) * z + _AP3) * z + _AP4
+    q = ((((z + _AQ0) * z + _AQ1) * z + _AQ2) * z + _AQ3) * z + _AQ4
+    return y + (x + x * z * p / q)
+
+
 @_jit
-def _load_unit(q, i, tiny, huge, unit_tol):
-    w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-    n2 = w * w + x * x + y * y + z * z
-    ok = n2 > tiny and n2 < huge
-    if ok and abs(n2 - 1.0) > unit_tol:
-        s = 1.0 / math.sqrt(n2)
-        w, x, y, z = w * s, x * s, y * s, z * s
-    return ok, w, x, y, z
+def _gather(q0, q1, t, lo, m, A, B, T):
+    for i in range(m):
+        for j in range(4):
+            A[j, i] = q0[lo + i, j]
+            B[j, i] = q1[lo + i, j]
+        T[i] = t[lo + i]
+
+
+@_jit
+def _normalise_block(A, B, T, m, F, tiny, huge, unit_tol):
+    """Normalise A, B in place (columns within unit_tol of unit norm are kept bit for bit), flip B to A's
+    hemisphere; F[i] = 1 for invalid input, 2 for t outside [0, 1], else 0; returns the sign in S."""
+    for i in range(m):
+        aw, ax, ay, az = A[0, i], A[1, i], A[2, i], A[3, i]
+        bw, bx, by, bz = B[0, i], B[1, i], B[2, i], B[3, i]
+        ti = T[i]
+        n0 = aw * aw + ax * ax + ay * ay + az * az
+        n1 = bw * bw + bx * bx + by * by + bz * bz
+        s0 = 1.0 / math.sqrt(n0)
+        s0 = 1.0 if abs(n0 - 1.0) <= unit_tol else s0
+        s1 = 1.0 / math.sqrt(n1)
+        s1 = 1.0 if abs(n1 - 1.0) <= unit_tol else s1
+        s1 = math.copysign(s1, s0 * s1 * (aw * bw + ax * bx + ay * by + az * bz))
+        A[0, i], A[1, i], A[2, i], A[3, i] = aw * s0, ax * s0, ay * s0, az * s0
+        B[0, i], B[1, i], B[2, i], B[3, i] = bw * s1, bx * s1, by * s1, bz * s1
+        ok = (n0 > tiny) & (n0 < huge) & (n1 > tiny) & (n1 < huge) & (abs(ti) < np.inf)
+        inside = (ti >= 0.0) & (ti <= 1.0)
+        F[i] = 2.0 if not inside else 0.0
+        F[i] = 1.0 if not ok else F[i]
+
+
+@_jit
+def _slerp_block(A, B, T, m, C0, C1):
+    for i in range(m):
+        aw, ax, ay, az = A[0, i], A[1, i], A[2, i], A[3, i]
+        bw, bx, by, bz = B[0, i], B[1, i], B[2, i], B[3, i]
+        ti = T[i]
+        dw, dx, dy, dz = aw - bw, ax - bx, ay - by, az - bz
+        ew, ex, ey, ez = aw + bw, ax + bx, ay + by, az + bz
+        # x = tan(psi), psi = half the angle phi between the 4-vectors (psi <= pi/4 after the flip)
+        x = math.sqrt((dw * dw + dx * dx + dy * dy + dz * dz) / (ew * ew + ex * ex + ey * ey + ez * ez))
+        psi = _atan01_sel(x)
+        y1 = ti * psi
+        y0 = psi - y1
+        # sin(2y) / sin(2 psi) with sin(2 psi) = 2x / (1 + x^2)
+        r = (1.0 + x * x) / x
+        c1 = r * _poly_sin(y1) * _poly_cos(y1)
+        c0 = r * _poly_sin(y0) * _poly_cos(y0)
+        c0 = 1.0 - ti if x == 0.0 else c0
+        c1 = ti if x == 0.0 else c1
+        c0 = 1.0 if ti == 0.0 else c0
+        c1 = 0.0 if ti == 0.0 else c1
+        c0 = 0.0 if ti == 1.0 else c0
+        c1 = 1.0 if ti == 1.0 else c1
+        C0[i] = c0
+        C1[i] = c1
+
+
+@_jit
+def _nlerp_block(A, B, T, m, C0, C1):
+    for i in range(m):
+        ti = T[i]
+        s = 1.0 - ti
+        w = s * A[0, i] + ti * B[0, i]
+        x = s * A[1, i] + ti * B[1, i]
+        y = s * A[2, i] + ti * B[2, i]
+        z = s * A[3, i] + ti * B[3, i]
+        r = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+        c0 = s * r
+        c1 = ti * r
+        c0 = 1.0 if ti == 0.0 else c0
+        c1 = 0.0 if ti == 0.0 else c1
+        c0 = 0.0 if ti == 1.0 else c0
+        c1 = 1.0 if ti == 1.0 else c1
+        C0[i] = c0
+        C1[i] = c1
+
+
+@_jit
+def _pairs(q0, q1, t, out, tiny, huge, unit_tol, is_slerp):
+    n = q0.shape[0]
+    A = np.empty((4, _BLOCK))
+    B = np.empty((4, _BLOCK))
+    T = np.empty(_BLOCK)
+    F = np.empty(_BLOCK)
+    C0 = np.empty(_BLOCK)
+    C1 = np.empty(_BLOCK)
+    bad = -1
+    for lo in range(0, n, _BLOCK):
+        m = min(n - lo, _BLOCK)
+        _gather(q0, q1, t, lo, m, A, B, T)
+        _normalise_block(A, B, T, m, F, tiny, huge, unit_tol)
+        if is_slerp:
+            _slerp_block(A, B, T, m, C0, C1)
+        else:
+            _nlerp_block(A, B, T, m, C0, C1)
+        for i in range(m):
+            f = F[i]
+            if f != 0.0:
+                if f == 1.0:
+                    if bad < 0:
+                        bad = lo + i
+                    C0[i], C1[i] = 1.0, 0.0
+                    A[0, i], A[1, i], A[2, i], A[3, i] = 1.0, 0.0, 0.0, 0.0
+                elif is_slerp:  # t outside [0, 1]: general weights
+                    C0[i], C1[i] = _slerp_coefs(
+                        _angle4(A[0, i], A[1, i], A[2, i], A[3, i], B[0, i], B[1, i], B[2, i], B[3, i]), T[i]
+                    )
+            c0, c1 = C0[i], C1[i]
+            for j in range(4):
+                out[lo + i, j] = c0 * A[j, i] + c1 * B[j, i]
+    return bad
 
 
 @_jit
 def slerp_pairs(q0, q1, t, out, tiny, huge, unit_tol):
-    bad = -1
-    for i in range(q0.shape[0]):
-        ok0, aw, ax, ay, az = _load_unit(q0, i, tiny, huge, unit_tol)
-        ok1, bw, bx, by, bz = _load_unit(q1, i, tiny, huge, unit_tol)
-        ti = t[i]
-        if not (ok0 and ok1 and abs(ti) < np.inf):
-            if bad < 0:
-                bad = i
-            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = 1.0, 0.0, 0.0, 0.0
-            continue
-        if aw * bw + ax * bx + ay * by + az * bz < 0.0:
-            bw, bx, by, bz = -bw, -bx, -by, -bz
-        c0, c1 = _slerp_coefs(_angle4(aw, ax, ay, az, bw, bx, by, bz), ti)
-        out[i, 0] = c0 * aw + c1 * bw
-        out[i, 1] = c0 * ax + c1 * bx
-        out[i, 2] = c0 * ay + c1 * by
-        out[i, 3] = c0 * az + c1 * bz
-    return bad
+    return _pairs(q0, q1, t, out, tiny, huge, unit_tol, True)
 
 
 @_jit
 def nlerp_pairs(q0, q1, t, out, tiny, huge, unit_tol):
-    bad = -1
-    for i in range(q0.shape[0]):
-        ok0, aw, ax, ay, az = _load_unit(q0, i, tiny, huge, unit_tol)
-        ok1, bw, bx, by, bz = _load_unit(q1, i, tiny, huge, unit_tol)
-        ti = t[i]
-        if not (ok0 and ok1 and abs(ti) < np.inf):
-            if bad < 0:
-                bad = i
-            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = 1.0, 0.0, 0.0, 0.0
-            continue
-        if aw * bw + ax * bx + ay * by + az * bz < 0.0:
-            bw, bx, by, bz = -bw, -bx, -by, -bz
-        if ti == 0.0:
-            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = aw, ax, ay, az
-            continue
-        if ti == 1.0:
-            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = bw, bx, by, bz
-            continue
-        s = 1.0 - ti
-        w, x, y, z = s * aw + ti * bw, s * ax + ti * bx, s * ay + ti * by, s * az + ti * bz
-        r = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = w * r, x * r, y * r, z * r
-    return bad
+    return _pairs(q0, q1, t, out, tiny, huge, unit_tol, False)
 
 
 @_jit
