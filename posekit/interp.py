@@ -38,7 +38,7 @@ import numpy as np
 from . import _interp_kernels as IK
 from . import _kernels as K
 from . import quat as Q
-from ._checks import as_float_array, as_quat, as_timestamps, as_vectors, check_finite, float_dtype, where
+from ._checks import as_float_array, as_quat, as_timestamps, check_finite, float_dtype, where
 from .errors import ConvergenceError, PosekitError
 
 __all__ = ["slerp", "nlerp", "Slerp", "Squad", "RotationSpline", "PositionCurve"]
@@ -63,10 +63,13 @@ def _pairwise(kernel: Any, q0: Any, q1: Any, t: Any) -> np.ndarray:
     unit_tol = 4.5e-16 if dtype == np.float64 else 2.4e-7
     bad = kernel(fa, fb, ft, out, *Q._limits(dtype), unit_tol)
     if bad >= 0:
-        if not np.isfinite(ft[bad]):
-            raise PosekitError(f"t: contains NaN or infinity{where(batch, bad)}")
-        Q._raise_bad_quat(a, batch, bad, "q0", True)
-        Q._raise_bad_quat(b, batch, bad, "q1", True)
+        tiny, huge = Q._limits(dtype)
+        for arr, name in ((fa, "q0"), (fb, "q1")):
+            qi = arr[bad].astype(np.float64)
+            n2 = float(np.sum(qi * qi)) if np.isfinite(qi).all() else np.nan
+            if not tiny < n2 < huge:
+                Q._raise_bad_quat(np.broadcast_to(a if name == "q0" else b, batch + (4,)), batch, bad, name, True)
+        raise PosekitError(f"t: contains NaN or infinity{where(batch, bad)}")
     return out.reshape(batch + (4,))
 
 
@@ -132,7 +135,8 @@ class _KeyCurve:
         t = as_timestamps(times, "times", min_len=2)
         q = as_quat(quats, "quats")
         if q.ndim != 2 or q.shape[0] != t.shape[0]:
-            raise PosekitError(f"quats: expected shape ({t.shape[0]}, 4) to match the {t.shape[0]} times, got {q.shape}")
+            n = t.shape[0]
+            raise PosekitError(f"quats: expected shape ({n}, 4) to match the {n} times, got {q.shape}")
         q = Q._unary(K.normalize, q.astype(np.float64, copy=False), "quats", (4,))
         self.times: np.ndarray = t
         self.quats: np.ndarray = np.ascontiguousarray(Q.unwrap(q))
@@ -349,7 +353,3 @@ class PositionCurve:
             _raise_query(x, shape, bad, self.times)
         return out.reshape(shape + out.shape[1:])
 
-
-def _positions(times: Any, positions: Any, kind: str, extrapolate: bool) -> PositionCurve:
-    """Helper for :meth:`Trajectory.interpolate` (validates positions as 3-vectors)."""
-    return PositionCurve(times, as_vectors(positions, "positions"), kind, extrapolate)

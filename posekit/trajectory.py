@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from . import interp as _interp
 from . import quat as Q
 from ._checks import as_float_array, as_timestamps, check_finite
 from .errors import PosekitError
@@ -147,6 +148,53 @@ class Trajectory:
     def unwrapped(self) -> Trajectory:
         """A copy whose quaternions are sign-unwrapped along time (neighbours share a hemisphere)."""
         return self.replace(world_from_cam=Pose(Q.unwrap(self.quats), self.positions))
+
+    # ------------------------------------------------------------------ interpolation
+    _INTERP_METHODS = {"slerp": "linear", "squad": "hermite", "spline": "natural"}
+
+    def interpolate(self, query_times: Any, method: str = "squad", extrapolate: bool = False) -> Trajectory:
+        """Poses at ``query_times`` (seconds, strictly increasing), as a new ``Trajectory``.
+
+        Orientation and camera centre are interpolated separately, with curves of matching smoothness:
+
+        * ``"slerp"``: :class:`~posekit.interp.Slerp` and piecewise-linear centres (C0);
+        * ``"squad"``: :class:`~posekit.interp.Squad` and a C1 cubic Hermite with non-uniform Catmull-Rom
+          tangents ``(c_k+1 − c_k−1) / (t_k+1 − t_k−1)`` (chord slopes at the ends);
+        * ``"spline"``: :class:`~posekit.interp.RotationSpline` and the C2 natural cubic spline (C2).
+
+        The ``world_from_cam`` quaternions are sign-unwrapped first. Query times outside the trajectory's time
+        range raise unless ``extrapolate=True``. Per-frame ``covariance``, ``names`` and ``extras`` belong to the
+        original frames and are not carried over (the result has none). Needs at least two frames.
+        """
+        if method not in self._INTERP_METHODS:
+            raise PosekitError(f"method: expected one of {sorted(self._INTERP_METHODS)}, got {method!r}")
+        if len(self) < 2:
+            raise PosekitError(f"interpolate: needs a trajectory of at least 2 frames, got {len(self)}")
+        t = as_timestamps(query_times, "query_times")
+        curve_cls = {"slerp": _interp.Slerp, "squad": _interp.Squad, "spline": _interp.RotationSpline}[method]
+        rotation = curve_cls(self.timestamps, self.quats, extrapolate=extrapolate)
+        position = _interp.PositionCurve(
+            self.timestamps, self.positions, self._INTERP_METHODS[method], extrapolate=extrapolate
+        )
+        return Trajectory(t, Pose(rotation(t), position(t)))
+
+    def resample(self, fps: float, method: str = "squad") -> Trajectory:
+        """Sample at ``fps`` frames per second: times ``t_0 + k / fps`` for ``k = 0, 1, ...`` while
+        ``≤ t_last`` (a last sample within 1e-9 frame of ``t_last`` is placed on it), via :meth:`interpolate`
+        with ``method``. Covariance, names and extras are not carried over."""
+        try:
+            rate = float(fps)
+        except (TypeError, ValueError):
+            raise PosekitError(f"fps: expected a positive number of frames per second, got {fps!r}") from None
+        if isinstance(fps, bool) or not (np.isfinite(rate) and rate > 0):
+            raise PosekitError(f"fps: expected a positive finite number of frames per second, got {fps!r}")
+        if len(self) < 2:
+            raise PosekitError(f"resample: needs a trajectory of at least 2 frames, got {len(self)}")
+        t0, t1 = float(self.timestamps[0]), float(self.timestamps[-1])
+        count = int(np.floor((t1 - t0) * rate + 1e-9)) + 1
+        times = t0 + np.arange(count) / rate
+        times[-1] = min(times[-1], t1)
+        return self.interpolate(times, method=method)
 
     def __repr__(self) -> str:
         if len(self) == 0:
