@@ -479,8 +479,37 @@ def _write_rates(out, i, s0, s1, s2, deriv, scale):
 
 # ---------------------------------------------------------------------------------------------- intervals
 @_jit
-def _locate(times, x, k):
-    """Segment index j in [0, n-2] with times[j] <= x < times[j+1] (clamped at both ends); k is a hint."""
+def make_grid(times, grid):
+    """grid[b] = segment containing the bin edge t_0 + b (t_last - t_0) / (len(grid) - 1): a bucket index that
+    turns the interval search for unsorted queries into one table look-up plus a short binary search."""
+    nb_ = grid.shape[0] - 1
+    last = times.shape[0] - 2
+    t0 = times[0]
+    w = (times[-1] - t0) / nb_
+    j = 0
+    for b in range(nb_ + 1):
+        e = t0 + b * w
+        while j < last and times[j + 1] <= e:
+            j += 1
+        grid[b] = j
+
+
+@_jit
+def _bsearch(times, x, lo, hi):
+    """Largest j in [lo, hi] with times[j] <= x (assumes times[lo] <= x)."""
+    while lo < hi:
+        mid = (lo + hi + 1) >> 1
+        if times[mid] <= x:
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
+
+
+@_jit
+def _locate(times, grid, x, k):
+    """Segment index j in [0, n-2] with times[j] <= x < times[j+1] (clamped at both ends); k is a hint (the
+    previous query's segment: sorted queries cost O(1)), then the bucket grid, then a binary search."""
     last = times.shape[0] - 2
     if k >= 0 and times[k] <= x:
         if x < times[k + 1]:
@@ -491,14 +520,14 @@ def _locate(times, x, k):
         return 0
     if x >= times[last]:
         return last
-    lo, hi = 1, last
-    while hi - lo > 1:
-        mid = (lo + hi) >> 1
-        if times[mid] <= x:
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    nb_ = grid.shape[0] - 1
+    b = int((x - times[0]) * (nb_ / (times[-1] - times[0])))
+    b = min(max(b, 0), nb_ - 1)
+    lo = max(grid[b] - 1, 0)
+    hi = min(grid[b + 1] + 1, last)
+    if times[lo] <= x and (hi == last or x < times[hi + 1]):
+        return _bsearch(times, x, lo, hi)
+    return _bsearch(times, x, 1, last)
 
 
 @_jit
@@ -510,7 +539,7 @@ def _check_query(x, lo, hi, extrapolate):
 
 # ---------------------------------------------------------------------------------------------- Slerp curve
 @_jit
-def slerp_curve(times, q, phi, lvec, x, out, deriv, extrapolate):
+def slerp_curve(times, grid, q, phi, lvec, x, out, deriv, extrapolate):
     bad = -1
     lo, hi = times[0], times[-1]
     k = -1
@@ -522,7 +551,7 @@ def slerp_curve(times, q, phi, lvec, x, out, deriv, extrapolate):
             for j in range(out.shape[1]):
                 out[i, j] = 0.0
             continue
-        k = _locate(times, xi, k)
+        k = _locate(times, grid, xi, k)
         dt = times[k + 1] - times[k]
         if deriv == 0:
             h = (xi - times[k]) / dt
@@ -540,7 +569,7 @@ def slerp_curve(times, q, phi, lvec, x, out, deriv, extrapolate):
 
 # ---------------------------------------------------------------------------------------------- Squad curve
 @_jit
-def squad_curve(times, q, a, b, phi_l, lvec, phi_m, mvec, x, out, deriv, extrapolate):
+def squad_curve(times, grid, q, a, b, phi_l, lvec, phi_m, mvec, x, out, deriv, extrapolate):
     """Segment k: S(h) = slerp(slerp(q_k, q_k+1, h), slerp(a_k, b_k, h), 2h(1-h)), without sign flips.
 
     ``lvec[k] = log(q_k* q_k+1)``, ``mvec[k] = log(a_k* b_k)`` (angles ``phi_l``, ``phi_m``); ``b_k`` is the
@@ -558,7 +587,7 @@ def squad_curve(times, q, a, b, phi_l, lvec, phi_m, mvec, x, out, deriv, extrapo
             for j in range(out.shape[1]):
                 out[i, j] = 0.0
             continue
-        k = _locate(times, xi, k)
+        k = _locate(times, grid, xi, k)
         dt = times[k + 1] - times[k]
         h = (xi - times[k]) / dt
         u = 2.0 * h * (1.0 - h)
@@ -717,6 +746,7 @@ def spline_rates(dt, r, omega, max_iter, tol):
     dk = np.empty((3, 3))
     wm = np.empty((3, 3))
     delta = np.empty((n, 3))
+    prev = np.inf
     for it in range(max_iter):
         # residual F = M omega + N(omega) - b and the Jacobian's diagonal blocks
         for k in range(n):
@@ -826,6 +856,11 @@ def spline_rates(dt, r, omega, max_iter, tol):
             return -1
         if step <= tol * size:
             return it + 1
+        # stagnation at the rounding level (keys whose spacing spans many orders of magnitude): Newton's
+        # quadratic convergence has stopped, and the remaining steps are noise
+        if it >= 3 and step >= 0.5 * prev and step <= 1e-10 * size:
+            return it + 1
+        prev = step
     return -1
 
 
@@ -847,7 +882,7 @@ def spline_coefs(dt, r, omega, coef):
 
 
 @_jit
-def spline_curve(times, q, coef, x, out, deriv, extrapolate):
+def spline_curve(times, grid, q, coef, x, out, deriv, extrapolate):
     bad = -1
     lo, hi = times[0], times[-1]
     k = -1
@@ -859,7 +894,7 @@ def spline_curve(times, q, coef, x, out, deriv, extrapolate):
             for j in range(out.shape[1]):
                 out[i, j] = 0.0
             continue
-        k = _locate(times, xi, k)
+        k = _locate(times, grid, xi, k)
         tau = xi - times[k]
         # half the rotation vector: v = theta / 2
         v0 = 0.5 * (((coef[k, 2, 0] * tau + coef[k, 1, 0]) * tau + coef[k, 0, 0]) * tau)
@@ -919,7 +954,7 @@ def natural_second_derivs(dt, p, m2):
 
 
 @_jit
-def hermite_curve(times, p, m0, m1, x, out, deriv, extrapolate):
+def hermite_curve(times, grid, p, m0, m1, x, out, deriv, extrapolate):
     """Cubic Hermite segments: p_k, p_k+1 with end tangents m0[k], m1[k] (units per second)."""
     bad = -1
     lo, hi = times[0], times[-1]
@@ -933,7 +968,7 @@ def hermite_curve(times, p, m0, m1, x, out, deriv, extrapolate):
             for j in range(dim):
                 out[i, j] = 0.0
             continue
-        k = _locate(times, xi, k)
+        k = _locate(times, grid, xi, k)
         d = times[k + 1] - times[k]
         s = (xi - times[k]) / d
         if deriv == 0:

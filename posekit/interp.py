@@ -126,6 +126,13 @@ def _raise_query(x: np.ndarray, shape: tuple[int, ...], bad: int, times: np.ndar
     )
 
 
+def _grid(times: np.ndarray) -> np.ndarray:
+    """Bucket index for the interval search: one bin per segment, uniform over the key range."""
+    grid = np.empty(times.shape[0], dtype=np.int64)
+    IK.make_grid(times, grid)
+    return grid
+
+
 class _KeyCurve:
     """Shared validation and evaluation plumbing of the key-frame curves."""
 
@@ -145,6 +152,7 @@ class _KeyCurve:
         rel = Q.multiply(Q.conjugate(self.quats[:-1]), self.quats[1:])
         self._log = np.ascontiguousarray(Q.log(rel)[:, 1:])
         self._dt = np.diff(t)
+        self._grid = _grid(t)
 
     def __call__(self, query_times: Any, derivative: int = 0) -> np.ndarray:
         """Evaluate at ``query_times`` (any shape, seconds).
@@ -193,7 +201,9 @@ class Slerp(_KeyCurve):
         self._phi = np.ascontiguousarray(np.linalg.norm(self._log, axis=1))
 
     def _evaluate(self, x: np.ndarray, out: np.ndarray, derivative: int) -> int:
-        return IK.slerp_curve(self.times, self.quats, self._phi, self._log, x, out, derivative, self.extrapolate)
+        return IK.slerp_curve(
+            self.times, self._grid, self.quats, self._phi, self._log, x, out, derivative, self.extrapolate
+        )
 
 
 class Squad(_KeyCurve):
@@ -253,7 +263,7 @@ class Squad(_KeyCurve):
 
     def _evaluate(self, x: np.ndarray, out: np.ndarray, derivative: int) -> int:
         return IK.squad_curve(
-            self.times, self.quats, self._a, self._b, self._phi_l, self._log, self._phi_m, self._m, x, out,
+            self.times, self._grid, self.quats, self._a, self._b, self._phi_l, self._log, self._phi_m, self._m, x, out,
             derivative, self.extrapolate,
         )
 
@@ -269,8 +279,9 @@ class RotationSpline(_KeyCurve):
     ``α = J_r(θ) θ'' + (d/dt J_r(θ)) θ'``; requiring it to agree at both sides of every interior key, and to
     vanish at the first and last key, gives one block-tridiagonal equation (3x3 blocks) per key, quadratic in
     the ``ω``. It is solved by Newton's method with a block Thomas sweep per step (O(N) time and memory, no dense
-    matrix), to a relative step of ``1e-13``; :class:`~posekit.errors.ConvergenceError` if 50 steps do not get
-    there (only seen for keys a half turn apart at strongly varying spacing).
+    matrix), to a relative step of ``1e-13``; :class:`~posekit.errors.ConvergenceError` if ``max_iter`` steps do
+    not get there (seen only for absurd input, such as keys a large turn apart within a nanosecond next to keys
+    seconds apart: the equations then have no moderate solution).
 
     Passes through the keys (exactly at key times), C2 in time; keys on one geodesic at constant angular speed
     give slerp. ``derivative=1`` and ``2`` are analytic (rad/s, rad/s², body frame). Attributes ``times``,
@@ -292,7 +303,7 @@ class RotationSpline(_KeyCurve):
         IK.spline_coefs(self._dt, r, omega, self._coef)
 
     def _evaluate(self, x: np.ndarray, out: np.ndarray, derivative: int) -> int:
-        return IK.spline_curve(self.times, self.quats, self._coef, x, out, derivative, self.extrapolate)
+        return IK.spline_curve(self.times, self._grid, self.quats, self._coef, x, out, derivative, self.extrapolate)
 
 
 # ---------------------------------------------------------------------------------------------- positions
@@ -326,6 +337,7 @@ class PositionCurve:
         self.points = np.ascontiguousarray(p)
         self.kind = kind
         self.extrapolate = bool(extrapolate)
+        self._grid = _grid(t)
         dt = np.diff(t)
         chord = np.diff(p, axis=0) / dt[:, None]
         if kind == "linear":
@@ -348,7 +360,7 @@ class PositionCurve:
         d = _check_derivative(derivative, (0, 1, 2))
         x, shape = _queries(query_times)
         out = np.empty((x.shape[0], self.points.shape[1]))
-        bad = IK.hermite_curve(self.times, self.points, self._m0, self._m1, x, out, d, self.extrapolate)
+        bad = IK.hermite_curve(self.times, self._grid, self.points, self._m0, self._m1, x, out, d, self.extrapolate)
         if bad >= 0:
             _raise_query(x, shape, bad, self.times)
         return out.reshape(shape + out.shape[1:])

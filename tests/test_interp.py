@@ -234,6 +234,28 @@ def test_curve_query_shapes(cls):
     np.testing.assert_array_equal(curve(x)[1, 2], curve(x[1, 2]))
 
 
+@pytest.mark.parametrize("cls", CURVES + [PositionCurve])
+def test_unsorted_and_clustered_queries(cls):
+    """The interval search (hint, bucket grid, binary search) gives the same segment for any query order, also
+    for strongly clustered key times; checked against numpy's searchsorted."""
+    rng = np.random.default_rng(14)
+    n = 300
+    times = np.cumsum(rng.exponential(1.0, n) ** 4 + 1e-6)
+    times[100:110] = times[99] + 1e-9 * np.arange(1, 11)  # a tight cluster
+    times[110:] += times[109] - times[110] + 0.5
+    u = 20 * times / times[-1]  # a smooth motion sampled at these times
+    q = Q.from_rotvec(np.stack([np.sin(0.3 * u), np.cos(0.2 * u), 0.1 * u], axis=1))
+    curve = cls(times, q if cls is not PositionCurve else rng.normal(size=(n, 3)))
+    x = np.concatenate([times, rng.uniform(times[0], times[-1], 3000), times[95:115] + 1e-10])
+    perm = rng.permutation(x.size)
+    ref = curve(np.sort(x))[np.argsort(np.argsort(x))]
+    np.testing.assert_array_equal(curve(x[perm]), ref[perm])
+    np.testing.assert_array_equal(curve(x), ref)
+    if cls is Slerp:  # the segment found is numpy's (right-continuous) interval: piecewise rate
+        k = np.clip(np.searchsorted(times, x, side="right") - 1, 0, n - 2)
+        np.testing.assert_allclose(curve(x, derivative=1), 2 * curve._log[k] / np.diff(times)[k][:, None], rtol=1e-15)
+
+
 @pytest.mark.parametrize("cls", CURVES)
 @pytest.mark.parametrize("jitter", [0.0, 0.6])
 def test_curve_derivatives_match_finite_differences(cls, jitter):
