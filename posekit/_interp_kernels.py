@@ -507,15 +507,11 @@ def _bsearch(times, x, lo, hi):
 
 
 @_jit
-def _locate(times, grid, x, k):
-    """Segment index j in [0, n-2] with times[j] <= x < times[j+1] (clamped at both ends); k is a hint (the
-    previous query's segment: sorted queries cost O(1)), then the bucket grid, then a binary search."""
+def _locate(times, grid, x):
+    """Segment index j in [0, n-2] with times[j] <= x < times[j+1] (clamped at both ends): the bucket grid, then
+    a binary search over the few segments of the bucket. No state is carried from one query to the next, so
+    the searches of successive queries overlap in the CPU (what matters for unsorted queries)."""
     last = times.shape[0] - 2
-    if k >= 0 and times[k] <= x:
-        if x < times[k + 1]:
-            return k
-        if k + 1 <= last and x < times[k + 2]:
-            return k + 1
     if x < times[1]:
         return 0
     if x >= times[last]:
@@ -551,7 +547,7 @@ def slerp_curve(times, grid, q, phi, lvec, x, out, deriv, extrapolate):
             for j in range(out.shape[1]):
                 out[i, j] = 0.0
             continue
-        k = _locate(times, grid, xi, k)
+        k = _locate(times, grid, xi)
         dt = times[k + 1] - times[k]
         if deriv == 0:
             h = (xi - times[k]) / dt
@@ -568,68 +564,107 @@ def slerp_curve(times, grid, q, phi, lvec, x, out, deriv, extrapolate):
 
 
 # ---------------------------------------------------------------------------------------------- Squad curve
+_QBLOCK = 256
+
+
 @_jit
-def squad_curve(times, grid, q, a, b, phi_l, lvec, phi_m, mvec, x, out, deriv, extrapolate):
+def _blocked_locate(times, grid, x, lo, m, lo_t, hi_t, extrapolate, K):
+    """K[i] = segment of query x[lo + i], or -1 for an invalid one; returns the first invalid index or -1."""
+    bad = -1
+    for i in range(m):
+        xi = x[lo + i]
+        if _check_query(xi, lo_t, hi_t, extrapolate):
+            K[i] = _locate(times, grid, xi)
+        else:
+            K[i] = -1
+            if bad < 0:
+                bad = lo + i
+    return bad
+
+
+@_jit
+def _gather_rows(seg, K, m, buf):
+    for i in range(m):
+        k = K[i]
+        if k >= 0:
+            for j in range(seg.shape[1]):
+                buf[i, j] = seg[k, j]
+
+
+@_jit
+def _squad_one(buf, row, xi, out, i, deriv):
+    r = buf[row]
+    dt = r[25]
+    h = (xi - r[24]) / dt
+    u = 2.0 * h * (1.0 - h)
+    if deriv == 0:
+        c0, c1 = _slerp_coefs(r[16], h)
+        aw = c0 * r[0] + c1 * r[4]
+        ax = c0 * r[1] + c1 * r[5]
+        ay = c0 * r[2] + c1 * r[6]
+        az = c0 * r[3] + c1 * r[7]
+        c0, c1 = _slerp_coefs(r[17], h)
+        bw = c0 * r[8] + c1 * r[12]
+        bx = c0 * r[9] + c1 * r[13]
+        by = c0 * r[10] + c1 * r[14]
+        bz = c0 * r[11] + c1 * r[15]
+        c0, c1 = _slerp_coefs(_angle4(aw, ax, ay, az, bw, bx, by, bz), u)
+        out[i, 0] = c0 * aw + c1 * bw
+        out[i, 1] = c0 * ax + c1 * bx
+        out[i, 2] = c0 * ay + c1 * by
+        out[i, 3] = c0 * az + c1 * bz
+        return
+    zero3 = (0.0, 0.0, 0.0)
+    lv = (r[18], r[19], r[20])
+    mv = (r[21], r[22], r[23])
+    e0, e1, e2 = _jexp((h * lv[0], h * lv[1], h * lv[2]), lv, zero3)
+    qk = (r[0], r[1], r[2], r[3])
+    A0, A1, A2 = _qmul(qk, e0), _qmul(qk, e1), _qmul(qk, e2)
+    e0, e1, e2 = _jexp((h * mv[0], h * mv[1], h * mv[2]), mv, zero3)
+    ak = (r[8], r[9], r[10], r[11])
+    B0, B1, B2 = _qmul(ak, e0), _qmul(ak, e1), _qmul(ak, e2)
+    X0, X1, X2 = _jmul(_qconj(A0), _qconj(A1), _qconj(A2), B0, B1, B2)
+    W0, W1, W2 = _jlog(X0, X1, X2)
+    u1 = 2.0 - 4.0 * h
+    u2 = -4.0
+    V0 = (u * W0[0], u * W0[1], u * W0[2])
+    V1 = (u1 * W0[0] + u * W1[0], u1 * W0[1] + u * W1[1], u1 * W0[2] + u * W1[2])
+    V2 = (
+        u2 * W0[0] + 2.0 * u1 * W1[0] + u * W2[0],
+        u2 * W0[1] + 2.0 * u1 * W1[1] + u * W2[1],
+        u2 * W0[2] + 2.0 * u1 * W1[2] + u * W2[2],
+    )
+    e0, e1, e2 = _jexp(V0, V1, V2)
+    S0, S1, S2 = _jmul(A0, A1, A2, e0, e1, e2)
+    _write_rates(out, i, S0, S1, S2, deriv, 1.0 / dt if deriv == 1 else 1.0 / (dt * dt))
+
+
+@_jit
+def squad_curve(times, grid, seg, x, out, deriv, extrapolate):
     """Segment k: S(h) = slerp(slerp(q_k, q_k+1, h), slerp(a_k, b_k, h), 2h(1-h)), without sign flips.
 
-    ``lvec[k] = log(q_k* q_k+1)``, ``mvec[k] = log(a_k* b_k)`` (angles ``phi_l``, ``phi_m``); ``b_k`` is the
-    incoming control point of key k+1.
+    ``seg[k]`` packs one record per segment: ``q_k (0:4), q_k+1 (4:8), a_k (8:12), b_k (12:16), phi_l (16),
+    phi_m (17), L (18:21), M (21:24), t_k (24), dt_k (25)`` with ``L = log(q_k* q_k+1)``, ``M = log(a_k* b_k)``
+    and their norms; ``b_k`` is the incoming control point of key k+1. Queries go in blocks: locate all,
+    gather their records (independent loads that overlap), then evaluate from the gathered copy.
     """
     bad = -1
-    lo, hi = times[0], times[-1]
-    k = -1
-    zero3 = (0.0, 0.0, 0.0)
-    for i in range(x.shape[0]):
-        xi = x[i]
-        if not _check_query(xi, lo, hi, extrapolate):
-            if bad < 0:
-                bad = i
-            for j in range(out.shape[1]):
-                out[i, j] = 0.0
-            continue
-        k = _locate(times, grid, xi, k)
-        dt = times[k + 1] - times[k]
-        h = (xi - times[k]) / dt
-        u = 2.0 * h * (1.0 - h)
-        if deriv == 0:
-            c0, c1 = _slerp_coefs(phi_l[k], h)
-            aw = c0 * q[k, 0] + c1 * q[k + 1, 0]
-            ax = c0 * q[k, 1] + c1 * q[k + 1, 1]
-            ay = c0 * q[k, 2] + c1 * q[k + 1, 2]
-            az = c0 * q[k, 3] + c1 * q[k + 1, 3]
-            c0, c1 = _slerp_coefs(phi_m[k], h)
-            bw = c0 * a[k, 0] + c1 * b[k, 0]
-            bx = c0 * a[k, 1] + c1 * b[k, 1]
-            by = c0 * a[k, 2] + c1 * b[k, 2]
-            bz = c0 * a[k, 3] + c1 * b[k, 3]
-            c0, c1 = _slerp_coefs(_angle4(aw, ax, ay, az, bw, bx, by, bz), u)
-            out[i, 0] = c0 * aw + c1 * bw
-            out[i, 1] = c0 * ax + c1 * bx
-            out[i, 2] = c0 * ay + c1 * by
-            out[i, 3] = c0 * az + c1 * bz
-            continue
-        lv = (lvec[k, 0], lvec[k, 1], lvec[k, 2])
-        mv = (mvec[k, 0], mvec[k, 1], mvec[k, 2])
-        e0, e1, e2 = _jexp((h * lv[0], h * lv[1], h * lv[2]), lv, zero3)
-        qk = (q[k, 0], q[k, 1], q[k, 2], q[k, 3])
-        A0, A1, A2 = _qmul(qk, e0), _qmul(qk, e1), _qmul(qk, e2)
-        e0, e1, e2 = _jexp((h * mv[0], h * mv[1], h * mv[2]), mv, zero3)
-        ak = (a[k, 0], a[k, 1], a[k, 2], a[k, 3])
-        B0, B1, B2 = _qmul(ak, e0), _qmul(ak, e1), _qmul(ak, e2)
-        X0, X1, X2 = _jmul(_qconj(A0), _qconj(A1), _qconj(A2), B0, B1, B2)
-        W0, W1, W2 = _jlog(X0, X1, X2)
-        u1 = 2.0 - 4.0 * h
-        u2 = -4.0
-        V0 = (u * W0[0], u * W0[1], u * W0[2])
-        V1 = (u1 * W0[0] + u * W1[0], u1 * W0[1] + u * W1[1], u1 * W0[2] + u * W1[2])
-        V2 = (
-            u2 * W0[0] + 2.0 * u1 * W1[0] + u * W2[0],
-            u2 * W0[1] + 2.0 * u1 * W1[1] + u * W2[1],
-            u2 * W0[2] + 2.0 * u1 * W1[2] + u * W2[2],
-        )
-        e0, e1, e2 = _jexp(V0, V1, V2)
-        S0, S1, S2 = _jmul(A0, A1, A2, e0, e1, e2)
-        _write_rates(out, i, S0, S1, S2, deriv, 1.0 / dt if deriv == 1 else 1.0 / (dt * dt))
+    n = x.shape[0]
+    K = np.empty(_QBLOCK, dtype=np.int64)
+    buf = np.empty((_QBLOCK, seg.shape[1]))
+    lo_t, hi_t = times[0], times[-1]
+    for lo in range(0, n, _QBLOCK):
+        m = min(n - lo, _QBLOCK)
+        b = _blocked_locate(times, grid, x, lo, m, lo_t, hi_t, extrapolate, K)
+        if bad < 0:
+            bad = b
+        _gather_rows(seg, K, m, buf)
+        for i in range(m):
+            if K[i] < 0:
+                for j in range(out.shape[1]):
+                    out[lo + i, j] = 0.0
+            else:
+                _squad_one(buf, i, x[lo + i], out, lo + i, deriv)
     return bad
 
 
@@ -894,7 +929,7 @@ def spline_curve(times, grid, q, coef, x, out, deriv, extrapolate):
             for j in range(out.shape[1]):
                 out[i, j] = 0.0
             continue
-        k = _locate(times, grid, xi, k)
+        k = _locate(times, grid, xi)
         tau = xi - times[k]
         # half the rotation vector: v = theta / 2
         v0 = 0.5 * (((coef[k, 2, 0] * tau + coef[k, 1, 0]) * tau + coef[k, 0, 0]) * tau)
@@ -968,7 +1003,7 @@ def hermite_curve(times, grid, p, m0, m1, x, out, deriv, extrapolate):
             for j in range(dim):
                 out[i, j] = 0.0
             continue
-        k = _locate(times, grid, xi, k)
+        k = _locate(times, grid, xi)
         d = times[k + 1] - times[k]
         s = (xi - times[k]) / d
         if deriv == 0:

@@ -255,17 +255,21 @@ class Squad(_KeyCurve):
         self.b = Q.multiply(self.quats, Q.exp(pure))
         self.a[0] = self.quats[0]
         self.b[-1] = self.quats[-1]
-        self._a = np.ascontiguousarray(self.a[:-1])
-        self._b = np.ascontiguousarray(self.b[1:])
-        self._m = np.ascontiguousarray(Q.log(Q.multiply(Q.conjugate(self._a), self._b))[:, 1:])
-        self._phi_l = np.ascontiguousarray(np.linalg.norm(self._log, axis=1))
-        self._phi_m = np.ascontiguousarray(np.linalg.norm(self._m, axis=1))
+        a_out, b_in = self.a[:-1], self.b[1:]
+        m = Q.log(Q.multiply(Q.conjugate(a_out), b_in))[:, 1:]
+        self._seg = np.ascontiguousarray(
+            np.concatenate(
+                [
+                    self.quats[:-1], self.quats[1:], a_out, b_in,
+                    np.linalg.norm(self._log, axis=1)[:, None], np.linalg.norm(m, axis=1)[:, None], self._log, m,
+                    self.times[:-1, None], self._dt[:, None],
+                ],
+                axis=1,
+            )
+        )
 
     def _evaluate(self, x: np.ndarray, out: np.ndarray, derivative: int) -> int:
-        return IK.squad_curve(
-            self.times, self._grid, self.quats, self._a, self._b, self._phi_l, self._log, self._phi_m, self._m, x, out,
-            derivative, self.extrapolate,
-        )
+        return IK.squad_curve(self.times, self._grid, self._seg, x, out, derivative, self.extrapolate)
 
 
 class RotationSpline(_KeyCurve):
