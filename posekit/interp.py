@@ -25,8 +25,9 @@ Positions
     :class:`PositionCurve` gives the matching curves for points (linear, C1 cubic Hermite, C2 natural cubic
     spline); :meth:`posekit.trajectory.Trajectory.interpolate` combines both.
 
-Evaluation loops are numba kernels (:mod:`posekit._interp_kernels`) with an O(1) interval search for sorted
-queries (binary search otherwise).
+Evaluation loops are numba kernels (:mod:`posekit._interp_kernels`); the interval of each query is found with a
+bucket grid over the key range (one bin per segment) and a binary search inside the bucket, so queries need not
+be sorted (sorted ones are faster: their data stays in cache).
 """
 
 from __future__ import annotations

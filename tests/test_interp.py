@@ -221,6 +221,27 @@ def test_curves_pass_through_keys(cls, jitter):
     np.testing.assert_allclose(np.linalg.norm(curve(x), axis=-1), 1.0, atol=1e-14)
 
 
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(2, 12),
+    jitter=st.floats(0.0, 0.9),
+    step=st.floats(1e-6, 2.5),
+    which=st.sampled_from(CURVES),
+)
+def test_curves_hypothesis(seed, n, jitter, step, which):
+    rng = np.random.default_rng(seed)
+    times, q = random_keys(rng, n, jitter, step)
+    curve = which(times, q)
+    assert same_rotation(curve(times), q, 1e-12)
+    x = np.linspace(times[0], times[-1], 97)
+    out = curve(x)
+    assert np.all(np.abs(np.linalg.norm(out, axis=-1) - 1.0) < 1e-14)
+    assert np.isfinite(curve(x, derivative=1)).all() and np.isfinite(curve(x, derivative=2)).all()
+    if n == 2:  # two keys: every curve is the slerp between them
+        np.testing.assert_allclose(out, Slerp(times, q)(x), atol=1e-12)
+
+
 @pytest.mark.parametrize("cls", CURVES)
 def test_curve_query_shapes(cls):
     rng = np.random.default_rng(11)
