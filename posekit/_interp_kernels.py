@@ -744,15 +744,79 @@ def _inv3(m, out):
 
 
 @_jit
-def spline_rates(dt, r, omega, max_iter, tol):
+def _spline_residual(dt, r, jr, jinv, kfn, diag, rhs0, omega, F):
+    """F = M omega + N(omega) - b (see spline_rates); returns |F|^2."""
+    n = omega.shape[0]
+    m = n - 1
+    total = 0.0
+    for k in range(n):
+        f0 = diag[k] * omega[k, 0] - rhs0[k, 0]
+        f1 = diag[k] * omega[k, 1] - rhs0[k, 1]
+        f2 = diag[k] * omega[k, 2] - rhs0[k, 2]
+        if k >= 1:
+            c = k - 1
+            s = 2.0 / dt[c]
+            f0 += s * (jr[c, 0, 0] * omega[c, 0] + jr[c, 0, 1] * omega[c, 1] + jr[c, 0, 2] * omega[c, 2])
+            f1 += s * (jr[c, 1, 0] * omega[c, 0] + jr[c, 1, 1] * omega[c, 1] + jr[c, 1, 2] * omega[c, 2])
+            f2 += s * (jr[c, 2, 0] * omega[c, 0] + jr[c, 2, 1] * omega[c, 1] + jr[c, 2, 2] * omega[c, 2])
+            p0 = jinv[c, 0, 0] * omega[k, 0] + jinv[c, 0, 1] * omega[k, 1] + jinv[c, 0, 2] * omega[k, 2]
+            p1 = jinv[c, 1, 0] * omega[k, 0] + jinv[c, 1, 1] * omega[k, 1] + jinv[c, 1, 2] * omega[k, 2]
+            p2 = jinv[c, 2, 0] * omega[k, 0] + jinv[c, 2, 1] * omega[k, 1] + jinv[c, 2, 2] * omega[k, 2]
+            n0, n1, n2 = _nonlin(r[c, 0], r[c, 1], r[c, 2], p0, p1, p2, kfn[c, 0], kfn[c, 1], kfn[c, 2])
+            f0 += n0
+            f1 += n1
+            f2 += n2
+        if k <= m - 1:
+            s = 2.0 / dt[k]
+            j = k + 1
+            f0 += s * (jinv[k, 0, 0] * omega[j, 0] + jinv[k, 0, 1] * omega[j, 1] + jinv[k, 0, 2] * omega[j, 2])
+            f1 += s * (jinv[k, 1, 0] * omega[j, 0] + jinv[k, 1, 1] * omega[j, 1] + jinv[k, 1, 2] * omega[j, 2])
+            f2 += s * (jinv[k, 2, 0] * omega[j, 0] + jinv[k, 2, 1] * omega[j, 1] + jinv[k, 2, 2] * omega[j, 2])
+        F[k, 0], F[k, 1], F[k, 2] = f0, f1, f2
+        total += f0 * f0 + f1 * f1 + f2 * f2
+    return total
+
+
+@_jit
+def _nonlin_jacobian(r0, r1, r2, p0, p1, p2, k1, k2, k3, jinv_c, out):
+    """out = (dN/dp)(r, p) @ J_r(r)^-1: the Newton diagonal-block term of row k (p = J_r^-1 omega_k)."""
+    g = np.empty((3, 3))
+    rp = r0 * p0 + r1 * p1 + r2 * p2
+    cp0, cp1, cp2 = _cross(r0, r1, r2, p0, p1, p2)
+    ccp0, ccp1, ccp2 = _cross(r0, r1, r2, cp0, cp1, cp2)
+    for j in range(3):
+        e0 = 1.0 if j == 0 else 0.0
+        e1 = 1.0 if j == 1 else 0.0
+        e2 = 1.0 if j == 2 else 0.0
+        rd = r0 * e0 + r1 * e1 + r2 * e2
+        ce0, ce1, ce2 = _cross(r0, r1, r2, e0, e1, e2)
+        cce0, cce1, cce2 = _cross(r0, r1, r2, ce0, ce1, ce2)
+        a0, a1, a2 = _cross(e0, e1, e2, cp0, cp1, cp2)
+        b0, b1, b2 = _cross(p0, p1, p2, ce0, ce1, ce2)
+        g[0, j] = k1 * (rd * cp0 + rp * ce0) + k2 * (rd * ccp0 + rp * cce0) + k3 * (a0 + b0)
+        g[1, j] = k1 * (rd * cp1 + rp * ce1) + k2 * (rd * ccp1 + rp * cce1) + k3 * (a1 + b1)
+        g[2, j] = k1 * (rd * cp2 + rp * ce2) + k2 * (rd * ccp2 + rp * cce2) + k3 * (a2 + b2)
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = g[i, 0] * jinv_c[0, j] + g[i, 1] * jinv_c[1, j] + g[i, 2] * jinv_c[2, j]
+
+
+@_jit
+def spline_rates(dt, r, omega, max_iter, tol, damped):
     """Body angular velocities ``omega`` (N, 3) at the keys of the C2 rotation spline; returns the number of
     Newton steps taken, or -1 if ``max_iter`` steps did not reach ``tol``.
 
     Segment k is ``q_k exp(theta_k(tau))``, ``theta_k`` the cubic Hermite polynomial (in rotation-vector space)
     with ``theta(0) = 0``, ``theta'(0) = omega_k``, ``theta(dt_k) = r_k``, ``theta'(dt_k) = J_r(r_k)^-1 omega_k+1``.
     Row k of the system equates the angular acceleration ``J_r theta'' + (d/dt J_r) theta'`` at both sides of
-    key k (C2); rows 0 and N-1 set it to zero at the end keys (natural spline). The system is block tridiagonal
-    with 3x3 blocks and quadratic in omega; Newton's method solves it with a block Thomas sweep per step.
+    key k (C2); rows 0 and N-1 set it to zero at the end keys (natural spline):
+
+        (2/dt_k-1) J_r(r_k-1) w_k-1 + 4 (1/dt_k-1 + 1/dt_k) w_k + (2/dt_k) J_r(r_k)^-1 w_k+1
+            = 6 r_k-1 / dt_k-1^2 + 6 r_k / dt_k^2 - N(r_k-1, J_r(r_k-1)^-1 w_k)
+
+    (terms with a missing neighbour dropped). The system is block tridiagonal with 3x3 blocks and quadratic in
+    omega (N depends on w_k only); Newton's method with one block Thomas sweep per step solves it, plain or
+    (``damped``) halving each step until |F| decreases.
     """
     m = r.shape[0]
     n = m + 1
@@ -776,123 +840,88 @@ def spline_rates(dt, r, omega, max_iter, tol):
     for k in range(n):
         for j in range(3):
             omega[k, j] = 0.0
+    F = np.empty((n, 3))
+    trial = np.empty((n, 3))
     dinv = np.empty((n, 3, 3))
     y = np.empty((n, 3))
     dk = np.empty((3, 3))
     wm = np.empty((3, 3))
     delta = np.empty((n, 3))
+    fnorm = _spline_residual(dt, r, jr, jinv, kfn, diag, rhs0, omega, F)
     prev = np.inf
     for it in range(max_iter):
-        # residual F = M omega + N(omega) - b and the Jacobian's diagonal blocks
+        # Newton direction: block Thomas on the Jacobian (M plus the diagonal blocks dN/dw_k)
         for k in range(n):
-            f0 = diag[k] * omega[k, 0] - rhs0[k, 0]
-            f1 = diag[k] * omega[k, 1] - rhs0[k, 1]
-            f2 = diag[k] * omega[k, 2] - rhs0[k, 2]
-            if k >= 1:
-                s = 2.0 / dt[k - 1]
-                for j in range(3):
-                    v = s * (jr[k - 1, j, 0] * omega[k - 1, 0] + jr[k - 1, j, 1] * omega[k - 1, 1]
-                             + jr[k - 1, j, 2] * omega[k - 1, 2])
-                    if j == 0:
-                        f0 += v
-                    elif j == 1:
-                        f1 += v
-                    else:
-                        f2 += v
-            if k <= m - 1:
-                s = 2.0 / dt[k]
-                for j in range(3):
-                    v = s * (jinv[k, j, 0] * omega[k + 1, 0] + jinv[k, j, 1] * omega[k + 1, 1]
-                             + jinv[k, j, 2] * omega[k + 1, 2])
-                    if j == 0:
-                        f0 += v
-                    elif j == 1:
-                        f1 += v
-                    else:
-                        f2 += v
             for i in range(3):
                 for j in range(3):
                     dk[i, j] = diag[k] if i == j else 0.0
+            y0, y1, y2 = -F[k, 0], -F[k, 1], -F[k, 2]
             if k >= 1:
                 c = k - 1
-                r0, r1, r2 = r[c, 0], r[c, 1], r[c, 2]
-                k1, k2, k3 = kfn[c, 0], kfn[c, 1], kfn[c, 2]
                 p0 = jinv[c, 0, 0] * omega[k, 0] + jinv[c, 0, 1] * omega[k, 1] + jinv[c, 0, 2] * omega[k, 2]
                 p1 = jinv[c, 1, 0] * omega[k, 0] + jinv[c, 1, 1] * omega[k, 1] + jinv[c, 1, 2] * omega[k, 2]
                 p2 = jinv[c, 2, 0] * omega[k, 0] + jinv[c, 2, 1] * omega[k, 1] + jinv[c, 2, 2] * omega[k, 2]
-                n0, n1, n2 = _nonlin(r0, r1, r2, p0, p1, p2, k1, k2, k3)
-                f0 += n0
-                f1 += n1
-                f2 += n2
-                # dN/dp (bilinear form B(a, b) = N-like term, derivative B(e, p) + B(p, e)); times J^-1
-                for j in range(3):
-                    e0 = 1.0 if j == 0 else 0.0
-                    e1 = 1.0 if j == 1 else 0.0
-                    e2 = 1.0 if j == 2 else 0.0
-                    rd = r0 * e0 + r1 * e1 + r2 * e2
-                    rp = r0 * p0 + r1 * p1 + r2 * p2
-                    cp0, cp1, cp2 = _cross(r0, r1, r2, p0, p1, p2)
-                    ce0, ce1, ce2 = _cross(r0, r1, r2, e0, e1, e2)
-                    ccp0, ccp1, ccp2 = _cross(r0, r1, r2, cp0, cp1, cp2)
-                    cce0, cce1, cce2 = _cross(r0, r1, r2, ce0, ce1, ce2)
-                    a0, a1, a2 = _cross(e0, e1, e2, cp0, cp1, cp2)
-                    b0, b1, b2 = _cross(p0, p1, p2, ce0, ce1, ce2)
-                    g0 = k1 * (rd * cp0 + rp * ce0) + k2 * (rd * ccp0 + rp * cce0) + k3 * (a0 + b0)
-                    g1 = k1 * (rd * cp1 + rp * ce1) + k2 * (rd * ccp1 + rp * cce1) + k3 * (a1 + b1)
-                    g2 = k1 * (rd * cp2 + rp * ce2) + k2 * (rd * ccp2 + rp * cce2) + k3 * (a2 + b2)
-                    wm[0, j], wm[1, j], wm[2, j] = g0, g1, g2
+                _nonlin_jacobian(r[c, 0], r[c, 1], r[c, 2], p0, p1, p2, kfn[c, 0], kfn[c, 1], kfn[c, 2], jinv[c], wm)
                 for i in range(3):
                     for j in range(3):
-                        dk[i, j] += wm[i, 0] * jinv[c, 0, j] + wm[i, 1] * jinv[c, 1, j] + wm[i, 2] * jinv[c, 2, j]
-            # block Thomas, forward sweep: D'_k = D_k - L_k D'_{k-1}^-1 U_{k-1}, y_k = -F_k - L_k D'^-1 y_{k-1}
-            y0, y1, y2 = -f0, -f1, -f2
-            if k >= 1:
-                s = 2.0 / dt[k - 1]
-                su = 2.0 / dt[k - 1]
-                # W = L_k D'^-1_{k-1} with L_k = s J_r(r_{k-1})
+                        dk[i, j] += wm[i, j]
+                # D'_k = D_k - L_k D'^-1_{k-1} U_{k-1},  y_k -= L_k D'^-1_{k-1} y_{k-1}
+                s = 2.0 / dt[c]
                 for i in range(3):
                     for j in range(3):
-                        wm[i, j] = s * (jr[k - 1, i, 0] * dinv[k - 1, 0, j] + jr[k - 1, i, 1] * dinv[k - 1, 1, j]
-                                        + jr[k - 1, i, 2] * dinv[k - 1, 2, j])
-                # U_{k-1} = su J_r^-1(r_{k-1})
+                        wm[i, j] = s * (jr[c, i, 0] * dinv[c, 0, j] + jr[c, i, 1] * dinv[c, 1, j]
+                                        + jr[c, i, 2] * dinv[c, 2, j])
                 for i in range(3):
                     for j in range(3):
-                        dk[i, j] -= su * (wm[i, 0] * jinv[k - 1, 0, j] + wm[i, 1] * jinv[k - 1, 1, j]
-                                          + wm[i, 2] * jinv[k - 1, 2, j])
-                y0 -= wm[0, 0] * y[k - 1, 0] + wm[0, 1] * y[k - 1, 1] + wm[0, 2] * y[k - 1, 2]
-                y1 -= wm[1, 0] * y[k - 1, 0] + wm[1, 1] * y[k - 1, 1] + wm[1, 2] * y[k - 1, 2]
-                y2 -= wm[2, 0] * y[k - 1, 0] + wm[2, 1] * y[k - 1, 1] + wm[2, 2] * y[k - 1, 2]
+                        dk[i, j] -= s * (wm[i, 0] * jinv[c, 0, j] + wm[i, 1] * jinv[c, 1, j] + wm[i, 2] * jinv[c, 2, j])
+                y0 -= wm[0, 0] * y[c, 0] + wm[0, 1] * y[c, 1] + wm[0, 2] * y[c, 2]
+                y1 -= wm[1, 0] * y[c, 0] + wm[1, 1] * y[c, 1] + wm[1, 2] * y[c, 2]
+                y2 -= wm[2, 0] * y[c, 0] + wm[2, 1] * y[c, 1] + wm[2, 2] * y[c, 2]
             y[k, 0], y[k, 1], y[k, 2] = y0, y1, y2
             _inv3(dk, dinv[k])
-        # back substitution
         for k in range(n - 1, -1, -1):
             z0, z1, z2 = y[k, 0], y[k, 1], y[k, 2]
             if k <= m - 1:
                 s = 2.0 / dt[k]
-                for i in range(3):
-                    v = s * (jinv[k, i, 0] * delta[k + 1, 0] + jinv[k, i, 1] * delta[k + 1, 1]
-                             + jinv[k, i, 2] * delta[k + 1, 2])
-                    if i == 0:
-                        z0 -= v
-                    elif i == 1:
-                        z1 -= v
-                    else:
-                        z2 -= v
+                j = k + 1
+                z0 -= s * (jinv[k, 0, 0] * delta[j, 0] + jinv[k, 0, 1] * delta[j, 1] + jinv[k, 0, 2] * delta[j, 2])
+                z1 -= s * (jinv[k, 1, 0] * delta[j, 0] + jinv[k, 1, 1] * delta[j, 1] + jinv[k, 1, 2] * delta[j, 2])
+                z2 -= s * (jinv[k, 2, 0] * delta[j, 0] + jinv[k, 2, 1] * delta[j, 1] + jinv[k, 2, 2] * delta[j, 2])
             for i in range(3):
                 delta[k, i] = dinv[k, i, 0] * z0 + dinv[k, i, 1] * z1 + dinv[k, i, 2] * z2
+        # damped step: halve until the residual decreases (or the step is negligible)
+        lam = 1.0
+        for _ in range(40):
+            for k in range(n):
+                for j in range(3):
+                    trial[k, j] = omega[k, j] + lam * delta[k, j]
+            fnew = _spline_residual(dt, r, jr, jinv, kfn, diag, rhs0, trial, F)
+            if not damped or fnew <= (1.0 - 1e-4 * lam) * fnorm or fnew == 0.0:
+                break
+            lam *= 0.5
+        else:
+            # no decrease along the Newton direction: at the rounding floor (or stuck)
+            fnew = _spline_residual(dt, r, jr, jinv, kfn, diag, rhs0, omega, F)
+            size = 0.0
+            step = 0.0
+            for k in range(n):
+                for j in range(3):
+                    size = max(size, abs(omega[k, j]))
+                    step = max(step, abs(delta[k, j]))
+            return it + 1 if step <= 1e-10 * size else -1
         step = 0.0
         size = 0.0
         for k in range(n):
             for j in range(3):
-                omega[k, j] += delta[k, j]
-                step = max(step, abs(delta[k, j]))
+                step = max(step, abs(lam * delta[k, j]))
+                omega[k, j] = trial[k, j]
                 size = max(size, abs(omega[k, j]))
+        fnorm = fnew
         if not (step < np.inf):
             return -1
         if step <= tol * size:
             return it + 1
-        # stagnation at the rounding level (keys whose spacing spans many orders of magnitude): Newton's
-        # quadratic convergence has stopped, and the remaining steps are noise
+        # stagnation at the rounding level (keys whose spacing spans many orders of magnitude)
         if it >= 3 and step >= 0.5 * prev and step <= 1e-10 * size:
             return it + 1
         prev = step

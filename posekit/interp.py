@@ -284,9 +284,11 @@ class RotationSpline(_KeyCurve):
     ``α = J_r(θ) θ'' + (d/dt J_r(θ)) θ'``; requiring it to agree at both sides of every interior key, and to
     vanish at the first and last key, gives one block-tridiagonal equation (3x3 blocks) per key, quadratic in
     the ``ω``. It is solved by Newton's method with a block Thomas sweep per step (O(N) time and memory, no dense
-    matrix), to a relative step of ``1e-13``; :class:`~posekit.errors.ConvergenceError` if ``max_iter`` steps do
-    not get there (seen only for absurd input, such as keys a large turn apart within a nanosecond next to keys
-    seconds apart: the equations then have no moderate solution).
+    matrix), to a relative step of ``1e-13`` (a second try halves the steps until the residual decreases);
+    :class:`~posekit.errors.ConvergenceError` if neither gets there in ``max_iter`` steps. That happens only far
+    from camera-path data: uniformly random key rotations at intervals varying up to 1000-fold fail in about one
+    case in seven; in trials of 100 keys, steps up to 1 rad with 10-fold interval changes, or up to π at uniform
+    spacing, always converged (in about 6 steps).
 
     Passes through the keys (exactly at key times), C2 in time; keys on one geodesic at constant angular speed
     give slerp. ``derivative=1`` and ``2`` are analytic (rad/s, rad/s², body frame). Attributes ``times``,
@@ -297,7 +299,9 @@ class RotationSpline(_KeyCurve):
         super().__init__(times, quats, extrapolate)
         r = np.ascontiguousarray(2.0 * self._log)
         omega = np.empty((len(self), 3))
-        steps = IK.spline_rates(self._dt, r, omega, int(max_iter), 1e-13)
+        steps = IK.spline_rates(self._dt, r, omega, int(max_iter), 1e-13, False)
+        if steps < 0:  # plain Newton wandered off: retry with step halving
+            steps = IK.spline_rates(self._dt, r, omega, int(max_iter), 1e-13, True)
         if steps < 0:
             raise ConvergenceError(
                 f"RotationSpline: the angular-rate equations did not converge in {max_iter} Newton steps "
