@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import posekit.quat as Q
-from posekit.errors import PosekitError
+from posekit.errors import ConvergenceError, PosekitError
 from posekit.interp import PositionCurve, RotationSpline, Slerp, Squad, nlerp, slerp
 
 CURVES = [Slerp, Squad, RotationSpline]
@@ -403,6 +403,14 @@ def test_spline_on_random_rotations_builds_and_interpolates():
     curve = RotationSpline(times, q)
     assert same_rotation(curve(times), q, 1e-12)
     assert np.isfinite(curve(np.linspace(times[0], times[-1], 5000), derivative=2)).all()
+
+
+def test_spline_convergence_error():
+    rng = np.random.default_rng(42)
+    times, q = random_keys(rng, 30, 0.5, step=1.0)
+    with pytest.raises(ConvergenceError, match=r"RotationSpline: the angular-rate equations did not converge in 1 "):
+        RotationSpline(times, q, max_iter=1)
+    assert RotationSpline(times, q, max_iter=50).angular_rates.shape == (30, 3)
 
 
 @pytest.mark.parametrize("cls", [Squad, RotationSpline])
