@@ -591,24 +591,60 @@ def _gather_rows(seg, K, m, buf):
                 buf[i, j] = seg[k, j]
 
 
-@_jit
+@_inl
+def _coefs_fast(phi, inv_sin, t):
+    """Slerp weights (sin((1-t) phi), sin(t phi)) / sin(phi) for 0 <= phi <= pi/2 and 0 <= t <= 1 (so that
+    every half angle is within [0, pi/4] and the polynomials apply directly): sin(2y) = 2 sin(y) cos(y)."""
+    psi = 0.5 * phi
+    y1 = t * psi
+    y0 = psi - y1
+    c1 = 2.0 * _poly_sin(y1) * _poly_cos(y1) * inv_sin
+    c0 = 2.0 * _poly_sin(y0) * _poly_cos(y0) * inv_sin
+    c0 = 1.0 - t if phi == 0.0 else c0
+    c1 = t if phi == 0.0 else c1
+    return c0, c1
+
+
+@_inl
 def _squad_one(buf, row, xi, out, i, deriv):
     r = buf[row]
     dt = r[25]
     h = (xi - r[24]) / dt
     u = 2.0 * h * (1.0 - h)
     if deriv == 0:
-        c0, c1 = _slerp_coefs(r[16], h)
+        inside = h >= 0.0 and h <= 1.0
+        if inside:
+            c0, c1 = _coefs_fast(r[16], r[26], h)
+        else:
+            c0, c1 = _slerp_coefs(r[16], h)
         aw = c0 * r[0] + c1 * r[4]
         ax = c0 * r[1] + c1 * r[5]
         ay = c0 * r[2] + c1 * r[6]
         az = c0 * r[3] + c1 * r[7]
-        c0, c1 = _slerp_coefs(r[17], h)
+        if inside and r[17] <= _HALF_PI:
+            c0, c1 = _coefs_fast(r[17], r[27], h)
+        else:
+            c0, c1 = _slerp_coefs(r[17], h)
         bw = c0 * r[8] + c1 * r[12]
         bx = c0 * r[9] + c1 * r[13]
         by = c0 * r[10] + c1 * r[14]
         bz = c0 * r[11] + c1 * r[15]
-        c0, c1 = _slerp_coefs(_angle4(aw, ax, ay, az, bw, bx, by, bz), u)
+        dw, dx, dy, dz = aw - bw, ax - bx, ay - by, az - bz
+        ew, ex, ey, ez = aw + bw, ax + bx, ay + by, az + bz
+        m2 = dw * dw + dx * dx + dy * dy + dz * dz
+        p2 = ew * ew + ex * ex + ey * ey + ez * ez
+        if inside and m2 <= p2:  # angle between A and B at most pi/2; u in [0, 1/2]
+            x = math.sqrt(m2 / p2)
+            psi = _atan01_sel(x)
+            y1 = u * psi
+            y0 = psi - y1
+            rr = (1.0 + x * x) / x
+            c1 = rr * _poly_sin(y1) * _poly_cos(y1)
+            c0 = rr * _poly_sin(y0) * _poly_cos(y0)
+            c0 = 1.0 - u if x == 0.0 else c0
+            c1 = u if x == 0.0 else c1
+        else:
+            c0, c1 = _slerp_coefs(2.0 * math.atan2(math.sqrt(m2), math.sqrt(p2)), u)
         out[i, 0] = c0 * aw + c1 * bw
         out[i, 1] = c0 * ax + c1 * bx
         out[i, 2] = c0 * ay + c1 * by
@@ -644,9 +680,10 @@ def squad_curve(times, grid, seg, x, out, deriv, extrapolate):
     """Segment k: S(h) = slerp(slerp(q_k, q_k+1, h), slerp(a_k, b_k, h), 2h(1-h)), without sign flips.
 
     ``seg[k]`` packs one record per segment: ``q_k (0:4), q_k+1 (4:8), a_k (8:12), b_k (12:16), phi_l (16),
-    phi_m (17), L (18:21), M (21:24), t_k (24), dt_k (25)`` with ``L = log(q_k* q_k+1)``, ``M = log(a_k* b_k)``
-    and their norms; ``b_k`` is the incoming control point of key k+1. Queries go in blocks: locate all,
-    gather their records (independent loads that overlap), then evaluate from the gathered copy.
+    phi_m (17), L (18:21), M (21:24), t_k (24), dt_k (25), 1/sin(phi_l) (26), 1/sin(phi_m) (27)`` with
+    ``L = log(q_k* q_k+1)``, ``M = log(a_k* b_k)`` and their norms; ``b_k`` is the incoming control point of key
+    k+1. Queries go in blocks: locate all, gather their records (independent loads that overlap), then evaluate
+    from the gathered copy (polynomial sin/cos on the usual path, see _coefs_fast).
     """
     bad = -1
     n = x.shape[0]

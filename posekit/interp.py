@@ -258,16 +258,12 @@ class Squad(_KeyCurve):
         self.b[-1] = self.quats[-1]
         a_out, b_in = self.a[:-1], self.b[1:]
         m = Q.log(Q.multiply(Q.conjugate(a_out), b_in))[:, 1:]
-        self._seg = np.ascontiguousarray(
-            np.concatenate(
-                [
-                    self.quats[:-1], self.quats[1:], a_out, b_in,
-                    np.linalg.norm(self._log, axis=1)[:, None], np.linalg.norm(m, axis=1)[:, None], self._log, m,
-                    self.times[:-1, None], self._dt[:, None],
-                ],
-                axis=1,
-            )
-        )
+        phi_l, phi_m = np.linalg.norm(self._log, axis=1), np.linalg.norm(m, axis=1)
+        with np.errstate(divide="ignore"):  # 1/sin(0) = inf is not used (the kernel takes the phi = 0 branch)
+            inv_l, inv_m = 1 / np.sin(phi_l), 1 / np.sin(phi_m)
+        cols = [self.quats[:-1], self.quats[1:], a_out, b_in, phi_l, phi_m, self._log, m, self.times[:-1], self._dt,
+                inv_l, inv_m]
+        self._seg = np.ascontiguousarray(np.concatenate([c.reshape(n - 1, -1) for c in cols], axis=1))
 
     def _evaluate(self, x: np.ndarray, out: np.ndarray, derivative: int) -> int:
         return IK.squad_curve(self.times, self._grid, self._seg, x, out, derivative, self.extrapolate)
