@@ -538,7 +538,6 @@ def _check_query(x, lo, hi, extrapolate):
 def slerp_curve(times, grid, q, phi, lvec, x, out, deriv, extrapolate):
     bad = -1
     lo, hi = times[0], times[-1]
-    k = -1
     for i in range(x.shape[0]):
         xi = x[i]
         if not _check_query(xi, lo, hi, extrapolate):
@@ -986,7 +985,6 @@ def spline_coefs(dt, r, omega, coef):
 def spline_curve(times, grid, q, coef, x, out, deriv, extrapolate):
     bad = -1
     lo, hi = times[0], times[-1]
-    k = -1
     for i in range(x.shape[0]):
         xi = x[i]
         if not _check_query(xi, lo, hi, extrapolate):
@@ -1059,7 +1057,6 @@ def hermite_curve(times, grid, p, m0, m1, x, out, deriv, extrapolate):
     """Cubic Hermite segments: p_k, p_k+1 with end tangents m0[k], m1[k] (units per second)."""
     bad = -1
     lo, hi = times[0], times[-1]
-    k = -1
     dim = p.shape[1]
     for i in range(x.shape[0]):
         xi = x[i]
