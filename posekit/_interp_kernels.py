@@ -601,6 +601,8 @@ def _coefs_fast(phi, inv_sin, t):
     c0 = 2.0 * _poly_sin(y0) * _poly_cos(y0) * inv_sin
     c0 = 1.0 - t if phi == 0.0 else c0
     c1 = t if phi == 0.0 else c1
+    c0 = 1.0 if t == 0.0 else (0.0 if t == 1.0 else c0)  # exact at the keys
+    c1 = 0.0 if t == 0.0 else (1.0 if t == 1.0 else c1)
     return c0, c1
 
 
@@ -642,6 +644,8 @@ def _squad_one(buf, row, xi, out, i, deriv):
             c0 = rr * _poly_sin(y0) * _poly_cos(y0)
             c0 = 1.0 - u if x == 0.0 else c0
             c1 = u if x == 0.0 else c1
+            c0 = 1.0 if u == 0.0 else c0
+            c1 = 0.0 if u == 0.0 else c1
         else:
             c0, c1 = _slerp_coefs(2.0 * math.atan2(math.sqrt(m2), math.sqrt(p2)), u)
         out[i, 0] = c0 * aw + c1 * bw

@@ -110,7 +110,7 @@ def main(repeat: int = 5) -> str:
         )
         rows.append(
             (f"{cls.__name__}: 1M unsorted queries", f"{t_rand * 1e3:.1f} ms",
-             f"{N_QUERIES / t_rand / 1e6:.1f} M samples/s", "binary search per query"),
+             f"{N_QUERIES / t_rand / 1e6:.1f} M samples/s", "bucket grid + short binary search"),
         )
 
     lines = ["| case | median time | rate / ratio | target |", "| --- | --- | --- | --- |"]

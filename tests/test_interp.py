@@ -216,6 +216,7 @@ def test_curves_pass_through_keys(cls, jitter):
     assert np.all(np.sum(curve.quats[1:] * curve.quats[:-1], axis=-1) >= 0)  # unwrapped
     out = curve(times)
     np.testing.assert_allclose(out, curve.quats, atol=1e-12, rtol=0)
+    np.testing.assert_array_equal(out[:-1], curve.quats[:-1])  # exactly, where a segment starts
     assert same_rotation(out, q, 1e-12)
     x = np.linspace(times[0], times[-1], 777)
     np.testing.assert_allclose(np.linalg.norm(curve(x), axis=-1), 1.0, atol=1e-14)
