@@ -46,6 +46,11 @@ __all__ = ["slerp", "nlerp", "Slerp", "Squad", "RotationSpline", "PositionCurve"
 
 
 # ---------------------------------------------------------------------------------------------- two keys
+def _rows(arr: np.ndarray, batch: tuple[int, ...], core: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
+    """Broadcast ``arr`` to ``batch + core`` and return a C-contiguous ``(n, *core)`` array of ``dtype``."""
+    return Q._flat(arr, batch, core, dtype).reshape((-1,) + core)
+
+
 def _pairwise(kernel: Any, q0: Any, q1: Any, t: Any) -> np.ndarray:
     a = as_quat(q0, "q0")
     b = as_quat(q1, "q1")
@@ -57,9 +62,9 @@ def _pairwise(kernel: Any, q0: Any, q1: Any, t: Any) -> np.ndarray:
             f"q0, q1 and t: leading shapes {a.shape[:-1]}, {b.shape[:-1]} and {tt.shape} do not broadcast"
         ) from None
     dtype = float_dtype(a, b) if tt.ndim == 0 else float_dtype(a, b, tt)
-    fa = Q._flat(a, batch, (4,), dtype)
-    fb = Q._flat(b, batch, (4,), dtype)
-    ft = Q._flat(tt, batch, (), dtype)
+    fa = _rows(a, batch, (4,), dtype)
+    fb = _rows(b, batch, (4,), dtype)
+    ft = _rows(tt, batch, (), dtype)
     out = np.empty_like(fa)
     unit_tol = 4.5e-16 if dtype == np.float64 else 2.4e-7
     bad = kernel(fa, fb, ft, out, *Q._limits(dtype), unit_tol)

@@ -93,6 +93,19 @@ def _first(mask: np.ndarray, batch: tuple[int, ...]) -> int | None:
     return int(hits[0]) if hits.size else None
 
 
+def _raise_bad_quat(q: np.ndarray, batch: tuple[int, ...], index: int, name: str, need_rotation: bool) -> None:
+    """Raise for element ``index`` (of the broadcast ``batch``) of quaternions ``q`` when it is invalid."""
+    qi = np.broadcast_to(q, batch + (4,)).reshape(-1, 4)[index]
+    if not np.isfinite(qi).all():
+        raise PosekitError(f"{name}: contains NaN or infinity{where(batch, index)}: {qi.tolist()}")
+    if need_rotation:
+        n = float(np.sqrt(np.sum(qi.astype(np.float64) ** 2)))
+        raise PosekitError(
+            f"{name}: quaternion of norm {n:.3g}{where(batch, index)} is not a rotation "
+            "(zero, or out of the range that can be normalised)"
+        )
+
+
 def _check_result(nbad: int, checks: list[tuple[np.ndarray, str, int, bool]], batch: tuple[int, ...]) -> None:
     """Raise for the first invalid element once a kernel counted ``nbad > 0`` of them.
 
