@@ -325,7 +325,7 @@ def unwrap(q: Any, axis: int = 0) -> np.ndarray:
     a = np.moveaxis(arr, ax, 0)
     d = np.sum(a[1:] * a[:-1], axis=-1)
     step = np.where(d < 0, -1.0, 1.0).astype(arr.dtype)
-    sign = np.concatenate([np.ones_like(step[:1]), np.cumprod(step, axis=0)], axis=0)
+    sign = np.concatenate([np.ones_like(a[:1, ..., 0]), np.cumprod(step, axis=0)], axis=0)
     return np.moveaxis(a * sign[..., None], 0, ax)
 
 

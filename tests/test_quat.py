@@ -326,6 +326,8 @@ def test_unwrap_makes_neighbours_share_a_hemisphere():
     batch = np.stack([smooth * signs, -smooth], axis=0)  # (2, 500, 4)
     ub = Q.unwrap(batch, axis=1)
     assert np.all(np.sum(ub[:, 1:] * ub[:, :-1], axis=-1) >= 0)
+    np.testing.assert_array_equal(Q.unwrap(-smooth[:1]), -smooth[:1])  # a one-element sequence is kept
+    assert Q.unwrap(np.zeros((0, 4))).shape == (0, 4)
     ut = Q.unwrap(np.swapaxes(batch, 0, 1), axis=0)
     np.testing.assert_array_equal(np.swapaxes(ut, 0, 1), ub)
 
