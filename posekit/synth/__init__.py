@@ -1,0 +1,26 @@
+"""Synthetic scenes with exact ground truth: scene specs, camera motions, the renderer, scene folders.
+
+* :func:`load_spec` reads and validates a spec (``synthetic_data/*.json``), returning a :class:`SceneSpec`;
+* :func:`render_scene` renders it into a scene folder (``scene.json``, ``images/``, ``groundtruth.tum``);
+* :func:`read_scene` parses a scene folder (from this renderer or any other tool) into a :class:`Scene`.
+
+Heavy dependencies (OpenCV) load inside the functions that use them.
+"""
+
+from __future__ import annotations
+
+from .scene import Camera, Frame, Scene, read_scene, render_scene, resolve_progress
+from .spec import CameraSpec, SceneSpec, load_spec, spec_from_dict
+
+__all__ = [
+    "Camera",
+    "CameraSpec",
+    "Frame",
+    "Scene",
+    "SceneSpec",
+    "load_spec",
+    "read_scene",
+    "render_scene",
+    "resolve_progress",
+    "spec_from_dict",
+]
