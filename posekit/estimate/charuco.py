@@ -1,0 +1,281 @@
+"""ChArUco pose estimation, one frame at a time.
+
+Pipeline per frame (``cv2`` throughout):
+
+1. **detect**: ``cv2.aruco.CharucoDetector(board).detectBoard`` → ChArUco corners and their ids. No markers →
+   ``"board not found"``; fewer than ``min_corners`` corners → ``"too few corners"``; collinear corners →
+   ``"corners collinear"``.
+2. **solve**: initial ``cam_from_world`` from SQPnP (``pnp="sqpnp"``, Terzakis & Lourakis 2020) or IPPE
+   (``pnp="ippe"``, Collins & Bartoli 2014, the better of its two solutions).
+3. **refine**: sub-pixel corners by ``cv2.cornerSubPix`` on a Gaussian-smoothed (``subpix_sigma`` px) copy of
+   the image, with a search window sized from the initial pose so that it stays clear of the markers
+   (half-width ``clip(0.75 · gap, 2, 8)`` px, ``gap`` = the projected distance from a corner to the nearest
+   marker edge); then Levenberg-Marquardt (``cv2.solvePnPRefineLM``) on the reprojection error; corners whose
+   residual exceeds ``max(outlier_px, 4 σ̂)`` are dropped and the pose refined again.
+4. **covariance**: ``Σ_rt = σ² (JᵀJ)⁻¹`` with ``J`` the reprojection Jacobian w.r.t. ``(rvec, tvec)`` from
+   ``cv2.projectPoints`` and ``σ² = Σ r² / (2n − 6)``, converted to posekit's ``world_from_cam`` convention by
+   :func:`posekit.estimate._geometry.world_from_cam_covariance`.
+5. **check** (``cross_check=True``): ``pycolmap.estimate_and_refine_absolute_pose`` on the same corners; the
+   frame is a disagreement when the rotations differ by more than ``disagreement_deg`` or the camera centres by
+   more than ``disagreement_rel`` times the camera's distance to the board origin.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from ..errors import PosekitError
+from .result import FrameDiagnostics
+
+__all__ = ["CHARUCO_DEFAULTS", "CharucoEstimator", "plain_opencv_pose", "make_detector"]
+
+CHARUCO_DEFAULTS: dict[str, Any] = {
+    "min_corners": 6,
+    "pnp": "sqpnp",
+    "subpix": True,
+    "subpix_sigma": 1.0,
+    "outlier_px": 1.5,
+    "detector": "fast",
+    "cross_check": True,
+    "disagreement_deg": 0.1,
+    "disagreement_rel": 0.01,
+}
+
+
+def check_options(options: dict[str, Any], defaults: dict[str, Any], method: str) -> dict[str, Any]:
+    """Merge ``options`` into ``defaults``; unknown names and wrong types raise naming the option."""
+    unknown = sorted(set(options) - set(defaults))
+    if unknown:
+        raise PosekitError(f"options: unknown option(s) {unknown} for method {method!r} (known: {sorted(defaults)})")
+    out = dict(defaults)
+    for k, v in options.items():
+        d = defaults[k]
+        if isinstance(d, bool):
+            ok = isinstance(v, bool)
+        elif isinstance(d, int):
+            ok = isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+        elif isinstance(d, float):
+            ok = isinstance(v, (int, float, np.number)) and not isinstance(v, bool) and np.isfinite(v)
+        else:
+            ok = isinstance(v, type(d))
+        if not ok:
+            raise PosekitError(f"options: {k} expects {type(d).__name__}, got {v!r} ({type(v).__name__})")
+        out[k] = type(d)(v) if not isinstance(d, str) else v
+    return out
+
+
+def make_detector(board: Any, kind: str = "fast") -> Any:
+    """``cv2.aruco.CharucoDetector`` for ``board``. ``"fast"``: two adaptive-threshold window sizes (7 and 27 px)
+    instead of OpenCV's three (3, 13, 23), about 1.6x faster at equal detections on the scenes here;
+    ``"opencv"``: OpenCV's defaults."""
+    import cv2
+
+    dp = cv2.aruco.DetectorParameters()
+    if kind == "fast":
+        dp.adaptiveThreshWinSizeMin = 7
+        dp.adaptiveThreshWinSizeMax = 27
+        dp.adaptiveThreshWinSizeStep = 20
+    elif kind != "opencv":
+        raise PosekitError(f"options: detector expects 'fast' or 'opencv', got {kind!r}")
+    return cv2.aruco.CharucoDetector(board, cv2.aruco.CharucoParameters(), dp)
+
+
+def plain_opencv_pose(image: np.ndarray, board: Any, K: np.ndarray, dist: np.ndarray, detector: Any = None) -> Any:
+    """The plain OpenCV reference pipeline: default ``CharucoDetector`` + SQPnP + ``solvePnPRefineLM``.
+
+    Returns ``(rvec, tvec, n_corners)`` of ``cam_from_world`` or ``None`` when fewer than 6 corners are found.
+    """
+    import cv2
+
+    det = detector if detector is not None else cv2.aruco.CharucoDetector(board)
+    corners, ids, _, _ = det.detectBoard(image)
+    if ids is None or len(ids) < 6:
+        return None
+    obj = np.asarray(board.getChessboardCorners(), np.float64)[ids.ravel()]
+    pts = corners.reshape(-1, 2).astype(np.float64)
+    ok, rvec, tvec = cv2.solvePnP(obj, pts, K, dist, flags=cv2.SOLVEPNP_SQPNP)
+    if not ok:
+        return None
+    rvec, tvec = cv2.solvePnPRefineLM(obj, pts, K, dist, rvec, tvec)
+    return rvec.reshape(3), tvec.reshape(3), len(ids)
+
+
+class CharucoEstimator:
+    """Per-frame ChArUco pose estimator for one board and camera (see the module docstring).
+
+    Args:
+        target: a validated charuco target dict (scene.json's ``target``).
+        K: ``(3, 3)`` intrinsics; dist: ``(5,)`` OpenCV distortion; width, height: image size (pixels).
+        options: :data:`CHARUCO_DEFAULTS` overrides.
+    """
+
+    def __init__(self, target: dict[str, Any], K: np.ndarray, dist: np.ndarray, width: int, height: int, **options):
+        from ..synth.targets import make_board
+
+        if target.get("type") != "charuco":
+            raise PosekitError(f"target.type: method 'charuco' needs a charuco target, got {target.get('type')!r}")
+        self.options = check_options(options, CHARUCO_DEFAULTS, "charuco")
+        if self.options["min_corners"] < 4:
+            raise PosekitError(f"options: min_corners must be >= 4, got {self.options['min_corners']}")
+        if self.options["pnp"] not in ("sqpnp", "ippe"):
+            raise PosekitError(f"options: pnp expects 'sqpnp' or 'ippe', got {self.options['pnp']!r}")
+        self.target = target
+        self.board = make_board(target)
+        self.detector = make_detector(self.board, self.options["detector"])
+        self.object_points = np.asarray(self.board.getChessboardCorners(), np.float64).reshape(-1, 3)
+        self.K = np.asarray(K, np.float64)
+        self.dist = np.asarray(dist, np.float64).reshape(-1)
+        self.width, self.height = int(width), int(height)
+        self.gap = 0.5 * (float(target["square_length"]) - float(target["marker_length"]))
+        self._colmap_camera = None
+
+    # ------------------------------------------------------------------ stages
+    def _subpix(self, image: np.ndarray, pts: np.ndarray, rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
+        import cv2
+
+        obj = self._obj
+        ex = np.concatenate([obj, obj + [self.gap, 0, 0], obj + [0, self.gap, 0]])
+        proj, _ = cv2.projectPoints(ex, rvec, tvec, self.K, self.dist)
+        proj = proj.reshape(3, -1, 2)
+        gap_px = float(np.min(np.linalg.norm(proj[1:] - proj[0], axis=-1)))
+        win = int(np.clip(int(0.75 * gap_px), 2, 8))
+        R = win + 7
+        P = 2 * R + 1
+        h, w = image.shape
+        c = np.rint(pts).astype(np.int64)
+        o = np.arange(-R, R + 1)
+        yy = np.clip(c[:, 1, None, None] + o[None, :, None], 0, h - 1)
+        xx = np.clip(c[:, 0, None, None] + o[None, None, :], 0, w - 1)
+        stack = image[yy, xx].astype(np.float32).reshape(-1, P)
+        if self.options["subpix_sigma"] > 0:
+            stack = cv2.GaussianBlur(stack, (0, 0), self.options["subpix_sigma"], borderType=cv2.BORDER_REFLECT)
+        local = pts - (c - R)
+        local[:, 1] += np.arange(len(pts)) * P
+        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 40, 1e-3)
+        out = cv2.cornerSubPix(stack, local.astype(np.float32).reshape(-1, 1, 2), (win, win), (-1, -1), crit)
+        out = out.reshape(-1, 2).astype(np.float64)
+        out[:, 1] -= np.arange(len(pts)) * P
+        refined = out + (c - R)
+        # a corner that wandered off by more than the window is not trusted: keep the detector's position
+        moved = np.linalg.norm(refined - pts, axis=1) > win
+        refined[moved] = pts[moved]
+        return refined
+
+    def estimate(
+        self, image: np.ndarray, name: str = "", index: int = 0, timestamp: float = 0.0
+    ) -> tuple[FrameDiagnostics, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """Estimate one frame: ``(diagnostics, rvec (3,), tvec (3,), covariance (6, 6))`` of ``cam_from_world``;
+        the covariance is already in posekit's ``world_from_cam`` convention. Pose entries are ``None`` on failure
+        (``diagnostics.reason`` says why)."""
+        import cv2
+
+        from ._geometry import world_from_cam_covariance
+
+        diag = FrameDiagnostics(name=name, index=index, timestamp=float(timestamp))
+        opt = self.options
+        if image.ndim != 2:
+            image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        t0 = time.perf_counter()
+        corners, ids, _, marker_ids = self.detector.detectBoard(image)
+        t1 = time.perf_counter()
+        diag.times["detect"] = t1 - t0
+        n_markers = 0 if marker_ids is None else len(marker_ids)
+        n = 0 if ids is None else len(ids)
+        diag.n_detected = n
+        if n_markers == 0:
+            diag.reason = "board not found (no markers detected)"
+            return diag, None, None, None
+        if n < opt["min_corners"]:
+            diag.reason = f"too few corners ({n} < min_corners = {opt['min_corners']}; {n_markers} markers)"
+            return diag, None, None, None
+        ids = ids.ravel().astype(np.int64)
+        if self.board.checkCharucoCornersCollinear(ids.reshape(-1, 1).astype(np.int32)):
+            diag.reason = f"corners collinear ({n} corners on one line)"
+            return diag, None, None, None
+        self._obj = obj = self.object_points[ids]
+        pts = corners.reshape(-1, 2).astype(np.float64)
+        if opt["pnp"] == "sqpnp":
+            ok, rvec, tvec = cv2.solvePnP(obj, pts, self.K, self.dist, flags=cv2.SOLVEPNP_SQPNP)
+        else:
+            ok, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, pts, self.K, self.dist, flags=cv2.SOLVEPNP_IPPE)
+            if ok:
+                best = int(np.argmin(np.asarray(errs).ravel()))
+                rvec, tvec = rvecs[best], tvecs[best]
+        t2 = time.perf_counter()
+        diag.times["solve"] = t2 - t1
+        if not ok or float(tvec.ravel()[2]) <= 0:
+            diag.reason = "pose not found (PnP failed)"
+            return diag, None, None, None
+        if opt["subpix"]:
+            pts = self._subpix(image, pts, rvec, tvec)
+        keep = np.ones(len(ids), bool)
+        for _ in range(3):
+            rvec, tvec = cv2.solvePnPRefineLM(obj[keep], pts[keep], self.K, self.dist, rvec, tvec)
+            proj, _ = cv2.projectPoints(obj, rvec, tvec, self.K, self.dist)
+            res = np.linalg.norm(proj.reshape(-1, 2) - pts, axis=1)
+            sigma_hat = np.median(res[keep]) / 1.1774
+            new_keep = res <= max(opt["outlier_px"], 4.0 * sigma_hat)
+            if np.array_equal(new_keep, keep) or new_keep.sum() < opt["min_corners"]:
+                break
+            keep = new_keep
+        t3 = time.perf_counter()
+        diag.times["refine"] = t3 - t2
+        m = int(keep.sum())
+        diag.n_points, diag.n_outliers = m, int(len(keep) - m)
+        if m < opt["min_corners"]:
+            diag.reason = f"too few corners after outlier rejection ({m} < min_corners = {opt['min_corners']})"
+            return diag, None, None, None
+        obj_k, pts_k = obj[keep], pts[keep]
+        proj, jac = cv2.projectPoints(obj_k, rvec, tvec, self.K, self.dist)
+        r = (proj.reshape(-1, 2) - pts_k).ravel()
+        rms = float(np.sqrt(np.mean(np.sum(r.reshape(-1, 2) ** 2, axis=1))))
+        if rms > 5.0:
+            diag.reason = f"pose not found (reprojection RMS {rms:.2f} px after refinement)"
+            return diag, None, None, None
+        sigma2 = float(r @ r) / max(2 * m - 6, 1)
+        J = jac[:, :6]
+        try:
+            cov_rt = sigma2 * np.linalg.inv(J.T @ J)
+        except np.linalg.LinAlgError:
+            diag.reason = "degenerate geometry (singular normal equations)"
+            return diag, None, None, None
+        cov = world_from_cam_covariance(cov_rt, rvec, tvec)
+        diag.times["covariance"] = time.perf_counter() - t3
+        diag.ok = True
+        diag.rms_px = rms
+        diag.sigma_px = float(np.sqrt(sigma2))
+        diag.ids = ids[keep]
+        diag.image_points = pts_k
+        return diag, rvec.reshape(3), tvec.reshape(3), cov
+
+    def cross_check(self, diag: FrameDiagnostics, rvec: np.ndarray, tvec: np.ndarray) -> dict[str, float] | None:
+        """Run pycolmap on the frame's corners; fill ``diag.colmap_*``; return the disagreement or ``None``."""
+        import cv2
+
+        from .. import quat as Q
+        from .colmap import colmap_absolute_pose, colmap_camera
+
+        if self._colmap_camera is None:
+            self._colmap_camera = colmap_camera(self.K, self.dist, self.width, self.height)
+        t0 = time.perf_counter()
+        assert diag.ids is not None and diag.image_points is not None
+        out = colmap_absolute_pose(diag.image_points, self.object_points[diag.ids], self._colmap_camera)
+        diag.times["check"] = time.perf_counter() - t0
+        if out is None:
+            diag.colmap_rotation_deg = float("inf")
+            return {"rotation_deg": float("inf"), "position_rel": float("inf")}
+        pose, _, _ = out
+        R, _ = cv2.Rodrigues(rvec)
+        q = Q.from_matrix(R)
+        ang = float(np.degrees(Q.angle_between(q, pose.quat)))
+        c_ours = -R.T @ tvec
+        c_col = pose.inverse().translation
+        dc = float(np.linalg.norm(c_col - c_ours))
+        diag.colmap_rotation_deg, diag.colmap_position_m = ang, dc
+        rel = dc / max(float(np.linalg.norm(c_ours)), 1e-12)
+        if ang > self.options["disagreement_deg"] or rel > self.options["disagreement_rel"]:
+            return {"rotation_deg": ang, "position_m": dc, "position_rel": rel}
+        return None
