@@ -9,8 +9,9 @@ Pipeline per frame (``cv2`` throughout):
    (``pnp="ippe"``, Collins & Bartoli 2014, the better of its two solutions).
 3. **refine**: sub-pixel corners by ``cv2.cornerSubPix`` on a Gaussian-smoothed (``subpix_sigma`` px) copy of
    the image, with a search window sized from the initial pose so that it stays clear of the markers
-   (half-width ``clip(0.75 · gap, 2, 8)`` px, ``gap`` = the projected distance from a corner to the nearest
-   marker edge); then Levenberg-Marquardt (``cv2.solvePnPRefineLM``) on the reprojection error; corners whose
+   (half-width ``w = clip(gap − 1 − 2 σ, 3, 8)`` px, ``gap`` = the smallest projected distance from a corner to
+   its markers, ``σ = subpix_sigma``; corners with ``gap − 1 − 2σ < 3`` px keep the detector's own sub-pixel
+   position); then Levenberg-Marquardt (``cv2.solvePnPRefineLM``) on the reprojection error; corners whose
    residual exceeds ``max(outlier_px, 4 σ̂)`` are dropped and the pose refined again.
 4. **covariance**: ``Σ_rt = σ² (JᵀJ)⁻¹`` with ``J`` the reprojection Jacobian w.r.t. ``(rvec, tvec)`` from
    ``cv2.projectPoints`` and ``σ² = Σ r² / (2n − 6)``, converted to posekit's ``world_from_cam`` convention by
@@ -31,6 +32,10 @@ from ..errors import PosekitError
 from .result import FrameDiagnostics
 
 __all__ = ["CHARUCO_DEFAULTS", "CharucoEstimator", "plain_opencv_pose", "make_detector"]
+
+# Corners whose markers are closer than this (window half-width, pixels) keep the detector's sub-pixel position:
+# a smaller window would reach into the markers, and smoothing would pull the corner towards them.
+MIN_SUBPIX_WINDOW = 3
 
 CHARUCO_DEFAULTS: dict[str, Any] = {
     "min_corners": 6,
@@ -140,8 +145,19 @@ class CharucoEstimator:
         ex = np.concatenate([obj, obj + [self.gap, 0, 0], obj + [0, self.gap, 0]])
         proj, _ = cv2.projectPoints(ex, rvec, tvec, self.K, self.dist)
         proj = proj.reshape(3, -1, 2)
-        gap_px = float(np.min(np.linalg.norm(proj[1:] - proj[0], axis=-1)))
-        win = int(np.clip(int(0.75 * gap_px), 2, 8))
+        gap_px = np.min(np.linalg.norm(proj[1:] - proj[0], axis=-1), axis=0)
+        reach = gap_px - 1.0 - 2.0 * self.options["subpix_sigma"]  # window + gradient + smoothing stay clear
+        sel = reach >= MIN_SUBPIX_WINDOW
+        if not sel.any():
+            return pts
+        win = int(np.clip(int(float(np.min(reach[sel]))), MIN_SUBPIX_WINDOW, 8))
+        refined = pts.copy()
+        refined[sel] = self._subpix_window(image, pts[sel], win)
+        return refined
+
+    def _subpix_window(self, image: np.ndarray, pts: np.ndarray, win: int) -> np.ndarray:
+        import cv2
+
         R = win + 7
         P = 2 * R + 1
         h, w = image.shape
