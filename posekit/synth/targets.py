@@ -130,7 +130,7 @@ def wall_texture(wall: RoomWall, px_per_m: float, seed: int) -> tuple[np.ndarray
     """Procedural texture of one wall, float32 in [0, 1], and ``T`` (3x3) wall metres ``(a, b)`` → texel.
 
     Layers (all from ``np.random.default_rng([seed, wall.index])``): multi-octave value noise, then filled
-    circles, rectangles and polygons of random grey levels and sizes from 2 cm to 60 cm, then line segments.
+    circles, rectangles and polygons of random grey levels and sizes from 4 cm to 60 cm, then line segments.
     """
     import cv2
 
@@ -148,7 +148,7 @@ def wall_texture(wall: RoomWall, px_per_m: float, seed: int) -> tuple[np.ndarray
     kinds = rng.integers(0, 4, n)
     for k in range(n):
         grey = float(rng.uniform(0.0, 1.0))
-        r_m = float(np.exp(rng.uniform(np.log(0.02), np.log(0.6))))
+        r_m = float(np.exp(rng.uniform(np.log(0.04), np.log(0.6))))
         r = max(2.0, r_m * px_per_m)
         cx, cy = rng.uniform(0, w), rng.uniform(0, h)
         if kinds[k] == 0:
@@ -167,7 +167,7 @@ def wall_texture(wall: RoomWall, px_per_m: float, seed: int) -> tuple[np.ndarray
             d = np.array([np.cos(ang), np.sin(ang)]) * r
             p0 = np.round((np.array([cx, cy]) - d) * scale).astype(int)
             p1 = np.round((np.array([cx, cy]) + d) * scale).astype(int)
-            thick = int(rng.integers(1, 5))
+            thick = int(rng.integers(4, 10))
             cv2.line(img, (int(p0[0]), int(p0[1])), (int(p1[0]), int(p1[1])), grey, thick, cv2.LINE_AA, shift)
     np.clip(img, 0.0, 1.0, out=img)
     T = np.array([[px_per_m, 0.0, -0.5], [0.0, px_per_m, -0.5], [0.0, 0.0, 1.0]])
