@@ -7,12 +7,13 @@ Conventions, which make the renders exact in OpenCV's sense:
   ``U = k·u + (k − 1)/2``; the ``k × k`` blocks are then averaged (a box filter = the pixel's area).
 * A plane with texture is a homography: plane coordinates ``(a, b)`` (metres) map to camera coordinates
   ``X = [R u, R v, R (o − c)] · (a, b, 1)ᵀ`` and texels by ``T`` (texel ``(i, j)`` covers ``[i ± ½] × [j ± ½]``).
-  Without distortion a plane is drawn by one ``cv2.warpPerspective`` (bilinear) of its texture with
-  ``S · K · H · T⁻¹``. With distortion each supersampled pixel is undistorted once per camera
-  (``cv2.undistortPoints`` iterated to 1e-12) into a ray ``d``, and the texture is sampled at ``T · H⁻¹ · d`` with
-  ``cv2.remap``.
-* Behind the camera: a ray ``d`` meets the plane in front of the camera iff ``(H⁻¹ d)_3 > 0``; pixels failing it
-  are never painted by that plane, which is exact near-plane clipping at ``z = 0`` for any quad.
+  A plane is drawn by one ``cv2.warpPerspective`` (bilinear) of its texture with ``S · K · H · T⁻¹`` onto an
+  ideal pinhole canvas. With distortion, every supersampled output pixel is undistorted once per camera
+  (``cv2.undistortPoints`` iterated to 1e-12) to its ideal position, the canvas is made large enough to hold all
+  of them, and one ``cv2.remap`` per frame carries the canvas to the distorted output.
+* Behind the camera: a ray ``d`` meets the plane in front of the camera iff ``(H⁻¹ d)_3 > 0``; when part of a
+  quad is behind the camera, pixels failing the test are not painted by it, which is exact clipping of the quad
+  at ``z = 0`` (a homography alone would also paint the mirrored part behind the camera).
 * The textured room is convex and the camera inside it, so each ray hits exactly one face: the face with the
   smallest positive exit distance along the ray, computed per supersampled pixel.
 
@@ -24,7 +25,7 @@ rounding to ``uint8``. Every random draw comes from ``np.random.default_rng([see
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -46,63 +47,82 @@ def supersample_matrix(k: int) -> np.ndarray:
 
 @dataclass
 class _Canvas:
-    camera: CameraSpec
-    k: int
-    distorted: bool
-    rays: np.ndarray | None = None  # (Hs*Ws, 3) camera rays (x, y, 1) of the supersampled pixel centres
-    SK: np.ndarray = field(default_factory=lambda: np.eye(3))
+    """The ideal (pinhole) supersampled canvas planes are drawn on, and the distortion map back to the output.
 
-    @property
-    def size(self) -> tuple[int, int]:
-        return self.camera.width * self.k, self.camera.height * self.k
+    ``SK`` maps ideal output pixels to canvas pixels (``S · K`` plus an offset that keeps every undistorted output
+    sample inside the canvas). ``maps`` (distorted cameras only) gives, for each supersampled output pixel, its
+    canvas position; ``rays`` (when needed) are the camera rays ``K_c⁻¹ (U, V, 1)`` of the canvas pixel centres.
+    """
+
+    size: tuple[int, int]
+    SK: np.ndarray
+    maps: tuple[np.ndarray, np.ndarray] | None = None
+    rays: np.ndarray | None = None
 
 
 def _make_canvas(camera: CameraSpec, k: int, need_rays: bool) -> _Canvas:
     import cv2
 
-    distorted = bool(np.any(camera.dist_array != 0))
-    cv = _Canvas(camera, k, distorted, SK=supersample_matrix(k) @ camera.K)
-    if distorted or need_rays:
-        ws, hs = cv.size
+    S = supersample_matrix(k)
+    ws, hs = camera.width * k, camera.height * k
+    offset = np.eye(3)
+    maps = None
+    size = (ws, hs)
+    if np.any(camera.dist_array != 0):
         U, V = np.meshgrid(np.arange(ws, dtype=np.float64), np.arange(hs, dtype=np.float64))
-        x = (U + 0.5) / k - 0.5
-        y = (V + 0.5) / k - 0.5
-        if distorted:
-            pts = np.stack([x.ravel(), y.ravel()], -1).reshape(-1, 1, 2)
-            crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
-            und = cv2.undistortPoints(pts, camera.K, camera.dist_array, None, None, None, crit).reshape(-1, 2)
-            cv.rays = np.column_stack([und, np.ones(len(und))])
-        else:
-            Kinv = np.linalg.inv(camera.K)
-            p = np.stack([x.ravel(), y.ravel(), np.ones(x.size)], -1)
-            cv.rays = p @ Kinv.T
+        pts = np.stack([(U.ravel() + 0.5) / k - 0.5, (V.ravel() + 0.5) / k - 0.5], -1).reshape(-1, 1, 2)
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+        und = cv2.undistortPoints(pts, camera.K, camera.dist_array, None, None, None, crit).reshape(-1, 2)
+        ideal = np.column_stack([und, np.ones(len(und))]) @ (S @ camera.K).T
+        lo = np.floor(ideal[:, :2].min(axis=0)) - 2
+        hi = np.ceil(ideal[:, :2].max(axis=0)) + 3
+        offset = np.array([[1.0, 0.0, -lo[0]], [0.0, 1.0, -lo[1]], [0.0, 0.0, 1.0]])
+        size = (int(hi[0] - lo[0]), int(hi[1] - lo[1]))
+        mx = (ideal[:, 0] - lo[0]).astype(np.float32).reshape(hs, ws)
+        my = (ideal[:, 1] - lo[1]).astype(np.float32).reshape(hs, ws)
+        maps = cv2.convertMaps(mx, my, cv2.CV_16SC2)
+    cv = _Canvas(size, offset @ S @ camera.K, maps)
+    if need_rays:
+        cv.rays = _canvas_rays(cv)
     return cv
+
+
+def _canvas_rays(cv: _Canvas) -> np.ndarray:
+    wc, hc = cv.size
+    U, V = np.meshgrid(np.arange(wc, dtype=np.float64), np.arange(hc, dtype=np.float64))
+    p = np.stack([U.ravel(), V.ravel(), np.ones(U.size)], -1)
+    return p @ np.linalg.inv(cv.SK).T
 
 
 def _sample_plane(
     cv: _Canvas, tex: np.ndarray, T: np.ndarray, H_ray: np.ndarray, border: float, replicate: bool = False
 ) -> np.ndarray:
-    """Texture ``tex`` (texel map ``T``) on the plane ``H_ray`` sampled at every supersampled pixel (float32)."""
+    """Texture ``tex`` (texel map ``T``) on the plane ``H_ray`` drawn on the canvas (float32): one bilinear
+    ``cv2.warpPerspective`` with ``SK · H_ray · T⁻¹``."""
     import cv2
 
-    ws, hs = cv.size
     mode = cv2.BORDER_REPLICATE if replicate else cv2.BORDER_CONSTANT
-    if not cv.distorted:
-        M = cv.SK @ H_ray @ np.linalg.inv(T)
-        return cv2.warpPerspective(tex, M, (ws, hs), flags=cv2.INTER_LINEAR, borderMode=mode, borderValue=border)
-    assert cv.rays is not None
-    m = cv.rays @ (T @ np.linalg.inv(H_ray)).T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mx = np.where(m[:, 2] > 0, m[:, 0] / m[:, 2], -1e6).astype(np.float32).reshape(hs, ws)
-        my = np.where(m[:, 2] > 0, m[:, 1] / m[:, 2], -1e6).astype(np.float32).reshape(hs, ws)
-    return cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=mode, borderValue=border)
+    M = cv.SK @ H_ray @ np.linalg.inv(T)
+    return cv2.warpPerspective(tex, M, cv.size, flags=cv2.INTER_LINEAR, borderMode=mode, borderValue=border)
 
 
 def _front_mask(cv: _Canvas, H_ray: np.ndarray) -> np.ndarray:
-    """Supersampled pixels whose rays meet the plane in front of the camera, ``(Hs, Ws)`` bool."""
-    assert cv.rays is not None
-    ws, hs = cv.size
-    return (cv.rays @ np.linalg.inv(H_ray)[2] > 0).reshape(hs, ws)
+    """Canvas pixels whose rays meet the plane in front of the camera, ``(Hc, Wc)`` bool."""
+    if cv.rays is None:
+        cv.rays = _canvas_rays(cv)
+    wc, hc = cv.size
+    return (cv.rays @ np.linalg.inv(H_ray)[2] > 0).reshape(hc, wc)
+
+
+def _to_output(cv: _Canvas, img: np.ndarray, border: float) -> np.ndarray:
+    """Canvas → supersampled output image: identity without distortion, else ``cv2.remap`` through the
+    precomputed distortion map (bilinear)."""
+    import cv2
+
+    if cv.maps is None:
+        return img
+    return cv2.remap(img, cv.maps[0], cv.maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                     borderValue=border)
 
 
 class Renderer:
@@ -151,16 +171,14 @@ class Renderer:
             img = _sample_plane(self.cv, self.tex, self.T, H_ray, self.background)
             z = (self.corners - c) @ R_cw.T
             if (z[:, 2] <= 0).any():
-                if self.cv.rays is None:
-                    self.cv = _make_canvas(self.spec.camera, self.k, need_rays=True)
                 img[~_front_mask(self.cv, H_ray)] = self.background
-            return img
-        return self._render_room(R_cw, c)
+            return _to_output(self.cv, img, self.background)
+        return _to_output(self.cv, self._render_room(R_cw, c), self.background)
 
     def _render_room(self, R_cw: np.ndarray, c: np.ndarray) -> np.ndarray:
         cv = self.cv
         assert cv.rays is not None
-        ws, hs = cv.size
+        ws, hs = cv.size  # canvas size
         d = cv.rays @ R_cw  # world directions: R_wc d = (d^T R_cw)^T
         with np.errstate(divide="ignore", invalid="ignore"):
             bound = np.where(d > 0, self.half, -self.half)
