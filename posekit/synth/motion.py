@@ -131,4 +131,5 @@ def motion_trajectory(motion: dict[str, Any], seed: int) -> Trajectory:
         dtheta, dc = _shake(shake, t, seed)
         q = Q.multiply(q, Q.from_rotvec(dtheta))
         c = c + dc
-    return Trajectory(t, Pose(Q.unwrap(q), c))
+    # (posekit.quat.unwrap drops a lone quaternion, so a 1-frame motion skips it)
+    return Trajectory(t, Pose(Q.unwrap(q) if len(q) > 1 else q, c))
