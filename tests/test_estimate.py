@@ -305,7 +305,7 @@ def test_select_by_triangles_picks_consistent_hypotheses():
 @pytest.fixture(scope="module")
 def room_scene(tmp_path_factory):
     return render_scene(DATA / "textured_room.json", tmp_path_factory.mktemp("room") / "room",
-                        size=(320, 240), frames=12)
+                        size=(320, 240), frames=16)
 
 
 def test_features_orb_and_result_fields(room_scene, record_property):
@@ -336,8 +336,12 @@ def test_features_reports_frames_it_cannot_link(room_scene, tmp_path):
     scene = Path(shutil.copytree(room_scene, tmp_path / "blank"))
     import cv2
 
-    cv2.imwrite(str(scene / "images" / "000011.png"), np.full((240, 320), 128, np.uint8))
+    cv2.imwrite(str(scene / "images" / "000005.png"), np.full((240, 320), 128, np.uint8))
     r = from_scene(scene, method="features", cross_check=False)
-    assert "images/000011.png" in r.failures and "too few features" in r.failures["images/000011.png"]
-    assert len(r.trajectory) == 11 and "images/000011.png" not in r.trajectory.names
+    assert "images/000005.png" in r.failures and "too few features" in r.failures["images/000005.png"]
+    assert len(r.trajectory) == 15 and "images/000005.png" not in r.trajectory.names
     assert copy.copy(r.to_dict()["failed"]) == r.failures
+    # the view graph bridges the blank frame with the wider pairs; chaining consecutive pairs stops there
+    assert r.chained.names == [f"images/{i:06d}.png" for i in range(5)]
+    err = rotation_errors(r.trajectory, read_scene(room_scene).groundtruth, align=True)
+    assert np.median(err) < 1.0

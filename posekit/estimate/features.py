@@ -198,6 +198,11 @@ def select_by_triangles(
     return pick
 
 
+def _unwrap(q: np.ndarray) -> np.ndarray:
+    # posekit.quat.unwrap returns an empty array for a single quaternion; a 1-frame chain keeps its one
+    return Q.unwrap(q) if len(q) > 1 else q
+
+
 def _detector(kind: str, n: int) -> tuple[Any, int]:
     import cv2
 
@@ -335,7 +340,9 @@ def estimate_features(scene: Any, wrap: Any, options: dict[str, Any]) -> Estimat
                 sampson_sq[k].append(out["sampson_rms_px"] ** 2 * m_in)
     # one hypothesis per pair: the pairwise best (chaining uses these), then loop consistency (the graph uses these)
     pairwise = [h[0] for h in hyps]
+    t_sel = time.perf_counter()
     pick = select_by_triangles({e: h for e, h in zip(edges, hyps, strict=True)}) if edges else {}
+    t_sel = time.perf_counter() - t_sel
     rel = [hyps[k][pick[e]] for k, e in enumerate(edges)]
     for k, (e, info) in enumerate(zip(edges, pair_info, strict=True)):
         info["hypothesis"] = info["hypotheses"][pick[e]]
@@ -376,7 +383,9 @@ def estimate_features(scene: Any, wrap: Any, options: dict[str, Any]) -> Estimat
         E = np.array([[local[edges[e][0]], local[edges[e][1]]] for e in sel], dtype=np.int64)
         tg = time.perf_counter()
         graph = rotation_graph(E, np.array([rel[e] for e in sel]), np.array([weights[e] for e in sel]), len(members))
-        t_graph = time.perf_counter() - tg
+        t_graph = time.perf_counter() - tg + t_sel
+        for e, inlier in zip(sel, graph.inlier_mask, strict=True):
+            pair_info[e]["graph_inlier"] = bool(inlier)
         world_from_cam = Q.conjugate(graph.cam_from_ref)
         for g in members:
             f = frames[int(g)]
@@ -387,7 +396,7 @@ def estimate_features(scene: Any, wrap: Any, options: dict[str, Any]) -> Estimat
         ok = [frames[int(g)] for g in members]
         traj = Trajectory(
             [f.timestamp for f in ok],
-            Pose(Q.unwrap(world_from_cam), np.zeros((len(ok), 3))),
+            Pose(_unwrap(world_from_cam), np.zeros((len(ok), 3))),
             names=[f.name for f in ok],
             extras={
                 "rms_reprojection_px": np.array([f.rms_px for f in ok]),
@@ -405,13 +414,11 @@ def estimate_features(scene: Any, wrap: Any, options: dict[str, Any]) -> Estimat
         idx = list(range(g0, k + 1))
         chained = Trajectory(
             [frames[i].timestamp for i in idx],
-            Pose(Q.unwrap(Q.conjugate(np.array(q_chain))), np.zeros((len(idx), 3))),
+            Pose(_unwrap(Q.conjugate(np.array(q_chain))), np.zeros((len(idx), 3))),
             names=[frames[i].name for i in idx],
         )
         opt["graph_iterations"] = int(graph.iterations)
         opt["graph_converged"] = bool(graph.converged)
-    elif len(members) == 1:  # pragma: no cover - a single node cannot have an edge
-        pass
     if traj is None:
         for k in members.tolist():
             frames[k].reason = "no usable image pair"
