@@ -144,7 +144,7 @@ def test_charuco_failures_are_named_with_reasons(board_result):
     text = json.dumps(d)  # JSON-able
     assert d["n_frames"] == 10 and d["n_failed"] == len(r.failures) and d["failed"] == r.failures
     assert d["rms_reprojection_px"]["median"] <= d["rms_reprojection_px"]["max"] < 1.0
-    assert d["disagreements"] == {} and "images/000000.png" in text
+    assert d["disagreements"] == [] and "images/000000.png" in text
     assert len(d["frames"]) == 10 and all("reason" in f for f in d["frames"])
 
 

@@ -110,8 +110,9 @@ class EstimateResult:
         return 0 if self.trajectory is None else len(self.trajectory)
 
     def to_dict(self, frames: bool = True) -> dict[str, Any]:
-        """JSON-able summary: counts, failed frames with reasons, median / max RMS reprojection error,
-        disagreements, options, and (``frames=True``) the per-frame diagnostics."""
+        """JSON-able summary: counts, ``failed`` (name → reason), ``rms_reprojection_px`` (median / max over the
+        estimated frames), ``disagreements`` (a list of ``{"name", "rotation_deg", ...}``), options, and
+        (``frames=True``) the per-frame diagnostics."""
         rms = np.array([f.rms_px for f in self.frames if f.ok], dtype=np.float64)
         out: dict[str, Any] = {
             "method": self.method,
@@ -123,7 +124,9 @@ class EstimateResult:
                 "median": _num(np.median(rms)) if rms.size else None,
                 "max": _num(np.max(rms)) if rms.size else None,
             },
-            "disagreements": {k: {kk: _num(vv) for kk, vv in v.items()} for k, v in self.disagreements.items()},
+            "disagreements": [
+                {"name": k, **{kk: _num(vv) for kk, vv in v.items()}} for k, v in sorted(self.disagreements.items())
+            ],
             "options": {k: v for k, v in self.options.items() if isinstance(v, (int, float, str, bool, type(None)))},
         }
         if self.chained is not None:
