@@ -43,12 +43,13 @@ def bench_charuco(folder: Path, repeats: int) -> dict[str, float]:
     blobs = [np.fromfile(scene.image_path(i), np.uint8) for i in range(len(scene.frames))]
     images = [read_image(scene, i) for i in range(len(scene.frames))]
     est = CharucoEstimator(scene.target, cam.K, cam.dist, cam.width, cam.height, cross_check=False)
+    fast = CharucoEstimator(scene.target, cam.K, cam.dist, cam.width, cam.height, cross_check=False, detector="fast")
     plain_det = cv2.aruco.CharucoDetector(est.board)
     col_cam = colmap_camera(cam.K, cam.dist, cam.width, cam.height)
     n = len(images)
 
     def once() -> dict[str, float]:
-        t = {"decode": 0.0, "detect": 0.0, "solve": 0.0, "refine": 0.0, "plain": 0.0, "colmap": 0.0}
+        t = {"decode": 0.0, "detect": 0.0, "solve": 0.0, "refine": 0.0, "plain": 0.0, "colmap": 0.0, "fast": 0.0}
         corr = []
         for blob in blobs:
             t0 = time.perf_counter()
@@ -61,6 +62,9 @@ def bench_charuco(folder: Path, repeats: int) -> dict[str, float]:
             t["refine"] += diag.times.get("refine", 0.0) + diag.times.get("covariance", 0.0)
             if diag.ok:
                 corr.append((diag.image_points, est.object_points[diag.ids]))
+        for img in images:
+            diag = fast.estimate(img)[0]
+            t["fast"] += sum(diag.times.values())
         for img in images:
             t0 = time.perf_counter()
             plain_opencv_pose(img, est.board, cam.K, cam.dist, plain_det)
@@ -96,11 +100,12 @@ def table(ch: dict[str, float], ft: dict[str, float], n_ch: int, n_ft: int) -> s
         "| method | stage | ms / frame | note |",
         "| --- | --- | ---: | --- |",
         f"| ChArUco 800x600 ({n_ch} frames) | decode PNG | {ch['decode']:.2f} | cv2.imdecode |",
-        f"| | detect | {ch['detect']:.2f} | CharucoDetector ('fast' thresholds) |",
+        f"| | detect | {ch['detect']:.2f} | CharucoDetector (OpenCV's parameters) |",
         f"| | solve | {ch['solve']:.3f} | SQPnP |",
         f"| | refine | {ch['refine']:.3f} | sub-pixel corners + LM + outliers + covariance |",
         f"| | **total (images in memory)** | **{ours:.2f}** | **{1000 / ours:.0f} fps** |",
         f"| | total with PNG decode | {ours + ch['decode']:.2f} | {1000 / (ours + ch['decode']):.0f} fps |",
+        f"| | total, detector='fast' | {ch['fast']:.2f} | {1000 / ch['fast']:.0f} fps (in memory) |",
         f"| | reference: plain OpenCV | {ch['plain']:.2f} | {plain_fps:.0f} fps; ours / plain time = "
         f"{ours / ch['plain']:.2f} |",
         f"| | reference: pycolmap absolute pose | {ch['colmap']:.3f} | same corners; vs our solve+refine: "

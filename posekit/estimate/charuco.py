@@ -43,7 +43,7 @@ CHARUCO_DEFAULTS: dict[str, Any] = {
     "subpix": True,
     "subpix_sigma": 1.0,
     "outlier_px": 1.5,
-    "detector": "fast",
+    "detector": "opencv",
     "cross_check": True,
     "disagreement_deg": 0.1,
     "disagreement_rel": 0.01,
@@ -72,10 +72,11 @@ def check_options(options: dict[str, Any], defaults: dict[str, Any], method: str
     return out
 
 
-def make_detector(board: Any, kind: str = "fast") -> Any:
-    """``cv2.aruco.CharucoDetector`` for ``board``. ``"fast"``: two adaptive-threshold window sizes (7 and 27 px)
-    instead of OpenCV's three (3, 13, 23), about 1.6x faster at equal detections on the scenes here;
-    ``"opencv"``: OpenCV's defaults."""
+def make_detector(board: Any, kind: str = "opencv") -> Any:
+    """``cv2.aruco.CharucoDetector`` for ``board``. ``"opencv"`` (default): OpenCV's parameters, so that where the
+    sub-pixel step does not apply (small squares) the corners are exactly the plain pipeline's. ``"fast"``: two
+    adaptive-threshold window sizes (7 and 27 px) instead of three (3, 13, 23): about 1.6x faster detection with
+    the same detections on the scenes here, corners differing in the last digits."""
     import cv2
 
     dp = cv2.aruco.DetectorParameters()
