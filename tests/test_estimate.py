@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from posekit import quat as Q
 from posekit.errors import PosekitError
@@ -103,6 +105,29 @@ def test_covariance_conversion_matches_monte_carlo():
     assert np.max(np.abs(empirical - predicted) / scale) < 0.05
     # the naive copy (no conversion) is far off: the test can tell
     assert np.max(np.abs(empirical - cov_rt) / scale) > 0.3
+
+
+vec3 = st.tuples(*[st.floats(-1.0, 1.0, allow_nan=False)] * 3).map(np.array)
+
+
+@settings(max_examples=40, deadline=None)
+@given(r=vec3, t=vec3, d=st.tuples(vec3, vec3))
+def test_covariance_conversion_is_the_linearised_error_map(r, t, d):
+    """For a rank-one covariance δδᵀ the converted covariance is eeᵀ with e the exact posekit error of δ."""
+    rvec = r * 2.5
+    tvec = t + np.array([0.0, 0.0, 2.0])
+    delta = np.concatenate(d)
+    if np.linalg.norm(delta) < 1e-3:
+        delta = np.ones(6)
+    delta = 1e-6 * delta / np.linalg.norm(delta)
+    q_wc = Q.conjugate(Q.from_rotvec(rvec))
+    q_wc2 = Q.conjugate(Q.from_rotvec(rvec + delta[:3]))
+    e = np.concatenate([
+        Q.to_rotvec(Q.multiply(q_wc2, Q.conjugate(q_wc))),
+        -Q.rotate(q_wc2, tvec + delta[3:]) + Q.rotate(q_wc, tvec),
+    ])
+    C = world_from_cam_covariance(np.outer(delta, delta), rvec, tvec)
+    assert np.allclose(C, np.outer(e, e), rtol=0, atol=1e-5 * float(e @ e))
 
 
 # ---------------------------------------------------------------------------------------------- ChArUco
