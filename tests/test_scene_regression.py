@@ -204,7 +204,9 @@ def test_charuco_default_targets(measured):
 def test_charuco_hard_reports_lost_board(measured):
     m = measured("charuco_hard")
     assert m["failures"], "the hard scene takes the board out of the image"
-    assert all(r.startswith(("board not found", "too few corners")) for r in m["failures"].values())
+    reasons = list(m["failures"].values())
+    assert all(r.startswith(("board not found", "too few corners")) for r in reasons), reasons
+    assert any(r.startswith("board not found") for r in reasons), "some frames do not show the board at all"
     assert m["n_estimated"] + len(m["failures"]) == m["n_frames"]
     assert m["median_rotation_deg"] < 0.1
     assert 0.5 < m["nees_mean"] < 3.0, m["nees_mean"]
