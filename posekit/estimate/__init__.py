@@ -21,9 +21,19 @@ from typing import Any
 import numpy as np
 
 from ..errors import PosekitError
+from ._geometry import best_rotation_alignment, normalised_errors, rotation_errors
 from .result import EstimateResult, FrameDiagnostics
 
-__all__ = ["EstimateResult", "FrameDiagnostics", "from_scene", "read_image", "METHODS"]
+__all__ = [
+    "EstimateResult",
+    "FrameDiagnostics",
+    "METHODS",
+    "best_rotation_alignment",
+    "from_scene",
+    "normalised_errors",
+    "read_image",
+    "rotation_errors",
+]
 
 METHODS = ("charuco", "features")
 

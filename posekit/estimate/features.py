@@ -7,14 +7,18 @@ Pipeline:
    with ``P = K``) when the camera has distortion.
 2. **match** every pair ``(i, j)`` with ``1 ≤ j − i ≤ window``: 2-nearest-neighbour matching (L2 for SIFT,
    Hamming for ORB) and Lowe's ratio test (``ratio``).
-3. **solve**: ``cv2.findEssentialMat`` (``USAC_ACCURATE``, threshold ``ransac_px``) and ``cv2.recoverPose`` give
-   ``cam_j_from_cam_i``. Guards: the twisted pair (a rotation 180° off about the baseline, which recoverPose can
-   return when the baseline is small against the depth) is caught by comparing both rotations of
-   ``cv2.decomposeEssentialMat`` with the rotation-only fit of the inlier bearing vectors (Kabsch/SVD) and taking
-   the closer one; when the parallax left after that rotation-only fit is below ``min_parallax_deg`` the pair is a
-   pure rotation and the rotation-only fit is used. Pairs with fewer than ``min_inliers`` inliers are dropped.
-4. **refine**: :func:`posekit.average.rotation_graph` (edges weighted by their inlier counts) for the absolute
-   orientations of the frames connected to the first one, relative to the first estimated camera.
+3. **solve**: ``cv2.findEssentialMat`` (``USAC_ACCURATE``, threshold ``ransac_px``) for ``cam_j_from_cam_i``
+   (see :func:`relative_rotation`). Guards: the twisted pair (a rotation 180° off about the baseline, which
+   recoverPose can return when the baseline is small against the depth) is caught by comparing both rotations
+   of ``cv2.decomposeEssentialMat`` with the rotation-only fit of the inlier bearings (Kabsch/SVD) and keeping
+   the closer; when the parallax left after that fit is below ``min_parallax_deg`` the pair is a pure rotation
+   and the rotation-only fit is used; when a homography explains ``planar_ratio`` of the E inliers (one wall
+   fills the view) E is ambiguous and the rotations of ``cv2.decomposeHomographyMat`` become extra hypotheses.
+   Pairs with fewer than ``min_inliers`` inliers are dropped.
+4. **refine**: one hypothesis per pair by loop consistency over the triangles of the view graph
+   (:func:`select_by_triangles`), then :func:`posekit.average.rotation_graph` (robust IRLS, edges weighted by
+   their inlier counts) for the orientations of the frames connected to the first one, relative to the first
+   estimated camera.
 5. **chained**: the same, by chaining consecutive relative rotations alone (for comparison).
 6. **check** (``cross_check=True``): ``pycolmap.estimate_relative_pose`` on the same matches; a pair whose rotation
    differs by more than ``disagreement_deg`` from OpenCV's is a disagreement (``"a -> b"``).
