@@ -19,9 +19,14 @@ Pipeline:
    (:func:`select_by_triangles`), then :func:`posekit.average.rotation_graph` (robust IRLS, edges weighted by
    their inlier counts) for the orientations of the frames connected to the first one, relative to the first
    estimated camera.
-5. **chained**: the same, by chaining consecutive relative rotations alone (for comparison).
+5. **chained**: consecutive relative rotations (each pair's own best hypothesis, nothing from the graph) chained
+   from the first frame, for comparison; it stops at the first missing consecutive pair.
 6. **check** (``cross_check=True``): ``pycolmap.estimate_relative_pose`` on the same matches; a pair whose rotation
-   differs by more than ``disagreement_deg`` from OpenCV's is a disagreement (``"a -> b"``).
+   differs by more than ``disagreement_deg`` from OpenCV's is a disagreement (``"a -> b"``). pycolmap has no
+   planar-hypothesis step, so on views filled by one plane it often picks the other planar solution.
+
+Known limit: ORB keypoints rarely leave the dominant plane of a view, so on stretches where one wall fills the
+image both planar solutions stay consistent around the triangles and ORB can end degrees off (SIFT does not).
 """
 
 from __future__ import annotations
