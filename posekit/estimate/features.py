@@ -23,7 +23,7 @@ Pipeline:
    from the first frame, for comparison; it stops at the first missing consecutive pair.
 6. **check** (``cross_check=True``): ``pycolmap.estimate_relative_pose`` on the same matches; a pair whose rotation
    differs by more than ``disagreement_deg`` from OpenCV's is a disagreement (``"a -> b"``). pycolmap has no
-   planar-hypothesis step, so on views filled by one plane it often picks the other planar solution.
+   planar-hypothesis step: on views filled by one plane it is often degrees off (3-15° on the textured room).
 
 Known limit: ORB keypoints rarely leave the dominant plane of a view, so on stretches where one wall fills the
 image both planar solutions stay consistent around the triangles and ORB can end degrees off (SIFT does not).
