@@ -184,6 +184,9 @@ def test_pycolmap_cross_check_agrees_and_flags_disagreement(board_scene, board_r
     ok = [f for f in board_result.frames if f.ok]
     assert all(f.colmap_rotation_deg is not None and f.colmap_rotation_deg < 0.01 for f in ok)
     assert all(f.colmap_position_m < 1e-4 for f in ok)
+    # pycolmap's covariance (return_covariance=True) agrees with ours after its quaternion-tangent factor 4 sigma^2
+    ratios = np.array([f.colmap_cov_ratio for f in ok])
+    assert np.all(np.abs(ratios - 1) < 0.05), ratios
     scene = read_scene(board_scene)
     cam = scene.camera
     est = CharucoEstimator(scene.target, cam.K, cam.dist, cam.width, cam.height)

@@ -83,6 +83,7 @@ def measure(name: str, workdir: Path) -> dict[str, Any]:
             nees_mean=float(nees.mean()),
             median_rms_px=float(np.median(result.trajectory.extras["rms_reprojection_px"])),
             max_colmap_rotation_deg=float(max(f.colmap_rotation_deg for f in result.frames if f.ok)),
+            median_colmap_cov_ratio=float(np.median([f.colmap_cov_ratio for f in result.frames if f.ok])),
             failures=dict(result.failures),
         )
     else:
@@ -199,6 +200,7 @@ def test_charuco_default_targets(measured):
     assert m["median_rotation_deg"] < 0.05, m
     assert 0.5 < m["nees_mean"] < 2.0, f"normalised error {m['nees_mean']:.2f}: covariance inconsistent"
     assert m["n_disagreements"] == 0 and m["max_colmap_rotation_deg"] < 0.01
+    assert abs(m["median_colmap_cov_ratio"] - 1) < 0.05, "our rotation covariance and pycolmap's differ"
 
 
 def test_charuco_hard_reports_lost_board(measured):

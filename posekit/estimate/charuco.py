@@ -16,9 +16,11 @@ Pipeline per frame (``cv2`` throughout):
 4. **covariance**: ``Σ_rt = σ² (JᵀJ)⁻¹`` with ``J`` the reprojection Jacobian w.r.t. ``(rvec, tvec)`` from
    ``cv2.projectPoints`` and ``σ² = Σ r² / (2n − 6)``, converted to posekit's ``world_from_cam`` convention by
    :func:`posekit.estimate._geometry.world_from_cam_covariance`.
-5. **check** (``cross_check=True``): ``pycolmap.estimate_and_refine_absolute_pose`` on the same corners; the
-   frame is a disagreement when the rotations differ by more than ``disagreement_deg`` or the camera centres by
-   more than ``disagreement_rel`` times the camera's distance to the board origin.
+5. **check** (``cross_check=True``): ``pycolmap.estimate_and_refine_absolute_pose`` on the same corners (with
+   ``return_covariance=True``); the frame is a disagreement when the rotations differ by more than
+   ``disagreement_deg`` or the camera centres by more than ``disagreement_rel`` times the camera's distance to
+   the board origin. The rotation covariances are compared too (``FrameDiagnostics.colmap_cov_ratio``, 1 when
+   they agree).
 """
 
 from __future__ import annotations
@@ -268,8 +270,16 @@ class CharucoEstimator:
         diag.image_points = pts_k
         return diag, rvec.reshape(3), tvec.reshape(3), cov
 
-    def cross_check(self, diag: FrameDiagnostics, rvec: np.ndarray, tvec: np.ndarray) -> dict[str, float] | None:
-        """Run pycolmap on the frame's corners; fill ``diag.colmap_*``; return the disagreement or ``None``."""
+    def cross_check(
+        self, diag: FrameDiagnostics, rvec: np.ndarray, tvec: np.ndarray, covariance: np.ndarray | None = None
+    ) -> dict[str, float] | None:
+        """Run pycolmap on the frame's corners; fill ``diag.colmap_*``; return the disagreement or ``None``.
+
+        With ``covariance`` (this frame's, posekit convention) also ``diag.colmap_cov_ratio``:
+        ``tr Σ_θ / (4 σ² tr Σ_colmap,rot)``. pycolmap's rotation block is over its quaternion tangent
+        (``δq ≈ [1, δ]``, i.e. ``δθ = 2 δ``) and unscaled by the pixel noise, hence ``4 σ²``; the trace is the same
+        in every frame, so the ratio is 1 when the two covariances agree.
+        """
         import cv2
 
         from .. import quat as Q
@@ -284,7 +294,11 @@ class CharucoEstimator:
         if out is None:
             diag.colmap_rotation_deg = float("inf")
             return {"rotation_deg": float("inf"), "position_rel": float("inf")}
-        pose, _, _ = out
+        pose, col_cov, _ = out
+        if covariance is not None and col_cov is not None and np.trace(col_cov[:3, :3]) > 0:
+            diag.colmap_cov_ratio = float(
+                np.trace(covariance[:3, :3]) / (4.0 * diag.sigma_px**2 * np.trace(col_cov[:3, :3]))
+            )
         R, _ = cv2.Rodrigues(rvec)
         q = Q.from_matrix(R)
         ang = float(np.degrees(Q.angle_between(q, pose.quat)))

@@ -34,7 +34,8 @@ class FrameDiagnostics:
         rms_px: RMS reprojection error of the used corners, pixels (features: RMS Sampson distance).
         sigma_px: per-coordinate noise estimate ``sqrt(Σ r² / (2n − 6))`` used to scale the covariance.
         ids: ChArUco corner ids used ``(n,)``; ``image_points`` their refined pixel positions ``(n, 2)``.
-        colmap_rotation_deg / colmap_position_m: difference between the pycolmap cross-check and this estimate.
+        colmap_rotation_deg / colmap_position_m: difference between the pycolmap cross-check and this estimate;
+            colmap_cov_ratio: our rotation covariance over pycolmap's (trace ratio, 1 = agreement).
         times: seconds per stage (``read``, ``detect``, ``solve``, ``refine``, ``check``).
     """
 
@@ -52,6 +53,7 @@ class FrameDiagnostics:
     image_points: np.ndarray | None = None
     colmap_rotation_deg: float | None = None
     colmap_position_m: float | None = None
+    colmap_cov_ratio: float | None = None
     times: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -73,6 +75,8 @@ class FrameDiagnostics:
             out["colmap_rotation_deg"] = _num(self.colmap_rotation_deg)
         if self.colmap_position_m is not None:
             out["colmap_position_m"] = _num(self.colmap_position_m)
+        if self.colmap_cov_ratio is not None:
+            out["colmap_cov_ratio"] = _num(self.colmap_cov_ratio)
         return out
 
 
