@@ -2,7 +2,8 @@
 
 Every motion gives ``world_from_cam`` poses (OpenCV camera: x right, y down, z forward) at the frame times.
 
-* Times: ``t_i = start_time + i / fps + jitter_i`` with ``jitter_i ~ U(−timestamp_jitter, +timestamp_jitter)``;
+* Times: ``t_i = max(start_time + i / fps + jitter_i, start_time)`` with
+  ``jitter_i ~ U(−timestamp_jitter, +timestamp_jitter)``;
   the pose is evaluated at ``t_i`` itself (the timestamp is the true capture time). Schedules (see
   :func:`posekit.synth.spec.schedule`) run over normalised time ``s = (t − start_time) / ((frames − 1) / fps)``.
 * ``orbit`` (around a target): camera centre ``center + d·(sin τ cos α, sin τ sin α, −cos τ)`` for distance ``d``,
@@ -70,7 +71,7 @@ def _timestamps(motion: dict[str, Any], seed: int) -> tuple[np.ndarray, np.ndarr
     dt = np.zeros(n)
     if jitter > 0:
         dt = np.random.default_rng([seed, 101]).uniform(-jitter, jitter, n)
-    t = motion["start_time"] + i / fps + dt
+    t = np.maximum(motion["start_time"] + i / fps + dt, motion["start_time"])  # no frame before start_time
     span = (n - 1) / fps if n > 1 else 1.0
     return t, (t - motion["start_time"]) / span
 
