@@ -373,3 +373,10 @@ def test_features_reports_frames_it_cannot_link(room_scene, tmp_path):
     assert r.chained.names == [f"images/{i:06d}.png" for i in range(5)]
     err = rotation_errors(r.trajectory, read_scene(room_scene).groundtruth, align=True)
     assert np.median(err) < 1.0
+
+
+def test_progress_protocol_errors(board_scene):
+    with pytest.raises(PosekitError, match=r"progress: expected None, a bool or a callable"):
+        from_scene(board_scene, progress=3)
+    with pytest.raises(PosekitError, match=r"spec_or_path: expected a SceneSpec, a path or a dict, got int"):
+        render_scene(5, "/nonexistent/never")
