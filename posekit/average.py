@@ -35,6 +35,7 @@ _LOSS_CODE = {"huber": AK.HUBER, "cauchy": AK.CAUCHY}
 _TINY, _HUGE = 1e-300, 1e300
 _START_RTOL = 1e-3  # the L1 median that starts method="robust" is located to 1e-3 of the mean residual angle
 _SCALE_FLOOR = 1e-9  # radians: the default robust scale never goes below this
+_SUBSAMPLE = 10_000  # members used to start method="robust" (and to set its default scale) on large groups
 
 
 # ---------------------------------------------------------------------------------------------- plumbing
@@ -282,7 +283,9 @@ def average_rotations(
         scale: robust scale ``s`` in radians (a number or an array of the group shape) for ``method="robust"``.
             Default: the weighted (lower) median of the residual angles from the L1 median (located, for this
             purpose, to 1e-3 of the mean residual angle), ≈ 1.54 σ for isotropic Gaussian noise of σ per axis;
-            floored at 1e-9 rad.
+            floored at 1e-9 rad. Groups of more than 20,000 members take this start and scale (and ``median``
+            its starting point) from an evenly strided subsample of about 10,000 of them; the estimate itself
+            always uses every member.
         tol: the iterative methods stop when a step is at most ``tol`` radians.
         max_iter: iteration cap; reaching it with a step above ``tol`` raises :class:`ConvergenceError`.
 
@@ -312,6 +315,17 @@ def average_rotations(
     return out
 
 
+def _subsample(grp: _Grouped) -> _Grouped:
+    """Every k-th member of each group when groups hold more than 2 * _SUBSAMPLE members (else ``grp``)."""
+    k = grp.n // _SUBSAMPLE
+    if k < 2:
+        return grp
+    w = None if grp.w is None else grp.w[:, ::k]
+    if w is not None and not (w.sum(axis=1) > 0).all():
+        return grp
+    return _Grouped(grp.q[:, ::k], w, 1)
+
+
 def _rotation_mean(grp: _Grouped, method: str, loss: str, scale: np.ndarray | None, tol: float, max_iter: int):
     if method == "markley":
         return grp.markley()
@@ -323,13 +337,24 @@ def _rotation_mean(grp: _Grouped, method: str, loss: str, scale: np.ndarray | No
     if method == "geodesic":
         return grp.iterate(start, AK.L2, ones, tol, max_iter, "average_rotations(method='geodesic')")
     if method == "median":
+        probe = _subsample(grp)
+        if probe is not grp:  # a rough median of a subsample starts the full one close to its optimum
+            start = probe.iterate(
+                probe.markley(), AK.L1, ones, tol, max_iter, "average_rotations(method='median'), start",
+                rel_tol=_START_RTOL,
+            )
         return grp.iterate(start, AK.L1, ones, tol, max_iter, "average_rotations(method='median')")
-    # the robust start and scale need the median only roughly: to 1e-3 of the mean residual angle
-    med = grp.iterate(
+    # The robust start and scale need the median only roughly (to 1e-3 of the mean residual angle): on large
+    # groups they come from an evenly strided subsample of about _SUBSAMPLE members, whose median lies within
+    # ~1/sqrt(_SUBSAMPLE) of the inlier spread of the full one; the M-estimate itself always uses every member.
+    probe = _subsample(grp)
+    if probe is not grp:
+        start = probe.markley()
+    med = probe.iterate(
         start, AK.L1, ones, tol, max_iter, "average_rotations(method='robust'), median start", rel_tol=_START_RTOL
     )
     if scale is None:
-        scale = np.maximum(_wmedian(grp.angles(med), grp.w), _SCALE_FLOOR)
+        scale = np.maximum(_wmedian(probe.angles(med), probe.w), _SCALE_FLOOR)
     return grp.iterate(
         med, _LOSS_CODE[loss], scale, tol, max_iter, f"average_rotations(method='robust', loss={loss!r})"
     )

@@ -369,3 +369,21 @@ def test_weighted_lower_median_helper():
             expect = x[order][np.argmax(cw >= 0.5 * cw[-1] * (1 - 1e-12))]
             got = _wmedian(x[None].copy(), None if ww is None else ww[None].copy())
             assert got[0] == expect, (trial, n)
+
+
+def test_large_groups_start_from_a_subsample_but_use_every_member():
+    # > 20,000 members: the robust start/scale and the median's start come from a strided subsample;
+    # the result must still be the optimum over all members (its optimality condition holds on the full set)
+    rng = np.random.default_rng(4242)
+    n = 50_000
+    truth = Q.random((), rng)
+    q = Q.multiply(truth, Q.from_rotvec(rng.normal(scale=0.01, size=(n, 3))))
+    q[: int(0.3 * n)] = Q.multiply(truth, Q.from_axis_angle(rng.normal(size=(int(0.3 * n), 3)), np.pi / 2))
+    for method in ("median", "robust"):
+        mean = average_rotations(q, method=method)
+        assert np.rad2deg(Q.angle_between(mean, truth)) < 0.5
+    med = average_rotations(q, method="median")
+    # L1 optimality: the sum of unit tangent residuals vanishes at the median
+    r = Q.to_rotvec(Q.multiply(Q.conjugate(med), q))
+    u = r / np.linalg.norm(r, axis=1, keepdims=True)
+    assert np.linalg.norm(u.sum(axis=0)) / n < 1e-6
