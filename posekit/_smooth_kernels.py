@@ -1,0 +1,322 @@
+"""Compiled loops behind :mod:`posekit.smooth` (numba, cached on disk).
+
+The smoother solves block-pentadiagonal normal equations: 3 unknowns per frame (a rotation-vector correction
+or a position correction), coupled to the two neighbours on either side by the discrete acceleration penalty.
+Interleaving the unknowns (index ``3 k + axis``) makes that a symmetric banded matrix of half-bandwidth
+``P = 8``, stored as its lower band ``band[r, r - c] = M[r, c]`` for ``0 <= r - c <= P``. The solvers here are
+a banded Cholesky factorisation (``O(n P²)``), banded forward/back substitution (``O(n P)``), and the
+selected inverse inside the band (Takahashi's recurrence, ``O(n P²)``), which gives the diagonal blocks of
+``M⁻¹`` for the trace of the smoother matrix (GCV) and for the posterior covariance. All run in linear time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+_jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+P = 8  # half-bandwidth of the interleaved 3-per-frame pentadiagonal block system
+
+
+# ---------------------------------------------------------------------------------------------- banded algebra
+@_jit
+def cholesky_band(band, p):
+    """In-place Cholesky ``M = L Lᵀ`` of a lower band; returns -1 or the first row whose pivot is not > 0."""
+    n = band.shape[0]
+    for i in range(n):
+        j0 = max(0, i - p)
+        for j in range(j0, i + 1):
+            s = band[i, i - j]
+            k0 = max(j0, j - p)
+            for k in range(k0, j):
+                s -= band[i, i - k] * band[j, j - k]
+            if j == i:
+                if not (s > 0.0):
+                    return i
+                band[i, 0] = math.sqrt(s)
+            else:
+                band[i, i - j] = s / band[j, 0]
+    return -1
+
+
+@_jit
+def solve_band(L, p, b):
+    """Solve ``L Lᵀ x = b`` in place (``b`` is ``(n,)``) given the banded Cholesky factor ``L``."""
+    n = L.shape[0]
+    for i in range(n):
+        s = b[i]
+        for k in range(max(0, i - p), i):
+            s -= L[i, i - k] * b[k]
+        b[i] = s / L[i, 0]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, min(n, i + p + 1)):
+            s -= L[k, k - i] * b[k]
+        b[i] = s / L[i, 0]
+
+
+@_jit
+def selinv_band(L, p, Z):
+    """Entries of ``M⁻¹`` inside the band (``Z[r, r - c]``, ``r >= c``), from ``M = L Lᵀ``.
+
+    Takahashi's recurrence, bottom row first: for ``j >= i``,
+    ``Z_ji = δ_ij / L_ii² - (1 / L_ii) Σ_{k=i+1}^{i+p} L_ki Z_kj`` (``Z`` symmetric).
+    """
+    n = L.shape[0]
+    for i in range(n - 1, -1, -1):
+        kmax = min(n - 1, i + p)
+        lii = L[i, 0]
+        for j in range(kmax, i - 1, -1):
+            s = 0.0
+            for k in range(i + 1, kmax + 1):
+                # Z[k, j] with symmetric access
+                if k >= j:
+                    zkj = Z[k, k - j]
+                else:
+                    zkj = Z[j, j - k]
+                s += L[k, k - i] * zkj
+            if j == i:
+                Z[i, 0] = (1.0 / lii - s) / lii
+            else:
+                Z[j, j - i] = -s / lii
+
+
+# ---------------------------------------------------------------------------------------------- SO(3) helpers
+@_jit
+def _log_rel(a, b, i, j, out):
+    """Rotation vector of ``a[i] ⊗ b[j]*`` (shortest: the sign is chosen so that w >= 0), into ``out``."""
+    aw, ax, ay, az = a[i, 0], a[i, 1], a[i, 2], a[i, 3]
+    bw, bx, by, bz = b[j, 0], -b[j, 1], -b[j, 2], -b[j, 3]
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    nv = math.sqrt(x * x + y * y + z * z)
+    if nv < 1e-8:
+        f = 2.0 / w if w > 0 else 2.0
+    else:
+        f = 2.0 * math.atan2(nv, w) / nv
+    out[0] = f * x
+    out[1] = f * y
+    out[2] = f * z
+
+
+@_jit
+def _jl_inv(vx, vy, vz, sgn, out):
+    """``J_l⁻¹(s v)`` for ``s = sgn`` (``J_r⁻¹(v) = J_l⁻¹(-v)``): ``I - ½[sv]× + c [v]×²``."""
+    th2 = vx * vx + vy * vy + vz * vz
+    th = math.sqrt(th2)
+    if th < 1e-4:
+        c = 1.0 / 12.0 + th2 / 720.0
+    else:
+        c = 1.0 / th2 - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
+    hx, hy, hz = -0.5 * sgn * vx, -0.5 * sgn * vy, -0.5 * sgn * vz
+    # [v]×² = v vᵀ - |v|² I
+    out[0, 0] = 1.0 + c * (vx * vx - th2)
+    out[1, 1] = 1.0 + c * (vy * vy - th2)
+    out[2, 2] = 1.0 + c * (vz * vz - th2)
+    out[0, 1] = -hz + c * vx * vy
+    out[1, 0] = hz + c * vx * vy
+    out[0, 2] = hy + c * vx * vz
+    out[2, 0] = -hy + c * vx * vz
+    out[1, 2] = -hx + c * vy * vz
+    out[2, 1] = hx + c * vy * vz
+
+
+@_jit
+def rotation_terms(X, Q, v, A, B, d):
+    """Linearisation of the rotation problem at the estimate ``X`` ``(n, 4)`` for data ``Q`` ``(n, 4)``.
+
+    ``v[k] = log(X[k+1] ⊗ X[k]*)``, ``A[k] = J_l⁻¹(v[k])``, ``B[k] = J_r⁻¹(v[k])``, ``d[i] = log(Q[i] ⊗ X[i]*)``.
+    """
+    n = X.shape[0]
+    for k in range(n - 1):
+        _log_rel(X, X, k + 1, k, v[k])
+        _jl_inv(v[k, 0], v[k, 1], v[k, 2], 1.0, A[k])
+        _jl_inv(v[k, 0], v[k, 1], v[k, 2], -1.0, B[k])
+    for i in range(n):
+        _log_rel(Q, X, i, i, d[i])
+
+
+@_jit
+def data_residuals(X, Q, d):
+    """``d[i] = log(Q[i] ⊗ X[i]*)`` only."""
+    for i in range(X.shape[0]):
+        _log_rel(Q, X, i, i, d[i])
+
+
+@_jit
+def apply_step(X, eps, scale, out):
+    """``out[i] = exp(scale · eps[i]) ⊗ X[i]`` (left, world-frame perturbation), normalised."""
+    for i in range(X.shape[0]):
+        ex, ey, ez = scale * eps[i, 0], scale * eps[i, 1], scale * eps[i, 2]
+        th = math.sqrt(ex * ex + ey * ey + ez * ez)
+        if th < 1e-8:
+            s = 0.5
+            c = 1.0
+        else:
+            s = math.sin(0.5 * th) / th
+            c = math.cos(0.5 * th)
+        pw, px, py, pz = c, s * ex, s * ey, s * ez
+        qw, qx, qy, qz = X[i, 0], X[i, 1], X[i, 2], X[i, 3]
+        w = pw * qw - px * qx - py * qy - pz * qz
+        x = pw * qx + px * qw + py * qz - pz * qy
+        y = pw * qy - px * qz + py * qw + pz * qx
+        z = pw * qz + px * qy - py * qx + pz * qw
+        nn = math.sqrt(w * w + x * x + y * y + z * z)
+        out[i, 0] = w / nn
+        out[i, 1] = x / nn
+        out[i, 2] = y / nn
+        out[i, 3] = z / nn
+
+
+# ---------------------------------------------------------------------------------------------- normal equations
+@_jit
+def _add_block(band, a, b, G1, G2, lam):
+    """``M[a, b] += lam · G1ᵀ G2`` for frame blocks ``a >= b`` (lower band only)."""
+    for i in range(3):
+        for j in range(3):
+            r = 3 * a + i
+            c = 3 * b + j
+            if r >= c:
+                s = G1[0, i] * G2[0, j] + G1[1, i] * G2[1, j] + G1[2, i] * G2[2, j]
+                band[r, r - c] += lam * s
+
+
+@_jit
+def assemble(v, A, B, d, W, t, lam_a, lam_v, band, rhs):
+    """Gauss-Newton normal equations ``band · ε = rhs`` and the current cost.
+
+    Cost ``Σ dᵢᵀ Wᵢ dᵢ + lam_a Σ_k |ρ_k|² + lam_v Σ_k |ν_k|²`` with ``ω_k = v_k / h_k``,
+    ``ρ_k = (ω_k - ω_{k-1}) / sqrt(h̄_k)``, ``h̄_k = (h_{k-1} + h_k) / 2`` (so ``Σ |ρ|² ≈ ∫ |ω'|² dt``) and
+    ``ν_k = v_k / sqrt(h_k)`` (``Σ |ν|² ≈ ∫ |ω|² dt``). A correction ``ε_k`` changes ``v_k`` by
+    ``A_k ε_{k+1} - B_k ε_k`` and ``d_i`` by ``-ε_i``.
+    """
+    n = d.shape[0]
+    band[:, :] = 0.0
+    rhs[:] = 0.0
+    cost = 0.0
+    # data
+    for i in range(n):
+        for a in range(3):
+            s = 0.0
+            for b in range(3):
+                s += W[i, a, b] * d[i, b]
+                if 3 * i + a >= 3 * i + b:
+                    band[3 * i + a, a - b] += W[i, a, b]
+            rhs[3 * i + a] += s
+            cost += d[i, a] * s
+    G0 = np.empty((3, 3))
+    G1 = np.empty((3, 3))
+    G2 = np.empty((3, 3))
+    G = (G0, G1, G2)
+    rho = np.empty(3)
+    # velocity penalty
+    if lam_v > 0.0:
+        for k in range(n - 1):
+            sh = math.sqrt(t[k + 1] - t[k])
+            for a in range(3):
+                rho[a] = v[k, a] / sh
+                for b in range(3):
+                    G0[a, b] = -B[k, a, b] / sh
+                    G1[a, b] = A[k, a, b] / sh
+                cost += lam_v * rho[a] * rho[a]
+            _add_block(band, k, k, G0, G0, lam_v)
+            _add_block(band, k + 1, k + 1, G1, G1, lam_v)
+            _add_block(band, k + 1, k, G1, G0, lam_v)
+            for a in range(3):
+                s0 = 0.0
+                s1 = 0.0
+                for b in range(3):
+                    s0 += G0[b, a] * rho[b]
+                    s1 += G1[b, a] * rho[b]
+                rhs[3 * k + a] -= lam_v * s0
+                rhs[3 * k + 3 + a] -= lam_v * s1
+    # acceleration penalty
+    for k in range(1, n - 1):
+        h0 = t[k] - t[k - 1]
+        h1 = t[k + 1] - t[k]
+        sk = math.sqrt(0.5 * (h0 + h1))
+        f0 = 1.0 / (h0 * sk)
+        f1 = 1.0 / (h1 * sk)
+        for a in range(3):
+            rho[a] = v[k, a] * f1 - v[k - 1, a] * f0
+            cost += lam_a * rho[a] * rho[a]
+            for b in range(3):
+                G0[a, b] = B[k - 1, a, b] * f0
+                G1[a, b] = -B[k, a, b] * f1 - A[k - 1, a, b] * f0
+                G2[a, b] = A[k, a, b] * f1
+        for x in range(3):
+            for y in range(x + 1):
+                _add_block(band, k - 1 + x, k - 1 + y, G[x], G[y], lam_a)
+            for a in range(3):
+                s = 0.0
+                for b in range(3):
+                    s += G[x][b, a] * rho[b]
+                rhs[3 * (k - 1 + x) + a] -= lam_a * s
+    return cost
+
+
+@_jit
+def fit_terms(d, eps, W, Z):
+    """Weighted residual sum ``Σ (dᵢ - εᵢ)ᵀ Wᵢ (dᵢ - εᵢ)`` and smoother trace ``Σ tr(Z_ii Wᵢ)``."""
+    n = d.shape[0]
+    rss = 0.0
+    tr = 0.0
+    e = np.empty(3)
+    for i in range(n):
+        for a in range(3):
+            e[a] = d[i, a] - eps[3 * i + a]
+        for a in range(3):
+            for b in range(3):
+                rss += e[a] * W[i, a, b] * e[b]
+                r = 3 * i + a
+                c = 3 * i + b
+                z = Z[r, r - c] if r >= c else Z[c, c - r]
+                tr += z * W[i, b, a]
+    return rss, tr
+
+
+@_jit
+def diag_blocks(Z, out):
+    """The 3x3 diagonal blocks ``out[i] = (M⁻¹)_{ii}`` from the selected inverse ``Z``."""
+    for i in range(out.shape[0]):
+        for a in range(3):
+            for b in range(3):
+                r = 3 * i + a
+                c = 3 * i + b
+                out[i, a, b] = Z[r, r - c] if r >= c else Z[c, c - r]
+
+
+@_jit
+def running_median(x, half, stride, out):
+    """``out[i] = median(x[i-half : i+half+1])`` (window shifted inside at the ends), evaluated every ``stride``
+    frames and held in between."""
+    n = x.shape[0]
+    w = min(2 * half + 1, n)
+    buf = np.empty(w)
+    for i0 in range(0, n, stride):
+        i = min(i0 + stride // 2, n - 1)
+        a = i - half
+        if a < 0:
+            a = 0
+        if a + w > n:
+            a = n - w
+        for j in range(w):
+            v = x[a + j]
+            k = j - 1
+            while k >= 0 and buf[k] > v:
+                buf[k + 1] = buf[k]
+                k -= 1
+            buf[k + 1] = v
+        if w % 2 == 1:
+            med = buf[w // 2]
+        else:
+            med = 0.5 * (buf[w // 2 - 1] + buf[w // 2])
+        for j in range(i0, min(i0 + stride, n)):
+            out[j] = med

@@ -1,0 +1,734 @@
+"""Smoothing camera trajectories: robust, self-tuning and uncertainty-aware.
+
+:func:`smooth` turns jittery per-frame ``world_from_cam`` poses into a smooth camera path, keeping the input
+timestamps (or resampling at ``fps``). Three methods:
+
+``"spline"`` (default)
+    A robust penalised fit on SO(3) × R³. The unknowns are the smoothed poses ``X_k`` at the frame times
+    ``t_k`` (jittered timestamps are used as they are). Rotation and position minimise
+
+    ``E = Σ_i ρ(z_i) + λ_a Σ_k |ω_k − ω_{k−1}|² / h̄_k + λ_v Σ_k |ω_k|² h_k``,
+
+    with the data residual ``d_i = log(R_i ⊗ X_i*)`` (rotation vector, world frame, the convention of
+    :class:`~posekit.trajectory.Trajectory`'s covariance) measured in the metric of the frame's information
+    matrix (inverse covariance, or ``weights`` · identity), the discrete world-frame angular velocity
+    ``ω_k = log(X_{k+1} ⊗ X_k*) / h_k`` (``h_k = t_{k+1} − t_k``, ``h̄_k = (h_{k−1} + h_k) / 2``), so the
+    penalty is ``λ_a ∫ |dω/dt|² dt + λ_v ∫ |ω|² dt``: the natural cubic smoothing spline (C2) of
+    Reinsch, written on the group. Position is the same fit in R³ (``ω`` replaced by the velocity). It is
+    solved by Gauss-Newton with exact SO(3) Jacobians (``J_l⁻¹``, ``J_r⁻¹``) inside iteratively reweighted
+    least squares (IRLS: Huber first, then Tukey's biweight), each step a banded Cholesky solve (half-band 8)
+    in linear time (:mod:`posekit._smooth_kernels`).
+
+    The strength ``τ`` (seconds) is the time constant of the smoother: on evenly weighted data its transfer
+    function is ``H(ω) = 1 / (1 + (ω τ / 10)² + (ω τ)⁴)``, i.e. motion slower than ``1/τ`` rad/s passes,
+    faster wiggles are removed; ``λ_a = τ⁴ w̄ / Δt`` and ``λ_v = (τ/10)² w̄ / Δt`` (``w̄`` the mean frame
+    information, ``Δt`` the mean frame spacing). The small velocity term (a tenth of the time constant) makes the
+    infinitely stiff limit the weighted mean pose rather than a straight line in time, so a static camera
+    converges to the average of its poses; on moving paths it changes the result by ``O((ωτ/10)²)``.
+
+``"window"``
+    A robust, time-windowed average of the neighbouring poses of each frame: Gaussian weights in time of
+    standard deviation ``τ`` (truncated at ``±3τ``) times robust weights, averaged by
+    :func:`posekit.average.average_rotations` (``method="robust"``) and a robust (IRLS Huber) weighted mean of
+    the camera centres.
+
+``"squad"``
+    Key poses every ``τ`` seconds, each a robust average (as ``"window"``) of the frames within ``±τ`` of the
+    key, at the kernel-weighted mean time of those frames, joined by SQUAD (rotation) and a natural cubic
+    spline (position).
+
+``strength=None`` chooses ``τ`` from the data, separately for rotation and position, by generalised
+cross-validation (Craven & Wahba 1979): ``GCV(τ) = (RSS/m) / (1 − tr(H)/m)²``, ``m`` the number of
+observations, ``H`` the smoother ("hat") matrix, its trace from the selected inverse of the banded system.
+
+Robustness: each frame's joint residual ``z_i = sqrt((s_rot/σ_rot)² + (s_pos/σ_pos)²)`` (``s`` the
+Mahalanobis residual norms, ``σ`` robust scales ``median(s) / 1.538``, the median of a χ with 3 degrees of
+freedom) gets the weight ``min(1, 3.5 / z)`` (Huber) for three iterations, then ``(1 − (z/9)²)²`` for
+``z < 9`` and 0 beyond (Tukey). Frames with ``z > 9`` are reported as outliers.
+
+Roughness (:func:`roughness`): the RMS over frames of the finite-difference angular acceleration
+``|ω_k − ω_{k−1}| / h̄_k`` (rad/s²) and of the camera-centre acceleration (m/s², position units per s²).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from . import _smooth_kernels as K
+from . import quat as Q
+from ._checks import as_float_array, as_weights
+from .errors import PosekitError
+from .pose import Pose
+from .trajectory import Trajectory
+
+__all__ = ["smooth", "smooth_trajectory", "SmoothResult", "Roughness", "roughness", "METHODS", "LOSSES"]
+
+METHODS = ("spline", "window", "squad")
+LOSSES = ("tukey", "huber", "cauchy", "l2")
+
+_VEL_FACTOR = 10.0  # the velocity term's time constant is strength / _VEL_FACTOR
+_CHI3_MEDIAN = 1.5382  # median of a chi distribution with 3 degrees of freedom
+_HUBER_K = 3.5
+_TUKEY_C = 9.0
+_CAUCHY_C = 4.0
+_OUTLIER_Z = 9.0
+_HUBER_ITERS = 3
+_LOCAL_HALF = 12
+_LOCAL_STRIDE = 5
+_GCV_FRAMES = 16000
+_GCV_CHUNKS = 4
+_GCV_GRID = 9
+_GCV_GOLDEN = 7
+_TAU_CAP = 300.0  # strengths are capped at this many mean frame spacings (conditioning)
+
+
+class Roughness(NamedTuple):
+    """RMS finite-difference accelerations: ``rotation`` in rad/s², ``position`` in (position units)/s²."""
+
+    rotation: float
+    position: float
+
+
+@dataclass(frozen=True)
+class SmoothResult:
+    """What :func:`smooth` returns.
+
+    Attributes:
+        trajectory: the smoothed :class:`~posekit.trajectory.Trajectory` (input timestamps, or the resampled
+            ones when ``fps`` is given), quaternions sign-continuous, ``names`` and ``extras`` kept when the
+            timestamps are kept, and (method ``"spline"``) a posterior covariance ``(N, 6, 6)``
+            (block-diagonal: rotation, position), scaled by the estimated noise.
+        strength: rotation time constant ``τ`` in seconds (chosen, or as given).
+        strength_position: position time constant in seconds (equal to ``strength`` unless chosen apart).
+        outliers: ``(K,)`` int indices of the input frames judged outliers (ascending).
+        weights: ``(N_in,)`` final robust weights per input frame in ``[0, 1]`` (0 for ``weights == 0``).
+        roughness_before / roughness_after: :class:`Roughness` of the input / output (see :func:`roughness`).
+        method: the method used.
+        noise_rotation: robust estimate of the per-axis rotation noise in radians (in units of the
+            covariance's standard deviation when a covariance weighted the fit).
+        noise_position: the same for position (position units).
+        iterations: IRLS iterations run (all passes).
+        converged: whether the last IRLS pass met its tolerance.
+    """
+
+    trajectory: Trajectory
+    strength: float
+    strength_position: float
+    outliers: np.ndarray
+    weights: np.ndarray
+    roughness_before: Roughness
+    roughness_after: Roughness
+    method: str = "spline"
+    noise_rotation: float = float("nan")
+    noise_position: float = float("nan")
+    iterations: int = 0
+    converged: bool = True
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready summary (no per-frame arrays except the outlier indices)."""
+        return {
+            "method": self.method,
+            "frames": len(self.trajectory),
+            "strength_s": self.strength,
+            "strength_position_s": self.strength_position,
+            "outliers": [int(i) for i in self.outliers],
+            "roughness_before": {"rotation_rad_s2": self.roughness_before.rotation,
+                                 "position_s2": self.roughness_before.position},
+            "roughness_after": {"rotation_rad_s2": self.roughness_after.rotation,
+                                "position_s2": self.roughness_after.position},
+            "noise_rotation_deg": math.degrees(self.noise_rotation) if np.isfinite(self.noise_rotation) else None,
+            "noise_position": self.noise_position if np.isfinite(self.noise_position) else None,
+            "iterations": self.iterations,
+            "converged": self.converged,
+        }
+
+
+# ---------------------------------------------------------------------------------------------- roughness
+def _angular_velocity(q: np.ndarray, t: np.ndarray) -> np.ndarray:
+    v = np.empty((len(t) - 1, 3))
+    A = np.empty((len(t) - 1, 3, 3))
+    B = np.empty_like(A)
+    d = np.empty((len(t), 3))
+    K.rotation_terms(q, q, v, A, B, d)
+    return v / np.diff(t)[:, None]
+
+
+def roughness(trajectory: Trajectory) -> Roughness:
+    """RMS angular acceleration (rad/s²) and camera-centre acceleration (units/s²) of ``trajectory``.
+
+    With ``ω_k = log(q_{k+1} ⊗ q_k*) / h_k`` (world frame, sign-safe), the angular acceleration at interior
+    frame ``k`` is ``(ω_k − ω_{k−1}) / h̄_k``, ``h̄_k = (h_{k−1} + h_k)/2``; likewise for positions. The RMS is
+    over the ``N − 2`` interior frames (0 for fewer than 3 frames).
+    """
+    _check_trajectory(trajectory)
+    n = len(trajectory)
+    if n < 3:
+        return Roughness(0.0, 0.0)
+    t = trajectory.timestamps
+    q = np.ascontiguousarray(trajectory.quats, dtype=np.float64)
+    hb = 0.5 * (t[2:] - t[:-2])
+    w = _angular_velocity(q, t)
+    a_rot = np.linalg.norm(np.diff(w, axis=0), axis=1) / hb
+    vel = np.diff(trajectory.positions.astype(np.float64), axis=0) / np.diff(t)[:, None]
+    a_pos = np.linalg.norm(np.diff(vel, axis=0), axis=1) / hb
+    return Roughness(float(np.sqrt(np.mean(a_rot**2))), float(np.sqrt(np.mean(a_pos**2))))
+
+
+# ---------------------------------------------------------------------------------------------- validation
+def _check_trajectory(trajectory: Any) -> None:
+    if not isinstance(trajectory, Trajectory):
+        raise PosekitError(f"trajectory: expected a posekit.Trajectory, got {type(trajectory).__name__}")
+
+
+def _check_strength(strength: Any) -> tuple[float, float] | None:
+    if strength is None:
+        return None
+    if isinstance(strength, (tuple, list)) and len(strength) == 2:
+        vals = tuple(strength)
+    elif isinstance(strength, (tuple, list, np.ndarray)) and np.ndim(strength) > 0:
+        raise PosekitError(f"strength: expected a number of seconds or a pair (rotation, position), got {strength!r}")
+    else:
+        vals = (strength, strength)
+    out = []
+    for v in vals:
+        if isinstance(v, bool):
+            raise PosekitError(f"strength: expected seconds (a positive number), got {v!r}")
+        try:
+            f = float(v)
+        except (TypeError, ValueError):
+            raise PosekitError(f"strength: expected seconds (a positive number) or None, got {v!r}") from None
+        if not (np.isfinite(f) and f > 0):
+            raise PosekitError(f"strength: must be a positive finite number of seconds, got {v!r}")
+        out.append(f)
+    return out[0], out[1]
+
+
+def _information(trajectory: Trajectory, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame information matrices ``(N, 3, 3)`` for rotation and position (times ``weights``)."""
+    n = len(trajectory)
+    cov = trajectory.covariance
+    if cov is None:
+        eye = np.broadcast_to(np.eye(3), (n, 3, 3))
+        wr = weights[:, None, None] * eye
+        return np.ascontiguousarray(wr), np.ascontiguousarray(wr)
+    out = []
+    for part, sl in (("rotation", slice(0, 3)), ("position", slice(3, 6))):
+        block = cov[:, sl, sl]
+        block = 0.5 * (block + np.swapaxes(block, 1, 2))
+        ev = np.linalg.eigvalsh(block)
+        bad = np.flatnonzero(~(ev[:, 0] > 0))
+        if bad.size:
+            i = int(bad[0])
+            raise PosekitError(
+                f"trajectory.covariance: the {part} block of frame {i} is not positive definite "
+                f"(smallest eigenvalue {ev[i, 0]:.3g})"
+            )
+        out.append(np.ascontiguousarray(np.linalg.inv(block) * weights[:, None, None]))
+    return out[0], out[1]
+
+
+# ---------------------------------------------------------------------------------------------- spline core
+@dataclass
+class _Channel:
+    """One half of the problem (rotation on SO(3) or position in R³) with its data and information."""
+
+    kind: str  # "rot" or "pos"
+    data: np.ndarray  # (n, 4) unit quaternions or (n, 3) positions
+    W0: np.ndarray  # (n, 3, 3) information without robust weights
+    wbar: float  # mean scalar information over valid frames
+
+
+def _terms(ch: _Channel, est: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    n = est.shape[0]
+    if ch.kind == "rot":
+        v = np.empty((max(n - 1, 0), 3))
+        A = np.empty((max(n - 1, 0), 3, 3))
+        B = np.empty_like(A)
+        d = np.empty((n, 3))
+        K.rotation_terms(est, ch.data, v, A, B, d)
+    else:
+        v = np.ascontiguousarray(np.diff(est, axis=0))
+        A = np.ascontiguousarray(np.broadcast_to(np.eye(3), (max(n - 1, 0), 3, 3)))
+        B = A
+        d = np.ascontiguousarray(ch.data - est)
+    return v, A, B, d
+
+
+def _lams(tau: float, wbar: float, dtbar: float) -> tuple[float, float]:
+    return tau**4 * wbar / dtbar, (tau / _VEL_FACTOR) ** 2 * wbar / dtbar
+
+
+def _gn_step(
+    ch: _Channel, est: np.ndarray, W: np.ndarray, t: np.ndarray, tau: float, dtbar: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """One Gauss-Newton step: returns ``(eps (3n,), L band, d (n, 3), cost)``.
+
+    ``tau = inf`` fits one constant pose (the weighted mean): ``L`` is then the Cholesky factor of ``Σ Wᵢ``
+    repeated on every frame's diagonal block (so the selected inverse gives ``(Σ Wᵢ)⁻¹`` everywhere).
+    """
+    n = est.shape[0]
+    if math.isinf(tau):
+        return _mean_step(ch, est, W)
+    v, A, B, d = _terms(ch, est)
+    lam_a, lam_v = _lams(tau, ch.wbar, dtbar)
+    band = np.zeros((3 * n, K.P + 1))
+    rhs = np.zeros(3 * n)
+    cost = K.assemble(v, A, B, d, W, t, lam_a, lam_v, band, rhs)
+    bad = K.cholesky_band(band, K.P)
+    if bad >= 0:
+        raise PosekitError(
+            f"smooth: the normal equations are singular near frame {bad // 3} (too few frames with non-zero weight)"
+        )
+    K.solve_band(band, K.P, rhs)
+    return rhs, band, d, cost
+
+
+def _mean_step(ch: _Channel, est: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    n = est.shape[0]
+    ref = np.ascontiguousarray(np.broadcast_to(est[n // 2], est.shape))
+    if ch.kind == "rot":
+        d = np.empty((n, 3))
+        K.data_residuals(ref, ch.data, d)
+        # from est to the common reference, then the mean correction
+        to_ref = np.empty((n, 3))
+        K.data_residuals(ref, est, to_ref)
+    else:
+        d = np.ascontiguousarray(ch.data - ref)
+        to_ref = ref - est
+    S = W.sum(axis=0)
+    try:
+        Lc = np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        raise PosekitError("smooth: no frame with non-zero weight to average") from None
+    mean = np.linalg.solve(S, np.einsum("nij,nj->i", W, d))
+    if ch.kind == "rot":
+        # est -> ref is a left step by to_ref; then apply mean: composing small steps, exact via quaternions
+        tgt = np.empty((1, 4))
+        K.apply_step(np.ascontiguousarray(ref[:1]), np.ascontiguousarray(mean[None]), 1.0, tgt)
+        eps = np.empty((n, 3))
+        K.data_residuals(np.ascontiguousarray(np.broadcast_to(tgt, est.shape)), est, eps)
+    else:
+        eps = to_ref + mean
+    band = np.zeros((3 * n, K.P + 1))
+    for a in range(3):
+        for b in range(a + 1):
+            band[a::3, a - b] = Lc[a, b]
+    cost = float(np.einsum("ni,nij,nj->", d, W, d))
+    return np.ascontiguousarray(eps.reshape(-1)), band, d, cost
+
+
+def _update(ch: _Channel, est: np.ndarray, eps: np.ndarray) -> np.ndarray:
+    e = eps.reshape(-1, 3)
+    if ch.kind == "rot":
+        out = np.empty_like(est)
+        K.apply_step(est, np.ascontiguousarray(e), 1.0, out)
+        return out
+    return est + e
+
+
+def _fit_terms(ch: _Channel, est: np.ndarray, W: np.ndarray, t: np.ndarray, tau: float, dtbar: float):
+    """Weighted residual sum of squares and trace of the smoother matrix of one GN step at strength ``tau``."""
+    eps, L, d, _ = _gn_step(ch, est, W, t, tau, dtbar)
+    if math.isinf(tau):
+        # d is relative to the common reference; the fit is the reference moved by the weighted mean of d
+        mean = np.linalg.solve(W.sum(axis=0), np.einsum("nij,nj->i", W, d))
+        e = d - mean
+        return float(np.einsum("ni,nij,nj->", e, W, e)), 3.0
+    Z = np.zeros_like(L)
+    K.selinv_band(L, K.P, Z)
+    return K.fit_terms(d, eps, W, Z)
+
+
+def _chunks(n: int) -> list[slice]:
+    """Frames that GCV looks at: all of them up to ``_GCV_FRAMES``, else evenly spaced contiguous chunks."""
+    if n <= _GCV_FRAMES:
+        return [slice(0, n)]
+    size = _GCV_FRAMES // _GCV_CHUNKS
+    starts = np.linspace(0, n - size, _GCV_CHUNKS).astype(int)
+    return [slice(int(a), int(a) + size) for a in starts]
+
+
+def _select_tau(
+    ch: _Channel, est: np.ndarray, W: np.ndarray, t: np.ndarray, dtbar: float, lo: float, hi: float
+) -> float:
+    """Minimise GCV over log τ in [lo, hi]: a coarse grid, then golden-section refinement.
+
+    Long trajectories are scored on ``_GCV_CHUNKS`` evenly spaced chunks (``_GCV_FRAMES`` frames in all): their
+    residual sums and traces add up into one GCV score, so the choice costs the same for any length.
+    """
+    parts = []
+    for sl in _chunks(len(t)):
+        sub = _Channel(ch.kind, ch.data[sl], ch.W0[sl], ch.wbar)
+        Wsub = np.ascontiguousarray(W[sl])
+        parts.append((sub, np.ascontiguousarray(est[sl]), Wsub, t[sl]))
+    m = 3.0 * float(sum(int((p[2][:, 0, 0] + p[2][:, 1, 1] + p[2][:, 2, 2] > 0).sum()) for p in parts))
+    m = max(m, 4.0)
+
+    def score(tau: float) -> float:
+        rss = tr = 0.0
+        for sub, e, Ws, ts in parts:
+            a, b = _fit_terms(sub, e, Ws, ts, tau, dtbar)
+            rss += a
+            tr += b
+        return (rss / m) / max(1.0 - tr / m, 1e-9) ** 2
+
+    grid = np.exp(np.linspace(math.log(lo), math.log(hi), _GCV_GRID))
+    scores = np.array([score(float(g)) for g in grid])
+    j = int(np.argmin(scores))
+    a = math.log(grid[max(j - 1, 0)])
+    b = math.log(grid[min(j + 1, len(grid) - 1)])
+    gr = (math.sqrt(5) - 1) / 2
+    c, dd = b - gr * (b - a), a + gr * (b - a)
+    fc, fd = score(math.exp(c)), score(math.exp(dd))
+    for _ in range(_GCV_GOLDEN):
+        if fc < fd:
+            b, dd, fd = dd, c, fc
+            c = b - gr * (b - a)
+            fc = score(math.exp(c))
+        else:
+            a, c, fc = c, dd, fd
+            dd = a + gr * (b - a)
+            fd = score(math.exp(dd))
+    best = min([(fc, c), (fd, dd), (float(scores[j]), math.log(grid[j]))])
+    if j == len(grid) - 1 and score(math.inf) <= best[0]:
+        return math.inf  # a constant pose explains the data best (a static camera)
+    return math.exp(best[1])
+
+
+def _mahalanobis(d: np.ndarray, W0: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", d, W0, d), 0.0))
+
+
+def _scale(s: np.ndarray, valid: np.ndarray, floor: float) -> tuple[float, np.ndarray]:
+    """Global robust scale ``median(s) / 1.538`` and the local one (running median over ±12 valid frames)."""
+    sv = np.ascontiguousarray(s[valid])
+    glob = max(float(np.median(sv)) / _CHI3_MEDIAN, floor)
+    loc = np.empty_like(sv)
+    K.running_median(sv, _LOCAL_HALF, _LOCAL_STRIDE, loc)
+    full = np.full(s.shape, glob)
+    full[valid] = np.maximum(loc / _CHI3_MEDIAN, glob)
+    return glob, full
+
+
+def _robust_weights(z: np.ndarray, loss: str, phase_huber: bool) -> np.ndarray:
+    if loss == "l2":
+        return np.ones_like(z)
+    if loss == "huber" or phase_huber:
+        return np.minimum(1.0, _HUBER_K / np.maximum(z, 1e-300))
+    if loss == "cauchy":
+        return 1.0 / (1.0 + (z / _CAUCHY_C) ** 2)
+    u = 1.0 - (z / _TUKEY_C) ** 2
+    return np.where(u > 0, u * u, 0.0)
+
+
+@dataclass
+class _State:
+    X: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    z: np.ndarray
+    sig_r: float
+    sig_p: float
+    iterations: int = 0
+    converged: bool = False
+
+
+def _irls(
+    rot: _Channel,
+    pos: _Channel,
+    t: np.ndarray,
+    valid: np.ndarray,
+    taus: tuple[float, float],
+    dtbar: float,
+    st: _State,
+    loss: str,
+    max_iter: int,
+    tol: float,
+    floors: tuple[float, float],
+    pos_scale: float,
+    start_iter: int,
+) -> _State:
+    X, x, u = st.X, st.x, st.u
+    converged = False
+    it = 0
+    for it in range(max_iter):
+        Wr = np.ascontiguousarray(u[:, None, None] * rot.W0)
+        Wp = np.ascontiguousarray(u[:, None, None] * pos.W0)
+        eps_r, _, _, _ = _gn_step(rot, X, Wr, t, taus[0], dtbar)
+        X = _update(rot, X, eps_r)
+        eps_p, _, _, _ = _gn_step(pos, x, Wp, t, taus[1], dtbar)
+        x = _update(pos, x, eps_p)
+        d_r = np.empty((len(t), 3))
+        K.data_residuals(X, rot.data, d_r)
+        s_r = _mahalanobis(d_r, rot.W0)
+        s_p = _mahalanobis(pos.data - x, pos.W0)
+        sig_r, loc_r = _scale(s_r, valid, floors[0])
+        sig_p, loc_p = _scale(s_p, valid, floors[1])
+        z = np.sqrt((s_r / loc_r) ** 2 + (s_p / loc_p) ** 2)
+        z[~valid] = 0.0
+        huber_phase = loss == "tukey" and (start_iter + it) < _HUBER_ITERS
+        u_new = _robust_weights(z, loss, huber_phase)
+        u_new[~valid] = 0.0
+        step = max(float(np.abs(eps_r).max(initial=0.0)), float(np.abs(eps_p).max(initial=0.0)) / pos_scale)
+        du = float(np.abs(u_new - u).max(initial=0.0))
+        u = u_new
+        if step < tol and du < 1e-3 and not huber_phase:
+            converged = True
+            break
+    return _State(X, x, u, z, sig_r, sig_p, st.iterations + it + 1, converged)
+
+
+def _spline(
+    traj: Trajectory,
+    strength: tuple[float, float] | None,
+    base_w: np.ndarray,
+    loss: str,
+    tol: float,
+    max_iter: int,
+    n_fixed: int,
+) -> tuple[_State, tuple[float, float], np.ndarray, np.ndarray]:
+    """Run the robust spline on ``traj`` (whose first ``n_fixed`` frames... all frames with base_w > 0 count)."""
+    t = traj.timestamps
+    n = len(t)
+    q = np.ascontiguousarray(Q.unwrap(traj.quats.astype(np.float64)))
+    p = np.ascontiguousarray(traj.positions.astype(np.float64))
+    Wr0, Wp0 = _information(traj, base_w)
+    valid = base_w > 0
+    wr_bar = float(np.mean(np.trace(Wr0[valid], axis1=1, axis2=2))) / 3
+    wp_bar = float(np.mean(np.trace(Wp0[valid], axis1=1, axis2=2))) / 3
+    rot = _Channel("rot", q, Wr0, wr_bar)
+    pos = _Channel("pos", p, Wp0, wp_bar)
+    dtbar = (t[-1] - t[0]) / (n - 1)
+    extent = float(np.ptp(p[valid], axis=0).max()) if valid.any() else 0.0
+    pos_scale = max(extent, 1e-9)
+    floors = (1e-6 * math.sqrt(wr_bar), 1e-9 * math.sqrt(wp_bar) * max(extent, 1e-3))
+    st = _State(q.copy(), p.copy(), valid.astype(float), np.zeros(n), 1.0, 1.0)
+    if strength is not None:
+        taus = (min(strength[0], _TAU_CAP * dtbar), min(strength[1], _TAU_CAP * dtbar))
+        st = _irls(rot, pos, t, valid, taus, dtbar, st, loss, max_iter, tol, floors, pos_scale, 0)
+    else:
+        duration = float(t[-1] - t[0])
+        lo, hi = 0.3 * dtbar, min(max(10.0 * duration, 2 * dtbar), _TAU_CAP * dtbar)
+        taus = (4 * dtbar, 4 * dtbar)
+        for _outer in range(4):
+            st = _irls(rot, pos, t, valid, taus, dtbar, st, loss, min(max_iter, 10), tol, floors, pos_scale, 0)
+            Wr = np.ascontiguousarray(st.u[:, None, None] * Wr0)
+            Wp = np.ascontiguousarray(st.u[:, None, None] * Wp0)
+            new = (_select_tau(rot, st.X, Wr, t, dtbar, lo, hi), _select_tau(pos, st.x, Wp, t, dtbar, lo, hi))
+            done = all(a == b or abs(math.log(a / b)) < 0.05 for a, b in zip(new, taus, strict=True))
+            taus = new
+            if done:
+                break
+        st = _irls(rot, pos, t, valid, taus, dtbar, st, loss, max_iter, tol, floors, pos_scale, 0)
+    # posterior covariance blocks at the final weights
+    covs = []
+    for ch, est, tau, sig in ((rot, st.X, taus[0], st.sig_r), (pos, st.x, taus[1], st.sig_p)):
+        W = np.ascontiguousarray(st.u[:, None, None] * ch.W0)
+        _, L, _, _ = _gn_step(ch, est, W, t, tau, dtbar)
+        Z = np.zeros_like(L)
+        K.selinv_band(L, K.P, Z)
+        blocks = np.empty((n, 3, 3))
+        K.diag_blocks(Z, blocks)
+        covs.append(blocks * sig**2)
+    return st, taus, covs[0], covs[1]
+
+
+# ---------------------------------------------------------------------------------------------- public API
+def smooth(
+    trajectory: Trajectory,
+    method: str = "spline",
+    strength: float | tuple[float, float] | None = None,
+    weights: Any = None,
+    *,
+    loss: str = "tukey",
+    fps: float | None = None,
+    tol: float = 1e-7,
+    max_iter: int = 50,
+) -> SmoothResult:
+    """Smooth a jittery trajectory into a camera path.
+
+    Args:
+        trajectory: the noisy :class:`~posekit.trajectory.Trajectory` (``N >= 1`` frames, ``world_from_cam``);
+            quaternion signs may be arbitrary (the sequence is unwrapped first). A per-frame ``covariance``
+            (see :mod:`posekit.trajectory`) weights the fit by its inverse (rotation and position blocks;
+            the cross terms are ignored): frames with larger uncertainty pull less.
+        method: ``"spline"`` (default), ``"window"`` or ``"squad"`` (see the module docstring).
+        strength: time constant ``τ`` in seconds (a number, or a pair ``(rotation, position)``), or ``None`` to
+            choose it from the data by generalised cross-validation. Larger is smoother.
+        weights: optional ``(N,)`` non-negative per-frame weights multiplying the information (0 ignores a
+            frame, whose pose is then filled in by the curve). Only their ratios matter.
+        loss: robust loss for the spline: ``"tukey"`` (default; three Huber iterations first), ``"huber"``,
+            ``"cauchy"`` or ``"l2"`` (no down-weighting).
+        fps: if given, the output is resampled at ``t_0 + k / fps`` over the input's time span (spline: the
+            new times enter the fit as frames of zero weight, so the output is the fitted curve there).
+        tol: convergence tolerance on the largest IRLS step (radians; position steps relative to the extent).
+        max_iter: iteration cap of each IRLS pass.
+
+    Returns:
+        :class:`SmoothResult` with the smoothed trajectory, the strength used, outlier frames, robust weights
+        and the roughness (RMS angular and positional acceleration) before and after.
+    """
+    _check_trajectory(trajectory)
+    if not isinstance(method, str) or method not in METHODS:
+        raise PosekitError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    if not isinstance(loss, str) or loss not in LOSSES:
+        raise PosekitError(f"loss: expected one of {', '.join(LOSSES)}, got {loss!r}")
+    taus = _check_strength(strength)
+    n = len(trajectory)
+    if n == 0:
+        raise PosekitError("trajectory: has no frames")
+    base_w = np.ones(n) if weights is None else np.array(as_weights(weights, (n,), "weights"), dtype=np.float64)
+    if not (base_w > 0).any():
+        raise PosekitError("weights: all weights are zero; at least one frame must count")
+    if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 1):
+        raise PosekitError(f"max_iter: expected a positive integer, got {max_iter!r}")
+    tol_f = float(as_float_array(tol, "tol"))
+    if not (np.isfinite(tol_f) and tol_f > 0):
+        raise PosekitError(f"tol: expected a positive number, got {tol!r}")
+    out_times = None
+    if fps is not None:
+        fps_f = float(as_float_array(fps, "fps"))
+        if not (np.isfinite(fps_f) and fps_f > 0):
+            raise PosekitError(f"fps: expected a positive number of frames per second, got {fps!r}")
+        t = trajectory.timestamps
+        count = int(math.floor((t[-1] - t[0]) * fps_f + 1e-9)) + 1
+        if count > 10_000_000:
+            raise PosekitError(f"fps: {fps!r} would give {count} output frames (more than 10 million)")
+        out_times = t[0] + np.arange(count) / fps_f
+    before = roughness(trajectory)
+    if method == "spline":
+        res = _smooth_spline(trajectory, taus, base_w, loss, tol_f, int(max_iter), out_times)
+    else:
+        from ._smooth_window import smooth_window
+
+        res = smooth_window(trajectory, method, taus, base_w, out_times)
+    traj_out, tau_r, tau_p, outliers, u, extra = res
+    return SmoothResult(
+        trajectory=traj_out,
+        strength=float(tau_r),
+        strength_position=float(tau_p),
+        outliers=np.asarray(outliers, dtype=np.int64),
+        weights=np.asarray(u, dtype=np.float64),
+        roughness_before=before,
+        roughness_after=roughness(traj_out),
+        method=method,
+        noise_rotation=float(extra.get("noise_rotation", float("nan"))),
+        noise_position=float(extra.get("noise_position", float("nan"))),
+        iterations=int(extra.get("iterations", 0)),
+        converged=bool(extra.get("converged", True)),
+    )
+
+
+def smooth_trajectory(
+    trajectory: Trajectory,
+    method: str = "spline",
+    strength: float | tuple[float, float] | None = None,
+    weights: Any = None,
+    **kwargs: Any,
+) -> Trajectory:
+    """``smooth(...).trajectory``: the smoothed :class:`~posekit.trajectory.Trajectory` only."""
+    return smooth(trajectory, method, strength, weights, **kwargs).trajectory
+
+
+def _smooth_spline(
+    traj: Trajectory,
+    taus: tuple[float, float] | None,
+    base_w: np.ndarray,
+    loss: str,
+    tol: float,
+    max_iter: int,
+    out_times: np.ndarray | None,
+) -> tuple[Trajectory, float, float, np.ndarray, np.ndarray, dict[str, Any]]:
+    n = len(traj)
+    q_in = np.ascontiguousarray(Q.unwrap(traj.quats.astype(np.float64)))
+    if n < 3:
+        # too short to smooth: nothing to fit a curve's acceleration to
+        out = traj.replace(world_from_cam=Pose(q_in, traj.positions))
+        if out_times is not None:
+            out = _resample_short(out, out_times)
+        return out, taus[0] if taus else 0.0, taus[1] if taus else 0.0, np.zeros(0, np.int64), base_w > 0, {}
+    work = traj.replace(world_from_cam=Pose(q_in, traj.positions))
+    w_work = base_w
+    idx_out = None
+    if out_times is not None:
+        t_all, idx_in, idx_out = _merge_times(traj.timestamps, out_times)
+        m = len(t_all)
+        near = _nearest(traj.timestamps, t_all)
+        q_all = q_in[near]
+        q_all[idx_in] = q_in
+        p_all = traj.positions.astype(np.float64)[near]
+        p_all[idx_in] = traj.positions
+        cov = None
+        if traj.covariance is not None:
+            cov = np.broadcast_to(np.eye(6), (m, 6, 6)).copy()
+            cov[idx_in] = traj.covariance
+        work = Trajectory(t_all, Pose(q_all, p_all), covariance=cov)
+        w_work = np.zeros(m)
+        w_work[idx_in] = base_w
+    st, taus_used, cov_r, cov_p = _spline(work, taus, w_work, loss, tol, max_iter, n)
+    cov = np.zeros((len(work), 6, 6))
+    cov[:, :3, :3] = cov_r
+    cov[:, 3:, 3:] = cov_p
+    if idx_out is None:
+        u = st.u
+        z = st.z
+        out = traj.replace(world_from_cam=Pose(st.X, st.x), covariance=cov)
+    else:
+        u = st.u[idx_in]
+        z = st.z[idx_in]
+        out = Trajectory(work.timestamps[idx_out], Pose(st.X[idx_out], st.x[idx_out]), covariance=cov[idx_out])
+    outliers = np.flatnonzero((z > _OUTLIER_Z) & (base_w > 0))
+    extra = {
+        "noise_rotation": st.sig_r / math.sqrt(_wbar_rot(traj, base_w)) if traj.covariance is None else st.sig_r,
+        "noise_position": st.sig_p if traj.covariance is not None else st.sig_p,
+        "iterations": st.iterations,
+        "converged": st.converged,
+    }
+    return out, taus_used[0], taus_used[1], outliers, u, extra
+
+
+def _wbar_rot(traj: Trajectory, base_w: np.ndarray) -> float:
+    return float(np.mean(base_w[base_w > 0]))
+
+
+def _merge_times(t_in: np.ndarray, t_out: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Union of the two increasing time sets (equal times within 1e-9 s merged) and where each one lands."""
+    t_all = np.union1d(t_in, t_out)
+    # merge near-duplicates onto the input time
+    idx = np.searchsorted(t_in, t_all)
+    lo = np.clip(idx - 1, 0, len(t_in) - 1)
+    hi = np.clip(idx, 0, len(t_in) - 1)
+    close = np.minimum(np.abs(t_all - t_in[lo]), np.abs(t_all - t_in[hi])) <= 1e-9
+    is_in = np.isin(t_all, t_in)
+    keep = is_in | ~close
+    t_all = t_all[keep]
+    idx_in = np.searchsorted(t_all, t_in)
+    j = np.searchsorted(t_all, t_out)
+    j = np.clip(j, 0, len(t_all) - 1)
+    jm = np.clip(j - 1, 0, len(t_all) - 1)
+    idx_out = np.where(np.abs(t_all[jm] - t_out) < np.abs(t_all[j] - t_out), jm, j)
+    return t_all, idx_in, idx_out
+
+
+def _nearest(t_in: np.ndarray, t: np.ndarray) -> np.ndarray:
+    j = np.clip(np.searchsorted(t_in, t), 0, len(t_in) - 1)
+    jm = np.clip(j - 1, 0, len(t_in) - 1)
+    return np.where(np.abs(t_in[jm] - t) < np.abs(t_in[j] - t), jm, j)
+
+
+def _resample_short(traj: Trajectory, t_out: np.ndarray) -> Trajectory:
+    """Linear (SLERP) resampling for trajectories of one or two frames."""
+    t = traj.timestamps
+    if len(t) == 1:
+        return Trajectory(t_out, Pose(np.repeat(traj.quats, len(t_out), 0), np.repeat(traj.positions, len(t_out), 0)))
+    s = np.clip((t_out - t[0]) / (t[1] - t[0]), 0.0, 1.0)
+    q0, q1 = traj.quats[0], traj.quats[1]
+    rel = Q.multiply(Q.conjugate(q0), q1)
+    qs = Q.multiply(q0, Q.power(np.broadcast_to(rel, (len(s), 4)), s))
+    ps = traj.positions[0] + s[:, None] * (traj.positions[1] - traj.positions[0])
+    return Trajectory(t_out, Pose(qs, ps))
