@@ -76,9 +76,14 @@ _HUBER_K = 3.5
 _TUKEY_C = 9.0
 _CAUCHY_C = 4.0
 _OUTLIER_Z = 9.0
-_HUBER_ITERS = 3
+_HUBER_ITERS = 15  # cap on the Huber iterations before the Tukey weights are fixed
 _LOCAL_HALF = 12
+_FLOOR_STEP = 0.05  # residual scales below this share of the median frame-to-frame motion count as this
+_FLOOR_ROT = 1e-6  # rad, absolute floor
+_FLOOR_POS = 1e-8  # times the extent of the positions, absolute floor
 _LOCAL_STRIDE = 5
+_CONTRAST_HALF = 3
+_Z_TYPICAL = 2.5  # about the median of a chi with 6 degrees of freedom (2.31)
 _GCV_FRAMES = 16000
 _GCV_CHUNKS = 4
 _GCV_GRID = 9
@@ -311,7 +316,7 @@ def _mean_step(ch: _Channel, est: np.ndarray, W: np.ndarray) -> tuple[np.ndarray
         tgt = np.empty((1, 4))
         K.apply_step(np.ascontiguousarray(ref[:1]), np.ascontiguousarray(mean[None]), 1.0, tgt)
         eps = np.empty((n, 3))
-        K.data_residuals(np.ascontiguousarray(np.broadcast_to(tgt, est.shape)), est, eps)
+        K.data_residuals(est, np.ascontiguousarray(np.broadcast_to(tgt, est.shape)), eps)
     else:
         eps = to_ref + mean
     band = np.zeros((3 * n, K.P + 1))
@@ -395,7 +400,8 @@ def _select_tau(
             dd = a + gr * (b - a)
             fd = score(math.exp(dd))
     best = min([(fc, c), (fd, dd), (float(scores[j]), math.log(grid[j]))])
-    if j == len(grid) - 1 and score(math.inf) <= best[0]:
+    # a constant pose (3 parameters) wins unless the curve beats it by more than a BIC-like margin
+    if score(math.inf) <= best[0] * (1.0 + 3.0 * math.log(m) / m):
         return math.inf  # a constant pose explains the data best (a static camera)
     return math.exp(best[1])
 
@@ -415,10 +421,24 @@ def _scale(s: np.ndarray, valid: np.ndarray, floor: float) -> tuple[float, np.nd
     return glob, full
 
 
-def _robust_weights(z: np.ndarray, loss: str, phase_huber: bool) -> np.ndarray:
+def _contrast(z: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Scale joint residuals down where their close neighbours (±3 valid frames) are large too.
+
+    An outlier is a frame that disagrees with its neighbours; a run of large residuals (the bias of a strong
+    fit where the path turns, or at its ends) is the curve's doing, and rejecting it would feed on itself.
+    """
+    out = np.zeros_like(z)
+    zv = np.ascontiguousarray(z[valid])
+    nb = np.empty_like(zv)
+    K.running_median(zv, _CONTRAST_HALF, 1, nb)
+    out[valid] = zv * np.minimum(1.0, _Z_TYPICAL / np.maximum(nb, 1e-300))
+    return out
+
+
+def _robust_weights(z: np.ndarray, loss: str) -> np.ndarray:
     if loss == "l2":
         return np.ones_like(z)
-    if loss == "huber" or phase_huber:
+    if loss == "huber":
         return np.minimum(1.0, _HUBER_K / np.maximum(z, 1e-300))
     if loss == "cauchy":
         return 1.0 / (1.0 + (z / _CAUCHY_C) ** 2)
@@ -451,36 +471,55 @@ def _irls(
     tol: float,
     floors: tuple[float, float],
     pos_scale: float,
-    start_iter: int,
 ) -> _State:
-    X, x, u = st.X, st.x, st.u
+    """IRLS at fixed strengths. ``tukey``: Huber IRLS to convergence (a convex problem), then Tukey weights
+    computed once from the Huber residuals and kept while Gauss-Newton finishes (a one-step redescending
+    estimator: a rejected frame cannot keep itself rejected through the gap its rejection opens)."""
+    X, x = st.X, st.x
+    u = valid.astype(np.float64)  # every pass starts unweighted: no rejection carried over from another strength
+    phase = "huber" if loss in ("tukey", "huber") else loss
     converged = False
+    z_used = np.zeros(len(t))
+    sig_r = sig_p = 1.0
     it = 0
-    for it in range(max_iter):
+    huber_it = 0
+    for it in range(max_iter):  # noqa: B007 - `it` counts the iterations reported
         Wr = np.ascontiguousarray(u[:, None, None] * rot.W0)
         Wp = np.ascontiguousarray(u[:, None, None] * pos.W0)
         eps_r, _, _, _ = _gn_step(rot, X, Wr, t, taus[0], dtbar)
         X = _update(rot, X, eps_r)
         eps_p, _, _, _ = _gn_step(pos, x, Wp, t, taus[1], dtbar)
         x = _update(pos, x, eps_p)
+        step = max(float(np.abs(eps_r).max(initial=0.0)), float(np.abs(eps_p).max(initial=0.0)) / pos_scale)
+        if phase == "fixed":
+            if step < tol:
+                converged = True
+                break
+            continue
         d_r = np.empty((len(t), 3))
         K.data_residuals(X, rot.data, d_r)
         s_r = _mahalanobis(d_r, rot.W0)
         s_p = _mahalanobis(pos.data - x, pos.W0)
         sig_r, loc_r = _scale(s_r, valid, floors[0])
         sig_p, loc_p = _scale(s_p, valid, floors[1])
-        z = np.sqrt((s_r / loc_r) ** 2 + (s_p / loc_p) ** 2)
-        z[~valid] = 0.0
-        huber_phase = loss == "tukey" and (start_iter + it) < _HUBER_ITERS
-        u_new = _robust_weights(z, loss, huber_phase)
+        z = _contrast(np.sqrt((s_r / loc_r) ** 2 + (s_p / loc_p) ** 2), valid)
+        z_used = z
+        u_new = _robust_weights(z, phase)
         u_new[~valid] = 0.0
-        step = max(float(np.abs(eps_r).max(initial=0.0)), float(np.abs(eps_p).max(initial=0.0)) / pos_scale)
         du = float(np.abs(u_new - u).max(initial=0.0))
         u = u_new
-        if step < tol and du < 1e-3 and not huber_phase:
+        if phase == "huber":
+            huber_it += 1
+        settled = step < tol * 1e3 and du < 1e-3
+        if loss == "tukey" and phase == "huber" and (settled or huber_it >= _HUBER_ITERS):
+            u = _robust_weights(z, "tukey")
+            u[~valid] = 0.0
+            phase = "fixed"
+            continue
+        if step < tol and du < 1e-3:
             converged = True
             break
-    return _State(X, x, u, z, sig_r, sig_p, st.iterations + it + 1, converged)
+    return _State(X, x, u, z_used, sig_r, sig_p, st.iterations + it + 1, converged)
 
 
 def _spline(
@@ -495,7 +534,7 @@ def _spline(
     """Run the robust spline on ``traj`` (whose first ``n_fixed`` frames... all frames with base_w > 0 count)."""
     t = traj.timestamps
     n = len(t)
-    q = np.ascontiguousarray(Q.unwrap(traj.quats.astype(np.float64)))
+    q = np.ascontiguousarray(_unwrap(traj.quats))
     p = np.ascontiguousarray(traj.positions.astype(np.float64))
     Wr0, Wp0 = _information(traj, base_w)
     valid = base_w > 0
@@ -503,20 +542,34 @@ def _spline(
     wp_bar = float(np.mean(np.trace(Wp0[valid], axis1=1, axis2=2))) / 3
     rot = _Channel("rot", q, Wr0, wr_bar)
     pos = _Channel("pos", p, Wp0, wp_bar)
-    dtbar = (t[-1] - t[0]) / (n - 1)
+    tv = t[valid]
+    # mean spacing of the frames that carry data (frames of zero weight, e.g. resampling times, do not count)
+    dtbar = float(tv[-1] - tv[0]) / (len(tv) - 1) if len(tv) > 1 else float(t[-1] - t[0]) / (n - 1)
     extent = float(np.ptp(p[valid], axis=0).max()) if valid.any() else 0.0
     pos_scale = max(extent, 1e-9)
-    floors = (1e-6 * math.sqrt(wr_bar), 1e-9 * math.sqrt(wp_bar) * max(extent, 1e-3))
-    st = _State(q.copy(), p.copy(), valid.astype(float), np.zeros(n), 1.0, 1.0)
+    # scale floors: a small share of the typical motion between frames (noise-free data must not make the
+    # curve's own small bias look like outliers), and never below a tiny absolute level
+    step_r = np.empty((n, 3))
+    K.data_residuals(np.ascontiguousarray(q[np.r_[0, 0 : n - 1]]), q, step_r)
+    med_r = float(np.median(np.linalg.norm(step_r[1:], axis=1)))
+    med_p = float(np.median(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+    floors = (
+        max(_FLOOR_STEP * med_r, _FLOOR_ROT) * math.sqrt(wr_bar),
+        max(_FLOOR_STEP * med_p, _FLOOR_POS * max(extent, 1e-3)) * math.sqrt(wp_bar),
+    )
+    # start from the data; frames without data start from their nearest frame with data
+    near = np.flatnonzero(valid)[_nearest(tv, t)]
+    X0, x0 = np.ascontiguousarray(q[near]), np.ascontiguousarray(p[near])
+    st = _State(X0, x0, valid.astype(float), np.zeros(n), 1.0, 1.0)
     if strength is not None:
         taus = (min(strength[0], _TAU_CAP * dtbar), min(strength[1], _TAU_CAP * dtbar))
-        st = _irls(rot, pos, t, valid, taus, dtbar, st, loss, max_iter, tol, floors, pos_scale, 0)
+        st = _irls(rot, pos, t, valid, taus, dtbar, st, loss, max_iter, tol, floors, pos_scale)
     else:
         duration = float(t[-1] - t[0])
         lo, hi = 0.3 * dtbar, min(max(10.0 * duration, 2 * dtbar), _TAU_CAP * dtbar)
-        taus = (4 * dtbar, 4 * dtbar)
+        taus = (1.5 * dtbar, 1.5 * dtbar)
         for _outer in range(4):
-            st = _irls(rot, pos, t, valid, taus, dtbar, st, loss, min(max_iter, 10), tol, floors, pos_scale, 0)
+            st = _irls(rot, pos, t, valid, taus, dtbar, st, loss, min(max_iter, 10), tol, floors, pos_scale)
             Wr = np.ascontiguousarray(st.u[:, None, None] * Wr0)
             Wp = np.ascontiguousarray(st.u[:, None, None] * Wp0)
             new = (_select_tau(rot, st.X, Wr, t, dtbar, lo, hi), _select_tau(pos, st.x, Wp, t, dtbar, lo, hi))
@@ -524,7 +577,7 @@ def _spline(
             taus = new
             if done:
                 break
-        st = _irls(rot, pos, t, valid, taus, dtbar, st, loss, max_iter, tol, floors, pos_scale, 0)
+        st = _irls(rot, pos, t, valid, taus, dtbar, st, loss, max_iter, tol, floors, pos_scale)
     # posterior covariance blocks at the final weights
     covs = []
     for ch, est, tau, sig in ((rot, st.X, taus[0], st.sig_r), (pos, st.x, taus[1], st.sig_p)):
@@ -645,7 +698,7 @@ def _smooth_spline(
     out_times: np.ndarray | None,
 ) -> tuple[Trajectory, float, float, np.ndarray, np.ndarray, dict[str, Any]]:
     n = len(traj)
-    q_in = np.ascontiguousarray(Q.unwrap(traj.quats.astype(np.float64)))
+    q_in = np.ascontiguousarray(_unwrap(traj.quats))
     if n < 3:
         # too short to smooth: nothing to fit a curve's acceleration to
         out = traj.replace(world_from_cam=Pose(q_in, traj.positions))
@@ -690,6 +743,12 @@ def _smooth_spline(
         "converged": st.converged,
     }
     return out, taus_used[0], taus_used[1], outliers, u, extra
+
+
+def _unwrap(q: np.ndarray) -> np.ndarray:
+    """:func:`posekit.quat.unwrap` in float64 (which returns an empty array for a single quaternion)."""
+    q = np.asarray(q, dtype=np.float64)
+    return np.ascontiguousarray(q.copy() if q.shape[0] < 2 else Q.unwrap(q))
 
 
 def _wbar_rot(traj: Trajectory, base_w: np.ndarray) -> float:
