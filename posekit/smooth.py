@@ -53,7 +53,7 @@ Roughness (:func:`roughness`): the RMS over frames of the finite-difference angu
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -358,19 +358,14 @@ def _chunks(n: int) -> list[slice]:
     return [slice(int(a), int(a) + size) for a in starts]
 
 
-def _select_tau(
-    ch: _Channel, est: np.ndarray, W: np.ndarray, t: np.ndarray, dtbar: float, lo: float, hi: float
-) -> float:
+def _select_tau(parts: list[tuple[_Channel, np.ndarray, np.ndarray, np.ndarray]], dtbar: float, lo: float,
+                hi: float) -> float:
     """Minimise GCV over log τ in [lo, hi]: a coarse grid, then golden-section refinement.
 
-    Long trajectories are scored on ``_GCV_CHUNKS`` evenly spaced chunks (``_GCV_FRAMES`` frames in all): their
-    residual sums and traces add up into one GCV score, so the choice costs the same for any length.
+    ``parts`` are ``(channel, estimate, robust-weighted information, times)`` of one or more separate stretches of
+    the trajectory (long trajectories are scored on a few evenly spaced chunks): their residual sums and traces
+    add up into one GCV score.
     """
-    parts = []
-    for sl in _chunks(len(t)):
-        sub = _Channel(ch.kind, ch.data[sl], ch.W0[sl], ch.wbar)
-        Wsub = np.ascontiguousarray(W[sl])
-        parts.append((sub, np.ascontiguousarray(est[sl]), Wsub, t[sl]))
     m = 3.0 * float(sum(int((p[2][:, 0, 0] + p[2][:, 1, 1] + p[2][:, 2, 2] > 0).sum()) for p in parts))
     m = max(m, 4.0)
 
@@ -568,16 +563,40 @@ def _spline(
         duration = float(t[-1] - t[0])
         lo, hi = 0.3 * dtbar, min(max(10.0 * duration, 2 * dtbar), _TAU_CAP * dtbar)
         taus = (1.5 * dtbar, 1.5 * dtbar)
+        whole = n <= _GCV_FRAMES
+        chunks = [slice(0, n)] if whole else _chunks(n)
+        subs = [
+            (_Channel("rot", q[sl], Wr0[sl], wr_bar), _Channel("pos", p[sl], Wp0[sl], wp_bar), t[sl], valid[sl],
+             _State(X0[sl], x0[sl], valid[sl].astype(float), np.zeros(sl.stop - sl.start), 1.0, 1.0))
+            for sl in chunks
+        ]
+        done = False
+        iters = 0
         for _outer in range(4):
-            st = _irls(rot, pos, t, valid, taus, dtbar, st, loss, min(max_iter, 10), tol, floors, pos_scale)
-            Wr = np.ascontiguousarray(st.u[:, None, None] * Wr0)
-            Wp = np.ascontiguousarray(st.u[:, None, None] * Wp0)
-            new = (_select_tau(rot, st.X, Wr, t, dtbar, lo, hi), _select_tau(pos, st.x, Wp, t, dtbar, lo, hi))
+            passes = [
+                _irls(r_, p_, t_, v_, taus, dtbar, s_, loss, min(max_iter, 12), tol, floors, pos_scale)
+                for r_, p_, t_, v_, s_ in subs
+            ]
+            iters += sum(ps.iterations - s_[4].iterations for ps, s_ in zip(passes, subs, strict=True))
+            subs = [(r_, p_, t_, v_, ps) for (r_, p_, t_, v_, _), ps in zip(subs, passes, strict=True)]
+            new = []
+            for k in range(2):
+                parts = []
+                for r_, p_, t_, _v, s_ in subs:
+                    ch = (r_, p_)[k]
+                    W = np.ascontiguousarray(s_.u[:, None, None] * ch.W0)
+                    parts.append((ch, (s_.X, s_.x)[k], W, t_))
+                new.append(_select_tau(parts, dtbar, lo, hi))
             done = all(a == b or abs(math.log(a / b)) < 0.05 for a, b in zip(new, taus, strict=True))
-            taus = new
+            taus = (new[0], new[1])
             if done:
                 break
-        st = _irls(rot, pos, t, valid, taus, dtbar, st, loss, max_iter, tol, floors, pos_scale)
+        last = subs[0][4]
+        if whole and done and last.converged:
+            st = _State(last.X, last.x, last.u, last.z, last.sig_r, last.sig_p, iters, True)
+        else:
+            st = _State(last.X, last.x, last.u, last.z, 1.0, 1.0, iters) if whole else replace(st, iterations=iters)
+            st = _irls(rot, pos, t, valid, taus, dtbar, st, loss, max_iter, tol, floors, pos_scale)
     # posterior covariance blocks at the final weights
     covs = []
     for ch, est, tau, sig in ((rot, st.X, taus[0], st.sig_r), (pos, st.x, taus[1], st.sig_p)):
