@@ -676,9 +676,7 @@ def smooth(
     if method == "spline":
         res = _smooth_spline(trajectory, taus, base_w, loss, tol_f, int(max_iter), out_times)
     else:
-        from ._smooth_window import smooth_window
-
-        res = smooth_window(trajectory, method, taus, base_w, out_times)
+        res = _smooth_windowed(trajectory, method, taus, base_w, loss, out_times)
     traj_out, tau_r, tau_p, outliers, u, extra = res
     return SmoothResult(
         trajectory=traj_out,
@@ -810,3 +808,213 @@ def _resample_short(traj: Trajectory, t_out: np.ndarray) -> Trajectory:
     qs = Q.multiply(q0, Q.power(np.broadcast_to(rel, (len(s), 4)), s))
     ps = traj.positions[0] + s[:, None] * (traj.positions[1] - traj.positions[0])
     return Trajectory(t_out, Pose(qs, ps))
+
+
+# ---------------------------------------------------------------------------------------------- window, squad
+_WINDOW_SIGMAS = 3.0  # the window method's Gaussian is cut at ±3 standard deviations
+_AVG_LOSS = {"tukey": "cauchy", "cauchy": "cauchy", "huber": "huber"}
+_AVG_IRLS = 8
+
+
+def _scalar_information(traj: Trajectory, base_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame scalar weights for rotation and position: ``weights / (mean variance per axis)``."""
+    if traj.covariance is None:
+        return base_w, base_w
+    Wr, Wp = _information(traj, base_w)  # validates the blocks
+    return np.trace(Wr, axis1=1, axis2=2) / 3, np.trace(Wp, axis1=1, axis2=2) / 3
+
+
+def _weighted_median(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Weighted median along the last axis of ``x`` ``(G, M)`` with weights ``w`` ``(G, M)`` (zero weights drop)."""
+    order = np.argsort(np.where(w > 0, x, np.inf), axis=1)
+    xs = np.take_along_axis(x, order, axis=1)
+    cw = np.cumsum(np.take_along_axis(w, order, axis=1), axis=1)
+    k = np.argmax(cw >= 0.5 * cw[:, -1:], axis=1)
+    return np.take_along_axis(xs, k[:, None], axis=1)[:, 0]
+
+
+def _robust_point_mean(pts: np.ndarray, w: np.ndarray, loss: str, iters: int = 8) -> np.ndarray:
+    """Weighted robust mean of ``pts`` ``(G, M, 3)`` with weights ``(G, M)``: IRLS from the weighted mean, scale
+    the weighted median distance (Huber: weight ``min(1, s/d)``; Cauchy: ``1/(1 + (d/s)²)``)."""
+    tot = np.maximum(w.sum(axis=1), 1e-300)
+    mean = np.einsum("gm,gmk->gk", w, pts) / tot[:, None]
+    if loss == "l2":
+        return mean
+    for _ in range(iters):
+        dist = np.linalg.norm(pts - mean[:, None], axis=2)
+        scale = np.maximum(_weighted_median(dist, w), 1e-12)[:, None]
+        r = dist / scale
+        rw = np.minimum(1.0, 1.0 / np.maximum(r, 1e-300)) if _AVG_LOSS[loss] == "huber" else 1.0 / (1.0 + r * r)
+        ww = w * rw
+        mean = np.einsum("gm,gmk->gk", ww, pts) / np.maximum(ww.sum(axis=1), 1e-300)[:, None]
+    return mean
+
+
+def _windows(t: np.ndarray, centres: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index ``(G, M)`` of the frames within ``±half`` of each centre, and the mask of real entries."""
+    lo = np.searchsorted(t, centres - half, side="left")
+    hi = np.searchsorted(t, centres + half, side="right")
+    width = int(max(1, (hi - lo).max(initial=1)))
+    idx = lo[:, None] + np.arange(width)[None, :]
+    mask = idx < hi[:, None]
+    return np.minimum(idx, len(t) - 1), mask
+
+
+def _window_means(
+    q: np.ndarray, p: np.ndarray, t: np.ndarray, wr: np.ndarray, wp: np.ndarray, centres: np.ndarray, tau: float,
+    loss: str, kernel: str, robust: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Robust kernel-weighted averages around ``centres``: quats ``(G, 4)``, positions ``(G, 3)``, the kernel's mean
+    time ``(G,)`` and its self-weight share (for the smoother's trace)."""
+    from .average import average_rotations
+
+    half = _WINDOW_SIGMAS * tau if kernel == "gauss" else tau
+    idx, mask = _windows(t, centres, half)
+    u = (t[idx] - centres[:, None]) / tau
+    k = np.exp(-0.5 * u * u) if kernel == "gauss" else np.maximum(0.0, 1.0 - np.abs(u))
+    k = np.where(mask, k, 0.0)
+    kr, kp = k * wr[idx], k * wp[idx]
+    ok = (kr.sum(axis=1) > 0) & (kp.sum(axis=1) > 0)
+    if not ok.all():  # an empty window (a long gap): use the frame nearest to its centre
+        j = _nearest(t, centres[~ok])
+        idx[~ok] = j[:, None]
+        kr[~ok], kp[~ok] = 0.0, 0.0
+        kr[~ok, 0], kp[~ok, 0] = 1.0, 1.0
+    qw = q[idx]
+    quats = average_rotations(qw, kr, method="markley", axis=1)
+    if robust and loss != "l2":
+        # robust IRLS around the weighted (Markley) mean: weights k ψ(θ)/θ with θ the angle to the mean and
+        # the scale s the weighted median angle (Cauchy: 1/(1 + (θ/s)²); Huber: min(1, s/θ))
+        for _ in range(_AVG_IRLS):
+            th = Q.angle_between(qw, quats[:, None, :])
+            s = np.maximum(_weighted_median(th, kr), 1e-9)[:, None]
+            r = th / s
+            rw = np.minimum(1.0, 1.0 / np.maximum(r, 1e-300)) if _AVG_LOSS[loss] == "huber" else 1.0 / (1.0 + r * r)
+            quats = average_rotations(qw, kr * rw, method="markley", axis=1)
+    pos = _robust_point_mean(p[idx], kp, loss if robust else "l2")
+    tmean = (kr * t[idx]).sum(axis=1) / kr.sum(axis=1)
+    own = np.zeros(len(centres))
+    return quats, pos, tmean, own
+
+
+def _joint_z(X: np.ndarray, x: np.ndarray, q: np.ndarray, p: np.ndarray, wr: np.ndarray, wp: np.ndarray,
+             valid: np.ndarray) -> tuple[np.ndarray, float, float]:
+    d = np.empty((len(q), 3))
+    K.data_residuals(np.ascontiguousarray(X), np.ascontiguousarray(q), d)
+    s_r = np.linalg.norm(d, axis=1) * np.sqrt(wr)
+    s_p = np.linalg.norm(p - x, axis=1) * np.sqrt(wp)
+    sig_r, loc_r = _scale(s_r, valid, 1e-12)
+    sig_p, loc_p = _scale(s_p, valid, 1e-12)
+    return _contrast(np.sqrt((s_r / loc_r) ** 2 + (s_p / loc_p) ** 2), valid), sig_r, sig_p
+
+
+def _smooth_windowed(
+    traj: Trajectory,
+    method: str,
+    taus: tuple[float, float] | None,
+    base_w: np.ndarray,
+    loss: str,
+    out_times: np.ndarray | None,
+) -> tuple[Trajectory, float, float, np.ndarray, np.ndarray, dict[str, Any]]:
+    """The ``window`` and ``squad`` methods (see the module docstring)."""
+    t = traj.timestamps
+    n = len(t)
+    q = _unwrap(traj.quats)
+    p = np.ascontiguousarray(traj.positions, dtype=np.float64)
+    wr, wp = _scalar_information(traj, base_w)
+    valid = base_w > 0
+    if n < 3:
+        return _smooth_spline(traj, taus, base_w, loss, 1e-7, 50, out_times)
+    tv = t[valid]
+    dtbar = float(tv[-1] - tv[0]) / max(len(tv) - 1, 1) if len(tv) > 1 else float(t[-1] - t[0]) / (n - 1)
+    duration = float(t[-1] - t[0])
+
+    def run(tau_r: float, tau_p: float, at: np.ndarray, robust: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        if method == "window":
+            qa, _, _, _ = _window_means(q, p, t, wr, wp, at, tau_r, loss, "gauss", robust)
+            _, pa, _, _ = _window_means(q, p, t, wr, wp, at, tau_p, loss, "gauss", robust)
+            return qa, pa
+        return _squad_curve(q, p, t, wr, wp, at, tau_r, tau_p, loss, duration, robust)
+
+    if taus is None:
+        # GCV over a grid, scored at the frames of (at most) the first _GCV_FRAMES frames
+        sl = slice(0, min(n, _GCV_FRAMES))
+        lo, hi = 1.0 * dtbar, min(max(duration / 2, 2 * dtbar), 60 * dtbar)
+        grid = np.geomspace(lo, hi, 10)
+        best = []
+        for kind in range(2):
+            scores = []
+            for g in grid:
+                qa, pa = run(float(g), float(g), t[sl], robust=False)
+                scores.append(_window_gcv(kind, qa, pa, q[sl], p[sl], t[sl], wr[sl], wp[sl], valid[sl], float(g),
+                                          method, dtbar))
+            best.append(float(grid[int(np.argmin(scores))]))
+        taus = (best[0], best[1])
+    at = t if out_times is None else out_times
+    X, x = run(taus[0], taus[1], at)
+    X = _unwrap(X)
+    if out_times is None:
+        Xf, xf = X, x
+    else:
+        Xf, xf = run(taus[0], taus[1], t)
+    z, sig_r, sig_p = _joint_z(Xf, xf, q, p, wr, wp, valid)
+    u = _robust_weights(z, "tukey")
+    u[~valid] = 0.0
+    outliers = np.flatnonzero((z > _OUTLIER_Z) & valid)
+    if out_times is None:
+        out = traj.replace(world_from_cam=Pose(X, x), covariance=None)
+    else:
+        out = Trajectory(out_times, Pose(X, x))
+    extra = {"noise_rotation": sig_r / math.sqrt(float(np.mean(wr[valid]))), "noise_position": sig_p}
+    return out, taus[0], taus[1], outliers, u, extra
+
+
+def _window_gcv(kind: int, qa: np.ndarray, pa: np.ndarray, q: np.ndarray, p: np.ndarray, t: np.ndarray,
+                wr: np.ndarray, wp: np.ndarray, valid: np.ndarray, tau: float, method: str, dtbar: float) -> float:
+    """GCV of a window/squad fit with the robust down-weighting of frames far off (Tukey on the joint residual)."""
+    if kind == 0:
+        d = np.empty((len(q), 3))
+        K.data_residuals(np.ascontiguousarray(qa), np.ascontiguousarray(q), d)
+        r2 = np.sum(d * d, axis=1) * wr
+    else:
+        r2 = np.sum((p - pa) ** 2, axis=1) * wp
+    s = np.sqrt(r2)
+    glob, _ = _scale(s, valid, 1e-300)
+    uw = _robust_weights(s / glob, "tukey") * valid
+    m = 3.0 * float((uw > 0).sum())
+    # trace of the smoother: the self-weight of each frame in its own average (Gaussian window), or about three
+    # parameters per key (squad keys every τ)
+    if method == "window":
+        own = 1.0 / (math.sqrt(2 * math.pi) * tau / dtbar)
+        tr = 3.0 * own * float((uw > 0).sum())
+    else:
+        tr = 3.0 * (float(t[-1] - t[0]) / tau + 1.0)
+    rss = float((uw * r2).sum())
+    return (rss / max(m, 1.0)) / max(1.0 - tr / max(m, 1.0), 1e-9) ** 2
+
+
+def _squad_curve(
+    q: np.ndarray, p: np.ndarray, t: np.ndarray, wr: np.ndarray, wp: np.ndarray, at: np.ndarray,
+    tau_r: float, tau_p: float, loss: str, duration: float, robust: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Key poses every τ (robust triangular-window averages at their kernel-mean times), joined by SQUAD
+    (:class:`posekit.interp.Squad`) and a natural cubic spline (:class:`posekit.interp.PositionCurve`)."""
+    from .interp import PositionCurve, Squad
+
+    out_q = out_p = None
+    for which, tau in ((0, tau_r), (1, tau_p)):
+        count = max(2, int(math.ceil(duration / tau)) + 1)
+        centres = t[0] + np.linspace(0.0, duration, count)
+        qa, pa, tm, _ = _window_means(q, p, t, wr, wp, centres, (centres[1] - centres[0]), loss, "tri", robust)
+        order = np.argsort(tm)
+        tm, qa, pa = tm[order], qa[order], pa[order]
+        keep = np.concatenate([[True], np.diff(tm) > 1e-9 * max(duration, 1.0)])
+        tm, qa, pa = tm[keep], qa[keep], pa[keep]
+        if len(tm) < 2:
+            tm = np.array([t[0], t[-1]])
+            qa, pa = np.repeat(qa[:1], 2, 0), np.repeat(pa[:1], 2, 0)
+        if which == 0:
+            out_q = Squad(tm, Q.unwrap(qa), extrapolate=True)(at)
+        else:
+            out_p = PositionCurve(tm, pa, kind="natural", extrapolate=True)(at)
+    return out_q, out_p
