@@ -75,8 +75,8 @@ def check_increasing(timestamps: np.ndarray, path: object, line_numbers: np.ndar
             i = int(bad[0]) + 1
             kind = "duplicate" if step[i - 1] == 0 else "decreasing"
             raise PosekitError(
-                f"{path}:{int(line_numbers[i])}: {kind} timestamp {timestamps[i]!r} "
-                f"(previous {timestamps[i - 1]!r} on line {int(line_numbers[i - 1])}); timestamps must increase"
+                f"{path}:{int(line_numbers[i])}: {kind} timestamp {timestamps[i].item()!r} "
+                f"(previous {timestamps[i - 1].item()!r} on line {int(line_numbers[i - 1])}); timestamps must increase"
             )
 
 
@@ -85,8 +85,29 @@ def parse_numeric_rows(
 ) -> np.ndarray:
     """Parse ``(line_number, text)`` rows of exactly ``n_fields`` numbers each into a float64 array.
 
-    Errors name the file, the line and what was expected.
+    A fast path hands the rows to ``numpy.loadtxt``; when that fails, a line-by-line pass finds the first bad
+    line. Errors name the file, the line and what was expected.
     """
+    arr = None
+    if lines:
+        try:
+            arr = np.loadtxt([t for _, t in lines], delimiter=sep, comments=None, ndmin=2, dtype=np.float64)
+        except ValueError:
+            arr = None
+        if arr is not None and arr.shape != (len(lines), n_fields):
+            arr = None
+    if arr is None:
+        arr = _parse_rows_slow(lines, path, n_fields, what, sep)
+    finite = np.isfinite(arr).all(axis=1)
+    if not finite.all():
+        i = int(np.flatnonzero(~finite)[0])
+        raise PosekitError(f"{path}:{lines[i][0]}: NaN or infinity in ({what})")
+    return arr
+
+
+def _parse_rows_slow(
+    lines: list[tuple[int, str]], path: object, n_fields: int, what: str, sep: str | None
+) -> np.ndarray:
     rows = []
     for lineno, text in lines:
         parts = text.split(sep) if sep else text.split()
@@ -97,12 +118,34 @@ def parse_numeric_rows(
         except ValueError:
             bad = next(p for p in parts if not _is_float(p))
             raise PosekitError(f"{path}:{lineno}: {bad.strip()!r} is not a number (expected {what})") from None
-    arr = np.array(rows, dtype=np.float64).reshape(-1, n_fields)
-    finite = np.isfinite(arr).all(axis=1)
-    if not finite.all():
-        i = int(np.flatnonzero(~finite)[0])
-        raise PosekitError(f"{path}:{lines[i][0]}: NaN or infinity in ({what})")
-    return arr
+    return np.array(rows, dtype=np.float64).reshape(-1, n_fields)
+
+
+def data_lines(text: str, comment: str = "#") -> list[tuple[int, str]]:
+    """``(line_number, text)`` of the non-blank lines not starting with ``comment`` (1-based numbers)."""
+    return [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith(comment)]
+
+
+def format_rows(data: np.ndarray, fmts: list[str], sep: str = " ") -> str:
+    """Rows of ``data`` ``(N, K)`` as text lines with one printf format per column (fast: one ``%`` call)."""
+    data = np.asarray(data, dtype=np.float64)
+    if data.shape[0] == 0:
+        return ""
+    row = sep.join(fmts) + "\n"
+    return (row * data.shape[0]) % tuple(data.ravel().tolist())
+
+
+def check_rotation_matrices(R: np.ndarray, path: object, line_numbers: np.ndarray, tol: float = 1e-3) -> None:
+    """Rotation matrices ``(N, 3, 3)`` read from a file: ``max |RᵀR − I| <= tol`` and ``det > 0``, else an error."""
+    err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).reshape(len(R), -1).max(axis=1)
+    det = np.linalg.det(R)
+    bad = np.flatnonzero(~((err <= tol) & (det > 0)))
+    if bad.size:
+        i = int(bad[0])
+        raise PosekitError(
+            f"{path}:{int(line_numbers[i])}: rotation part is not a rotation matrix "
+            f"(max |RᵀR − I| = {err[i]:.3g}, tolerance {tol:g}; det = {det[i]:.6g})"
+        )
 
 
 def _is_float(s: str) -> bool:

@@ -6,7 +6,6 @@ converted to posekit's ``[w, x, y, z]`` here, at the edge.
 
 from __future__ import annotations
 
-import io as _io
 import os
 
 import numpy as np
@@ -15,7 +14,15 @@ from .. import quat as Q
 from ..errors import PosekitError
 from ..pose import Pose
 from ..trajectory import Trajectory
-from ._common import atomic_write_text, check_increasing, check_unit_quats, parse_numeric_rows, read_text
+from ._common import (
+    atomic_write_text,
+    check_increasing,
+    check_unit_quats,
+    data_lines,
+    format_rows,
+    parse_numeric_rows,
+    read_text,
+)
 
 __all__ = ["read_tum", "write_tum", "parse_tum", "format_tum"]
 
@@ -24,11 +31,7 @@ _FIELDS = "timestamp tx ty tz qx qy qz qw"
 
 def parse_tum(text: str, path: object = "<string>") -> Trajectory:
     """Parse TUM text into a Trajectory; errors name ``path`` and the line."""
-    lines = [
-        (i + 1, ln)
-        for i, ln in enumerate(text.splitlines())
-        if ln.strip() and not ln.lstrip().startswith("#")
-    ]
+    lines = data_lines(text)
     if not lines:
         raise PosekitError(f"{path}: no poses found (expected lines of '{_FIELDS}')")
     arr = parse_numeric_rows(lines, path, 8, _FIELDS)
@@ -47,11 +50,8 @@ def read_tum(path: str | os.PathLike[str]) -> Trajectory:
 def format_tum(trajectory: Trajectory) -> str:
     """TUM text: timestamps to 1 ns, positions to 1 nm, canonical (``qw ≥ 0``) quaternions to 1e-12."""
     q = Q.to_xyzw(Q.canonical(trajectory.quats))
-    buf = _io.StringIO()
-    buf.write(f"# {_FIELDS}\n")
     data = np.column_stack([trajectory.timestamps, trajectory.positions, q])
-    np.savetxt(buf, data, fmt=["%.9f"] + ["%.9f"] * 3 + ["%.12f"] * 4)
-    return buf.getvalue()
+    return f"# {_FIELDS}\n" + format_rows(data, ["%.9f"] * 4 + ["%.12f"] * 4)
 
 
 def write_tum(path: str | os.PathLike[str], trajectory: Trajectory) -> None:

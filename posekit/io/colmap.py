@@ -1,0 +1,205 @@
+"""COLMAP sparse models (text or binary), read and written through ``pycolmap.Reconstruction``.
+
+COLMAP stores ``cam_from_world`` per image (``images.txt``: ``IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME``);
+posekit inverts it to ``world_from_cam`` here, at the edge. Only images with a pose are read.
+
+* Order: images sorted by name.
+* Timestamps: when every image name holds a number (the last run of digits of the file name, with an optional
+  decimal part) and these increase strictly in name order, they are the timestamps: a number with a decimal
+  point is seconds, an integer of 16 or more digits is nanoseconds (ROS / EuRoC style, ``t = ns · 1e-9``), a
+  shorter integer is used as it is (a frame number). Otherwise the timestamps are the index ``0, 1, 2, ...``.
+* Names go to ``Trajectory.names``.
+* Checks: for a text model, ``images.txt`` is scanned first so that a malformed line or a quaternion whose norm
+  is off 1 by more than the tolerance is an error naming the file and the line; for a binary model the error
+  names the image. Within the tolerance quaternions are normalised.
+
+Writing creates a model with one ``SIMPLE_PINHOLE`` camera (640 x 480, focal length 500 px, principal point at
+the centre: COLMAP has no camera-less images) and one image per pose, no 3D points. Image names are
+``Trajectory.names`` when present, else the timestamp itself (``"%020.9f.png"``, zero-padded so that name order
+is time order, which the reader turns back into the same timestamps), or the index (``"%06d.png"``) when a
+timestamp is negative. The model is text (``cameras.txt``, ``images.txt``, ...) unless ``binary=True`` or the
+path names a ``.bin`` file. Files are written to a temporary folder and moved into place.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .. import quat as Q
+from ..errors import PosekitError
+from ..pose import Pose
+from ..trajectory import Trajectory
+from ._common import QUAT_NORM_TOL, read_text
+
+__all__ = ["read_colmap", "write_colmap", "model_folder", "timestamps_from_names"]
+
+MODEL_FILES = ("cameras", "images", "points3D", "rigs", "frames")
+_NUM = re.compile(r"(\d+(?:\.\d+)?)(?!.*\d)")
+
+
+def model_folder(path: str | os.PathLike[str]) -> tuple[Path, bool | None]:
+    """The model folder for ``path`` (a folder or one of its ``cameras/images/points3D.txt/.bin`` files) and
+    whether it is binary (``None`` for a folder: decided by what is in it)."""
+    p = Path(path)
+    if p.suffix.lower() in (".txt", ".bin") and p.stem in MODEL_FILES:
+        return p.parent, p.suffix.lower() == ".bin"
+    return p, None
+
+
+def timestamps_from_names(names: list[str]) -> np.ndarray:
+    """Timestamps from image names (module docstring); the index when not every name has an increasing number."""
+    index = np.arange(len(names), dtype=np.float64)
+    found = [_NUM.search(Path(n).stem) for n in names]
+    if not names or any(m is None for m in found):
+        return index
+    vals = []
+    for m in found:
+        s = m.group(1)  # type: ignore[union-attr]
+        if "." in s:
+            vals.append(float(s))
+        elif len(s) >= 16:
+            ns = int(s)
+            vals.append(ns // 1_000_000_000 + (ns % 1_000_000_000) * 1e-9)
+        else:
+            vals.append(float(int(s)))
+    t = np.array(vals, dtype=np.float64)
+    if t.size > 1 and not (np.diff(t) > 0).all():
+        return index
+    return t
+
+
+def _scan_images_txt(path: Path) -> None:
+    """Line-numbered checks of an images.txt before pycolmap reads it."""
+    lines = read_text(path).splitlines()
+    i = 0
+    what = "IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME"
+    while i < len(lines):
+        s = lines[i].strip()
+        if not s or s.startswith("#"):
+            i += 1
+            continue
+        parts = s.split()
+        if len(parts) < 10:
+            raise PosekitError(f"{path}:{i + 1}: expected 10 values ({what}), got {len(parts)}")
+        try:
+            int(parts[0])
+            int(parts[8])
+        except ValueError:
+            raise PosekitError(f"{path}:{i + 1}: IMAGE_ID and CAMERA_ID must be integers ({what})") from None
+        try:
+            vals = np.array([float(v) for v in parts[1:8]])
+        except ValueError:
+            bad = next(v for v in parts[1:8] if not _isnum(v))
+            raise PosekitError(f"{path}:{i + 1}: {bad!r} is not a number (expected {what})") from None
+        if not np.isfinite(vals).all():
+            raise PosekitError(f"{path}:{i + 1}: NaN or infinity in ({what})")
+        n = float(np.linalg.norm(vals[:4]))
+        if not abs(n - 1.0) <= QUAT_NORM_TOL:
+            raise PosekitError(
+                f"{path}:{i + 1}: quaternion QW QX QY QZ has norm {n:.6g}, expected a unit quaternion "
+                f"(tolerance {QUAT_NORM_TOL:g})"
+            )
+        i += 2  # the POINTS2D line that follows belongs to this image
+
+
+def _isnum(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def read_colmap(path: str | os.PathLike[str]) -> Trajectory:
+    """Read a COLMAP model (folder, or a file in it) into ``world_from_cam`` poses; see the module docstring."""
+    import pycolmap
+
+    folder, _ = model_folder(path)
+    if not folder.is_dir():
+        raise PosekitError(f"{path}: no such COLMAP model folder")
+    if (folder / "images.txt").is_file() and not (folder / "images.bin").is_file():
+        _scan_images_txt(folder / "images.txt")
+    try:
+        rec = pycolmap.Reconstruction(str(folder))
+    except Exception as exc:  # noqa: BLE001 - pycolmap raises ValueError/RuntimeError with its own message
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise PosekitError(f"{folder}: not a readable COLMAP model ({msg[:300]})") from None
+    items = sorted(((im.name, im) for im in rec.images.values() if im.has_pose), key=lambda x: x[0])
+    if not items:
+        raise PosekitError(f"{folder}: the COLMAP model has no posed images")
+    names = [n for n, _ in items]
+    xyzw = np.empty((len(items), 4))
+    trans = np.empty((len(items), 3))
+    for k, (_, im) in enumerate(items):
+        rigid = im.cam_from_world()
+        xyzw[k] = rigid.rotation.quat
+        trans[k] = rigid.translation
+    q = Q.from_xyzw(xyzw)
+    n = np.linalg.norm(q, axis=1)
+    bad = np.flatnonzero(~(np.abs(n - 1.0) <= QUAT_NORM_TOL))
+    if bad.size:
+        k = int(bad[0])
+        raise PosekitError(
+            f"{folder}: image {names[k]!r}: quaternion has norm {n[k]:.6g}, expected a unit quaternion "
+            f"(tolerance {QUAT_NORM_TOL:g})"
+        )
+    dup = [a for a, b in zip(names, names[1:], strict=False) if a == b]
+    if dup:
+        raise PosekitError(f"{folder}: duplicate image name {dup[0]!r}")
+    cam_from_world = Pose(q / n[:, None], trans)
+    return Trajectory.from_cam_from_world(timestamps_from_names(names), cam_from_world, names=names)
+
+
+def _names_for(trajectory: Trajectory) -> list[str]:
+    if trajectory.names is not None:
+        if len(set(trajectory.names)) != len(trajectory.names):
+            raise PosekitError("trajectory.names: COLMAP needs unique image names")
+        return list(trajectory.names)
+    t = trajectory.timestamps
+    if (t >= 0).all():
+        return [f"{v:020.9f}.png" for v in t.tolist()]
+    return [f"{i:06d}.png" for i in range(len(t))]
+
+
+def write_colmap(path: str | os.PathLike[str], trajectory: Trajectory, binary: bool | None = None) -> None:
+    """Write a COLMAP model (one SIMPLE_PINHOLE camera, one image per pose); see the module docstring."""
+    import pycolmap
+
+    folder, is_bin = model_folder(path)
+    binary = bool(is_bin) if binary is None else binary
+    parent = folder.parent if str(folder.parent) else Path(".")
+    if not parent.is_dir():
+        raise PosekitError(f"{folder}: parent folder {parent} does not exist")
+    if folder.exists() and not folder.is_dir():
+        raise PosekitError(f"{folder}: exists and is not a folder (a COLMAP model is a folder)")
+    rec = pycolmap.Reconstruction()
+    cam = pycolmap.Camera.create_from_model_id(1, pycolmap.CameraModelId.SIMPLE_PINHOLE, 500.0, 640, 480)
+    rec.add_camera_with_trivial_rig(cam)
+    cfw = trajectory.cam_from_world
+    xyzw = Q.to_xyzw(Q.canonical(cfw.quat))
+    trans = cfw.translation
+    for k, name in enumerate(_names_for(trajectory)):
+        image = pycolmap.Image(name=name, camera_id=1, image_id=k + 1)
+        rigid = pycolmap.Rigid3d(pycolmap.Rotation3d(xyzw[k]), trans[k])
+        rec.add_image_with_trivial_frame(image, rigid)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=parent))
+    try:
+        if binary:
+            rec.write_binary(str(tmp))
+        else:
+            rec.write_text(str(tmp))
+        folder.mkdir(exist_ok=True)
+        other = ".txt" if binary else ".bin"
+        for f in sorted(tmp.iterdir()):
+            os.replace(f, folder / f.name)
+            stale = folder / (f.stem + other)
+            if stale.exists():  # a model of the other kind would be read instead of (or with) this one
+                stale.unlink()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

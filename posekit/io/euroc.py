@@ -1,0 +1,108 @@
+"""EuRoC / ASL CSV: ``#timestamp [ns], p_x [m], p_y [m], p_z [m], q_w [], q_x [], q_y [], q_z []``.
+
+One pose per line, comma separated, ``world_from_body`` (posekit reads it as ``world_from_cam``), timestamps
+in integer nanoseconds (seconds in posekit: ``t = ns · 1e-9``; written back as ``round(t · 1e9)``, so a round
+trip keeps the time to 1 ns). Lines starting with ``#`` are comments. Rows with more than 8 columns (the
+ground-truth ``state_groundtruth_estimate0/data.csv`` adds velocity and IMU biases) are accepted when every
+row has the same count; the extra columns go to ``extras`` under the names of the header (or ``col<k>``).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+
+import numpy as np
+
+from ..errors import PosekitError
+from ..pose import Pose
+from ..trajectory import Trajectory
+from ._common import (
+    atomic_write_text,
+    check_increasing,
+    check_unit_quats,
+    data_lines,
+    format_rows,
+    parse_numeric_rows,
+    read_text,
+)
+
+__all__ = ["read_euroc", "write_euroc", "parse_euroc", "format_euroc"]
+
+HEADER = "#timestamp [ns], p_x [m], p_y [m], p_z [m], q_w [], q_x [], q_y [], q_z []"
+_FIELDS = "timestamp [ns], p_x, p_y, p_z, q_w, q_x, q_y, q_z"
+_INT = re.compile(r"^\s*[+-]?\d+\s*$")
+
+
+def _header_names(text: str) -> list[str] | None:
+    for ln in text.splitlines():
+        s = ln.strip()
+        if not s:
+            continue
+        if s.startswith("#"):
+            names = [re.sub(r"\s*\[.*?\]\s*", "", c).strip() for c in s.lstrip("#").split(",")]
+            return names
+        return None
+    return None
+
+
+def parse_euroc(text: str, path: object = "<string>") -> Trajectory:
+    """Parse EuRoC CSV text into a Trajectory; errors name ``path`` and the line."""
+    lines = data_lines(text)
+    if not lines:
+        raise PosekitError(f"{path}: no poses found (expected lines of '{_FIELDS}')")
+    first, rest = [], []
+    for lineno, ln in lines:
+        head, comma, tail = ln.partition(",")
+        if not comma:
+            raise PosekitError(f"{path}:{lineno}: expected comma-separated values ({_FIELDS}), got no comma")
+        first.append(head)
+        rest.append((lineno, tail))
+    n_cols = rest[0][1].count(",") + 2
+    if n_cols < 8:
+        raise PosekitError(f"{path}:{lines[0][0]}: expected at least 8 values ({_FIELDS}), got {n_cols}")
+    try:
+        ns = np.array(first).astype(np.int64)
+    except (ValueError, OverflowError):
+        k = next(i for i, h in enumerate(first) if not _INT.match(h))
+        raise PosekitError(
+            f"{path}:{lines[k][0]}: {first[k].strip()!r} is not an integer timestamp in nanoseconds"
+        ) from None
+    what = _FIELDS if n_cols == 8 else f"{_FIELDS} and {n_cols - 8} more columns like the first line"
+    arr = parse_numeric_rows(rest, path, n_cols - 1, what, sep=",")
+    lineno = np.array([n for n, _ in lines])
+    check_increasing(ns, path, lineno)
+    t = (ns // 1_000_000_000).astype(np.float64) + (ns % 1_000_000_000).astype(np.float64) * 1e-9
+    q = check_unit_quats(arr[:, 3:7], path, lineno)
+    extras = {}
+    if n_cols > 8:
+        names = _header_names(text)
+        if names is None or len(names) != n_cols:
+            names = [f"col{k}" for k in range(n_cols)]
+        for k in range(8, n_cols):
+            extras[names[k] or f"col{k}"] = arr[:, k - 1].copy()
+    return Trajectory(t, Pose(q, arr[:, 0:3]), extras=extras)
+
+
+def read_euroc(path: str | os.PathLike[str]) -> Trajectory:
+    """Read an EuRoC CSV file (``timestamp [ns], p_xyz, q_wxyz``, world_from_body)."""
+    return parse_euroc(read_text(path), path)
+
+
+def format_euroc(trajectory: Trajectory) -> str:
+    """EuRoC CSV text: integer ns timestamps, positions to 1 nm, canonical (``q_w ≥ 0``) quaternions to 1e-12."""
+    from .. import quat as Q
+
+    ns = np.round(trajectory.timestamps * 1e9)
+    if np.abs(ns).max(initial=0) >= 2**63:
+        raise PosekitError("trajectory: timestamps too large for int64 nanoseconds")
+    ns_str = ns.astype(np.int64).astype(str)
+    body = format_rows(np.column_stack([trajectory.positions, Q.canonical(trajectory.quats)]),
+                       ["%.9f"] * 3 + ["%.12f"] * 4, sep=",")
+    rows = body.splitlines()
+    return HEADER + "\n" + "".join(f"{a},{b}\n" for a, b in zip(ns_str.tolist(), rows, strict=True))
+
+
+def write_euroc(path: str | os.PathLike[str], trajectory: Trajectory) -> None:
+    """Write an EuRoC CSV file atomically (see :func:`format_euroc`)."""
+    atomic_write_text(path, format_euroc(trajectory))

@@ -1,0 +1,108 @@
+"""KITTI odometry pose files: 12 numbers per line, the row-major 3x4 matrix ``[R | c]`` of ``world_from_cam``.
+
+KITTI files carry no timestamps. The reader takes them, in this order, from
+
+1. ``times=`` (a path) when given,
+2. ``<stem>.times.txt`` beside the file (the sidecar :func:`write_kitti` writes, e.g. ``00.times.txt`` for
+   ``00.txt``),
+3. ``times.txt`` beside the file (KITTI's own convention: one time in seconds per line in the sequence folder),
+4. else the frame index ``0, 1, 2, ...``.
+
+A times file must hold exactly one number per pose, else it is an error naming both files.
+
+The writer writes the poses and, when the timestamps are not the frame index (or a times file already sits
+beside the output, which would otherwise be read back with the wrong times), the sidecar ``<stem>.times.txt``;
+``times=False`` never writes one, ``times=True`` always does. It never writes or overwrites a plain ``times.txt``.
+Numbers are written with ``%.12e`` (rotation entries good to 1e-12).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .. import quat as Q
+from ..errors import PosekitError
+from ..pose import Pose
+from ..trajectory import Trajectory
+from ._common import (
+    atomic_write_text,
+    check_increasing,
+    check_rotation_matrices,
+    data_lines,
+    format_rows,
+    parse_numeric_rows,
+    read_text,
+)
+
+__all__ = ["read_kitti", "write_kitti", "parse_kitti", "format_kitti", "sidecar_times_path"]
+
+_FIELDS = "r11 r12 r13 tx r21 r22 r23 ty r31 r32 r33 tz (row-major 3x4 world_from_cam)"
+
+
+def sidecar_times_path(path: str | os.PathLike[str]) -> Path:
+    """``<folder>/<stem>.times.txt`` for a KITTI pose file ``<folder>/<stem>.<ext>``."""
+    p = Path(path)
+    return p.with_name(p.stem + ".times.txt")
+
+
+def parse_kitti(text: str, path: object = "<string>", timestamps: np.ndarray | None = None) -> Trajectory:
+    """Parse KITTI text (12 numbers a line) into a Trajectory; ``timestamps`` default to the frame index."""
+    lines = data_lines(text)
+    if not lines:
+        raise PosekitError(f"{path}: no poses found (expected lines of 12 numbers: {_FIELDS})")
+    arr = parse_numeric_rows(lines, path, 12, _FIELDS)
+    lineno = np.array([n for n, _ in lines])
+    m = arr.reshape(-1, 3, 4)
+    check_rotation_matrices(m[:, :, :3], path, lineno)
+    q = Q.from_matrix(m[:, :, :3])
+    if timestamps is None:
+        timestamps = np.arange(len(arr), dtype=np.float64)
+    elif len(timestamps) != len(arr):
+        raise PosekitError(f"{path}: {len(arr)} poses but {len(timestamps)} timestamps")
+    return Trajectory(timestamps, Pose(q, m[:, :, 3]))
+
+
+def _read_times(path: Path) -> np.ndarray:
+    lines = data_lines(read_text(path))
+    arr = parse_numeric_rows(lines, path, 1, "time in seconds")[:, 0]
+    check_increasing(arr, path, np.array([n for n, _ in lines]))
+    return arr
+
+
+def read_kitti(path: str | os.PathLike[str], times: str | os.PathLike[str] | None = None) -> Trajectory:
+    """Read a KITTI pose file; timestamps from ``times``, a sidecar, ``times.txt`` or the index (module doc)."""
+    p = Path(path)
+    text = read_text(p)
+    candidates = [Path(times)] if times is not None else [sidecar_times_path(p), p.with_name("times.txt")]
+    tpath = next((c for c in candidates if c.is_file() and c.resolve() != p.resolve()), None)
+    if times is not None and tpath is None:
+        raise PosekitError(f"{times}: no such times file")
+    t = None
+    if tpath is not None:
+        t = _read_times(tpath)
+        n = len(data_lines(text))
+        if len(t) != n:
+            raise PosekitError(f"{p}: {n} poses but {tpath} holds {len(t)} times; expected one time per pose")
+    return parse_kitti(text, p, t)
+
+
+def format_kitti(trajectory: Trajectory) -> str:
+    """KITTI text: one row-major ``[R | c]`` (world_from_cam) per line, ``%.12e``."""
+    m = trajectory.world_from_cam.to_matrix3x4().reshape(len(trajectory), 12)
+    return format_rows(m, ["%.12e"] * 12)
+
+
+def write_kitti(path: str | os.PathLike[str], trajectory: Trajectory, times: bool | None = None) -> None:
+    """Write a KITTI pose file atomically, plus the sidecar ``<stem>.times.txt`` per ``times`` (module doc)."""
+    p = Path(path)
+    side = sidecar_times_path(p)
+    if times is None:
+        is_index = np.array_equal(trajectory.timestamps, np.arange(len(trajectory), dtype=np.float64))
+        times = not is_index or side.exists() or p.with_name("times.txt").exists()
+    text = format_kitti(trajectory)
+    if times:
+        atomic_write_text(side, format_rows(trajectory.timestamps[:, None], ["%.9f"]))
+    atomic_write_text(p, text)

@@ -1,0 +1,150 @@
+"""posekit JSON: a lossless trajectory file (timestamps, poses, covariance, names, extras).
+
+Layout (keys fixed; floats written with Python's shortest round-trip repr, so a read gives back the same
+float64 bits)::
+
+    {
+      "format": "posekit-trajectory", "version": 1,
+      "frame": "world_from_cam",
+      "timestamps": [t0, ...],                      # seconds, strictly increasing
+      "quat_wxyz": [[w, x, y, z], ...],             # world_from_cam rotation, unit, [w, x, y, z]
+      "position": [[x, y, z], ...],                 # camera centre in the world, metres
+      "covariance": null | [[[6 x 6]], ...],        # see posekit.trajectory (rotation first, then centre)
+      "names": null | ["images/000000.png", ...],
+      "extras": {"name": {"dtype": "float64", "shape": [N, ...], "data": [...]}, ...}
+    }
+
+Quaternions are kept with the sign stored (no canonicalisation) so the file is exact. Errors name the file and
+the key (and the JSON line and column for a syntax error).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+import numpy as np
+
+from ..errors import PosekitError
+from ..pose import Pose
+from ..trajectory import Trajectory
+from ._common import QUAT_NORM_TOL, atomic_write_text, read_text
+
+__all__ = ["read_json", "write_json", "to_json_dict", "from_json_dict", "FORMAT_KEY", "VERSION"]
+
+FORMAT_KEY = "posekit-trajectory"
+VERSION = 1
+
+
+def to_json_dict(trajectory: Trajectory) -> dict[str, Any]:
+    """The JSON-ready dict of a trajectory (layout in the module docstring)."""
+    extras = {}
+    for k, v in trajectory.extras.items():
+        arr = np.asarray(v)
+        if arr.dtype.kind not in "biufU":
+            raise PosekitError(f"extras[{k!r}]: dtype {arr.dtype} cannot be written to JSON")
+        extras[k] = {"dtype": arr.dtype.str if arr.dtype.kind == "U" else arr.dtype.name,
+                     "shape": list(arr.shape), "data": arr.tolist()}
+    return {
+        "format": FORMAT_KEY,
+        "version": VERSION,
+        "frame": "world_from_cam",
+        "timestamps": trajectory.timestamps.tolist(),
+        "quat_wxyz": trajectory.quats.astype(np.float64).tolist(),
+        "position": trajectory.positions.astype(np.float64).tolist(),
+        "covariance": None if trajectory.covariance is None else trajectory.covariance.tolist(),
+        "names": trajectory.names,
+        "extras": extras,
+    }
+
+
+def _array(d: dict[str, Any], key: str, shape_tail: tuple[int, ...], path: object) -> np.ndarray:
+    if key not in d:
+        raise PosekitError(f"{path}: missing key {key!r}")
+    try:
+        arr = np.array(d[key], dtype=np.float64)
+    except (ValueError, TypeError):
+        raise PosekitError(f"{path}: key {key!r}: expected an array of numbers of shape (N, {shape_tail})") from None
+    if arr.ndim != 1 + len(shape_tail) or arr.shape[1:] != shape_tail:
+        want = "(N" + "".join(f", {s}" for s in shape_tail) + ")"
+        raise PosekitError(f"{path}: key {key!r}: expected shape {want}, got {arr.shape}")
+    bad = ~np.isfinite(arr).reshape(len(arr), -1).all(axis=1)
+    if bad.any():
+        raise PosekitError(f"{path}: key {key!r}[{int(np.flatnonzero(bad)[0])}]: NaN or infinity")
+    return arr
+
+
+def from_json_dict(d: Any, path: object = "<json>") -> Trajectory:
+    """Trajectory from the dict of :func:`to_json_dict`; every key and shape is checked."""
+    if not isinstance(d, dict) or d.get("format") != FORMAT_KEY:
+        got = d.get("format") if isinstance(d, dict) else type(d).__name__
+        raise PosekitError(f"{path}: expected a JSON object with \"format\": \"{FORMAT_KEY}\", got {got!r}")
+    if d.get("version") != VERSION:
+        raise PosekitError(f"{path}: unsupported posekit-trajectory version {d.get('version')!r} (expected {VERSION})")
+    if d.get("frame", "world_from_cam") != "world_from_cam":
+        raise PosekitError(f"{path}: key 'frame': expected 'world_from_cam', got {d.get('frame')!r}")
+    t = _array(d, "timestamps", (), path)
+    q = _array(d, "quat_wxyz", (4,), path)
+    c = _array(d, "position", (3,), path)
+    n = len(t)
+    if len(q) != n or len(c) != n:
+        raise PosekitError(f"{path}: {n} timestamps but {len(q)} quaternions and {len(c)} positions")
+    if n == 0:
+        raise PosekitError(f"{path}: no poses found")
+    step = np.diff(t)
+    if (step <= 0).any():
+        i = int(np.flatnonzero(step <= 0)[0]) + 1
+        kind = "duplicate" if step[i - 1] == 0 else "decreasing"
+        raise PosekitError(f"{path}: key 'timestamps'[{i}]: {kind} timestamp {t[i]!r} after {t[i - 1]!r}")
+    qn = np.linalg.norm(q, axis=1)
+    bad = np.flatnonzero(~(np.abs(qn - 1) <= QUAT_NORM_TOL))
+    if bad.size:
+        i = int(bad[0])
+        raise PosekitError(
+            f"{path}: key 'quat_wxyz'[{i}]: quaternion has norm {qn[i]:.6g}, expected a unit quaternion "
+            f"(tolerance {QUAT_NORM_TOL:g})"
+        )
+    cov = None
+    if d.get("covariance") is not None:
+        cov = _array(d, "covariance", (6, 6), path)
+        if len(cov) != n:
+            raise PosekitError(f"{path}: key 'covariance': expected {n} matrices, got {len(cov)}")
+    names = d.get("names")
+    if names is not None and (not isinstance(names, list) or not all(isinstance(s, str) for s in names)):
+        raise PosekitError(f"{path}: key 'names': expected a list of strings or null")
+    extras = {}
+    for k, spec in (d.get("extras") or {}).items():
+        try:
+            arr = np.array(spec["data"], dtype=np.dtype(spec["dtype"])).reshape(spec["shape"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise PosekitError(f"{path}: key 'extras'[{k!r}]: expected {{dtype, shape, data}} ({exc})") from None
+        extras[k] = arr
+    try:
+        return Trajectory(t, Pose(q / qn[:, None], c), covariance=cov, names=names, extras=extras)
+    except PosekitError as exc:
+        raise PosekitError(f"{path}: {exc}") from None
+
+
+def read_json(path: str | os.PathLike[str]) -> Trajectory:
+    """Read a posekit JSON trajectory file."""
+    return parse_json(read_text(path), path)
+
+
+def parse_json(text: str, path: object = "<string>") -> Trajectory:
+    """Parse posekit JSON text; a syntax error names the line and column."""
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PosekitError(f"{path}:{exc.lineno}: invalid JSON at column {exc.colno} ({exc.msg})") from None
+    return from_json_dict(d, path)
+
+
+def format_json(trajectory: Trajectory) -> str:
+    """posekit JSON text (compact, one trailing newline)."""
+    return json.dumps(to_json_dict(trajectory), separators=(",", ":"), allow_nan=False) + "\n"
+
+
+def write_json(path: str | os.PathLike[str], trajectory: Trajectory) -> None:
+    """Write a posekit JSON trajectory file atomically."""
+    atomic_write_text(path, format_json(trajectory))
