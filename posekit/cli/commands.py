@@ -1,0 +1,288 @@
+"""The ``synth``, ``estimate``, ``interpolate``, ``convert``, ``eval`` and ``plot`` commands.
+
+A thin layer: parse, call the API, print. Heavy modules (numpy, the io modules, OpenCV, matplotlib) load
+inside the command bodies so that ``posekit --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from posekit.errors import PosekitError
+
+from ._common import (
+    FORMAT_CHOICES,
+    ProgressCallback,
+    check_not_input,
+    json_option,
+    print_json,
+    quiet_option,
+    read_input,
+    write_output,
+)
+
+_FMT = click.Choice(FORMAT_CHOICES, case_sensitive=False)
+
+
+def _stdout_clash(out: str, as_json: bool) -> None:
+    if out == "-" and as_json:
+        raise PosekitError("-o -: the trajectory and --json cannot both go to stdout; write the trajectory to a file")
+
+
+# ---------------------------------------------------------------------------------------------- synth
+@click.command("synth")
+@click.argument("spec", type=click.Path(dir_okay=False, path_type=str))
+@click.option("-o", "--output", "out_dir", required=True, type=click.Path(path_type=str), help="Scene folder to write.")
+@json_option
+@quiet_option
+def synth(spec: str, out_dir: str, as_json: bool, quiet: bool) -> None:
+    """Render a synthetic scene folder (scene.json, images/, groundtruth.tum) from a scene spec.
+
+    \b
+    Example:
+      posekit synth synthetic_data/default.json -o out/scene
+      posekit estimate out/scene -o out/est.tum
+
+    With --json, prints {"scene": DIR, "frames": N} on stdout.
+    """
+    from posekit.synth import render_scene
+
+    if not Path(spec).is_file():
+        raise PosekitError(f"{spec}: no such scene spec file")
+    check_not_input(out_dir, [spec])
+    with ProgressCallback("render", quiet) as cb:
+        result = render_scene(spec, out_dir, progress=cb)
+    scene = Path(out_dir)
+    n_frames = len(list((scene / "images").glob("*"))) if (scene / "images").is_dir() else None
+    if as_json:
+        d: dict[str, Any] = {"scene": str(scene), "frames": n_frames}
+        if hasattr(result, "to_dict"):
+            d.update(result.to_dict())
+        print_json(d)
+    elif not quiet:
+        click.echo(f"wrote {scene} ({n_frames} frames)", err=True)
+
+
+# ---------------------------------------------------------------------------------------------- estimate
+@click.command("estimate")
+@click.argument("scene_dir", type=click.Path(file_okay=False, path_type=str))
+@click.option("-o", "--output", "out", required=True, help="Trajectory file to write (- = stdout).")
+@click.option("--method", type=click.Choice(["charuco", "features"]), default="charuco", show_default=True,
+              help="ChArUco board detection + PnP, or feature matching between frames.")
+@click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from the extension).")
+@json_option
+@quiet_option
+def estimate(scene_dir: str, out: str, method: str, to_fmt: str | None, as_json: bool, quiet: bool) -> None:
+    """Estimate camera poses (world_from_cam) from a scene folder's images.
+
+    \b
+    Example:
+      posekit estimate out/scene -o out/est.json --method charuco --json
+      posekit eval out/est.json out/scene/groundtruth.tum --align se3
+
+    Use a .json output to keep per-frame covariance and diagnostics. With --json, prints the estimate's
+    figures as one JSON object on stdout (the keys of EstimateResult.to_dict(): frames, failures, errors, ...).
+    """
+    from posekit.estimate import from_scene
+
+    if not Path(scene_dir).is_dir():
+        raise PosekitError(f"{scene_dir}: no such scene folder")
+    _stdout_clash(out, as_json)
+    check_not_input(out, [scene_dir, Path(scene_dir) / "scene.json"])
+    with ProgressCallback("estimate", quiet) as cb:
+        result = from_scene(scene_dir, method=method, progress=cb)
+    write_output(out, result.trajectory, to_fmt, inputs=[scene_dir])
+    if as_json:
+        print_json(result.to_dict())
+
+
+# ---------------------------------------------------------------------------------------------- interpolate
+def _read_times(path: str) -> Any:
+    import numpy as np
+
+    from posekit.io._common import data_lines, parse_numeric_rows, read_text
+
+    text = sys.stdin.read() if path == "-" else read_text(path)
+    name = "<stdin>" if path == "-" else path
+    lines = data_lines(text)
+    if lines and len(lines[0][1].replace(",", " ").split()) > 1:  # a trajectory file: use its timestamps
+        return read_input(path).timestamps
+    if not lines:
+        raise PosekitError(f"{name}: no times found (expected one time in seconds per line)")
+    t = parse_numeric_rows(lines, name, 1, "one time in seconds")[:, 0]
+    from posekit.io._common import check_increasing
+
+    check_increasing(t, name, np.array([n for n, _ in lines]))
+    return t
+
+
+@click.command("interpolate")
+@click.argument("inp", metavar="IN", type=str)
+@click.option("-o", "--output", "out", required=True, help="Trajectory file to write (- = stdout).")
+@click.option("--fps", type=float, default=None, help="Resample at this many frames per second.")
+@click.option("--times", "times_file", type=str, default=None,
+              help="Query times: one number (seconds) per line, or a trajectory file whose timestamps to use.")
+@click.option("--method", type=click.Choice(["squad", "slerp", "spline"]), default="squad", show_default=True,
+              help="Rotation interpolation (positions follow the method's own rule).")
+@click.option("--from", "from_fmt", type=_FMT, default=None, help="Input format (default: detect; - is TUM).")
+@click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from the extension).")
+@quiet_option
+def interpolate(
+    inp: str, out: str, fps: float | None, times_file: str | None, method: str,
+    from_fmt: str | None, to_fmt: str | None, quiet: bool,
+) -> None:
+    """Resample a trajectory at a frame rate or at given times (SLERP, SQUAD or a rotation spline).
+
+    \b
+    Example:
+      posekit interpolate est.tum -o est_100hz.tum --fps 100 --method squad
+      posekit interpolate est.tum -o at_gt.tum --times groundtruth.tum --method slerp
+    """
+    if (fps is None) == (times_file is None):
+        raise PosekitError("interpolate: give exactly one of --fps F or --times FILE")
+    if fps is not None and not fps > 0:
+        raise PosekitError(f"--fps: expected a positive frame rate, got {fps}")
+    check_not_input(out, [inp] + ([times_file] if times_file else []))
+    traj = read_input(inp, from_fmt)
+    if fps is not None:
+        result = traj.resample(fps, method=method)
+    else:
+        result = traj.interpolate(_read_times(times_file), method=method)  # type: ignore[arg-type]
+    write_output(out, result, to_fmt, inputs=[inp])
+    if not quiet and out != "-":
+        click.echo(f"wrote {out} ({len(result)} frames, {method})", err=True)
+
+
+# ---------------------------------------------------------------------------------------------- convert
+@click.command("convert")
+@click.argument("inp", metavar="IN", type=str)
+@click.argument("out", metavar="OUT", type=str)
+@click.option("--from", "from_fmt", type=_FMT, default=None, help="Input format (default: detect; - is TUM).")
+@click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from OUT's extension).")
+@quiet_option
+def convert(inp: str, out: str, from_fmt: str | None, to_fmt: str | None, quiet: bool) -> None:
+    """Convert a trajectory between TUM, KITTI, EuRoC CSV, COLMAP models and posekit JSON.
+
+    \b
+    Formats (by extension unless --from / --to):
+      .tum/.txt  TUM   timestamp tx ty tz qx qy qz qw (world_from_cam)
+      .kitti     KITTI 3x4 [R|c] rows (+ <stem>.times.txt or times.txt)
+      .csv       EuRoC #timestamp [ns], p_x, p_y, p_z, q_w, q_x, q_y, q_z
+      folder     COLMAP sparse model (text; binary for images.bin), cam_from_world
+      .json      posekit JSON (lossless: covariance, names, extras)
+    \b
+    Example:
+      posekit convert data.csv traj.tum
+      posekit convert traj.tum sparse/0 --to colmap
+      cat traj.tum | posekit convert - - --to euroc
+    """
+    check_not_input(out, [inp])
+    traj = read_input(inp, from_fmt)
+    write_output(out, traj, to_fmt, inputs=[inp])
+    if not quiet and out != "-":
+        click.echo(f"wrote {out} ({len(traj)} poses)", err=True)
+
+
+# ---------------------------------------------------------------------------------------------- eval
+def _table(d: dict[str, Any]) -> str:
+    rows = [f"pairs: {d['pairs']}   align: {d['align']}   scale: {d['scale']:.6g}   rpe pairs: {d['rpe_pairs']}"]
+    rows.append(f"{'':16}{'rmse':>12}{'mean':>12}{'median':>12}{'max':>12}")
+    for metric in ("ape", "rpe"):
+        for key, unit in (("rot_deg", "deg"), ("trans_m", "m")):
+            s = d[metric][key]
+            label = f"{metric.upper()} {unit}"
+            rows.append(f"{label:16}" + "".join(f"{s[k]:12.6f}" for k in ("rmse", "mean", "median", "max")))
+    return "\n".join(rows)
+
+
+@click.command("eval")
+@click.argument("est", type=str)
+@click.argument("ref", type=str)
+@click.option("--align", "align", type=click.Choice(["none", "se3", "sim3"]), default="none", show_default=True,
+              help="Umeyama alignment of the estimate onto the reference before the errors.")
+@click.option("--max-dt", type=float, default=0.01, show_default=True, help="Timestamp association tolerance, s.")
+@click.option("--offset", type=float, default=0.0, show_default=True, help="Seconds added to the estimate's times.")
+@click.option("--delta", type=float, default=1, show_default=True, help="RPE pair spacing.")
+@click.option("--delta-unit", type=click.Choice(["frames", "meters"]), default="frames", show_default=True,
+              help="Unit of --delta.")
+@click.option("--est-format", type=_FMT, default=None, help="Format of EST (default: detect).")
+@click.option("--ref-format", type=_FMT, default=None, help="Format of REF (default: detect).")
+@click.option("--plot", "plot_path", type=str, default=None, help="Also save a PNG of the errors over time.")
+@json_option
+def eval_cmd(
+    est: str, ref: str, align: str, max_dt: float, offset: float, delta: float, delta_unit: str,
+    est_format: str | None, ref_format: str | None, plot_path: str | None, as_json: bool,
+) -> None:
+    """APE / RPE of an estimated trajectory against a reference, as evo computes them.
+
+    APE: E_i = Q_i^-1 P_i after alignment; RPE: E_ij = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j) over consecutive pairs
+    delta apart. Rotation errors in degrees, translation in metres.
+
+    \b
+    Example:
+      posekit eval est.tum groundtruth.tum --align se3 --json
+      posekit eval est.tum groundtruth.tum --align sim3 --plot errors.png
+
+    \b
+    --json prints one object:
+      {"pairs": N, "ape": {"rot_deg": S, "trans_m": S}, "rpe": {"rot_deg": S, "trans_m": S},
+       "align": ..., "scale": s, "max_dt": ..., "rpe_pairs": K, "delta": ..., "delta_unit": ...}
+      with S = {"rmse", "mean", "median", "max"}.
+    """
+    from posekit.evaluate import evaluate
+
+    if est == "-" and ref == "-":
+        raise PosekitError("eval: EST and REF cannot both be read from stdin")
+    if plot_path is not None:
+        check_not_input(plot_path, [est, ref])
+    t_est = read_input(est, est_format)
+    t_ref = read_input(ref, ref_format)
+    if delta_unit == "frames" and delta != int(delta):
+        raise PosekitError(f"--delta: expected a whole number of frames, got {delta}")
+    result = evaluate(t_est, t_ref, align=align, max_dt=max_dt,
+                      delta=int(delta) if delta_unit == "frames" else delta, delta_unit=delta_unit, offset=offset)
+    if plot_path is not None:
+        from posekit.plot import plot_errors
+
+        plot_errors(result, plot_path)
+    d = result.to_dict()
+    if as_json:
+        print_json(d)
+    else:
+        click.echo(_table(d))
+
+
+# ---------------------------------------------------------------------------------------------- plot
+@click.command("plot")
+@click.argument("trajs", metavar="TRAJ...", nargs=-1, required=True, type=str)
+@click.option("-o", "--output", "out", required=True, help="PNG file to write.")
+@click.option("--labels", multiple=True, help="Legend labels, comma-separated or repeated (default: file names).")
+@click.option("--axes-every", type=int, default=None, help="Draw camera axes every N frames (default: ~20 along).")
+@click.option("--from", "from_fmt", type=_FMT, default=None, help="Format of the inputs (default: detect).")
+def plot(trajs: tuple[str, ...], out: str, labels: tuple[str, ...], axes_every: int | None,
+         from_fmt: str | None) -> None:
+    """Plot trajectories: 3D path with camera axes, roll/pitch/yaw, angle to first frame, angular speed.
+
+    \b
+    Example:
+      posekit plot raw.tum smooth.tum groundtruth.tum -o paths.png --labels raw,smoothed,truth
+    """
+    from posekit.plot import plot_trajectories
+
+    names = [s for item in labels for s in item.split(",")] if labels else [Path(t).name for t in trajs]
+    if len(names) != len(trajs):
+        raise PosekitError(f"--labels: {len(names)} labels for {len(trajs)} trajectories")
+    if len(set(names)) != len(names):
+        raise PosekitError(f"--labels: labels must be distinct, got {names}")
+    if sum(t == "-" for t in trajs) > 1:
+        raise PosekitError("plot: only one TRAJ can be read from stdin")
+    if axes_every is not None and axes_every < 1:
+        raise PosekitError(f"--axes-every: expected a whole number ≥ 1, got {axes_every}")
+    check_not_input(out, list(trajs))
+    data = {name: read_input(t, from_fmt) for name, t in zip(names, trajs, strict=True)}
+    kwargs = {} if axes_every is None else {"axes_every": axes_every}
+    plot_trajectories(data, out, **kwargs)
