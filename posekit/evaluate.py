@@ -13,8 +13,9 @@ All trajectories hold ``world_from_cam`` poses (``P_i`` estimate, ``Q_i`` refere
   ``‖t(E_i)‖ = ‖p'_i − q_i‖`` in metres (evo ``-r angle_deg`` / ``-r trans_part``).
 * **RPE** (:func:`rpe`): over index pairs ``(i, j)`` of the associated sequence,
   ``E_ij = (Q_i⁻¹ Q_j)⁻¹ (P'_i⁻¹ P'_j)``; angle in degrees and ``‖t(E_ij)‖`` in metres. Pairs, as evo's
-  default (consecutive, not all pairs): ``delta_unit="frames"``: ``(0, δ), (δ, 2δ), ...``; ``"meters"``: the
-  indices at which the estimate's travelled path since the last index first reaches ``delta`` metres.
+  default (consecutive, not all pairs): ``delta_unit="frames"``: ``(0, δ), (δ, 2δ), ...``; ``"meters"``,
+  ``"degrees"``, ``"radians"``: indices from 0 on, each where the aligned estimate's travelled path (or summed
+  rotation angle between neighbours) since the previous index first reaches ``delta``.
 * **Statistics** (:class:`ErrorStats`): rmse ``sqrt(mean(e²))``, mean, median, max, min, std (population),
   as evo's.
 """
@@ -49,7 +50,7 @@ __all__ = [
 ]
 
 ALIGN_METHODS = ("none", "se3", "sim3")
-DELTA_UNITS = ("frames", "meters")
+DELTA_UNITS = ("frames", "meters", "degrees", "radians")
 
 
 def _check_traj(x: Any, name: str) -> Trajectory:
@@ -386,20 +387,28 @@ def ape(
     return _ape_from(_align(est, ref, align, max_dt=max_dt, offset=offset), ref)
 
 
-def _pair_ids(positions: np.ndarray, delta: float, delta_unit: str) -> np.ndarray:
-    n = positions.shape[0]
+def _accumulated_ids(step: np.ndarray, delta: float) -> np.ndarray:
+    """evo's consecutive-pair rule: start at 0; the next index is where the step sum since the last one
+    first reaches ``delta``."""
+    ids = [0]
+    acc = 0.0
+    for i, s in enumerate(step.tolist(), start=1):  # a sequential reset: one scalar pass over the frames
+        acc += s
+        if acc >= delta:
+            ids.append(i)
+            acc = 0.0
+    return np.array(ids, dtype=np.intp)
+
+
+def _pair_ids(poses: Pose, delta: float, delta_unit: str) -> np.ndarray:
+    n = poses.shape[0]
     if delta_unit == "frames":
         ids = np.arange(0, n, int(delta))
-    else:  # meters: evo's filter_pairs_by_path, consecutive mode
-        step = np.concatenate([[0.0], np.linalg.norm(np.diff(positions, axis=0), axis=1)])
-        ids_list = []
-        acc = 0.0
-        for i, s in enumerate(step.tolist()):  # sequential reset: a short scalar loop over the frames
-            acc += s
-            if acc >= delta:
-                ids_list.append(i)
-                acc = 0.0
-        ids = np.array(ids_list, dtype=np.intp)
+    elif delta_unit == "meters":
+        ids = _accumulated_ids(np.linalg.norm(np.diff(poses.translation, axis=0), axis=1), delta)
+    else:
+        step = Q.angle_between(poses.quat[:-1], poses.quat[1:])
+        ids = _accumulated_ids(np.rad2deg(step) if delta_unit == "degrees" else step, delta)
     return np.column_stack([ids[:-1], ids[1:]]).astype(np.intp) if ids.size > 1 else np.empty((0, 2), np.intp)
 
 
@@ -411,7 +420,10 @@ def _check_delta(delta: Any, delta_unit: Any) -> tuple[float, str]:
     if unit == "frames" and (d != int(d) or d < 1):
         raise PosekitError(f"delta: expected a whole number of frames ≥ 1, got {delta!r}")
     if d <= 0:
-        raise PosekitError(f"delta: expected a positive distance, got {delta!r}")
+        raise PosekitError(f"delta: expected a positive {unit[:-1]} count, got {delta!r}")
+    limit = {"degrees": 180.0, "radians": float(np.pi)}.get(unit)
+    if limit is not None and d > limit:
+        raise PosekitError(f"delta: an angle between poses is at most {limit:g} {unit}, got {delta!r}")
     return d, unit
 
 
@@ -419,7 +431,7 @@ def _rpe_from(alignment: Alignment, ref: Trajectory, delta: float, delta_unit: s
     a = alignment.association
     est_a = alignment.trajectory.world_from_cam[a.est_index]
     ref_a = ref.world_from_cam[a.ref_index]
-    pairs = _pair_ids(est_a.translation, delta, delta_unit)
+    pairs = _pair_ids(est_a, delta, delta_unit)
     if pairs.shape[0] == 0:
         raise PosekitError(
             f"rpe: delta = {delta:g} {delta_unit} leaves no pair among {len(a)} associated frames; use a smaller delta"
@@ -446,7 +458,8 @@ def rpe(
     """Relative pose error between pairs of associated frames (module docstring; evo's ``evo_rpe``).
 
     Args:
-        delta, delta_unit: pair spacing, ``"frames"`` (whole number ≥ 1) or ``"meters"`` of travelled path.
+        delta, delta_unit: pair spacing, ``"frames"`` (whole number ≥ 1), ``"meters"`` of travelled path or
+            ``"degrees"`` / ``"radians"`` of accumulated rotation (at most 180° / π).
         align: alignment applied to the estimate first (``"sim3"`` changes the translation errors by its scale).
     """
     _check_traj(ref, "ref")

@@ -207,8 +207,8 @@ def _table(d: dict[str, Any]) -> str:
 @click.option("--max-dt", type=float, default=0.01, show_default=True, help="Timestamp association tolerance, s.")
 @click.option("--offset", type=float, default=0.0, show_default=True, help="Seconds added to the estimate's times.")
 @click.option("--delta", type=float, default=1, show_default=True, help="RPE pair spacing.")
-@click.option("--delta-unit", type=click.Choice(["frames", "meters"]), default="frames", show_default=True,
-              help="Unit of --delta.")
+@click.option("--delta-unit", type=click.Choice(["frames", "meters", "degrees", "radians"]), default="frames",
+              show_default=True, help="Unit of --delta (path length or accumulated rotation for the last two).")
 @click.option("--est-format", type=_FMT, default=None, help="Format of EST (default: detect).")
 @click.option("--ref-format", type=_FMT, default=None, help="Format of REF (default: detect).")
 @click.option("--plot", "plot_path", type=str, default=None, help="Also save a PNG of the errors over time.")
