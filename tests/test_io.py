@@ -1,0 +1,294 @@
+"""posekit.io: round trips for every format, format detection, and every malformed-input branch."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from posekit import quat as Q
+from posekit.errors import PosekitError
+from posekit.io import (
+    FORMATS,
+    QUAT_NORM_TOL,
+    detect_format,
+    format_trajectory,
+    parse_trajectory,
+    read_trajectory,
+    write_trajectory,
+)
+from posekit.io.colmap import timestamps_from_names
+from posekit.io.kitti import sidecar_times_path
+from posekit.pose import Pose
+from posekit.trajectory import Trajectory
+
+# printed precision of each text format: (timestamps s, positions m, rotation rad)
+PRECISION = {
+    "tum": (1e-9, 1e-9, 1e-11),
+    "kitti": (1e-9, 1e-11, 1e-11),
+    "euroc": (1e-9, 1e-9, 1e-11),
+    "colmap": (1e-9, 1e-9, 1e-11),
+    "json": (0.0, 0.0, 1e-15),
+}
+PATHS = {"tum": "traj.tum", "kitti": "traj.kitti", "euroc": "traj.csv", "colmap": "model", "json": "traj.json"}
+
+
+def random_trajectory(rng: np.random.Generator, n: int = 20, t0: float = 1.5, extras: bool = False) -> Trajectory:
+    t = t0 + np.cumsum(rng.uniform(0.01, 0.1, n))
+    q = Q.random(n, rng)
+    c = rng.normal(scale=3.0, size=(n, 3))
+    kw = {}
+    if extras:
+        a = rng.normal(size=(n, 6, 6))
+        kw = {
+            "covariance": a @ np.swapaxes(a, 1, 2),
+            "names": [f"images/{i:06d}.png" for i in range(n)],
+            "extras": {"rms_reprojection_px": rng.random(n), "n_corners": rng.integers(0, 40, n)},
+        }
+    return Trajectory(t, Pose(q, c), **kw)
+
+
+def assert_same(a: Trajectory, b: Trajectory, tol: tuple[float, float, float]) -> None:
+    assert len(a) == len(b)
+    np.testing.assert_allclose(a.timestamps, b.timestamps, rtol=0, atol=tol[0] + 1e-12 * np.abs(a.timestamps).max())
+    np.testing.assert_allclose(a.positions, b.positions, rtol=0, atol=tol[1])
+    assert Q.angle_between(a.quats, b.quats).max() <= tol[2]
+
+
+# ---------------------------------------------------------------------------------------------- round trips
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_round_trip_every_format_by_extension(tmp_path, fmt):
+    rng = np.random.default_rng(1)
+    traj = random_trajectory(rng)
+    path = tmp_path / PATHS[fmt]
+    write_trajectory(path, traj)
+    assert detect_format(path) == fmt
+    back = read_trajectory(path)
+    assert_same(traj, back, PRECISION[fmt])
+    # writing what was read gives the same file (stable to the printed precision)
+    path2 = tmp_path / ("again_" + PATHS[fmt])
+    write_trajectory(path2, back)
+    assert_same(back, read_trajectory(path2), PRECISION[fmt])
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_round_trip_with_explicit_format_and_odd_extension(tmp_path, fmt):
+    rng = np.random.default_rng(2)
+    traj = random_trajectory(rng, n=7)
+    path = tmp_path / "poses.data"
+    write_trajectory(path, traj, format=fmt)
+    assert_same(traj, read_trajectory(path, format=fmt), PRECISION[fmt])
+
+
+def test_json_is_lossless_with_covariance_names_extras(tmp_path):
+    rng = np.random.default_rng(3)
+    traj = random_trajectory(rng, extras=True)
+    path = tmp_path / "t.json"
+    write_trajectory(path, traj)
+    back = read_trajectory(path)
+    np.testing.assert_array_equal(back.timestamps, traj.timestamps)
+    np.testing.assert_array_equal(back.positions, traj.positions)
+    np.testing.assert_allclose(back.quats, traj.quats, rtol=0, atol=1e-15)  # same sign, as stored
+    np.testing.assert_array_equal(back.covariance, traj.covariance)
+    assert back.names == traj.names
+    assert set(back.extras) == set(traj.extras)
+    for k in traj.extras:
+        np.testing.assert_array_equal(back.extras[k], traj.extras[k])
+        assert back.extras[k].dtype == traj.extras[k].dtype
+    d = json.loads(path.read_text())
+    assert d["format"] == "posekit-trajectory" and d["version"] == 1
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 30), t0=st.floats(-1e3, 2e9))
+def test_tum_and_euroc_text_round_trip_property(seed, n, t0):
+    rng = np.random.default_rng(seed)
+    traj = random_trajectory(rng, n=n, t0=t0)
+    for fmt in ("tum", "euroc", "json"):
+        back = parse_trajectory(format_trajectory(traj, fmt), fmt)
+        # float64 timestamps near 2e9 s are only good to ~2.4e-7 s; the files print 1 ns
+        tol_t = max(1e-9, 4 * np.spacing(np.abs(traj.timestamps).max()))
+        assert_same(traj, back, (tol_t, 1e-9, 1e-11))
+
+
+def test_euroc_nanoseconds_exact_and_header(tmp_path):
+    path = tmp_path / "data.csv"
+    path.write_text(
+        "#timestamp [ns], p_x [m], p_y [m], p_z [m], q_w [], q_x [], q_y [], q_z []\n"
+        "1403636579763555584,1,2,3,1,0,0,0\n"
+        "1403636579813555456,1,2,3,0,1,0,0\n"
+    )
+    traj = read_trajectory(path)
+    assert traj.timestamps[1] - traj.timestamps[0] == pytest.approx(0.049999872, abs=3e-7)
+    np.testing.assert_allclose(traj.quats[1], [0, 1, 0, 0])
+    text = format_trajectory(traj, "euroc")
+    assert text.splitlines()[0].startswith("#timestamp [ns]")
+    assert text.splitlines()[1].split(",")[0].isdigit()
+
+
+def test_euroc_groundtruth_with_extra_columns_goes_to_extras(tmp_path):
+    path = tmp_path / "gt.csv"
+    header = "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [], v_x,v_y"
+    path.write_text(header + "\n" + "10,0,0,0,1,0,0,0,0.5,0.25\n20,1,0,0,1,0,0,0,0.75,0.125\n")
+    traj = read_trajectory(path)
+    np.testing.assert_allclose(traj.extras["v_x"], [0.5, 0.75])
+    np.testing.assert_allclose(traj.extras["v_y"], [0.25, 0.125])
+    np.testing.assert_allclose(traj.timestamps, [1e-8, 2e-8])
+
+
+def test_kitti_timestamps_from_sidecar_times_txt_or_index(tmp_path):
+    rng = np.random.default_rng(4)
+    traj = random_trajectory(rng, n=5)
+    path = tmp_path / "00.txt"
+    write_trajectory(path, traj, format="kitti")
+    side = sidecar_times_path(path)
+    assert side == tmp_path / "00.times.txt" and side.is_file()
+    assert detect_format(path) == "kitti"  # .txt with 12 numbers a line
+    np.testing.assert_allclose(read_trajectory(path).timestamps, traj.timestamps, atol=1e-9)
+    side.unlink()
+    np.testing.assert_array_equal(read_trajectory(path).timestamps, np.arange(5.0))
+    (tmp_path / "times.txt").write_text("\n".join(f"{v:.6e}" for v in 0.1 * np.arange(1, 6)) + "\n")
+    np.testing.assert_allclose(read_trajectory(path).timestamps, 0.1 * np.arange(1, 6))
+
+
+def test_kitti_index_timestamps_write_no_sidecar(tmp_path):
+    rng = np.random.default_rng(5)
+    traj = random_trajectory(rng, n=4).replace(timestamps=np.arange(4.0))
+    path = tmp_path / "seq.kitti"
+    write_trajectory(path, traj)
+    assert not sidecar_times_path(path).exists()
+    assert len(path.read_text().splitlines()[0].split()) == 12
+
+
+def test_kitti_rows_are_world_from_cam_row_major(tmp_path):
+    path = tmp_path / "p.kitti"
+    # camera rotated 90 degrees about z, centre at (1, 2, 3)
+    path.write_text("0 -1 0 1 1 0 0 2 0 0 1 3\n")
+    traj = read_trajectory(path)
+    np.testing.assert_allclose(traj.positions[0], [1, 2, 3])
+    np.testing.assert_allclose(traj.world_from_cam.rotation_matrix[0], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-15)
+
+
+def test_tum_order_and_direction(tmp_path):
+    path = tmp_path / "a.tum"
+    s = np.sqrt(0.5)
+    path.write_text(f"# comment\n\n0.5 1 2 3 0 0 {s} {s}\n")
+    traj = read_trajectory(path)
+    np.testing.assert_allclose(traj.quats[0], [s, 0, 0, s])  # qx qy qz qw -> w x y z
+    np.testing.assert_allclose(traj.positions[0], [1, 2, 3])
+
+
+def test_quaternion_within_tolerance_is_normalised(tmp_path):
+    path = tmp_path / "a.tum"
+    f = 1 + 0.5 * QUAT_NORM_TOL
+    path.write_text(f"0 0 0 0 0 0 0 {f}\n1 0 0 0 0 0 {0.6 * f} {0.8 * f}\n")
+    traj = read_trajectory(path)
+    np.testing.assert_allclose(np.linalg.norm(traj.quats, axis=1), 1.0, atol=1e-15)
+    np.testing.assert_allclose(traj.quats[1], [0.8, 0, 0, 0.6], atol=1e-15)
+
+
+def test_content_sniffing_without_extension(tmp_path):
+    rng = np.random.default_rng(6)
+    traj = random_trajectory(rng, n=3)
+    for fmt in ("tum", "kitti", "euroc", "json"):
+        p = tmp_path / f"noext_{fmt}"
+        p.write_text(format_trajectory(traj, fmt))
+        assert detect_format(p) == fmt
+
+
+def test_colmap_timestamps_from_names():
+    np.testing.assert_allclose(timestamps_from_names(["f_000010.png", "f_000020.png"]), [10.0, 20.0])
+    np.testing.assert_allclose(timestamps_from_names(["0.50.png", "1.25.png"]), [0.5, 1.25])
+    ns = timestamps_from_names(["1403636579763555584.png", "1403636579813555456.png"])
+    assert ns[1] - ns[0] == pytest.approx(0.049999872, abs=3e-7)
+    np.testing.assert_array_equal(timestamps_from_names(["a.png", "b7.png"]), [0.0, 1.0])  # not all numbered
+    np.testing.assert_array_equal(timestamps_from_names(["x9.png", "y3.png"]), [0.0, 1.0])  # not increasing
+
+
+def test_write_is_atomic_and_leaves_no_temp_files(tmp_path):
+    rng = np.random.default_rng(7)
+    traj = random_trajectory(rng, n=3)
+    path = tmp_path / "a.tum"
+    write_trajectory(path, traj)
+    with pytest.raises(PosekitError, match="does not exist"):
+        write_trajectory(tmp_path / "missing" / "a.tum", traj)
+    assert sorted(os.listdir(tmp_path)) == ["a.tum"]
+
+
+# ---------------------------------------------------------------------------------------------- malformed input
+TUM_OK = "0 0 0 0 0 0 0 1\n"
+MALFORMED = [
+    # (file name, content, message regex)
+    ("a.tum", TUM_OK + "1 0 0 0 0 0 1\n", r"a\.tum:2: expected 8 values"),
+    ("a.tum", TUM_OK + "1 0 0 x 0 0 0 1\n", r"a\.tum:2: 'x' is not a number"),
+    ("a.tum", "# c\n" + TUM_OK + "1 0 0 0 0 0 0 1.5\n", r"a\.tum:3: quaternion has norm 1\.5"),
+    ("a.tum", TUM_OK + "0 0 0 0 0 0 0 1\n", r"a\.tum:2: duplicate timestamp"),
+    ("a.tum", "2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", r"a\.tum:2: decreasing timestamp"),
+    ("a.tum", TUM_OK + "1 nan 0 0 0 0 0 1\n", r"a\.tum:2: NaN or infinity"),
+    ("a.tum", "# only a comment\n", r"a\.tum: no poses found"),
+    ("a.kitti", "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 1 0 0 0 0 1\n", r"a\.kitti:2: expected 12 values"),
+    ("a.kitti", "1 0 0 0 0 1 0 0 0 0 2 0\n", r"a\.kitti:1: rotation part is not a rotation matrix"),
+    ("a.kitti", "1 0 0 0 0 1 0 0 0 0 -1 0\n", r"a\.kitti:1: rotation part is not a rotation matrix.*det = -1"),
+    ("a.csv", "#timestamp [ns],x\n1.5,0,0,0,1,0,0,0\n", r"a\.csv:2: '1\.5' is not an integer timestamp"),
+    ("a.csv", "1,0,0,0,1,0,0,0\n2,0,0,0,1,0,0\n", r"a\.csv:2: expected 7 values"),
+    ("a.csv", "1,0,0,0,1,0,0,0\n2,0,0,0,0.5,0,0,0\n", r"a\.csv:2: quaternion has norm 0\.5"),
+    ("a.csv", "5,0,0,0,1,0,0,0\n5,0,0,0,1,0,0,0\n", r"a\.csv:2: duplicate timestamp 5"),
+    ("a.csv", "1 0 0 0 1 0 0 0\n", r"a\.csv:1: expected comma-separated values"),
+    ("a.json", '{"format": "posekit-trajectory",\n "version": 1,\n "timestamps": [0, 1,]}', r"a\.json:3: invalid JSON"),
+    ("a.json", '{"format": "other"}', r"a\.json: expected a JSON object with \"format\""),
+    ("a.json", '{"format": "posekit-trajectory", "version": 1, "timestamps": [0]}', r"missing key 'quat_wxyz'"),
+    (
+        "a.json",
+        '{"format": "posekit-trajectory", "version": 1, "timestamps": [0, 1], "quat_wxyz": [[1,0,0,0],[2,0,0,0]],'
+        ' "position": [[0,0,0],[0,0,0]]}',
+        r"a\.json: key 'quat_wxyz'\[1\]: quaternion has norm 2",
+    ),
+    (
+        "a.json",
+        '{"format": "posekit-trajectory", "version": 1, "timestamps": [1, 0], "quat_wxyz": [[1,0,0,0],[1,0,0,0]],'
+        ' "position": [[0,0,0],[0,0,0]]}',
+        r"a\.json: key 'timestamps'\[1\]: decreasing timestamp",
+    ),
+    ("a.json", '{"format": "posekit-trajectory", "version": 7}', r"unsupported posekit-trajectory version 7"),
+]
+
+
+@pytest.mark.parametrize(("name", "content", "match"), MALFORMED)
+def test_malformed_files_raise_with_file_and_line(tmp_path, name, content, match):
+    path = tmp_path / name
+    path.write_text(content)
+    with pytest.raises(PosekitError, match=match):
+        read_trajectory(path)
+    assert path.read_text() == content  # input untouched
+
+
+def test_kitti_times_file_mismatch_and_bad_times(tmp_path):
+    path = tmp_path / "01.kitti"
+    path.write_text("1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 1 0 1 0 0 0 0 1 0\n")
+    side = tmp_path / "01.times.txt"
+    side.write_text("0.0\n")
+    with pytest.raises(PosekitError, match=r"01\.kitti: 2 poses but .*01\.times\.txt holds 1 times"):
+        read_trajectory(path)
+    side.write_text("0.0\n0.0\n")
+    with pytest.raises(PosekitError, match=r"01\.times\.txt:2: duplicate timestamp"):
+        read_trajectory(path)
+
+
+def test_unknown_format_and_missing_file(tmp_path):
+    with pytest.raises(PosekitError, match="unknown format 'xyz'"):
+        read_trajectory(tmp_path / "a.tum", format="xyz")
+    with pytest.raises(PosekitError, match=r"a\.tum: no such file"):
+        read_trajectory(tmp_path / "a.tum")
+    with pytest.raises(PosekitError, match="cannot tell the format from the extension '.dat'"):
+        write_trajectory(tmp_path / "a.dat", random_trajectory(np.random.default_rng(8), n=2))
+    (tmp_path / "odd").write_text("1 2 3\n")
+    with pytest.raises(PosekitError, match=r"odd:1: cannot tell the format: 3 values"):
+        read_trajectory(tmp_path / "odd")
+    with pytest.raises(PosekitError, match="expected a posekit.Trajectory"):
+        write_trajectory(tmp_path / "a.tum", "not a trajectory")  # type: ignore[arg-type]
+    with pytest.raises(PosekitError, match="cannot be read from a stream"):
+        parse_trajectory("", "colmap")
