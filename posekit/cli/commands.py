@@ -49,11 +49,11 @@ def synth(spec: str, out_dir: str, as_json: bool, quiet: bool) -> None:
 
     With --json, prints {"scene": DIR, "frames": N} on stdout.
     """
-    from posekit.synth import render_scene
-
     if not Path(spec).is_file():
         raise PosekitError(f"{spec}: no such scene spec file")
     check_not_input(out_dir, [spec])
+    from posekit.synth import render_scene
+
     with ProgressCallback("render", quiet) as cb:
         result = render_scene(spec, out_dir, progress=cb)
     scene = Path(out_dir)
@@ -87,12 +87,12 @@ def estimate(scene_dir: str, out: str, method: str, to_fmt: str | None, as_json:
     Use a .json output to keep per-frame covariance and diagnostics. With --json, prints the estimate's
     figures as one JSON object on stdout (the keys of EstimateResult.to_dict(): frames, failures, errors, ...).
     """
-    from posekit.estimate import from_scene
-
     if not Path(scene_dir).is_dir():
         raise PosekitError(f"{scene_dir}: no such scene folder")
     _stdout_clash(out, as_json)
     check_not_input(out, [scene_dir, Path(scene_dir) / "scene.json"])
+    from posekit.estimate import from_scene
+
     with ProgressCallback("estimate", quiet) as cb:
         result = from_scene(scene_dir, method=method, progress=cb)
     write_output(out, result.trajectory, to_fmt, inputs=[scene_dir])

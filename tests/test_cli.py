@@ -1,0 +1,294 @@
+"""The posekit command line: --help everywhere, end to end through subprocess, exit status 2 with a one-line
+error naming file and line on bad input (no output left, input untouched), stdin/stdout, refusal of
+output == input."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from posekit import quat as Q
+from posekit.cli import _COMMANDS, cli, main
+from posekit.errors import PosekitError
+from posekit.io import read_trajectory, write_trajectory
+from posekit.pose import Pose
+from posekit.trajectory import Trajectory
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def run_posekit(*args: str, cwd: Path, stdin: str | None = None) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run(
+        [sys.executable, "-m", "posekit", *args], cwd=cwd, env=env, input=stdin, capture_output=True, text=True,
+        timeout=120,
+    )
+
+
+def run_main(argv: list[str], capsys) -> tuple[int, str, str]:
+    """In-process ``posekit`` (same exit path as the console script)."""
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+        raise SystemExit(0)
+    out, err = capsys.readouterr()
+    return int(exc.value.code or 0), out, err
+
+
+def make_pair(folder: Path, seed: int = 41, n: int = 30) -> tuple[Path, Path]:
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 0.1
+    q = Q.from_rotvec(np.column_stack([np.sin(t), 0.3 * t, 0.1 * t]))
+    c = np.column_stack([np.cos(t), np.sin(t), 0.1 * t])
+    ref = Trajectory(t, Pose(q, c))
+    est = Trajectory(t, Pose(Q.multiply(q, Q.from_rotvec(rng.normal(scale=0.01, size=(n, 3)))),
+                             c + rng.normal(scale=0.01, size=(n, 3))))
+    write_trajectory(folder / "ref.tum", ref)
+    write_trajectory(folder / "est.tum", est)
+    return folder / "est.tum", folder / "ref.tum"
+
+
+# ---------------------------------------------------------------------------------------------- help
+@pytest.mark.parametrize("name", ["synth", "estimate", "interpolate", "convert", "eval", "plot"])
+def test_every_command_has_help_with_an_example(name):
+    result = CliRunner().invoke(cli, [name, "--help"])
+    assert result.exit_code == 0, result.output
+    assert "Example" in result.output and f"posekit {name}" in result.output
+
+
+def test_top_level_help_is_light():
+    code = (
+        "import sys\nfrom posekit.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "mods = ('numpy', 'numba', 'cv2', 'matplotlib', 'torch', 'pycolmap', 'tqdm')\n"
+        "heavy = [m for m in mods if m in sys.modules]\n"
+        "print('HEAVY', heavy)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO)
+    assert "HEAVY []" in out.stdout
+    for name in ("convert", "eval", "plot", "interpolate", "estimate", "synth"):
+        assert name in out.stdout
+    assert set(_COMMANDS) >= {"synth", "estimate", "interpolate", "convert", "eval", "plot"}
+
+
+# ---------------------------------------------------------------------------------------------- end to end
+def test_convert_eval_plot_end_to_end(tmp_path):
+    est, ref = make_pair(tmp_path)
+    for target in ("est.csv", "est.kitti", "est.json", "model"):
+        r = run_posekit("convert", "est.tum", target, *(["--to", "colmap"] if target == "model" else []), cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+    back = run_posekit("convert", "model", "back.tum", "-q", cwd=tmp_path)
+    assert back.returncode == 0 and back.stderr == ""
+    a, b = read_trajectory(est), read_trajectory(tmp_path / "back.tum")
+    np.testing.assert_allclose(a.positions, b.positions, atol=1e-8)
+
+    r = run_posekit("eval", "est.csv", "ref.tum", "--align", "se3", "--json", "--plot", "err.png", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert len(lines) == 1
+    d = json.loads(lines[0])
+    assert d["pairs"] == 30
+    for metric in ("ape", "rpe"):
+        assert set(d[metric]) == {"rot_deg", "trans_m"}
+        for key in ("rot_deg", "trans_m"):
+            assert set(d[metric][key]) == {"rmse", "mean", "median", "max"}
+    from posekit.evaluate import evaluate
+
+    want = evaluate(read_trajectory(tmp_path / "est.csv"), read_trajectory(ref), align="se3").to_dict()
+    assert d["ape"] == want["ape"] and d["rpe"] == want["rpe"]  # JSON floats round-trip exactly
+    assert (tmp_path / "err.png").read_bytes()[:4] == b"\x89PNG"
+
+    table = run_posekit("eval", "est.tum", "ref.tum", cwd=tmp_path)
+    assert table.returncode == 0 and "APE deg" in table.stdout and "RPE m" in table.stdout
+
+    p = run_posekit("plot", "est.tum", "ref.tum", "-o", "paths.png", "--labels", "est,ref", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "paths.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_stdin_stdout(tmp_path):
+    est, _ = make_pair(tmp_path)
+    r = run_posekit("convert", "-", "-", "--to", "euroc", cwd=tmp_path, stdin=est.read_text())
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("#timestamp [ns]")
+    r2 = run_posekit("convert", "-", "x.json", "--from", "euroc", "-q", cwd=tmp_path, stdin=r.stdout)
+    assert r2.returncode == 0, r2.stderr
+    np.testing.assert_allclose(read_trajectory(tmp_path / "x.json").positions, read_trajectory(est).positions,
+                               atol=1e-9)
+
+
+def test_bad_input_through_subprocess_exit_2_one_line(tmp_path):
+    bad = tmp_path / "bad.tum"
+    content = "0 0 0 0 0 0 0 1\n1 0 0 0 0 0 1\n"
+    bad.write_text(content)
+    r = run_posekit("convert", "bad.tum", "out.csv", cwd=tmp_path)
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert "bad.tum:2: expected 8 values" in r.stderr
+    assert not (tmp_path / "out.csv").exists() and bad.read_text() == content
+
+
+# ---------------------------------------------------------------------------------------------- bad input, in process
+BAD = [
+    ("a.tum", "0 0 0 0 0 0 0 1\n1 0 0 x 0 0 0 1\n", r"a\.tum:2: 'x' is not a number"),
+    ("a.tum", "0 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 3\n", r"a\.tum:2: quaternion has norm 3"),
+    ("a.tum", "1 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", r"a\.tum:2: duplicate timestamp"),
+    ("a.tum", "1 0 0 0 0 0 0 1\n0 0 0 0 0 0 0 1\n", r"a\.tum:2: decreasing timestamp"),
+    ("a.kitti", "1 0 0 0 0 1 0 0 0 0 3 0\n", r"a\.kitti:1: rotation part is not a rotation matrix"),
+    ("a.csv", "1,0,0,0,1,0,0,0\n1,0,0,0,1,0,0,0\n", r"a\.csv:2: duplicate timestamp"),
+    ("a.csv", "1,0,0,0,2,0,0,0\n", r"a\.csv:1: quaternion has norm 2"),
+    ("a.json", '{"format": "posekit-trajectory",\n"version": 1,\n]', r"a\.json:3: invalid JSON"),
+]
+
+
+@pytest.mark.parametrize(("name", "content", "match"), BAD)
+@pytest.mark.parametrize("command", ["convert", "eval", "plot"])
+def test_bad_input_every_reader_command(tmp_path, capsys, monkeypatch, name, content, match, command):
+    import re
+
+    monkeypatch.chdir(tmp_path)
+    Path(name).write_text(content)
+    make_pair(tmp_path)
+    argv = {
+        "convert": ["convert", name, "out.tum"],
+        "eval": ["eval", name, "ref.tum", "--plot", "out.png"],
+        "plot": ["plot", name, "-o", "out.png"],
+    }[command]
+    code, out, err = run_main(argv, capsys)
+    assert code == 2
+    assert re.search(match, err), err
+    assert err.startswith(f"posekit {command}: error: ") and err.count("\n") == 1
+    assert not Path("out.tum").exists() and not Path("out.png").exists()
+    assert Path(name).read_text() == content
+
+
+def test_output_equal_to_input_is_refused(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    est, ref = make_pair(tmp_path)
+    before = est.read_text()
+    code, _, err = run_main(["convert", "est.tum", "./est.tum"], capsys)
+    assert code == 2 and "same file as the input est.tum" in err
+    os.link(est, tmp_path / "hard.tum")
+    code, _, err = run_main(["convert", "est.tum", "hard.tum", "--to", "tum"], capsys)
+    assert code == 2 and "same file as the input" in err
+    code, _, err = run_main(["plot", "est.tum", "-o", "est.tum"], capsys)
+    assert code == 2 and "same file as the input" in err
+    code, _, err = run_main(["eval", "est.tum", "ref.tum", "--plot", "ref.tum"], capsys)
+    assert code == 2 and "same file as the input" in err
+    assert est.read_text() == before
+
+
+def test_usage_errors_exit_2(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    make_pair(tmp_path)
+    cases = [
+        (["convert", "est.tum"], "Missing argument"),
+        (["eval", "est.tum", "ref.tum", "--align", "affine"], "Invalid value for '--align'"),
+        (["eval", "-", "-"], "cannot both be read from stdin"),
+        (["eval", "est.tum", "ref.tum", "--delta", "1.5"], "whole number of frames"),
+        (["plot", "est.tum", "ref.tum", "-o", "p.png", "--labels", "one"], "1 labels for 2 trajectories"),
+        (["plot", "est.tum", "ref.tum", "-o", "p.png", "--labels", "a,a"], "labels must be distinct"),
+        (["plot", "est.tum", "-o", "p.png", "--axes-every", "0"], "--axes-every"),
+        (["interpolate", "est.tum", "-o", "i.tum"], "exactly one of --fps F or --times FILE"),
+        (["interpolate", "est.tum", "-o", "i.tum", "--fps", "-3"], "positive frame rate"),
+        (["convert", "est.tum", "out.xyz"], "cannot tell the format from the extension '.xyz'"),
+        (["convert", "missing.tum", "out.tum"], "missing.tum: no such file"),
+        (["estimate", "nowhere", "-o", "e.tum"], "nowhere: no such scene folder"),
+        (["synth", "nospec.json", "-o", "scene"], "nospec.json: no such scene spec file"),
+        (["eval", "est.tum", "ref.tum", "--offset", "100"], "no matching timestamps"),
+    ]
+    for argv, msg in cases:
+        code, _, err = run_main(argv, capsys)
+        assert code == 2, (argv, err)
+        assert msg in err, (argv, err)
+        assert "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["est.tum", "ref.tum"]
+
+
+# ---------------------------------------------------------------------------------------------- wiring of the
+# commands whose API other modules provide (posekit.synth, posekit.estimate, Trajectory.interpolate/resample):
+# fakes with the fixed signatures stand in, so these test the command line's own work.
+def test_interpolate_wiring(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    make_pair(tmp_path)
+    calls = []
+
+    def fake_interpolate(self, query_times, method="squad"):
+        calls.append(("interpolate", np.asarray(query_times).copy(), method))
+        return self[: len(query_times)].replace(timestamps=np.asarray(query_times, dtype=float))
+
+    def fake_resample(self, fps, method="squad"):
+        calls.append(("resample", fps, method))
+        return self[::2]
+
+    monkeypatch.setattr(Trajectory, "interpolate", fake_interpolate, raising=False)
+    monkeypatch.setattr(Trajectory, "resample", fake_resample, raising=False)
+    code, _, err = run_main(["interpolate", "est.tum", "-o", "r.csv", "--fps", "5", "--method", "slerp", "-q"], capsys)
+    assert code == 0, err
+    assert calls[-1] == ("resample", 5.0, "slerp") and len(read_trajectory("r.csv")) == 15
+    Path("times.txt").write_text("# query\n0.05\n0.15\n0.25\n")
+    code, _, err = run_main(["interpolate", "est.tum", "-o", "i.tum", "--times", "times.txt"], capsys)
+    assert code == 0, err
+    assert calls[-1][0] == "interpolate" and calls[-1][2] == "squad"
+    np.testing.assert_allclose(calls[-1][1], [0.05, 0.15, 0.25])
+    code, _, _ = run_main(["interpolate", "est.tum", "-o", "j.tum", "--times", "ref.tum", "--method", "spline"], capsys)
+    assert code == 0 and len(calls[-1][1]) == 30 and calls[-1][2] == "spline"  # a trajectory's timestamps
+    Path("bad_times.txt").write_text("0.1\n0.1\n")
+    code, _, err = run_main(["interpolate", "est.tum", "-o", "k.tum", "--times", "bad_times.txt"], capsys)
+    assert code == 2 and "bad_times.txt:2: duplicate timestamp" in err and not Path("k.tum").exists()
+
+
+def test_estimate_and_synth_wiring(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    est, _ = make_pair(tmp_path)
+    traj = read_trajectory(est)
+    seen = {}
+
+    class FakeResult:
+        trajectory = traj
+
+        def to_dict(self):
+            return {"frames": len(traj), "failed": 0}
+
+    def from_scene(scene_dir, method="charuco", progress=None):
+        seen["estimate"] = (str(scene_dir), method)
+        if progress is not None:
+            progress(1, 2)
+            progress(2, 2)
+        return FakeResult()
+
+    def render_scene(spec_path, out_dir, progress=None):
+        seen["synth"] = (str(spec_path), str(out_dir))
+        (Path(out_dir) / "images").mkdir(parents=True)
+        (Path(out_dir) / "images" / "000000.png").write_bytes(b"")
+        if progress is not None:
+            progress(1, 1)
+        return Path(out_dir)
+
+    monkeypatch.setitem(sys.modules, "posekit.estimate", types.SimpleNamespace(from_scene=from_scene))
+    monkeypatch.setitem(sys.modules, "posekit.synth", types.SimpleNamespace(render_scene=render_scene))
+    Path("scene").mkdir()
+    code, out, err = run_main(["estimate", "scene", "-o", "e.json", "--method", "features", "--json", "-q"], capsys)
+    assert code == 0, err
+    assert seen["estimate"] == ("scene", "features")
+    assert json.loads(out) == {"frames": 30, "failed": 0}
+    np.testing.assert_allclose(read_trajectory("e.json").positions, traj.positions)
+    code, _, err = run_main(["estimate", "scene", "-o", "-", "--json"], capsys)
+    assert code == 2 and "cannot both go to stdout" in err
+    Path("spec.json").write_text("{}")
+    code, out, err = run_main(["synth", "spec.json", "-o", "made", "--json", "-q"], capsys)
+    assert code == 0, err
+    assert seen["synth"] == ("spec.json", "made") and json.loads(out) == {"scene": "made", "frames": 1}
+
+
+def test_posekit_error_is_the_exception_type():
+    with pytest.raises(PosekitError):
+        from posekit.cli._common import check_not_input
+
+        check_not_input("x.tum", ["x.tum"])
