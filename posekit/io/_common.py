@@ -123,7 +123,7 @@ def _parse_rows_slow(
 
 def data_lines(text: str, comment: str = "#") -> list[tuple[int, str]]:
     """``(line_number, text)`` of the non-blank lines not starting with ``comment`` (1-based numbers)."""
-    return [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith(comment)]
+    return [(i, ln) for i, ln in enumerate(text.splitlines(), 1) if ln.strip() and not ln.lstrip().startswith(comment)]
 
 
 def format_rows(data: np.ndarray, fmts: list[str], sep: str = " ") -> str:

@@ -40,7 +40,7 @@ from ._common import QUAT_NORM_TOL, read_text
 __all__ = ["read_colmap", "write_colmap", "model_folder", "timestamps_from_names"]
 
 MODEL_FILES = ("cameras", "images", "points3D", "rigs", "frames")
-_NUM = re.compile(r"(\d+(?:\.\d+)?)(?!.*\d)")
+_NUM = re.compile(r"\d+(?:\.\d+)?")
 
 
 def model_folder(path: str | os.PathLike[str]) -> tuple[Path, bool | None]:
@@ -55,12 +55,12 @@ def model_folder(path: str | os.PathLike[str]) -> tuple[Path, bool | None]:
 def timestamps_from_names(names: list[str]) -> np.ndarray:
     """Timestamps from image names (module docstring); the index when not every name has an increasing number."""
     index = np.arange(len(names), dtype=np.float64)
-    found = [_NUM.search(Path(n).stem) for n in names]
-    if not names or any(m is None for m in found):
+    found = [_NUM.findall(os.path.splitext(os.path.basename(n))[0]) for n in names]
+    if not names or not all(found):
         return index
     vals = []
-    for m in found:
-        s = m.group(1)  # type: ignore[union-attr]
+    for runs in found:
+        s = runs[-1]  # the last number in the file name
         if "." in s:
             vals.append(float(s))
         elif len(s) >= 16:
@@ -75,8 +75,27 @@ def timestamps_from_names(names: list[str]) -> np.ndarray:
 
 
 def _scan_images_txt(path: Path) -> None:
-    """Line-numbered checks of an images.txt before pycolmap reads it."""
+    """Line-numbered checks of an images.txt before pycolmap reads it (vectorised when the file is regular)."""
     lines = read_text(path).splitlines()
+    start = 0
+    while start < len(lines) and (not lines[start].strip() or lines[start].lstrip().startswith("#")):
+        start += 1
+    image_lines = lines[start::2]
+    regular = all(ln[:1] not in ("", "#", " ", "\t") for ln in image_lines)
+    if regular and image_lines:
+        try:
+            table = np.loadtxt(image_lines, usecols=range(9), comments=None, ndmin=2, dtype=np.float64)
+            ok = min(len(ln.split()) for ln in image_lines) >= 10
+        except ValueError:
+            ok = False
+        if ok and np.isfinite(table).all() and (table[:, [0, 8]] == np.round(table[:, [0, 8]])).all():
+            n = np.linalg.norm(table[:, 1:5], axis=1)
+            if (np.abs(n - 1.0) <= QUAT_NORM_TOL).all():
+                return
+    _scan_images_txt_slow(path, lines)
+
+
+def _scan_images_txt_slow(path: Path, lines: list[str]) -> None:
     i = 0
     what = "IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME"
     while i < len(lines):

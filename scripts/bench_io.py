@@ -1,0 +1,117 @@
+"""Benchmark: write + read 100,000 poses in every posekit.io format (target: under 1 s per format).
+
+Reference in the same run: numpy's own text round trip of the same numbers (``np.savetxt`` + ``np.loadtxt`` of the
+``(N, 8)`` TUM table) for the text formats, ``json.dumps``/``json.loads`` of the same lists for JSON, and
+pycolmap's own ``Reconstruction.write_text`` + ``Reconstruction(path)`` (with the model already built) for COLMAP.
+Prints a markdown table of medians over ``--repeat`` runs; ``main()`` returns it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from posekit import quat as Q  # noqa: E402
+from posekit.io import read_trajectory, write_trajectory  # noqa: E402
+from posekit.pose import Pose  # noqa: E402
+from posekit.trajectory import Trajectory  # noqa: E402
+
+FILES = {"tum": "t.tum", "kitti": "t.kitti", "euroc": "t.csv", "json": "t.json", "colmap": "model"}
+
+
+def _median_time(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _reference(fmt: str, traj: Trajectory, folder: Path, repeat: int) -> tuple[str, float]:
+    data = np.column_stack([traj.timestamps, traj.positions, Q.to_xyzw(traj.quats)])
+    if fmt == "json":
+        lists = {"t": traj.timestamps.tolist(), "q": traj.quats.tolist(), "p": traj.positions.tolist()}
+
+        def run() -> None:
+            (folder / "ref.json").write_text(json.dumps(lists))
+            json.loads((folder / "ref.json").read_text())
+
+        return "json.dumps+loads", _median_time(run, repeat)
+    if fmt == "colmap":
+        import pycolmap
+
+        rec = pycolmap.Reconstruction()
+        cam = pycolmap.Camera.create_from_model_id(1, pycolmap.CameraModelId.SIMPLE_PINHOLE, 500.0, 640, 480)
+        rec.add_camera_with_trivial_rig(cam)
+        cfw = traj.cam_from_world
+        xyzw = Q.to_xyzw(cfw.quat)
+        for k in range(len(traj)):
+            rigid = pycolmap.Rigid3d(pycolmap.Rotation3d(xyzw[k]), cfw.translation[k])
+            rec.add_image_with_trivial_frame(pycolmap.Image(name=f"{k:06d}.png", camera_id=1, image_id=k + 1), rigid)
+        out = folder / "refmodel"
+        out.mkdir(exist_ok=True)
+
+        def run() -> None:
+            rec.write_text(str(out))
+            pycolmap.Reconstruction(str(out))
+
+        return "pycolmap write_text+read (model prebuilt)", _median_time(run, repeat)
+    cols = 12 if fmt == "kitti" else 8
+    arr = np.tile(data, (1, 2))[:, :cols] if cols == 12 else data
+
+    def run() -> None:
+        np.savetxt(folder / "ref.txt", arr, fmt="%.9f", delimiter="," if fmt == "euroc" else " ")
+        np.loadtxt(folder / "ref.txt", delimiter="," if fmt == "euroc" else None)
+
+    return f"np.savetxt+loadtxt ({cols} cols)", _median_time(run, repeat)
+
+
+def main(n: int = 100_000, repeat: int = 3) -> str:
+    rng = np.random.default_rng(0)
+    traj = Trajectory(1.4e9 + np.arange(n) * 0.005, Pose(Q.random(n, rng), rng.normal(scale=10, size=(n, 3))))
+    folder = Path(tempfile.mkdtemp(prefix="posekit_bench_io_"))
+    rows = [
+        f"### io: write + read {n:,} poses (median of {repeat})",
+        "",
+        "| format | write s | read s | total s | < 1 s | reference | reference s | total / reference |",
+        "| --- | ---: | ---: | ---: | :---: | --- | ---: | ---: |",
+    ]
+    try:
+        write_trajectory(folder / "warm.tum", traj[:10])  # numba kernels compiled / loaded outside the timing
+        read_trajectory(folder / "warm.tum")
+        for fmt, name in FILES.items():
+            path = folder / name
+            w = _median_time(lambda p=path: write_trajectory(p, traj), repeat)
+            r = _median_time(lambda p=path: read_trajectory(p), repeat)
+            back = read_trajectory(path)
+            assert len(back) == n
+            ref_name, ref_s = _reference(fmt, traj, folder, repeat)
+            total = w + r
+            rows.append(
+                f"| {fmt} | {w:.3f} | {r:.3f} | {total:.3f} | {'yes' if total < 1 else 'no'} | {ref_name} | "
+                f"{ref_s:.3f} | {total / ref_s:.2f} |"
+            )
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    table = "\n".join(rows) + "\n"
+    print(table)
+    return table
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-n", type=int, default=100_000)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    main(args.n, args.repeat)
