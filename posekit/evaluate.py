@@ -301,6 +301,12 @@ class ErrorStats:
             std=float(np.std(e)),
         )
 
+    def __getitem__(self, key: str) -> float:
+        """``stats["rmse"]`` is ``stats.rmse`` (for any of the six names)."""
+        if key not in ("rmse", "mean", "median", "max", "min", "std"):
+            raise KeyError(key)
+        return float(getattr(self, key))
+
     def to_dict(self, full: bool = False) -> dict[str, float]:
         """``{"rmse", "mean", "median", "max"}`` (and ``"min"``, ``"std"`` with ``full``)."""
         d = {"rmse": self.rmse, "mean": self.mean, "median": self.median, "max": self.max}
@@ -331,6 +337,16 @@ class APEResult:
         """``{"rot_deg": ErrorStats, "trans_m": ErrorStats}``."""
         return {"rot_deg": ErrorStats.of(self.rot_deg), "trans_m": ErrorStats.of(self.trans_m)}
 
+    @property
+    def rot_stats(self) -> ErrorStats:
+        """Statistics of ``rot_deg`` (degrees)."""
+        return ErrorStats.of(self.rot_deg)
+
+    @property
+    def trans_stats(self) -> ErrorStats:
+        """Statistics of ``trans_m`` (metres)."""
+        return ErrorStats.of(self.trans_m)
+
     def to_dict(self) -> dict[str, dict[str, float]]:
         """``{"rot_deg": S, "trans_m": S}``, ``S = {"rmse", "mean", "median", "max"}``."""
         return {k: v.to_dict() for k, v in self.stats.items()}
@@ -360,6 +376,16 @@ class RPEResult:
     def stats(self) -> dict[str, ErrorStats]:
         """``{"rot_deg": ErrorStats, "trans_m": ErrorStats}``."""
         return {"rot_deg": ErrorStats.of(self.rot_deg), "trans_m": ErrorStats.of(self.trans_m)}
+
+    @property
+    def rot_stats(self) -> ErrorStats:
+        """Statistics of ``rot_deg`` (degrees)."""
+        return ErrorStats.of(self.rot_deg)
+
+    @property
+    def trans_stats(self) -> ErrorStats:
+        """Statistics of ``trans_m`` (metres)."""
+        return ErrorStats.of(self.trans_m)
 
     def to_dict(self) -> dict[str, dict[str, float]]:
         """``{"rot_deg": S, "trans_m": S}``, ``S = {"rmse", "mean", "median", "max"}``."""

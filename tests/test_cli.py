@@ -258,17 +258,15 @@ def test_estimate_and_synth_wiring(tmp_path, capsys, monkeypatch):
 
     def from_scene(scene_dir, method="charuco", progress=None):
         seen["estimate"] = (str(scene_dir), method)
-        if progress is not None:
-            progress(1, 2)
-            progress(2, 2)
+        seen["estimate_progress"] = progress
+        if callable(progress):
+            seen["estimate_frames"] = list(progress(range(3), 3))
         return FakeResult()
 
-    def render_scene(spec_path, out_dir, progress=None):
-        seen["synth"] = (str(spec_path), str(out_dir))
+    def render_scene(spec_path, out_dir, *, progress=None, **kwargs):
+        seen["synth"] = (str(spec_path), str(out_dir), kwargs)
         (Path(out_dir) / "images").mkdir(parents=True)
         (Path(out_dir) / "images" / "000000.png").write_bytes(b"")
-        if progress is not None:
-            progress(1, 1)
         return Path(out_dir)
 
     monkeypatch.setitem(sys.modules, "posekit.estimate", types.SimpleNamespace(from_scene=from_scene))
@@ -276,15 +274,21 @@ def test_estimate_and_synth_wiring(tmp_path, capsys, monkeypatch):
     Path("scene").mkdir()
     code, out, err = run_main(["estimate", "scene", "-o", "e.json", "--method", "features", "--json", "-q"], capsys)
     assert code == 0, err
-    assert seen["estimate"] == ("scene", "features")
+    assert seen["estimate"] == ("scene", "features") and seen["estimate_progress"] is False  # --quiet
     assert json.loads(out) == {"frames": 30, "failed": 0}
+    code, out, err = run_main(["estimate", "scene", "-o", "e2.tum"], capsys)
+    assert code == 0 and out == "" and seen["estimate_frames"] == [0, 1, 2]  # the bar wraps the frame loop
     np.testing.assert_allclose(read_trajectory("e.json").positions, traj.positions)
     code, _, err = run_main(["estimate", "scene", "-o", "-", "--json"], capsys)
     assert code == 2 and "cannot both go to stdout" in err
     Path("spec.json").write_text("{}")
-    code, out, err = run_main(["synth", "spec.json", "-o", "made", "--json", "-q"], capsys)
+    code, out, err = run_main(["synth", "spec.json", "-o", "made", "--json", "-q", "--frames", "4", "--size", "64x48"],
+                              capsys)
     assert code == 0, err
-    assert seen["synth"] == ("spec.json", "made") and json.loads(out) == {"scene": "made", "frames": 1}
+    assert seen["synth"] == ("spec.json", "made", {"frames": 4, "size": (64, 48)})
+    assert json.loads(out) == {"scene": "made", "frames": 1}
+    code, _, err = run_main(["synth", "spec.json", "-o", "m2", "--size", "64by48"], capsys)
+    assert code == 2 and "WIDTHxHEIGHT" in err
 
 
 def test_posekit_error_is_the_exception_type():

@@ -293,6 +293,10 @@ def test_result_types_and_stats():
     assert st.rmse == pytest.approx(np.sqrt(26 / 4)) and st.median == 2.0 and st.max == 4.0 and st.min == 0.0
     assert st.std == pytest.approx(np.std(e))
     assert set(st.to_dict()) == {"rmse", "mean", "median", "max"}
+    assert st["rmse"] == st.rmse and set(st.to_dict(full=True)) == {"rmse", "mean", "median", "max", "min", "std"}
+    with pytest.raises(KeyError):
+        st["sse"]
+    assert r.ape.trans_stats == r.ape.stats["trans_m"] and r.rpe.rot_stats == r.rpe.stats["rot_deg"]
     d = r.to_dict()
     assert {"pairs", "ape", "rpe"} <= set(d)
     assert set(d["ape"]) == {"rot_deg", "trans_m"} and set(d["rpe"]) == {"rot_deg", "trans_m"}

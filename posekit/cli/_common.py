@@ -25,6 +25,7 @@ __all__ = [
     "write_output",
     "print_json",
     "progress",
+    "progress_hook",
     "check_not_input",
     "same_file",
     "quiet_option",
@@ -123,35 +124,17 @@ def progress(
     yield from tqdm(iterable, total=total, desc=desc, file=sys.stderr, leave=False, dynamic_ncols=True)
 
 
-class ProgressCallback:
-    """A ``progress(done, total)`` callable for the API functions that report progress, backed by a tqdm bar.
+def progress_hook(desc: str = "", quiet: bool = False) -> Any:
+    """The ``progress=`` argument for the API's per-frame loops (``posekit.synth.render_scene``,
+    ``posekit.estimate.from_scene``): ``False`` when ``quiet``, else a callable ``(iterable, total) -> iterable``
+    that wraps the loop in a tqdm bar on stderr."""
+    if quiet:
+        return False
 
-    Use as a context manager; with ``quiet`` it does nothing.
-    """
+    def hook(iterable: Iterable[T], total: int | None = None) -> Iterator[T]:
+        return progress(iterable, total=total, desc=desc)
 
-    def __init__(self, desc: str = "", quiet: bool = False):
-        self.desc = desc
-        self.quiet = quiet
-        self._bar: Any = None
-
-    def __call__(self, done: int, total: int | None = None) -> None:
-        if self.quiet:
-            return
-        if self._bar is None:
-            from tqdm import tqdm
-
-            self._bar = tqdm(total=total, desc=self.desc, file=sys.stderr, leave=False, dynamic_ncols=True)
-        if total is not None and self._bar.total != total:
-            self._bar.total = total
-        self._bar.n = int(done)
-        self._bar.refresh()
-
-    def __enter__(self) -> ProgressCallback:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self._bar is not None:
-            self._bar.close()
+    return hook
 
 
 def quiet_option(f: Callable[..., Any]) -> Callable[..., Any]:

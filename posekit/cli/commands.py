@@ -16,10 +16,10 @@ from posekit.errors import PosekitError
 
 from ._common import (
     FORMAT_CHOICES,
-    ProgressCallback,
     check_not_input,
     json_option,
     print_json,
+    progress_hook,
     quiet_option,
     read_input,
     write_output,
@@ -34,17 +34,31 @@ def _stdout_clash(out: str, as_json: bool) -> None:
 
 
 # ---------------------------------------------------------------------------------------------- synth
+def _parse_size(value: str | None) -> tuple[int, int] | None:
+    if value is None:
+        return None
+    parts = value.lower().split("x")
+    if len(parts) != 2 or not all(p.isdigit() and int(p) > 0 for p in parts):
+        raise click.BadParameter(f"expected WIDTHxHEIGHT such as 320x240, got {value!r}", param_hint="--size")
+    return int(parts[0]), int(parts[1])
+
+
 @click.command("synth")
 @click.argument("spec", type=click.Path(dir_okay=False, path_type=str))
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(path_type=str), help="Scene folder to write.")
+@click.option("--frames", type=click.IntRange(min=1), default=None, help="Render only this many frames (a preview).")
+@click.option("--size", type=str, default=None, callback=lambda ctx, p, v: _parse_size(v),
+              help="Render at WIDTHxHEIGHT instead of the spec's size (intrinsics scaled).")
 @json_option
 @quiet_option
-def synth(spec: str, out_dir: str, as_json: bool, quiet: bool) -> None:
+def synth(spec: str, out_dir: str, frames: int | None, size: tuple[int, int] | None, as_json: bool,
+          quiet: bool) -> None:
     """Render a synthetic scene folder (scene.json, images/, groundtruth.tum) from a scene spec.
 
     \b
     Example:
       posekit synth synthetic_data/default.json -o out/scene
+      posekit synth synthetic_data/default.json -o out/preview --frames 10 --size 320x240
       posekit estimate out/scene -o out/est.tum
 
     With --json, prints {"scene": DIR, "frames": N} on stdout.
@@ -54,8 +68,12 @@ def synth(spec: str, out_dir: str, as_json: bool, quiet: bool) -> None:
     check_not_input(out_dir, [spec])
     from posekit.synth import render_scene
 
-    with ProgressCallback("render", quiet) as cb:
-        result = render_scene(spec, out_dir, progress=cb)
+    kwargs: dict[str, Any] = {}
+    if frames is not None:
+        kwargs["frames"] = frames
+    if size is not None:
+        kwargs["size"] = size
+    result = render_scene(spec, out_dir, progress=progress_hook("render", quiet), **kwargs)
     scene = Path(out_dir)
     n_frames = len(list((scene / "images").glob("*"))) if (scene / "images").is_dir() else None
     if as_json:
@@ -93,8 +111,7 @@ def estimate(scene_dir: str, out: str, method: str, to_fmt: str | None, as_json:
     check_not_input(out, [scene_dir, Path(scene_dir) / "scene.json"])
     from posekit.estimate import from_scene
 
-    with ProgressCallback("estimate", quiet) as cb:
-        result = from_scene(scene_dir, method=method, progress=cb)
+    result = from_scene(scene_dir, method=method, progress=progress_hook(f"estimate ({method})", quiet))
     write_output(out, result.trajectory, to_fmt, inputs=[scene_dir])
     if as_json:
         print_json(result.to_dict())
