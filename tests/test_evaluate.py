@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from posekit import quat as Q
 from posekit.errors import PosekitError
@@ -350,3 +352,34 @@ def test_validation_errors():
         umeyama(np.zeros((1, 3)), np.zeros((1, 3)))
     with pytest.raises(PosekitError, match="no values"):
         ErrorStats.of(np.array([]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n_est=st.integers(1, 25), n_ref=st.integers(1, 25),
+       max_dt=st.floats(0.0, 0.2), offset=st.floats(-0.3, 0.3))
+def test_associate_equals_evo_linear_search(seed, n_est, n_ref, max_dt, offset):
+    """Brute force as evo's matching_time_indices: each frame of the shorter one, argmin over the other."""
+    rng = np.random.default_rng(seed)
+    t_est = np.cumsum(rng.uniform(0.01, 0.2, n_est))
+    t_ref = np.cumsum(rng.uniform(0.01, 0.2, n_ref))
+    est = Trajectory(t_est, Pose.identity(n_est))
+    ref = Trajectory(t_ref, Pose.identity(n_ref))
+    pairs = []
+    if n_est > n_ref:
+        for j, tr in enumerate(t_ref):
+            d = np.abs((t_est + offset) - tr)
+            i = int(np.argmin(d))
+            if d[i] <= max_dt:
+                pairs.append((i, j))
+    else:
+        for i, te in enumerate(t_est + offset):
+            d = np.abs(t_ref - te)
+            j = int(np.argmin(d))
+            if d[j] <= max_dt:
+                pairs.append((i, j))
+    if not pairs:
+        with pytest.raises(PosekitError, match="no matching timestamps"):
+            associate(est, ref, max_dt=max_dt, offset=offset)
+        return
+    a = associate(est, ref, max_dt=max_dt, offset=offset)
+    assert a.pairs.tolist() == [list(p) for p in pairs]

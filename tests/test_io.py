@@ -292,3 +292,24 @@ def test_unknown_format_and_missing_file(tmp_path):
         write_trajectory(tmp_path / "a.tum", "not a trajectory")  # type: ignore[arg-type]
     with pytest.raises(PosekitError, match="cannot be read from a stream"):
         parse_trajectory("", "colmap")
+
+
+def test_writing_onto_a_folder_or_unwritable_place_is_a_posekit_error(tmp_path):
+    traj = random_trajectory(np.random.default_rng(9), n=2)
+    (tmp_path / "d.tum").mkdir()
+    with pytest.raises(PosekitError, match=r"d\.tum: is a folder"):
+        write_trajectory(tmp_path / "d.tum", traj)
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        if os.access(ro, os.W_OK):  # running as root: permissions do not bind, use a path under a file instead
+            target = tmp_path / "a_file"
+            target.write_text("x")
+            with pytest.raises(PosekitError, match="does not exist"):
+                write_trajectory(target / "t.tum", traj)
+        else:
+            with pytest.raises(PosekitError, match="cannot write"):
+                write_trajectory(ro / "t.tum", traj)
+    finally:
+        ro.chmod(0o700)
