@@ -114,6 +114,7 @@ def plot_trajectories(
         ``path`` as a :class:`~pathlib.Path`.
     """
     from matplotlib.figure import Figure
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
     data = _as_dict(trajectories)
     p = _check_path(path)
@@ -139,9 +140,8 @@ def plot_trajectories(
         R = traj.world_from_cam[idx].rotation_matrix
         for axis, axis_color in enumerate(("r", "g", "b")):
             tips = pos[idx] + length * R[:, :, axis]
-            segs = np.stack([pos[idx], tips], axis=1)
-            for seg in segs:
-                ax3.plot(seg[:, 0], seg[:, 1], seg[:, 2], color=axis_color, linewidth=0.8, alpha=0.7)
+            ax3.add_collection3d(Line3DCollection(np.stack([pos[idx], tips], axis=1), colors=axis_color,
+                                                  linewidths=0.8, alpha=0.7))
         ser = orientation_series(traj)
         for j, name in enumerate(("roll", "pitch", "yaw")):
             ax_euler.plot(ser["t"], ser[name], color=c, linestyle=styles[j % 4],
