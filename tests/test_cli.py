@@ -219,8 +219,8 @@ def test_interpolate_wiring(tmp_path, capsys, monkeypatch):
     make_pair(tmp_path)
     calls = []
 
-    def fake_interpolate(self, query_times, method="squad"):
-        calls.append(("interpolate", np.asarray(query_times).copy(), method))
+    def fake_interpolate(self, query_times, method="squad", extrapolate=False):
+        calls.append(("interpolate", np.asarray(query_times).copy(), method, extrapolate))
         return self[: len(query_times)].replace(timestamps=np.asarray(query_times, dtype=float))
 
     def fake_resample(self, fps, method="squad"):
@@ -235,8 +235,10 @@ def test_interpolate_wiring(tmp_path, capsys, monkeypatch):
     Path("times.txt").write_text("# query\n0.05\n0.15\n0.25\n")
     code, _, err = run_main(["interpolate", "est.tum", "-o", "i.tum", "--times", "times.txt"], capsys)
     assert code == 0, err
-    assert calls[-1][0] == "interpolate" and calls[-1][2] == "squad"
+    assert calls[-1][0] == "interpolate" and calls[-1][2] == "squad" and calls[-1][3] is False
     np.testing.assert_allclose(calls[-1][1], [0.05, 0.15, 0.25])
+    code, _, err = run_main(["interpolate", "est.tum", "-o", "x.tum", "--times", "times.txt", "--extrapolate"], capsys)
+    assert code == 0 and calls[-1][3] is True
     code, _, _ = run_main(["interpolate", "est.tum", "-o", "j.tum", "--times", "ref.tum", "--method", "spline"], capsys)
     assert code == 0 and len(calls[-1][1]) == 30 and calls[-1][2] == "spline"  # a trajectory's timestamps
     Path("bad_times.txt").write_text("0.1\n0.1\n")

@@ -147,10 +147,11 @@ def _read_times(path: str) -> Any:
               help="Rotation interpolation (positions follow the method's own rule).")
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Input format (default: detect; - is TUM).")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from the extension).")
+@click.option("--extrapolate", is_flag=True, help="Allow --times outside the input's time range.")
 @quiet_option
 def interpolate(
     inp: str, out: str, fps: float | None, times_file: str | None, method: str,
-    from_fmt: str | None, to_fmt: str | None, quiet: bool,
+    from_fmt: str | None, to_fmt: str | None, extrapolate: bool, quiet: bool,
 ) -> None:
     """Resample a trajectory at a frame rate or at given times (SLERP, SQUAD or a rotation spline).
 
@@ -168,7 +169,8 @@ def interpolate(
     if fps is not None:
         result = traj.resample(fps, method=method)
     else:
-        result = traj.interpolate(_read_times(times_file), method=method)  # type: ignore[arg-type]
+        kwargs = {"extrapolate": True} if extrapolate else {}
+        result = traj.interpolate(_read_times(times_file), method=method, **kwargs)  # type: ignore[arg-type]
     write_output(out, result, to_fmt, inputs=[inp])
     if not quiet and out != "-":
         click.echo(f"wrote {out} ({len(result)} frames, {method})", err=True)
