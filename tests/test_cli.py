@@ -241,6 +241,16 @@ def test_interpolate_wiring(tmp_path, capsys, monkeypatch):
     assert code == 0 and calls[-1][3] is True
     code, _, _ = run_main(["interpolate", "est.tum", "-o", "j.tum", "--times", "ref.tum", "--method", "spline"], capsys)
     assert code == 0 and len(calls[-1][1]) == 30 and calls[-1][2] == "spline"  # a trajectory's timestamps
+    import io
+
+    monkeypatch.setattr(sys, "stdin", io.StringIO(Path("ref.tum").read_text()))  # a trajectory on stdin
+    code, _, err = run_main(["interpolate", "est.tum", "-o", "s.tum", "--times", "-"], capsys)
+    assert code == 0, err
+    assert len(calls[-1][1]) == 30
+    monkeypatch.setattr(sys, "stdin", io.StringIO("0.5\n0.7\n"))  # plain times on stdin
+    code, _, err = run_main(["interpolate", "est.tum", "-o", "s2.tum", "--times", "-"], capsys)
+    assert code == 0, err
+    np.testing.assert_allclose(calls[-1][1], [0.5, 0.7])
     Path("bad_times.txt").write_text("0.1\n0.1\n")
     code, _, err = run_main(["interpolate", "est.tum", "-o", "k.tum", "--times", "bad_times.txt"], capsys)
     assert code == 2 and "bad_times.txt:2: duplicate timestamp" in err and not Path("k.tum").exists()

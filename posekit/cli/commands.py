@@ -103,7 +103,9 @@ def estimate(scene_dir: str, out: str, method: str, to_fmt: str | None, as_json:
       posekit eval out/est.json out/scene/groundtruth.tum --align se3
 
     Use a .json output to keep per-frame covariance and diagnostics. With --json, prints the estimate's
-    figures as one JSON object on stdout (the keys of EstimateResult.to_dict(): frames, failures, errors, ...).
+    figures as one JSON object on stdout (EstimateResult.to_dict(): method, n_frames, n_estimated, n_failed,
+    failed {image: reason}, rms_reprojection_px {median, max}, disagreements, options, frames [per-frame
+    diagnostics]).
     """
     if not Path(scene_dir).is_dir():
         raise PosekitError(f"{scene_dir}: no such scene folder")
@@ -119,20 +121,22 @@ def estimate(scene_dir: str, out: str, method: str, to_fmt: str | None, as_json:
 
 # ---------------------------------------------------------------------------------------------- interpolate
 def _read_times(path: str) -> Any:
+    """Query times from a file of one time (seconds) per line, or the timestamps of a trajectory file/model."""
     import numpy as np
 
-    from posekit.io._common import data_lines, parse_numeric_rows, read_text
+    from posekit.io import parse_trajectory
+    from posekit.io._common import check_increasing, data_lines, parse_numeric_rows, read_text
 
+    if path != "-" and Path(path).is_dir():  # a COLMAP model
+        return read_input(path).timestamps
     text = sys.stdin.read() if path == "-" else read_text(path)
     name = "<stdin>" if path == "-" else path
     lines = data_lines(text)
-    if lines and len(lines[0][1].replace(",", " ").split()) > 1:  # a trajectory file: use its timestamps
-        return read_input(path).timestamps
     if not lines:
         raise PosekitError(f"{name}: no times found (expected one time in seconds per line)")
+    if text.lstrip().startswith("{") or len(lines[0][1].replace(",", " ").split()) > 1:  # a trajectory
+        return (parse_trajectory(text, path=name) if path == "-" else read_input(path)).timestamps
     t = parse_numeric_rows(lines, name, 1, "one time in seconds")[:, 0]
-    from posekit.io._common import check_increasing
-
     check_increasing(t, name, np.array([n for n, _ in lines]))
     return t
 
