@@ -1,0 +1,165 @@
+"""Shared pieces of the file readers and writers: atomic writes, line-numbered parse errors, quaternion checks."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import PosekitError
+
+# A stored quaternion whose norm is off 1 by more than this is an error; within it, it is normalised.
+QUAT_NORM_TOL = 1e-3
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename.
+
+    A failure leaves no partial file and leaves an existing file at ``path`` untouched.
+    """
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Binary twin of :func:`atomic_write_text`."""
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    if not folder.is_dir():
+        raise PosekitError(f"{target}: output folder {folder} does not exist")
+    if target.is_dir():
+        raise PosekitError(f"{target}: is a folder, expected a file path")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise PosekitError(f"{target}: cannot write in {folder} ({exc.strerror or exc})") from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, target)
+    except OSError as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise PosekitError(f"{target}: cannot write ({exc.strerror or exc})") from None
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return target
+
+
+def read_text(path: str | os.PathLike[str]) -> str:
+    """Read a text file, turning a missing or unreadable file into a PosekitError naming it."""
+    p = Path(path)
+    try:
+        return p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise PosekitError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise PosekitError(f"{p}: is a folder, expected a file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PosekitError(f"{p}: cannot be read as text ({exc})") from None
+
+
+def check_unit_quats(q_wxyz: np.ndarray, path: object, line_numbers: np.ndarray) -> np.ndarray:
+    """Normalise quaternions read from a file; a norm off 1 by more than QUAT_NORM_TOL is an error."""
+    n = np.linalg.norm(q_wxyz, axis=-1)
+    bad = np.flatnonzero(~(np.abs(n - 1.0) <= QUAT_NORM_TOL))
+    if bad.size:
+        i = int(bad[0])
+        raise PosekitError(
+            f"{path}:{int(line_numbers[i])}: quaternion has norm {n[i]:.6g}, expected a unit quaternion "
+            f"(tolerance {QUAT_NORM_TOL:g})"
+        )
+    return q_wxyz / n[:, None]
+
+
+def check_increasing(timestamps: np.ndarray, path: object, line_numbers: np.ndarray) -> None:
+    """Duplicate or decreasing timestamps are an error naming the line."""
+    if timestamps.size > 1:
+        step = np.diff(timestamps)
+        bad = np.flatnonzero(~(step > 0))
+        if bad.size:
+            i = int(bad[0]) + 1
+            kind = "duplicate" if step[i - 1] == 0 else "decreasing"
+            raise PosekitError(
+                f"{path}:{int(line_numbers[i])}: {kind} timestamp {timestamps[i].item()!r} "
+                f"(previous {timestamps[i - 1].item()!r} on line {int(line_numbers[i - 1])}); timestamps must increase"
+            )
+
+
+def parse_numeric_rows(
+    lines: list[tuple[int, str]], path: object, n_fields: int, what: str, sep: str | None = None
+) -> np.ndarray:
+    """Parse ``(line_number, text)`` rows of exactly ``n_fields`` numbers each into a float64 array.
+
+    A fast path hands the rows to ``numpy.loadtxt``; when that fails, a line-by-line pass finds the first bad
+    line. Errors name the file, the line and what was expected.
+    """
+    arr = None
+    if lines:
+        try:
+            arr = np.loadtxt([t for _, t in lines], delimiter=sep, comments=None, ndmin=2, dtype=np.float64)
+        except ValueError:
+            arr = None
+        if arr is not None and arr.shape != (len(lines), n_fields):
+            arr = None
+    if arr is None:
+        arr = _parse_rows_slow(lines, path, n_fields, what, sep)
+    finite = np.isfinite(arr).all(axis=1)
+    if not finite.all():
+        i = int(np.flatnonzero(~finite)[0])
+        raise PosekitError(f"{path}:{lines[i][0]}: NaN or infinity in ({what})")
+    return arr
+
+
+def _parse_rows_slow(
+    lines: list[tuple[int, str]], path: object, n_fields: int, what: str, sep: str | None
+) -> np.ndarray:
+    rows = []
+    for lineno, text in lines:
+        parts = text.split(sep) if sep else text.split()
+        if len(parts) != n_fields:
+            raise PosekitError(f"{path}:{lineno}: expected {n_fields} values ({what}), got {len(parts)}")
+        try:
+            rows.append([float(p) for p in parts])
+        except ValueError:
+            bad = next(p for p in parts if not _is_float(p))
+            raise PosekitError(f"{path}:{lineno}: {bad.strip()!r} is not a number (expected {what})") from None
+    return np.array(rows, dtype=np.float64).reshape(-1, n_fields)
+
+
+def data_lines(text: str, comment: str = "#") -> list[tuple[int, str]]:
+    """``(line_number, text)`` of the non-blank lines not starting with ``comment`` (1-based numbers)."""
+    return [(i, ln) for i, ln in enumerate(text.splitlines(), 1) if ln.strip() and not ln.lstrip().startswith(comment)]
+
+
+def format_rows(data: np.ndarray, fmts: list[str], sep: str = " ") -> str:
+    """Rows of ``data`` ``(N, K)`` as text lines with one printf format per column (fast: one ``%`` call)."""
+    data = np.asarray(data, dtype=np.float64)
+    if data.shape[0] == 0:
+        return ""
+    row = sep.join(fmts) + "\n"
+    return (row * data.shape[0]) % tuple(data.ravel().tolist())
+
+
+def check_rotation_matrices(R: np.ndarray, path: object, line_numbers: np.ndarray, tol: float = 1e-3) -> None:
+    """Rotation matrices ``(N, 3, 3)`` read from a file: ``max |RᵀR − I| <= tol`` and ``det > 0``, else an error."""
+    err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).reshape(len(R), -1).max(axis=1)
+    det = np.linalg.det(R)
+    bad = np.flatnonzero(~((err <= tol) & (det > 0)))
+    if bad.size:
+        i = int(bad[0])
+        raise PosekitError(
+            f"{path}:{int(line_numbers[i])}: rotation part is not a rotation matrix "
+            f"(max |RᵀR − I| = {err[i]:.3g}, tolerance {tol:g}; det = {det[i]:.6g})"
+        )
+
+
+def _is_float(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
