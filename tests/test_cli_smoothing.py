@@ -1,0 +1,229 @@
+"""The `posekit smooth`, `posekit average` and `posekit demo` commands: help with an example, end to end through
+subprocess, one JSON object with --json, exit status 2 with a one-line error on bad input (no output left),
+refusal of output == input."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from posekit import quat as Q
+from posekit.cli import cli, main
+from posekit.io import read_trajectory, write_trajectory
+from posekit.pose import Pose
+from posekit.trajectory import Trajectory
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def run_posekit(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "posekit", *args], cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def run_main(argv: list[str], capsys) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+        raise SystemExit(0)
+    out, err = capsys.readouterr()
+    return int(exc.value.code or 0), out, err
+
+
+def _truth(n: int, seed: int) -> Trajectory:
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 30.0 + rng.uniform(-0.2, 0.2, n) / 30.0
+    t[0] = 0.0
+    s = 2 * np.pi * t
+    rv = np.column_stack([0.3 * np.sin(0.07 * s), 0.2 * np.sin(0.05 * s + 1), 0.25 * np.cos(0.06 * s)])
+    c = np.column_stack([0.2 * np.sin(0.05 * s), 0.1 * np.cos(0.04 * s), 0.05 * t])
+    return Trajectory(t, Pose(Q.from_rotvec(rv), c))
+
+
+def _noisy(
+    truth: Trajectory, seed: int, rot_deg: float = 1.0, pos_m: float = 0.005, outlier: bool = True
+) -> Trajectory:
+    rng = np.random.default_rng(seed)
+    n = len(truth)
+    q = Q.multiply(Q.from_rotvec(rng.normal(0, np.deg2rad(rot_deg) / math.sqrt(3), (n, 3))), truth.quats)
+    if outlier:
+        q[n // 3] = Q.multiply(Q.from_rotvec([0.0, np.deg2rad(15.0), 0.0]), q[n // 3])  # one outlier frame
+    q *= np.where(rng.random(n) < 0.5, -1.0, 1.0)[:, None]
+    return Trajectory(truth.timestamps, Pose(q, truth.positions + rng.normal(0, pos_m / math.sqrt(3), (n, 3))))
+
+
+def _rms_deg(a: Trajectory, b: Trajectory) -> float:
+    return float(np.sqrt(np.mean(np.rad2deg(Q.angle_between(a.quats, b.quats)) ** 2)))
+
+
+@pytest.fixture()
+def noisy_files(tmp_path: Path) -> tuple[Path, Path, Trajectory]:
+    truth = _truth(300, seed=1)
+    write_trajectory(tmp_path / "truth.tum", truth)
+    write_trajectory(tmp_path / "noisy.tum", _noisy(truth, seed=2))
+    return tmp_path / "noisy.tum", tmp_path / "truth.tum", truth
+
+
+# ---------------------------------------------------------------------------------------------- help
+@pytest.mark.parametrize("name", ["smooth", "average", "demo"])
+def test_help_has_an_example(name: str) -> None:
+    result = CliRunner().invoke(cli, [name, "--help"])
+    assert result.exit_code == 0, result.output
+    assert "Example" in result.output and f"posekit {name}" in result.output
+
+
+# ---------------------------------------------------------------------------------------------- smooth
+def test_smooth_end_to_end_with_json(noisy_files, tmp_path: Path) -> None:
+    noisy_path, _, truth = noisy_files
+    res = run_posekit("smooth", str(noisy_path), "-o", "smooth.tum", "--json", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.strip().splitlines()
+    assert len(lines) == 1
+    d = json.loads(lines[0])
+    assert d["method"] == "spline" and d["frames"] == 300 and d["output"] == "smooth.tum"
+    assert d["outliers"] == [100]
+    assert d["strength_s"] > 0 and d["roughness_after"]["rotation_rad_s2"] < d["roughness_before"]["rotation_rad_s2"]
+    out = read_trajectory(tmp_path / "smooth.tum")
+    noisy = read_trajectory(noisy_path)
+    np.testing.assert_allclose(out.timestamps, noisy.timestamps, atol=1e-9)
+    assert _rms_deg(out, truth) < _rms_deg(noisy, truth) / 4
+
+
+def test_smooth_methods_fps_plot_and_summary(noisy_files, tmp_path: Path, capsys) -> None:
+    noisy_path, _, truth = noisy_files
+    for method in ("window", "squad"):
+        code, out, err = run_main(["smooth", str(noisy_path), "-o", str(tmp_path / f"{method}.tum"), "--method",
+                                   method, "--strength", "0.3"], capsys)
+        assert code == 0, err
+        assert f"{method}, strength 0.3 s" in err and out == ""
+        assert _rms_deg(read_trajectory(tmp_path / f"{method}.tum"), truth) < 0.5
+    code, out, err = run_main(["smooth", str(noisy_path), "-o", str(tmp_path / "r.tum"), "--fps", "10", "--plot",
+                               str(tmp_path / "r.png"), "--quiet"], capsys)
+    assert code == 0, err
+    assert err == "" and out == ""
+    r = read_trajectory(tmp_path / "r.tum")
+    np.testing.assert_allclose(np.diff(r.timestamps), 0.1, atol=1e-6)
+    assert (tmp_path / "r.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--strength", "-1"], "--strength: expected a positive number of seconds, got -1.0"),
+        (["--fps", "0"], "--fps: expected a positive frame rate, got 0.0"),
+        (["--json", "-o", "-"], "the trajectory and --json cannot both go to stdout"),
+        (["--plot", "OUT"], "--plot: .* is the same file as the output"),
+    ],
+)
+def test_smooth_bad_options_exit_2(noisy_files, tmp_path: Path, capsys, args: list[str], message: str) -> None:
+    noisy_path, _, _ = noisy_files
+    out = tmp_path / "o.tum"
+    argv = ["smooth", str(noisy_path), "-o", str(out)] + [str(out) if a == "OUT" else a for a in args]
+    code, stdout, err = run_main(argv, capsys)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and re.search(message, err), err
+    assert err.startswith("posekit smooth: error: ")
+    assert not out.exists()
+
+
+def test_smooth_refuses_to_overwrite_its_input_and_reports_bad_files(noisy_files, tmp_path: Path, capsys) -> None:
+    noisy_path, _, _ = noisy_files
+    before = noisy_path.read_bytes()
+    code, _, err = run_main(["smooth", str(noisy_path), "-o", str(noisy_path)], capsys)
+    assert code == 2 and "output is the same file as the input" in err
+    assert noisy_path.read_bytes() == before
+    bad = tmp_path / "bad.tum"
+    bad.write_text("0.0 0 0 0 0 0 0 1\n0.1 0 0 zero 0 0 0 1\n")
+    code, _, err = run_main(["smooth", str(bad), "-o", str(tmp_path / "x.tum")], capsys)
+    assert code == 2 and "bad.tum:2:" in err and "zero" in err
+    assert len(err.strip().splitlines()) == 1
+    code, _, err = run_main(["smooth", str(tmp_path / "missing.tum"), "-o", str(tmp_path / "x.tum")], capsys)
+    assert code == 2 and "missing.tum" in err
+    assert not (tmp_path / "x.tum").exists()
+
+
+def test_smooth_reads_stdin_and_writes_stdout(noisy_files, tmp_path: Path) -> None:
+    noisy_path, _, truth = noisy_files
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    res = subprocess.run([sys.executable, "-m", "posekit", "smooth", "-", "-o", "-", "--quiet"], cwd=tmp_path,
+                         env=env, input=noisy_path.read_text(), capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    (tmp_path / "piped.tum").write_text(res.stdout)
+    assert _rms_deg(read_trajectory(tmp_path / "piped.tum"), truth) < 0.3
+
+
+# ---------------------------------------------------------------------------------------------- average
+def test_average_matches_frames_by_time_and_beats_each_input(tmp_path: Path, capsys) -> None:
+    truth = _truth(200, seed=5)
+    paths = []
+    for k in range(3):
+        est = _noisy(truth, seed=10 + k, outlier=False)
+        shifted = est.replace(timestamps=est.timestamps + 0.002 * (k - 1))  # clocks 2 ms apart
+        if k == 2:
+            shifted = shifted[np.arange(200) % 10 != 0]  # this one misses every tenth frame
+        paths.append(tmp_path / f"est{k}.tum")
+        write_trajectory(paths[-1], shifted)
+    code, out, err = run_main(["average", *map(str, paths), "-o", str(tmp_path / "mean.tum"), "--tolerance",
+                               "0.005", "--method", "robust", "--json"], capsys)
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["frames"] == 200 and d["frames_in_all"] == 180 and d["members"] == [200, 200, 180]
+    mean = read_trajectory(tmp_path / "mean.tum")
+    np.testing.assert_allclose(mean.timestamps, truth.timestamps, atol=2e-3)
+    err_mean = _rms_deg(mean, truth)
+    for p in paths[:2]:
+        assert err_mean < 0.75 * _rms_deg(read_trajectory(p), truth)
+    # only the frames every input has
+    code, out, err = run_main(["average", *map(str, paths), "-o", str(tmp_path / "all.tum"), "--tolerance",
+                               "0.005", "--require-all", "--json"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["frames"] == 180
+    # a tolerance below the clock offsets matches nothing across inputs
+    code, out, err = run_main(["average", *map(str, paths), "-o", str(tmp_path / "none.tum"), "--tolerance",
+                               "0.001", "--require-all"], capsys)
+    assert code == 2 and "no frame is in all 3 inputs" in err
+    assert not (tmp_path / "none.tum").exists()
+
+
+def test_average_bad_input_exit_2(tmp_path: Path, capsys) -> None:
+    truth = _truth(20, seed=6)
+    write_trajectory(tmp_path / "a.tum", truth)
+    code, _, err = run_main(["average", str(tmp_path / "a.tum"), "-o", str(tmp_path / "a.tum")], capsys)
+    assert code == 2 and "output is the same file as the input" in err
+    code, _, err = run_main(["average", str(tmp_path / "a.tum"), "-o", str(tmp_path / "b.tum"), "--tolerance", "-1"],
+                            capsys)
+    assert code == 2 and "--tolerance: expected a positive number of seconds, got -1.0" in err
+    code, _, err = run_main(["average", str(tmp_path / "a.tum"), "-o", str(tmp_path / "b.tum"), "--method", "mode"],
+                            capsys)
+    assert code == 2 and "mode" in err
+
+
+# ---------------------------------------------------------------------------------------------- demo
+def test_demo_end_to_end(tmp_path: Path) -> None:
+    res = run_posekit("demo", "-o", "out", "--quiet", cwd=tmp_path, timeout=120)
+    assert res.returncode == 0, res.stderr
+    text = res.stdout
+    rows = {m.group(1): (float(m.group(2)), float(m.group(3)), float(m.group(4)))
+            for m in re.finditer(r"^(rotation RMSE \(deg\)|position RMSE \(mm\))\s+([\d.]+)\s+([\d.]+)\s+([\d.]+)x$",
+                                 text, re.M)}
+    assert set(rows) == {"rotation RMSE (deg)", "position RMSE (mm)"}, text
+    for raw, smoothed, gain in rows.values():
+        assert smoothed < raw and gain >= 2.0
+        assert gain == pytest.approx(raw / smoothed, rel=0.02)
+    for name in ("estimate.json", "smoothed.json", "trajectories.png", "errors_raw.png", "errors_smoothed.png",
+                 "scene/groundtruth.tum", "scene/scene.json"):
+        assert (tmp_path / "out" / name).is_file(), name
+        if not name.startswith("scene/"):
+            assert f"out/{name}" in text
+    smoothed = read_trajectory(tmp_path / "out" / "smoothed.json")
+    raw = read_trajectory(tmp_path / "out" / "estimate.json")
+    assert raw.covariance is not None and len(smoothed) == len(raw)
