@@ -1,0 +1,96 @@
+"""Benchmark of posekit.smooth (issue 7): the default method (robust spline, strength chosen by GCV) on 1,000,
+10,000 and 100,000 poses, and how its time grows.
+
+The trajectories are noisy versions of a smooth ground truth (sums of sinusoids in rotation vector and position,
+30 Hz timestamps jittered by ±20 %, 1° RMS rotation noise, 5 mm position noise, 1 % outliers of 15°, random
+quaternion signs). For each size: the median time of ``smooth(traj)`` (automatic strength) and of
+``smooth(traj, strength=...)`` at the chosen strength (the fit alone, the reference), the time per pose, the
+growth against the previous size (time ratio divided by size ratio: 1.0 is linear), and the accuracy gain
+(raw RMSE / smoothed RMSE against the truth) so that the timings are of real work. numba runs on one thread.
+
+Target: 100,000 poses in under 10 s on one core, growing linearly. Prints a markdown table; ``main()`` returns it.
+Run: ``python scripts/bench_smooth.py``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+import posekit.quat as Q
+from posekit.pose import Pose
+from posekit.smooth import smooth
+from posekit.trajectory import Trajectory
+
+SIZES = (1_000, 10_000, 100_000)
+
+
+def _median_time(fn: Callable[[], object], repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def make_noisy(n: int, seed: int = 0) -> tuple[Trajectory, Trajectory]:
+    """(truth, noisy) of ``n`` poses (see the module docstring)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 30.0 + rng.uniform(-0.2, 0.2, n) / 30.0
+    t[0] = 0.0
+    f, a, ph = rng.uniform(0.005, 0.1, (3, 3)), rng.uniform(0.1, 0.4, (3, 3)), rng.uniform(0, 2 * np.pi, (3, 3))
+    rv = np.sum(a * np.sin(2 * np.pi * f * t[:, None, None] + ph), axis=1)
+    fp, ap = rng.uniform(0.005, 0.1, (3, 3)), rng.uniform(0.05, 0.3, (3, 3))
+    pos = np.sum(ap * np.sin(2 * np.pi * fp * t[:, None, None] + ph), axis=1)
+    truth = Trajectory(t, Pose(Q.from_rotvec(rv), pos))
+    q = Q.multiply(Q.from_rotvec(rng.normal(0, np.deg2rad(1.0) / np.sqrt(3), (n, 3))), truth.quats)
+    idx = rng.choice(n, max(1, n // 100), replace=False)
+    ax = rng.normal(size=(len(idx), 3))
+    q[idx] = Q.multiply(Q.from_rotvec(ax / np.linalg.norm(ax, axis=1, keepdims=True) * np.deg2rad(15)), q[idx])
+    q *= np.where(rng.random(n) < 0.5, -1.0, 1.0)[:, None]
+    p = pos + rng.normal(0, 0.005 / np.sqrt(3), (n, 3))
+    return truth, Trajectory(t, Pose(q, p))
+
+
+def _rms(a: Trajectory, b: Trajectory) -> tuple[float, float]:
+    r = np.rad2deg(Q.angle_between(a.quats, b.quats))
+    p = np.linalg.norm(a.positions - b.positions, axis=1)
+    return float(np.sqrt(np.mean(r * r))), float(np.sqrt(np.mean(p * p)))
+
+
+def main(repeat: int = 3) -> str:
+    warm_truth, warm = make_noisy(200, seed=99)
+    smooth(warm)  # compile the numba kernels (cached on disk after the first run)
+    smooth(warm, strength=0.2)
+    rows = []
+    prev: tuple[int, float] | None = None
+    for n in SIZES:
+        truth, noisy = make_noisy(n, seed=1)
+        reps = repeat if n < 100_000 else max(1, repeat)
+        res = smooth(noisy)
+        t_auto = _median_time(lambda noisy=noisy: smooth(noisy), reps)
+        fixed = (res.strength, res.strength_position)
+        t_fixed = _median_time(lambda noisy=noisy, fixed=fixed: smooth(noisy, strength=fixed), reps)
+        raw_r, raw_p = _rms(noisy, truth)
+        sm_r, sm_p = _rms(res.trajectory, truth)
+        growth = "-" if prev is None else f"{(t_auto / prev[1]) / (n / prev[0]):.2f}"
+        rows.append([
+            f"{n:,}", f"{t_auto:.3f} s", f"{t_fixed:.3f} s", f"{t_auto / t_fixed:.2f}x", f"{t_auto / n * 1e6:.1f} µs",
+            growth, f"{res.strength:.3g} / {res.strength_position:.3g} s", f"{raw_r / sm_r:.1f}x / {raw_p / sm_p:.1f}x",
+            "yes" if n != 100_000 or t_auto < 10 else "NO",
+        ])
+        prev = (n, t_auto)
+    head = ["poses", "smooth() auto strength", "fixed strength (reference)", "auto / fixed", "per pose",
+            "growth (time ratio / size ratio)", "chosen strength rot / pos", "RMSE gain rot / pos", "< 10 s at 100k"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(" --- " for _ in head) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    table = "\n".join(lines)
+    print(table)
+    return table
+
+
+if __name__ == "__main__":
+    main()
