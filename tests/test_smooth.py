@@ -483,3 +483,42 @@ def test_bad_trajectory_and_covariance_raise() -> None:
     cov[3, :3, :3] = 0.0
     with pytest.raises(PosekitError, match="covariance: the rotation block of frame 3 is not positive definite"):
         smooth(traj.replace(covariance=cov))
+
+
+# ---------------------------------------------------------------------------------------------- other methods, losses
+@pytest.mark.parametrize("method", ["window", "squad"])
+def test_window_and_squad_methods(method: str) -> None:
+    rng = np.random.default_rng(60)
+    truth = _truth(600, rng)
+    noisy, idx = _noisy(truth, rng)
+    res = smooth(noisy, method=method)
+    assert res.method == method
+    np.testing.assert_array_equal(res.trajectory.timestamps, noisy.timestamps)
+    r0, p0 = _errors(noisy, truth)
+    r1, p1 = _errors(res.trajectory, truth)
+    assert _rms(r0) / _rms(r1) >= 3.0
+    assert _rms(p0) / _rms(p1) >= 1.5
+    assert r1.max() < 2.0
+    assert set(idx.tolist()) <= set(res.outliers.tolist())
+    assert res.strength > 0
+    # a given strength is used; more strength, smoother output
+    soft = smooth(noisy, method=method, strength=0.1)
+    hard = smooth(noisy, method=method, strength=0.6)
+    assert soft.strength == 0.1 and hard.strength == 0.6
+    assert hard.roughness_after.rotation < soft.roughness_after.rotation
+    # resampling
+    up = smooth(noisy, method=method, strength=0.3, fps=50.0)
+    np.testing.assert_allclose(np.diff(up.trajectory.timestamps), 0.02, atol=1e-9)
+
+
+def test_robust_loss_resists_outliers_that_l2_follows() -> None:
+    rng = np.random.default_rng(61)
+    truth = _truth(600, rng)
+    noisy, idx = _noisy(truth, rng, outliers=0.03, outlier_deg=30.0)
+    worst = {}
+    for loss in ("tukey", "huber", "cauchy", "l2"):
+        r, _ = _errors(smooth(noisy, strength=0.3, loss=loss).trajectory, truth)
+        worst[loss] = r.max()
+    assert worst["tukey"] < 1.0 and worst["cauchy"] < 1.0
+    assert worst["l2"] > 2 * worst["tukey"]
+    assert worst["huber"] < worst["l2"]
