@@ -320,3 +320,82 @@ def running_median(x, half, stride, out):
             med = 0.5 * (buf[w // 2 - 1] + buf[w // 2])
         for j in range(i0, min(i0 + stride, n)):
             out[j] = med
+
+
+P3 = 11  # half-bandwidth with the jerk penalty (a residual spans four frames)
+
+
+@_jit
+def assemble_jerk(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
+    """Like :func:`assemble` with the jerk penalty ``lam_j Σ_k |κ_k|²`` in place of the acceleration penalty.
+
+    ``κ_k = sqrt(h̃_k) (α_{k+1} − α_k) / h̃_k`` with the accelerations ``α_k = (ω_k − ω_{k−1}) / h̄_k`` at the
+    frames and ``h̃_k = (h̄_k + h̄_{k+1}) / 2``, so ``Σ |κ|² ≈ ∫ |d²ω/dt²|² dt``.
+    """
+    n = d.shape[0]
+    band[:, :] = 0.0
+    rhs[:] = 0.0
+    cost = 0.0
+    for i in range(n):
+        for a in range(3):
+            s = 0.0
+            for b in range(3):
+                s += W[i, a, b] * d[i, b]
+                if a >= b:
+                    band[3 * i + a, a - b] += W[i, a, b]
+            rhs[3 * i + a] += s
+            cost += d[i, a] * s
+    G0 = np.empty((3, 3))
+    G1 = np.empty((3, 3))
+    G2 = np.empty((3, 3))
+    G3 = np.empty((3, 3))
+    G = (G0, G1, G2, G3)
+    rho = np.empty(3)
+    if lam_v > 0.0:
+        for k in range(n - 1):
+            sh = math.sqrt(t[k + 1] - t[k])
+            for a in range(3):
+                rho[a] = v[k, a] / sh
+                for b in range(3):
+                    G0[a, b] = -B[k, a, b] / sh
+                    G1[a, b] = A[k, a, b] / sh
+                cost += lam_v * rho[a] * rho[a]
+            _add_block(band, k, k, G0, G0, lam_v)
+            _add_block(band, k + 1, k + 1, G1, G1, lam_v)
+            _add_block(band, k + 1, k, G1, G0, lam_v)
+            for a in range(3):
+                s0 = 0.0
+                s1 = 0.0
+                for b in range(3):
+                    s0 += G0[b, a] * rho[b]
+                    s1 += G1[b, a] * rho[b]
+                rhs[3 * k + a] -= lam_v * s0
+                rhs[3 * k + 3 + a] -= lam_v * s1
+    for k in range(1, n - 2):
+        hm = t[k] - t[k - 1]
+        h0 = t[k + 1] - t[k]
+        hp = t[k + 2] - t[k + 1]
+        hb0 = 0.5 * (hm + h0)
+        hb1 = 0.5 * (h0 + hp)
+        hc = 0.5 * (hb0 + hb1)
+        sq = math.sqrt(hc)
+        cm = sq / (hb0 * hc)
+        cp = sq / (hb1 * hc)
+        c0 = -(cm + cp)
+        for a in range(3):
+            rho[a] = cm * v[k - 1, a] / hm + c0 * v[k, a] / h0 + cp * v[k + 1, a] / hp
+            cost += lam_j * rho[a] * rho[a]
+            for b in range(3):
+                G0[a, b] = -cm * B[k - 1, a, b] / hm
+                G1[a, b] = cm * A[k - 1, a, b] / hm - c0 * B[k, a, b] / h0
+                G2[a, b] = c0 * A[k, a, b] / h0 - cp * B[k + 1, a, b] / hp
+                G3[a, b] = cp * A[k + 1, a, b] / hp
+        for x in range(4):
+            for y in range(x + 1):
+                _add_block(band, k - 1 + x, k - 1 + y, G[x], G[y], lam_j)
+            for a in range(3):
+                s = 0.0
+                for b in range(3):
+                    s += G[x][b, a] * rho[b]
+                rhs[3 * (k - 1 + x) + a] -= lam_j * s
+    return cost

@@ -5,32 +5,37 @@ timestamps (or resampling at ``fps``). Three methods:
 
 ``"spline"`` (default)
     A robust penalised fit on SO(3) × R³. The unknowns are the smoothed poses ``X_k`` at the frame times
-    ``t_k`` (jittered timestamps are used as they are). Rotation and position minimise
+    ``t_k`` (jittered timestamps are used as they are). Rotation and position each minimise
 
-    ``E = Σ_i ρ(z_i) + λ_a Σ_k |ω_k − ω_{k−1}|² / h̄_k + λ_v Σ_k |ω_k|² h_k``,
+    ``E = Σ_i ρ(z_i) + λ_j Σ_k |α_{k+1} − α_k|² / h̃_k + λ_v Σ_k |ω_k|² h_k``,
 
     with the data residual ``d_i = log(R_i ⊗ X_i*)`` (rotation vector, world frame, the convention of
     :class:`~posekit.trajectory.Trajectory`'s covariance) measured in the metric of the frame's information
-    matrix (inverse covariance, or ``weights`` · identity), the discrete world-frame angular velocity
-    ``ω_k = log(X_{k+1} ⊗ X_k*) / h_k`` (``h_k = t_{k+1} − t_k``, ``h̄_k = (h_{k−1} + h_k) / 2``), so the
-    penalty is ``λ_a ∫ |dω/dt|² dt + λ_v ∫ |ω|² dt``: the natural cubic smoothing spline (C2) of
-    Reinsch, written on the group. Position is the same fit in R³ (``ω`` replaced by the velocity). It is
-    solved by Gauss-Newton with exact SO(3) Jacobians (``J_l⁻¹``, ``J_r⁻¹``) inside iteratively reweighted
-    least squares (IRLS: Huber first, then Tukey's biweight), each step a banded Cholesky solve (half-band 8)
-    in linear time (:mod:`posekit._smooth_kernels`).
+    matrix (inverse covariance block, times ``weights``), the discrete world-frame angular velocity
+    ``ω_k = log(X_{k+1} ⊗ X_k*) / h_k`` and acceleration ``α_k = (ω_k − ω_{k−1}) / h̄_k`` (``h_k = t_{k+1} − t_k``,
+    ``h̄_k = (h_{k−1} + h_k)/2``, ``h̃_k = (h̄_k + h̄_{k+1})/2``). So the penalty is ``λ_j ∫ |d²ω/dt²|² dt +
+    λ_v ∫ |ω|² dt``: a natural quintic smoothing spline (Reinsch's construction one order up, C4 in the limit),
+    written on the group. Penalising the jerk rather than the acceleration leaves the acceleration free at the
+    ends of the path (a cubic spline forces it to zero there, which biases the end frames of a turning camera)
+    and gives a flatter pass band. Position is the same fit in R³. It is solved by Gauss-Newton with exact
+    SO(3) Jacobians (``J_l⁻¹``, ``J_r⁻¹``) inside iteratively reweighted least squares, each step a banded
+    Cholesky solve (3 unknowns per frame, half-band 11) in linear time (:mod:`posekit._smooth_kernels`).
 
     The strength ``τ`` (seconds) is the time constant of the smoother: on evenly weighted data its transfer
-    function is ``H(ω) = 1 / (1 + (ω τ / 10)² + (ω τ)⁴)``, i.e. motion slower than ``1/τ`` rad/s passes,
-    faster wiggles are removed; ``λ_a = τ⁴ w̄ / Δt`` and ``λ_v = (τ/10)² w̄ / Δt`` (``w̄`` the mean frame
-    information, ``Δt`` the mean frame spacing). The small velocity term (a tenth of the time constant) makes the
-    infinitely stiff limit the weighted mean pose rather than a straight line in time, so a static camera
-    converges to the average of its poses; on moving paths it changes the result by ``O((ωτ/10)²)``.
+    function is ``H(ω) = 1 / (1 + (ω τ / 10)² + (ω τ)⁶)``: motion slower than ``1/τ`` rad/s passes, faster
+    wiggles are removed. ``λ_j = τ⁶ w̄ / Δt`` and ``λ_v = (τ/10)² w̄ / Δt`` (``w̄`` the mean frame information,
+    ``Δt`` the mean frame spacing). The small velocity term makes the infinitely stiff limit the weighted mean
+    pose instead of a quadratic in time, so a static camera converges to the average of its poses; on moving
+    paths it changes the result by ``O((ωτ/10)²)``. Strengths are capped at 100 frame spacings
+    (conditioning); when a constant pose explains the data best (GCV with a BIC-like margin), the strength is
+    ``inf`` and the output is the robust weighted mean (a static camera, or a static position).
 
 ``"window"``
     A robust, time-windowed average of the neighbouring poses of each frame: Gaussian weights in time of
-    standard deviation ``τ`` (truncated at ``±3τ``) times robust weights, averaged by
-    :func:`posekit.average.average_rotations` (``method="robust"``) and a robust (IRLS Huber) weighted mean of
-    the camera centres.
+    standard deviation ``τ`` (truncated at ``±3τ``), times the frame's weight, times robust weights
+    (Cauchy IRLS, scale the weighted median angle / distance, 8 rounds) around the weighted mean: rotations by
+    :func:`posekit.average.average_rotations` (Markley) per round, camera centres by the same IRLS in R³. A
+    local-constant fit: simple, but it lags on turns and at the ends; the spline is the better smoother.
 
 ``"squad"``
     Key poses every ``τ`` seconds, each a robust average (as ``"window"``) of the frames within ``±τ`` of the
@@ -39,15 +44,29 @@ timestamps (or resampling at ``fps``). Three methods:
 
 ``strength=None`` chooses ``τ`` from the data, separately for rotation and position, by generalised
 cross-validation (Craven & Wahba 1979): ``GCV(τ) = (RSS/m) / (1 − tr(H)/m)²``, ``m`` the number of
-observations, ``H`` the smoother ("hat") matrix, its trace from the selected inverse of the banded system.
+observations, ``H`` the smoother ("hat") matrix, its trace from the selected inverse of the banded system
+(Takahashi's recurrence), at the robust weights, alternated with IRLS until the choice settles (≤ 4 passes).
+Long trajectories are scored on 4 evenly spaced chunks of 1,500 frames, so the choice has a fixed cost.
+For ``window`` / ``squad`` the same criterion uses the kernel's self-weight (window) or three parameters per
+key (squad) as the trace, over a grid of strengths.
 
 Robustness: each frame's joint residual ``z_i = sqrt((s_rot/σ_rot)² + (s_pos/σ_pos)²)`` (``s`` the
 Mahalanobis residual norms, ``σ`` robust scales ``median(s) / 1.538``, the median of a χ with 3 degrees of
-freedom) gets the weight ``min(1, 3.5 / z)`` (Huber) for three iterations, then ``(1 − (z/9)²)²`` for
-``z < 9`` and 0 beyond (Tukey). Frames with ``z > 9`` are reported as outliers.
+freedom; the local scale is the larger of the global one and a running median over ±12 frames; ``z`` is
+further divided by the median ``z`` of the ±3 neighbouring frames over 2.5 where that is larger, so that only
+frames that disagree with their neighbours count as outliers) gets the Huber weight ``min(1, 3.5 / z)`` until
+IRLS settles (at most 15 iterations); then, once, Tukey's ``(1 − (z/9)²)²`` for ``z < 9`` and 0 beyond is
+computed from those Huber residuals and kept while Gauss-Newton finishes (a one-step redescending estimator:
+a rejected frame cannot keep itself rejected through the gap its rejection opens). Frames with ``z > 9`` are
+reported as outliers. Residual scales are floored at 5 % of the median frame-to-frame motion, so that on
+noise-free data the curve's own tiny bias is not taken for outliers.
 
 Roughness (:func:`roughness`): the RMS over frames of the finite-difference angular acceleration
 ``|ω_k − ω_{k−1}| / h̄_k`` (rad/s²) and of the camera-centre acceleration (m/s², position units per s²).
+
+Output covariance (``spline``): the diagonal blocks of the inverse of the final normal equations, times the
+squared robust noise scale: an approximate posterior covariance of each smoothed pose, in the convention of
+:mod:`posekit.trajectory` (rotation block first; rotation-position cross terms zero).
 """
 
 from __future__ import annotations
@@ -70,6 +89,9 @@ __all__ = ["smooth", "smooth_trajectory", "SmoothResult", "Roughness", "roughnes
 METHODS = ("spline", "window", "squad")
 LOSSES = ("tukey", "huber", "cauchy", "l2")
 
+_ORDER = 3  # 3: jerk penalty (quintic smoothing spline, the default); 2: acceleration (cubic)
+_ASSEMBLE = K.assemble_jerk if _ORDER == 3 else K.assemble
+_BAND = K.P3 if _ORDER == 3 else K.P
 _VEL_FACTOR = 10.0  # the velocity term's time constant is strength / _VEL_FACTOR
 _CHI3_MEDIAN = 1.5382  # median of a chi distribution with 3 degrees of freedom
 _HUBER_K = 3.5
@@ -88,7 +110,7 @@ _GCV_FRAMES = 6000
 _GCV_CHUNKS = 4
 _GCV_GRID = 9
 _GCV_GOLDEN = 7
-_TAU_CAP = 300.0  # strengths are capped at this many mean frame spacings (conditioning)
+_TAU_CAP = min(300.0, 10 ** (12 / (2 * _ORDER)))  # strengths capped at this many frame spacings (conditioning)
 
 
 class Roughness(NamedTuple):
@@ -265,7 +287,7 @@ def _terms(ch: _Channel, est: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
 
 
 def _lams(tau: float, wbar: float, dtbar: float) -> tuple[float, float]:
-    return tau**4 * wbar / dtbar, (tau / _VEL_FACTOR) ** 2 * wbar / dtbar
+    return tau ** (2 * _ORDER) * wbar / dtbar, (tau / _VEL_FACTOR) ** 2 * wbar / dtbar
 
 
 def _gn_step(
@@ -281,15 +303,15 @@ def _gn_step(
         return _mean_step(ch, est, W)
     v, A, B, d = _terms(ch, est)
     lam_a, lam_v = _lams(tau, ch.wbar, dtbar)
-    band = np.zeros((3 * n, K.P + 1))
+    band = np.zeros((3 * n, _BAND + 1))
     rhs = np.zeros(3 * n)
-    cost = K.assemble(v, A, B, d, W, t, lam_a, lam_v, band, rhs)
-    bad = K.cholesky_band(band, K.P)
+    cost = _ASSEMBLE(v, A, B, d, W, t, lam_a, lam_v, band, rhs)
+    bad = K.cholesky_band(band, _BAND)
     if bad >= 0:
         raise PosekitError(
             f"smooth: the normal equations are singular near frame {bad // 3} (too few frames with non-zero weight)"
         )
-    K.solve_band(band, K.P, rhs)
+    K.solve_band(band, _BAND, rhs)
     return rhs, band, d, cost
 
 
@@ -319,7 +341,7 @@ def _mean_step(ch: _Channel, est: np.ndarray, W: np.ndarray) -> tuple[np.ndarray
         K.data_residuals(est, np.ascontiguousarray(np.broadcast_to(tgt, est.shape)), eps)
     else:
         eps = to_ref + mean
-    band = np.zeros((3 * n, K.P + 1))
+    band = np.zeros((3 * n, _BAND + 1))
     for a in range(3):
         for b in range(a + 1):
             band[a::3, a - b] = Lc[a, b]
@@ -345,7 +367,7 @@ def _fit_terms(ch: _Channel, est: np.ndarray, W: np.ndarray, t: np.ndarray, tau:
         e = d - mean
         return float(np.einsum("ni,nij,nj->", e, W, e)), 3.0
     Z = np.zeros_like(L)
-    K.selinv_band(L, K.P, Z)
+    K.selinv_band(L, _BAND, Z)
     return K.fit_terms(d, eps, W, Z)
 
 
@@ -603,7 +625,7 @@ def _spline(
         W = np.ascontiguousarray(st.u[:, None, None] * ch.W0)
         _, L, _, _ = _gn_step(ch, est, W, t, tau, dtbar)
         Z = np.zeros_like(L)
-        K.selinv_band(L, K.P, Z)
+        K.selinv_band(L, _BAND, Z)
         blocks = np.empty((n, 3, 3))
         K.diag_blocks(Z, blocks)
         covs.append(blocks * sig**2)
@@ -636,8 +658,8 @@ def smooth(
             frame, whose pose is then filled in by the curve). Only their ratios matter.
         loss: robust loss for the spline: ``"tukey"`` (default; three Huber iterations first), ``"huber"``,
             ``"cauchy"`` or ``"l2"`` (no down-weighting).
-        fps: if given, the output is resampled at ``t_0 + k / fps`` over the input's time span (spline: the
-            new times enter the fit as frames of zero weight, so the output is the fitted curve there).
+        fps: if given, the output is resampled at ``t_0 + k / fps`` over the input's time span (C2 curves through
+            the smoothed frames: :class:`posekit.interp.RotationSpline` and a natural cubic spline for positions).
         tol: convergence tolerance on the largest IRLS step (radians; position steps relative to the extent).
         max_iter: iteration cap of each IRLS pass.
 
@@ -723,43 +745,34 @@ def _smooth_spline(
             out = _resample_short(out, out_times)
         return out, taus[0] if taus else 0.0, taus[1] if taus else 0.0, np.zeros(0, np.int64), base_w > 0, {}
     work = traj.replace(world_from_cam=Pose(q_in, traj.positions))
-    w_work = base_w
-    idx_out = None
-    if out_times is not None:
-        t_all, idx_in, idx_out = _merge_times(traj.timestamps, out_times)
-        m = len(t_all)
-        near = _nearest(traj.timestamps, t_all)
-        q_all = q_in[near]
-        q_all[idx_in] = q_in
-        p_all = traj.positions.astype(np.float64)[near]
-        p_all[idx_in] = traj.positions
-        cov = None
-        if traj.covariance is not None:
-            cov = np.broadcast_to(np.eye(6), (m, 6, 6)).copy()
-            cov[idx_in] = traj.covariance
-        work = Trajectory(t_all, Pose(q_all, p_all), covariance=cov)
-        w_work = np.zeros(m)
-        w_work[idx_in] = base_w
-    st, taus_used, cov_r, cov_p = _spline(work, taus, w_work, loss, tol, max_iter, n)
-    cov = np.zeros((len(work), 6, 6))
+    st, taus_used, cov_r, cov_p = _spline(work, taus, base_w, loss, tol, max_iter, n)
+    cov = np.zeros((n, 6, 6))
     cov[:, :3, :3] = cov_r
     cov[:, 3:, 3:] = cov_p
-    if idx_out is None:
-        u = st.u
-        z = st.z
-        out = traj.replace(world_from_cam=Pose(st.X, st.x), covariance=cov)
-    else:
-        u = st.u[idx_in]
-        z = st.z[idx_in]
-        out = Trajectory(work.timestamps[idx_out], Pose(st.X[idx_out], st.x[idx_out]), covariance=cov[idx_out])
-    outliers = np.flatnonzero((z > _OUTLIER_Z) & (base_w > 0))
+    X = _unwrap(st.X)
+    out = traj.replace(world_from_cam=Pose(X, st.x), covariance=cov)
+    if out_times is not None:
+        out = _resample(out, out_times)
+    outliers = np.flatnonzero((st.z > _OUTLIER_Z) & (base_w > 0))
     extra = {
         "noise_rotation": st.sig_r / math.sqrt(_wbar_rot(traj, base_w)) if traj.covariance is None else st.sig_r,
-        "noise_position": st.sig_p if traj.covariance is not None else st.sig_p,
+        "noise_position": st.sig_p,
         "iterations": st.iterations,
         "converged": st.converged,
     }
-    return out, taus_used[0], taus_used[1], outliers, u, extra
+    return out, taus_used[0], taus_used[1], outliers, st.u, extra
+
+
+def _resample(smoothed: Trajectory, t_out: np.ndarray) -> Trajectory:
+    """The smoothed frames resampled at ``t_out`` by C2 curves through them (:class:`posekit.interp.RotationSpline`,
+    natural cubic :class:`posekit.interp.PositionCurve`); the covariance of the nearest frame goes along."""
+    from .interp import PositionCurve, RotationSpline
+
+    t = smoothed.timestamps
+    q = RotationSpline(t, smoothed.quats, extrapolate=True)(t_out)
+    p = PositionCurve(t, smoothed.positions, kind="natural", extrapolate=True)(t_out)
+    cov = None if smoothed.covariance is None else smoothed.covariance[_nearest(t, t_out)]
+    return Trajectory(t_out, Pose(_unwrap(q), p), covariance=cov)
 
 
 def _unwrap(q: np.ndarray) -> np.ndarray:
@@ -770,25 +783,6 @@ def _unwrap(q: np.ndarray) -> np.ndarray:
 
 def _wbar_rot(traj: Trajectory, base_w: np.ndarray) -> float:
     return float(np.mean(base_w[base_w > 0]))
-
-
-def _merge_times(t_in: np.ndarray, t_out: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Union of the two increasing time sets (equal times within 1e-9 s merged) and where each one lands."""
-    t_all = np.union1d(t_in, t_out)
-    # merge near-duplicates onto the input time
-    idx = np.searchsorted(t_in, t_all)
-    lo = np.clip(idx - 1, 0, len(t_in) - 1)
-    hi = np.clip(idx, 0, len(t_in) - 1)
-    close = np.minimum(np.abs(t_all - t_in[lo]), np.abs(t_all - t_in[hi])) <= 1e-9
-    is_in = np.isin(t_all, t_in)
-    keep = is_in | ~close
-    t_all = t_all[keep]
-    idx_in = np.searchsorted(t_all, t_in)
-    j = np.searchsorted(t_all, t_out)
-    j = np.clip(j, 0, len(t_all) - 1)
-    jm = np.clip(j - 1, 0, len(t_all) - 1)
-    idx_out = np.where(np.abs(t_all[jm] - t_out) < np.abs(t_all[j] - t_out), jm, j)
-    return t_all, idx_in, idx_out
 
 
 def _nearest(t_in: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -401,8 +401,10 @@ def test_banded_cholesky_solve_and_selected_inverse_match_dense() -> None:
     assert K.cholesky_band(bad, p) == 0
 
 
-def test_normal_equations_are_the_gradient_of_the_cost() -> None:
-    """The assembled right-hand side is minus half the gradient of the cost along left perturbations."""
+@pytest.mark.parametrize(("assemble", "band_p"), [(K.assemble, K.P), (K.assemble_jerk, K.P3)])
+def test_normal_equations_are_the_gradient_of_the_cost(assemble, band_p: int) -> None:
+    """The assembled right-hand side is minus half the gradient of the cost along left perturbations, and the
+    assembled matrix is the Gauss-Newton Hessian (checked on the linear position problem, where it is exact)."""
     import posekit.smooth as S
 
     rng = np.random.default_rng(42)
@@ -416,12 +418,12 @@ def test_normal_equations_are_the_gradient_of_the_cost() -> None:
 
     def cost(X: np.ndarray) -> float:
         v, A, B, d = S._terms(ch, X)
-        band, rhs = np.zeros((36, K.P + 1)), np.zeros(36)
-        return K.assemble(v, A, B, d, W, t, 0.01, 0.001, band, rhs)
+        band, rhs = np.zeros((36, band_p + 1)), np.zeros(36)
+        return assemble(v, A, B, d, W, t, 0.01, 0.001, band, rhs)
 
     v, A, B, d = S._terms(ch, est)
-    band, rhs = np.zeros((36, K.P + 1)), np.zeros(36)
-    K.assemble(v, A, B, d, W, t, 0.01, 0.001, band, rhs)
+    band, rhs = np.zeros((36, band_p + 1)), np.zeros(36)
+    assemble(v, A, B, d, W, t, 0.01, 0.001, band, rhs)
     h = 1e-6
     grad = np.empty(36)
     for j in range(36):
@@ -432,6 +434,20 @@ def test_normal_equations_are_the_gradient_of_the_cost() -> None:
         K.apply_step(est, e, -1.0, dn)
         grad[j] = (cost(up) - cost(dn)) / (2 * h)
     np.testing.assert_allclose(rhs, -0.5 * grad, rtol=1e-4, atol=1e-6 * np.abs(grad).max())
+    # position: cost(x + e) = cost(x) - 2 rhs·e + eᵀ M e exactly
+    pos = S._Channel("pos", np.ascontiguousarray(noisy.positions), W, 1.0)
+    x0 = np.ascontiguousarray(truth.positions)
+    v, A, B, d = S._terms(pos, x0)
+    band, rhs = np.zeros((36, band_p + 1)), np.zeros(36)
+    c0 = assemble(v, A, B, d, W, t, 0.01, 0.001, band, rhs)
+    M = np.zeros((36, 36))
+    for k in range(band_p + 1):
+        M[np.arange(k, 36), np.arange(36 - k)] = band[k:, k]
+    M = M + np.tril(M, -1).T
+    e = rng.normal(size=36) * 1e-2
+    v2, A2, B2, d2 = S._terms(pos, x0 + e.reshape(12, 3))
+    c1 = assemble(v2, A2, B2, d2, W, t, 0.01, 0.001, np.zeros_like(band), np.zeros(36))
+    assert c1 == pytest.approx(c0 - 2 * rhs @ e + e @ M @ e, rel=1e-9)
 
 
 # ---------------------------------------------------------------------------------------------- validation
