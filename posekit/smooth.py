@@ -10,8 +10,9 @@ timestamps (or resampling at ``fps``). Three methods:
     ``E = Σ_i ρ(z_i) + λ_j Σ_k |α_{k+1} − α_k|² / h̃_k + λ_v Σ_k |ω_k|² h_k``,
 
     with the data residual ``d_i = log(R_i ⊗ X_i*)`` (rotation vector, world frame, the convention of
-    :class:`~posekit.trajectory.Trajectory`'s covariance) measured in the metric of the frame's information
-    matrix (inverse covariance block, times ``weights``), the discrete world-frame angular velocity
+    :class:`~posekit.trajectory.Trajectory`'s covariance) weighted by the frame's information (``weights`` times
+    the inverse mean variance per axis of its covariance block, when there is one), the discrete world-frame
+    angular velocity
     ``ω_k = log(X_{k+1} ⊗ X_k*) / h_k`` and acceleration ``α_k = (ω_k − ω_{k−1}) / h̄_k`` (``h_k = t_{k+1} − t_k``,
     ``h̄_k = (h_{k−1} + h_k)/2``, ``h̃_k = (h̄_k + h̄_{k+1})/2``). So the penalty is ``λ_j ∫ |d²ω/dt²|² dt +
     λ_v ∫ |ω|² dt``: a natural quintic smoothing spline (Reinsch's construction one order up, C4 in the limit),
@@ -236,7 +237,8 @@ def _check_strength(strength: Any) -> tuple[float, float] | None:
 
 
 def _information(trajectory: Trajectory, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-frame information matrices ``(N, 3, 3)`` for rotation and position (times ``weights``)."""
+    """Per-frame information matrices ``(N, 3, 3)`` for rotation and position (times ``weights``): ``weights · I``,
+    or with a covariance ``weights · 3 / tr(Σ_block) · I`` (after checking each block is positive definite)."""
     n = len(trajectory)
     cov = trajectory.covariance
     if cov is None:
@@ -255,7 +257,11 @@ def _information(trajectory: Trajectory, weights: np.ndarray) -> tuple[np.ndarra
                 f"trajectory.covariance: the {part} block of frame {i} is not positive definite "
                 f"(smallest eigenvalue {ev[i, 0]:.3g})"
             )
-        out.append(np.ascontiguousarray(np.linalg.inv(block) * weights[:, None, None]))
+        # isotropic: the frame's information is 1 / (mean variance per axis). The shapes of the marginal blocks of
+        # a PnP covariance are unreliable (rotation and position errors there are correlated at |ρ| ≈ 0.99, so a
+        # marginal block is nearly singular); the per-frame magnitudes are what tells good frames from bad.
+        info = 3.0 / np.trace(block, axis1=1, axis2=2)
+        out.append(np.ascontiguousarray(np.eye(3) * (info * weights)[:, None, None]))
     return out[0], out[1]
 
 
@@ -649,8 +655,10 @@ def smooth(
     Args:
         trajectory: the noisy :class:`~posekit.trajectory.Trajectory` (``N >= 1`` frames, ``world_from_cam``);
             quaternion signs may be arbitrary (the sequence is unwrapped first). A per-frame ``covariance``
-            (see :mod:`posekit.trajectory`) weights the fit by its inverse (rotation and position blocks;
-            the cross terms are ignored): frames with larger uncertainty pull less.
+            (see :mod:`posekit.trajectory`) weights each frame by ``3 / tr(Σ)`` of its rotation block and of its
+            position block (the inverse mean variance per axis): frames with larger uncertainty pull less. The
+            blocks' shapes and the rotation-position cross terms are not used (PnP covariances couple the two
+            so strongly that a marginal block's shape misleads).
         method: ``"spline"`` (default), ``"window"`` or ``"squad"`` (see the module docstring).
         strength: time constant ``τ`` in seconds (a number, or a pair ``(rotation, position)``), or ``None`` to
             choose it from the data by generalised cross-validation. Larger is smoother.
