@@ -158,12 +158,13 @@ class SmoothResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready summary (no per-frame arrays except the outlier indices)."""
+        """A JSON-ready summary (no per-frame arrays except the outlier indices); an infinite strength (a constant
+        pose fitted best) is ``None``."""
         return {
             "method": self.method,
             "frames": len(self.trajectory),
-            "strength_s": self.strength,
-            "strength_position_s": self.strength_position,
+            "strength_s": self.strength if math.isfinite(self.strength) else None,
+            "strength_position_s": self.strength_position if math.isfinite(self.strength_position) else None,
             "outliers": [int(i) for i in self.outliers],
             "roughness_before": {"rotation_rad_s2": self.roughness_before.rotation,
                                  "position_s2": self.roughness_before.position},

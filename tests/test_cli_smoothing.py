@@ -151,6 +151,19 @@ def test_smooth_refuses_to_overwrite_its_input_and_reports_bad_files(noisy_files
     assert not (tmp_path / "x.tum").exists()
 
 
+def test_smooth_static_camera_json_has_null_strength(tmp_path: Path, capsys) -> None:
+    rng = np.random.default_rng(7)
+    n = 200
+    q = Q.multiply(Q.from_rotvec(rng.normal(0, 0.01, (n, 3))), Q.from_rotvec([0.1, 0.2, 0.3]))
+    write_trajectory(tmp_path / "static.tum", Trajectory(np.arange(n) / 30.0, Pose(q, rng.normal(0, 0.001, (n, 3)))))
+    code, out, err = run_main(["smooth", str(tmp_path / "static.tum"), "-o", str(tmp_path / "s.tum"), "--json"], capsys)
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["strength_s"] is None and d["strength_position_s"] is None
+    s = read_trajectory(tmp_path / "s.tum")
+    assert np.rad2deg(Q.angle_between(s.quats[0], s.quats)).max() < 1e-6
+
+
 def test_smooth_reads_stdin_and_writes_stdout(noisy_files, tmp_path: Path) -> None:
     noisy_path, _, truth = noisy_files
     env = dict(os.environ, PYTHONPATH=str(REPO))
