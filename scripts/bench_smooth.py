@@ -3,10 +3,12 @@
 
 The trajectories are noisy versions of a smooth ground truth (sums of sinusoids in rotation vector and position,
 30 Hz timestamps jittered by ±20 %, 1° RMS rotation noise, 5 mm position noise, 1 % outliers of 15°, random
-quaternion signs). For each size: the median time of ``smooth(traj)`` (automatic strength) and of
-``smooth(traj, strength=...)`` at the chosen strength (the fit alone, the reference), the time per pose, the
-growth against the previous size (time ratio divided by size ratio: 1.0 is linear), and the accuracy gain
-(raw RMSE / smoothed RMSE against the truth) so that the timings are of real work. numba runs on one thread.
+quaternion signs). For each size: the median wall time of ``smooth(traj)`` (automatic strength), its CPU time
+(less disturbed by other load on the machine), the wall time of ``smooth(traj, strength=...)`` at the chosen
+strength (the fit alone: the reference), the time per pose, the growth against the previous size (CPU time ratio
+over size ratio: 1.0 is linear; below 1 the fixed cost of choosing the strength is being amortised), and the
+accuracy gain (raw RMSE / smoothed RMSE against the truth), so that the timings are of real work. numba runs on
+one thread.
 
 Target: 100,000 poses in under 10 s on one core, growing linearly. Prints a markdown table; ``main()`` returns it.
 Run: ``python scripts/bench_smooth.py``.
@@ -27,13 +29,15 @@ from posekit.trajectory import Trajectory
 SIZES = (1_000, 10_000, 100_000)
 
 
-def _median_time(fn: Callable[[], object], repeat: int) -> float:
-    times = []
+def _median_time(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
+    """Median wall time and median CPU time (this process) of ``fn()``, seconds."""
+    wall, cpu = [], []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    return float(np.median(wall)), float(np.median(cpu))
 
 
 def make_noisy(n: int, seed: int = 0) -> tuple[Trajectory, Trajectory]:
@@ -71,20 +75,21 @@ def main(repeat: int = 3) -> str:
         truth, noisy = make_noisy(n, seed=1)
         reps = repeat if n < 100_000 else max(1, repeat)
         res = smooth(noisy)
-        t_auto = _median_time(lambda noisy=noisy: smooth(noisy), reps)
+        t_auto, c_auto = _median_time(lambda noisy=noisy: smooth(noisy), reps)
         fixed = (res.strength, res.strength_position)
-        t_fixed = _median_time(lambda noisy=noisy, fixed=fixed: smooth(noisy, strength=fixed), reps)
+        t_fixed, _ = _median_time(lambda noisy=noisy, fixed=fixed: smooth(noisy, strength=fixed), reps)
         raw_r, raw_p = _rms(noisy, truth)
         sm_r, sm_p = _rms(res.trajectory, truth)
-        growth = "-" if prev is None else f"{(t_auto / prev[1]) / (n / prev[0]):.2f}"
+        growth = "-" if prev is None else f"{(c_auto / prev[1]) / (n / prev[0]):.2f}"
         rows.append([
-            f"{n:,}", f"{t_auto:.3f} s", f"{t_fixed:.3f} s", f"{t_auto / t_fixed:.2f}x", f"{t_auto / n * 1e6:.1f} µs",
-            growth, f"{res.strength:.3g} / {res.strength_position:.3g} s", f"{raw_r / sm_r:.1f}x / {raw_p / sm_p:.1f}x",
-            "yes" if n != 100_000 or t_auto < 10 else "NO",
+            f"{n:,}", f"{t_auto:.3f} s", f"{c_auto:.3f} s", f"{t_fixed:.3f} s", f"{t_auto / t_fixed:.2f}x",
+            f"{c_auto / n * 1e6:.1f} µs", growth, f"{res.strength:.3g} / {res.strength_position:.3g} s",
+            f"{raw_r / sm_r:.1f}x / {raw_p / sm_p:.1f}x", "yes" if n != 100_000 or t_auto < 10 else "NO",
         ])
-        prev = (n, t_auto)
-    head = ["poses", "smooth() auto strength", "fixed strength (reference)", "auto / fixed", "per pose",
-            "growth (time ratio / size ratio)", "chosen strength rot / pos", "RMSE gain rot / pos", "< 10 s at 100k"]
+        prev = (n, c_auto)
+    head = ["poses", "smooth() auto strength", "CPU time", "fixed strength (reference)", "auto / fixed",
+            "CPU per pose", "growth (CPU time ratio / size ratio)", "chosen strength rot / pos", "RMSE gain rot / pos",
+            "< 10 s at 100k"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(" --- " for _ in head) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     table = "\n".join(lines)
