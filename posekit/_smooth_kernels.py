@@ -177,15 +177,22 @@ def apply_step(X, eps, scale, out):
 
 # ---------------------------------------------------------------------------------------------- normal equations
 @_jit
-def _add_block(band, a, b, G1, G2, lam):
-    """``M[a, b] += lam · G1ᵀ G2`` for frame blocks ``a >= b`` (lower band only)."""
-    for i in range(3):
-        for j in range(3):
-            r = 3 * a + i
-            c = 3 * b + j
-            if r >= c:
-                s = G1[0, i] * G2[0, j] + G1[1, i] * G2[1, j] + G1[2, i] * G2[2, j]
-                band[r, r - c] += lam * s
+def _add_stencil(band, rhs, first, Gs, m, rho, lam):
+    """Add ``lam · Gᵀ G`` and ``−lam · Gᵀ ρ`` of one residual whose Jacobian blocks ``Gs[0..m-1]`` act on frames
+    ``first .. first + m - 1`` (lower band only)."""
+    for x in range(m):
+        rx = 3 * (first + x)
+        for y in range(x + 1):
+            cy = 3 * (first + y)
+            for i in range(3):
+                r = rx + i
+                jmax = 3 if x > y else i + 1
+                for j in range(jmax):
+                    c = cy + j
+                    band[r, r - c] += lam * (Gs[x, 0, i] * Gs[y, 0, j] + Gs[x, 1, i] * Gs[y, 1, j]
+                                             + Gs[x, 2, i] * Gs[y, 2, j])
+        for i in range(3):
+            rhs[rx + i] -= lam * (Gs[x, 0, i] * rho[0] + Gs[x, 1, i] * rho[1] + Gs[x, 2, i] * rho[2])
 
 
 @_jit
@@ -211,33 +218,21 @@ def assemble(v, A, B, d, W, t, lam_a, lam_v, band, rhs):
                     band[3 * i + a, a - b] += W[i, a, b]
             rhs[3 * i + a] += s
             cost += d[i, a] * s
-    G0 = np.empty((3, 3))
-    G1 = np.empty((3, 3))
-    G2 = np.empty((3, 3))
-    G = (G0, G1, G2)
     rho = np.empty(3)
     # velocity penalty
     if lam_v > 0.0:
+        Gv = np.empty((2, 3, 3))
         for k in range(n - 1):
             sh = math.sqrt(t[k + 1] - t[k])
             for a in range(3):
                 rho[a] = v[k, a] / sh
                 for b in range(3):
-                    G0[a, b] = -B[k, a, b] / sh
-                    G1[a, b] = A[k, a, b] / sh
+                    Gv[0, a, b] = -B[k, a, b] / sh
+                    Gv[1, a, b] = A[k, a, b] / sh
                 cost += lam_v * rho[a] * rho[a]
-            _add_block(band, k, k, G0, G0, lam_v)
-            _add_block(band, k + 1, k + 1, G1, G1, lam_v)
-            _add_block(band, k + 1, k, G1, G0, lam_v)
-            for a in range(3):
-                s0 = 0.0
-                s1 = 0.0
-                for b in range(3):
-                    s0 += G0[b, a] * rho[b]
-                    s1 += G1[b, a] * rho[b]
-                rhs[3 * k + a] -= lam_v * s0
-                rhs[3 * k + 3 + a] -= lam_v * s1
+            _add_stencil(band, rhs, k, Gv, 2, rho, lam_v)
     # acceleration penalty
+    Gs = np.empty((3, 3, 3))
     for k in range(1, n - 1):
         h0 = t[k] - t[k - 1]
         h1 = t[k + 1] - t[k]
@@ -248,17 +243,10 @@ def assemble(v, A, B, d, W, t, lam_a, lam_v, band, rhs):
             rho[a] = v[k, a] * f1 - v[k - 1, a] * f0
             cost += lam_a * rho[a] * rho[a]
             for b in range(3):
-                G0[a, b] = B[k - 1, a, b] * f0
-                G1[a, b] = -B[k, a, b] * f1 - A[k - 1, a, b] * f0
-                G2[a, b] = A[k, a, b] * f1
-        for x in range(3):
-            for y in range(x + 1):
-                _add_block(band, k - 1 + x, k - 1 + y, G[x], G[y], lam_a)
-            for a in range(3):
-                s = 0.0
-                for b in range(3):
-                    s += G[x][b, a] * rho[b]
-                rhs[3 * (k - 1 + x) + a] -= lam_a * s
+                Gs[0, a, b] = B[k - 1, a, b] * f0
+                Gs[1, a, b] = -B[k, a, b] * f1 - A[k - 1, a, b] * f0
+                Gs[2, a, b] = A[k, a, b] * f1
+        _add_stencil(band, rhs, k - 1, Gs, 3, rho, lam_a)
     return cost
 
 
@@ -345,32 +333,19 @@ def assemble_jerk(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
                     band[3 * i + a, a - b] += W[i, a, b]
             rhs[3 * i + a] += s
             cost += d[i, a] * s
-    G0 = np.empty((3, 3))
-    G1 = np.empty((3, 3))
-    G2 = np.empty((3, 3))
-    G3 = np.empty((3, 3))
-    G = (G0, G1, G2, G3)
     rho = np.empty(3)
     if lam_v > 0.0:
+        Gv = np.empty((2, 3, 3))
         for k in range(n - 1):
             sh = math.sqrt(t[k + 1] - t[k])
             for a in range(3):
                 rho[a] = v[k, a] / sh
                 for b in range(3):
-                    G0[a, b] = -B[k, a, b] / sh
-                    G1[a, b] = A[k, a, b] / sh
+                    Gv[0, a, b] = -B[k, a, b] / sh
+                    Gv[1, a, b] = A[k, a, b] / sh
                 cost += lam_v * rho[a] * rho[a]
-            _add_block(band, k, k, G0, G0, lam_v)
-            _add_block(band, k + 1, k + 1, G1, G1, lam_v)
-            _add_block(band, k + 1, k, G1, G0, lam_v)
-            for a in range(3):
-                s0 = 0.0
-                s1 = 0.0
-                for b in range(3):
-                    s0 += G0[b, a] * rho[b]
-                    s1 += G1[b, a] * rho[b]
-                rhs[3 * k + a] -= lam_v * s0
-                rhs[3 * k + 3 + a] -= lam_v * s1
+            _add_stencil(band, rhs, k, Gv, 2, rho, lam_v)
+    Gs = np.empty((4, 3, 3))
     for k in range(1, n - 2):
         hm = t[k] - t[k - 1]
         h0 = t[k + 1] - t[k]
@@ -386,16 +361,9 @@ def assemble_jerk(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
             rho[a] = cm * v[k - 1, a] / hm + c0 * v[k, a] / h0 + cp * v[k + 1, a] / hp
             cost += lam_j * rho[a] * rho[a]
             for b in range(3):
-                G0[a, b] = -cm * B[k - 1, a, b] / hm
-                G1[a, b] = cm * A[k - 1, a, b] / hm - c0 * B[k, a, b] / h0
-                G2[a, b] = c0 * A[k, a, b] / h0 - cp * B[k + 1, a, b] / hp
-                G3[a, b] = cp * A[k + 1, a, b] / hp
-        for x in range(4):
-            for y in range(x + 1):
-                _add_block(band, k - 1 + x, k - 1 + y, G[x], G[y], lam_j)
-            for a in range(3):
-                s = 0.0
-                for b in range(3):
-                    s += G[x][b, a] * rho[b]
-                rhs[3 * (k - 1 + x) + a] -= lam_j * s
+                Gs[0, a, b] = -cm * B[k - 1, a, b] / hm
+                Gs[1, a, b] = cm * A[k - 1, a, b] / hm - c0 * B[k, a, b] / h0
+                Gs[2, a, b] = c0 * A[k, a, b] / h0 - cp * B[k + 1, a, b] / hp
+                Gs[3, a, b] = cp * A[k + 1, a, b] / hp
+        _add_stencil(band, rhs, k - 1, Gs, 4, rho, lam_j)
     return cost
