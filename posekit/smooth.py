@@ -25,9 +25,9 @@ timestamps (or resampling at ``fps``). Three methods:
     The strength ``τ`` (seconds) is the time constant of the smoother: on evenly weighted data its transfer
     function is ``H(ω) = 1 / (1 + (ω τ / 10)² + (ω τ)⁶)``: motion slower than ``1/τ`` rad/s passes, faster
     wiggles are removed. ``λ_j = τ⁶ w̄ / Δt`` and ``λ_v = (τ/10)² w̄ / Δt`` (``w̄`` the mean frame information,
-    ``Δt`` the mean frame spacing). The small velocity term makes the infinitely stiff limit the weighted mean
+    ``Δt`` the median frame spacing). The small velocity term makes the infinitely stiff limit the weighted mean
     pose instead of a quadratic in time, so a static camera converges to the average of its poses; on moving
-    paths it changes the result by ``O((ωτ/10)²)``. Strengths are capped at 100 frame spacings
+    paths it changes the result by ``O((ωτ/10)²)``. Strengths are capped at 50 frame spacings
     (conditioning); when a constant pose explains the data best (GCV with a BIC-like margin), the strength is
     ``inf`` and the output is the robust weighted mean (a static camera, or a static position).
 
@@ -111,7 +111,8 @@ _GCV_FRAMES = 6000
 _GCV_CHUNKS = 4
 _GCV_GRID = 9
 _GCV_GOLDEN = 7
-_TAU_CAP = min(300.0, 10 ** (12 / (2 * _ORDER)))  # strengths capped at this many frame spacings (conditioning)
+_TAU_CAP = 50.0 if _ORDER == 3 else 300.0  # strengths are capped at this many frame spacings (conditioning)
+_MIN_SPACING = 0.25  # the penalty treats closer frames as this share of the median spacing apart
 
 
 class Roughness(NamedTuple):
@@ -315,8 +316,12 @@ def _gn_step(
     cost = _ASSEMBLE(v, A, B, d, W, t, lam_a, lam_v, band, rhs)
     bad = K.cholesky_band(band, _BAND)
     if bad >= 0:
+        k = bad // 3
+        lo, hi = max(k - 3, 0), min(k + 4, n)
+        h = float(np.diff(t[lo:hi]).min()) if hi - lo > 1 else float("nan")
         raise PosekitError(
-            f"smooth: the normal equations are singular near frame {bad // 3} (too few frames with non-zero weight)"
+            f"smooth: the normal equations are singular near frame {k} (t = {float(t[k]):.9g} s): too little data "
+            f"there, or timestamps too close together for the strength (closest spacing {h:.3g} s)"
         )
     K.solve_band(band, _BAND, rhs)
     return rhs, band, d, cost
@@ -553,11 +558,10 @@ def _spline(
     loss: str,
     tol: float,
     max_iter: int,
-    n_fixed: int,
 ) -> tuple[_State, tuple[float, float], np.ndarray, np.ndarray]:
-    """Run the robust spline on ``traj`` (whose first ``n_fixed`` frames... all frames with base_w > 0 count)."""
-    t = traj.timestamps
-    n = len(t)
+    """Run the robust spline on ``traj`` (frames with ``base_w > 0`` carry data)."""
+    t_in = traj.timestamps
+    n = len(t_in)
     q = np.ascontiguousarray(_unwrap(traj.quats))
     p = np.ascontiguousarray(traj.positions.astype(np.float64))
     Wr0, Wp0 = _information(traj, base_w)
@@ -566,9 +570,12 @@ def _spline(
     wp_bar = float(np.mean(np.trace(Wp0[valid], axis1=1, axis2=2))) / 3
     rot = _Channel("rot", q, Wr0, wr_bar)
     pos = _Channel("pos", p, Wp0, wp_bar)
-    tv = t[valid]
-    # mean spacing of the frames that carry data (frames of zero weight, e.g. resampling times, do not count)
-    dtbar = float(tv[-1] - tv[0]) / (len(tv) - 1) if len(tv) > 1 else float(t[-1] - t[0]) / (n - 1)
+    tv = t_in[valid]
+    # typical spacing of the frames that carry data: the median, so that a gap in the recording does not count
+    dtbar = float(np.median(np.diff(tv))) if len(tv) > 1 else float(t_in[-1] - t_in[0]) / (n - 1)
+    # the penalty's time axis: spacings below a quarter of the typical one count as that (near-duplicate
+    # timestamps would otherwise make the difference quotients, and the normal equations, blow up)
+    t = np.concatenate([[0.0], np.cumsum(np.maximum(np.diff(t_in), _MIN_SPACING * dtbar))]) + t_in[0]
     extent = float(np.ptp(p[valid], axis=0).max()) if valid.any() else 0.0
     pos_scale = max(extent, 1e-9)
     # scale floors: a small share of the typical motion between frames (noise-free data must not make the
@@ -662,7 +669,9 @@ def smooth(
             so strongly that a marginal block's shape misleads).
         method: ``"spline"`` (default), ``"window"`` or ``"squad"`` (see the module docstring).
         strength: time constant ``τ`` in seconds (a number, or a pair ``(rotation, position)``), or ``None`` to
-            choose it from the data by generalised cross-validation. Larger is smoother.
+            choose it from the data by generalised cross-validation. Larger is smoother. Values above 50 median
+            frame spacings are capped there (the banded system's conditioning); ``SmoothResult.strength`` reports
+            the value used.
         weights: optional ``(N,)`` non-negative per-frame weights multiplying the information (0 ignores a
             frame, whose pose is then filled in by the curve). Only their ratios matter.
         loss: robust loss for the spline: ``"tukey"`` (default; three Huber iterations first), ``"huber"``,
@@ -754,7 +763,7 @@ def _smooth_spline(
             out = _resample_short(out, out_times)
         return out, taus[0] if taus else 0.0, taus[1] if taus else 0.0, np.zeros(0, np.int64), base_w > 0, {}
     work = traj.replace(world_from_cam=Pose(q_in, traj.positions))
-    st, taus_used, cov_r, cov_p = _spline(work, taus, base_w, loss, tol, max_iter, n)
+    st, taus_used, cov_r, cov_p = _spline(work, taus, base_w, loss, tol, max_iter)
     cov = np.zeros((n, 6, 6))
     cov[:, :3, :3] = cov_r
     cov[:, 3:, 3:] = cov_p
@@ -929,7 +938,7 @@ def _smooth_windowed(
     if n < 3:
         return _smooth_spline(traj, taus, base_w, loss, 1e-7, 50, out_times)
     tv = t[valid]
-    dtbar = float(tv[-1] - tv[0]) / max(len(tv) - 1, 1) if len(tv) > 1 else float(t[-1] - t[0]) / (n - 1)
+    dtbar = float(np.median(np.diff(tv))) if len(tv) > 1 else float(t[-1] - t[0]) / (n - 1)
     duration = float(t[-1] - t[0])
 
     def run(tau_r: float, tau_p: float, at: np.ndarray, robust: bool = True) -> tuple[np.ndarray, np.ndarray]:

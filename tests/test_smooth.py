@@ -188,9 +188,10 @@ def test_static_camera_converges_to_the_average() -> None:
     assert np.abs(res.trajectory.positions - mean_p).max() < 1e-3 * 0.005
     assert np.abs(res.trajectory.positions - noisy.positions.mean(axis=0)).max() < 0.05 * 0.005
     assert math.isinf(res.strength) and math.isinf(res.strength_position)
-    # a fixed, very strong strength comes close too (up to the noise-sized slope of a straight line)
+    # a fixed, very strong strength is capped at 50 frame spacings and comes close too
     strong = smooth(noisy, strength=100.0)
-    assert np.rad2deg(Q.angle_between(strong.trajectory.quats, mean_q)).max() < 0.25 * spread
+    assert strong.strength == pytest.approx(50 * np.median(np.diff(noisy.timestamps)))
+    assert np.rad2deg(Q.angle_between(strong.trajectory.quats, mean_q)).mean() < 0.2 * spread
 
 
 def test_covariance_weighting_beats_unweighted_fit() -> None:
@@ -538,3 +539,19 @@ def test_robust_loss_resists_outliers_that_l2_follows() -> None:
     assert worst["tukey"] < 1.0 and worst["cauchy"] < 1.0
     assert worst["l2"] > 2 * worst["tukey"]
     assert worst["huber"] < worst["l2"]
+
+
+def test_near_duplicate_timestamps_and_gaps() -> None:
+    rng = np.random.default_rng(62)
+    t = _times(400, rng)
+    t[200:] += 5.0  # a 5 s gap in the recording
+    t[100] = t[99] + 1e-7  # a near-duplicate timestamp
+    motion = _motion(rng)
+    truth = motion(t)
+    noisy, _ = _noisy(truth, rng)
+    res = smooth(noisy)
+    np.testing.assert_array_equal(res.trajectory.timestamps, t)
+    r0, _ = _errors(noisy, truth)
+    r1, _ = _errors(res.trajectory, truth)
+    assert _rms(r0) / _rms(r1) >= 4.0
+    assert r1.max() < 1.5
