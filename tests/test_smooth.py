@@ -555,3 +555,20 @@ def test_near_duplicate_timestamps_and_gaps() -> None:
     r1, _ = _errors(res.trajectory, truth)
     assert _rms(r0) / _rms(r1) >= 4.0
     assert r1.max() < 1.5
+
+
+def test_only_weight_ratios_matter() -> None:
+    rng = np.random.default_rng(63)
+    truth = _truth(300, rng)
+    noisy, _ = _noisy(truth, rng)
+    w = rng.uniform(0.2, 2.0, 300)
+    a = smooth(noisy, strength=0.3, weights=w).trajectory
+    b = smooth(noisy, strength=0.3, weights=7.0 * w).trajectory
+    assert np.rad2deg(Q.angle_between(a.quats, b.quats)).max() < 1e-7
+    cov = np.broadcast_to(np.eye(6) * 1e-5, (300, 6, 6)) * w[:, None, None]
+    c1 = smooth(noisy.replace(covariance=cov), strength=0.3).trajectory
+    c2 = smooth(noisy.replace(covariance=cov * 100.0), strength=0.3).trajectory
+    assert np.rad2deg(Q.angle_between(c1.quats, c2.quats)).max() < 1e-7
+    # a covariance proportional to 1 / weights is the same as those weights
+    inv = smooth(noisy, strength=0.3, weights=1 / w).trajectory
+    assert np.rad2deg(Q.angle_between(c1.quats, inv.quats)).max() < 1e-6
