@@ -73,7 +73,7 @@ squared robust noise scale: an approximate posterior covariance of each smoothed
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -131,8 +131,9 @@ class SmoothResult:
             ones when ``fps`` is given), quaternions sign-continuous, ``names`` and ``extras`` kept when the
             timestamps are kept, and (method ``"spline"``) a posterior covariance ``(N, 6, 6)``
             (block-diagonal: rotation, position), scaled by the estimated noise.
-        strength: rotation time constant ``τ`` in seconds (chosen, or as given).
-        strength_position: position time constant in seconds (equal to ``strength`` unless chosen apart).
+        strength: rotation time constant ``τ`` in seconds (chosen, or as given after the cap); ``inf`` when a
+            constant orientation fitted best (a camera that does not turn).
+        strength_position: position time constant in seconds (chosen separately; ``inf``: a constant position).
         outliers: ``(K,)`` int indices of the input frames judged outliers (ascending).
         weights: ``(N_in,)`` final robust weights per input frame in ``[0, 1]`` (0 for ``weights == 0``).
         roughness_before / roughness_after: :class:`Roughness` of the input / output (see :func:`roughness`).
@@ -156,7 +157,6 @@ class SmoothResult:
     noise_position: float = float("nan")
     iterations: int = 0
     converged: bool = True
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready summary (no per-frame arrays except the outlier indices); an infinite strength (a constant
@@ -773,7 +773,9 @@ def _smooth_spline(
         out = _resample(out, out_times)
     outliers = np.flatnonzero((st.z > _OUTLIER_Z) & (base_w > 0))
     extra = {
-        "noise_rotation": st.sig_r / math.sqrt(_wbar_rot(traj, base_w)) if traj.covariance is None else st.sig_r,
+        # without a covariance the information is the weights: undo their mean to get radians
+        "noise_rotation": st.sig_r / math.sqrt(float(np.mean(base_w[base_w > 0])))
+        if traj.covariance is None else st.sig_r,
         "noise_position": st.sig_p,
         "iterations": st.iterations,
         "converged": st.converged,
@@ -797,10 +799,6 @@ def _unwrap(q: np.ndarray) -> np.ndarray:
     """:func:`posekit.quat.unwrap` in float64 (which returns an empty array for a single quaternion)."""
     q = np.asarray(q, dtype=np.float64)
     return np.ascontiguousarray(q.copy() if q.shape[0] < 2 else Q.unwrap(q))
-
-
-def _wbar_rot(traj: Trajectory, base_w: np.ndarray) -> float:
-    return float(np.mean(base_w[base_w > 0]))
 
 
 def _nearest(t_in: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -875,9 +873,9 @@ def _windows(t: np.ndarray, centres: np.ndarray, half: float) -> tuple[np.ndarra
 def _window_means(
     q: np.ndarray, p: np.ndarray, t: np.ndarray, wr: np.ndarray, wp: np.ndarray, centres: np.ndarray, tau: float,
     loss: str, kernel: str, robust: bool = True,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Robust kernel-weighted averages around ``centres``: quats ``(G, 4)``, positions ``(G, 3)``, the kernel's mean
-    time ``(G,)`` and its self-weight share (for the smoother's trace)."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Robust kernel-weighted averages around ``centres``: quats ``(G, 4)``, positions ``(G, 3)`` and the kernel's
+    mean time ``(G,)``."""
     from .average import average_rotations
 
     half = _WINDOW_SIGMAS * tau if kernel == "gauss" else tau
@@ -905,8 +903,7 @@ def _window_means(
             quats = average_rotations(qw, kr * rw, method="markley", axis=1)
     pos = _robust_point_mean(p[idx], kp, loss if robust else "l2")
     tmean = (kr * t[idx]).sum(axis=1) / kr.sum(axis=1)
-    own = np.zeros(len(centres))
-    return quats, pos, tmean, own
+    return quats, pos, tmean
 
 
 def _joint_z(X: np.ndarray, x: np.ndarray, q: np.ndarray, p: np.ndarray, wr: np.ndarray, wp: np.ndarray,
@@ -943,8 +940,8 @@ def _smooth_windowed(
 
     def run(tau_r: float, tau_p: float, at: np.ndarray, robust: bool = True) -> tuple[np.ndarray, np.ndarray]:
         if method == "window":
-            qa, _, _, _ = _window_means(q, p, t, wr, wp, at, tau_r, loss, "gauss", robust)
-            _, pa, _, _ = _window_means(q, p, t, wr, wp, at, tau_p, loss, "gauss", robust)
+            qa, _, _ = _window_means(q, p, t, wr, wp, at, tau_r, loss, "gauss", robust)
+            _, pa, _ = _window_means(q, p, t, wr, wp, at, tau_p, loss, "gauss", robust)
             return qa, pa
         return _squad_curve(q, p, t, wr, wp, at, tau_r, tau_p, loss, duration, robust)
 
@@ -1017,7 +1014,7 @@ def _squad_curve(
     for which, tau in ((0, tau_r), (1, tau_p)):
         count = max(2, int(math.ceil(duration / tau)) + 1)
         centres = t[0] + np.linspace(0.0, duration, count)
-        qa, pa, tm, _ = _window_means(q, p, t, wr, wp, centres, (centres[1] - centres[0]), loss, "tri", robust)
+        qa, pa, tm = _window_means(q, p, t, wr, wp, centres, (centres[1] - centres[0]), loss, "tri", robust)
         order = np.argsort(tm)
         tm, qa, pa = tm[order], qa[order], pa[order]
         keep = np.concatenate([[True], np.diff(tm) > 1e-9 * max(duration, 1.0)])
