@@ -112,6 +112,7 @@ _GCV_CHUNKS = 4
 _GCV_GRID = 9
 _GCV_GOLDEN = 7
 _TAU_CAP = 50.0 if _ORDER == 3 else 300.0  # strengths are capped at this many frame spacings (conditioning)
+_EXACT = 1e-3  # data whose GCV noise is below this share of the median frame-to-frame motion are exact
 _MIN_SPACING = 0.25  # the penalty treats closer frames as this share of the median spacing apart
 
 
@@ -393,15 +394,19 @@ def _chunks(n: int) -> list[slice]:
 
 
 def _select_tau(parts: list[tuple[_Channel, np.ndarray, np.ndarray, np.ndarray]], dtbar: float, lo: float,
-                hi: float) -> float:
+                hi: float, exact: float = 0.0) -> float:
     """Minimise GCV over log τ in [lo, hi]: a coarse grid, then golden-section refinement.
 
     ``parts`` are ``(channel, estimate, robust-weighted information, times)`` of one or more separate stretches of
     the trajectory (long trajectories are scored on a few evenly spaced chunks): their residual sums and traces
-    add up into one GCV score.
+    add up into one GCV score. GCV has no minimum worth the name on exact data; when the noise it implies,
+    ``sqrt(RSS / (m − tr H))``, is below ``exact`` (a thousandth of the typical motion between frames), the data
+    are taken as exact and the weakest strength ``lo`` is returned.
     """
     m = 3.0 * float(sum(int((p[2][:, 0, 0] + p[2][:, 1, 1] + p[2][:, 2, 2] > 0).sum()) for p in parts))
     m = max(m, 4.0)
+
+    terms: dict[float, tuple[float, float]] = {}
 
     def score(tau: float) -> float:
         rss = tr = 0.0
@@ -409,6 +414,7 @@ def _select_tau(parts: list[tuple[_Channel, np.ndarray, np.ndarray, np.ndarray]]
             a, b = _fit_terms(sub, e, Ws, ts, tau, dtbar)
             rss += a
             tr += b
+        terms[tau] = (rss, tr)
         return (rss / m) / max(1.0 - tr / m, 1e-9) ** 2
 
     grid = np.exp(np.linspace(math.log(lo), math.log(hi), _GCV_GRID))
@@ -432,6 +438,9 @@ def _select_tau(parts: list[tuple[_Channel, np.ndarray, np.ndarray, np.ndarray]]
     # a constant pose (3 parameters) wins unless the curve beats it by more than a BIC-like margin
     if score(math.inf) <= best[0] * (1.0 + 3.0 * math.log(m) / m):
         return math.inf  # a constant pose explains the data best (a static camera)
+    rss, tr = terms[math.exp(best[1])]
+    if math.sqrt(rss / max(m - tr, 1.0)) < exact:
+        return lo  # exact data: interpolate
     return math.exp(best[1])
 
 
@@ -622,7 +631,7 @@ def _spline(
                     ch = (r_, p_)[k]
                     W = np.ascontiguousarray(s_.u[:, None, None] * ch.W0)
                     parts.append((ch, (s_.X, s_.x)[k], W, t_))
-                new.append(_select_tau(parts, dtbar, lo, hi))
+                new.append(_select_tau(parts, dtbar, lo, hi, _EXACT * floors[k] / _FLOOR_STEP))
             done = all(a == b or abs(math.log(a / b)) < 0.05 for a, b in zip(new, taus, strict=True))
             taus = (new[0], new[1])
             if done:
