@@ -155,10 +155,11 @@ def test_auto_strength_is_near_the_best_fixed_strength(seed: int, speed: float, 
     assert _rms(_errors(fixed.trajectory, truth)[0]) == pytest.approx(rot[3])
 
 
-def test_noise_free_trajectory_is_left_alone() -> None:
+@pytest.mark.parametrize(("speed", "n"), [(0.3, 100), (1.0, 400), (3.0, 1000)])
+def test_noise_free_trajectory_is_left_alone(speed: float, n: int) -> None:
     rng = np.random.default_rng(20)
-    truth = _truth(400, rng, speed=1.0)
-    flipped = truth.replace(world_from_cam=Pose(truth.quats * np.where(rng.random(400) < 0.5, -1, 1)[:, None],
+    truth = _truth(n, rng, speed=speed)
+    flipped = truth.replace(world_from_cam=Pose(truth.quats * np.where(rng.random(n) < 0.5, -1, 1)[:, None],
                                                 truth.positions))
     res = smooth(flipped)
     r, p = _errors(res.trajectory, truth)
