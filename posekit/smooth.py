@@ -35,8 +35,10 @@ timestamps (or resampling at ``fps``). Three methods:
     A robust, time-windowed average of the neighbouring poses of each frame: Gaussian weights in time of
     standard deviation ``τ`` (truncated at ``±3τ``), times the frame's weight, times robust weights
     (Cauchy IRLS, scale the weighted median angle / distance, 8 rounds) around the weighted mean: rotations by
-    :func:`posekit.average.average_rotations` (Markley) per round, camera centres by the same IRLS in R³. A
-    local-constant fit: simple, but it lags on turns and at the ends; the spline is the better smoother.
+    :func:`posekit.average.average_rotations` (Markley) per round, camera centres by the same IRLS in R³. The
+    window's mean is then moved to the frame's time along the window's own rate (a weighted least-squares line
+    in the tangent space at the mean, the local-linear correction), so that turns and the ends of the path are
+    not averaged into a lag. Simple and local; the spline is the better smoother.
 
 ``"squad"``
     Key poses every ``τ`` seconds, each a robust average (as ``"window"``) of the frames within ``±τ`` of the
@@ -852,21 +854,22 @@ def _weighted_median(x: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.take_along_axis(xs, k[:, None], axis=1)[:, 0]
 
 
-def _robust_point_mean(pts: np.ndarray, w: np.ndarray, loss: str, iters: int = 8) -> np.ndarray:
+def _robust_point_mean(pts: np.ndarray, w: np.ndarray, loss: str, iters: int = 8) -> tuple[np.ndarray, np.ndarray]:
     """Weighted robust mean of ``pts`` ``(G, M, 3)`` with weights ``(G, M)``: IRLS from the weighted mean, scale
-    the weighted median distance (Huber: weight ``min(1, s/d)``; Cauchy: ``1/(1 + (d/s)²)``)."""
+    the weighted median distance (Huber: weight ``min(1, s/d)``; Cauchy: ``1/(1 + (d/s)²)``). Returns the means
+    ``(G, 3)`` and the final robust weights ``(G, M)``."""
     tot = np.maximum(w.sum(axis=1), 1e-300)
     mean = np.einsum("gm,gmk->gk", w, pts) / tot[:, None]
+    rw = np.ones_like(w)
     if loss == "l2":
-        return mean
+        return mean, rw
     for _ in range(iters):
         dist = np.linalg.norm(pts - mean[:, None], axis=2)
         scale = np.maximum(_weighted_median(dist, w), 1e-12)[:, None]
-        r = dist / scale
-        rw = np.minimum(1.0, 1.0 / np.maximum(r, 1e-300)) if _AVG_LOSS[loss] == "huber" else 1.0 / (1.0 + r * r)
+        rw = _avg_weights(dist / scale, loss)
         ww = w * rw
         mean = np.einsum("gm,gmk->gk", ww, pts) / np.maximum(ww.sum(axis=1), 1e-300)[:, None]
-    return mean
+    return mean, rw
 
 
 def _windows(t: np.ndarray, centres: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
@@ -901,18 +904,44 @@ def _window_means(
         kr[~ok, 0], kp[~ok, 0] = 1.0, 1.0
     qw = q[idx]
     quats = average_rotations(qw, kr, method="markley", axis=1)
+    rw = np.ones_like(kr)
     if robust and loss != "l2":
         # robust IRLS around the weighted (Markley) mean: weights k ψ(θ)/θ with θ the angle to the mean and
         # the scale s the weighted median angle (Cauchy: 1/(1 + (θ/s)²); Huber: min(1, s/θ))
         for _ in range(_AVG_IRLS):
             th = Q.angle_between(qw, quats[:, None, :])
             s = np.maximum(_weighted_median(th, kr), 1e-9)[:, None]
-            r = th / s
-            rw = np.minimum(1.0, 1.0 / np.maximum(r, 1e-300)) if _AVG_LOSS[loss] == "huber" else 1.0 / (1.0 + r * r)
+            rw = _avg_weights(th / s, loss)
             quats = average_rotations(qw, kr * rw, method="markley", axis=1)
-    pos = _robust_point_mean(p[idx], kp, loss if robust else "l2")
+    pos, pw = _robust_point_mean(p[idx], kp, loss if robust else "l2")
     tmean = (kr * t[idx]).sum(axis=1) / kr.sum(axis=1)
+    if kernel == "gauss":
+        # local-linear: move each window's mean along the window's own rate to the window's centre time, so that
+        # a turning or moving camera is not averaged into a lag (nor pulled inwards at the ends of the path)
+        dq = Q.to_rotvec(Q.multiply(qw, Q.conjugate(quats)[:, None, :]))
+        quats = Q.multiply(Q.from_rotvec(_linear_shift(dq, t[idx], kr * rw, centres)), quats)
+        pos = pos + _linear_shift(p[idx] - pos[:, None, :], t[idx], kp * pw, centres)
     return quats, pos, tmean
+
+
+def _avg_weights(r: np.ndarray, loss: str) -> np.ndarray:
+    """Robust IRLS weights of normalised residuals ``r`` (Huber: ``min(1, 1/r)``; Cauchy: ``1/(1 + r²)``)."""
+    if _AVG_LOSS[loss] == "huber":
+        return np.minimum(1.0, 1.0 / np.maximum(r, 1e-300))
+    return 1.0 / (1.0 + r * r)
+
+
+def _linear_shift(d: np.ndarray, tj: np.ndarray, w: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """``a + b (c − t̄)`` of the weighted least-squares line ``d ≈ a + b (t − t̄)`` in each window ``(G, M, 3)``."""
+    sw = np.maximum(w.sum(axis=1), 1e-300)
+    tbar = (w * tj).sum(axis=1) / sw
+    dt = tj - tbar[:, None]
+    a = np.einsum("gm,gmk->gk", w, d) / sw[:, None]
+    sxx = (w * dt * dt).sum(axis=1)
+    safe = sxx > 1e-12 * np.maximum((w * (tj - c[:, None]) ** 2).sum(axis=1), 1e-300)
+    b = np.einsum("gm,gmk->gk", w * dt, d) / np.where(safe, sxx, 1.0)[:, None]
+    b[~safe] = 0.0
+    return a + b * (c - tbar)[:, None]
 
 
 def _joint_z(X: np.ndarray, x: np.ndarray, q: np.ndarray, p: np.ndarray, wr: np.ndarray, wp: np.ndarray,
