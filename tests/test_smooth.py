@@ -504,8 +504,10 @@ def test_bad_trajectory_and_covariance_raise() -> None:
 
 
 # ---------------------------------------------------------------------------------------------- other methods, losses
-@pytest.mark.parametrize("method", ["window", "squad"])
-def test_window_and_squad_methods(method: str) -> None:
+@pytest.mark.parametrize(
+    ("method", "rot_gain", "pos_gain", "worst"), [("window", 5.0, 2.0, 1.5), ("squad", 4.0, 2.0, 2.0)]
+)
+def test_window_and_squad_methods(method: str, rot_gain: float, pos_gain: float, worst: float) -> None:
     rng = np.random.default_rng(60)
     truth = _truth(600, rng)
     noisy, idx = _noisy(truth, rng)
@@ -514,9 +516,9 @@ def test_window_and_squad_methods(method: str) -> None:
     np.testing.assert_array_equal(res.trajectory.timestamps, noisy.timestamps)
     r0, p0 = _errors(noisy, truth)
     r1, p1 = _errors(res.trajectory, truth)
-    assert _rms(r0) / _rms(r1) >= 3.0
-    assert _rms(p0) / _rms(p1) >= 1.5
-    assert r1.max() < 2.0
+    assert _rms(r0) / _rms(r1) >= rot_gain
+    assert _rms(p0) / _rms(p1) >= pos_gain
+    assert r1.max() < worst
     assert set(idx.tolist()) <= set(res.outliers.tolist())
     assert res.strength > 0
     # a given strength is used; more strength, smoother output
