@@ -452,3 +452,11 @@ def test_read_scene_groundtruth_must_match_frames(tiny_scene, tmp_path):
         read_scene(scene)
     (scene / "groundtruth.tum").unlink()
     assert read_scene(scene).groundtruth is None
+
+
+def test_demo_scene_is_the_committed_demo_spec():
+    from posekit.cli.smoothing import DEMO_SCENE
+
+    assert json.loads((DATA / "charuco_demo.json").read_text()) == DEMO_SCENE
+    spec = load_spec(DATA / "charuco_demo.json")
+    assert spec.target == load_spec(DATA / "charuco_default.json").target

@@ -216,11 +216,16 @@ def average(
 
 
 # ---------------------------------------------------------------------------------------------- demo
-# The demo's embedded scene: a ChArUco board at about 0.7 m seen by a slowly orbiting camera, 4 s at 30 fps,
-# with enough image noise and blur that the per-frame poses jitter visibly (about 0.1° and 1.5 mm).
+# The demo's scene, embedded so that an installed posekit needs no data files; the same spec is committed as
+# synthetic_data/charuco_demo.json (a test keeps the two equal). It is noisier than synthetic_data/charuco_default.json,
+# whose per-frame poses are already accurate to about 0.01 degrees (too accurate for smoothing to show a gain).
 DEMO_SCENE: dict[str, Any] = {
-    "name": "smooth_demo",
-    "description": "posekit demo: a ChArUco board at 0.7 m, slow orbit, noisy images; 120 frames at 30 fps.",
+    "name": "charuco_demo",
+    "description": (
+        "posekit demo's scene: the default 8x6 ChArUco board at about 0.7 m on a slow orbit, 120 frames at 30 fps "
+        "with jittered timestamps, a noisy sensor and slight blur, so that per-frame poses carry jitter (about "
+        "0.1 deg) for smoothing to remove."
+    ),
     "seed": 3,
     "camera": {"width": 640, "height": 480, "fx": 560.0, "fy": 560.0, "cx": 319.5, "cy": 239.5,
                "dist": [0, 0, 0, 0, 0]},
