@@ -11,15 +11,16 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _bench import machine, median_time  # noqa: E402
 
 from posekit import quat as Q  # noqa: E402
 from posekit.io import read_trajectory, write_trajectory  # noqa: E402
@@ -30,12 +31,7 @@ FILES = {"tum": "t.tum", "kitti": "t.kitti", "euroc": "t.csv", "json": "t.json",
 
 
 def _median_time(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return median_time(fn, repeat=repeat, warmup=0)
 
 
 def _reference(fmt: str, traj: Trajectory, folder: Path, repeat: int) -> tuple[str, float]:
@@ -84,6 +80,8 @@ def main(n: int = 100_000, repeat: int = 3) -> str:
     rows = [
         f"### io: write + read {n:,} poses (median of {repeat})",
         "",
+        machine(),
+        "",
         "| format | write s | read s | total s | < 1 s | reference | reference s | total / reference |",
         "| --- | ---: | ---: | ---: | :---: | --- | ---: | ---: |",
     ]
@@ -104,6 +102,8 @@ def main(n: int = 100_000, repeat: int = 3) -> str:
             )
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+    rows += ["", "COLMAP goes through pycolmap.Reconstruction both ways (building the model image by image from Python,"
+             " then pycolmap's own text I/O), which alone takes more than a second for 100,000 images."]
     table = "\n".join(rows) + "\n"
     print(table)
     return table

@@ -61,6 +61,8 @@ def run_script(path: Path) -> tuple[str, float, bool]:
     assert spec is not None and spec.loader is not None
     buf = io.StringIO()
     t0 = time.perf_counter()
+    saved_argv = sys.argv
+    sys.argv = [str(path)]  # scripts whose main() parses sys.argv see no options: their defaults
     try:
         module = importlib.util.module_from_spec(spec)
         with contextlib.redirect_stdout(buf):
@@ -70,9 +72,11 @@ def run_script(path: Path) -> tuple[str, float, bool]:
             result = module.main()
         text = result if isinstance(result, str) and result.strip() else buf.getvalue()
         ok = True
-    except Exception:  # noqa: BLE001 - one failing benchmark must not hide the others
+    except (Exception, SystemExit):  # noqa: BLE001 - one failing benchmark must not hide the others
         text = buf.getvalue() + "\n```\n" + traceback.format_exc() + "```\n"
         ok = False
+    finally:
+        sys.argv = saved_argv
     return text.strip() + "\n", time.perf_counter() - t0, ok
 
 
