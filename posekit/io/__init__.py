@@ -19,7 +19,9 @@ content (first data line: ``{`` → json, commas → euroc, 8 numbers → tum, 1
 back as ``world_from_cam``.
 Every reader raises :class:`~posekit.errors.PosekitError` (a ``ValueError``) naming the file and line on a
 malformed line, a quaternion whose norm is off 1 by more than ``QUAT_NORM_TOL`` (within it, it is normalised),
-or duplicate / decreasing timestamps. Writers are atomic (temporary file, then rename).
+or duplicate / decreasing timestamps. Writers are atomic (temporary file, then rename). Only posekit JSON keeps
+covariance, names and extras; COLMAP keeps names (and timestamps through them); the others keep poses and
+timestamps only.
 """
 
 from __future__ import annotations
