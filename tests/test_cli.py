@@ -308,3 +308,42 @@ def test_posekit_error_is_the_exception_type():
         from posekit.cli._common import check_not_input
 
         check_not_input("x.tum", ["x.tum"])
+
+
+def test_eval_known_answers_through_the_command_line(tmp_path, capsys, monkeypatch):
+    """A constant offset, a known rotation and a Sim3-scaled copy, checked on `posekit eval --json`."""
+    monkeypatch.chdir(tmp_path)
+    _, ref_path = make_pair(tmp_path)
+    ref = read_trajectory(ref_path)
+
+    def eval_json(traj: Trajectory, *options: str) -> dict:
+        write_trajectory("case.json", traj)  # JSON: no rounding of the constructed poses
+        code, out, err = run_main(["eval", "case.json", "ref.tum", "--json", *options], capsys)
+        assert code == 0, err
+        return json.loads(out)
+
+    d = np.array([0.0, 0.3, 0.4])  # |d| = 0.5
+    offset = eval_json(ref.replace(world_from_cam=Pose(ref.quats, ref.positions + d)))
+    for k in ("rmse", "mean", "median", "max"):
+        assert offset["ape"]["trans_m"][k] == pytest.approx(0.5, abs=2e-9)  # ref.tum is printed to 1e-9
+        assert offset["rpe"]["trans_m"][k] == pytest.approx(0.0, abs=5e-9)
+    assert offset["pairs"] == 30 and offset["align"] == "none"
+
+    theta = 12.0
+    g = Q.from_axis_angle([0.0, 1.0, 0.0], theta, degrees=True)
+    rotated = eval_json(ref.replace(world_from_cam=Pose(Q.multiply(g, ref.quats), Q.rotate(g, ref.positions))))
+    for k in ("rmse", "mean", "median", "max"):
+        assert rotated["ape"]["rot_deg"][k] == pytest.approx(theta, abs=1e-6)
+    assert rotated["rpe"]["rot_deg"]["max"] < 1e-6
+    assert eval_json(ref.replace(world_from_cam=Pose(Q.multiply(g, ref.quats), Q.rotate(g, ref.positions))),
+                     "--align", "se3")["ape"]["rot_deg"]["max"] < 1e-6
+
+    s, t = 3.0, np.array([1.0, 2.0, 3.0])
+    scaled = ref.replace(world_from_cam=Pose(Q.multiply(g, ref.quats), s * Q.rotate(g, ref.positions) + t))
+    sim = eval_json(scaled, "--align", "sim3")
+    assert sim["ape"]["trans_m"]["max"] < 1e-8 and sim["ape"]["rot_deg"]["max"] < 1e-6
+    assert sim["scale"] == pytest.approx(1 / s, rel=1e-9)
+    steps = np.linalg.norm(np.diff(ref.positions, axis=0), axis=1)
+    raw = eval_json(scaled, "--align", "se3")  # rigid alignment: RPE translation is (s - 1) x each step
+    assert raw["rpe"]["trans_m"]["max"] == pytest.approx((s - 1) * steps.max(), rel=1e-6)
+    assert raw["rpe"]["trans_m"]["rmse"] == pytest.approx((s - 1) * np.sqrt(np.mean(steps**2)), rel=1e-6)
