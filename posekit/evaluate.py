@@ -23,7 +23,7 @@ All trajectories hold ``world_from_cam`` poses (``P_i`` estimate, ``Q_i`` refere
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -501,7 +501,6 @@ class EvalResult:
     rpe: RPEResult
     align: str
     max_dt: float
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def pairs(self) -> int:
