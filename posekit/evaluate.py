@@ -74,8 +74,9 @@ def _check_float(x: Any, name: str, positive: bool = False) -> float:
 class Association:
     """Matched frames: ``est_index[k]`` of the estimate goes with ``ref_index[k]`` of the reference.
 
-    ``len()`` is the number of pairs ``M``; ``np.asarray(a)`` and ``a.pairs`` give the ``(M, 2)`` array
-    ``[est_index, ref_index]`` and ``a[k]`` its row ``k``; it unpacks as ``est_index, ref_index = a``.
+    It behaves as the sequence of index pairs: ``len()`` is the number of pairs ``M``, ``a[k]`` is pair ``k``
+    (``[i_est, i_ref]``), iteration yields the pairs (``for i, j in a``), and ``np.asarray(a)`` / ``a.pairs``
+    give the ``(M, 2)`` int array ``[est_index, ref_index]``.
     """
 
     est_index: np.ndarray
@@ -91,8 +92,7 @@ class Association:
         return int(self.est_index.shape[0])
 
     def __iter__(self) -> Iterator[np.ndarray]:
-        yield self.est_index
-        yield self.ref_index
+        return iter(self.pairs)
 
     def __getitem__(self, k: Any) -> np.ndarray:
         return self.pairs[k]

@@ -231,8 +231,8 @@ def test_associate_nearest_within_max_dt_and_offset():
     np.testing.assert_array_equal(a.est_index, np.arange(10))
     np.testing.assert_array_equal(a.ref_index, np.arange(0, 20, 2))
     assert len(a) == 10 and np.asarray(a).shape == (10, 2)
-    ei, ri = a
-    np.testing.assert_array_equal(ri, a.pairs[:, 1])
+    assert [(int(i), int(j)) for i, j in a] == list(zip(range(10), range(0, 20, 2), strict=True))
+    np.testing.assert_array_equal(a.ref_index, a.pairs[:, 1])
     np.testing.assert_array_equal(a[3], [3, 6])
     assert (a.dt <= 0.005).all()
     # shift the estimate by one reference frame
