@@ -347,3 +347,17 @@ def test_eval_known_answers_through_the_command_line(tmp_path, capsys, monkeypat
     raw = eval_json(scaled, "--align", "se3")  # rigid alignment: RPE translation is (s - 1) x each step
     assert raw["rpe"]["trans_m"]["max"] == pytest.approx((s - 1) * steps.max(), rel=1e-6)
     assert raw["rpe"]["trans_m"]["rmse"] == pytest.approx((s - 1) * np.sqrt(np.mean(steps**2)), rel=1e-6)
+
+
+def test_bad_colmap_model_through_the_command_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    model = tmp_path / "sparse"
+    model.mkdir()
+    (model / "cameras.txt").write_text("1 SIMPLE_PINHOLE 640 480 500 320 240\n")
+    images = "# images\n1 1 0 0 0 0 0 0 1 a.png\n\n2 0.5 0 0 0 1 0 0 1 b.png\n\n"
+    (model / "images.txt").write_text(images)
+    (model / "points3D.txt").write_text("")
+    code, _, err = run_main(["convert", "sparse", "out.tum"], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert "images.txt:4: quaternion QW QX QY QZ has norm 0.5" in err
+    assert not Path("out.tum").exists() and (model / "images.txt").read_text() == images
