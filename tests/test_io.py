@@ -191,6 +191,15 @@ def test_quaternion_within_tolerance_is_normalised(tmp_path):
     np.testing.assert_allclose(traj.quats[1], [0.8, 0, 0, 0.6], atol=1e-15)
 
 
+def test_txt_files_are_told_apart_by_content(tmp_path):
+    traj = random_trajectory(np.random.default_rng(10), n=3)
+    for fmt in ("tum", "kitti", "euroc"):
+        p = tmp_path / f"{fmt}.txt"
+        p.write_text(format_trajectory(traj, fmt))
+        assert detect_format(p) == fmt
+        assert len(read_trajectory(p)) == 3
+
+
 def test_content_sniffing_without_extension(tmp_path):
     rng = np.random.default_rng(6)
     traj = random_trajectory(rng, n=3)

@@ -14,9 +14,9 @@ json      posekit JSON, lossless (:mod:`posekit.io.posekit_json`)         world_
 
 The format comes from ``format=``; else the extension: ``.tum`` → tum; ``.kitti`` → kitti; ``.csv`` → euroc;
 ``.json`` → json; a folder (or, for writing, a path without extension), or a ``cameras/images/points3D/rigs/frames``
-``.txt``/``.bin`` file → colmap; ``.txt`` → tum, or kitti when its first data line holds 12 numbers; else the
-content (first data line: ``{`` → json, commas → euroc, 8 numbers → tum, 12 → kitti). A trajectory always comes
-back as ``world_from_cam``.
+``.txt``/``.bin`` file → colmap; ``.txt`` → tum, or kitti when its first data line holds 12 numbers, or euroc when
+it has commas; else the content (first data line: ``{`` → json, commas → euroc, 8 numbers → tum, 12 → kitti).
+A trajectory always comes back as ``world_from_cam``.
 Every reader raises :class:`~posekit.errors.PosekitError` (a ``ValueError``) naming the file and line on a
 malformed line, a quaternion whose norm is off 1 by more than ``QUAT_NORM_TOL`` (within it, it is normalised),
 or duplicate / decreasing timestamps. Writers are atomic (temporary file, then rename). Only posekit JSON keeps
@@ -119,9 +119,10 @@ def detect_format(path: str | os.PathLike[str], format: str | None = None, for_w
     if ext == ".txt":
         if for_writing or not p.exists():
             return "tum"
-        head = _head(p)
-        lines = data_lines(head)
-        return "kitti" if lines and "," not in lines[0][1] and len(lines[0][1].split()) == 12 else "tum"
+        lines = data_lines(_head(p))
+        if lines and "," in lines[0][1]:
+            return "euroc"
+        return "kitti" if lines and len(lines[0][1].split()) == 12 else "tum"
     if for_writing:
         raise PosekitError(f"{p}: cannot tell the format from the extension {ext!r}; pass one of {', '.join(FORMATS)}")
     if not p.exists():
