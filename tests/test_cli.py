@@ -361,3 +361,12 @@ def test_bad_colmap_model_through_the_command_line(tmp_path, capsys, monkeypatch
     assert code == 2 and err.count("\n") == 1
     assert "images.txt:4: quaternion QW QX QY QZ has norm 0.5" in err
     assert not Path("out.tum").exists() and (model / "images.txt").read_text() == images
+
+
+def test_print_json_converts_numpy_and_non_finite(capsys):
+    from posekit.cli._common import print_json
+
+    print_json({"a": np.float64("nan"), "b": np.arange(3), "c": [np.inf, 1.5], "d": np.int64(4), "e": Path("x")})
+    out = capsys.readouterr().out
+    assert out.count("\n") == 1
+    assert json.loads(out) == {"a": None, "b": [0, 1, 2], "c": [None, 1.5], "d": 4, "e": "x"}

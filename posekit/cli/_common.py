@@ -7,6 +7,7 @@ Only light imports at module level (click); numpy, tqdm and the io modules load 
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -98,8 +99,8 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return _jsonable(obj.tolist())
     if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, float) and obj != obj:  # NaN is not JSON
+        return _jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):  # NaN and infinities are not JSON
         return None
     if isinstance(obj, Path):
         return str(obj)
@@ -107,7 +108,7 @@ def _jsonable(obj: Any) -> Any:
 
 
 def print_json(obj: Any) -> None:
-    """Print ``obj`` as one JSON object on one line of stdout (numpy values converted, NaN as null)."""
+    """Print ``obj`` as one JSON object on one line of stdout (numpy values converted; NaN and ±inf as null)."""
     sys.stdout.write(json.dumps(_jsonable(obj), allow_nan=False) + "\n")
     sys.stdout.flush()
 
