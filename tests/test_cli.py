@@ -105,7 +105,7 @@ def test_convert_eval_plot_end_to_end(tmp_path):
     assert (tmp_path / "err.png").read_bytes()[:4] == b"\x89PNG"
 
     table = run_posekit("eval", "est.tum", "ref.tum", cwd=tmp_path)
-    assert table.returncode == 0 and "APE deg" in table.stdout and "RPE m" in table.stdout
+    assert table.returncode == 0 and "APE rot [deg]" in table.stdout and "RPE trans [m]" in table.stdout
 
     p = run_posekit("plot", "est.tum", "ref.tum", "-o", "paths.png", "--labels", "est,ref", cwd=tmp_path)
     assert p.returncode == 0, p.stderr

@@ -215,9 +215,9 @@ def _table(d: dict[str, Any]) -> str:
     rows = [f"pairs: {d['pairs']}   align: {d['align']}   scale: {d['scale']:.6g}   rpe pairs: {d['rpe_pairs']}"]
     rows.append(f"{'':16}{'rmse':>12}{'mean':>12}{'median':>12}{'max':>12}")
     for metric in ("ape", "rpe"):
-        for key, unit in (("rot_deg", "deg"), ("trans_m", "m")):
+        for key, label_tail in (("rot_deg", "rot [deg]"), ("trans_m", "trans [m]")):
             s = d[metric][key]
-            label = f"{metric.upper()} {unit}"
+            label = f"{metric.upper()} {label_tail}"
             rows.append(f"{label:16}" + "".join(f"{s[k]:12.6f}" for k in ("rmse", "mean", "median", "max")))
     return "\n".join(rows)
 
