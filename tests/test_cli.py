@@ -105,7 +105,7 @@ def test_convert_eval_plot_end_to_end(tmp_path):
     assert (tmp_path / "err.png").read_bytes()[:4] == b"\x89PNG"
 
     table = run_posekit("eval", "est.tum", "ref.tum", cwd=tmp_path)
-    assert table.returncode == 0 and "APE deg" in table.stdout and "RPE m" in table.stdout
+    assert table.returncode == 0 and "APE rot [deg]" in table.stdout and "RPE trans [m]" in table.stdout
 
     p = run_posekit("plot", "est.tum", "ref.tum", "-o", "paths.png", "--labels", "est,ref", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
@@ -308,3 +308,65 @@ def test_posekit_error_is_the_exception_type():
         from posekit.cli._common import check_not_input
 
         check_not_input("x.tum", ["x.tum"])
+
+
+def test_eval_known_answers_through_the_command_line(tmp_path, capsys, monkeypatch):
+    """A constant offset, a known rotation and a Sim3-scaled copy, checked on `posekit eval --json`."""
+    monkeypatch.chdir(tmp_path)
+    _, ref_path = make_pair(tmp_path)
+    ref = read_trajectory(ref_path)
+
+    def eval_json(traj: Trajectory, *options: str) -> dict:
+        write_trajectory("case.json", traj)  # JSON: no rounding of the constructed poses
+        code, out, err = run_main(["eval", "case.json", "ref.tum", "--json", *options], capsys)
+        assert code == 0, err
+        return json.loads(out)
+
+    d = np.array([0.0, 0.3, 0.4])  # |d| = 0.5
+    offset = eval_json(ref.replace(world_from_cam=Pose(ref.quats, ref.positions + d)))
+    for k in ("rmse", "mean", "median", "max"):
+        assert offset["ape"]["trans_m"][k] == pytest.approx(0.5, abs=2e-9)  # ref.tum is printed to 1e-9
+        assert offset["rpe"]["trans_m"][k] == pytest.approx(0.0, abs=5e-9)
+    assert offset["pairs"] == 30 and offset["align"] == "none"
+
+    theta = 12.0
+    g = Q.from_axis_angle([0.0, 1.0, 0.0], theta, degrees=True)
+    rotated = eval_json(ref.replace(world_from_cam=Pose(Q.multiply(g, ref.quats), Q.rotate(g, ref.positions))))
+    for k in ("rmse", "mean", "median", "max"):
+        assert rotated["ape"]["rot_deg"][k] == pytest.approx(theta, abs=1e-6)
+    assert rotated["rpe"]["rot_deg"]["max"] < 1e-6
+    assert eval_json(ref.replace(world_from_cam=Pose(Q.multiply(g, ref.quats), Q.rotate(g, ref.positions))),
+                     "--align", "se3")["ape"]["rot_deg"]["max"] < 1e-6
+
+    s, t = 3.0, np.array([1.0, 2.0, 3.0])
+    scaled = ref.replace(world_from_cam=Pose(Q.multiply(g, ref.quats), s * Q.rotate(g, ref.positions) + t))
+    sim = eval_json(scaled, "--align", "sim3")
+    assert sim["ape"]["trans_m"]["max"] < 1e-8 and sim["ape"]["rot_deg"]["max"] < 1e-6
+    assert sim["scale"] == pytest.approx(1 / s, rel=1e-9)
+    steps = np.linalg.norm(np.diff(ref.positions, axis=0), axis=1)
+    raw = eval_json(scaled, "--align", "se3")  # rigid alignment: RPE translation is (s - 1) x each step
+    assert raw["rpe"]["trans_m"]["max"] == pytest.approx((s - 1) * steps.max(), rel=1e-6)
+    assert raw["rpe"]["trans_m"]["rmse"] == pytest.approx((s - 1) * np.sqrt(np.mean(steps**2)), rel=1e-6)
+
+
+def test_bad_colmap_model_through_the_command_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    model = tmp_path / "sparse"
+    model.mkdir()
+    (model / "cameras.txt").write_text("1 SIMPLE_PINHOLE 640 480 500 320 240\n")
+    images = "# images\n1 1 0 0 0 0 0 0 1 a.png\n\n2 0.5 0 0 0 1 0 0 1 b.png\n\n"
+    (model / "images.txt").write_text(images)
+    (model / "points3D.txt").write_text("")
+    code, _, err = run_main(["convert", "sparse", "out.tum"], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert "images.txt:4: quaternion QW QX QY QZ has norm 0.5" in err
+    assert not Path("out.tum").exists() and (model / "images.txt").read_text() == images
+
+
+def test_print_json_converts_numpy_and_non_finite(capsys):
+    from posekit.cli._common import print_json
+
+    print_json({"a": np.float64("nan"), "b": np.arange(3), "c": [np.inf, 1.5], "d": np.int64(4), "e": Path("x")})
+    out = capsys.readouterr().out
+    assert out.count("\n") == 1
+    assert json.loads(out) == {"a": None, "b": [0, 1, 2], "c": [None, 1.5], "d": 4, "e": "x"}
