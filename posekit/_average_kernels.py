@@ -24,6 +24,8 @@ import math
 import numba as nb
 import numpy as np
 
+from ._kernels import _MOREBITS, _T3P8, atan_poly
+
 _jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
 L2, L1, HUBER, CAUCHY = 0, 1, 2, 3
@@ -32,24 +34,6 @@ L2, L1, HUBER, CAUCHY = 0, 1, 2, 3
 # Reductions over members: written branch-free on flat arrays so that LLVM vectorises them; "reassoc" lets it
 # reorder the sums (pairs of SIMD lanes), "contract" allows fused multiply-adds. No NaN/Inf assumptions are made.
 _vjit = nb.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}, error_model="numpy")
-
-_T3P8 = 2.41421356237309504880  # tan(3π/8)
-_MOREBITS = 6.123233995736765886130e-17
-_P0, _P1, _P2, _P3, _P4 = (
-    -8.750608600031904122785e-1,
-    -1.615753718733365076637e1,
-    -7.500855792314704667340e1,
-    -1.228866684490136173410e2,
-    -6.485021904942025371773e1,
-)
-_Q0, _Q1, _Q2, _Q3, _Q4 = (
-    2.485846490142306297962e1,
-    1.650270098316988542046e2,
-    4.328810604912902668951e2,
-    4.853903996359136964868e2,
-    1.945506571482613964425e2,
-)
-
 
 @_jit
 def atan_pos(x):
@@ -61,10 +45,7 @@ def atan_pos(x):
     xr = r1 if big else (r2 if mid else x)
     y0 = 0.5 * math.pi if big else (0.25 * math.pi if mid else 0.0)
     extra = _MOREBITS if big else (0.5 * _MOREBITS if mid else 0.0)
-    z = xr * xr
-    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
-    qq = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
-    return y0 + ((xr + xr * (z * p / qq)) + extra)
+    return y0 + ((xr + xr * atan_poly(xr * xr)) + extra)
 
 
 @_jit
@@ -77,10 +58,7 @@ def half_angle(s, c, rs, rc):
     xr = -c * rs if big else (r2 if mid else s * rc)
     y0 = 0.5 * math.pi if big else (0.25 * math.pi if mid else 0.0)
     extra = _MOREBITS if big else (0.5 * _MOREBITS if mid else 0.0)
-    z = xr * xr
-    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
-    qq = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
-    return y0 + ((xr + xr * (z * p / qq)) + extra)
+    return y0 + ((xr + xr * atan_poly(xr * xr)) + extra)
 
 
 @_vjit

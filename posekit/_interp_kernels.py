@@ -21,6 +21,8 @@ import math
 import numba as nb
 import numpy as np
 
+from ._kernels import _MOREBITS, atan_poly
+
 _jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 _inl = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
 
@@ -29,22 +31,6 @@ _HALF_PI = math.pi / 2
 _PIO2_HI = 1.5707963267948966
 _PIO2_LO = 6.123233995736766e-17
 
-# Cephes atan (range [0, 0.66] after reduction): atan(x) = x + x z P(z) / Q(z), z = x^2.
-_AP0, _AP1, _AP2, _AP3, _AP4 = (
-    -8.750608600031904122785e-1,
-    -1.615753718733365076637e1,
-    -7.500855792314704667340e1,
-    -1.228866684490136173410e2,
-    -6.485021904942025371773e1,
-)
-_AQ0, _AQ1, _AQ2, _AQ3, _AQ4 = (
-    2.485846490142306297962e1,
-    1.650270098316988542046e2,
-    4.328810604912902668951e2,
-    4.853903996359136964868e2,
-    1.945506571482613964425e2,
-)
-_MOREBITS = 6.123233995736765886130e-17
 
 
 def _series(f, n):
@@ -150,10 +136,7 @@ def _atan01(x):
     else:
         y = 0.0
         mb = 0.0
-    z = x * x
-    p = (((_AP0 * z + _AP1) * z + _AP2) * z + _AP3) * z + _AP4
-    q = ((((z + _AQ0) * z + _AQ1) * z + _AQ2) * z + _AQ3) * z + _AQ4
-    return y + (x + x * z * p / q + mb)
+    return y + (x + x * atan_poly(x * x) + mb)
 
 
 @_jit
@@ -222,10 +205,7 @@ def _atan01_sel(x):
     xr = (x - 1.0) / (x + 1.0)
     x = xr if big else x
     y = _QUARTER_PI + 0.5 * _MOREBITS if big else 0.0
-    z = x * x
-    p = (((_AP0 * z + _AP1) * z + _AP2) * z + _AP3) * z + _AP4
-    q = ((((z + _AQ0) * z + _AQ1) * z + _AQ2) * z + _AQ3) * z + _AQ4
-    return y + (x + x * z * p / q)
+    return y + (x + x * atan_poly(x * x))
 
 
 @_jit

@@ -21,7 +21,8 @@ _jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 _TINY64 = 1e-300
 _HUGE64 = 1e300
 
-# Cephes atan (S. L. Moshier): rational approximation on |x| <= 0.66 after range reduction, ~1 ulp.
+# Cephes atan (S. L. Moshier): rational approximation on |x| <= 0.66 after range reduction, ~1 ulp. The other
+# kernel modules use these constants and atan_poly too.
 _P0, _P1, _P2, _P3, _P4 = (
     -8.750608600031904122785e-1,
     -1.615753718733365076637e1,
@@ -41,6 +42,14 @@ _T3P8 = 2.41421356237309504880  # tan(3 pi / 8)
 
 
 @_jit
+def atan_poly(z):
+    """Cephes' rational part R(z) = z P(z) / Q(z): ``atan(x) = x + x R(x²)`` for ``|x| <= 0.66``."""
+    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
+    q = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
+    return z * p / q
+
+
+@_jit
 def _atan_parts(s, c):
     """Range reduction of atan2(s, c) for s, c >= 0: (y0, more, x, r) with atan2 = y0 + ((x + x r) + more)."""
     big = s > _T3P8 * c
@@ -50,10 +59,7 @@ def _atan_parts(s, c):
     y0 = 0.5 * math.pi if big else (0.25 * math.pi if mid else 0.0)
     more = _MOREBITS if big else (0.5 * _MOREBITS if mid else 0.0)
     x = num / den
-    z = x * x
-    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
-    q = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
-    return y0, more, x, z * p / q
+    return y0, more, x, atan_poly(x * x)
 
 
 @_jit

@@ -12,14 +12,18 @@ returns it. Run: ``python scripts/bench_interp.py``.
 
 from __future__ import annotations
 
-import time
+import sys
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
-import posekit._interp_kernels as IK
-import posekit.quat as Q
-from posekit.interp import RotationSpline, Slerp, Squad, nlerp, slerp
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _bench import median_time  # noqa: E402
+
+import posekit._interp_kernels as IK  # noqa: E402
+import posekit.quat as Q  # noqa: E402
+from posekit.interp import RotationSpline, Slerp, Squad, nlerp, slerp  # noqa: E402
 
 N_PAIRS = 1_000_000
 N_KEYS = 100_000
@@ -27,12 +31,7 @@ N_QUERIES = 1_000_000
 
 
 def _median_time(fn: Callable[[], object], repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
+    return median_time(fn, repeat=repeat, warmup=0)
 
 
 def _keys(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
