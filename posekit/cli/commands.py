@@ -57,8 +57,8 @@ def synth(spec: str, out_dir: str, frames: int | None, size: tuple[int, int] | N
 
     \b
     Example:
-      posekit synth synthetic_data/default.json -o out/scene
-      posekit synth synthetic_data/default.json -o out/preview --frames 10 --size 320x240
+      posekit synth synthetic_data/charuco_default.json -o out/scene
+      posekit synth synthetic_data/charuco_default.json -o out/preview --frames 10 --size 320x240
       posekit estimate out/scene -o out/est.tum
 
     With --json, prints {"scene": DIR, "frames": N} on stdout.
