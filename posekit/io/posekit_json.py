@@ -20,11 +20,11 @@ the key (and the JSON line and column for a syntax error).
 
 from __future__ import annotations
 
-import json
 import os
 from typing import Any
 
 import numpy as np
+import orjson
 
 from ..errors import PosekitError
 from ..pose import Pose
@@ -38,22 +38,28 @@ VERSION = 1
 
 
 def to_json_dict(trajectory: Trajectory) -> dict[str, Any]:
-    """The JSON-ready dict of a trajectory (layout in the module docstring)."""
+    """The JSON-ready dict of a trajectory (layout in the module docstring), plain Python lists throughout."""
+    return _payload(trajectory, lists=True)
+
+
+def _payload(trajectory: Trajectory, lists: bool) -> dict[str, Any]:
+    """The layout of the module docstring, with numpy arrays (for orjson) or plain lists."""
+    conv = (lambda a: np.asarray(a).tolist()) if lists else (lambda a: np.ascontiguousarray(a))
     extras = {}
     for k, v in trajectory.extras.items():
         arr = np.asarray(v)
         if arr.dtype.kind not in "biufU":
             raise PosekitError(f"extras[{k!r}]: dtype {arr.dtype} cannot be written to JSON")
         extras[k] = {"dtype": arr.dtype.str if arr.dtype.kind == "U" else arr.dtype.name,
-                     "shape": list(arr.shape), "data": arr.tolist()}
+                     "shape": list(arr.shape), "data": arr.tolist() if lists or arr.dtype.kind == "U" else conv(arr)}
     return {
         "format": FORMAT_KEY,
         "version": VERSION,
         "frame": "world_from_cam",
-        "timestamps": trajectory.timestamps.tolist(),
-        "quat_wxyz": trajectory.quats.astype(np.float64).tolist(),
-        "position": trajectory.positions.astype(np.float64).tolist(),
-        "covariance": None if trajectory.covariance is None else trajectory.covariance.tolist(),
+        "timestamps": conv(trajectory.timestamps),
+        "quat_wxyz": conv(trajectory.quats.astype(np.float64)),
+        "position": conv(trajectory.positions.astype(np.float64)),
+        "covariance": None if trajectory.covariance is None else conv(trajectory.covariance),
         "names": trajectory.names,
         "extras": extras,
     }
@@ -134,15 +140,15 @@ def read_json(path: str | os.PathLike[str]) -> Trajectory:
 def parse_json(text: str, path: object = "<string>") -> Trajectory:
     """Parse posekit JSON text; a syntax error names the line and column."""
     try:
-        d = json.loads(text)
-    except json.JSONDecodeError as exc:
+        d = orjson.loads(text)
+    except orjson.JSONDecodeError as exc:  # a json.JSONDecodeError: line and column are known
         raise PosekitError(f"{path}:{exc.lineno}: invalid JSON at column {exc.colno} ({exc.msg})") from None
     return from_json_dict(d, path)
 
 
 def format_json(trajectory: Trajectory) -> str:
-    """posekit JSON text (compact, one trailing newline)."""
-    return json.dumps(to_json_dict(trajectory), separators=(",", ":"), allow_nan=False) + "\n"
+    """posekit JSON text (compact, one trailing newline); orjson writes floats as shortest round-trip reprs."""
+    return orjson.dumps(_payload(trajectory, lists=False), option=orjson.OPT_SERIALIZE_NUMPY).decode() + "\n"
 
 
 def write_json(path: str | os.PathLike[str], trajectory: Trajectory) -> None:
