@@ -256,6 +256,10 @@ def align(
 
     Returns:
         :class:`Alignment` with ``rotation``, ``translation``, ``scale`` and the aligned whole estimate.
+
+    The centres alone fix the rotation only when they span a plane: for collinear centres the rotation about
+    the line is arbitrary, for coincident ones (a camera that only turns) ``se3`` gives ``R = I`` and ``sim3``
+    raises — as evo's Umeyama does.
     """
     m = _check_method(method)
     assoc = associate(est, ref, max_dt=max_dt, offset=offset)

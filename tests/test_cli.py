@@ -370,3 +370,29 @@ def test_print_json_converts_numpy_and_non_finite(capsys):
     out = capsys.readouterr().out
     assert out.count("\n") == 1
     assert json.loads(out) == {"a": None, "b": [0, 1, 2], "c": [None, 1.5], "d": 4, "e": "x"}
+
+
+# ---------------------------------------------------------------------------------------------- the whole chain, for
+# real (posekit.synth and posekit.estimate from the merged synth branch)
+def test_synth_estimate_eval_end_to_end(tmp_path):
+    spec = REPO / "synthetic_data" / "charuco_default.json"
+    r = run_posekit("synth", str(spec), "-o", "scene", "--frames", "6", "--size", "400x300", "--json", "-q",
+                    cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["frames"] == 6
+    assert (tmp_path / "scene" / "scene.json").is_file() and (tmp_path / "scene" / "groundtruth.tum").is_file()
+
+    r = run_posekit("estimate", "scene", "-o", "est.json", "--method", "charuco", "--json", "-q", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["n_estimated"] == 6
+    est = read_trajectory(tmp_path / "est.json")
+    assert len(est) == 6 and est.names is not None and est.covariance is not None  # JSON keeps them
+
+    r = run_posekit("eval", "est.json", "scene/groundtruth.tum", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["pairs"] == 6 and d["ape"]["rot_deg"]["max"] < 1.0 and d["ape"]["trans_m"]["max"] < 0.01
+
+    r = run_posekit("estimate", "scene", "-o", "scene/scene.json", cwd=tmp_path)
+    assert r.returncode == 2 and "same file as the input" in r.stderr
