@@ -13,7 +13,7 @@ A times file must hold exactly one number per pose, else it is an error naming b
 The writer writes the poses and, when the timestamps are not the frame index (or a times file already sits
 beside the output, which would otherwise be read back with the wrong times), the sidecar ``<stem>.times.txt``;
 ``times=False`` never writes one, ``times=True`` always does. It never writes or overwrites a plain ``times.txt``.
-Numbers are written with ``%.12e`` (rotation entries good to 1e-12).
+Numbers are written with ``%.12g`` (12 significant digits: rotation entries good to about 1e-12).
 """
 
 from __future__ import annotations
@@ -90,9 +90,9 @@ def read_kitti(path: str | os.PathLike[str], times: str | os.PathLike[str] | Non
 
 
 def format_kitti(trajectory: Trajectory) -> str:
-    """KITTI text: one row-major ``[R | c]`` (world_from_cam) per line, ``%.12e``."""
+    """KITTI text: one row-major ``[R | c]`` (world_from_cam) per line, ``%.12g``."""
     m = trajectory.world_from_cam.to_matrix3x4().reshape(len(trajectory), 12)
-    return format_rows(m, ["%.12e"] * 12)
+    return format_rows(m, ["%.12g"] * 12)
 
 
 def write_kitti(path: str | os.PathLike[str], trajectory: Trajectory, times: bool | None = None) -> None:
