@@ -54,6 +54,9 @@ DELTA_UNITS = ("frames", "meters", "degrees", "radians")
 
 
 def _check_traj(x: Any, name: str) -> Trajectory:
+    """A Trajectory, or an :class:`Alignment` standing for its aligned trajectory."""
+    if isinstance(x, Alignment):
+        return x.trajectory
     if not isinstance(x, Trajectory):
         raise PosekitError(f"{name}: expected a posekit.Trajectory, got {type(x).__name__}")
     return x
@@ -130,8 +133,8 @@ def associate(est: Trajectory, ref: Trajectory, max_dt: float = 0.01, offset: fl
     Raises:
         PosekitError: when no pair is found.
     """
-    _check_traj(est, "est")
-    _check_traj(ref, "ref")
+    est = _check_traj(est, "est")
+    ref = _check_traj(ref, "ref")
     max_dt = _check_float(max_dt, "max_dt", positive=True)
     offset = _check_float(offset, "offset")
     t_est = est.timestamps + offset
@@ -262,6 +265,7 @@ def align(
     raises — as evo's Umeyama does.
     """
     m = _check_method(method)
+    est, ref = _check_traj(est, "est"), _check_traj(ref, "ref")
     assoc = associate(est, ref, max_dt=max_dt, offset=offset)
     if m == "none":
         rot, t, s = np.eye(3), np.zeros(3), 1.0
@@ -413,7 +417,7 @@ def ape(
     offset: float = 0.0,
 ) -> APEResult:
     """Absolute pose error after association and alignment (module docstring; evo's ``evo_ape``)."""
-    _check_traj(ref, "ref")
+    ref = _check_traj(ref, "ref")
     return _ape_from(_align(est, ref, align, max_dt=max_dt, offset=offset), ref)
 
 
@@ -492,7 +496,7 @@ def rpe(
             ``"degrees"`` / ``"radians"`` of accumulated rotation (at most 180° / π).
         align: alignment applied to the estimate first (``"sim3"`` changes the translation errors by its scale).
     """
-    _check_traj(ref, "ref")
+    ref = _check_traj(ref, "ref")
     d, unit = _check_delta(delta, delta_unit)
     return _rpe_from(_align(est, ref, align, max_dt=max_dt, offset=offset), ref, d, unit)
 
@@ -546,7 +550,7 @@ def evaluate(
 ) -> EvalResult:
     """APE and RPE (module docstring) with one association and alignment; ``.to_dict()`` is the JSON of
     ``posekit eval --json``."""
-    _check_traj(ref, "ref")
+    ref = _check_traj(ref, "ref")
     m = _check_method(align)
     d, unit = _check_delta(delta, delta_unit)
     alignment = _align(est, ref, m, max_dt=max_dt, offset=offset)

@@ -383,3 +383,12 @@ def test_associate_equals_evo_linear_search(seed, n_est, n_ref, max_dt, offset):
         return
     a = associate(est, ref, max_dt=max_dt, offset=offset)
     assert a.pairs.tolist() == [list(p) for p in pairs]
+
+
+def test_an_alignment_stands_for_its_aligned_trajectory():
+    rng = np.random.default_rng(27)
+    ref = smooth_trajectory()
+    est = similarity(ref, Q.random((), rng), np.array([0.0, 1.0, 0.0]), 1.7)
+    aligned = align(est, ref, "sim3")
+    assert ape(aligned, ref).trans_m.max() < 1e-9
+    assert ape(aligned, ref).trans_m.max() == pytest.approx(ape(est, ref, align="sim3").trans_m.max(), abs=1e-12)
