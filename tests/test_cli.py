@@ -396,3 +396,25 @@ def test_synth_estimate_eval_end_to_end(tmp_path):
 
     r = run_posekit("estimate", "scene", "-o", "scene/scene.json", cwd=tmp_path)
     assert r.returncode == 2 and "same file as the input" in r.stderr
+
+
+def test_interpolate_end_to_end_through_subprocess(tmp_path):
+    """The real Trajectory.interpolate/resample behind the command: keys kept, queries hit, bad range refused."""
+    est, ref = make_pair(tmp_path)
+    done = run_posekit("interpolate", est.name, "-o", "up.tum", "--fps", "30", "--method", "spline", "-q",
+                       cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    up = read_trajectory(tmp_path / "up.tum")
+    src = read_trajectory(est)
+    np.testing.assert_allclose(up.timestamps[::3], src.timestamps, atol=1e-9)   # 30 fps from 10 fps keys
+    assert Q.angle_between(up.quats[::3], src.quats).max() < 1e-8                # the curve passes the keys
+    np.testing.assert_allclose(up.positions[::3], src.positions, atol=1e-8)
+    (tmp_path / "times.txt").write_text("0.05\n1.234\n2.85\n")
+    for method in ("slerp", "squad", "spline"):
+        done = run_posekit("interpolate", est.name, "-o", f"at_{method}.tum", "--times", "times.txt",
+                           "--method", method, cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        np.testing.assert_allclose(read_trajectory(tmp_path / f"at_{method}.tum").timestamps, [0.05, 1.234, 2.85])
+    (tmp_path / "late.txt").write_text("5.0\n")
+    done = run_posekit("interpolate", est.name, "-o", "late.tum", "--times", "late.txt", cwd=tmp_path)
+    assert done.returncode == 2 and "Traceback" not in done.stderr and not (tmp_path / "late.tum").exists()
