@@ -323,22 +323,11 @@ class ErrorStats:
         return d
 
 
-@dataclass(frozen=True)
-class APEResult:
-    """Absolute pose errors per associated frame.
-
-    Attributes:
-        rot_deg: ``(M,)`` rotation angle of ``Q_i⁻¹ P'_i``, degrees.
-        trans_m: ``(M,)`` ``‖p'_i − q_i‖``, metres.
-        timestamps: ``(M,)`` the estimate's timestamps of the pairs.
-        association, alignment: how the frames were matched and aligned.
-    """
+class _ErrorSeries:
+    """Statistics shared by :class:`APEResult` and :class:`RPEResult` (which hold ``rot_deg`` and ``trans_m``)."""
 
     rot_deg: np.ndarray
     trans_m: np.ndarray
-    timestamps: np.ndarray
-    association: Association
-    alignment: Alignment
 
     @property
     def stats(self) -> dict[str, ErrorStats]:
@@ -361,7 +350,25 @@ class APEResult:
 
 
 @dataclass(frozen=True)
-class RPEResult:
+class APEResult(_ErrorSeries):
+    """Absolute pose errors per associated frame.
+
+    Attributes:
+        rot_deg: ``(M,)`` rotation angle of ``Q_i⁻¹ P'_i``, degrees.
+        trans_m: ``(M,)`` ``‖p'_i − q_i‖``, metres.
+        timestamps: ``(M,)`` the estimate's timestamps of the pairs.
+        association, alignment: how the frames were matched and aligned.
+    """
+
+    rot_deg: np.ndarray
+    trans_m: np.ndarray
+    timestamps: np.ndarray
+    association: Association
+    alignment: Alignment
+
+
+@dataclass(frozen=True)
+class RPEResult(_ErrorSeries):
     """Relative pose errors per index pair ``(i, j)`` of the associated sequence.
 
     Attributes:
@@ -379,25 +386,6 @@ class RPEResult:
     delta_unit: str
     association: Association
     alignment: Alignment
-
-    @property
-    def stats(self) -> dict[str, ErrorStats]:
-        """``{"rot_deg": ErrorStats, "trans_m": ErrorStats}``."""
-        return {"rot_deg": ErrorStats.of(self.rot_deg), "trans_m": ErrorStats.of(self.trans_m)}
-
-    @property
-    def rot_stats(self) -> ErrorStats:
-        """Statistics of ``rot_deg`` (degrees)."""
-        return ErrorStats.of(self.rot_deg)
-
-    @property
-    def trans_stats(self) -> ErrorStats:
-        """Statistics of ``trans_m`` (metres)."""
-        return ErrorStats.of(self.trans_m)
-
-    def to_dict(self) -> dict[str, dict[str, float]]:
-        """``{"rot_deg": S, "trans_m": S}``, ``S = {"rmse", "mean", "median", "max"}``."""
-        return {k: v.to_dict() for k, v in self.stats.items()}
 
 
 def _ape_from(alignment: Alignment, ref: Trajectory) -> APEResult:

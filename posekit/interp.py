@@ -6,7 +6,7 @@ Two keys
     :func:`slerp` (constant angular speed along the shorter great arc) and :func:`nlerp` (normalised linear
     interpolation: the same path, not at constant speed), broadcasting like numpy ufuncs.
 
-Key-frame curves (built once, evaluated at any query times, in the style of scipy's ``Slerp``)
+Key-frame curves (built once, evaluated at any query times, in the style of SciPy's ``Slerp``)
     :class:`Slerp` (piecewise slerp, C0), :class:`Squad` (C1), :class:`RotationSpline` (C2).
     ``curve(query_times)`` returns unit quaternions ``query_times.shape + (4,)``;
     ``curve(query_times, derivative=1)`` the angular velocity ``ω`` and ``derivative=2`` the angular acceleration
@@ -278,7 +278,7 @@ class RotationSpline(_KeyCurve):
     """Interpolating C2 rotation spline (continuous angular acceleration), natural at the end keys.
 
     On ``[t_k, t_k+1]``, ``q(t) = q_k ⊗ exp_q(θ_k(t − t_k))`` where ``exp_q(θ)`` is the unit quaternion of the
-    rotation vector ``θ`` and ``θ_k`` is a cubic polynomial (the construction of scipy's ``RotationSpline``,
+    rotation vector ``θ`` and ``θ_k`` is a cubic polynomial (the construction of SciPy's ``RotationSpline``,
     with natural instead of chord-rate end conditions): ``θ_k(0) = 0``, ``θ_k(Δ_k) = r_k = 2 log(q_k* q_k+1)``,
     ``θ_k'(0) = ω_k`` and ``θ_k'(Δ_k) = J_r(r_k)⁻¹ ω_k+1``, with ``ω_k`` the body angular velocity at key k and
     ``J_r`` the right Jacobian of SO(3) (``ω = J_r(θ) θ'``). The angular acceleration is

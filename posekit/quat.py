@@ -441,7 +441,7 @@ def from_euler(seq: str, angles: Any, degrees: bool = False) -> np.ndarray:
     Lowercase ``seq`` (``'xyz'``) is extrinsic: rotations about the fixed axes, applied first to last, so
     ``'xyz'`` with ``(a, b, c)`` is ``Rz(c) Ry(b) Rx(a)``. Uppercase (``'XYZ'``) is intrinsic: about the
     rotating axes, ``Rx(a) Ry(b) Rz(c)``. All 12 sequences (6 Tait-Bryan, 6 proper Euler). This is the
-    convention of scipy's ``Rotation.from_euler``.
+    convention of SciPy's ``Rotation.from_euler``.
     """
     axes, extrinsic = _parse_seq(seq)
     ang = as_vectors(angles, "angles")
