@@ -21,6 +21,7 @@ __all__ = [
     "as_timestamps",
     "as_weights",
     "check_finite",
+    "first_non_increasing",
     "float_dtype",
     "where",
 ]
@@ -107,17 +108,26 @@ def as_timestamps(t: Any, name: str = "times", min_len: int = 1) -> np.ndarray:
     if arr.shape[0] < min_len:
         raise PosekitError(f"{name}: expected at least {min_len} times, got {arr.shape[0]}")
     check_finite(arr, name, core_ndim=0)
-    if arr.shape[0] > 1:
-        step = np.diff(arr)
-        bad = np.flatnonzero(~(step > 0))
-        if bad.size:
-            i = int(bad[0]) + 1
-            kind = "duplicate" if step[i - 1] == 0 else "decreasing"
-            raise PosekitError(
-                f"{name}: must be strictly increasing; {kind} time at index {i} "
-                f"({float(arr[i])!r} after {float(arr[i - 1])!r})"
-            )
+    hit = first_non_increasing(arr)
+    if hit is not None:
+        i, kind = hit
+        raise PosekitError(
+            f"{name}: must be strictly increasing; {kind} time at index {i} "
+            f"({float(arr[i])!r} after {float(arr[i - 1])!r})"
+        )
     return arr
+
+
+def first_non_increasing(t: np.ndarray) -> tuple[int, str] | None:
+    """``(i, "duplicate" | "decreasing")`` for the first ``t[i]`` not after ``t[i - 1]``, or None (1-D ``t``)."""
+    if t.shape[0] < 2:
+        return None
+    step = np.diff(t)
+    bad = np.flatnonzero(~(step > 0))
+    if not bad.size:
+        return None
+    i = int(bad[0]) + 1
+    return i, "duplicate" if step[i - 1] == 0 else "decreasing"
 
 
 def as_weights(w: Any, shape: tuple[int, ...], name: str = "weights") -> np.ndarray:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._checks import first_non_increasing
 from ..errors import PosekitError
 
 # A stored quaternion whose norm is off 1 by more than this is an error; within it, it is normalised.
@@ -77,16 +78,13 @@ def check_unit_quats(q_wxyz: np.ndarray, path: object, line_numbers: np.ndarray)
 
 def check_increasing(timestamps: np.ndarray, path: object, line_numbers: np.ndarray) -> None:
     """Duplicate or decreasing timestamps are an error naming the line."""
-    if timestamps.size > 1:
-        step = np.diff(timestamps)
-        bad = np.flatnonzero(~(step > 0))
-        if bad.size:
-            i = int(bad[0]) + 1
-            kind = "duplicate" if step[i - 1] == 0 else "decreasing"
-            raise PosekitError(
-                f"{path}:{int(line_numbers[i])}: {kind} timestamp {timestamps[i].item()!r} "
-                f"(previous {timestamps[i - 1].item()!r} on line {int(line_numbers[i - 1])}); timestamps must increase"
-            )
+    hit = first_non_increasing(timestamps)
+    if hit is not None:
+        i, kind = hit
+        raise PosekitError(
+            f"{path}:{int(line_numbers[i])}: {kind} timestamp {timestamps[i].item()!r} "
+            f"(previous {timestamps[i - 1].item()!r} on line {int(line_numbers[i - 1])}); timestamps must increase"
+        )
 
 
 def parse_numeric_rows(

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import orjson
 
+from .._checks import first_non_increasing
 from ..errors import PosekitError
 from ..pose import Pose
 from ..trajectory import Trajectory
@@ -98,10 +99,9 @@ def from_json_dict(d: Any, path: object = "<json>") -> Trajectory:
         raise PosekitError(f"{path}: {n} timestamps but {len(q)} quaternions and {len(c)} positions")
     if n == 0:
         raise PosekitError(f"{path}: no poses found")
-    step = np.diff(t)
-    if (step <= 0).any():
-        i = int(np.flatnonzero(step <= 0)[0]) + 1
-        kind = "duplicate" if step[i - 1] == 0 else "decreasing"
+    hit = first_non_increasing(t)
+    if hit is not None:
+        i, kind = hit
         raise PosekitError(f"{path}: key 'timestamps'[{i}]: {kind} timestamp {t[i]!r} after {t[i - 1]!r}")
     qn = np.linalg.norm(q, axis=1)
     bad = np.flatnonzero(~(np.abs(qn - 1) <= QUAT_NORM_TOL))
