@@ -96,7 +96,7 @@ def _origin(batch: tuple[int, ...], ax: int, flat: int) -> str:
     n = batch[ax]
     g, i = divmod(int(flat), n)
     rest = batch[:ax] + batch[ax + 1 :]
-    gi = list(np.unravel_index(g, rest)) if rest else []
+    gi: list[int] = [int(x) for x in np.unravel_index(g, rest)] if rest else []
     gi.insert(ax, i)
     idx = tuple(int(x) for x in gi)
     return f" at index {idx if len(idx) > 1 else idx[0]}"
@@ -592,7 +592,7 @@ def _chordal_graph(e: np.ndarray, Qm: np.ndarray, w: np.ndarray, n: int) -> np.n
     wQ = w[:, None, None] * Qm
     wQt = np.ascontiguousarray(np.swapaxes(wQ, 1, 2))
     if n <= _DENSE_MAX_NODES:
-        A = np.zeros((n, n, 3, 3))
+        A: np.ndarray = np.zeros((n, n, 3, 3))
         A[np.arange(n), np.arange(n)] = deg[:, None, None] * np.eye(3)
         np.add.at(A, (j, i), -wQ)
         np.add.at(A, (i, j), -wQt)

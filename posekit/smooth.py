@@ -1064,4 +1064,5 @@ def _squad_curve(
             out_q = Squad(tm, Q.unwrap(qa), extrapolate=True)(at)
         else:
             out_p = PositionCurve(tm, pa, kind="natural", extrapolate=True)(at)
+    assert out_q is not None and out_p is not None  # the loop sets both
     return out_q, out_p

@@ -132,7 +132,7 @@ class Trajectory:
 
     def replace(self, **changes: Any) -> Trajectory:
         """A copy with some of ``timestamps``, ``world_from_cam``, ``covariance``, ``names``, ``extras`` replaced."""
-        fields = {
+        fields: dict[str, Any] = {
             "timestamps": self.timestamps,
             "world_from_cam": self.world_from_cam,
             "covariance": self.covariance,

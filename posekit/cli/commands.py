@@ -307,5 +307,5 @@ def plot(trajs: tuple[str, ...], out: str, labels: tuple[str, ...], axes_every: 
         raise PosekitError(f"--axes-every: expected a whole number ≥ 1, got {axes_every}")
     check_not_input(out, list(trajs))
     data = {name: read_input(t, from_fmt) for name, t in zip(names, trajs, strict=True)}
-    kwargs = {} if axes_every is None else {"axes_every": axes_every}
+    kwargs: dict[str, Any] = {} if axes_every is None else {"axes_every": axes_every}
     plot_trajectories(data, out, **kwargs)

@@ -118,6 +118,7 @@ def _charuco(scene: Any, wrap: Any, options: dict[str, Any]) -> EstimateResult:
             tvecs.append(tvec)
             covs.append(cov)
             if est.options["cross_check"]:
+                assert rvec is not None and tvec is not None  # estimate() returns a pose for every ok frame
                 dis = est.cross_check(diag, rvec, tvec, cov)
                 if dis is not None:
                     disagreements[fr.file] = dis

@@ -76,10 +76,10 @@ def _match(estimated: Trajectory, reference: Trajectory) -> tuple[np.ndarray, np
         ia = [i for i, n in enumerate(estimated.names) if n in pos]
         ib = [pos[estimated.names[i]] for i in ia]
         return np.array(ia, dtype=int), np.array(ib, dtype=int)
-    ib = np.searchsorted(reference.timestamps, estimated.timestamps)
-    ib = np.clip(ib, 0, len(reference) - 1)
-    ok = np.abs(reference.timestamps[ib] - estimated.timestamps) < 1e-6
-    return np.flatnonzero(ok), ib[ok]
+    nearest = np.searchsorted(reference.timestamps, estimated.timestamps)
+    nearest = np.clip(nearest, 0, len(reference) - 1)
+    ok = np.abs(reference.timestamps[nearest] - estimated.timestamps) < 1e-6
+    return np.flatnonzero(ok), nearest[ok]
 
 
 def best_rotation_alignment(q_est: np.ndarray, q_ref: np.ndarray) -> np.ndarray:

@@ -219,7 +219,8 @@ class CharucoEstimator:
         if opt["pnp"] == "sqpnp":
             ok, rvec, tvec = cv2.solvePnP(obj, pts, self.K, self.dist, flags=cv2.SOLVEPNP_SQPNP)
         else:
-            ok, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, pts, self.K, self.dist, flags=cv2.SOLVEPNP_IPPE)
+            n_solutions, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, pts, self.K, self.dist, flags=cv2.SOLVEPNP_IPPE)
+            ok = bool(n_solutions)
             if ok:
                 best = int(np.argmin(np.asarray(errs).ravel()))
                 rvec, tvec = rvecs[best], tvecs[best]

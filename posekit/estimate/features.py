@@ -285,7 +285,7 @@ def estimate_features(scene: Any, wrap: Any, options: dict[str, Any]) -> Estimat
         img = read_image(scene, j)
         t1 = time.perf_counter()
         kp, desc = det.detectAndCompute(img, None)
-        pts = np.array([k.pt for k in kp], dtype=np.float64).reshape(-1, 2)
+        pts: np.ndarray = np.array([k.pt for k in kp], dtype=np.float64).reshape(-1, 2)
         if distorted and len(pts):
             pts = cv2.undistortPoints(pts.reshape(-1, 1, 2), K, dist, None, None, K).reshape(-1, 2)
         kps.append(pts)
@@ -393,8 +393,8 @@ def estimate_features(scene: Any, wrap: Any, options: dict[str, Any]) -> Estimat
         tg = time.perf_counter()
         graph = rotation_graph(E, np.array([rel[e] for e in sel]), np.array([weights[e] for e in sel]), len(members))
         t_graph = time.perf_counter() - tg + t_sel
-        for e, inlier in zip(sel, graph.inlier_mask, strict=True):
-            pair_info[e]["graph_inlier"] = bool(inlier)
+        for ei, inlier in zip(sel, graph.inlier_mask, strict=True):
+            pair_info[ei]["graph_inlier"] = bool(inlier)
         world_from_cam = Q.conjugate(graph.cam_from_ref)
         for g in members:
             f = frames[int(g)]
@@ -430,6 +430,5 @@ def estimate_features(scene: Any, wrap: Any, options: dict[str, Any]) -> Estimat
         opt["graph_converged"] = bool(graph.converged)
     if traj is None:
         for k in members.tolist():
-            frames[k].reason = "no usable image pair"
-            failures[frames[k].name] = frames[k].reason
+            frames[k].reason = failures[frames[k].name] = "no usable image pair"
     return EstimateResult("features", traj, frames, failures, disagreements, chained=chained, options=opt, pairs=pairs)

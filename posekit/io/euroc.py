@@ -70,10 +70,10 @@ def parse_euroc(text: str, path: object = "<string>") -> Trajectory:
         ) from None
     what = _FIELDS if n_cols == 8 else f"{_FIELDS} and {n_cols - 8} more columns like the first line"
     arr = parse_numeric_rows(rest, path, n_cols - 1, what, sep=",")
-    lineno = np.array([n for n, _ in lines])
-    check_increasing(ns, path, lineno)
+    linenos = np.array([n for n, _ in lines])
+    check_increasing(ns, path, linenos)
     t = (ns // 1_000_000_000).astype(np.float64) + (ns % 1_000_000_000).astype(np.float64) * 1e-9
-    q = check_unit_quats(arr[:, 3:7], path, lineno)
+    q = check_unit_quats(arr[:, 3:7], path, linenos)
     extras = {}
     if n_cols > 8:
         names = _header_names(text)

@@ -163,8 +163,8 @@ def wall_texture(wall: RoomWall, px_per_m: float, seed: int) -> tuple[np.ndarray
             pts = np.stack([cx + rad * np.cos(ang), cy + rad * np.sin(ang)], -1)
             cv2.fillPoly(img, [np.round(pts * scale).astype(np.int32)], grey, cv2.LINE_AA, shift)
         else:
-            ang = rng.uniform(0, np.pi)
-            d = np.array([np.cos(ang), np.sin(ang)]) * r
+            theta = rng.uniform(0, np.pi)
+            d = np.array([np.cos(theta), np.sin(theta)]) * r
             p0 = np.round((np.array([cx, cy]) - d) * scale).astype(int)
             p1 = np.round((np.array([cx, cy]) + d) * scale).astype(int)
             thick = int(rng.integers(4, 10))
