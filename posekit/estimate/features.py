@@ -218,9 +218,9 @@ def _detector(kind: str, n: int) -> tuple[Any, int]:
     from ..errors import PosekitError
 
     if kind == "sift":
-        return cv2.SIFT_create(nfeatures=n), cv2.NORM_L2
+        return cv2.SIFT_create(nfeatures=n), cv2.NORM_L2  # type: ignore[attr-defined]  # not in OpenCV's stubs
     if kind == "orb":
-        return cv2.ORB_create(nfeatures=n), cv2.NORM_HAMMING
+        return cv2.ORB_create(nfeatures=n), cv2.NORM_HAMMING  # type: ignore[attr-defined]  # not in OpenCV's stubs
     raise PosekitError(f"options: detector expects 'sift' or 'orb', got {kind!r}")
 
 
