@@ -303,6 +303,31 @@ def test_estimate_and_synth_wiring(tmp_path, capsys, monkeypatch):
     assert code == 2 and "WIDTHxHEIGHT" in err
 
 
+def test_estimate_and_demo_with_no_frame_estimated(tmp_path, capsys, monkeypatch):
+    """A scene where every frame fails: a PosekitError naming the scene, no output file (not a TypeError)."""
+    monkeypatch.chdir(tmp_path)
+
+    class NothingEstimated:
+        trajectory = None
+        frames = [object(), object()]
+        n_estimated = 0
+
+    def from_scene(scene_dir, method="charuco", progress=None):
+        return NothingEstimated()
+
+    def render_scene(spec_path, out_dir, *, progress=None, **kwargs):
+        Path(out_dir).mkdir(parents=True)
+        return Path(out_dir)
+
+    monkeypatch.setitem(sys.modules, "posekit.estimate", types.SimpleNamespace(from_scene=from_scene))
+    monkeypatch.setitem(sys.modules, "posekit.synth", types.SimpleNamespace(render_scene=render_scene))
+    Path("scene").mkdir()
+    code, _, err = run_main(["estimate", "scene", "-o", "e.tum"], capsys)
+    assert code == 2 and "no frame of scene could be estimated (2 tried)" in err and not Path("e.tum").exists()
+    code, _, err = run_main(["demo", "-o", "out", "-q"], capsys)
+    assert code == 2 and "demo: only 0 frames were estimated" in err
+
+
 def test_posekit_error_is_the_exception_type():
     with pytest.raises(PosekitError):
         from posekit.cli._common import check_not_input

@@ -114,6 +114,8 @@ def estimate(scene_dir: str, out: str, method: str, to_fmt: str | None, as_json:
     from posekit.estimate import from_scene
 
     result = from_scene(scene_dir, method=method, progress=progress_hook(f"estimate ({method})", quiet))
+    if result.trajectory is None:
+        raise PosekitError(f"estimate: no frame of {scene_dir} could be estimated ({len(result.frames)} tried)")
     write_output(out, result.trajectory, to_fmt, inputs=[scene_dir])
     if as_json:
         print_json(result.to_dict())

@@ -291,8 +291,8 @@ def demo(out_dir: str, as_json: bool, quiet: bool) -> None:
     scene = render_scene(DEMO_SCENE, root / "scene", progress=progress_hook("render", quiet or as_json))
     est = from_scene(scene, method="charuco", progress=progress_hook("estimate", quiet or as_json))
     raw = est.trajectory
-    if len(raw) < 3:
-        raise PosekitError(f"demo: only {len(raw)} frames were estimated; nothing to smooth")
+    if raw is None or len(raw) < 3:
+        raise PosekitError(f"demo: only {est.n_estimated} frames were estimated; nothing to smooth")
     result = smooth_api(raw)
     truth = read_trajectory(scene / "groundtruth.tum")
     files = {
