@@ -114,6 +114,8 @@ def estimate(scene_dir: str, out: str, method: str, to_fmt: str | None, as_json:
     from posekit.estimate import from_scene
 
     result = from_scene(scene_dir, method=method, progress=progress_hook(f"estimate ({method})", quiet))
+    if result.trajectory is None:
+        raise PosekitError(f"estimate: no frame of {scene_dir} could be estimated ({len(result.frames)} tried)")
     write_output(out, result.trajectory, to_fmt, inputs=[scene_dir])
     if as_json:
         print_json(result.to_dict())
@@ -307,5 +309,5 @@ def plot(trajs: tuple[str, ...], out: str, labels: tuple[str, ...], axes_every: 
         raise PosekitError(f"--axes-every: expected a whole number ≥ 1, got {axes_every}")
     check_not_input(out, list(trajs))
     data = {name: read_input(t, from_fmt) for name, t in zip(names, trajs, strict=True)}
-    kwargs = {} if axes_every is None else {"axes_every": axes_every}
+    kwargs: dict[str, Any] = {} if axes_every is None else {"axes_every": axes_every}
     plot_trajectories(data, out, **kwargs)
