@@ -361,6 +361,14 @@ def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_
                 if step <= tol_g:
                     conv[g] = True
                     break
+                if code == L1:
+                    # a rejected Newton step is the mark of the kink at a member: test the nearest one now
+                    ok, vw, vx, vy, vz = _rot_vertex(qf, w, use_w, g * N, N, _nearest(qf, g * N, N, mw, mx, my, mz))
+                    if ok:
+                        mw, mx, my, mz = vw, vx, vy, vz
+                        step = 0.0
+                        conv[g] = True
+                        break
                 continue
             if den > 0.0:
                 fdx, fdy, fdz = gx / den, gy / den, gz / den

@@ -387,3 +387,11 @@ def test_large_groups_start_from_a_subsample_but_use_every_member():
     r = Q.to_rotvec(Q.multiply(Q.conjugate(med), q))
     u = r / np.linalg.norm(r, axis=1, keepdims=True)
     assert np.linalg.norm(u.sum(axis=0)) / n < 1e-6
+
+
+def test_median_on_a_member_is_found_when_newton_steps_keep_failing():
+    # found by hypothesis (test_invariances, seed 844, n 4): Newton steps alternately rejected near a median
+    # that sits exactly on a member; the vertex test now runs after each rejection instead of crawling
+    _, q, _ = _data(844, 4, "median")
+    m = average_rotations(q, method="median", max_iter=30)
+    assert Q.angle_between(m, q[0]) < 1e-12
