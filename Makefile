@@ -1,4 +1,4 @@
-# posekit: `make demo` runs the main job, `make test` runs ruff and the whole test suite.
+# posekit: `make demo` runs the main job, `make test` runs ruff, mypy and the whole test suite.
 # Both create .venv from nothing when it is missing and reinstall when pyproject.toml or constraints.txt change.
 PYTHON ?= python3
 VENV := .venv
@@ -23,6 +23,7 @@ demo: $(VENV)/.installed-base
 
 lint: $(VENV)/.installed-test
 	$(VENV)/bin/ruff check posekit tests scripts
+	$(VENV)/bin/mypy posekit
 
 test: lint
 	$(PY) -m pytest -q
