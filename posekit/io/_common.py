@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -63,15 +64,20 @@ def read_text(path: str | os.PathLike[str]) -> str:
         raise PosekitError(f"{p}: cannot be read as text ({exc})") from None
 
 
-def check_unit_quats(q_wxyz: np.ndarray, path: object, line_numbers: np.ndarray) -> np.ndarray:
-    """Normalise quaternions read from a file; a norm off 1 by more than QUAT_NORM_TOL is an error."""
+def at_lines(path: object, line_numbers: np.ndarray) -> Callable[[int], str]:
+    """Where entry ``i`` of a table read from ``path`` came from: ``"path:LINE"``."""
+    return lambda i: f"{path}:{int(line_numbers[i])}"
+
+
+def check_unit_quats(q_wxyz: np.ndarray, where: Callable[[int], str]) -> np.ndarray:
+    """Normalise ``(N, 4)`` quaternions read from a file; a norm off 1 by more than QUAT_NORM_TOL is an error
+    that starts with ``where(i)`` (the file and line, or the entry) of the first bad one."""
     n = np.linalg.norm(q_wxyz, axis=-1)
     bad = np.flatnonzero(~(np.abs(n - 1.0) <= QUAT_NORM_TOL))
     if bad.size:
         i = int(bad[0])
         raise PosekitError(
-            f"{path}:{int(line_numbers[i])}: quaternion has norm {n[i]:.6g}, expected a unit quaternion "
-            f"(tolerance {QUAT_NORM_TOL:g})"
+            f"{where(i)}: quaternion has norm {n[i]:.6g}, expected a unit quaternion (tolerance {QUAT_NORM_TOL:g})"
         )
     return q_wxyz / n[:, None]
 

@@ -35,7 +35,7 @@ from .. import quat as Q
 from ..errors import PosekitError
 from ..pose import Pose
 from ..trajectory import Trajectory
-from ._common import QUAT_NORM_TOL, read_text
+from ._common import QUAT_NORM_TOL, check_unit_quats, read_text
 
 __all__ = ["read_colmap", "write_colmap", "model_folder", "timestamps_from_names"]
 
@@ -159,19 +159,11 @@ def read_colmap(path: str | os.PathLike[str]) -> Trajectory:
         rigid = im.cam_from_world()
         xyzw[k] = rigid.rotation.quat
         trans[k] = rigid.translation
-    q = Q.from_xyzw(xyzw)
-    n = np.linalg.norm(q, axis=1)
-    bad = np.flatnonzero(~(np.abs(n - 1.0) <= QUAT_NORM_TOL))
-    if bad.size:
-        k = int(bad[0])
-        raise PosekitError(
-            f"{folder}: image {names[k]!r}: quaternion has norm {n[k]:.6g}, expected a unit quaternion "
-            f"(tolerance {QUAT_NORM_TOL:g})"
-        )
+    q = check_unit_quats(Q.from_xyzw(xyzw), lambda k: f"{folder}: image {names[k]!r}")
     dup = [a for a, b in zip(names, names[1:], strict=False) if a == b]
     if dup:
         raise PosekitError(f"{folder}: duplicate image name {dup[0]!r}")
-    cam_from_world = Pose(q / n[:, None], trans)
+    cam_from_world = Pose(q, trans)
     return Trajectory.from_cam_from_world(timestamps_from_names(names), cam_from_world, names=names)
 
 

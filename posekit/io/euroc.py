@@ -18,6 +18,7 @@ from ..errors import PosekitError
 from ..pose import Pose
 from ..trajectory import Trajectory
 from ._common import (
+    at_lines,
     atomic_write_text,
     check_increasing,
     check_unit_quats,
@@ -73,7 +74,7 @@ def parse_euroc(text: str, path: object = "<string>") -> Trajectory:
     linenos = np.array([n for n, _ in lines])
     check_increasing(ns, path, linenos)
     t = (ns // 1_000_000_000).astype(np.float64) + (ns % 1_000_000_000).astype(np.float64) * 1e-9
-    q = check_unit_quats(arr[:, 3:7], path, linenos)
+    q = check_unit_quats(arr[:, 3:7], at_lines(path, linenos))
     extras = {}
     if n_cols > 8:
         names = _header_names(text)

@@ -30,7 +30,7 @@ from .._checks import first_non_increasing
 from ..errors import PosekitError
 from ..pose import Pose
 from ..trajectory import Trajectory
-from ._common import QUAT_NORM_TOL, atomic_write_text, read_text
+from ._common import atomic_write_text, check_unit_quats, read_text
 
 __all__ = ["read_json", "write_json", "to_json_dict", "from_json_dict", "FORMAT_KEY", "VERSION"]
 
@@ -103,14 +103,7 @@ def from_json_dict(d: Any, path: object = "<json>") -> Trajectory:
     if hit is not None:
         i, kind = hit
         raise PosekitError(f"{path}: key 'timestamps'[{i}]: {kind} timestamp {t[i]!r} after {t[i - 1]!r}")
-    qn = np.linalg.norm(q, axis=1)
-    bad = np.flatnonzero(~(np.abs(qn - 1) <= QUAT_NORM_TOL))
-    if bad.size:
-        i = int(bad[0])
-        raise PosekitError(
-            f"{path}: key 'quat_wxyz'[{i}]: quaternion has norm {qn[i]:.6g}, expected a unit quaternion "
-            f"(tolerance {QUAT_NORM_TOL:g})"
-        )
+    q = check_unit_quats(q, lambda i: f"{path}: key 'quat_wxyz'[{i}]")
     cov = None
     if d.get("covariance") is not None:
         cov = _array(d, "covariance", (6, 6), path)
@@ -127,7 +120,7 @@ def from_json_dict(d: Any, path: object = "<json>") -> Trajectory:
             raise PosekitError(f"{path}: key 'extras'[{k!r}]: expected {{dtype, shape, data}} ({exc})") from None
         extras[k] = arr
     try:
-        return Trajectory(t, Pose(q / qn[:, None], c), covariance=cov, names=names, extras=extras)
+        return Trajectory(t, Pose(q, c), covariance=cov, names=names, extras=extras)
     except PosekitError as exc:
         raise PosekitError(f"{path}: {exc}") from None
 

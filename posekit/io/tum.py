@@ -15,6 +15,7 @@ from ..errors import PosekitError
 from ..pose import Pose
 from ..trajectory import Trajectory
 from ._common import (
+    at_lines,
     atomic_write_text,
     check_increasing,
     check_unit_quats,
@@ -38,7 +39,7 @@ def parse_tum(text: str, path: object = "<string>") -> Trajectory:
     lineno = np.array([n for n, _ in lines])
     t = arr[:, 0]
     check_increasing(t, path, lineno)
-    q = check_unit_quats(Q.from_xyzw(arr[:, 4:8]), path, lineno)
+    q = check_unit_quats(Q.from_xyzw(arr[:, 4:8]), at_lines(path, lineno))
     return Trajectory(t, Pose(q, arr[:, 1:4]))
 
 
