@@ -31,7 +31,7 @@ import numpy as np
 from . import quat as Q
 from .errors import PosekitError
 from .pose import Pose
-from .trajectory import Trajectory
+from .trajectory import Trajectory, TrajectoryView, as_trajectory
 
 __all__ = [
     "Association",
@@ -51,15 +51,6 @@ __all__ = [
 
 ALIGN_METHODS = ("none", "se3", "sim3")
 DELTA_UNITS = ("frames", "meters", "degrees", "radians")
-
-
-def _check_traj(x: Any, name: str) -> Trajectory:
-    """A Trajectory, or an :class:`Alignment` standing for its aligned trajectory."""
-    if isinstance(x, Alignment):
-        return x.trajectory
-    if not isinstance(x, Trajectory):
-        raise PosekitError(f"{name}: expected a posekit.Trajectory, got {type(x).__name__}")
-    return x
 
 
 def _check_float(x: Any, name: str, positive: bool = False) -> float:
@@ -133,8 +124,8 @@ def associate(est: Trajectory, ref: Trajectory, max_dt: float = 0.01, offset: fl
     Raises:
         PosekitError: when no pair is found.
     """
-    est = _check_traj(est, "est")
-    ref = _check_traj(ref, "ref")
+    est = as_trajectory(est, "est")
+    ref = as_trajectory(ref, "ref")
     max_dt = _check_float(max_dt, "max_dt", positive=True)
     offset = _check_float(offset, "offset")
     t_est = est.timestamps + offset
@@ -193,7 +184,7 @@ def umeyama(src: Any, dst: Any, with_scale: bool = False) -> tuple[np.ndarray, n
 
 
 @dataclass(frozen=True)
-class Alignment:
+class Alignment(TrajectoryView):
     """A similarity ``x ↦ s R x + t`` applied to the estimate, and the aligned estimate.
 
     Unpacks like evo's Umeyama result: ``R, t, s = align(est, ref, "sim3")``. ``trajectory`` is the whole
@@ -216,22 +207,6 @@ class Alignment:
     def pose(self) -> Pose:
         """The rigid part ``[R | t]`` as a Pose (``world_ref_from_world_est``; scale apart)."""
         return Pose(Q.from_matrix(self.rotation), self.translation)
-
-    @property
-    def positions(self) -> np.ndarray:
-        return self.trajectory.positions
-
-    @property
-    def quats(self) -> np.ndarray:
-        return self.trajectory.quats
-
-    @property
-    def world_from_cam(self) -> Pose:
-        return self.trajectory.world_from_cam
-
-    @property
-    def timestamps(self) -> np.ndarray:
-        return self.trajectory.timestamps
 
     def apply(self, trajectory: Trajectory) -> Trajectory:
         """``p ↦ s R p + t``, ``R_i ↦ R R_i`` on every frame of ``trajectory``."""
@@ -265,7 +240,7 @@ def align(
     raises — as evo's Umeyama does.
     """
     m = _check_method(method)
-    est, ref = _check_traj(est, "est"), _check_traj(ref, "ref")
+    est, ref = as_trajectory(est, "est"), as_trajectory(ref, "ref")
     assoc = associate(est, ref, max_dt=max_dt, offset=offset)
     if m == "none":
         rot, t, s = np.eye(3), np.zeros(3), 1.0
@@ -405,7 +380,7 @@ def ape(
     offset: float = 0.0,
 ) -> APEResult:
     """Absolute pose error after association and alignment (module docstring; evo's ``evo_ape``)."""
-    ref = _check_traj(ref, "ref")
+    ref = as_trajectory(ref, "ref")
     return _ape_from(_align(est, ref, align, max_dt=max_dt, offset=offset), ref)
 
 
@@ -484,7 +459,7 @@ def rpe(
             ``"degrees"`` / ``"radians"`` of accumulated rotation (at most 180° / π).
         align: alignment applied to the estimate first (``"sim3"`` changes the translation errors by its scale).
     """
-    ref = _check_traj(ref, "ref")
+    ref = as_trajectory(ref, "ref")
     d, unit = _check_delta(delta, delta_unit)
     return _rpe_from(_align(est, ref, align, max_dt=max_dt, offset=offset), ref, d, unit)
 
@@ -538,7 +513,7 @@ def evaluate(
 ) -> EvalResult:
     """APE and RPE (module docstring) with one association and alignment; ``.to_dict()`` is the JSON of
     ``posekit eval --json``."""
-    ref = _check_traj(ref, "ref")
+    ref = as_trajectory(ref, "ref")
     m = _check_method(align)
     d, unit = _check_delta(delta, delta_unit)
     alignment = _align(est, ref, m, max_dt=max_dt, offset=offset)

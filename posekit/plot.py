@@ -17,7 +17,7 @@ import numpy as np
 
 from . import quat as Q
 from .errors import PosekitError
-from .trajectory import Trajectory
+from .trajectory import Trajectory, TrajectoryView, as_trajectory
 
 __all__ = ["plot_trajectories", "plot_errors", "orientation_series"]
 
@@ -54,7 +54,7 @@ def orientation_series(trajectory: Trajectory) -> dict[str, np.ndarray]:
 
 
 def _as_dict(trajectories: Any) -> dict[str, Trajectory]:
-    if isinstance(trajectories, Trajectory):
+    if isinstance(trajectories, (Trajectory, TrajectoryView)):
         trajectories = [trajectories]
     if isinstance(trajectories, Mapping):
         items = [(str(k), v) for k, v in trajectories.items()]
@@ -66,10 +66,7 @@ def _as_dict(trajectories: Any) -> dict[str, Trajectory]:
         )
     if not items:
         raise PosekitError("trajectories: nothing to plot")
-    for label, v in items:
-        if not isinstance(v, Trajectory):
-            raise PosekitError(f"trajectories[{label!r}]: expected a posekit.Trajectory, got {type(v).__name__}")
-    return dict(items)
+    return {label: as_trajectory(v, f"trajectories[{label!r}]") for label, v in items}
 
 
 def _save(fig: Any, path: str | os.PathLike[str]) -> Path:

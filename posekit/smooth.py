@@ -85,7 +85,7 @@ from . import quat as Q
 from ._checks import as_float_array, as_weights
 from .errors import PosekitError
 from .pose import Pose
-from .trajectory import Trajectory
+from .trajectory import Trajectory, TrajectoryView, as_trajectory
 
 __all__ = ["smooth", "smooth_trajectory", "SmoothResult", "Roughness", "roughness", "METHODS", "LOSSES"]
 
@@ -126,8 +126,10 @@ class Roughness(NamedTuple):
 
 
 @dataclass(frozen=True)
-class SmoothResult:
-    """What :func:`smooth` returns.
+class SmoothResult(TrajectoryView):
+    """What :func:`smooth` returns. It stands for its smoothed trajectory (a
+    :class:`~posekit.trajectory.TrajectoryView`): ``result.quats``, ``result.timestamps``, ... are the
+    trajectory's, and ``write_trajectory``, ``evaluate`` and ``plot`` take the result as they take a Trajectory.
 
     Attributes:
         trajectory: the smoothed :class:`~posekit.trajectory.Trajectory` (input timestamps, or the resampled
@@ -198,7 +200,7 @@ def roughness(trajectory: Trajectory) -> Roughness:
     frame ``k`` is ``(ω_k − ω_{k−1}) / h̄_k``, ``h̄_k = (h_{k−1} + h_k)/2``; likewise for positions. The RMS is
     over the ``N − 2`` interior frames (0 for fewer than 3 frames).
     """
-    _check_trajectory(trajectory)
+    trajectory = as_trajectory(trajectory)
     n = len(trajectory)
     if n < 3:
         return Roughness(0.0, 0.0)
@@ -213,11 +215,6 @@ def roughness(trajectory: Trajectory) -> Roughness:
 
 
 # ---------------------------------------------------------------------------------------------- validation
-def _check_trajectory(trajectory: Any) -> None:
-    if not isinstance(trajectory, Trajectory):
-        raise PosekitError(f"trajectory: expected a posekit.Trajectory, got {type(trajectory).__name__}")
-
-
 def _check_strength(strength: Any) -> tuple[float, float] | None:
     if strength is None:
         return None
@@ -696,7 +693,7 @@ def smooth(
         :class:`SmoothResult` with the smoothed trajectory, the strength used, outlier frames, robust weights
         and the roughness (RMS angular and positional acceleration) before and after.
     """
-    _check_trajectory(trajectory)
+    trajectory = as_trajectory(trajectory)
     if not isinstance(method, str) or method not in METHODS:
         raise PosekitError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     if not isinstance(loss, str) or loss not in LOSSES:

@@ -25,7 +25,7 @@ from ._checks import as_float_array, as_timestamps, check_finite
 from .errors import PosekitError
 from .pose import Pose
 
-__all__ = ["Trajectory"]
+__all__ = ["Trajectory", "TrajectoryView", "as_trajectory"]
 
 
 class Trajectory:
@@ -204,3 +204,41 @@ class Trajectory:
             + (", with covariance" if self.covariance is not None else "")
             + ")"
         )
+
+
+class TrajectoryView:
+    """Mixin for a result that carries a ``trajectory`` (a smoothing result, an alignment): the result stands for
+    that trajectory. Its ``timestamps``, ``quats``, ``positions``, ``world_from_cam`` and ``cam_from_world`` are
+    the trajectory's, and every posekit function that takes a Trajectory takes the result too
+    (``write_trajectory("out.tum", smooth(traj))``)."""
+
+    trajectory: Trajectory
+
+    @property
+    def timestamps(self) -> np.ndarray:
+        return self.trajectory.timestamps
+
+    @property
+    def quats(self) -> np.ndarray:
+        return self.trajectory.quats
+
+    @property
+    def positions(self) -> np.ndarray:
+        return self.trajectory.positions
+
+    @property
+    def world_from_cam(self) -> Pose:
+        return self.trajectory.world_from_cam
+
+    @property
+    def cam_from_world(self) -> Pose:
+        return self.trajectory.cam_from_world
+
+
+def as_trajectory(x: Any, name: str = "trajectory") -> Trajectory:
+    """The Trajectory ``x`` is or stands for (a :class:`TrajectoryView`); anything else is an error naming ``name``."""
+    if isinstance(x, TrajectoryView):
+        x = x.trajectory
+    if not isinstance(x, Trajectory):
+        raise PosekitError(f"{name}: expected a posekit.Trajectory, got {type(x).__name__}")
+    return x

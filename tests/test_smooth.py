@@ -312,6 +312,30 @@ def test_smooth_trajectory_is_the_trajectory_of_smooth() -> None:
     assert a.world_from_cam.allclose(b.world_from_cam, atol=1e-12)
 
 
+def test_result_stands_for_its_trajectory(tmp_path) -> None:
+    from posekit.evaluate import evaluate
+    from posekit.io import read_trajectory, write_trajectory
+
+    rng = np.random.default_rng(36)
+    truth = _truth(80, rng)
+    noisy, _ = _noisy(truth, rng)
+    res = smooth(noisy, strength=0.2)
+    np.testing.assert_array_equal(res.quats, res.trajectory.quats)
+    np.testing.assert_array_equal(res.positions, res.trajectory.positions)
+    np.testing.assert_array_equal(res.timestamps, noisy.timestamps)
+    assert res.cam_from_world.allclose(res.trajectory.cam_from_world, atol=1e-15)
+    write_trajectory(tmp_path / "s.tum", res)
+    back = read_trajectory(tmp_path / "s.tum")
+    assert back.world_from_cam.allclose(res.world_from_cam, atol=1e-8)
+    a, b = evaluate(res, truth), evaluate(res.trajectory, truth)
+    np.testing.assert_array_equal(a.ape.rot_deg, b.ape.rot_deg)
+    assert smooth(res, strength=0.2).trajectory.world_from_cam.allclose(
+        smooth(res.trajectory, strength=0.2).trajectory.world_from_cam, atol=1e-15
+    )
+    with pytest.raises(PosekitError, match="trajectory: expected a posekit.Trajectory, got ndarray"):
+        write_trajectory(tmp_path / "x.tum", res.quats)
+
+
 def test_names_and_extras_are_kept() -> None:
     rng = np.random.default_rng(35)
     truth = _truth(50, rng)

@@ -30,7 +30,7 @@ import os
 from pathlib import Path
 
 from ..errors import PosekitError
-from ..trajectory import Trajectory
+from ..trajectory import Trajectory, as_trajectory
 from ._common import QUAT_NORM_TOL, data_lines
 from .colmap import MODEL_FILES, read_colmap, write_colmap
 from .euroc import parse_euroc, read_euroc, write_euroc
@@ -149,8 +149,7 @@ def write_trajectory(path: str | os.PathLike[str], trajectory: Trajectory, forma
     when its timestamps are not the frame index (:mod:`posekit.io.kitti`); a COLMAP path is a model folder
     (text; binary when the path names a ``.bin`` model file).
     """
-    if not isinstance(trajectory, Trajectory):
-        raise PosekitError(f"trajectory: expected a posekit.Trajectory, got {type(trajectory).__name__}")
+    trajectory = as_trajectory(trajectory)
     fmt = detect_format(path, format, for_writing=True)
     writers = {
         "tum": write_tum,
