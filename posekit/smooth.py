@@ -143,9 +143,13 @@ class SmoothResult(TrajectoryView):
         weights: ``(N_in,)`` final robust weights per input frame in ``[0, 1]`` (0 for ``weights == 0``).
         roughness_before / roughness_after: :class:`Roughness` of the input / output (see :func:`roughness`).
         method: the method used.
-        noise_rotation: robust estimate of the per-axis rotation noise in radians (in units of the
-            covariance's standard deviation when a covariance weighted the fit).
+        noise_rotation: robust estimate of the per-axis rotation noise about the smoothed path, radians (at the
+            mean information of the frames when weights or a covariance make them differ).
         noise_position: the same for position (position units).
+        covariance_scale: when a covariance weighted the fit, ``(rotation, position)``: how many times the
+            covariance's standard deviations the residuals about the smoothed path are (near 1 when the
+            covariance is right and the motion is smooth at the chosen strength; real shake that the path keeps
+            out counts as residual); ``None`` without a covariance.
         iterations: IRLS iterations run (all passes).
         converged: whether the last IRLS pass met its tolerance.
     """
@@ -160,6 +164,7 @@ class SmoothResult(TrajectoryView):
     method: str = "spline"
     noise_rotation: float = float("nan")
     noise_position: float = float("nan")
+    covariance_scale: tuple[float, float] | None = None
     iterations: int = 0
     converged: bool = True
 
@@ -178,6 +183,8 @@ class SmoothResult(TrajectoryView):
                                 "position_s2": self.roughness_after.position},
             "noise_rotation_deg": math.degrees(self.noise_rotation) if np.isfinite(self.noise_rotation) else None,
             "noise_position": self.noise_position if np.isfinite(self.noise_position) else None,
+            "covariance_scale": None if self.covariance_scale is None else
+            {"rotation": self.covariance_scale[0], "position": self.covariance_scale[1]},
             "iterations": self.iterations,
             "converged": self.converged,
         }
@@ -566,8 +573,9 @@ def _spline(
     loss: str,
     tol: float,
     max_iter: int,
-) -> tuple[_State, tuple[float, float], np.ndarray, np.ndarray]:
-    """Run the robust spline on ``traj`` (frames with ``base_w > 0`` carry data)."""
+) -> tuple[_State, tuple[float, float], np.ndarray, np.ndarray, tuple[float, float]]:
+    """Run the robust spline on ``traj`` (frames with ``base_w > 0`` carry data); also returns the mean
+    per-axis information of the data frames, rotation and position."""
     t_in = traj.timestamps
     n = len(t_in)
     q = np.ascontiguousarray(_unwrap(traj.quats))
@@ -651,7 +659,7 @@ def _spline(
         blocks = np.empty((n, 3, 3))
         K.diag_blocks(Z, blocks)
         covs.append(blocks * sig**2)
-    return st, taus, covs[0], covs[1]
+    return st, taus, covs[0], covs[1], (wr_bar, wp_bar)
 
 
 # ---------------------------------------------------------------------------------------------- public API
@@ -737,6 +745,7 @@ def smooth(
         method=method,
         noise_rotation=float(extra.get("noise_rotation", float("nan"))),
         noise_position=float(extra.get("noise_position", float("nan"))),
+        covariance_scale=extra.get("covariance_scale"),
         iterations=int(extra.get("iterations", 0)),
         converged=bool(extra.get("converged", True)),
     )
@@ -771,7 +780,7 @@ def _smooth_spline(
             out = _resample_short(out, out_times)
         return out, taus[0] if taus else 0.0, taus[1] if taus else 0.0, np.zeros(0, np.int64), base_w > 0, {}
     work = traj.replace(world_from_cam=Pose(q_in, traj.positions))
-    st, taus_used, cov_r, cov_p = _spline(work, taus, base_w, loss, tol, max_iter)
+    st, taus_used, cov_r, cov_p, info = _spline(work, taus, base_w, loss, tol, max_iter)
     cov = np.zeros((n, 6, 6))
     cov[:, :3, :3] = cov_r
     cov[:, 3:, 3:] = cov_p
@@ -781,14 +790,25 @@ def _smooth_spline(
         out = _resample(out, out_times)
     outliers = np.flatnonzero((st.z > _OUTLIER_Z) & (base_w > 0))
     extra = {
-        # without a covariance the information is the weights: undo their mean to get radians
-        "noise_rotation": st.sig_r / math.sqrt(float(np.mean(base_w[base_w > 0])))
-        if traj.covariance is None else st.sig_r,
-        "noise_position": st.sig_p,
+        **_noise(st.sig_r, st.sig_p, info, traj.covariance is not None),
         "iterations": st.iterations,
         "converged": st.converged,
     }
     return out, taus_used[0], taus_used[1], outliers, st.u, extra
+
+
+def _noise(sig_r: float, sig_p: float, info: tuple[float, float], has_covariance: bool) -> dict[str, Any]:
+    """The robust residual scales ``sig_*`` (residuals whitened by each frame's information) in data units:
+    divided by the root of the mean per-axis information ``info`` (rotation, position) of the data frames, so
+    radians and position units whatever the weights; with a covariance, ``sig_*`` themselves are how many times
+    the covariance's standard deviation the residuals are."""
+    out: dict[str, Any] = {
+        "noise_rotation": sig_r / math.sqrt(info[0]),
+        "noise_position": sig_p / math.sqrt(info[1]),
+    }
+    if has_covariance:
+        out["covariance_scale"] = (float(sig_r), float(sig_p))
+    return out
 
 
 def _resample(smoothed: Trajectory, t_out: np.ndarray) -> Trajectory:
@@ -1009,7 +1029,7 @@ def _smooth_windowed(
         out = traj.replace(world_from_cam=Pose(X, x), covariance=None)
     else:
         out = Trajectory(out_times, Pose(X, x))
-    extra = {"noise_rotation": sig_r / math.sqrt(float(np.mean(wr[valid]))), "noise_position": sig_p}
+    extra = _noise(sig_r, sig_p, (float(np.mean(wr[valid])), float(np.mean(wp[valid]))), traj.covariance is not None)
     return out, taus[0], taus[1], outliers, u, extra
 
 

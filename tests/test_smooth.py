@@ -218,6 +218,42 @@ def test_covariance_weighting_beats_unweighted_fit() -> None:
     assert _rms(rw2) < 0.7 * _rms(ru)
 
 
+@pytest.mark.parametrize("method", ["spline", "window"])
+def test_noise_estimates_are_in_data_units_and_check_the_covariance(method: str) -> None:
+    rng = np.random.default_rng(24)
+    n = 600
+    truth = _truth(n, rng)
+    s_r, s_p = np.deg2rad(0.5), 0.003  # per-axis standard deviations
+    q = Q.multiply(Q.from_rotvec(rng.normal(scale=s_r, size=(n, 3))), truth.quats)
+    p = truth.positions + rng.normal(scale=s_p, size=(n, 3))
+    plain = Trajectory(truth.timestamps, Pose(q, p))
+
+    def cov(scale: float) -> np.ndarray:
+        c = np.zeros((n, 6, 6))
+        c[:, :3, :3] = np.eye(3) * (s_r / scale) ** 2
+        c[:, 3:, 3:] = np.eye(3) * (s_p / scale) ** 2
+        return c
+
+    base = smooth(plain, method=method)
+    assert base.covariance_scale is None
+    assert 0.7 < base.noise_rotation / s_r < 1.3
+    assert 0.7 < base.noise_position / s_p < 1.3
+    # the same in data units whatever the weights or covariance say
+    scaled_w = smooth(plain, method=method, weights=np.full(n, 7.0))
+    assert scaled_w.noise_rotation == pytest.approx(base.noise_rotation, rel=1e-6)
+    assert scaled_w.noise_position == pytest.approx(base.noise_position, rel=1e-6)
+    right, small = (smooth(plain.replace(covariance=cov(k)), method=method) for k in (1.0, 10.0))
+    for res in (right, small):
+        assert res.noise_rotation == pytest.approx(base.noise_rotation, rel=1e-6)
+        assert res.noise_position == pytest.approx(base.noise_position, rel=1e-6)
+    # the scale says how far the residuals are from what the covariance predicts
+    assert 0.7 < right.covariance_scale[0] < 1.3 and 0.7 < right.covariance_scale[1] < 1.3
+    np.testing.assert_allclose(small.covariance_scale, 10.0 * np.array(right.covariance_scale), rtol=1e-6)
+    summary = small.to_dict()
+    assert summary["covariance_scale"]["rotation"] == pytest.approx(small.covariance_scale[0])
+    assert summary["noise_rotation_deg"] == pytest.approx(np.rad2deg(small.noise_rotation))
+
+
 def test_output_covariance_is_the_posterior() -> None:
     rng = np.random.default_rng(23)
     truth = _truth(500, rng)

@@ -69,7 +69,8 @@ def smooth(
     --json prints one object: {"method", "frames", "strength_s", "strength_position_s" (null: a constant
     pose fitted best, i.e. a static camera), "outliers": [frame indices], "roughness_before" /
     "roughness_after": {"rotation_rad_s2", "position_s2"} (RMS accelerations), "noise_rotation_deg",
-    "noise_position", "iterations", "converged", "input", "output"}.
+    "noise_position", "covariance_scale" ({"rotation", "position"}: residuals over the input covariance's
+    standard deviations, or null without one), "iterations", "converged", "input", "output"}.
     """
     from posekit.smooth import smooth as smooth_api
 
