@@ -573,9 +573,9 @@ def _spline(
     loss: str,
     tol: float,
     max_iter: int,
-) -> tuple[_State, tuple[float, float], np.ndarray, np.ndarray, tuple[float, float]]:
-    """Run the robust spline on ``traj`` (frames with ``base_w > 0`` carry data); also returns the mean
-    per-axis information of the data frames, rotation and position."""
+) -> tuple[_State, tuple[float, float], np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """Run the robust spline on ``traj`` (frames with ``base_w > 0`` carry data); also returns the per-frame
+    scalar information ``(N,)`` of rotation and position."""
     t_in = traj.timestamps
     n = len(t_in)
     q = np.ascontiguousarray(_unwrap(traj.quats))
@@ -659,7 +659,7 @@ def _spline(
         blocks = np.empty((n, 3, 3))
         K.diag_blocks(Z, blocks)
         covs.append(blocks * sig**2)
-    return st, taus, covs[0], covs[1], (wr_bar, wp_bar)
+    return st, taus, covs[0], covs[1], (Wr0[:, 0, 0], Wp0[:, 0, 0])
 
 
 # ---------------------------------------------------------------------------------------------- public API
@@ -789,8 +789,12 @@ def _smooth_spline(
     if out_times is not None:
         out = _resample(out, out_times)
     outliers = np.flatnonzero((st.z > _OUTLIER_Z) & (base_w > 0))
+    valid = base_w > 0
+    wr, wp = info
+    # the noise as reported: the robust scale of the final residuals, without the floors the fit works with
+    _, sig_r, sig_p = _joint_z(st.X, st.x, q_in, work.positions.astype(np.float64), wr, wp, valid)
     extra = {
-        **_noise(st.sig_r, st.sig_p, info, traj.covariance is not None),
+        **_noise(sig_r, sig_p, (float(np.mean(wr[valid])), float(np.mean(wp[valid]))), traj.covariance is not None),
         "iterations": st.iterations,
         "converged": st.converged,
     }
