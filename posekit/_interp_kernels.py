@@ -73,9 +73,9 @@ def _horner(c, x):
     return r
 
 
-@_jit
-def _sin_poly(x):
-    """sin(x) for |x| <= pi/4 (Taylor to x^17, error below 1 ulp)."""
+@_inl
+def _poly_sin(x):
+    """sin(x) for |x| <= pi/4 (Taylor to x^17, error below 1 ulp); inlined, so it vectorises in the block loops."""
     z = x * x
     p = 1.0 / 355687428096000.0
     p = p * z - 1.0 / 1307674368000.0
@@ -88,9 +88,9 @@ def _sin_poly(x):
     return x + x * z * p
 
 
-@_jit
-def _cos_poly(x):
-    """cos(x) for |x| <= pi/4 (Taylor to x^18)."""
+@_inl
+def _poly_cos(x):
+    """cos(x) for |x| <= pi/4 (Taylor to x^18); inlined."""
     z = x * x
     p = -1.0 / 6402373705728000.0
     p = p * z + 1.0 / 20922789888000.0
@@ -107,9 +107,9 @@ def _cos_poly(x):
 def _sin(x):
     a = abs(x)
     if a <= _QUARTER_PI:
-        return _sin_poly(x)
+        return _poly_sin(x)
     if a <= _HALF_PI:
-        c = _cos_poly((_PIO2_HI - a) + _PIO2_LO)
+        c = _poly_cos((_PIO2_HI - a) + _PIO2_LO)
         return c if x > 0 else -c
     return math.sin(x)
 
@@ -118,11 +118,11 @@ def _sin(x):
 def _sin_cos(x):
     a = abs(x)
     if a <= _QUARTER_PI:
-        return _sin_poly(x), _cos_poly(x)
+        return _poly_sin(x), _poly_cos(x)
     if a <= _HALF_PI:
         r = (_PIO2_HI - a) + _PIO2_LO
-        s = _cos_poly(r)
-        return (s if x > 0 else -s), _sin_poly(r)
+        s = _poly_cos(r)
+        return (s if x > 0 else -s), _poly_sin(r)
     return math.sin(x), math.cos(x)
 
 
@@ -168,34 +168,6 @@ def _slerp_coefs(phi, t):
 # the general path (t outside [0, 1]) or are invalid. Interleaved (n, 4) loads and stores in one loop body keep
 # LLVM from vectorising, hence the three loops.
 _BLOCK = 1024
-
-
-@_inl
-def _poly_sin(x):
-    z = x * x
-    p = 1.0 / 355687428096000.0
-    p = p * z - 1.0 / 1307674368000.0
-    p = p * z + 1.0 / 6227020800.0
-    p = p * z - 1.0 / 39916800.0
-    p = p * z + 1.0 / 362880.0
-    p = p * z - 1.0 / 5040.0
-    p = p * z + 1.0 / 120.0
-    p = p * z - 1.0 / 6.0
-    return x + x * z * p
-
-
-@_inl
-def _poly_cos(x):
-    z = x * x
-    p = -1.0 / 6402373705728000.0
-    p = p * z + 1.0 / 20922789888000.0
-    p = p * z - 1.0 / 87178291200.0
-    p = p * z + 1.0 / 479001600.0
-    p = p * z - 1.0 / 3628800.0
-    p = p * z + 1.0 / 40320.0
-    p = p * z - 1.0 / 720.0
-    p = p * z + 1.0 / 24.0
-    return 1.0 - 0.5 * z + z * z * p
 
 
 @_inl
