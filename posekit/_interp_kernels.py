@@ -61,6 +61,8 @@ _GWW = np.array([0.26666666666666666, 0.17142857142857143, 0.06190476190476191, 
                  3.4896828587870013e-06, 5.290166198517803e-07, 7.732912818066843e-08, 1.0964845805238458e-08,
                  1.5151532492759912e-09, 2.0478174541302912e-10, 2.7150633951779133e-11])
 # fmt: on
+_ZERO3 = (0.0, 0.0, 0.0)
+_ZERO4 = (0.0, 0.0, 0.0, 0.0)
 _SERIES_S = 0.5  # below this s = angle^2 the series are used (closed forms lose ~eps/s there)
 
 
@@ -344,11 +346,15 @@ def _qscale(a, s):
 
 
 @_jit
-def _jmul(a0, a1, a2, b0, b1, b2):
-    """Product rule to second order: (a b)' = a' b + a b', (a b)'' = a'' b + 2 a' b' + a b''."""
+def _jmul(a0, a1, a2, b0, b1, b2, second):
+    """Product rule to second order: (a b)' = a' b + a b', (a b)'' = a'' b + 2 a' b' + a b''.
+
+    The jet functions skip (return zeros for) the second derivative unless ``second``."""
     c0 = _qmul(a0, b0)
     c1 = _qadd(_qmul(a1, b0), _qmul(a0, b1))
-    c2 = _qadd(_qadd(_qmul(a2, b0), _qscale(_qmul(a1, b1), 2.0)), _qmul(a0, b2))
+    c2 = _ZERO4
+    if second:
+        c2 = _qadd(_qadd(_qmul(a2, b0), _qscale(_qmul(a1, b1), 2.0)), _qmul(a0, b2))
     return c0, c1, c2
 
 
@@ -368,7 +374,7 @@ def _sinc_fns(s):
 
 
 @_jit
-def _jexp(v0, v1, v2):
+def _jexp(v0, v1, v2, second):
     """Jet of exp((0, v)) = (cos|v|, sinc|v| v) for a 3-vector jet v (value, first, second derivative)."""
     s = v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2]
     s1 = 2.0 * (v0[0] * v1[0] + v0[1] * v1[1] + v0[2] * v1[2])
@@ -380,40 +386,40 @@ def _jexp(v0, v1, v2):
     f0, f1, f2 = sn, sn1 * s1, sn2 * s1 * s1 + sn1 * s2
     e0 = (w0, f0 * v0[0], f0 * v0[1], f0 * v0[2])
     e1 = (w1, f1 * v0[0] + f0 * v1[0], f1 * v0[1] + f0 * v1[1], f1 * v0[2] + f0 * v1[2])
-    e2 = (
-        w2,
-        f2 * v0[0] + 2.0 * f1 * v1[0] + f0 * v2[0],
-        f2 * v0[1] + 2.0 * f1 * v1[1] + f0 * v2[1],
-        f2 * v0[2] + 2.0 * f1 * v1[2] + f0 * v2[2],
-    )
+    e2 = _ZERO4
+    if second:
+        e2 = (
+            w2,
+            f2 * v0[0] + 2.0 * f1 * v1[0] + f0 * v2[0],
+            f2 * v0[1] + 2.0 * f1 * v1[1] + f0 * v2[1],
+            f2 * v0[2] + 2.0 * f1 * v1[2] + f0 * v2[2],
+        )
     return e0, e1, e2
 
 
 @_jit
-def _jlog(x0, x1, x2):
+def _jlog(x0, x1, x2, second):
     """Jet of log of a unit quaternion jet: log(w, v) = g(w) v, g = theta / sin(theta), w = cos(theta)."""
     w = x0[0]
     n = math.sqrt(x0[1] * x0[1] + x0[2] * x0[2] + x0[3] * x0[3])
     th = math.atan2(n, w)
     g = th / n if n > 0.0 else 1.0
     tau = th * th
-    if tau < _SERIES_S:
-        gw = _horner(_GW, tau)
-        gww = _horner(_GWW, tau)
-    else:
-        gw = (th * w - n) / (n * n * n)
-        gww = (g + 3.0 * w * gw) / (n * n)
-    w1, w2 = x1[0], x2[0]
-    a = gww * w1 * w1 + gw * w2
-    b = 2.0 * gw * w1
+    gw = _horner(_GW, tau) if tau < _SERIES_S else (th * w - n) / (n * n * n)
+    w1 = x1[0]
     c = gw * w1
     l0 = (g * x0[1], g * x0[2], g * x0[3])
     l1 = (c * x0[1] + g * x1[1], c * x0[2] + g * x1[2], c * x0[3] + g * x1[3])
-    l2 = (
-        a * x0[1] + b * x1[1] + g * x2[1],
-        a * x0[2] + b * x1[2] + g * x2[2],
-        a * x0[3] + b * x1[3] + g * x2[3],
-    )
+    l2 = _ZERO3
+    if second:
+        gww = _horner(_GWW, tau) if tau < _SERIES_S else (g + 3.0 * w * gw) / (n * n)
+        a = gww * w1 * w1 + gw * x2[0]
+        b = 2.0 * gw * w1
+        l2 = (
+            a * x0[1] + b * x1[1] + g * x2[1],
+            a * x0[2] + b * x1[2] + g * x2[2],
+            a * x0[3] + b * x1[3] + g * x2[3],
+        )
     return l0, l1, l2
 
 
@@ -605,17 +611,21 @@ def _squad_one(buf, row, xi, out, i, deriv):
         out[i, 2] = c0 * ay + c1 * by
         out[i, 3] = c0 * az + c1 * bz
         return
-    zero3 = (0.0, 0.0, 0.0)
+    second = deriv == 2
     lv = (r[18], r[19], r[20])
     mv = (r[21], r[22], r[23])
-    e0, e1, e2 = _jexp((h * lv[0], h * lv[1], h * lv[2]), lv, zero3)
+    e0, e1, e2 = _jexp((h * lv[0], h * lv[1], h * lv[2]), lv, _ZERO3, second)
     qk = (r[0], r[1], r[2], r[3])
-    A0, A1, A2 = _qmul(qk, e0), _qmul(qk, e1), _qmul(qk, e2)
-    e0, e1, e2 = _jexp((h * mv[0], h * mv[1], h * mv[2]), mv, zero3)
+    A0, A1, A2 = _qmul(qk, e0), _qmul(qk, e1), _ZERO4
+    if second:
+        A2 = _qmul(qk, e2)
+    e0, e1, e2 = _jexp((h * mv[0], h * mv[1], h * mv[2]), mv, _ZERO3, second)
     ak = (r[8], r[9], r[10], r[11])
-    B0, B1, B2 = _qmul(ak, e0), _qmul(ak, e1), _qmul(ak, e2)
-    X0, X1, X2 = _jmul(_qconj(A0), _qconj(A1), _qconj(A2), B0, B1, B2)
-    W0, W1, W2 = _jlog(X0, X1, X2)
+    B0, B1, B2 = _qmul(ak, e0), _qmul(ak, e1), _ZERO4
+    if second:
+        B2 = _qmul(ak, e2)
+    X0, X1, X2 = _jmul(_qconj(A0), _qconj(A1), _qconj(A2), B0, B1, B2, second)
+    W0, W1, W2 = _jlog(X0, X1, X2, second)
     u1 = 2.0 - 4.0 * h
     u2 = -4.0
     V0 = (u * W0[0], u * W0[1], u * W0[2])
@@ -625,8 +635,8 @@ def _squad_one(buf, row, xi, out, i, deriv):
         u2 * W0[1] + 2.0 * u1 * W1[1] + u * W2[1],
         u2 * W0[2] + 2.0 * u1 * W1[2] + u * W2[2],
     )
-    e0, e1, e2 = _jexp(V0, V1, V2)
-    S0, S1, S2 = _jmul(A0, A1, A2, e0, e1, e2)
+    e0, e1, e2 = _jexp(V0, V1, V2, second)
+    S0, S1, S2 = _jmul(A0, A1, A2, e0, e1, e2, second)
     _write_rates(out, i, S0, S1, S2, deriv, 1.0 / dt if deriv == 1 else 1.0 / (dt * dt))
 
 
@@ -973,7 +983,7 @@ def spline_curve(times, grid, q, coef, x, out, deriv, extrapolate):
             3.0 * coef[k, 2, 1] * tau + coef[k, 1, 1],
             3.0 * coef[k, 2, 2] * tau + coef[k, 1, 2],
         )
-        e0, e1, e2 = _jexp((v0, v1, v2), d1, d2)
+        e0, e1, e2 = _jexp((v0, v1, v2), d1, d2, deriv == 2)
         _write_rates(out, i, e0, e1, e2, deriv, 1.0)
     return bad
 
