@@ -388,6 +388,21 @@ def test_bad_colmap_model_through_the_command_line(tmp_path, capsys, monkeypatch
     assert not Path("out.tum").exists() and (model / "images.txt").read_text() == images
 
 
+def test_bad_colmap_timestamps_sidecar_through_the_command_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    model = tmp_path / "sparse"
+    model.mkdir()
+    (model / "cameras.txt").write_text("1 SIMPLE_PINHOLE 640 480 500 320 240\n")
+    (model / "images.txt").write_text("1 1 0 0 0 0 0 0 1 a.png\n\n2 1 0 0 0 1 0 0 1 b.png\n\n")
+    (model / "points3D.txt").write_text("")
+    sidecar = "# TIMESTAMP IMAGE_NAME\n0.25 a.png\n0.2x b.png\n"
+    (model / "posekit_timestamps.txt").write_text(sidecar)
+    code, _, err = run_main(["convert", "sparse", "out.tum"], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert "posekit_timestamps.txt:3: '0.2x' is not a number" in err
+    assert not Path("out.tum").exists() and (model / "posekit_timestamps.txt").read_text() == sidecar
+
+
 def test_print_json_converts_numpy_and_non_finite(capsys):
     from posekit.cli._common import print_json
 

@@ -130,3 +130,68 @@ def test_not_a_model_folder(tmp_path):
         read_trajectory(tmp_path / "empty")
     with pytest.raises(PosekitError, match="no such COLMAP model folder"):
         read_trajectory(tmp_path / "nope", format="colmap")
+
+
+# ---------------------------------------------------------------------------------------------- timestamps sidecar
+def _named(rng: np.random.Generator, names: list[str]) -> Trajectory:
+    n = len(names)
+    t = 0.000931439 + np.cumsum(rng.uniform(0.025, 0.04, n))  # real, jittered camera times
+    return Trajectory(t, Pose(Q.random(n, rng), rng.normal(size=(n, 3))), names=names)
+
+
+@pytest.mark.parametrize("binary", [False, True])
+def test_timestamps_the_names_do_not_carry_survive_exactly(tmp_path, binary):
+    rng = np.random.default_rng(40)
+    traj = _named(rng, [f"images/{k:06d}.png" for k in range(7)])  # the names give 0, 1, 2, ...
+    folder = tmp_path / "m"
+    write_trajectory(folder / "images.bin" if binary else folder, traj)
+    assert (folder / "posekit_timestamps.txt").is_file()
+    back = read_trajectory(folder)
+    np.testing.assert_array_equal(back.timestamps, traj.timestamps)
+    assert back.names == traj.names
+    assert Q.angle_between(back.quats, traj.quats).max() < 1e-12
+    np.testing.assert_allclose(back.positions, traj.positions, atol=1e-12)
+    # pycolmap reads the model as it is (the file is not part of COLMAP's format)
+    assert pycolmap.Reconstruction(str(folder)).num_images() == 7
+
+
+def test_names_out_of_time_order_come_back_in_time_order(tmp_path):
+    rng = np.random.default_rng(41)
+    traj = _named(rng, ["c.png", "a.png", "b.png", "d.png"])
+    write_trajectory(tmp_path / "m", traj)
+    back = read_trajectory(tmp_path / "m")
+    np.testing.assert_array_equal(back.timestamps, traj.timestamps)
+    assert back.names == traj.names
+    assert back.world_from_cam.allclose(traj.world_from_cam, atol=1e-12)
+
+
+def test_no_sidecar_when_the_names_carry_the_times_and_a_stale_one_is_removed(tmp_path):
+    rng = np.random.default_rng(42)
+    folder = tmp_path / "m"
+    write_trajectory(folder, _named(rng, [f"{k:06d}.png" for k in range(5)]))
+    assert (folder / "posekit_timestamps.txt").is_file()
+    names = [f"{k:06d}.png" for k in range(5)]
+    frames = Trajectory(np.arange(5.0), Pose(Q.random(5, rng), np.zeros((5, 3))), names=names)
+    write_trajectory(folder, frames)
+    assert not (folder / "posekit_timestamps.txt").exists()
+    np.testing.assert_array_equal(read_trajectory(folder).timestamps, np.arange(5.0))
+
+
+@pytest.mark.parametrize(
+    ("sidecar", "match"),
+    [
+        ("# h\n0.5 a.png\nsoon b.png\n", r"posekit_timestamps\.txt:3: 'soon' is not a number"),
+        ("0.5 a.png\n0.7\n", r"posekit_timestamps\.txt:2: expected 'TIMESTAMP IMAGE_NAME'"),
+        ("0.5 a.png\n", r"posekit_timestamps\.txt: no timestamp for image 'b\.png' \(1 of 2"),
+        ("0.5 a.png\n0.5 b.png\n", r"timestamps\.txt:2: image 'b\.png' has the same timestamp 0\.5 as 'a\.png'"),
+        ("0.5 a.png\n0.6 a.png\n", r"posekit_timestamps\.txt:2: image 'a\.png' again \(first on line 1\)"),
+        ("nan a.png\n0.6 b.png\n", r"posekit_timestamps\.txt:1: timestamp 'nan' is not finite"),
+    ],
+)
+def test_malformed_sidecar(tmp_path, sidecar, match):
+    folder = tmp_path / "m"
+    _text_model(folder, "1 1 0 0 0 0 0 0 1 a.png\n\n2 1 0 0 0 0 0 0 1 b.png\n\n")
+    (folder / "posekit_timestamps.txt").write_text(sidecar)
+    with pytest.raises(PosekitError, match=match):
+        read_trajectory(folder)
+    assert (folder / "posekit_timestamps.txt").read_text() == sidecar

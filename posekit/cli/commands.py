@@ -198,6 +198,7 @@ def convert(inp: str, out: str, from_fmt: str | None, to_fmt: str | None, quiet:
       .kitti     KITTI 3x4 [R|c] rows (+ <stem>.times.txt or times.txt)
       .csv       EuRoC #timestamp [ns], p_x, p_y, p_z, q_w, q_x, q_y, q_z
       folder     COLMAP sparse model (text; binary for images.bin), cam_from_world
+                 (+ posekit_timestamps.txt when the image names do not carry the times)
       .json      posekit JSON (lossless: covariance, names, extras)
     \b
     Example:

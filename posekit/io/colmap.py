@@ -9,6 +9,11 @@ posekit inverts it to ``world_from_cam`` here, at the edge. Only images with a p
   point is seconds, an integer of 16 or more digits is nanoseconds (ROS / EuRoC style, ``t = ns · 1e-9``), a
   shorter integer is used as it is (a frame number). Otherwise the timestamps are the index ``0, 1, 2, ...``.
 * Names go to ``Trajectory.names``.
+* COLMAP has no timestamps. When the names do not carry a trajectory's timestamps (names from estimation, say
+  ``images/000012.png`` at t = 0.4 s), :func:`write_colmap` adds ``posekit_timestamps.txt`` to the model folder:
+  a ``# TIMESTAMP IMAGE_NAME`` header, then one line per image, the time (shortest repr, lossless) and the name.
+  COLMAP and pycolmap ignore the file; :func:`read_colmap` takes the timestamps from it when it is there (every
+  posed image must have a line; images are then in time order) and from the names otherwise.
 * Checks: for a text model, ``images.txt`` is scanned first so that a malformed line or a quaternion whose norm
   is off 1 by more than the tolerance is an error naming the file and the line; for a binary model the error
   names the image. Within the tolerance quaternions are normalised.
@@ -35,11 +40,12 @@ from .. import quat as Q
 from ..errors import PosekitError
 from ..pose import Pose
 from ..trajectory import Trajectory
-from ._common import QUAT_NORM_TOL, check_unit_quats, read_text
+from ._common import QUAT_NORM_TOL, check_unit_quats, data_lines, read_text
 
-__all__ = ["read_colmap", "write_colmap", "model_folder", "timestamps_from_names"]
+__all__ = ["read_colmap", "write_colmap", "model_folder", "timestamps_from_names", "TIMES_FILE"]
 
 MODEL_FILES = ("cameras", "images", "points3D", "rigs", "frames")
+TIMES_FILE = "posekit_timestamps.txt"
 _NUM = re.compile(r"\d+(?:\.\d+)?")
 
 
@@ -164,7 +170,51 @@ def read_colmap(path: str | os.PathLike[str]) -> Trajectory:
     if dup:
         raise PosekitError(f"{folder}: duplicate image name {dup[0]!r}")
     cam_from_world = Pose(q, trans)
-    return Trajectory.from_cam_from_world(timestamps_from_names(names), cam_from_world, names=names)
+    if (folder / TIMES_FILE).is_file():
+        t, order = _sidecar_times(folder / TIMES_FILE, names)
+        cam_from_world = cam_from_world[order]
+        names = [names[k] for k in order]
+    else:
+        t = timestamps_from_names(names)
+    return Trajectory.from_cam_from_world(t, cam_from_world, names=names)
+
+
+def _sidecar_times(path: Path, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Timestamps of ``names`` from ``posekit_timestamps.txt`` and the order that sorts them by time."""
+    table: dict[str, tuple[float, int]] = {}
+    for lineno, line in data_lines(read_text(path)):
+        parts = line.strip().split(maxsplit=1)
+        if len(parts) != 2:
+            raise PosekitError(f"{path}:{lineno}: expected 'TIMESTAMP IMAGE_NAME', got {line.strip()!r}")
+        try:
+            value = float(parts[0])
+        except ValueError:
+            raise PosekitError(
+                f"{path}:{lineno}: {parts[0]!r} is not a number (expected TIMESTAMP IMAGE_NAME)"
+            ) from None
+        if not np.isfinite(value):
+            raise PosekitError(f"{path}:{lineno}: timestamp {parts[0]!r} is not finite")
+        name = parts[1].strip()
+        if name in table:
+            raise PosekitError(f"{path}:{lineno}: image {name!r} again (first on line {table[name][1]})")
+        table[name] = (value, lineno)
+    missing = [n for n in names if n not in table]
+    if missing:
+        raise PosekitError(
+            f"{path}: no timestamp for image {missing[0]!r} ({len(missing)} of {len(names)} posed images have none; "
+            f"delete the file to take the timestamps from the image names)"
+        )
+    t = np.array([table[n][0] for n in names], dtype=np.float64)
+    order = np.argsort(t, kind="stable")
+    t_sorted = t[order]
+    same = np.flatnonzero(np.diff(t_sorted) <= 0)
+    if same.size:
+        a, b = names[order[same[0]]], names[order[same[0] + 1]]
+        raise PosekitError(
+            f"{path}:{table[b][1]}: image {b!r} has the same timestamp {float(t_sorted[same[0] + 1])!r} as {a!r} "
+            f"(line {table[a][1]}); timestamps must differ"
+        )
+    return t_sorted, order
 
 
 def _names_for(trajectory: Trajectory) -> list[str]:
@@ -178,6 +228,21 @@ def _names_for(trajectory: Trajectory) -> list[str]:
     return [f"{i:06d}.png" for i in range(len(t))]
 
 
+def _sidecar_text(timestamps: np.ndarray, names: list[str]) -> str | None:
+    """The ``posekit_timestamps.txt`` text, or None when the reader gets the same timestamps and order from the
+    names alone."""
+    in_name_order = all(a < b for a, b in zip(names, names[1:], strict=False))
+    if in_name_order and np.array_equal(timestamps_from_names(names), timestamps):
+        return None
+    if any(n != n.strip() or "\n" in n for n in names):
+        raise PosekitError(
+            "trajectory.names: a COLMAP image name cannot start or end with whitespace or hold a newline"
+        )
+    lines = ["# posekit: image timestamps in seconds (COLMAP has none); TIMESTAMP IMAGE_NAME"]
+    lines += [f"{float(v)!r} {n}" for v, n in zip(timestamps.tolist(), names, strict=True)]
+    return "\n".join(lines) + "\n"
+
+
 def write_colmap(path: str | os.PathLike[str], trajectory: Trajectory, binary: bool | None = None) -> None:
     """Write a COLMAP model (one SIMPLE_PINHOLE camera, one image per pose); see the module docstring."""
     import pycolmap
@@ -189,13 +254,14 @@ def write_colmap(path: str | os.PathLike[str], trajectory: Trajectory, binary: b
         raise PosekitError(f"{folder}: parent folder {parent} does not exist")
     if folder.exists() and not folder.is_dir():
         raise PosekitError(f"{folder}: exists and is not a folder (a COLMAP model is a folder)")
+    names = _names_for(trajectory)
     rec = pycolmap.Reconstruction()
     cam = pycolmap.Camera.create_from_model_id(1, pycolmap.CameraModelId.SIMPLE_PINHOLE, 500.0, 640, 480)
     rec.add_camera_with_trivial_rig(cam)
     cfw = trajectory.cam_from_world
     xyzw = Q.to_xyzw(Q.canonical(cfw.quat))
     trans = cfw.translation
-    for k, name in enumerate(_names_for(trajectory)):
+    for k, name in enumerate(names):
         image = pycolmap.Image(name=name, camera_id=1, image_id=k + 1)
         rigid = pycolmap.Rigid3d(pycolmap.Rotation3d(xyzw[k]), trans[k])
         rec.add_image_with_trivial_frame(image, rigid)
@@ -205,12 +271,18 @@ def write_colmap(path: str | os.PathLike[str], trajectory: Trajectory, binary: b
             rec.write_binary(str(tmp))
         else:
             rec.write_text(str(tmp))
+        sidecar = _sidecar_text(trajectory.timestamps, names)
+        if sidecar is not None:
+            (tmp / TIMES_FILE).write_text(sidecar, encoding="utf-8")
         folder.mkdir(exist_ok=True)
         other = ".txt" if binary else ".bin"
         for f in sorted(tmp.iterdir()):
             os.replace(f, folder / f.name)
             stale = folder / (f.stem + other)
-            if stale.exists():  # a model of the other kind would be read instead of (or with) this one
+            # a model of the other kind would be read instead of (or with) this one
+            if f.stem in MODEL_FILES and stale.exists():
                 stale.unlink()
+        if sidecar is None and (folder / TIMES_FILE).exists():  # a stale one would be read instead of the names
+            (folder / TIMES_FILE).unlink()
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
