@@ -69,6 +69,7 @@ def test_posekit_written_model_is_read_by_pycolmap(tmp_path, target):
     assert cam.model == pycolmap.CameraModelId.SIMPLE_PINHOLE
     back = read_trajectory(path)
     np.testing.assert_allclose(back.timestamps, t, atol=1e-9)  # timestamps survive through the image names
+    assert not (folder / "posekit_timestamps.txt").exists()  # to the nanosecond the names print: no sidecar
     assert Q.angle_between(back.quats, traj.quats).max() < 1e-12
 
 

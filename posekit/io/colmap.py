@@ -46,6 +46,7 @@ __all__ = ["read_colmap", "write_colmap", "model_folder", "timestamps_from_names
 
 MODEL_FILES = ("cameras", "images", "points3D", "rigs", "frames")
 TIMES_FILE = "posekit_timestamps.txt"
+_NAME_TIME_TOL = 5.000001e-10  # seconds: half the last digit of a name's nine decimals
 _NUM = re.compile(r"\d+(?:\.\d+)?")
 
 
@@ -229,10 +230,10 @@ def _names_for(trajectory: Trajectory) -> list[str]:
 
 
 def _sidecar_text(timestamps: np.ndarray, names: list[str]) -> str | None:
-    """The ``posekit_timestamps.txt`` text, or None when the reader gets the same timestamps and order from the
-    names alone."""
+    """The ``posekit_timestamps.txt`` text, or None when the reader gets the same order, and the same timestamps
+    to the nanosecond the names print (``"%020.9f.png"``), from the names alone."""
     in_name_order = all(a < b for a, b in zip(names, names[1:], strict=False))
-    if in_name_order and np.array_equal(timestamps_from_names(names), timestamps):
+    if in_name_order and np.all(np.abs(timestamps_from_names(names) - timestamps) <= _NAME_TIME_TOL):
         return None
     if any(n != n.strip() or "\n" in n for n in names):
         raise PosekitError(
