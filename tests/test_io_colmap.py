@@ -196,3 +196,12 @@ def test_malformed_sidecar(tmp_path, sidecar, match):
     with pytest.raises(PosekitError, match=match):
         read_trajectory(folder)
     assert (folder / "posekit_timestamps.txt").read_text() == sidecar
+
+
+def test_names_the_timestamps_file_cannot_hold_are_refused_before_writing(tmp_path):
+    rng = np.random.default_rng(43)
+    traj = _named(rng, [" a.png", "b.png"])
+    with pytest.raises(PosekitError, match="cannot start or end with whitespace"):
+        write_trajectory(tmp_path / "m", traj)
+    assert not (tmp_path / "m").exists()
+    assert [p.name for p in tmp_path.iterdir()] == []

@@ -256,6 +256,7 @@ def write_colmap(path: str | os.PathLike[str], trajectory: Trajectory, binary: b
     if folder.exists() and not folder.is_dir():
         raise PosekitError(f"{folder}: exists and is not a folder (a COLMAP model is a folder)")
     names = _names_for(trajectory)
+    sidecar = _sidecar_text(trajectory.timestamps, names)
     rec = pycolmap.Reconstruction()
     cam = pycolmap.Camera.create_from_model_id(1, pycolmap.CameraModelId.SIMPLE_PINHOLE, 500.0, 640, 480)
     rec.add_camera_with_trivial_rig(cam)
@@ -272,7 +273,6 @@ def write_colmap(path: str | os.PathLike[str], trajectory: Trajectory, binary: b
             rec.write_binary(str(tmp))
         else:
             rec.write_text(str(tmp))
-        sidecar = _sidecar_text(trajectory.timestamps, names)
         if sidecar is not None:
             (tmp / TIMES_FILE).write_text(sidecar, encoding="utf-8")
         folder.mkdir(exist_ok=True)
