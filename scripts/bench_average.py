@@ -29,6 +29,7 @@ from _bench import machine, median_time, table  # noqa: E402
 
 from posekit import quat as Q  # noqa: E402
 from posekit.average import METHODS, average_rotations, rotation_graph  # noqa: E402
+from posekit.synth import random_view_graph  # noqa: E402
 
 DEG = np.pi / 180
 
@@ -48,22 +49,6 @@ def _data(rng: np.random.Generator, n: int, outliers: float) -> np.ndarray:
     if k:
         q[:k] = Q.multiply(c, Q.from_axis_angle(rng.normal(size=(k, 3)), np.full(k, np.pi / 2)))
     return q * rng.choice([-1.0, 1.0], size=(n, 1))
-
-
-def _graph(rng: np.random.Generator, n: int = 200, m: int = 1000):
-    perm = rng.permutation(n)
-    pairs = {tuple(sorted((int(perm[k]), int(perm[rng.integers(0, k)])))) for k in range(1, n)}
-    while len(pairs) < m:
-        a, b = (int(x) for x in rng.integers(0, n, 2))
-        if a != b:
-            pairs.add((min(a, b), max(a, b)))
-    e = np.array(sorted(pairs))
-    R = Q.random(n, rng)
-    rel = Q.multiply(R[e[:, 1]], Q.conjugate(R[e[:, 0]]))
-    rel = Q.multiply(Q.from_rotvec(rng.normal(scale=2 * DEG / np.sqrt(3), size=(m, 3))), rel)
-    out = rng.random(m) < 0.1
-    rel[out] = Q.random(int(out.sum()), rng)
-    return e, rel, R
 
 
 def main(argv: list[str] | None = None) -> str:
@@ -127,13 +112,12 @@ def main(argv: list[str] | None = None) -> str:
         rows.append([label, m, _ms(t), _x(t, floor), _x(t, times["markley"]), _x(t, t_col), _x(t, t_kor)])
 
     # view graph
-    e, rel, R = _graph(rng)
+    g = random_view_graph(200, 1000, noise_deg=2.0, outlier_fraction=0.1, rng=rng)
+    e, rel = g.edges, g.relative_quats
     t_graph = median_time(lambda: rotation_graph(e, rel), rep)
     res = rotation_graph(e, rel)
-    Gal = average_rotations(Q.multiply(Q.conjugate(R), res.cam_from_ref), method="median")
-    err = Q.angle_between(Q.multiply(R, Gal), res.cam_from_ref) / DEG
-    Gc = average_rotations(Q.multiply(Q.conjugate(R), res.chordal_init), method="median")
-    err_c = Q.angle_between(Q.multiply(R, Gc), res.chordal_init) / DEG
+    err = g.errors(res.cam_from_ref) / DEG
+    err_c = g.errors(res.chordal_init) / DEG
     graph = table(
         ["case", "ms", "IRLS iterations", "converged", "median error (deg)", "chordal-only median error (deg)"],
         [

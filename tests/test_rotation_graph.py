@@ -9,41 +9,18 @@ from hypothesis import strategies as st
 
 from posekit import average as A
 from posekit import quat as Q
-from posekit.average import RotationGraphResult, average_rotations, rotation_graph
+from posekit.average import RotationGraphResult, rotation_graph
 from posekit.errors import PosekitError
+from posekit.synth import aligned_rotation_errors, random_view_graph
 
 DEG = np.pi / 180
 
 
 def make_graph(rng, n=200, m=1000, noise_deg=0.0, outlier_frac=0.0):
-    """A connected random graph: a random spanning tree plus random extra edges, random directions.
-
-    ``R`` (N, 4) are ``cam_i_from_world``; edge (i, j) carries ``R_j R_i⁻¹`` perturbed on the left by a rotation
-    vector ~ N(0, σ² I) with σ = noise_deg/√3 (RMS noise angle noise_deg); a fraction of edges is replaced by
-    uniformly random rotations. Returns edges, relative quats, R, outlier mask.
-    """
-    perm = rng.permutation(n)
-    pairs = {tuple(sorted((int(perm[k]), int(perm[rng.integers(0, k)])))) for k in range(1, n)}
-    while len(pairs) < m:
-        a, b = (int(x) for x in rng.integers(0, n, 2))
-        if a != b:
-            pairs.add((min(a, b), max(a, b)))
-    e = np.array(sorted(pairs))[rng.permutation(m)]
-    flip = rng.random(m) < 0.5
-    e[flip] = e[flip][:, ::-1]
-    R = Q.random(n, rng)
-    rel = Q.multiply(R[e[:, 1]], Q.conjugate(R[e[:, 0]]))
-    if noise_deg:
-        rel = Q.multiply(Q.from_rotvec(rng.normal(scale=noise_deg * DEG / np.sqrt(3), size=(m, 3))), rel)
-    out = rng.random(m) < outlier_frac
-    rel[out] = Q.random(int(out.sum()), rng)
-    return e, rel * rng.choice([-1.0, 1.0], size=(m, 1)), R, out
-
-
-def aligned_errors(est, R):
-    """Angles (rad) between est_i and R_i G after the best global alignment G (est_i ≈ R_i G, G = R_0⁻¹)."""
-    G = average_rotations(Q.multiply(Q.conjugate(R), est), method="median")
-    return Q.angle_between(Q.multiply(R, G), est)
+    """:func:`posekit.synth.random_view_graph` as a tuple: edges, relative quats, R (``cam_i_from_world``),
+    outlier mask."""
+    g = random_view_graph(n, m, noise_deg, outlier_frac, rng)
+    return g.edges, g.relative_quats, g.cam_from_world, g.outliers
 
 
 def test_noisy_graph_with_outliers_200_nodes_1000_edges():
@@ -54,10 +31,10 @@ def test_noisy_graph_with_outliers_200_nodes_1000_edges():
     assert res.cam_from_ref.shape == (200, 4) and res.chordal_init.shape == (200, 4)
     assert res.residuals_rad.shape == (1000,) and res.inlier_mask.dtype == bool
     assert res.converged and 1 <= res.iterations <= 200
-    err = aligned_errors(res.cam_from_ref, R)
+    err = aligned_rotation_errors(res.cam_from_ref, R)
     assert np.median(err) < 1.0 * DEG, np.median(err) / DEG
     # the robust refinement beats the (outlier-sensitive) chordal initialisation
-    assert np.median(err) < np.median(aligned_errors(res.chordal_init, R))
+    assert np.median(err) < np.median(aligned_rotation_errors(res.chordal_init, R))
     # outlier edges are found
     assert np.mean(res.inlier_mask == ~out) > 0.95
     # node 0 is the reference; outputs are canonical unit quaternions
@@ -150,7 +127,7 @@ def test_weights_zero_edge_is_ignored_and_huber_loss():
     assert np.max(Q.angle_between(a.cam_from_ref, b.cam_from_ref)) < 1e-8
     assert not a.inlier_mask[5]
     h = rotation_graph(e, rel, loss="huber", scale=2 * DEG)
-    assert h.converged and np.median(aligned_errors(h.cam_from_ref, R)) < 1 * DEG
+    assert h.converged and np.median(aligned_rotation_errors(h.cam_from_ref, R)) < 1 * DEG
 
 
 def test_non_convergence_is_reported():
@@ -202,3 +179,77 @@ def test_errors():
         rotation_graph(e, rel, scale=0.0)
     with pytest.raises(PosekitError, match=r"max_iter: expected a positive integer"):
         rotation_graph(e, rel, max_iter=0)
+
+
+# ---------------------------------------------------------------------------------------------- the generator
+def _connected(n: int, edges: np.ndarray) -> bool:
+    parent = list(range(n))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for i, j in edges:
+        parent[find(int(i))] = find(int(j))
+    return len({find(k) for k in range(n)}) == 1
+
+
+def test_random_view_graph_noise_free_is_exact_and_connected():
+    rng = np.random.default_rng(60)
+    g = random_view_graph(40, 120, rng=rng)
+    assert g.edges.shape == (120, 2) and g.relative_quats.shape == (120, 4) and g.cam_from_world.shape == (40, 4)
+    assert len({tuple(sorted(e)) for e in g.edges.tolist()}) == 120 and (g.edges[:, 0] != g.edges[:, 1]).all()
+    assert _connected(40, g.edges) and not g.outliers.any()
+    R = g.cam_from_world
+    expected = Q.multiply(R[g.edges[:, 1]], Q.conjugate(R[g.edges[:, 0]]))
+    assert Q.angle_between(g.relative_quats, expected).max() < 1e-12
+    assert (g.relative_quats[:, 0] < 0).any() and (g.relative_quats[:, 0] > 0).any()  # random signs
+    # the smallest graph: a spanning tree
+    tree = random_view_graph(10, 9, rng=rng)
+    assert _connected(10, tree.edges)
+
+
+def test_random_view_graph_noise_and_outliers_are_as_asked():
+    rng = np.random.default_rng(61)
+    g = random_view_graph(300, 3000, noise_deg=2.0, outlier_fraction=0.2, rng=rng)
+    R = g.cam_from_world
+    ang = Q.angle_between(g.relative_quats, Q.multiply(R[g.edges[:, 1]], Q.conjugate(R[g.edges[:, 0]])))
+    assert abs(g.outliers.mean() - 0.2) < 0.03
+    rms = np.sqrt(np.mean(ang[~g.outliers] ** 2)) / DEG
+    assert 1.9 < rms < 2.1
+    assert np.median(ang[g.outliers]) > 60 * DEG  # uniformly random rotations
+
+
+def test_aligned_rotation_errors_ignore_the_global_rotation_and_a_few_bad_nodes():
+    rng = np.random.default_rng(62)
+    g = random_view_graph(50, 150, rng=rng)
+    G = Q.random((), rng)
+    est = Q.multiply(g.cam_from_world, G) * rng.choice([-1.0, 1.0], size=(50, 1))
+    assert g.errors(est).max() < 1e-12
+    bad = est.copy()
+    bad[:5] = Q.multiply(bad[:5], Q.from_axis_angle(np.array([0.0, 0.0, 1.0]), np.deg2rad(30.0)))
+    err = aligned_rotation_errors(bad, g.cam_from_world)
+    np.testing.assert_allclose(err[:5], np.deg2rad(30.0), atol=1e-9)
+    assert err[5:].max() < 1e-9
+    with pytest.raises(PosekitError, match=r"expected two \(N, 4\) arrays of one shape, got \(50, 4\) and \(49, 4\)"):
+        aligned_rotation_errors(est, g.cam_from_world[:49])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"n_nodes": 1, "n_edges": 1}, r"n_nodes: expected an integer >= 2, got 1"),
+        ({"n_nodes": 10, "n_edges": 8}, r"n_edges: a connected graph of 10 nodes has 9 to 45 edges, got 8"),
+        ({"n_nodes": 10, "n_edges": 46}, r"has 9 to 45 edges, got 46"),
+        ({"n_nodes": 10.0, "n_edges": 20}, r"n_nodes: expected an integer"),
+        ({"noise_deg": -1.0}, r"noise_deg: expected a finite number >= 0, got -1\.0"),
+        ({"outlier_fraction": 1.5}, r"outlier_fraction: expected a number in \[0, 1\], got 1\.5"),
+        ({"outlier_fraction": "0.1"}, r"outlier_fraction: expected a number in \[0, 1\], got '0\.1'"),
+        ({"noise_deg": float("nan")}, r"noise_deg: expected a finite number >= 0, got nan"),
+    ],
+)
+def test_random_view_graph_bad_arguments(kwargs, match):
+    with pytest.raises(PosekitError, match=match):
+        random_view_graph(**kwargs)
