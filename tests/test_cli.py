@@ -13,33 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import REPO, run_main, run_posekit
 from click.testing import CliRunner
 
 from posekit import quat as Q
-from posekit.cli import _COMMANDS, cli, main
+from posekit.cli import _COMMANDS, cli
 from posekit.errors import PosekitError
 from posekit.io import read_trajectory, write_trajectory
 from posekit.pose import Pose
 from posekit.trajectory import Trajectory
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def run_posekit(*args: str, cwd: Path, stdin: str | None = None) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.run(
-        [sys.executable, "-m", "posekit", *args], cwd=cwd, env=env, input=stdin, capture_output=True, text=True,
-        timeout=120,
-    )
-
-
-def run_main(argv: list[str], capsys) -> tuple[int, str, str]:
-    """In-process ``posekit`` (same exit path as the console script)."""
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-        raise SystemExit(0)
-    out, err = capsys.readouterr()
-    return int(exc.value.code or 0), out, err
 
 
 def make_pair(folder: Path, seed: int = 41, n: int = 30) -> tuple[Path, Path]:

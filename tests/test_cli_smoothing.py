@@ -6,37 +6,19 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import run_main, run_posekit
 from click.testing import CliRunner
 
 from posekit import quat as Q
-from posekit.cli import cli, main
+from posekit.cli import cli
 from posekit.io import read_trajectory, write_trajectory
 from posekit.pose import Pose
 from posekit.trajectory import Trajectory
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def run_posekit(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.run([sys.executable, "-m", "posekit", *args], cwd=cwd, env=env, capture_output=True, text=True,
-                          timeout=timeout)
-
-
-def run_main(argv: list[str], capsys) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-        raise SystemExit(0)
-    out, err = capsys.readouterr()
-    return int(exc.value.code or 0), out, err
 
 
 def _truth(n: int, seed: int) -> Trajectory:
@@ -166,9 +148,7 @@ def test_smooth_static_camera_json_has_null_strength(tmp_path: Path, capsys) -> 
 
 def test_smooth_reads_stdin_and_writes_stdout(noisy_files, tmp_path: Path) -> None:
     noisy_path, _, truth = noisy_files
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    res = subprocess.run([sys.executable, "-m", "posekit", "smooth", "-", "-o", "-", "--quiet"], cwd=tmp_path,
-                         env=env, input=noisy_path.read_text(), capture_output=True, text=True, timeout=120)
+    res = run_posekit("smooth", "-", "-o", "-", "--quiet", cwd=tmp_path, stdin=noisy_path.read_text())
     assert res.returncode == 0, res.stderr
     (tmp_path / "piped.tum").write_text(res.stdout)
     assert _rms_deg(read_trajectory(tmp_path / "piped.tum"), truth) < 0.3
