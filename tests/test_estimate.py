@@ -380,3 +380,25 @@ def test_progress_protocol_errors(board_scene):
         from_scene(board_scene, progress=3)
     with pytest.raises(PosekitError, match=r"spec_or_path: expected a SceneSpec, a path or a dict, got int"):
         render_scene(5, "/nonexistent/never")
+
+
+def test_features_frames_off_the_main_graph_are_reported_by_name(room_scene, tmp_path):
+    import cv2
+
+    scene_dir = tmp_path / "room"
+    shutil.copytree(room_scene, scene_dir)
+    scene = read_scene(scene_dir)
+    blank = np.full((240, 320), 128, np.uint8)
+    for k in (6, 7, 8, 9):  # no features there, and a gap wider than the matching window (3): two pieces
+        cv2.imwrite(str(scene_dir / scene.frames[k].file), blank)
+    r = from_scene(scene_dir, method="features", window=3, cross_check=False)
+    names = [f.file for f in scene.frames]
+    for k in (6, 7, 8, 9):
+        assert r.failures[names[k]].startswith("too few features"), r.failures
+    # two pieces of six frames (0-5 and 10-15): the tie goes to the one with the earliest frame
+    kept = [n for n in names if n not in r.failures]
+    assert kept == names[:6]
+    for k in range(10, 16):
+        assert r.failures[names[k]] == f"not connected to the view graph of {names[0]}"
+    assert r.trajectory.names == kept
+    assert not r.frames[12].ok and r.frames[2].ok

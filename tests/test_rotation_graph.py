@@ -183,17 +183,7 @@ def test_errors():
 
 # ---------------------------------------------------------------------------------------------- the generator
 def _connected(n: int, edges: np.ndarray) -> bool:
-    parent = list(range(n))
-
-    def find(a: int) -> int:
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    for i, j in edges:
-        parent[find(int(i))] = find(int(j))
-    return len({find(k) for k in range(n)}) == 1
+    return len(A._components(n, edges[:, 0], edges[:, 1])) == 1
 
 
 def test_random_view_graph_noise_free_is_exact_and_connected():

@@ -224,27 +224,11 @@ def _detector(kind: str, n: int) -> tuple[Any, int]:
     raise PosekitError(f"options: detector expects 'sift' or 'orb', got {kind!r}")
 
 
-def _components(n: int, edges: list[tuple[int, int]]) -> np.ndarray:
-    parent = list(range(n))
-
-    def find(a: int) -> int:
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    for i, j in edges:
-        ri, rj = find(i), find(j)
-        if ri != rj:
-            parent[max(ri, rj)] = min(ri, rj)
-    return np.array([find(i) for i in range(n)])
-
-
 def estimate_features(scene: Any, wrap: Any, options: dict[str, Any]) -> EstimateResult:
     """The features method of :func:`posekit.estimate.from_scene` (see the module docstring)."""
     import cv2
 
-    from ..average import rotation_graph
+    from ..average import _components, rotation_graph
     from ..errors import PosekitError
     from ..pose import Pose
     from ..trajectory import Trajectory
@@ -363,14 +347,11 @@ def estimate_features(scene: Any, wrap: Any, options: dict[str, Any]) -> Estimat
             if diff > opt["disagreement_deg"]:
                 disagreements[f"{frames[e[0]].name} -> {frames[e[1]].name}"] = {"rotation_deg": diff}
     failures: dict[str, str] = {}
-    comp = _components(n, edges)
+    ed = np.array(edges, dtype=np.int64).reshape(-1, 2)
     has_edge = np.zeros(n, bool)
-    for i, j in edges:
-        has_edge[i] = has_edge[j] = True
-    if has_edge.any():
-        sizes = {c: int(np.sum((comp == c) & has_edge)) for c in set(comp[has_edge].tolist())}
-        main = min(sizes, key=lambda c: (-sizes[c], c))
-        members = np.flatnonzero((comp == main) & has_edge)
+    has_edge[ed.ravel()] = True
+    if has_edge.any():  # the largest connected component (ties: the one with the earliest frame)
+        members = max((c for c in _components(n, ed[:, 0], ed[:, 1]) if c.size > 1), key=lambda c: (c.size, -c[0]))
     else:
         members = np.array([], dtype=int)
     member_set = set(members.tolist())
