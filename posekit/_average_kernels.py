@@ -27,6 +27,7 @@ import numpy as np
 from ._kernels import _MOREBITS, _T3P8, atan_poly
 
 _jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+_inl = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
 
 L2, L1, HUBER, CAUCHY = 0, 1, 2, 3
 
@@ -59,6 +60,66 @@ def half_angle(s, c, rs, rc):
     y0 = 0.5 * math.pi if big else (0.25 * math.pi if mid else 0.0)
     extra = _MOREBITS if big else (0.5 * _MOREBITS if mid else 0.0)
     return y0 + ((xr + xr * atan_poly(xr * xr)) + extra)
+
+
+_LN2_HI = 6.93147180369123816490e-01  # fdlibm's split of log(2)
+_LN2_LO = 1.90821492927058770002e-10
+# fdlibm's e_log.c: log(1 + f) = f − hfsq + s (hfsq + R(s²)), s = f / (2 + f), |s| ≤ 0.1716, R minimax, error
+# below 2^-58.45
+_LG1, _LG2, _LG3 = 6.666666666666735130e-01, 3.999999999940941908e-01, 2.857142874366239149e-01
+_LG4, _LG5, _LG6 = 2.222219843214978396e-01, 1.818357216161805012e-01, 1.531383769920937332e-01
+_LG7 = 1.479819860511658591e-01
+
+
+@_inl
+def log1p_pos(t):
+    """log(1 + t) for t ≥ 0 (inf for inf), within 2 ulp of math.log1p (tested), branch-free so that it
+    vectorises (a libm call in a loop keeps LLVM from vectorising it). y = 1 + t is scaled by exact powers of two
+    into [√½, √2] (selects, not a loop), then fdlibm's kernel gives log(1 + f), f = y − 1; for t < √2 − 1 no
+    scaling is needed and f = t keeps the full relative precision of a small t."""
+    y = 1.0 + t
+    e = 0.0
+    big = y >= 1.3407807929942597e154  # 2^512
+    y = y * 7.458340731200207e-155 if big else y
+    e += 512.0 if big else 0.0
+    big = y >= 1.157920892373162e77  # 2^256
+    y = y * 8.636168555094445e-78 if big else y
+    e += 256.0 if big else 0.0
+    big = y >= 3.402823669209385e38  # 2^128
+    y = y * 2.938735877055719e-39 if big else y
+    e += 128.0 if big else 0.0
+    big = y >= 1.8446744073709552e19  # 2^64
+    y = y * 5.421010862427522e-20 if big else y
+    e += 64.0 if big else 0.0
+    big = y >= 4294967296.0  # 2^32
+    y = y * 2.3283064365386963e-10 if big else y
+    e += 32.0 if big else 0.0
+    big = y >= 65536.0
+    y = y * 1.52587890625e-05 if big else y
+    e += 16.0 if big else 0.0
+    big = y >= 256.0
+    y = y * 0.00390625 if big else y
+    e += 8.0 if big else 0.0
+    big = y >= 16.0
+    y = y * 0.0625 if big else y
+    e += 4.0 if big else 0.0
+    big = y >= 4.0
+    y = y * 0.25 if big else y
+    e += 2.0 if big else 0.0
+    big = y >= 2.0
+    y = y * 0.5 if big else y
+    e += 1.0 if big else 0.0
+    big = y > 1.4142135623730951
+    y = y * 0.5 if big else y
+    e += 1.0 if big else 0.0
+    # y in [1/√2, √2] now, for every finite t; fdlibm's log kernel on f = y − 1 (for e = 0, f = t exactly)
+    f = t if e == 0.0 else y - 1.0
+    hfsq = 0.5 * f * f
+    s = f / (2.0 + f)
+    z = s * s
+    R = z * (_LG1 + z * (_LG2 + z * (_LG3 + z * (_LG4 + z * (_LG5 + z * (_LG6 + z * _LG7))))))
+    r = e * _LN2_HI - ((hfsq - (s * (hfsq + R) + e * _LN2_LO)) - f)
+    return r if t < math.inf else t
 
 
 @_vjit
@@ -239,7 +300,7 @@ def _make_rot_pass(code):
                 t2 = th * th / kk
                 psi = 1.0 / (1.0 + t2)
                 d2 = (1.0 - t2) * psi * psi
-                rho = 0.5 * kk * math.log1p(t2)
+                rho = 0.5 * kk * log1p_pos(t2)
             wp = wi * psi
             f += wi * rho
             gs = wp * ts

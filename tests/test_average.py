@@ -207,7 +207,7 @@ def _outlier_set(rng, sigma_deg, cluster, n_in=140, n_out=60):
 def test_thirty_percent_outliers_at_90_degrees(seed):
     rng = np.random.default_rng(seed)
     q, inlier_mean = _outlier_set(rng, 1.0, cluster=False)
-    for m, kw in (("median", {}), ("robust", {}), ("robust", {"loss": "cauchy"})):
+    for m, kw in (("median", {}), ("robust", {}), ("robust", {"loss": "huber"})):
         err = Q.angle_between(average_rotations(q, method=m, **kw), inlier_mean)
         assert err < 0.5 * DEG, (m, kw, err / DEG)
     assert Q.angle_between(average_rotations(q, method="markley"), inlier_mean) > 1.0 * DEG
@@ -219,6 +219,10 @@ def test_thirty_percent_coherent_outliers():
     rng = np.random.default_rng(12)
     q, inlier_mean = _outlier_set(rng, 1.0, cluster=True)
     assert Q.angle_between(average_rotations(q, method="robust", loss="cauchy"), inlier_mean) < 0.2 * DEG
+    # Cauchy is the default; Huber and the L1 median are pulled by about the noise
+    assert Q.angle_between(average_rotations(q, method="robust"), inlier_mean) < 0.2 * DEG
+    assert Q.angle_between(average_rotations(q, method="robust", loss="huber"), inlier_mean) > 0.5 * DEG
+    assert Q.angle_between(average_rotations(q, method="median"), inlier_mean) > 0.5 * DEG
     assert Q.angle_between(average_rotations(q, method="markley"), inlier_mean) > 10 * DEG
     q, inlier_mean = _outlier_set(rng, 0.25, cluster=True)
     for m in ("median", "robust"):
@@ -395,3 +399,19 @@ def test_median_on_a_member_is_found_when_newton_steps_keep_failing():
     _, q, _ = _data(844, 4, "median")
     m = average_rotations(q, method="median", max_iter=30)
     assert Q.angle_between(m, q[0]) < 1e-12
+
+
+def test_branch_free_log1p_of_the_cauchy_pass_is_within_2_ulp():
+    from posekit._average_kernels import log1p_pos
+
+    rng = np.random.default_rng(70)
+    t = np.concatenate([
+        np.geomspace(1e-300, 1.7e308, 20001), 10.0 ** rng.uniform(-20, 40, 20000),
+        [0.0, np.sqrt(2) - 1, np.nextafter(np.sqrt(2) - 1, 1), 1.0, 3.0, 2.0**64 - 1, 2.0**64, 2.0**128],
+        [np.finfo(float).max],
+    ])
+    got = np.array([log1p_pos(float(x)) for x in t])
+    want = np.log1p(t)
+    rel = np.abs(got - want) / np.maximum(want, np.finfo(float).tiny)
+    assert rel.max() <= 2 * np.finfo(float).eps, (rel.max(), t[np.argmax(rel)])
+    assert log1p_pos(0.0) == 0.0 and log1p_pos(float("inf")) == float("inf")
