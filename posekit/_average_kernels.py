@@ -394,7 +394,10 @@ def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_
     """Minimise Σ wᵢ ρ(d(m, qᵢ)) per group from ``start`` (unit (G, 4)); see the module docstring.
 
     A group has converged when a step is at most ``max(tol, rel_tol · f / wsum[g])`` radians, ``f`` the cost at
-    the point the step starts from (for L1, ``f / Σw`` is the mean residual angle). Writes the minimiser to
+    the point the step starts from (for L1, ``f / Σw`` is the mean residual angle); for the smooth losses (L2,
+    Huber, Cauchy) also when two Newton steps in a row converge quadratically, ``d ≤ d_prev / 100``, and the
+    error they leave, ``d³ / d_prev²`` (the next step at the observed rate ``d / d_prev²``), is at most that
+    tolerance: this saves the pass that would only confirm it. Writes the minimiser to
     ``out[g]``, the number of passes to ``iters[g]``, the last step (radians) to ``steps[g]`` and whether it
     converged to ``conv[g]``.
     """
@@ -405,8 +408,12 @@ def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_
         pw, px, py, pz = mw, mx, my, mz
         f_prev = np.inf
         fdx = fdy = fdz = 0.0
-        last_newton = False
+        checked = False  # the step that led here must not have raised the cost (Newton or an extrapolated step)
+        was_newton = False
+        boost = 1.0
+        damp = 1.0  # Newton steps are scaled by this; halved after a rejected step, doubled back after a good one
         step = np.inf
+        smooth = code != L1
         it = 0
         while it < max_iter:
             it += 1
@@ -414,11 +421,14 @@ def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_
                 qf, w, use_w, g * N, N, mw, mx, my, mz, code, k
             )
             tol_g = max(tol, rel_tol * f / wsum[g])
-            if last_newton and f > f_prev + 1e-10 * abs(f_prev):
-                # the Newton step raised the cost: undo it and take the IRLS step from the previous point
+            if checked and f > f_prev + 1e-10 * abs(f_prev):
+                # the step raised the cost: undo it and take the IRLS step from the previous point
                 mw, mx, my, mz = _right_exp(pw, px, py, pz, fdx, fdy, fdz)
                 step = math.sqrt(fdx * fdx + fdy * fdy + fdz * fdz)
-                last_newton = False
+                checked = was_newton = False
+                boost = 1.0
+                if smooth:
+                    damp *= 0.5
                 if step <= tol_g:
                     conv[g] = True
                     break
@@ -431,19 +441,33 @@ def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_
                         conv[g] = True
                         break
                 continue
+            if checked and smooth:  # the step that led here lowered the cost
+                damp = min(1.0, 2.0 * damp)
             if den > 0.0:
                 fdx, fdy, fdz = gx / den, gy / den, gz / den
             else:
                 fdx = fdy = fdz = 0.0
             ok, dx, dy, dz = _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz)
+            if ok and smooth:
+                dx, dy, dz = damp * dx, damp * dy, damp * dz
             if not ok:
-                dx, dy, dz = fdx, fdy, fdz
+                # IRLS step; where the Hessian is not positive definite (a flat or concave stretch of a Cauchy
+                # cost, say) IRLS crawls, so the smooth losses double it while the doubled steps lower the cost
+                b = boost if smooth else 1.0
+                dx, dy, dz = b * fdx, b * fdy, b * fdz
+            d_prev = step if was_newton else np.inf  # the step that led here was Newton and lowered the cost
             pw, px, py, pz = mw, mx, my, mz
             f_prev = f
-            last_newton = ok
+            checked = ok or (smooth and boost > 1.0)
+            was_newton = ok and damp == 1.0
+            if smooth:
+                boost = 1.0 if ok else min(2.0 * boost, 1024.0)
             mw, mx, my, mz = _right_exp(mw, mx, my, mz, dx, dy, dz)
             step = math.sqrt(dx * dx + dy * dy + dz * dz)
             if step <= tol_g:
+                conv[g] = True
+                break
+            if was_newton and smooth and d_prev < np.inf and step <= 0.01 * d_prev and step**3 <= tol_g * d_prev**2:
                 conv[g] = True
                 break
             if code == L1 and it % 5 == 0:

@@ -278,6 +278,9 @@ def average_rotations(
             ``median``) take Newton steps ``R ← R exp(δ)`` in the tangent space with the exact Hessian on SO(3),
             safeguarded by the IRLS step ``δ = Σ wᵢ ρ'(θᵢ) uᵢ / Σ wᵢ ρ'(θᵢ)/θᵢ`` (``uᵢ`` the unit residual
             direction; for L1 this is the Weiszfeld step of Hartley et al.) whenever Newton would not descend.
+            For the smooth losses a rejected Newton step halves the next ones, and where the Hessian is not
+            positive definite (flat or concave stretches of a Cauchy cost) the IRLS step is doubled while that
+            keeps lowering the cost.
             An L1 median that sits on a member is recognised by its subgradient condition (tested every 5
             iterations on the nearest member) and returned exactly.
         axis: the axis of ``quats``' leading dimensions to reduce over.
@@ -290,7 +293,9 @@ def average_rotations(
             floored at 1e-9 rad. Groups of more than 20,000 members take this start and scale (and ``median``
             its starting point) from an evenly strided subsample of about 10,000 of them; the estimate itself
             always uses every member.
-        tol: the iterative methods stop when a step is at most ``tol`` radians.
+        tol: the iterative methods stop when a step is at most ``tol`` radians, or (smooth losses) when two
+            Newton steps in a row shrink quadratically and the error they leave, ``d³ / d_prev²``, is at most
+            ``tol``.
         max_iter: iteration cap; reaching it with a step above ``tol`` raises :class:`ConvergenceError`.
 
     Returns:

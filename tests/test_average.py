@@ -190,6 +190,27 @@ def test_robust_is_a_stationary_point_of_its_loss(loss):
     assert np.linalg.norm(psi @ v) < 1e-11
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_cauchy_leaves_a_flat_start_between_two_modes(seed):
+    """Two members ~90° apart with nearly equal weights: the L1 median start sits midway, where the Cauchy cost
+    (scale = half the gap) is flat, so IRLS alone crawled (hypothesis found a case that ran past max_iter); the
+    doubled IRLS steps and damped Newton steps reach a minimum, a stationary point of the loss."""
+    rng = np.random.default_rng(seed)
+    a = Q.random((), rng)
+    b = Q.multiply(a, Q.from_axis_angle(rng.normal(size=3), np.deg2rad(rng.uniform(70, 95))))
+    q = np.stack([a, b])
+    w = np.array([1.0, 1.0 + 1e-4 * rng.uniform(0.5, 1.5)])
+    s = 0.5 * float(Q.angle_between(a, b))  # the default scale here: half the gap, an inflection point midway
+    mean = average_rotations(q, w, method="robust", scale=s)
+    v = rotvec_residuals(mean, q)
+    psi = 1.0 / (1.0 + (np.linalg.norm(v, axis=1) / s) ** 2)
+    assert np.linalg.norm((w * psi) @ v) < 1e-11
+    assert Q.angle_between(mean, average_rotations(q, w, method="median")) > 0.05  # it left the flat start
+    average_rotations(q, w, method="robust")  # the default scale converges too
+    R = Q.random((), rng)
+    assert close(average_rotations(Q.multiply(R, q), w, method="robust", scale=s), Q.multiply(R, mean))
+
+
 def _outlier_set(rng, sigma_deg, cluster, n_in=140, n_out=60):
     """n_in inliers about c with sigma_deg per axis, n_out (30 %) outliers exactly 90° from c."""
     c = Q.random((), rng)
