@@ -410,6 +410,7 @@ def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_
         fdx = fdy = fdz = 0.0
         checked = False  # the step that led here must not have raised the cost (Newton or an extrapolated step)
         was_newton = False
+        last_ok = False
         boost = 1.0
         damp = 1.0  # Newton steps are scaled by this; halved after a rejected step, doubled back after a good one
         step = np.inf
@@ -425,10 +426,9 @@ def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_
                 # the step raised the cost: undo it and take the IRLS step from the previous point
                 mw, mx, my, mz = _right_exp(pw, px, py, pz, fdx, fdy, fdz)
                 step = math.sqrt(fdx * fdx + fdy * fdy + fdz * fdz)
-                checked = was_newton = False
+                checked = was_newton = last_ok = False
                 boost = 1.0
-                if smooth:
-                    damp *= 0.5
+                damp *= 0.5
                 if step <= tol_g:
                     conv[g] = True
                     break
@@ -441,14 +441,14 @@ def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_
                         conv[g] = True
                         break
                 continue
-            if checked and smooth:  # the step that led here lowered the cost
+            if checked and last_ok:  # a (damped) Newton step lowered the cost
                 damp = min(1.0, 2.0 * damp)
             if den > 0.0:
                 fdx, fdy, fdz = gx / den, gy / den, gz / den
             else:
                 fdx = fdy = fdz = 0.0
             ok, dx, dy, dz = _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz)
-            if ok and smooth:
+            if ok:
                 dx, dy, dz = damp * dx, damp * dy, damp * dz
             if not ok:
                 # IRLS step; where the Hessian is not positive definite (a flat or concave stretch of a Cauchy
@@ -460,6 +460,7 @@ def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_
             f_prev = f
             checked = ok or (smooth and boost > 1.0)
             was_newton = ok and damp == 1.0
+            last_ok = ok
             if smooth:
                 boost = 1.0 if ok else min(2.0 * boost, 1024.0)
             mw, mx, my, mz = _right_exp(mw, mx, my, mz, dx, dy, dz)
@@ -558,46 +559,80 @@ def _vec_vertex(t, w, use_w, g, mx, my, mz):
 
 
 @_jit
-def vec_iterate(t, w, use_w, start, code, scale, tol, max_iter, out, iters, steps):
-    """Minimise Σ wᵢ ρ(|m − tᵢ|) per group in R³ from ``start`` (G, 3); ``tol[g]`` is absolute per group."""
+def vec_iterate(t, w, use_w, start, code, scale, tol, max_iter, out, iters, steps, conv):
+    """Minimise Σ wᵢ ρ(|m − tᵢ|) per group in R³ from ``start`` (G, 3); ``tol[g]`` is absolute per group.
+
+    The same safeguarded Newton / IRLS iteration as :func:`rot_iterate` (keep the two in step), in R³: steps
+    add instead of multiplying by ``exp``. Writes whether each group converged to ``conv[g]``."""
     for g in range(t.shape[0]):
         k = scale[g]
+        conv[g] = False
         mx, my, mz = start[g, 0], start[g, 1], start[g, 2]
         px, py, pz = mx, my, mz
         f_prev = np.inf
         fdx = fdy = fdz = 0.0
-        last_newton = False
+        checked = False
+        was_newton = False
+        last_ok = False
+        boost = 1.0
+        damp = 1.0
         step = np.inf
+        smooth = code != L1
         it = 0
         while it < max_iter:
             it += 1
             f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _vec_pass(t, w, use_w, g, mx, my, mz, code, k)
-            if last_newton and f > f_prev + 1e-10 * abs(f_prev):
+            if checked and f > f_prev + 1e-10 * abs(f_prev):
                 mx, my, mz = px + fdx, py + fdy, pz + fdz
                 step = math.sqrt(fdx * fdx + fdy * fdy + fdz * fdz)
-                last_newton = False
+                checked = was_newton = last_ok = False
+                boost = 1.0
+                damp *= 0.5
                 if step <= tol[g]:
+                    conv[g] = True
                     break
+                if code == L1:
+                    ok, vx, vy, vz = _vec_vertex(t, w, use_w, g, mx, my, mz)
+                    if ok:
+                        mx, my, mz = vx, vy, vz
+                        step = 0.0
+                        conv[g] = True
+                        break
                 continue
+            if checked and last_ok:  # a (damped) Newton step lowered the cost
+                damp = min(1.0, 2.0 * damp)
             if den > 0.0:
                 fdx, fdy, fdz = gx / den, gy / den, gz / den
             else:
                 fdx = fdy = fdz = 0.0
             ok, dx, dy, dz = _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz)
+            if ok:
+                dx, dy, dz = damp * dx, damp * dy, damp * dz
             if not ok:
-                dx, dy, dz = fdx, fdy, fdz
+                b = boost if smooth else 1.0
+                dx, dy, dz = b * fdx, b * fdy, b * fdz
+            d_prev = step if was_newton else np.inf
             px, py, pz = mx, my, mz
             f_prev = f
-            last_newton = ok
+            checked = ok or (smooth and boost > 1.0)
+            was_newton = ok and damp == 1.0
+            last_ok = ok
+            if smooth:
+                boost = 1.0 if ok else min(2.0 * boost, 1024.0)
             mx, my, mz = mx + dx, my + dy, mz + dz
             step = math.sqrt(dx * dx + dy * dy + dz * dz)
             if step <= tol[g]:
+                conv[g] = True
+                break
+            if was_newton and smooth and d_prev < np.inf and step <= 0.01 * d_prev and step**3 <= tol[g] * d_prev**2:
+                conv[g] = True
                 break
             if code == L1 and it % 5 == 0:
                 ok, vx, vy, vz = _vec_vertex(t, w, use_w, g, mx, my, mz)
                 if ok:
                     mx, my, mz = vx, vy, vz
                     step = 0.0
+                    conv[g] = True
                     break
         out[g, 0], out[g, 1], out[g, 2] = mx, my, mz
         iters[g] = it

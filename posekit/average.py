@@ -444,8 +444,11 @@ def _vec_iterate(t3, wk, use_w, start, code, scale, tol_abs, max_iter, gshape, n
     out = np.empty((G, 3))
     iters = np.empty(G, dtype=np.int64)
     steps = np.empty(G)
-    AK.vec_iterate(t3, wk, use_w, np.ascontiguousarray(start), code, scale, tol_abs, max_iter, out, iters, steps)
-    bad = np.flatnonzero(~(steps <= tol_abs))
+    conv = np.empty(G, dtype=np.bool_)
+    AK.vec_iterate(
+        t3, wk, use_w, np.ascontiguousarray(start), code, scale, tol_abs, max_iter, out, iters, steps, conv
+    )
+    bad = np.flatnonzero(~conv)
     if bad.size:
         g = int(bad[0])
         at = f" for group {tuple(int(i) for i in np.unravel_index(g, gshape))}" if gshape else ""

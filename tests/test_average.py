@@ -436,3 +436,24 @@ def test_branch_free_log1p_of_the_cauchy_pass_is_within_2_ulp():
     rel = np.abs(got - want) / np.maximum(want, np.finfo(float).tiny)
     assert rel.max() <= 2 * np.finfo(float).eps, (rel.max(), t[np.argmax(rel)])
     assert log1p_pos(0.0) == 0.0 and log1p_pos(float("inf")) == float("inf")
+
+
+@pytest.mark.parametrize(("seed", "method"), [(728, "median"), (1165, "median"), (690, "robust"), (1764, "robust")])
+def test_translation_average_converges_near_a_member_and_between_two(seed, method):
+    """Cases a sweep found: a geometric median just off a member (Newton jumped across it back and forth) and
+    two members with a Cauchy cost flat between them; the result is a stationary point of the cost."""
+    rng = np.random.default_rng(seed)
+    n = 2 + seed % 6
+    q = Q.random(n, rng)
+    t = rng.normal(size=(n, 3)) * rng.uniform(0.01, 10)
+    w = rng.uniform(0.5, 1.5, n) if seed % 2 else np.ones(n)
+    if method == "median":
+        c = average_poses(Pose(q, t), w, method=method).translation
+        v = t - c
+        r = np.linalg.norm(v, axis=1)
+        assert r.min() > 0  # not on a member in these cases: the gradient must vanish
+        assert np.linalg.norm((w / r) @ v) < 1e-9 * np.sum(w)
+    else:  # two members, the default scale half their distance: the cost is flat at the midpoint start
+        c = average_poses(Pose(q, t), w, method=method).translation  # ran past max_iter before
+        d = float(np.linalg.norm(t[0] - t[1]))
+        assert np.linalg.norm(t - c, axis=1).max() <= d * (1 + 1e-9)  # on the segment's side of both members
