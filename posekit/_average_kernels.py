@@ -71,6 +71,13 @@ _LG4, _LG5, _LG6 = 2.222219843214978396e-01, 1.818357216161805012e-01, 1.5313837
 _LG7 = 1.479819860511658591e-01
 
 
+# the scaling of log1p_pos: y >= 2^k is multiplied by 2^-k for k = 512, 256, ..., 1, then once more by 1/2
+# above √2, so that y ends in [√½, √2]
+_LOG_E = np.array([512.0, 256.0, 128.0, 64.0, 32.0, 16.0, 8.0, 4.0, 2.0, 1.0, 1.0])
+_LOG_AT = np.array([2.0**k for k in _LOG_E[:-1]] + [math.sqrt(2.0)])
+_LOG_BY = np.array([2.0**-k for k in _LOG_E])
+
+
 @_inl
 def log1p_pos(t):
     """log(1 + t) for t ≥ 0 (inf for inf), within 2 ulp of math.log1p (tested), branch-free so that it
@@ -79,39 +86,10 @@ def log1p_pos(t):
     scaling is needed and f = t keeps the full relative precision of a small t."""
     y = 1.0 + t
     e = 0.0
-    big = y >= 1.3407807929942597e154  # 2^512
-    y = y * 7.458340731200207e-155 if big else y
-    e += 512.0 if big else 0.0
-    big = y >= 1.157920892373162e77  # 2^256
-    y = y * 8.636168555094445e-78 if big else y
-    e += 256.0 if big else 0.0
-    big = y >= 3.402823669209385e38  # 2^128
-    y = y * 2.938735877055719e-39 if big else y
-    e += 128.0 if big else 0.0
-    big = y >= 1.8446744073709552e19  # 2^64
-    y = y * 5.421010862427522e-20 if big else y
-    e += 64.0 if big else 0.0
-    big = y >= 4294967296.0  # 2^32
-    y = y * 2.3283064365386963e-10 if big else y
-    e += 32.0 if big else 0.0
-    big = y >= 65536.0
-    y = y * 1.52587890625e-05 if big else y
-    e += 16.0 if big else 0.0
-    big = y >= 256.0
-    y = y * 0.00390625 if big else y
-    e += 8.0 if big else 0.0
-    big = y >= 16.0
-    y = y * 0.0625 if big else y
-    e += 4.0 if big else 0.0
-    big = y >= 4.0
-    y = y * 0.25 if big else y
-    e += 2.0 if big else 0.0
-    big = y >= 2.0
-    y = y * 0.5 if big else y
-    e += 1.0 if big else 0.0
-    big = y > 1.4142135623730951
-    y = y * 0.5 if big else y
-    e += 1.0 if big else 0.0
+    for i in range(_LOG_E.shape[0]):  # a fixed trip count: LLVM unrolls it into selects
+        big = y >= _LOG_AT[i]
+        y = y * _LOG_BY[i] if big else y
+        e += _LOG_E[i] if big else 0.0
     # y in [1/√2, √2] now, for every finite t; fdlibm's log kernel on f = y − 1 (for e = 0, f = t exactly)
     f = t if e == 0.0 else y - 1.0
     hfsq = 0.5 * f * f
