@@ -82,7 +82,7 @@ _LOG_BY = np.array([2.0**-k for k in _LOG_E])
 def log1p_pos(t):
     """log(1 + t) for t ≥ 0 (inf for inf), within 2 ulp of math.log1p (tested), branch-free so that it
     vectorises (a libm call in a loop keeps LLVM from vectorising it). y = 1 + t is scaled by exact powers of two
-    into [√½, √2] (selects, not a loop), then fdlibm's kernel gives log(1 + f), f = y − 1; for t < √2 − 1 no
+    into [√½, √2] (a fixed table of selects), then fdlibm's kernel gives log(1 + f), f = y − 1; for t < √2 − 1 no
     scaling is needed and f = t keeps the full relative precision of a small t."""
     y = 1.0 + t
     e = 0.0
