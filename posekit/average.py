@@ -33,7 +33,7 @@ METHODS = ("markley", "chordal", "geodesic", "median", "robust")
 LOSSES = ("huber", "cauchy")
 _LOSS_CODE = {"huber": AK.HUBER, "cauchy": AK.CAUCHY}
 _TINY, _HUGE = 1e-300, 1e300
-_START_RTOL = 1e-3  # the L1 median that starts method="robust" is located to 1e-3 of the mean residual angle
+_START_RTOL = 1e-6  # the L1 median that starts method="robust" is located to 1e-6 of the mean residual angle
 _SCALE_FLOOR = 1e-9  # radians: the default robust scale never goes below this
 _SUBSAMPLE = 10_000  # members used to start method="robust" (and to set its default scale) on large groups
 
@@ -289,10 +289,10 @@ def average_rotations(
         loss: robust loss for ``method="robust"``: ``"cauchy"`` (default) or ``"huber"``.
         scale: robust scale ``s`` in radians (a number or an array of the group shape) for ``method="robust"``.
             Default: the weighted (lower) median of the residual angles from the L1 median (located, for this
-            purpose, to 1e-3 of the mean residual angle), ≈ 1.54 σ for isotropic Gaussian noise of σ per axis;
-            floored at 1e-9 rad. Groups of more than 20,000 members take this start and scale (and ``median``
-            its starting point) from an evenly strided subsample of about 10,000 of them; the estimate itself
-            always uses every member.
+            purpose, to 1e-6 of the mean residual angle, so that the scale does not depend on the path there),
+            ≈ 1.54 σ for isotropic Gaussian noise of σ per axis; floored at 1e-9 rad. Groups of more than
+            20,000 members take this start and scale (and ``median`` its starting point) from an evenly strided
+            subsample of about 10,000 of them; the estimate itself always uses every member.
         tol: the iterative methods stop when a step is at most ``tol`` radians, or (smooth losses) when two
             Newton steps in a row shrink quadratically and the error they leave, ``d³ / d_prev²``, is at most
             ``tol``.
@@ -353,7 +353,7 @@ def _rotation_mean(grp: _Grouped, method: str, loss: str, scale: np.ndarray | No
                 rel_tol=_START_RTOL,
             )
         return grp.iterate(start, AK.L1, ones, tol, max_iter, "average_rotations(method='median')")
-    # The robust start and scale need the median only roughly (to 1e-3 of the mean residual angle): on large
+    # The robust start and scale need the median only to 1e-6 of the mean residual angle: on large
     # groups they come from an evenly strided subsample of about _SUBSAMPLE members, whose median lies within
     # ~1/sqrt(_SUBSAMPLE) of the inlier spread of the full one; the M-estimate itself always uses every member.
     probe = _subsample(grp)
