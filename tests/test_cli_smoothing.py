@@ -170,6 +170,7 @@ def test_average_matches_frames_by_time_and_beats_each_input(tmp_path: Path, cap
     assert code == 0, err
     d = json.loads(out)
     assert d["frames"] == 200 and d["frames_in_all"] == 180 and d["members"] == [200, 200, 180]
+    assert d["method"] == "robust" and d["loss"] == "cauchy"
     mean = read_trajectory(tmp_path / "mean.tum")
     np.testing.assert_allclose(mean.timestamps, truth.timestamps, atol=2e-3)
     err_mean = _rms_deg(mean, truth)
@@ -198,6 +199,34 @@ def test_average_bad_input_exit_2(tmp_path: Path, capsys) -> None:
     code, _, err = run_main(["average", str(tmp_path / "a.tum"), "-o", str(tmp_path / "b.tum"), "--method", "mode"],
                             capsys)
     assert code == 2 and "mode" in err
+    code, _, err = run_main(["average", str(tmp_path / "a.tum"), "-o", str(tmp_path / "b.tum"), "--loss", "huber"],
+                            capsys)
+    assert code == 2 and "--loss applies to --method robust, not --method markley" in err
+    assert not (tmp_path / "b.tum").exists()
+
+
+def test_average_loss_option_reaches_the_estimator(tmp_path: Path, capsys) -> None:
+    """A coherent wrong estimate in one of three inputs: huber is pulled towards it, cauchy is not."""
+    truth = _truth(60, seed=7)
+    paths = []
+    for k in range(3):
+        est = _noisy(truth, seed=20 + k, outlier=False)
+        if k == 0:  # one input 20 degrees off everywhere (a wrong calibration, say)
+            est = est.replace(world_from_cam=Pose(Q.multiply(Q.from_rotvec([0.0, 0.0, np.deg2rad(20.0)]),
+                                                               est.quats), est.positions))
+        paths.append(tmp_path / f"e{k}.tum")
+        write_trajectory(paths[-1], est)
+    code, _, err = run_main(["average", *map(str, paths[1:]), "-o", str(tmp_path / "good.tum")], capsys)
+    assert code == 0, err
+    good = read_trajectory(tmp_path / "good.tum")  # the mean of the two right inputs
+    off = {}
+    for loss in ("cauchy", "huber"):
+        code, out, err = run_main(["average", *map(str, paths), "-o", str(tmp_path / f"{loss}.tum"), "--method",
+                                   "robust", "--loss", loss, "--json"], capsys)
+        assert code == 0, err
+        assert json.loads(out)["loss"] == loss
+        off[loss] = _rms_deg(read_trajectory(tmp_path / f"{loss}.tum"), good)
+    assert off["cauchy"] < 0.2 and off["huber"] > 3 * off["cauchy"], off  # measured: 0.09 and 0.62 deg
 
 
 # ---------------------------------------------------------------------------------------------- demo

@@ -145,6 +145,9 @@ def _match(trajs: list[Any], tolerance: float) -> tuple[Any, Any, Any]:
 @click.option("-o", "--output", "out", required=True, help="Trajectory file to write (- = stdout); format from OUT.")
 @click.option("--method", type=click.Choice(_AVERAGE_METHODS), default="markley", show_default=True,
               help="Rotation average (positions: mean, or geometric median / robust mean for median / robust).")
+@click.option("--loss", type=click.Choice(("cauchy", "huber")), default=None,
+              help="Robust loss of --method robust (default: cauchy, which a coherent cluster of outliers does not "
+                   "pull; huber is pulled by about the noise).")
 @click.option("--tolerance", type=float, default=0.01, show_default=True,
               help="Frames of different inputs within this many seconds are the same frame.")
 @click.option("--require-all", is_flag=True, help="Keep only the frames that every input has.")
@@ -153,8 +156,8 @@ def _match(trajs: list[Any], tolerance: float) -> tuple[Any, Any, Any]:
 @json_option
 @quiet_option
 def average(
-    inputs: tuple[str, ...], out: str, method: str, tolerance: float, require_all: bool, from_fmt: str | None,
-    to_fmt: str | None, as_json: bool, quiet: bool,
+    inputs: tuple[str, ...], out: str, method: str, loss: str | None, tolerance: float, require_all: bool,
+    from_fmt: str | None, to_fmt: str | None, as_json: bool, quiet: bool,
 ) -> None:
     """Average several estimates of one trajectory frame by frame (matched by timestamp).
 
@@ -167,10 +170,11 @@ def average(
     Example:
       posekit average est_charuco.tum est_features.tum est_colmap.txt -o mean.tum --method robust
       posekit average a.tum b.tum -o mean.tum --tolerance 0.005 --require-all --json
+      posekit average a.tum b.tum c.tum -o mean.tum --method robust --loss huber
 
     \b
-    --json prints one object: {"method", "inputs": [paths], "frames", "frames_in_all", "members": [count per
-    input], "output"}.
+    --json prints one object: {"method", "loss" (robust only, else null), "inputs": [paths], "frames",
+    "frames_in_all", "members": [count per input], "output"}.
     """
     import numpy as np
 
@@ -181,6 +185,9 @@ def average(
 
     _stdout_clash(out, as_json)
     _positive(tolerance, "--tolerance", "a positive number of seconds")
+    if loss is not None and method != "robust":
+        raise PosekitError(f"average: --loss applies to --method robust, not --method {method}")
+    loss = (loss or "cauchy") if method == "robust" else None
     if sum(p == "-" for p in inputs) > 1:
         raise PosekitError("average: only one IN can be read from stdin")
     check_not_input(out, list(inputs))
@@ -203,12 +210,13 @@ def average(
         quats[have, k] = tr.quats[member[have, k]]
         pos[have, k] = tr.positions[member[have, k]]
     weights = (member >= 0).astype(np.float64)
-    mean = average_poses(Pose(quats, pos), weights=weights, method=method, axis=1)
+    kw: dict[str, Any] = {} if loss is None else {"loss": loss}
+    mean = average_poses(Pose(quats, pos), weights=weights, method=method, axis=1, **kw)
     result = Trajectory(times, mean)
     write_output(out, result, to_fmt, inputs=list(inputs))
     if as_json:
         print_json({
-            "method": method, "inputs": list(inputs), "frames": len(result),
+            "method": method, "loss": loss, "inputs": list(inputs), "frames": len(result),
             "frames_in_all": int((count[keep] == len(trajs)).sum()),
             "members": [int((member[:, k] >= 0).sum()) for k in range(M)], "output": out,
         })
