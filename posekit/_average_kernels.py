@@ -368,101 +368,6 @@ def _rot_vertex(qf, w, use_w, o, N, k):
 
 
 @_jit
-def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_iter, out, iters, steps, conv):
-    """Minimise Σ wᵢ ρ(d(m, qᵢ)) per group from ``start`` (unit (G, 4)); see the module docstring.
-
-    A group has converged when a step is at most ``max(tol, rel_tol · f / wsum[g])`` radians, ``f`` the cost at
-    the point the step starts from (for L1, ``f / Σw`` is the mean residual angle); for the smooth losses (L2,
-    Huber, Cauchy) also when two Newton steps in a row converge quadratically, ``d ≤ d_prev / 100``, and the
-    error they leave, ``d³ / d_prev²`` (the next step at the observed rate ``d / d_prev²``), is at most that
-    tolerance: this saves the pass that would only confirm it. Writes the minimiser to
-    ``out[g]``, the number of passes to ``iters[g]``, the last step (radians) to ``steps[g]`` and whether it
-    converged to ``conv[g]``.
-    """
-    for g in range(G):
-        k = scale[g]
-        conv[g] = False
-        mw, mx, my, mz = start[g, 0], start[g, 1], start[g, 2], start[g, 3]
-        pw, px, py, pz = mw, mx, my, mz
-        f_prev = np.inf
-        fdx = fdy = fdz = 0.0
-        checked = False  # the step that led here must not have raised the cost (Newton or an extrapolated step)
-        was_newton = False
-        last_ok = False
-        boost = 1.0
-        damp = 1.0  # Newton steps are scaled by this; halved after a rejected step, doubled back after a good one
-        step = np.inf
-        smooth = code != L1
-        it = 0
-        while it < max_iter:
-            it += 1
-            f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _rot_pass(
-                qf, w, use_w, g * N, N, mw, mx, my, mz, code, k
-            )
-            tol_g = max(tol, rel_tol * f / wsum[g])
-            if checked and f > f_prev + 1e-10 * abs(f_prev):
-                # the step raised the cost: undo it and take the IRLS step from the previous point
-                mw, mx, my, mz = _right_exp(pw, px, py, pz, fdx, fdy, fdz)
-                step = math.sqrt(fdx * fdx + fdy * fdy + fdz * fdz)
-                checked = was_newton = last_ok = False
-                boost = 1.0
-                damp *= 0.5
-                if step <= tol_g:
-                    conv[g] = True
-                    break
-                if code == L1:
-                    # a rejected Newton step is the mark of the kink at a member: test the nearest one now
-                    ok, vw, vx, vy, vz = _rot_vertex(qf, w, use_w, g * N, N, _nearest(qf, g * N, N, mw, mx, my, mz))
-                    if ok:
-                        mw, mx, my, mz = vw, vx, vy, vz
-                        step = 0.0
-                        conv[g] = True
-                        break
-                continue
-            if checked and last_ok:  # a (damped) Newton step lowered the cost
-                damp = min(1.0, 2.0 * damp)
-            if den > 0.0:
-                fdx, fdy, fdz = gx / den, gy / den, gz / den
-            else:
-                fdx = fdy = fdz = 0.0
-            ok, dx, dy, dz = _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz)
-            if ok:
-                dx, dy, dz = damp * dx, damp * dy, damp * dz
-            if not ok:
-                # IRLS step; where the Hessian is not positive definite (a flat or concave stretch of a Cauchy
-                # cost, say) IRLS crawls, so the smooth losses double it while the doubled steps lower the cost
-                b = boost if smooth else 1.0
-                dx, dy, dz = b * fdx, b * fdy, b * fdz
-            d_prev = step if was_newton else np.inf  # the step that led here was Newton and lowered the cost
-            pw, px, py, pz = mw, mx, my, mz
-            f_prev = f
-            checked = ok or (smooth and boost > 1.0)
-            was_newton = ok and damp == 1.0
-            last_ok = ok
-            if smooth:
-                boost = 1.0 if ok else min(2.0 * boost, 1024.0)
-            mw, mx, my, mz = _right_exp(mw, mx, my, mz, dx, dy, dz)
-            step = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if step <= tol_g:
-                conv[g] = True
-                break
-            if was_newton and smooth and d_prev < np.inf and step <= 0.01 * d_prev and step**3 <= tol_g * d_prev**2:
-                conv[g] = True
-                break
-            if code == L1 and it % 5 == 0:
-                # Newton and Weiszfeld crawl towards a median that sits on a member: test the nearest one
-                ok, vw, vx, vy, vz = _rot_vertex(qf, w, use_w, g * N, N, _nearest(qf, g * N, N, mw, mx, my, mz))
-                if ok:
-                    mw, mx, my, mz = vw, vx, vy, vz
-                    step = 0.0
-                    conv[g] = True
-                    break
-        out[g, 0], out[g, 1], out[g, 2], out[g, 3] = mw, mx, my, mz
-        iters[g] = it
-        steps[g] = step
-
-
-@_jit
 def distances(t, mean, out):
     """Euclidean distances ``out[g, i] = |t[g, i] − mean[g]|``."""
     for g in range(t.shape[0]):
@@ -536,85 +441,173 @@ def _vec_vertex(t, w, use_w, g, mx, my, mz):
     return math.sqrt(gx * gx + gy * gy + gz * gz) <= at, px, py, pz
 
 
-@_jit
-def vec_iterate(t, w, use_w, start, code, scale, tol, max_iter, out, iters, steps, conv):
-    """Minimise Σ wᵢ ρ(|m − tᵢ|) per group in R³ from ``start`` (G, 3); ``tol[g]`` is absolute per group.
+def _make_iterate(so3):
+    """The safeguarded Newton / IRLS iteration, for rotations (``so3``: members are flat unit quaternions,
+    steps multiply by ``exp``) or for points of R³ (steps add): one algorithm, specialised by the pass, the
+    step and the vertex test it calls (each with the same signature for both). ``so3`` is a closure constant:
+    numba prunes the branches on it before typing (and, unlike closed-over functions, it keeps the cache key
+    stable)."""
 
-    The same safeguarded Newton / IRLS iteration as :func:`rot_iterate` (keep the two in step), in R³: steps
-    add instead of multiplying by ``exp``. Writes whether each group converged to ``conv[g]``."""
-    for g in range(t.shape[0]):
-        k = scale[g]
-        conv[g] = False
-        mx, my, mz = start[g, 0], start[g, 1], start[g, 2]
-        px, py, pz = mx, my, mz
-        f_prev = np.inf
-        fdx = fdy = fdz = 0.0
-        checked = False
-        was_newton = False
-        last_ok = False
-        boost = 1.0
-        damp = 1.0
-        step = np.inf
-        smooth = code != L1
-        it = 0
-        while it < max_iter:
-            it += 1
-            f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _vec_pass(t, w, use_w, g, mx, my, mz, code, k)
-            if checked and f > f_prev + 1e-10 * abs(f_prev):
-                mx, my, mz = px + fdx, py + fdy, pz + fdz
-                step = math.sqrt(fdx * fdx + fdy * fdy + fdz * fdz)
-                checked = was_newton = last_ok = False
-                boost = 1.0
-                damp *= 0.5
-                if step <= tol[g]:
+    @_jit
+    def iterate(data, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_iter, out, iters, steps, conv):
+        """Minimise Σ wᵢ ρ(d(m, xᵢ)) per group g from ``start[g]`` (a unit quaternion, or a point of R³).
+
+        ``data``: the flat ``(G·N·4,)`` quaternions (SO(3)) or the ``(G, N, 3)`` points (R³). A group has
+        converged when a step is at most ``max(tol[g], rel_tol · f / wsum[g])`` (radians or data units), ``f`` the
+        cost at the point the step starts from (for L1, ``f / Σw`` is the mean residual); for the smooth losses
+        (L2, Huber, Cauchy) also when two Newton steps in a row converge quadratically, ``d ≤ d_prev / 100``, and
+        the error they leave, ``d³ / d_prev²`` (the next step at the observed rate), is at most that tolerance:
+        this saves the pass that would only confirm it.
+
+        Safeguards: a Newton step (or an extrapolated IRLS step) that raised the cost is undone for the IRLS
+        step from the previous point, and later Newton steps are halved (doubled back after a good one); where
+        the Hessian is not positive definite (flat or concave stretches of a Cauchy cost) the IRLS step is doubled
+        while that lowers the cost; for L1 a rejected step, and every 5th step, tests whether the nearest member
+        is the median (its subgradient condition). Writes the minimiser to ``out[g]``, the number of passes to
+        ``iters[g]``, the last step to ``steps[g]`` and whether it converged to ``conv[g]``.
+        """
+        for g in range(G):
+            k = scale[g]
+            conv[g] = False
+            mw, mx, my, mz = (start[g, 0], start[g, 1], start[g, 2], start[g, 3]) if so3 else (
+                0.0, start[g, 0], start[g, 1], start[g, 2])
+            pw, px, py, pz = mw, mx, my, mz
+            f_prev = np.inf
+            fdx = fdy = fdz = 0.0
+            checked = False  # the step that led here must not have raised the cost (Newton or extrapolated)
+            was_newton = False  # ... and it was a full Newton step
+            last_ok = False  # ... and it was a (possibly damped) Newton step
+            boost = 1.0
+            damp = 1.0
+            step = np.inf
+            smooth = code != L1
+            it = 0
+            while it < max_iter:
+                it += 1
+                if so3:
+                    f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _so3_pass(
+                        data, w, use_w, g, N, mw, mx, my, mz, code, k
+                    )
+                else:
+                    f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _r3_pass(
+                        data, w, use_w, g, N, mw, mx, my, mz, code, k
+                    )
+                tol_g = tol[g] if rel_tol == 0.0 else max(tol[g], rel_tol * f / wsum[g])
+                if checked and f > f_prev + 1e-10 * abs(f_prev):
+                    # the step raised the cost: undo it and take the IRLS step from the previous point
+                    if so3:
+                        mw, mx, my, mz = _so3_step(pw, px, py, pz, fdx, fdy, fdz)
+                    else:
+                        mw, mx, my, mz = _r3_step(pw, px, py, pz, fdx, fdy, fdz)
+                    step = math.sqrt(fdx * fdx + fdy * fdy + fdz * fdz)
+                    checked = was_newton = last_ok = False
+                    boost = 1.0
+                    damp *= 0.5
+                    if step <= tol_g:
+                        conv[g] = True
+                        break
+                    if code == L1:
+                        # a rejected step is the mark of the kink at a member: test the nearest one now
+                        if so3:
+                            ok, vw, vx, vy, vz = _so3_vertex(data, w, use_w, g, N, mw, mx, my, mz)
+                        else:
+                            ok, vw, vx, vy, vz = _r3_vertex(data, w, use_w, g, N, mw, mx, my, mz)
+                        if ok:
+                            mw, mx, my, mz = vw, vx, vy, vz
+                            step = 0.0
+                            conv[g] = True
+                            break
+                    continue
+                if checked and last_ok:  # a (damped) Newton step lowered the cost
+                    damp = min(1.0, 2.0 * damp)
+                if den > 0.0:
+                    fdx, fdy, fdz = gx / den, gy / den, gz / den
+                else:
+                    fdx = fdy = fdz = 0.0
+                ok, dx, dy, dz = _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz)
+                if ok:
+                    dx, dy, dz = damp * dx, damp * dy, damp * dz
+                else:
+                    # IRLS step; on flat or concave stretches IRLS crawls, so the smooth losses double it while
+                    # the doubled steps lower the cost
+                    b = boost if smooth else 1.0
+                    dx, dy, dz = b * fdx, b * fdy, b * fdz
+                d_prev = step if was_newton else np.inf  # the step that led here was full Newton and lowered f
+                pw, px, py, pz = mw, mx, my, mz
+                f_prev = f
+                checked = ok or (smooth and boost > 1.0)
+                was_newton = ok and damp == 1.0
+                last_ok = ok
+                if smooth:
+                    boost = 1.0 if ok else min(2.0 * boost, 1024.0)
+                if so3:
+                    mw, mx, my, mz = _so3_step(mw, mx, my, mz, dx, dy, dz)
+                else:
+                    mw, mx, my, mz = _r3_step(mw, mx, my, mz, dx, dy, dz)
+                step = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if step <= tol_g:
                     conv[g] = True
                     break
-                if code == L1:
-                    ok, vx, vy, vz = _vec_vertex(t, w, use_w, g, mx, my, mz)
+                if was_newton and smooth and d_prev < np.inf and step <= 0.01 * d_prev and step**3 <= tol_g * d_prev**2:
+                    conv[g] = True
+                    break
+                if code == L1 and it % 5 == 0:
+                    # Newton and Weiszfeld crawl towards a median that sits on a member: test the nearest one
+                    if so3:
+                        ok, vw, vx, vy, vz = _so3_vertex(data, w, use_w, g, N, mw, mx, my, mz)
+                    else:
+                        ok, vw, vx, vy, vz = _r3_vertex(data, w, use_w, g, N, mw, mx, my, mz)
                     if ok:
-                        mx, my, mz = vx, vy, vz
+                        mw, mx, my, mz = vw, vx, vy, vz
                         step = 0.0
                         conv[g] = True
                         break
-                continue
-            if checked and last_ok:  # a (damped) Newton step lowered the cost
-                damp = min(1.0, 2.0 * damp)
-            if den > 0.0:
-                fdx, fdy, fdz = gx / den, gy / den, gz / den
+            if so3:
+                out[g, 0], out[g, 1], out[g, 2], out[g, 3] = mw, mx, my, mz
             else:
-                fdx = fdy = fdz = 0.0
-            ok, dx, dy, dz = _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz)
-            if ok:
-                dx, dy, dz = damp * dx, damp * dy, damp * dz
-            if not ok:
-                b = boost if smooth else 1.0
-                dx, dy, dz = b * fdx, b * fdy, b * fdz
-            d_prev = step if was_newton else np.inf
-            px, py, pz = mx, my, mz
-            f_prev = f
-            checked = ok or (smooth and boost > 1.0)
-            was_newton = ok and damp == 1.0
-            last_ok = ok
-            if smooth:
-                boost = 1.0 if ok else min(2.0 * boost, 1024.0)
-            mx, my, mz = mx + dx, my + dy, mz + dz
-            step = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if step <= tol[g]:
-                conv[g] = True
-                break
-            if was_newton and smooth and d_prev < np.inf and step <= 0.01 * d_prev and step**3 <= tol[g] * d_prev**2:
-                conv[g] = True
-                break
-            if code == L1 and it % 5 == 0:
-                ok, vx, vy, vz = _vec_vertex(t, w, use_w, g, mx, my, mz)
-                if ok:
-                    mx, my, mz = vx, vy, vz
-                    step = 0.0
-                    conv[g] = True
-                    break
-        out[g, 0], out[g, 1], out[g, 2] = mx, my, mz
-        iters[g] = it
-        steps[g] = step
+                out[g, 0], out[g, 1], out[g, 2] = mx, my, mz
+            iters[g] = it
+            steps[g] = step
+
+    return iterate
+
+
+@_inl
+def _so3_pass(qf, w, use_w, g, N, mw, mx, my, mz, code, k):
+    return _rot_pass(qf, w, use_w, g * N, N, mw, mx, my, mz, code, k)
+
+
+@_inl
+def _r3_pass(t, w, use_w, g, N, mw, mx, my, mz, code, k):
+    return _vec_pass(t, w, use_w, g, mx, my, mz, code, k)
+
+
+@_inl
+def _so3_step(mw, mx, my, mz, dx, dy, dz):
+    """m exp(δ)."""
+    return _right_exp(mw, mx, my, mz, dx, dy, dz)
+
+
+@_inl
+def _r3_step(mw, mx, my, mz, dx, dy, dz):
+    """m + δ (w unused, 0)."""
+    return 0.0, mx + dx, my + dy, mz + dz
+
+
+@_inl
+def _so3_vertex(qf, w, use_w, g, N, mw, mx, my, mz):
+    """Whether the member nearest to m is the L1 median (its subgradient condition), and that member."""
+    return _rot_vertex(qf, w, use_w, g * N, N, _nearest(qf, g * N, N, mw, mx, my, mz))
+
+
+@_inl
+def _r3_vertex(t, w, use_w, g, N, mw, mx, my, mz):
+    ok, vx, vy, vz = _vec_vertex(t, w, use_w, g, mx, my, mz)
+    return ok, 0.0, vx, vy, vz
+
+
+rot_iterate = _make_iterate(True)
+vec_iterate = _make_iterate(False)
 
 
 @_jit

@@ -211,7 +211,7 @@ class _Grouped:
         conv = np.empty(G, dtype=np.bool_)
         wsum = np.ascontiguousarray(self.mom[:, 10])
         AK.rot_iterate(
-            self.qf, self.wk, self.use_w, G, self.n, start, code, scale, tol, rel_tol, wsum, max_iter,
+            self.qf, self.wk, self.use_w, G, self.n, start, code, scale, np.full(G, tol), rel_tol, wsum, max_iter,
             out, iters, steps, conv,
         )  # fmt: skip
         _raise_unconverged(what, iters, steps, conv, tol, self.gshape)
@@ -446,8 +446,9 @@ def _vec_iterate(t3, wk, use_w, start, code, scale, tol_abs, max_iter, gshape, n
     steps = np.empty(G)
     conv = np.empty(G, dtype=np.bool_)
     AK.vec_iterate(
-        t3, wk, use_w, np.ascontiguousarray(start), code, scale, tol_abs, max_iter, out, iters, steps, conv
-    )
+        t3, wk, use_w, G, t3.shape[1], np.ascontiguousarray(start), code, scale, tol_abs, 0.0, np.ones(G), max_iter,
+        out, iters, steps, conv,
+    )  # fmt: skip
     bad = np.flatnonzero(~conv)
     if bad.size:
         g = int(bad[0])
