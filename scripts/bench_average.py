@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> str:
     ap.add_argument("--n", type=int, default=1_000_000)
     ap.add_argument("--groups", type=int, default=10_000)
     ap.add_argument("--size", type=int, default=100)
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=15)
     args = ap.parse_args(argv)
     n, G, S, rep = args.n, args.groups, args.size, args.repeat
 
