@@ -30,6 +30,10 @@ _jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 _inl = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
 
 L2, L1, HUBER, CAUCHY = 0, 1, 2, 3
+# A Cauchy Newton step of at most this share of the loss scale is taken without checking the cost (the Hessian
+# changes on the scale of the loss scale, so the quadratic model is good to ~10 % there); this spares the log of
+# the cost in the last passes, where the steps are short.
+_TRUST = 0.1
 
 
 # Reductions over members: written branch-free on flat arrays so that LLVM vectorises them; "reassoc" lets it
@@ -231,9 +235,10 @@ def _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz):
     return True, x0, x1, x2
 
 
-def _make_rot_pass(code):
+def _make_rot_pass(code, with_cost=True):
     """The member pass specialised for one loss (``code`` is a compile-time constant, so the loop has no
-    dispatch and vectorises)."""
+    dispatch and vectorises); ``with_cost=False`` leaves the cost out (returned as 0): for Cauchy its log is a
+    third of the pass, and the iteration needs it only to check a step."""
 
     @_vjit
     def rot_pass(qf, w, use_w, o, N, mw, mx, my, mz, k):
@@ -278,7 +283,7 @@ def _make_rot_pass(code):
                 t2 = th * th / kk
                 psi = 1.0 / (1.0 + t2)
                 d2 = (1.0 - t2) * psi * psi
-                rho = 0.5 * kk * log1p_pos(t2)
+                rho = 0.5 * kk * log1p_pos(t2) if with_cost else 0.0
             wp = wi * psi
             f += wi * rho
             gs = wp * ts
@@ -301,10 +306,13 @@ def _make_rot_pass(code):
 
 
 _p_l2, _p_l1, _p_hu, _p_ca = (_make_rot_pass(c) for c in (L2, L1, HUBER, CAUCHY))
+_p_ca_nocost = _make_rot_pass(CAUCHY, with_cost=False)
 
 
 @_jit
-def _rot_pass(qf, w, use_w, o, N, mw, mx, my, mz, code, k):
+def _rot_pass(qf, w, use_w, o, N, mw, mx, my, mz, code, k, need_cost=True):
+    if code == CAUCHY and not need_cost:
+        return _p_ca_nocost(qf, w, use_w, o, N, mw, mx, my, mz, k)
     if code == L2:
         return _p_l2(qf, w, use_w, o, N, mw, mx, my, mz, k)
     if code == L1:
@@ -463,8 +471,10 @@ def _make_iterate(so3):
         step from the previous point, and later Newton steps are halved (doubled back after a good one); where
         the Hessian is not positive definite (flat or concave stretches of a Cauchy cost) the IRLS step is doubled
         while that lowers the cost; for L1 a rejected step, and every 5th step, tests whether the nearest member
-        is the median (its subgradient condition). Writes the minimiser to ``out[g]``, the number of passes to
-        ``iters[g]``, the last step to ``steps[g]`` and whether it converged to ``conv[g]``.
+        is the median (its subgradient condition). For Cauchy a Newton step shorter than ``_TRUST`` times the loss
+        scale is taken unchecked, and the cost (the log in every member's term) is computed only in the passes
+        that check a step. Writes the minimiser to ``out[g]``, the number of passes to ``iters[g]``, the last step
+        to ``steps[g]`` and whether it converged to ``conv[g]``.
         """
         for g in range(G):
             k = scale[g]
@@ -481,16 +491,18 @@ def _make_iterate(so3):
             damp = 1.0
             step = np.inf
             smooth = code != L1
+            lazy = code == CAUCHY and rel_tol == 0.0  # the cost (its log) is computed only to check a step
             it = 0
             while it < max_iter:
                 it += 1
+                need_cost = checked or not lazy
                 if so3:
                     f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _so3_pass(
-                        data, w, use_w, g, N, mw, mx, my, mz, code, k
+                        data, w, use_w, g, N, mw, mx, my, mz, code, k, need_cost
                     )
                 else:
                     f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _r3_pass(
-                        data, w, use_w, g, N, mw, mx, my, mz, code, k
+                        data, w, use_w, g, N, mw, mx, my, mz, code, k, need_cost
                     )
                 tol_g = tol[g] if rel_tol == 0.0 else max(tol[g], rel_tol * f / wsum[g])
                 if checked and f > f_prev + 1e-10 * abs(f_prev):
@@ -533,9 +545,16 @@ def _make_iterate(so3):
                     b = boost if smooth else 1.0
                     dx, dy, dz = b * fdx, b * fdy, b * fdz
                 d_prev = step if was_newton else np.inf  # the step that led here was full Newton and lowered f
+                checked = ok or (smooth and boost > 1.0)
+                if lazy and ok and math.sqrt(dx * dx + dy * dy + dz * dz) <= _TRUST * k:
+                    checked = False  # a Newton step this short against the loss scale: the quadratic model holds
+                if checked and not need_cost:  # the cost here is needed after all, to check the step
+                    if so3:
+                        f = _so3_pass(data, w, use_w, g, N, mw, mx, my, mz, code, k, True)[0]
+                    else:
+                        f = _r3_pass(data, w, use_w, g, N, mw, mx, my, mz, code, k, True)[0]
                 pw, px, py, pz = mw, mx, my, mz
                 f_prev = f
-                checked = ok or (smooth and boost > 1.0)
                 was_newton = ok and damp == 1.0
                 last_ok = ok
                 if smooth:
@@ -573,13 +592,13 @@ def _make_iterate(so3):
 
 
 @_inl
-def _so3_pass(qf, w, use_w, g, N, mw, mx, my, mz, code, k):
-    return _rot_pass(qf, w, use_w, g * N, N, mw, mx, my, mz, code, k)
+def _so3_pass(qf, w, use_w, g, N, mw, mx, my, mz, code, k, need_cost):
+    return _rot_pass(qf, w, use_w, g * N, N, mw, mx, my, mz, code, k, need_cost)
 
 
 @_inl
-def _r3_pass(t, w, use_w, g, N, mw, mx, my, mz, code, k):
-    return _vec_pass(t, w, use_w, g, mx, my, mz, code, k)
+def _r3_pass(t, w, use_w, g, N, mw, mx, my, mz, code, k, need_cost):
+    return _vec_pass(t, w, use_w, g, mx, my, mz, code, k)  # the R³ pass always has its cost (it is cheap there)
 
 
 @_inl
