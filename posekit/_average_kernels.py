@@ -518,60 +518,53 @@ def _make_iterate(so3):
                     if step <= tol_g:
                         conv[g] = True
                         break
-                    if code == L1:
-                        # a rejected step is the mark of the kink at a member: test the nearest one now
-                        if so3:
-                            ok, vw, vx, vy, vz = _so3_vertex(data, w, use_w, g, N, mw, mx, my, mz)
-                        else:
-                            ok, vw, vx, vy, vz = _r3_vertex(data, w, use_w, g, N, mw, mx, my, mz)
-                        if ok:
-                            mw, mx, my, mz = vw, vx, vy, vz
-                            step = 0.0
-                            conv[g] = True
-                            break
-                    continue
-                if checked and last_ok:  # a (damped) Newton step lowered the cost
-                    damp = min(1.0, 2.0 * damp)
-                if den > 0.0:
-                    fdx, fdy, fdz = gx / den, gy / den, gz / den
+                    # a rejected step is the mark of the kink at a member (L1): test the nearest one now
+                    vertex_now = code == L1
                 else:
-                    fdx = fdy = fdz = 0.0
-                ok, dx, dy, dz = _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz)
-                if ok:
-                    dx, dy, dz = damp * dx, damp * dy, damp * dz
-                else:
-                    # IRLS step; on flat or concave stretches IRLS crawls, so the smooth losses double it while
-                    # the doubled steps lower the cost
-                    b = boost if smooth else 1.0
-                    dx, dy, dz = b * fdx, b * fdy, b * fdz
-                d_prev = step if was_newton else np.inf  # the step that led here was full Newton and lowered f
-                checked = ok or (smooth and boost > 1.0)
-                if lazy and ok and math.sqrt(dx * dx + dy * dy + dz * dz) <= _TRUST * k:
-                    checked = False  # a Newton step this short against the loss scale: the quadratic model holds
-                if checked and not need_cost:  # the cost here is needed after all, to check the step
-                    if so3:
-                        f = _so3_pass(data, w, use_w, g, N, mw, mx, my, mz, code, k, True)[0]
+                    if checked and last_ok:  # a (damped) Newton step lowered the cost
+                        damp = min(1.0, 2.0 * damp)
+                    if den > 0.0:
+                        fdx, fdy, fdz = gx / den, gy / den, gz / den
                     else:
-                        f = _r3_pass(data, w, use_w, g, N, mw, mx, my, mz, code, k, True)[0]
-                pw, px, py, pz = mw, mx, my, mz
-                f_prev = f
-                was_newton = ok and damp == 1.0
-                last_ok = ok
-                if smooth:
-                    boost = 1.0 if ok else min(2.0 * boost, 1024.0)
-                if so3:
-                    mw, mx, my, mz = _so3_step(mw, mx, my, mz, dx, dy, dz)
-                else:
-                    mw, mx, my, mz = _r3_step(mw, mx, my, mz, dx, dy, dz)
-                step = math.sqrt(dx * dx + dy * dy + dz * dz)
-                if step <= tol_g:
-                    conv[g] = True
-                    break
-                if was_newton and smooth and d_prev < np.inf and step <= 0.01 * d_prev and step**3 <= tol_g * d_prev**2:
-                    conv[g] = True
-                    break
-                if code == L1 and it % 5 == 0:
-                    # Newton and Weiszfeld crawl towards a median that sits on a member: test the nearest one
+                        fdx = fdy = fdz = 0.0
+                    ok, dx, dy, dz = _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz)
+                    if ok:
+                        dx, dy, dz = damp * dx, damp * dy, damp * dz
+                    else:
+                        # IRLS step; on flat or concave stretches IRLS crawls, so the smooth losses double it while
+                        # the doubled steps lower the cost
+                        b = boost if smooth else 1.0
+                        dx, dy, dz = b * fdx, b * fdy, b * fdz
+                    d_prev = step if was_newton else np.inf  # the step that led here was full Newton and lowered f
+                    checked = ok or (smooth and boost > 1.0)
+                    if lazy and ok and math.sqrt(dx * dx + dy * dy + dz * dz) <= _TRUST * k:
+                        checked = False  # a Newton step this short against the loss scale: the quadratic model holds
+                    if checked and not need_cost:  # the cost here is needed after all, to check the step
+                        if so3:
+                            f = _so3_pass(data, w, use_w, g, N, mw, mx, my, mz, code, k, True)[0]
+                        else:
+                            f = _r3_pass(data, w, use_w, g, N, mw, mx, my, mz, code, k, True)[0]
+                    pw, px, py, pz = mw, mx, my, mz
+                    f_prev = f
+                    was_newton = ok and damp == 1.0
+                    last_ok = ok
+                    if smooth:
+                        boost = 1.0 if ok else min(2.0 * boost, 1024.0)
+                    if so3:
+                        mw, mx, my, mz = _so3_step(mw, mx, my, mz, dx, dy, dz)
+                    else:
+                        mw, mx, my, mz = _r3_step(mw, mx, my, mz, dx, dy, dz)
+                    step = math.sqrt(dx * dx + dy * dy + dz * dz)
+                    if step <= tol_g:
+                        conv[g] = True
+                        break
+                    quadratic = was_newton and smooth and d_prev < np.inf and step <= 0.01 * d_prev
+                    if quadratic and step**3 <= tol_g * d_prev**2:
+                        conv[g] = True
+                        break
+                    # Newton and Weiszfeld crawl towards a median that sits on a member (L1): test the nearest one
+                    vertex_now = code == L1 and it % 5 == 0
+                if vertex_now:
                     if so3:
                         ok, vw, vx, vy, vz = _so3_vertex(data, w, use_w, g, N, mw, mx, my, mz)
                     else:
