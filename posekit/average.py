@@ -31,6 +31,7 @@ __all__ = ["average_rotations", "average_poses", "rotation_graph", "RotationGrap
 
 METHODS = ("markley", "chordal", "geodesic", "median", "robust")
 LOSSES = ("huber", "cauchy")
+DEFAULT_LOSS = "cauchy"  # of method="robust": a coherent outlier cluster pulls Huber (and the L1 median), not Cauchy
 _LOSS_CODE = {"huber": AK.HUBER, "cauchy": AK.CAUCHY}
 _TINY, _HUGE = 1e-300, 1e300
 _START_RTOL = 1e-6  # the L1 median that starts method="robust" is located to 1e-6 of the mean residual angle
@@ -246,7 +247,7 @@ def average_rotations(
     axis: int = 0,
     return_spread: bool = False,
     *,
-    loss: str = "cauchy",
+    loss: str = DEFAULT_LOSS,
     scale: Any = None,
     tol: float = 1e-12,
     max_iter: int = 100,
@@ -409,7 +410,7 @@ def average_poses(
     res = average_rotations(poses.quat, weights, method, axis, return_spread, **rot_kw)
     rot, spr = res if return_spread else (res, None)
     tol, max_iter = _check_iter_args(rot_kw.get("tol", 1e-12), rot_kw.get("max_iter", 100))
-    loss = rot_kw.get("loss", "cauchy")
+    loss = rot_kw.get("loss", DEFAULT_LOSS)
 
     t = poses.translation
     batch = t.shape[:-1]

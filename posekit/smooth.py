@@ -794,18 +794,21 @@ def _smooth_spline(
     # the noise as reported: the robust scale of the final residuals, without the floors the fit works with
     _, sig_r, sig_p = _joint_z(st.X, st.x, q_in, work.positions.astype(np.float64), wr, wp, valid)
     extra = {
-        **_noise(sig_r, sig_p, (float(np.mean(wr[valid])), float(np.mean(wp[valid]))), traj.covariance is not None),
+        **_noise(sig_r, sig_p, wr, wp, valid, traj.covariance is not None),
         "iterations": st.iterations,
         "converged": st.converged,
     }
     return out, taus_used[0], taus_used[1], outliers, st.u, extra
 
 
-def _noise(sig_r: float, sig_p: float, info: tuple[float, float], has_covariance: bool) -> dict[str, Any]:
+def _noise(
+    sig_r: float, sig_p: float, wr: np.ndarray, wp: np.ndarray, valid: np.ndarray, has_covariance: bool
+) -> dict[str, Any]:
     """The robust residual scales ``sig_*`` (residuals whitened by each frame's information) in data units:
-    divided by the root of the mean per-axis information ``info`` (rotation, position) of the data frames, so
-    radians and position units whatever the weights; with a covariance, ``sig_*`` themselves are how many times
-    the covariance's standard deviation the residuals are."""
+    divided by the root of the mean per-axis information ``wr`` / ``wp`` ``(N,)`` (rotation, position) of the
+    data frames (``valid``), so radians and position units whatever the weights; with a covariance, ``sig_*``
+    themselves are how many times the covariance's standard deviation the residuals are."""
+    info = (float(np.mean(wr[valid])), float(np.mean(wp[valid])))
     out: dict[str, Any] = {
         "noise_rotation": sig_r / math.sqrt(info[0]),
         "noise_position": sig_p / math.sqrt(info[1]),
@@ -1033,7 +1036,7 @@ def _smooth_windowed(
         out = traj.replace(world_from_cam=Pose(X, x), covariance=None)
     else:
         out = Trajectory(out_times, Pose(X, x))
-    extra = _noise(sig_r, sig_p, (float(np.mean(wr[valid])), float(np.mean(wp[valid]))), traj.covariance is not None)
+    extra = _noise(sig_r, sig_p, wr, wp, valid, traj.covariance is not None)
     return out, taus[0], taus[1], outliers, u, extra
 
 

@@ -179,7 +179,7 @@ def average(
     import numpy as np
 
     from posekit import quat as Q
-    from posekit.average import average_poses
+    from posekit.average import DEFAULT_LOSS, average_poses
     from posekit.pose import Pose
     from posekit.trajectory import Trajectory
 
@@ -187,7 +187,7 @@ def average(
     _positive(tolerance, "--tolerance", "a positive number of seconds")
     if loss is not None and method != "robust":
         raise PosekitError(f"average: --loss applies to --method robust, not --method {method}")
-    loss = (loss or "cauchy") if method == "robust" else None
+    loss = (loss or DEFAULT_LOSS) if method == "robust" else None
     if sum(p == "-" for p in inputs) > 1:
         raise PosekitError("average: only one IN can be read from stdin")
     check_not_input(out, list(inputs))
