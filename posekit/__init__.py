@@ -37,8 +37,11 @@ _LAZY = {
     "RotationSpline": "posekit.interp:RotationSpline",
     "average_rotations": "posekit.average:average_rotations",
     "average_poses": "posekit.average:average_poses",
-    "rotation_graph": "posekit.average:rotation_graph",
-    "RotationGraphResult": "posekit.average:RotationGraphResult",
+    "rotation_graph": "posekit.graph:rotation_graph",
+    "RotationGraphResult": "posekit.graph:RotationGraphResult",
+    "graph": "posekit.graph",
+    "sync": "posekit.sync",
+    "choices": "posekit.choices",
     "read_trajectory": "posekit.io:read_trajectory",
     "write_trajectory": "posekit.io:write_trajectory",
 }

@@ -24,9 +24,9 @@ import math
 import numba as nb
 import numpy as np
 
+from ._batch import jit as _jit
 from ._kernels import _MOREBITS, _T3P8, atan_poly
 
-_jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 _inl = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
 
 L2, L1, HUBER, CAUCHY = 0, 1, 2, 3

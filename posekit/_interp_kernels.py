@@ -21,9 +21,9 @@ import math
 import numba as nb
 import numpy as np
 
+from ._batch import jit as _jit
 from ._kernels import _MOREBITS, atan_poly
 
-_jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 _inl = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
 
 _QUARTER_PI = math.pi / 4

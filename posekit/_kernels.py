@@ -13,13 +13,9 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
+from ._batch import jit as _jit
 
-_jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
-
-# Norm² below this (or above _HUGE64) cannot be normalised reliably: treated as a zero / invalid quaternion.
-_TINY64 = 1e-300
-_HUGE64 = 1e300
+# Norm² below _TINY64 (or above _HUGE64) cannot be normalised reliably: treated as a zero / invalid quaternion.
 
 # Cephes atan (S. L. Moshier): rational approximation on |x| <= 0.66 after range reduction, ~1 ulp. The other
 # kernel modules use these constants and atan_poly too.

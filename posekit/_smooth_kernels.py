@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
-_jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+from ._batch import jit as _jit
 
 P = 8  # half-bandwidth of the interleaved 3-per-frame pentadiagonal block system
 

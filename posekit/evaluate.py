@@ -29,8 +29,10 @@ from typing import Any
 import numpy as np
 
 from . import quat as Q
+from .choices import AlignMethod, DeltaUnit, names
 from .errors import PosekitError
 from .pose import Pose
+from .sync import match_nearest
 from .trajectory import Trajectory, TrajectoryView, as_trajectory
 
 __all__ = [
@@ -49,8 +51,8 @@ __all__ = [
     "ALIGN_METHODS",
 ]
 
-ALIGN_METHODS = ("none", "se3", "sim3")
-DELTA_UNITS = ("frames", "meters", "degrees", "radians")
+ALIGN_METHODS = names(AlignMethod)
+DELTA_UNITS = names(DeltaUnit)
 
 
 def _check_float(x: Any, name: str, positive: bool = False) -> float:
@@ -96,15 +98,6 @@ class Association:
         return p if dtype is None else p.astype(dtype)
 
 
-def _nearest(short: np.ndarray, long: np.ndarray) -> np.ndarray:
-    """Index into sorted ``long`` of the nearest value to each of ``short`` (first index on a tie, as argmin)."""
-    k = np.searchsorted(long, short)
-    lo = np.clip(k - 1, 0, len(long) - 1)
-    hi = np.clip(k, 0, len(long) - 1)
-    take_lo = np.abs(long[lo] - short) <= np.abs(long[hi] - short)
-    return np.where(take_lo, lo, hi)
-
-
 def associate(est: Trajectory, ref: Trajectory, max_dt: float = 0.01, offset: float = 0.0) -> Association:
     """Match estimate and reference frames by timestamp (evo's association).
 
@@ -130,22 +123,14 @@ def associate(est: Trajectory, ref: Trajectory, max_dt: float = 0.01, offset: fl
     offset = _check_float(offset, "offset")
     t_est = est.timestamps + offset
     t_ref = ref.timestamps
-    if len(est) > len(ref):  # the reference is the shorter: match each reference frame into the estimate
-        ri = np.arange(len(ref))
-        ei = _nearest(t_ref, t_est)
-    else:  # the estimate is the shorter (or as long): match each estimate frame into the reference
-        ei = np.arange(len(est))
-        ri = _nearest(t_est, t_ref)
-    dt = np.abs(t_ref[ri] - t_est[ei])
-    keep = dt <= max_dt
-    ei, ri = ei[keep], ri[keep]
+    ei, ri, dt = match_nearest(t_est, t_ref, max_dt)
     if ei.size == 0:
         raise PosekitError(
             f"associate: no matching timestamps within max_dt = {max_dt:g} s (offset {offset:g} s); estimate "
             f"spans {est.timestamps[0]:.6f}..{est.timestamps[-1]:.6f} s, reference "
             f"{ref.timestamps[0]:.6f}..{ref.timestamps[-1]:.6f} s"
         )
-    return Association(ei.astype(np.intp), ri.astype(np.intp), dt[keep])
+    return Association(ei, ri, dt)
 
 
 # ---------------------------------------------------------------------------------------------- alignment

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _batch as B
 from . import _interp_kernels as IK
 from . import _kernels as K
 from . import quat as Q
@@ -48,7 +49,7 @@ __all__ = ["slerp", "nlerp", "Slerp", "Squad", "RotationSpline", "PositionCurve"
 # ---------------------------------------------------------------------------------------------- two keys
 def _rows(arr: np.ndarray, batch: tuple[int, ...], core: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
     """Broadcast ``arr`` to ``batch + core`` and return a C-contiguous ``(n, *core)`` array of ``dtype``."""
-    return Q._flat(arr, batch, core, dtype).reshape((-1,) + core)
+    return B.flatten(arr, batch, core, dtype).reshape((-1,) + core)
 
 
 def _pairwise(kernel: Any, q0: Any, q1: Any, t: Any) -> np.ndarray:
@@ -67,14 +68,14 @@ def _pairwise(kernel: Any, q0: Any, q1: Any, t: Any) -> np.ndarray:
     ft = _rows(tt, batch, (), dtype)
     out = np.empty_like(fa)
     unit_tol = 4.5e-16 if dtype == np.float64 else 2.4e-7
-    bad = kernel(fa, fb, ft, out, *Q._limits(dtype), unit_tol)
+    bad = kernel(fa, fb, ft, out, *B.limits(dtype), unit_tol)
     if bad >= 0:
-        tiny, huge = Q._limits(dtype)
+        tiny, huge = B.limits(dtype)
         for arr, name in ((fa, "q0"), (fb, "q1")):
             qi = arr[bad].astype(np.float64)
             n2 = float(np.sum(qi * qi)) if np.isfinite(qi).all() else np.nan
             if not tiny < n2 < huge:
-                Q._raise_bad_quat(np.broadcast_to(a if name == "q0" else b, batch + (4,)), batch, bad, name, True)
+                B.raise_bad_quat(np.broadcast_to(a if name == "q0" else b, batch + (4,)), batch, bad, name, True)
         raise PosekitError(f"t: contains NaN or infinity{where(batch, bad)}")
     return out.reshape(batch + (4,))
 
@@ -150,7 +151,7 @@ class _KeyCurve:
         if q.ndim != 2 or q.shape[0] != t.shape[0]:
             n = t.shape[0]
             raise PosekitError(f"quats: expected shape ({n}, 4) to match the {n} times, got {q.shape}")
-        q = Q._unary(K.normalize, q.astype(np.float64, copy=False), "quats", (4,))
+        q = B.unary(K.normalize, q.astype(np.float64, copy=False), "quats", (4,))
         self.times: np.ndarray = t
         self.quats: np.ndarray = np.ascontiguousarray(Q.unwrap(q))
         self.extrapolate = bool(extrapolate)

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from . import _kernels as K
+from ._batch import broadcast_batch, check_result, flatten, limits, unary
 from ._checks import as_float_array, as_matrices, as_quat, as_vectors, check_finite, float_dtype, where
 from .errors import PosekitError
 
@@ -62,92 +63,6 @@ class GimbalLockWarning(UserWarning):
     """:func:`to_euler` met a gimbal lock: one outer angle was set to zero (the rotation is still exact)."""
 
 
-# ---------------------------------------------------------------------------------------------- plumbing
-def _limits(dtype: np.dtype) -> tuple[float, float]:
-    """Range of |q|² that can be normalised without under/overflow, for kernels computing in ``dtype``."""
-    if dtype == np.float32:
-        return 1e-37, 1e37
-    return K._TINY64, K._HUGE64
-
-
-def _flat(arr: np.ndarray, batch: tuple[int, ...], core: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
-    """Broadcast ``arr`` to ``batch + core`` and return it as a flat C-contiguous 1-D array of ``dtype``."""
-    if arr.shape[: arr.ndim - len(core)] != batch:
-        arr = np.broadcast_to(arr, batch + core)
-    return np.ascontiguousarray(arr, dtype=dtype).reshape(-1)
-
-
-def _batch(name_a: str, a: np.ndarray, ka: int, name_b: str, b: np.ndarray, kb: int) -> tuple[int, ...]:
-    try:
-        return np.broadcast_shapes(a.shape[: a.ndim - ka], b.shape[: b.ndim - kb])
-    except ValueError:
-        raise PosekitError(
-            f"{name_a} and {name_b}: leading shapes {a.shape[: a.ndim - ka]} and {b.shape[: b.ndim - kb]} "
-            "do not broadcast"
-        ) from None
-
-
-def _first(mask: np.ndarray, batch: tuple[int, ...]) -> int | None:
-    full = np.broadcast_to(mask, batch).ravel()
-    hits = np.flatnonzero(full)
-    return int(hits[0]) if hits.size else None
-
-
-def _raise_bad_quat(q: np.ndarray, batch: tuple[int, ...], index: int, name: str, need_rotation: bool) -> None:
-    """Raise for element ``index`` (of the broadcast ``batch``) of quaternions ``q`` when it is invalid."""
-    qi = np.broadcast_to(q, batch + (4,)).reshape(-1, 4)[index]
-    if not np.isfinite(qi).all():
-        raise PosekitError(f"{name}: contains NaN or infinity{where(batch, index)}: {qi.tolist()}")
-    if need_rotation:
-        n = float(np.sqrt(np.sum(qi.astype(np.float64) ** 2)))
-        raise PosekitError(
-            f"{name}: quaternion of norm {n:.3g}{where(batch, index)} is not a rotation "
-            "(zero, or out of the range that can be normalised)"
-        )
-
-
-def _check_result(nbad: int, checks: list[tuple[np.ndarray, str, int, bool]], batch: tuple[int, ...]) -> None:
-    """Raise for the first invalid element once a kernel counted ``nbad > 0`` of them.
-
-    ``checks`` holds ``(array, name, core_ndim, need_rotation)``. A count can be a false alarm (a sum of
-    finite inputs that overflowed): then nothing is raised and the kernel's result stands.
-    """
-    if nbad == 0:
-        return
-    for arr, name, core_ndim, need_rotation in checks:
-        axes = tuple(range(arr.ndim - core_ndim, arr.ndim))
-        finite = np.isfinite(arr).all(axis=axes) if core_ndim else np.isfinite(arr)
-        i = _first(~finite, batch)
-        if i is not None:
-            core = arr.shape[arr.ndim - core_ndim :]
-            bad = np.broadcast_to(arr, batch + core).reshape((-1,) + core)[i]
-            raise PosekitError(f"{name}: contains NaN or infinity{where(batch, i)}: {np.asarray(bad).tolist()}")
-        if need_rotation:
-            n2 = np.einsum("...i,...i->...", arr.astype(np.float64), arr.astype(np.float64))
-            lo, hi = _limits(arr.dtype if arr.dtype == np.float32 else np.dtype(np.float64))
-            i = _first(~((n2 > lo) & (n2 < hi)), batch)
-            if i is not None:
-                n = float(np.sqrt(np.broadcast_to(n2, batch).ravel()[i]))
-                raise PosekitError(
-                    f"{name}: quaternion of norm {n:.3g}{where(batch, i)} is not a rotation "
-                    "(zero, or out of the range that can be normalised)"
-                )
-
-
-def _unary(kernel: Any, q: Any, name: str, core_out: tuple[int, ...], need_rotation: bool = True) -> np.ndarray:
-    arr = as_quat(q, name)
-    dtype = float_dtype(arr)
-    batch = arr.shape[:-1]
-    flat = _flat(arr, batch, (4,), dtype)
-    out = np.empty(batch + core_out, dtype=dtype)
-    if need_rotation:
-        nbad = kernel(flat, out.reshape(-1), *_limits(dtype))
-    else:
-        nbad = kernel(flat, out.reshape(-1))
-    _check_result(nbad, [(arr, name, 1, need_rotation)], batch)
-    return out
-
-
 # ---------------------------------------------------------------------------------------------- algebra
 def identity(shape: int | tuple[int, ...] = (), dtype: Any = np.float64) -> np.ndarray:
     """Identity quaternions ``[1, 0, 0, 0]`` of shape ``shape + (4,)``."""
@@ -165,12 +80,12 @@ def multiply(a: Any, b: Any) -> np.ndarray:
     """
     a = as_quat(a, "a")
     b = as_quat(b, "b")
-    batch = _batch("a", a, 1, "b", b, 1)
+    batch = broadcast_batch("a", a, 1, "b", b, 1)
     dtype = float_dtype(a, b)
-    fa, fb = _flat(a, batch, (4,), dtype), _flat(b, batch, (4,), dtype)
+    fa, fb = flatten(a, batch, (4,), dtype), flatten(b, batch, (4,), dtype)
     out = np.empty(batch + (4,), dtype=dtype)
     nbad = K.multiply(fa, fb, out.reshape(-1))
-    _check_result(nbad, [(a, "a", 1, False), (b, "b", 1, False)], batch)
+    check_result(nbad, [(a, "a", 1, False), (b, "b", 1, False)], batch)
     return out
 
 
@@ -192,19 +107,19 @@ def dot(a: Any, b: Any) -> np.ndarray:
     """Four-dimensional dot product ``a · b``, shape ``(...)`` (``cos(θ/2)`` up to sign for unit inputs)."""
     a = as_quat(a, "a", finite=True)
     b = as_quat(b, "b", finite=True)
-    _batch("a", a, 1, "b", b, 1)
+    broadcast_batch("a", a, 1, "b", b, 1)
     return np.sum(a * b, axis=-1)
 
 
 def normalize(q: Any) -> np.ndarray:
     """``q / |q|``; a zero or non-finite quaternion raises."""
-    return _unary(K.normalize, q, "q", (4,))
+    return unary(K.normalize, q, "q", (4,))
 
 
 def inverse(q: Any) -> np.ndarray:
     """Multiplicative inverse ``q* / |q|²``; a zero quaternion raises."""
     arr = as_quat(q, "q")
-    n = _unary(K.normalize, arr, "q", (4,))  # validates
+    n = unary(K.normalize, arr, "q", (4,))  # validates
     n2 = np.einsum("...i,...i->...", arr, arr)[..., None]
     out = (arr / n2).astype(n.dtype, copy=False)
     out[..., 1:] *= -1
@@ -217,7 +132,7 @@ def exp(q: Any) -> np.ndarray:
     For a pure quaternion ``(0, θ/2 · axis)`` this is the unit quaternion of the rotation by θ about axis.
     Series branch for ``|v| < 1e-3``.
     """
-    return _unary(K.exp, q, "q", (4,), need_rotation=False)
+    return unary(K.exp, q, "q", (4,), need_rotation=False)
 
 
 def log(q: Any) -> np.ndarray:
@@ -226,7 +141,7 @@ def log(q: Any) -> np.ndarray:
     For a unit quaternion of a rotation by θ about ``axis`` (with ``w ≥ 0``) it is ``(0, θ/2 · axis)``. No
     sign is flipped: ``log(−q)`` differs from ``log(q)``. A negative real ``q`` returns the ``x`` axis.
     """
-    return _unary(K.log, q, "q", (4,))
+    return unary(K.log, q, "q", (4,))
 
 
 def power(q: Any, t: Any) -> np.ndarray:
@@ -236,13 +151,13 @@ def power(q: Any, t: Any) -> np.ndarray:
     """
     arr = as_quat(q, "q")
     tt = as_float_array(t, "t")
-    batch = _batch("q", arr, 1, "t", tt, 0)
+    batch = broadcast_batch("q", arr, 1, "t", tt, 0)
     dtype = float_dtype(arr, tt)
-    fq = _flat(arr, batch, (4,), dtype)
-    ft = _flat(tt, batch, (), dtype)
+    fq = flatten(arr, batch, (4,), dtype)
+    ft = flatten(tt, batch, (), dtype)
     out = np.empty(batch + (4,), dtype=dtype)
-    nbad = K.power(fq, ft, out.reshape(-1), *_limits(dtype))
-    _check_result(nbad, [(arr, "q", 1, True), (tt, "t", 0, False)], batch)
+    nbad = K.power(fq, ft, out.reshape(-1), *limits(dtype))
+    check_result(nbad, [(arr, "q", 1, True), (tt, "t", 0, False)], batch)
     return out
 
 
@@ -250,18 +165,18 @@ def rotate(q: Any, v: Any) -> np.ndarray:
     """Rotate vectors ``v`` ``(..., 3)`` by ``q`` ``(..., 4)``: ``q ⊗ [0, v] ⊗ q*`` (with ``q/|q|``)."""
     arr = as_quat(q, "q")
     vec = as_vectors(v, "v", finite=False)
-    batch = _batch("q", arr, 1, "v", vec, 1)
+    batch = broadcast_batch("q", arr, 1, "v", vec, 1)
     dtype = float_dtype(arr, vec)
-    fq, fv = _flat(arr, batch, (4,), dtype), _flat(vec, batch, (3,), dtype)
+    fq, fv = flatten(arr, batch, (4,), dtype), flatten(vec, batch, (3,), dtype)
     out = np.empty(batch + (3,), dtype=dtype)
-    nbad = K.rotate(fq, fv, out.reshape(-1), *_limits(dtype))
-    _check_result(nbad, [(arr, "q", 1, True), (vec, "v", 1, False)], batch)
+    nbad = K.rotate(fq, fv, out.reshape(-1), *limits(dtype))
+    check_result(nbad, [(arr, "q", 1, True), (vec, "v", 1, False)], batch)
     return out
 
 
 def angle(q: Any) -> np.ndarray:
     """Rotation angle ``2·atan2(|v|, |w|)`` in ``[0, π]`` radians, shape ``(...)``."""
-    return _unary(K.angle, q, "q", ())
+    return unary(K.angle, q, "q", ())
 
 
 def angle_between(a: Any, b: Any) -> np.ndarray:
@@ -272,12 +187,12 @@ def angle_between(a: Any, b: Any) -> np.ndarray:
     """
     a = as_quat(a, "a")
     b = as_quat(b, "b")
-    batch = _batch("a", a, 1, "b", b, 1)
+    batch = broadcast_batch("a", a, 1, "b", b, 1)
     dtype = float_dtype(a, b)
-    fa, fb = _flat(a, batch, (4,), dtype), _flat(b, batch, (4,), dtype)
+    fa, fb = flatten(a, batch, (4,), dtype), flatten(b, batch, (4,), dtype)
     out = np.empty(batch, dtype=dtype)
-    nbad = K.angle_between(fa, fb, out.reshape(-1), *_limits(dtype))
-    _check_result(nbad, [(a, "a", 1, True), (b, "b", 1, True)], batch)
+    nbad = K.angle_between(fa, fb, out.reshape(-1), *limits(dtype))
+    check_result(nbad, [(a, "a", 1, True), (b, "b", 1, True)], batch)
     return out
 
 
@@ -332,7 +247,7 @@ def unwrap(q: Any, axis: int = 0) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------- conversions
 def to_matrix(q: Any) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` of quaternions ``(..., 4)`` (normalised first)."""
-    return _unary(K.to_matrix, q, "q", (3, 3))
+    return unary(K.to_matrix, q, "q", (3, 3))
 
 
 def from_matrix(R: Any, orthonormal_tol: float = 1e-3) -> np.ndarray:
@@ -346,7 +261,7 @@ def from_matrix(R: Any, orthonormal_tol: float = 1e-3) -> np.ndarray:
     m = as_matrices(R, "R", (3, 3), finite=False)
     dtype = float_dtype(m)
     batch = m.shape[:-2]
-    flat = _flat(m, batch, (3, 3), dtype)
+    flat = flatten(m, batch, (3, 3), dtype)
     out = np.empty(batch + (4,), dtype=dtype)
     exact = 1e-13 if dtype == np.float64 else 1e-6
     nbad, ninexact = K.from_matrix(flat, out.reshape(-1), float(orthonormal_tol), exact)
@@ -369,7 +284,7 @@ def from_matrix(R: Any, orthonormal_tol: float = 1e-3) -> np.ndarray:
 
 def to_rotvec(q: Any) -> np.ndarray:
     """Rotation vectors ``θ · axis`` ``(..., 3)`` with ``θ ∈ [0, π]`` (OpenCV's ``rvec``); series at tiny θ."""
-    return _unary(K.to_rotvec, q, "q", (3,))
+    return unary(K.to_rotvec, q, "q", (3,))
 
 
 def from_rotvec(rotvec: Any) -> np.ndarray:
@@ -380,10 +295,10 @@ def from_rotvec(rotvec: Any) -> np.ndarray:
     vec = as_vectors(rotvec, "rotvec", finite=False)
     dtype = float_dtype(vec)
     batch = vec.shape[:-1]
-    flat = _flat(vec, batch, (3,), dtype)
+    flat = flatten(vec, batch, (3,), dtype)
     out = np.empty(batch + (4,), dtype=dtype)
     nbad = K.from_rotvec(flat, out.reshape(-1))
-    _check_result(nbad, [(vec, "rotvec", 1, False)], batch)
+    check_result(nbad, [(vec, "rotvec", 1, False)], batch)
     return out
 
 

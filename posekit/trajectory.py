@@ -22,6 +22,7 @@ import numpy as np
 from . import interp as _interp
 from . import quat as Q
 from ._checks import as_float_array, as_timestamps, check_finite
+from .choices import InterpMethod, names
 from .errors import PosekitError
 from .pose import Pose
 
@@ -150,7 +151,7 @@ class Trajectory:
         return self.replace(world_from_cam=Pose(Q.unwrap(self.quats), self.positions))
 
     # ------------------------------------------------------------------ interpolation
-    _INTERP_METHODS = {"slerp": "linear", "squad": "hermite", "spline": "natural"}
+    _INTERP_METHODS = {InterpMethod.SLERP: "linear", InterpMethod.SQUAD: "hermite", InterpMethod.SPLINE: "natural"}
 
     def interpolate(self, query_times: Any, method: str = "squad", extrapolate: bool = False) -> Trajectory:
         """Poses at ``query_times`` (seconds, strictly increasing), as a new ``Trajectory``.
@@ -166,12 +167,14 @@ class Trajectory:
         range raise unless ``extrapolate=True``. Per-frame ``covariance``, ``names`` and ``extras`` belong to the
         original frames and are not carried over (the result has none). Needs at least two frames.
         """
-        if method not in self._INTERP_METHODS:
-            raise PosekitError(f"method: expected one of {sorted(self._INTERP_METHODS)}, got {method!r}")
+        if not isinstance(method, str) or method not in self._INTERP_METHODS:
+            raise PosekitError(f"method: expected one of {sorted(names(InterpMethod))}, got {method!r}")
+        method = InterpMethod(method)
         if len(self) < 2:
             raise PosekitError(f"interpolate: needs a trajectory of at least 2 frames, got {len(self)}")
         t = as_timestamps(query_times, "query_times")
-        curve_cls = {"slerp": _interp.Slerp, "squad": _interp.Squad, "spline": _interp.RotationSpline}[method]
+        curve_cls = {InterpMethod.SLERP: _interp.Slerp, InterpMethod.SQUAD: _interp.Squad,
+                     InterpMethod.SPLINE: _interp.RotationSpline}[method]
         rotation = curve_cls(self.timestamps, self.quats, extrapolate=extrapolate)
         position = _interp.PositionCurve(
             self.timestamps, self.positions, self._INTERP_METHODS[method], extrapolate=extrapolate

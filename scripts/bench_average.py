@@ -28,7 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import machine, median_time, table  # noqa: E402
 
 from posekit import quat as Q  # noqa: E402
-from posekit.average import METHODS, average_rotations, rotation_graph  # noqa: E402
+from posekit.average import METHODS, average_rotations  # noqa: E402
+from posekit.graph import rotation_graph  # noqa: E402
 from posekit.synth import random_view_graph  # noqa: E402
 
 DEG = np.pi / 180

@@ -1,4 +1,4 @@
-"""Tests of posekit.average.rotation_graph: rotation averaging over a view graph."""
+"""Tests of posekit.graph.rotation_graph: rotation averaging over a view graph."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from posekit import average as A
+from posekit import graph as G
 from posekit import quat as Q
-from posekit.average import RotationGraphResult, rotation_graph
 from posekit.errors import PosekitError
+from posekit.graph import RotationGraphResult, rotation_graph
 from posekit.synth import aligned_rotation_errors, random_view_graph
 
 DEG = np.pi / 180
@@ -105,9 +105,9 @@ def test_world_frame_does_not_matter_and_reference_is_node_0():
 def test_conjugate_gradient_path_matches_dense(monkeypatch):
     rng = np.random.default_rng(3)
     e, rel, R, _ = make_graph(rng, n=60, m=240, noise_deg=2.0, outlier_frac=0.1)
-    monkeypatch.setattr(A, "_DENSE_MAX_NODES", 100)
+    monkeypatch.setattr(G, "_DENSE_MAX_NODES", 100)
     dense = rotation_graph(e, rel)
-    monkeypatch.setattr(A, "_DENSE_MAX_NODES", 5)
+    monkeypatch.setattr(G, "_DENSE_MAX_NODES", 5)
     sparse = rotation_graph(e, rel)
     assert np.max(Q.angle_between(sparse.chordal_init, dense.chordal_init)) < 1e-8
     assert np.max(Q.angle_between(sparse.cam_from_ref, dense.cam_from_ref)) < 1e-7
@@ -183,7 +183,7 @@ def test_errors():
 
 # ---------------------------------------------------------------------------------------------- the generator
 def _connected(n: int, edges: np.ndarray) -> bool:
-    return len(A._components(n, edges[:, 0], edges[:, 1])) == 1
+    return len(G.connected_components(n, edges[:, 0], edges[:, 1])) == 1
 
 
 def test_random_view_graph_noise_free_is_exact_and_connected():

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..choices import EstimateMethod, names
 from ..errors import PosekitError
 from ._geometry import best_rotation_alignment, normalised_errors, rotation_errors
 from .result import EstimateResult, FrameDiagnostics
@@ -35,7 +36,7 @@ __all__ = [
     "rotation_errors",
 ]
 
-METHODS = ("charuco", "features")
+METHODS = names(EstimateMethod)
 
 
 def read_image(scene: Any, index: int) -> np.ndarray:

@@ -8,6 +8,7 @@ import numpy as np
 
 from .. import quat as Q
 from ..errors import PosekitError
+from ..sync import match_frames
 from ..trajectory import Trajectory
 
 __all__ = [
@@ -70,18 +71,6 @@ def world_from_cam_covariance(cov_rvec_tvec: Any, rvec: Any, tvec: Any) -> np.nd
     return 0.5 * (C + C.T)
 
 
-def _match(estimated: Trajectory, reference: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    if estimated.names is not None and reference.names is not None:
-        pos = {n: i for i, n in enumerate(reference.names)}
-        ia = [i for i, n in enumerate(estimated.names) if n in pos]
-        ib = [pos[estimated.names[i]] for i in ia]
-        return np.array(ia, dtype=int), np.array(ib, dtype=int)
-    nearest = np.searchsorted(reference.timestamps, estimated.timestamps)
-    nearest = np.clip(nearest, 0, len(reference) - 1)
-    ok = np.abs(reference.timestamps[nearest] - estimated.timestamps) < 1e-6
-    return np.flatnonzero(ok), nearest[ok]
-
-
 def best_rotation_alignment(q_est: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
     """The rotation ``A`` (quaternion) minimising ``Σ ‖A R_est,i − R_ref,i‖²_F`` (chordal L2):
     ``A = proj_SO3(Σ R_ref,i R_est,iᵀ)`` by SVD (Hartley et al. 2013)."""
@@ -100,7 +89,7 @@ def rotation_errors(
     ``align=True`` first applies the best global rotation ``A`` (see :func:`best_rotation_alignment`) to the
     estimate, ``R_est ← A R_est`` (for estimates whose world frame is arbitrary, e.g. the first camera).
     """
-    ia, ib = _match(estimated, reference)
+    ia, ib = match_frames(estimated, reference)
     if ia.size == 0:
         raise PosekitError("rotation_errors: no frames in common between the estimate and the reference")
     qe = estimated.quats[ia]
@@ -117,7 +106,7 @@ def normalised_errors(estimated: Trajectory, reference: Trajectory) -> np.ndarra
     consistent covariance."""
     if estimated.covariance is None:
         raise PosekitError("normalised_errors: the estimate has no covariance")
-    ia, ib = _match(estimated, reference)
+    ia, ib = match_frames(estimated, reference)
     dq = Q.multiply(reference.quats[ib], Q.conjugate(estimated.quats[ia]))
     e = np.concatenate([Q.to_rotvec(dq), reference.positions[ib] - estimated.positions[ia]], axis=-1)
     cov = estimated.covariance[ia]

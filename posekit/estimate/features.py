@@ -16,7 +16,7 @@ Pipeline:
    fills the view) E is ambiguous and the rotations of ``cv2.decomposeHomographyMat`` become extra hypotheses.
    Pairs with fewer than ``min_inliers`` inliers are dropped.
 4. **refine**: one hypothesis per pair by loop consistency over the triangles of the view graph
-   (:func:`select_by_triangles`), then :func:`posekit.average.rotation_graph` (robust IRLS, edges weighted by
+   (:func:`select_by_triangles`), then :func:`posekit.graph.rotation_graph` (robust IRLS, edges weighted by
    their inlier counts) for the orientations of the frames connected to the first one, relative to the first
    estimated camera.
 5. **chained**: consecutive relative rotations (each pair's own best hypothesis, nothing from the graph) chained
@@ -207,11 +207,6 @@ def select_by_triangles(
     return pick
 
 
-def _unwrap(q: np.ndarray) -> np.ndarray:
-    # posekit.quat.unwrap returns an empty array for a single quaternion; a 1-frame chain keeps its one
-    return Q.unwrap(q) if len(q) > 1 else q
-
-
 def _detector(kind: str, n: int) -> tuple[Any, int]:
     import cv2
 
@@ -228,8 +223,8 @@ def estimate_features(scene: Any, wrap: Any, options: dict[str, Any]) -> Estimat
     """The features method of :func:`posekit.estimate.from_scene` (see the module docstring)."""
     import cv2
 
-    from ..average import _components, rotation_graph
     from ..errors import PosekitError
+    from ..graph import connected_components, rotation_graph
     from ..pose import Pose
     from ..trajectory import Trajectory
     from . import read_image
@@ -351,7 +346,8 @@ def estimate_features(scene: Any, wrap: Any, options: dict[str, Any]) -> Estimat
     has_edge = np.zeros(n, bool)
     has_edge[ed.ravel()] = True
     if has_edge.any():  # the largest connected component (ties: the one with the earliest frame)
-        members = max((c for c in _components(n, ed[:, 0], ed[:, 1]) if c.size > 1), key=lambda c: (c.size, -c[0]))
+        comps = connected_components(n, ed[:, 0], ed[:, 1])
+        members = max((c for c in comps if c.size > 1), key=lambda c: (c.size, -c[0]))
     else:
         members = np.array([], dtype=int)
     member_set = set(members.tolist())
@@ -386,7 +382,7 @@ def estimate_features(scene: Any, wrap: Any, options: dict[str, Any]) -> Estimat
         ok = [frames[int(g)] for g in members]
         traj = Trajectory(
             [f.timestamp for f in ok],
-            Pose(_unwrap(world_from_cam), np.zeros((len(ok), 3))),
+            Pose(Q.unwrap(world_from_cam), np.zeros((len(ok), 3))),
             names=[f.name for f in ok],
             extras={
                 "rms_reprojection_px": np.array([f.rms_px for f in ok]),
@@ -404,7 +400,7 @@ def estimate_features(scene: Any, wrap: Any, options: dict[str, Any]) -> Estimat
         idx = list(range(g0, k + 1))
         chained = Trajectory(
             [frames[i].timestamp for i in idx],
-            Pose(_unwrap(Q.conjugate(np.array(q_chain))), np.zeros((len(idx), 3))),
+            Pose(Q.unwrap(Q.conjugate(np.array(q_chain))), np.zeros((len(idx), 3))),
             names=[frames[i].name for i in idx],
         )
         opt["graph_iterations"] = int(graph.iterations)

@@ -4,7 +4,7 @@
 * :func:`render_scene` renders it into a scene folder (``scene.json``, ``images/``, ``groundtruth.tum``);
 * :func:`read_scene` parses a scene folder (from this renderer or any other tool) into a :class:`Scene`;
 * :func:`random_view_graph` makes a view graph of relative rotations with known truth (noise, outlier edges)
-  for :func:`posekit.average.rotation_graph`, and :func:`aligned_rotation_errors` scores an estimate of it.
+  for :func:`posekit.graph.rotation_graph`, and :func:`aligned_rotation_errors` scores an estimate of it.
 
 Heavy dependencies (OpenCV) load inside the functions that use them.
 """

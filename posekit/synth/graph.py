@@ -1,4 +1,4 @@
-"""Synthetic view graphs with exact ground truth, for rotation averaging (:func:`posekit.average.rotation_graph`)."""
+"""Synthetic view graphs with exact ground truth, for rotation averaging (:func:`posekit.graph.rotation_graph`)."""
 
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ class ViewGraph:
 
 def aligned_rotation_errors(cam_from_ref: Any, cam_from_world: Any) -> np.ndarray:
     """``(N,)`` angles (radians) between estimated ``cam_i_from_ref`` ``(N, 4)`` (each ``≈ R_i G`` for one unknown
-    ``G``, as :func:`~posekit.average.rotation_graph` returns them) and the true ``cam_i_from_world`` ``R_i``
+    ``G``, as :func:`~posekit.graph.rotation_graph` returns them) and the true ``cam_i_from_world`` ``R_i``
     ``(N, 4)``, after the best global alignment ``G``: the geodesic L1 median of ``R_iᵀ est_i``, which a few
     badly estimated nodes do not pull."""
     from .._checks import as_quat

@@ -1,0 +1,318 @@
+"""Timestamps: matching frames across trajectories, interpolating at times, and repeated or unordered stamps.
+
+Every module that pairs frames by time asks here (:mod:`posekit.evaluate`, :mod:`posekit.smooth`,
+:mod:`posekit.estimate`, :mod:`posekit.average`'s frame-by-frame averaging, the CLI), so one set of rules holds:
+
+* :func:`nearest`: for each query time, the index of the nearest time of a sorted array. **Tie rule**: a query
+  exactly half-way between two times takes the *earlier* one (as ``numpy.argmin`` of the distances would).
+* :func:`match_nearest`: evo's association. Each frame of the shorter sequence (the first when both are as long)
+  is paired with the nearest frame of the other; pairs more than ``max_dt`` apart are dropped (``dt <= max_dt``
+  is kept). Several frames may pair with the same frame of the longer sequence.
+* :func:`match_frames`: the same frames in two trajectories, by name when both have names, else by time within
+  a tolerance (1 µs by default).
+* :func:`group_frames`: frames of several trajectories grouped into one time line (frame-by-frame averaging).
+* :func:`interpolate_at`: a trajectory's poses at given times (:meth:`posekit.Trajectory.interpolate`).
+* :func:`apply_stamp_policy`: the duplicate policy of the file readers (``duplicates="first" | "last" |
+  "mean" | "error"``, and ``sort``). Real files repeat a stamp now and then; the repair is named and reported
+  (a :class:`DuplicateTimestampsWarning` carrying a :class:`StampReport`), never silent. Decreasing stamps are
+  an error unless ``sort=True``, which sorts stably before the duplicate policy applies.
+
+All times are seconds, ``float64``.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._checks import as_float_array, as_timestamps
+from .choices import Duplicates, InterpMethod, choose
+from .errors import PosekitError
+
+__all__ = [
+    "nearest",
+    "match_nearest",
+    "match_frames",
+    "group_frames",
+    "FrameGroups",
+    "interpolate_at",
+    "apply_stamp_policy",
+    "StampReport",
+    "DuplicateTimestampsWarning",
+    "Duplicates",
+]
+
+
+# ---------------------------------------------------------------------------------------------- matching
+def nearest(times: Any, query: Any) -> np.ndarray:
+    """Index into ``times`` (sorted, ``(N,)``, N ≥ 1) of the time nearest to each of ``query`` (any shape).
+
+    A query exactly half-way between two times takes the earlier one. Returns ``intp`` indices of ``query``'s shape.
+    """
+    t = np.asarray(times, dtype=np.float64)
+    x = np.asarray(query, dtype=np.float64)
+    if t.ndim != 1 or t.shape[0] == 0:
+        raise PosekitError(f"times: expected a non-empty 1-D array of times, got shape {t.shape}")
+    k = np.searchsorted(t, x)
+    lo = np.clip(k - 1, 0, len(t) - 1)
+    hi = np.clip(k, 0, len(t) - 1)
+    take_lo = np.abs(t[lo] - x) <= np.abs(t[hi] - x)
+    return np.where(take_lo, lo, hi).astype(np.intp)
+
+
+def match_nearest(t_a: Any, t_b: Any, max_dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """evo's association of two sorted time arrays ``(Na,)``, ``(Nb,)``.
+
+    Each time of the shorter array (``t_a`` when both are as long) is paired with the nearest time of the other
+    (:func:`nearest`); pairs with ``|t_b[ib] − t_a[ia]| > max_dt`` are dropped.
+
+    Returns:
+        ``(ia, ib, dt)``: indices into ``t_a`` and ``t_b`` (``intp``) and the absolute differences, seconds,
+        ordered along the shorter array. Empty when nothing pairs.
+    """
+    a = np.asarray(t_a, dtype=np.float64)
+    b = np.asarray(t_b, dtype=np.float64)
+    if len(a) > len(b):  # b is the shorter: pair each of its times into a
+        ib = np.arange(len(b))
+        ia = nearest(a, b)
+    else:
+        ia = np.arange(len(a))
+        ib = nearest(b, a)
+    dt = np.abs(b[ib] - a[ia])
+    keep = dt <= max_dt
+    return ia[keep].astype(np.intp), ib[keep].astype(np.intp), dt[keep]
+
+
+def match_frames(a: Any, b: Any, tolerance: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """The frames two trajectories have in common: ``(ia, ib)`` index arrays, in ``a``'s order.
+
+    By name when both have names (each name of ``a`` found in ``b``); else by time: each frame of ``a`` with the
+    nearest frame of ``b`` when they are at most ``tolerance`` seconds apart.
+    """
+    if a.names is not None and b.names is not None:
+        pos = {n: i for i, n in enumerate(b.names)}
+        ia = [i for i, n in enumerate(a.names) if n in pos]
+        ib = [pos[a.names[i]] for i in ia]
+        return np.array(ia, dtype=np.intp), np.array(ib, dtype=np.intp)
+    if len(a) == 0 or len(b) == 0:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    j = nearest(b.timestamps, a.timestamps)
+    ok = np.abs(b.timestamps[j] - a.timestamps) <= tolerance
+    return np.flatnonzero(ok).astype(np.intp), j[ok]
+
+
+@dataclass(frozen=True)
+class FrameGroups:
+    """Frames of ``M`` trajectories on one time line (:func:`group_frames`).
+
+    Attributes:
+        times: ``(G,)`` the mean timestamp of each group's members, seconds.
+        member: ``(G, M)`` index of each input's frame in the group, −1 where the input has none.
+        count: ``(G,)`` members per group.
+    """
+
+    times: np.ndarray
+    member: np.ndarray
+    count: np.ndarray
+
+
+def group_frames(timestamps: Sequence[Any], tolerance: float) -> FrameGroups:
+    """Group the frames of several trajectories by time.
+
+    All frames are sorted by time (input order on equal times). A frame joins the current group while it lies
+    within ``tolerance`` seconds of the group's first frame and its input is not in the group yet; otherwise it
+    starts a new group.
+
+    Args:
+        timestamps: one sorted ``(N_k,)`` time array per input, seconds.
+        tolerance: seconds (≥ 0).
+    """
+    import math
+
+    t_all = np.concatenate([np.asarray(t, dtype=np.float64) for t in timestamps])
+    src = np.concatenate([np.full(len(t), k) for k, t in enumerate(timestamps)])
+    idx = np.concatenate([np.arange(len(t)) for t in timestamps])
+    order = np.lexsort((src, t_all))
+    t_all, src, idx = t_all[order], src[order], idx[order]
+    groups: list[dict[int, int]] = []
+    times: list[list[float]] = []
+    start = -math.inf
+    for tt, s, i in zip(t_all.tolist(), src.tolist(), idx.tolist(), strict=True):
+        if groups and tt - start <= tolerance and s not in groups[-1]:
+            groups[-1][s] = i
+            times[-1].append(tt)
+        else:
+            groups.append({s: i})
+            times.append([tt])
+            start = tt
+    member = np.full((len(groups), len(timestamps)), -1, dtype=np.int64)
+    for g, grp in enumerate(groups):
+        for s, i in grp.items():
+            member[g, s] = i
+    return FrameGroups(np.array([sum(v) / len(v) for v in times]), member, (member >= 0).sum(axis=1))
+
+
+def interpolate_at(trajectory: Any, times: Any, method: str = "squad", extrapolate: bool = False) -> Any:
+    """``trajectory``'s poses at ``times`` (seconds, strictly increasing): :meth:`posekit.Trajectory.interpolate`
+    with ``method`` (:class:`~posekit.choices.InterpMethod`)."""
+    from .trajectory import as_trajectory
+
+    return as_trajectory(trajectory).interpolate(times, method=choose(InterpMethod, method, "method"),
+                                                 extrapolate=extrapolate)
+
+
+# ---------------------------------------------------------------------------------------------- duplicates
+@dataclass(frozen=True)
+class StampReport:
+    """What :func:`apply_stamp_policy` did to a table of stamps read from ``source``.
+
+    Attributes:
+        source: the file (and topic) the stamps came from.
+        policy: the duplicate policy applied.
+        dropped: rows removed (merged into their first, or replaced by their last or mean).
+        first_repeat: where the first repeated stamp is (``"file:LINE"``), or None.
+        sorted_rows: rows that ``sort=True`` moved (0 when the stamps were in order).
+    """
+
+    source: str
+    policy: Duplicates
+    dropped: int
+    first_repeat: str | None
+    sorted_rows: int = 0
+
+    def message(self) -> str:
+        """One line for stderr: the file, how many lines were dropped and the first one."""
+        parts = []
+        if self.sorted_rows:
+            parts.append(f"sorted {self.sorted_rows} out-of-order line(s)")
+        if self.dropped:
+            verb = {"first": "kept the first", "last": "kept the last", "mean": "averaged"}.get(self.policy.value, "")
+            parts.append(
+                f"{self.dropped} line(s) repeat an earlier timestamp (first at {self.first_repeat}); "
+                f"{verb} of each repeated stamp (duplicates={self.policy.value!r})"
+            )
+        return f"{self.source}: " + "; ".join(parts)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"policy": self.policy.value, "dropped": self.dropped, "first_repeat": self.first_repeat,
+                "sorted": self.sorted_rows}
+
+
+class DuplicateTimestampsWarning(UserWarning):
+    """Warned by the readers when they repeated or sorted stamps; ``.report`` is the :class:`StampReport`."""
+
+    def __init__(self, report: StampReport):
+        super().__init__(report.message())
+        self.report = report
+
+
+def _default_where(i: int) -> str:
+    return f"row {i}"
+
+
+def apply_stamp_policy(
+    timestamps: Any,
+    quats: Any,
+    positions: Any,
+    *,
+    duplicates: Any = Duplicates.FIRST,
+    sort: bool = False,
+    source: str = "<input>",
+    where: Callable[[int], str] = _default_where,
+    covariance: Any = None,
+    names: Sequence[str] | None = None,
+    extras: Mapping[str, Any] | None = None,
+    warn: bool = True,
+) -> tuple[Any, StampReport]:
+    """A :class:`~posekit.Trajectory` from rows read in file order, applying the duplicate policy.
+
+    Args:
+        timestamps: ``(N,)`` seconds, finite, in file order.
+        quats: ``(N, 4)`` ``world_from_cam`` quaternions ``[w, x, y, z]`` (unit).
+        positions: ``(N, 3)`` camera centres.
+        duplicates: a :class:`~posekit.choices.Duplicates`: ``"first"`` / ``"last"`` keep that row of each run of
+            equal stamps; ``"mean"`` averages the run (Markley rotation average, mean position, mean covariance,
+            first name, mean of numeric extras); ``"error"`` raises on the first repeat.
+        sort: sort the rows by time first (stably: equal stamps keep their file order). Without it a decreasing
+            stamp is an error naming the row and suggesting ``sort``.
+        source: the file (and topic) for messages; ``where(i)`` names row ``i`` (``"file:LINE"``).
+        covariance, names, extras: optional per-row data ``(N, 6, 6)``, ``N`` strings, arrays with first dimension N.
+        warn: warn a :class:`DuplicateTimestampsWarning` when rows were dropped or sorted.
+
+    Returns:
+        ``(trajectory, report)``.
+
+    Raises:
+        PosekitError: a decreasing stamp without ``sort``, or a repeat with ``duplicates="error"``, naming the row.
+    """
+    from .pose import Pose
+    from .trajectory import Trajectory
+
+    policy = choose(Duplicates, duplicates, "duplicates")
+    t = as_float_array(timestamps, "timestamps").astype(np.float64, copy=False)
+    q = np.asarray(quats, dtype=np.float64)
+    p = np.asarray(positions, dtype=np.float64)
+    n = t.shape[0]
+    cov = None if covariance is None else np.asarray(covariance, dtype=np.float64)
+    ex = {k: np.asarray(v) for k, v in (extras or {}).items()}
+    nm = None if names is None else list(names)
+    rows = np.arange(n)
+    moved = 0
+    step = np.diff(t)
+    if n > 1 and (step < 0).any():
+        if not sort:
+            i = int(np.flatnonzero(step < 0)[0]) + 1
+            raise PosekitError(
+                f"{where(i)}: decreasing timestamp {t[i].item()!r} (previous {t[i - 1].item()!r} at {where(i - 1)}); "
+                "timestamps must not decrease (sort them with --sort, or sort=True)"
+            )
+        rows = np.argsort(t, kind="stable")
+        moved = int((rows != np.arange(n)).sum())
+        step = np.diff(t[rows])
+    # runs of equal stamps (in sorted order)
+    starts = np.r_[0, np.flatnonzero(step != 0) + 1] if n else np.zeros(0, np.intp)
+    dropped = n - len(starts)
+    first_repeat = None
+    if dropped:
+        k = int(np.flatnonzero(step == 0)[0]) + 1  # position (in sorted order) of the first repeat
+        first_repeat = where(int(rows[k]))
+        if policy is Duplicates.ERROR:
+            raise PosekitError(
+                f"{first_repeat}: duplicate timestamp {t[rows[k]].item()!r} (also at {where(int(rows[k - 1]))}); "
+                "timestamps must increase (duplicates='error'; use first, last or mean to repair)"
+            )
+    if policy is Duplicates.LAST:
+        ends = np.r_[starts[1:], n] - 1
+        pick = rows[ends]
+    else:
+        pick = rows[starts]
+    tt, qq, pp = t[pick], q[pick], p[pick]
+    cc = None if cov is None else cov[pick]
+    xx = {key: v[pick] for key, v in ex.items()}
+    names_out = None if nm is None else [nm[i] for i in pick]
+    if policy is Duplicates.MEAN and dropped:
+        from .average import average_rotations
+
+        counts = np.diff(np.r_[starts, n])
+        multi = np.flatnonzero(counts > 1)
+        qq, pp = qq.copy(), pp.copy()
+        cc = None if cc is None else cc.copy()
+        for g in multi.tolist():
+            members = rows[starts[g] : starts[g] + counts[g]]
+            qq[g] = average_rotations(q[members], method="markley")
+            pp[g] = p[members].mean(axis=0)
+            if cc is not None:
+                cc[g] = cov[members].mean(axis=0)  # type: ignore[index]
+            for key, v in ex.items():
+                if np.issubdtype(v.dtype, np.number):
+                    xx[key] = xx[key].astype(np.result_type(v.dtype, np.float64))
+                    xx[key][g] = v[members].mean(axis=0)
+    traj = Trajectory(as_timestamps(tt, "timestamps"), Pose(qq, pp), covariance=cc, names=names_out, extras=xx)
+    report = StampReport(source, policy, int(dropped), first_repeat, moved)
+    if warn and (dropped or moved):
+        warnings.warn(DuplicateTimestampsWarning(report), stacklevel=3)
+    return traj, report
