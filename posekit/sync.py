@@ -12,6 +12,7 @@ Every module that pairs frames by time asks here (:mod:`posekit.evaluate`, :mod:
   a tolerance (1 µs by default).
 * :func:`group_frames`: frames of several trajectories grouped into one time line (frame-by-frame averaging).
 * :func:`interpolate_at`: a trajectory's poses at given times (:meth:`posekit.Trajectory.interpolate`).
+* :func:`average_trajectories`: several estimates of one trajectory averaged frame by frame (``posekit average``).
 * :func:`apply_stamp_policy`: the duplicate policy of the file readers (``duplicates="first" | "last" |
   "mean" | "error"``, and ``sort``). Real files repeat a stamp now and then; the repair is named and reported
   (a :class:`DuplicateTimestampsWarning` carrying a :class:`StampReport`), never silent. Decreasing stamps are
@@ -40,6 +41,8 @@ __all__ = [
     "group_frames",
     "FrameGroups",
     "interpolate_at",
+    "average_trajectories",
+    "AveragedTrajectory",
     "apply_stamp_policy",
     "StampReport",
     "DuplicateTimestampsWarning",
@@ -316,3 +319,85 @@ def apply_stamp_policy(
     if warn and (dropped or moved):
         warnings.warn(DuplicateTimestampsWarning(report), stacklevel=3)
     return traj, report
+
+
+# ---------------------------------------------------------------------------------------------- averaging
+@dataclass(frozen=True)
+class AveragedTrajectory:
+    """Result of :func:`average_trajectories`.
+
+    Attributes:
+        trajectory: the averaged frames (``world_from_cam``), at the mean timestamp of each group's members.
+        member: ``(G, M)`` index of each input's frame in each averaged frame, −1 where the input has none.
+        method, loss: the average used (``loss`` is None unless ``method="robust"``).
+    """
+
+    trajectory: Any
+    member: np.ndarray
+    method: str
+    loss: str | None
+
+    @property
+    def frames_in_all(self) -> int:
+        """Averaged frames that every input has."""
+        return int((self.member >= 0).all(axis=1).sum())
+
+    @property
+    def members(self) -> list[int]:
+        """Frames each input contributed."""
+        return [int(c) for c in (self.member >= 0).sum(axis=0)]
+
+
+def average_trajectories(
+    trajectories: Sequence[Any],
+    *,
+    method: str = "markley",
+    loss: str | None = None,
+    tolerance: float = 0.01,
+    require_all: bool = False,
+) -> AveragedTrajectory:
+    """Average several estimates of one trajectory frame by frame.
+
+    Frames are grouped by :func:`group_frames` (within ``tolerance`` seconds); each group's ``world_from_cam``
+    poses are averaged by :func:`posekit.average.average_poses` with ``method`` (and ``loss`` for
+    ``method="robust"``, default :data:`posekit.choices.DEFAULT_ROBUST_LOSS`). Groups that only some inputs
+    have are averaged over those, or dropped with ``require_all``.
+
+    Raises:
+        PosekitError: an empty input, ``loss`` with a method other than robust, no frame left, or groups that
+            collide in time at this tolerance.
+    """
+    from . import quat as Q
+    from .average import average_poses
+    from .choices import DEFAULT_ROBUST_LOSS, AverageMethod, RobustLoss
+    from .pose import Pose
+    from .trajectory import Trajectory, as_trajectory
+
+    trajs = [as_trajectory(t, f"trajectories[{k}]") for k, t in enumerate(trajectories)]
+    m = choose(AverageMethod, method, "method")
+    if loss is not None and m is not AverageMethod.ROBUST:
+        raise PosekitError(f"loss: loss applies to method 'robust', not method {m.value!r}")
+    lo = choose(RobustLoss, loss if loss is not None else DEFAULT_ROBUST_LOSS, "loss") if m == "robust" else None
+    if not trajs:
+        raise PosekitError("trajectories: expected at least one trajectory")
+    for k, tr in enumerate(trajs):
+        if len(tr) == 0:
+            raise PosekitError(f"trajectories[{k}]: has no frames")
+    groups = group_frames([tr.timestamps for tr in trajs], tolerance)
+    keep = groups.count == len(trajs) if require_all else groups.count > 0
+    if not keep.any():
+        raise PosekitError(f"average: no frame is in all {len(trajs)} inputs within tolerance {tolerance} s")
+    times, member = groups.times[keep], groups.member[keep]
+    if not np.all(np.diff(times) > 0):
+        raise PosekitError(f"average: frames collide in time at tolerance {tolerance} s; use a smaller tolerance")
+    G, M = member.shape
+    quats = np.tile(Q.identity(), (G, M, 1))
+    pos = np.zeros((G, M, 3))
+    for k, tr in enumerate(trajs):
+        have = member[:, k] >= 0
+        quats[have, k] = tr.quats[member[have, k]]
+        pos[have, k] = tr.positions[member[have, k]]
+    weights = (member >= 0).astype(np.float64)
+    kw: dict[str, Any] = {} if lo is None else {"loss": lo.value}
+    mean = average_poses(Pose(quats, pos), weights=weights, method=m.value, axis=1, **kw)
+    return AveragedTrajectory(Trajectory(times, mean), member, m.value, None if lo is None else lo.value)

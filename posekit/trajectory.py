@@ -10,6 +10,9 @@ Optional per-frame data, all with first dimension ``N``:
   (metres) is the camera-centre error in the world frame, ``c_true = c_est + δc``;
 * ``names``: one string per frame (image file names, say);
 * ``extras``: a dict of named arrays (e.g. ``"rms_reprojection_px"``, ``"n_corners"``).
+
+``has_times`` is False for a trajectory whose file held no times (a KITTI file without a times file): its
+timestamps are then the frame index ``0, 1, 2, ...``, and plots label the axis "frame".
 """
 
 from __future__ import annotations
@@ -38,9 +41,10 @@ class Trajectory:
         covariance: optional ``(N, 6, 6)``, see the module docstring for its frame and units.
         names: optional sequence of ``N`` strings.
         extras: optional mapping of name to array with first dimension ``N``.
+        has_times: False when the timestamps are only the frame index (the file had no times).
     """
 
-    __slots__ = ("timestamps", "world_from_cam", "covariance", "names", "extras")
+    __slots__ = ("timestamps", "world_from_cam", "covariance", "names", "extras", "has_times")
 
     def __init__(
         self,
@@ -49,6 +53,7 @@ class Trajectory:
         covariance: Any = None,
         names: Sequence[str] | None = None,
         extras: Mapping[str, Any] | None = None,
+        has_times: bool = True,
     ):
         t = as_timestamps(timestamps, "timestamps")
         if not isinstance(world_from_cam, Pose):
@@ -80,6 +85,7 @@ class Trajectory:
         self.covariance = cov
         self.names = nm
         self.extras = ex
+        self.has_times = bool(has_times)
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -129,6 +135,7 @@ class Trajectory:
             covariance=None if self.covariance is None else self.covariance[idx],
             names=None if self.names is None else [self.names[i] for i in np.atleast_1d(idx)],
             extras={k: v[idx] for k, v in self.extras.items()},
+            has_times=self.has_times,
         )
 
     def replace(self, **changes: Any) -> Trajectory:
@@ -139,6 +146,7 @@ class Trajectory:
             "covariance": self.covariance,
             "names": self.names,
             "extras": self.extras,
+            "has_times": self.has_times,
         }
         unknown = set(changes) - set(fields)
         if unknown:

@@ -142,6 +142,8 @@ def test_bad_input_every_reader_command(tmp_path, capsys, monkeypatch, name, con
         "eval": ["eval", name, "ref.tum", "--plot", "out.png"],
         "plot": ["plot", name, "-o", "out.png"],
     }[command]
+    if "duplicate timestamp" in match:  # repeated stamps are an error only by choice (the default keeps the first)
+        argv += ["--duplicates", "error"]
     code, out, err = run_main(argv, capsys)
     assert code == 2
     assert re.search(match, err), err

@@ -235,7 +235,6 @@ MALFORMED = [
     ("a.tum", TUM_OK + "1 0 0 0 0 0 1\n", r"a\.tum:2: expected 8 values"),
     ("a.tum", TUM_OK + "1 0 0 x 0 0 0 1\n", r"a\.tum:2: 'x' is not a number"),
     ("a.tum", "# c\n" + TUM_OK + "1 0 0 0 0 0 0 1.5\n", r"a\.tum:3: quaternion has norm 1\.5"),
-    ("a.tum", TUM_OK + "0 0 0 0 0 0 0 1\n", r"a\.tum:2: duplicate timestamp"),
     ("a.tum", "2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", r"a\.tum:2: decreasing timestamp"),
     ("a.tum", TUM_OK + "1 nan 0 0 0 0 0 1\n", r"a\.tum:2: NaN or infinity"),
     ("a.tum", "# only a comment\n", r"a\.tum: no poses found"),
@@ -245,7 +244,6 @@ MALFORMED = [
     ("a.csv", "#timestamp [ns],x\n1.5,0,0,0,1,0,0,0\n", r"a\.csv:2: '1\.5' is not an integer timestamp"),
     ("a.csv", "1,0,0,0,1,0,0,0\n2,0,0,0,1,0,0\n", r"a\.csv:2: expected 7 values"),
     ("a.csv", "1,0,0,0,1,0,0,0\n2,0,0,0,0.5,0,0,0\n", r"a\.csv:2: quaternion has norm 0\.5"),
-    ("a.csv", "5,0,0,0,1,0,0,0\n5,0,0,0,1,0,0,0\n", r"a\.csv:2: duplicate timestamp 5"),
     ("a.csv", "1 0 0 0 1 0 0 0\n", r"a\.csv:1: expected comma-separated values"),
     ("a.json", '{"format": "posekit-trajectory",\n "version": 1,\n "timestamps": [0, 1,]}', r"a\.json:3: invalid JSON"),
     ("a.json", '{"format": "other"}', r"a\.json: expected a JSON object with \"format\""),
@@ -284,7 +282,7 @@ def test_kitti_times_file_mismatch_and_bad_times(tmp_path):
         read_trajectory(path)
     side.write_text("0.0\n0.0\n")
     with pytest.raises(PosekitError, match=r"01\.times\.txt:2: duplicate timestamp"):
-        read_trajectory(path)
+        read_trajectory(path, duplicates="error")
 
 
 def test_unknown_format_and_missing_file(tmp_path):
@@ -322,3 +320,56 @@ def test_writing_onto_a_folder_or_unwritable_place_is_a_posekit_error(tmp_path):
                 write_trajectory(ro / "t.tum", traj)
     finally:
         ro.chmod(0o700)
+
+
+# ---------------------------------------------------------------------------------------------- repeated stamps
+REPEATED = {
+    "tum": ("a.tum", "0 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n1 2 0 0 0 0 0 1\n1 4 0 0 0 0 0 1\n2 0 0 0 0 0 0 1\n", 2),
+    "euroc": ("a.csv", "0,0,0,0,1,0,0,0\n1000,0,0,0,1,0,0,0\n1000,2,0,0,1,0,0,0\n1000,4,0,0,1,0,0,0\n"
+                       "2000,0,0,0,1,0,0,0\n", 2),
+}
+
+
+@pytest.mark.parametrize("fmt", sorted(REPEATED))
+def test_repeated_stamps_follow_the_duplicate_policy(tmp_path, fmt):
+    name, text, line = REPEATED[fmt]
+    path = tmp_path / name
+    path.write_text(text)
+    with pytest.raises(PosekitError, match=rf"{name.replace('.', '[.]')}:{line + 1}: duplicate timestamp"):
+        read_trajectory(path, duplicates="error")
+    with pytest.warns(UserWarning, match=rf"2 line\(s\) repeat an earlier timestamp \(first at .*:{line + 1}\)"):
+        first = read_trajectory(path)
+    assert len(first) == 3
+    # the repeated stamp carries x = 0, 2, 4 on three lines: first keeps 0, last 4, mean 2
+    np.testing.assert_array_equal(first.positions[1], [0, 0, 0])
+    np.testing.assert_array_equal(read_trajectory(path, duplicates="last").positions[1], [4, 0, 0])
+    np.testing.assert_allclose(read_trajectory(path, duplicates="mean").positions[1], [2, 0, 0], atol=1e-15)
+
+
+def test_mean_policy_averages_rotations(tmp_path):
+    # two lines at t = 1 turned +-10 degrees about z: their rotation average is the identity
+    c, s = np.cos(np.radians(5)), np.sin(np.radians(5))
+    path = tmp_path / "r.tum"
+    path.write_text(f"0 0 0 0 0 0 0 1\n1 0 0 0 0 0 {s} {c}\n1 0 0 0 0 0 {-s} {c}\n2 0 0 0 0 0 0 1\n")
+    traj = read_trajectory(path, duplicates="mean")
+    assert Q.angle_between(traj.quats[1], [1, 0, 0, 0]) < 1e-12
+    with pytest.raises(PosekitError, match=r"duplicates: unknown duplicates 'average'"):
+        read_trajectory(path, duplicates="average")
+
+
+def test_decreasing_stamps_need_sort(tmp_path):
+    path = tmp_path / "d.tum"
+    path.write_text("0 0 0 0 0 0 0 1\n2 2 0 0 0 0 0 1\n1 1 0 0 0 0 0 1\n1 5 0 0 0 0 0 1\n")
+    with pytest.raises(PosekitError, match=r"d\.tum:3: decreasing timestamp 1\.0 .*--sort"):
+        read_trajectory(path)
+    with pytest.warns(UserWarning, match=r"sorted 3 out-of-order line\(s\); 1 line\(s\) repeat"):
+        traj = read_trajectory(path, sort=True)
+    np.testing.assert_array_equal(traj.timestamps, [0, 1, 2])
+    np.testing.assert_array_equal(traj.positions[:, 0], [0, 1, 2])  # stable: line 3 (x = 1) before line 4 (x = 5)
+
+
+def test_unknown_reader_option_is_named(tmp_path):
+    path = tmp_path / "a.tum"
+    path.write_text("0 0 0 0 0 0 0 1\n")
+    with pytest.raises(PosekitError, match=r"format 'tum' takes no option 'topic'"):
+        read_trajectory(path, topic="/pose")

@@ -184,7 +184,6 @@ def test_no_sidecar_when_the_names_carry_the_times_and_a_stale_one_is_removed(tm
         ("# h\n0.5 a.png\nsoon b.png\n", r"posekit_timestamps\.txt:3: 'soon' is not a number"),
         ("0.5 a.png\n0.7\n", r"posekit_timestamps\.txt:2: expected 'TIMESTAMP IMAGE_NAME'"),
         ("0.5 a.png\n", r"posekit_timestamps\.txt: no timestamp for image 'b\.png' \(1 of 2"),
-        ("0.5 a.png\n0.5 b.png\n", r"timestamps\.txt:2: image 'b\.png' has the same timestamp 0\.5 as 'a\.png'"),
         ("0.5 a.png\n0.6 a.png\n", r"posekit_timestamps\.txt:2: image 'a\.png' again \(first on line 1\)"),
         ("nan a.png\n0.6 b.png\n", r"posekit_timestamps\.txt:1: timestamp 'nan' is not finite"),
     ],
@@ -205,3 +204,16 @@ def test_names_the_timestamps_file_cannot_hold_are_refused_before_writing(tmp_pa
         write_trajectory(tmp_path / "m", traj)
     assert not (tmp_path / "m").exists()
     assert [p.name for p in tmp_path.iterdir()] == []
+
+
+def test_sidecar_repeated_timestamp_follows_the_duplicate_policy(tmp_path):
+    folder = tmp_path / "m"
+    _text_model(folder, "1 1 0 0 0 0 0 0 1 a.png\n\n2 1 0 0 0 0 0 0 1 b.png\n\n")
+    (folder / "posekit_timestamps.txt").write_text("0.5 a.png\n0.5 b.png\n")
+    with pytest.raises(PosekitError, match=r"posekit_timestamps\.txt:2: duplicate timestamp 0\.5 \(also at .*txt:1\)"):
+        read_trajectory(folder, duplicates="error")
+    with pytest.warns(UserWarning, match=r"1 line\(s\) repeat an earlier timestamp \(first at .*timestamps\.txt:2\)"):
+        first = read_trajectory(folder)
+    assert first.names == ["a.png"]
+    last = read_trajectory(folder, duplicates="last")
+    assert last.names == ["b.png"]

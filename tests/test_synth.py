@@ -455,7 +455,7 @@ def test_read_scene_groundtruth_must_match_frames(tiny_scene, tmp_path):
 
 
 def test_demo_scene_is_the_committed_demo_spec():
-    from posekit.cli.smoothing import DEMO_SCENE
+    from posekit.demo import DEMO_SCENE
 
     assert json.loads((DATA / "charuco_demo.json").read_text()) == DEMO_SCENE
     spec = load_spec(DATA / "charuco_demo.json")

@@ -1,7 +1,9 @@
 """Helpers shared by the ``posekit`` commands: trajectory in/out with ``-`` for stdin/stdout, JSON output,
-progress bars, and the ``--quiet`` / ``--json`` / ``--format`` options.
+progress bars, and the ``--quiet`` / ``--json`` / ``--format`` options and the reading options
+(``--duplicates``, ``--sort``, ``--topic``, ``--times``).
 
-Only light imports at module level (click); numpy, tqdm and the io modules load inside the functions.
+Only light imports at module level (click and the format registry, which loads no format module); numpy, tqdm
+and the io modules load inside the functions.
 """
 
 from __future__ import annotations
@@ -10,13 +12,16 @@ import json
 import math
 import os
 import sys
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
+from posekit.choices import Duplicates, names
 from posekit.errors import PosekitError
+from posekit.io.registry import FORMATS, get_format
 
 if TYPE_CHECKING:
     from posekit.trajectory import Trajectory
@@ -32,21 +37,103 @@ __all__ = [
     "quiet_option",
     "json_option",
     "format_option",
+    "read_options",
     "FORMAT_CHOICES",
+    "formats_help",
 ]
 
 T = TypeVar("T")
-FORMAT_CHOICES = ("tum", "kitti", "euroc", "colmap", "json")
+FORMAT_CHOICES = tuple(FORMATS)
+_META = "posekit.read"  # click context meta: the reading options and the stamp repairs of this command
 
 
-def read_input(path: str | os.PathLike[str], fmt: str | None = None) -> Trajectory:
-    """Read a trajectory from ``path`` (``'-'``: stdin, TUM unless ``fmt``) in ``fmt`` or the detected format."""
-    from posekit.io import parse_trajectory, read_trajectory
+def formats_help() -> str:
+    """One line per registered format (name, suffixes, what it holds), for ``--help`` texts."""
+    rows = []
+    for f in FORMATS.values():
+        where = " ".join(f.suffixes) or ("folder" if f.folder else "by content")
+        rows.append(f"  {f.name:7} {where:12} {f.description}")
+    return "\n".join(rows)
 
-    if str(path) == "-":
-        text = sys.stdin.read()
-        return parse_trajectory(text, fmt or "tum", path="<stdin>")
-    return read_trajectory(path, format=fmt)
+
+def _meta() -> dict[str, Any]:
+    ctx = click.get_current_context(silent=True)
+    if ctx is None:
+        return {}
+    return ctx.meta.setdefault(_META, {})  # type: ignore[no-any-return]
+
+
+def _store(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
+    if value is not None and value is not False:
+        ctx.meta.setdefault(_META, {})[param.name] = value
+    return value
+
+
+def read_options(
+    *, times_flag: str = "--times", roles: tuple[str, ...] = ()
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """The reading options of a command: ``--duplicates``, ``--sort``, ``--topic`` (``--<role>-topic`` per role,
+    e.g. ``est``/``ref`` for ``eval``) and a KITTI times file (``times_flag``). They do not reach the command's
+    function: :func:`read_input` takes them from the click context."""
+
+    def deco(f: Callable[..., Any]) -> Callable[..., Any]:
+        opts = [
+            click.option("--duplicates", type=click.Choice(names(Duplicates)), default=None, expose_value=False,
+                         callback=_store, help="Repeated timestamps: keep the first (default; one warning line), "
+                                               "the last, their mean, or make them an error."),
+            click.option("--sort", is_flag=True, default=False, expose_value=False, callback=_store,
+                         help="Sort lines by time (stably) before the duplicate policy; decreasing times are an "
+                              "error without it."),
+            click.option("--topic", type=str, default=None, expose_value=False, callback=_store,
+                         help="Bag topic to read (with or without the leading /; TF chains as /tf:PARENT.CHILD)."),
+            click.option(times_flag, "kitti_times", type=str, default=None, expose_value=False, callback=_store,
+                         help="Times file for KITTI input (one time in seconds per line, as KITTI's times.txt)."),
+        ]
+        for role in roles:
+            opts.append(click.option(f"--{role}-topic", f"{role}_topic", type=str, default=None, expose_value=False,
+                                     callback=_store, help=f"Bag topic of {role.upper()}."))
+        for opt in reversed(opts):
+            f = opt(f)
+        return f
+
+    return deco
+
+
+def read_input(path: str | os.PathLike[str], fmt: str | None = None, role: str | None = None) -> Trajectory:
+    """Read a trajectory from ``path`` (``'-'``: stdin, TUM unless ``fmt``) in ``fmt`` or the detected format,
+    with the command's reading options (:func:`read_options`; ``role`` picks ``--<role>-topic``).
+
+    A repaired file (repeated or sorted stamps) prints one warning line on stderr and is counted in ``--json``.
+    """
+    from posekit.io import detect_format, parse_trajectory, read_trajectory
+    from posekit.sync import DuplicateTimestampsWarning
+
+    meta = _meta()
+    options: dict[str, Any] = {"duplicates": meta.get("duplicates", "first"), "sort": bool(meta.get("sort", False))}
+    topic = meta.get(f"{role}_topic") if role else None
+    topic = topic or meta.get("topic")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DuplicateTimestampsWarning)
+        if str(path) == "-":
+            if topic is not None:
+                raise PosekitError("<stdin>: --topic applies to bags, which cannot be read from stdin")
+            traj = parse_trajectory(sys.stdin.read(), fmt or "tum", path="<stdin>", **options)
+        else:
+            f = get_format(detect_format(path, fmt))
+            if topic is not None:
+                if "topic" not in f.read_options:
+                    raise PosekitError(f"{path}: --topic applies to bags; this is a {f.name} file")
+                options["topic"] = topic
+            if meta.get("kitti_times") is not None and "times" in f.read_options:
+                options["times"] = meta["kitti_times"]
+            traj = read_trajectory(path, format=f.name, **options)
+    for w in caught:
+        if isinstance(w.message, DuplicateTimestampsWarning):
+            click.echo(f"posekit: warning: {w.message}", err=True)
+            meta.setdefault("reports", []).append(w.message.report)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return traj
 
 
 def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
@@ -74,19 +161,26 @@ def write_output(
     trajectory: Trajectory,
     fmt: str | None = None,
     inputs: Sequence[str | os.PathLike[str]] = (),
+    topic: str | None = None,
 ) -> None:
     """Write ``trajectory`` atomically to ``path`` (``'-'``: stdout, TUM unless ``fmt``).
 
-    An output equal to (the same file as) any of ``inputs`` is refused with a PosekitError naming it.
+    ``topic`` names the topic when the output is a bag (default: the command's ``--topic``, else the format's
+    default). An output equal to (the same file as) any of ``inputs`` is refused with a PosekitError naming it.
     """
-    from posekit.io import format_trajectory, write_trajectory
+    from posekit.io import detect_format, format_trajectory, write_trajectory
 
     if str(path) == "-":
         sys.stdout.write(format_trajectory(trajectory, fmt or "tum"))
         sys.stdout.flush()
         return
     check_not_input(path, inputs)
-    write_trajectory(path, trajectory, format=fmt)
+    f = get_format(detect_format(path, fmt, for_writing=True))
+    options: dict[str, Any] = {}
+    topic = topic or _meta().get("out_topic") or _meta().get("topic")
+    if topic is not None and "topic" in f.write_options:
+        options["topic"] = topic
+    write_trajectory(path, trajectory, format=f.name, **options)
 
 
 def _jsonable(obj: Any) -> Any:
@@ -108,7 +202,17 @@ def _jsonable(obj: Any) -> Any:
 
 
 def print_json(obj: Any) -> None:
-    """Print ``obj`` as one JSON object on one line of stdout (numpy values converted; NaN and ±inf as null)."""
+    """Print ``obj`` as one JSON object on one line of stdout (numpy values converted; NaN and ±inf as null).
+
+    When an input's stamps were repaired (:func:`read_input`), the object gets ``"duplicates_dropped"`` (lines
+    dropped over all inputs) and ``"stamp_repairs"`` (one ``{"source", "policy", "dropped", "first_repeat",
+    "sorted"}`` per repaired input).
+    """
+    reports = _meta().get("reports")
+    if reports and isinstance(obj, dict):
+        obj = dict(obj)
+        obj["duplicates_dropped"] = sum(r.dropped for r in reports)
+        obj["stamp_repairs"] = [dict(source=r.source, **r.to_dict()) for r in reports]
     sys.stdout.write(json.dumps(_jsonable(obj), allow_nan=False) + "\n")
     sys.stdout.flush()
 

@@ -12,16 +12,20 @@ from typing import Any
 
 import click
 
+from posekit.choices import AlignMethod, DeltaUnit, EstimateMethod, InterpMethod, names
 from posekit.errors import PosekitError
 
 from ._common import (
     FORMAT_CHOICES,
+    _store,
     check_not_input,
+    formats_help,
     json_option,
     print_json,
     progress_hook,
     quiet_option,
     read_input,
+    read_options,
     write_output,
 )
 
@@ -89,7 +93,7 @@ def synth(spec: str, out_dir: str, frames: int | None, size: tuple[int, int] | N
 @click.command("estimate")
 @click.argument("scene_dir", type=click.Path(file_okay=False, path_type=str))
 @click.option("-o", "--output", "out", required=True, help="Trajectory file to write (- = stdout).")
-@click.option("--method", type=click.Choice(["charuco", "features"]), default="charuco", show_default=True,
+@click.option("--method", type=click.Choice(names(EstimateMethod)), default="charuco", show_default=True,
               help="ChArUco board detection + PnP, or feature matching between frames.")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from the extension).")
 @json_option
@@ -149,11 +153,12 @@ def _read_times(path: str) -> Any:
 @click.option("--fps", type=float, default=None, help="Resample at this many frames per second.")
 @click.option("--times", "times_file", type=str, default=None,
               help="Query times: one number (seconds) per line, or a trajectory file whose timestamps to use.")
-@click.option("--method", type=click.Choice(["squad", "slerp", "spline"]), default="squad", show_default=True,
+@click.option("--method", type=click.Choice(names(InterpMethod)), default="squad", show_default=True,
               help="Rotation interpolation (positions follow the method's own rule).")
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Input format (default: detect; - is TUM).")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from the extension).")
 @click.option("--extrapolate", is_flag=True, help="Allow --times outside the input's time range.")
+@read_options(times_flag="--kitti-times")
 @quiet_option
 def interpolate(
     inp: str, out: str, fps: float | None, times_file: str | None, method: str,
@@ -188,18 +193,19 @@ def interpolate(
 @click.argument("out", metavar="OUT", type=str)
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Input format (default: detect; - is TUM).")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from OUT's extension).")
+@click.option("--out-topic", type=str, default=None, expose_value=False, callback=_store,
+              help="Topic of a bag OUT (default: --topic, else /posekit/pose).")
+@read_options()
 @quiet_option
 def convert(inp: str, out: str, from_fmt: str | None, to_fmt: str | None, quiet: bool) -> None:
-    """Convert a trajectory between TUM, KITTI, EuRoC CSV, COLMAP models and posekit JSON.
+    """Convert a trajectory between any two formats posekit reads and writes.
 
     \b
-    Formats (by extension unless --from / --to):
-      .tum/.txt  TUM   timestamp tx ty tz qx qy qz qw (world_from_cam)
-      .kitti     KITTI 3x4 [R|c] rows (+ <stem>.times.txt or times.txt)
-      .csv       EuRoC #timestamp [ns], p_x, p_y, p_z, q_w, q_x, q_y, q_z
-      folder     COLMAP sparse model (text; binary for images.bin), cam_from_world
-                 (+ posekit_timestamps.txt when the image names do not carry the times)
-      .json      posekit JSON (lossless: covariance, names, extras)
+    Formats (by extension or content unless --from / --to; .txt is told apart by content):
+    {formats}
+    \b
+    KITTI files take their times from --times FILE, <stem>.times.txt or times.txt beside them; a COLMAP model
+    gets posekit_timestamps.txt when the image names do not carry the times.
     \b
     Example:
       posekit convert data.csv traj.tum
@@ -211,6 +217,9 @@ def convert(inp: str, out: str, from_fmt: str | None, to_fmt: str | None, quiet:
     write_output(out, traj, to_fmt, inputs=[inp])
     if not quiet and out != "-":
         click.echo(f"wrote {out} ({len(traj)} poses)", err=True)
+
+
+convert.help = (convert.help or "").replace("{formats}", formats_help().replace("\n", "\n    "))
 
 
 # ---------------------------------------------------------------------------------------------- eval
@@ -228,16 +237,17 @@ def _table(d: dict[str, Any]) -> str:
 @click.command("eval")
 @click.argument("est", type=str)
 @click.argument("ref", type=str)
-@click.option("--align", "align", type=click.Choice(["none", "se3", "sim3"]), default="none", show_default=True,
+@click.option("--align", "align", type=click.Choice(names(AlignMethod)), default="none", show_default=True,
               help="Umeyama alignment of the estimate onto the reference before the errors.")
 @click.option("--max-dt", type=float, default=0.01, show_default=True, help="Timestamp association tolerance, s.")
 @click.option("--offset", type=float, default=0.0, show_default=True, help="Seconds added to the estimate's times.")
 @click.option("--delta", type=float, default=1, show_default=True, help="RPE pair spacing.")
-@click.option("--delta-unit", type=click.Choice(["frames", "meters", "degrees", "radians"]), default="frames",
+@click.option("--delta-unit", type=click.Choice(names(DeltaUnit)), default="frames",
               show_default=True, help="Unit of --delta (path length or accumulated rotation for the last two).")
 @click.option("--est-format", type=_FMT, default=None, help="Format of EST (default: detect).")
 @click.option("--ref-format", type=_FMT, default=None, help="Format of REF (default: detect).")
 @click.option("--plot", "plot_path", type=str, default=None, help="Also save a PNG of the errors over time.")
+@read_options(roles=("est", "ref"))
 @json_option
 def eval_cmd(
     est: str, ref: str, align: str, max_dt: float, offset: float, delta: float, delta_unit: str,
@@ -265,8 +275,8 @@ def eval_cmd(
         raise PosekitError("eval: EST and REF cannot both be read from stdin")
     if plot_path is not None:
         check_not_input(plot_path, [est, ref])
-    t_est = read_input(est, est_format)
-    t_ref = read_input(ref, ref_format)
+    t_est = read_input(est, est_format, role="est")
+    t_ref = read_input(ref, ref_format, role="ref")
     if delta_unit == "frames" and delta != int(delta):
         raise PosekitError(f"--delta: expected a whole number of frames, got {delta}")
     result = evaluate(t_est, t_ref, align=align, max_dt=max_dt,
@@ -289,6 +299,7 @@ def eval_cmd(
 @click.option("--labels", multiple=True, help="Legend labels, comma-separated or repeated (default: file names).")
 @click.option("--axes-every", type=int, default=None, help="Draw camera axes every N frames (default: ~20 along).")
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Format of the inputs (default: detect).")
+@read_options()
 def plot(trajs: tuple[str, ...], out: str, labels: tuple[str, ...], axes_every: int | None,
          from_fmt: str | None) -> None:
     """Plot trajectories: 3D path with camera axes, roll/pitch/yaw, angle to first frame, angular speed.

@@ -8,20 +8,29 @@ A thin layer over :func:`posekit.smooth.smooth`, :func:`posekit.average.average_
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 from typing import Any
 
 import click
 
+from posekit.choices import AverageMethod, RobustLoss, SmoothLoss, SmoothMethod, names
 from posekit.errors import PosekitError
 
-from ._common import FORMAT_CHOICES, check_not_input, json_option, print_json, quiet_option, read_input, write_output
+from ._common import (
+    FORMAT_CHOICES,
+    check_not_input,
+    json_option,
+    print_json,
+    quiet_option,
+    read_input,
+    read_options,
+    write_output,
+)
 
 _FMT = click.Choice(FORMAT_CHOICES, case_sensitive=False)
-_SMOOTH_METHODS = ("spline", "window", "squad")
-_LOSSES = ("tukey", "huber", "cauchy", "l2")
-_AVERAGE_METHODS = ("markley", "chordal", "geodesic", "median", "robust")
+_SMOOTH_METHODS = names(SmoothMethod)
+_LOSSES = names(SmoothLoss)
+_AVERAGE_METHODS = names(AverageMethod)
 
 
 def _stdout_clash(out: str, as_json: bool) -> None:
@@ -48,6 +57,7 @@ def _positive(value: float | None, name: str, what: str) -> None:
 @click.option("--plot", "plot_path", type=str, default=None, help="Also save a PNG overlaying raw and smoothed.")
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Input format (default: detect; - is TUM).")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from OUT's extension).")
+@read_options()
 @json_option
 @quiet_option
 def smooth(
@@ -111,41 +121,12 @@ def _summary(result: Any, out: str) -> str:
 
 
 # ---------------------------------------------------------------------------------------------- average
-def _match(trajs: list[Any], tolerance: float) -> tuple[Any, Any, Any]:
-    """Group the frames of several trajectories by time: returns times ``(G,)``, member index ``(G, M)`` into each
-    input (−1: absent) and the number of members per group. Frames join a group while they are within
-    ``tolerance`` of its first frame and no input appears twice in it."""
-    import numpy as np
-
-    t_all = np.concatenate([tr.timestamps for tr in trajs])
-    src = np.concatenate([np.full(len(tr), k) for k, tr in enumerate(trajs)])
-    idx = np.concatenate([np.arange(len(tr)) for tr in trajs])
-    order = np.lexsort((src, t_all))
-    t_all, src, idx = t_all[order], src[order], idx[order]
-    groups: list[dict[int, int]] = []
-    times: list[list[float]] = []
-    start = -math.inf
-    for tt, s, i in zip(t_all.tolist(), src.tolist(), idx.tolist(), strict=True):
-        if groups and tt - start <= tolerance and s not in groups[-1]:
-            groups[-1][s] = i
-            times[-1].append(tt)
-        else:
-            groups.append({s: i})
-            times.append([tt])
-            start = tt
-    member = np.full((len(groups), len(trajs)), -1, dtype=np.int64)
-    for g, grp in enumerate(groups):
-        for s, i in grp.items():
-            member[g, s] = i
-    return np.array([sum(v) / len(v) for v in times]), member, (member >= 0).sum(axis=1)
-
-
 @click.command("average")
 @click.argument("inputs", metavar="IN...", nargs=-1, required=True, type=str)
 @click.option("-o", "--output", "out", required=True, help="Trajectory file to write (- = stdout); format from OUT.")
 @click.option("--method", type=click.Choice(_AVERAGE_METHODS), default="markley", show_default=True,
               help="Rotation average (positions: mean, or geometric median / robust mean for median / robust).")
-@click.option("--loss", type=click.Choice(("cauchy", "huber")), default=None,
+@click.option("--loss", type=click.Choice(names(RobustLoss)), default=None,
               help="Robust loss of --method robust (default: cauchy, which a coherent cluster of outliers does not "
                    "pull; huber is pulled by about the noise).")
 @click.option("--tolerance", type=float, default=0.01, show_default=True,
@@ -153,6 +134,7 @@ def _match(trajs: list[Any], tolerance: float) -> tuple[Any, Any, Any]:
 @click.option("--require-all", is_flag=True, help="Keep only the frames that every input has.")
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Format of the inputs (default: detect).")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from OUT's extension).")
+@read_options()
 @json_option
 @quiet_option
 def average(
@@ -176,18 +158,12 @@ def average(
     --json prints one object: {"method", "loss" (robust only, else null), "inputs": [paths], "frames",
     "frames_in_all", "members": [count per input], "output"}.
     """
-    import numpy as np
-
-    from posekit import quat as Q
-    from posekit.average import DEFAULT_LOSS, average_poses
-    from posekit.pose import Pose
-    from posekit.trajectory import Trajectory
+    from posekit.sync import average_trajectories
 
     _stdout_clash(out, as_json)
     _positive(tolerance, "--tolerance", "a positive number of seconds")
     if loss is not None and method != "robust":
         raise PosekitError(f"average: --loss applies to --method robust, not --method {method}")
-    loss = (loss or DEFAULT_LOSS) if method == "robust" else None
     if sum(p == "-" for p in inputs) > 1:
         raise PosekitError("average: only one IN can be read from stdin")
     check_not_input(out, list(inputs))
@@ -195,72 +171,19 @@ def average(
     for p, tr in zip(inputs, trajs, strict=True):
         if len(tr) == 0:
             raise PosekitError(f"{p}: has no frames")
-    times, member, count = _match(trajs, tolerance)
-    keep = count == len(trajs) if require_all else count > 0
-    if not keep.any():
-        raise PosekitError(f"average: no frame is in all {len(trajs)} inputs within --tolerance {tolerance} s")
-    times, member = times[keep], member[keep]
-    if not np.all(np.diff(times) > 0):
-        raise PosekitError(f"average: frames collide in time at --tolerance {tolerance} s; use a smaller tolerance")
-    G, M = member.shape
-    quats = np.tile(Q.identity(), (G, M, 1))
-    pos = np.zeros((G, M, 3))
-    for k, tr in enumerate(trajs):
-        have = member[:, k] >= 0
-        quats[have, k] = tr.quats[member[have, k]]
-        pos[have, k] = tr.positions[member[have, k]]
-    weights = (member >= 0).astype(np.float64)
-    kw: dict[str, Any] = {} if loss is None else {"loss": loss}
-    mean = average_poses(Pose(quats, pos), weights=weights, method=method, axis=1, **kw)
-    result = Trajectory(times, mean)
+    avg = average_trajectories(trajs, method=method, loss=loss, tolerance=tolerance, require_all=require_all)
+    result = avg.trajectory
     write_output(out, result, to_fmt, inputs=list(inputs))
     if as_json:
         print_json({
-            "method": method, "loss": loss, "inputs": list(inputs), "frames": len(result),
-            "frames_in_all": int((count[keep] == len(trajs)).sum()),
-            "members": [int((member[:, k] >= 0).sum()) for k in range(M)], "output": out,
+            "method": avg.method, "loss": avg.loss, "inputs": list(inputs), "frames": len(result),
+            "frames_in_all": avg.frames_in_all, "members": avg.members, "output": out,
         })
     elif not quiet and out != "-":
         click.echo(f"wrote {out} ({len(result)} frames averaged from {len(trajs)} inputs, {method})", err=True)
 
 
 # ---------------------------------------------------------------------------------------------- demo
-# The demo's scene, embedded so that an installed posekit needs no data files; the same spec is committed as
-# synthetic_data/charuco_demo.json (a test keeps the two equal). It is noisier than synthetic_data/charuco_default.json,
-# whose per-frame poses are already accurate to about 0.01 degrees (too accurate for smoothing to show a gain).
-DEMO_SCENE: dict[str, Any] = {
-    "name": "charuco_demo",
-    "description": (
-        "posekit demo's scene: the default 8x6 ChArUco board at about 0.7 m on a slow orbit, 120 frames at 30 fps "
-        "with jittered timestamps, a noisy sensor and slight blur, so that per-frame poses carry jitter (about "
-        "0.1 deg) for smoothing to remove."
-    ),
-    "seed": 3,
-    "camera": {"width": 640, "height": 480, "fx": 560.0, "fy": 560.0, "cx": 319.5, "cy": 239.5,
-               "dist": [0, 0, 0, 0, 0]},
-    "target": {"type": "charuco", "squares_x": 8, "squares_y": 6, "square_length": 0.035, "marker_length": 0.026,
-               "dictionary": "DICT_5X5_100"},
-    "motion": {"type": "orbit", "frames": 120, "fps": 30.0, "timestamp_jitter": 0.003,
-               "distance": {"start": 0.7, "amplitude": 0.05, "cycles": 0.5},
-               "tilt_deg": {"start": 25.0, "amplitude": 6.0, "cycles": 0.7},
-               "azimuth_deg": [-20.0, 40.0],
-               "roll_deg": {"start": 0.0, "amplitude": 6.0, "cycles": 0.6}},
-    "render": {"supersample": 2, "background": 0.45, "px_per_square": 64},
-    "degradations": {"noise_sigma": 8.0, "blur_sigma": [0.3, 1.0], "gain": [0.9, 1.1], "offset": [-0.03, 0.03]},
-}
-
-
-def _demo_table(raw: dict[str, Any], smoothed: dict[str, Any]) -> list[list[Any]]:
-    rows = []
-    for label, key, scale, unit in (("rotation", "rot_deg", 1.0, "deg"), ("position", "trans_m", 1000.0, "mm")):
-        for stat in ("rmse", "max"):
-            a = raw["ape"][key][stat] * scale
-            b = smoothed["ape"][key][stat] * scale
-            name = f"{label} {stat.upper() if stat == 'rmse' else stat} ({unit})"
-            rows.append([name, a, b, a / b if b > 0 else None])
-    return rows
-
-
 @click.command("demo")
 @click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=str), default="posekit_demo",
               show_default=True, help="Folder for the scene, the trajectories and the plots.")
@@ -283,63 +206,23 @@ def demo(out_dir: str, as_json: bool, quiet: bool) -> None:
     --json prints one object: {"frames", "estimated", "strength_s", "outliers", "raw": EVAL, "smoothed": EVAL,
     "gain": {"rotation_rmse", "position_rmse"}, "files": {...}, "seconds"} with EVAL as `posekit eval --json`.
     """
-    from posekit.estimate import from_scene
-    from posekit.evaluate import evaluate
-    from posekit.io import read_trajectory, write_trajectory
-    from posekit.plot import plot_errors, plot_trajectories
-    from posekit.smooth import smooth as smooth_api
-    from posekit.synth import render_scene
+    from posekit.demo import run
 
     from ._common import progress_hook
 
-    t0 = time.perf_counter()
-    root = Path(out_dir)
-    if root.exists() and not root.is_dir():
-        raise PosekitError(f"{out_dir}: exists and is not a folder")
-    root.mkdir(parents=True, exist_ok=True)
-    scene = render_scene(DEMO_SCENE, root / "scene", progress=progress_hook("render", quiet or as_json))
-    est = from_scene(scene, method="charuco", progress=progress_hook("estimate", quiet or as_json))
-    raw = est.trajectory
-    if raw is None or len(raw) < 3:
-        raise PosekitError(f"demo: only {est.n_estimated} frames were estimated; nothing to smooth")
-    result = smooth_api(raw)
-    truth = read_trajectory(scene / "groundtruth.tum")
-    files = {
-        "scene": str(scene),
-        "groundtruth": str(scene / "groundtruth.tum"),
-        "estimate": str(root / "estimate.json"),
-        "smoothed": str(root / "smoothed.json"),
-        "plot": str(root / "trajectories.png"),
-        "errors_raw": str(root / "errors_raw.png"),
-        "errors_smoothed": str(root / "errors_smoothed.png"),
-    }
-    write_trajectory(files["estimate"], raw)
-    write_trajectory(files["smoothed"], result.trajectory)
-    ev_raw = evaluate(raw, truth)
-    ev_smooth = evaluate(result.trajectory, truth)
-    plot_trajectories({"raw": raw, "smoothed": result.trajectory, "ground truth": truth}, files["plot"],
-                      title="posekit demo: raw vs smoothed vs ground truth")
-    plot_errors(ev_raw, files["errors_raw"], title="raw estimate vs ground truth")
-    plot_errors(ev_smooth, files["errors_smoothed"], title="smoothed vs ground truth")
-    d_raw, d_smooth = ev_raw.to_dict(), ev_smooth.to_dict()
-    rows = _demo_table(d_raw, d_smooth)
-    seconds = time.perf_counter() - t0
+    res = run(out_dir, progress=lambda stage: progress_hook(stage, quiet or as_json))
     if as_json:
-        print_json({
-            "frames": len(truth), "estimated": len(raw), "strength_s": result.to_dict()["strength_s"],
-            "outliers": [int(i) for i in result.outliers], "raw": d_raw, "smoothed": d_smooth,
-            "gain": {"rotation_rmse": rows[0][3], "position_rmse": rows[2][3]}, "files": files,
-            "seconds": round(seconds, 2),
-        })
+        print_json(res.to_dict())
         return
+    sm = res.smoothing
     lines = [
-        f"posekit demo: {len(raw)} of {len(truth)} frames estimated (ChArUco), smoothed with the robust spline "
-        f"(strength {_seconds(result.strength)} rotation, {_seconds(result.strength_position)} position, "
-        f"{len(result.outliers)} outlier frame(s))",
+        f"posekit demo: {res.estimated} of {res.frames} frames estimated (ChArUco), smoothed with the robust spline "
+        f"(strength {_seconds(sm.strength)} rotation, {_seconds(sm.strength_position)} position, "
+        f"{len(sm.outliers)} outlier frame(s))",
         "",
         f"{'error vs ground truth':26}{'raw':>12}{'smoothed':>12}{'gain':>8}",
     ]
-    for label, a, b, g in rows:
+    for label, a, b, g in res.rows:
         lines.append(f"{label:26}{a:12.4f}{b:12.4f}" + (f"{g:7.1f}x" if g is not None else f"{'-':>8}"))
-    lines += ["", "files:"] + [f"  {k:16}{v}" for k, v in files.items()] + ["", f"done in {seconds:.1f} s"]
+    lines += ["", "files:"] + [f"  {k:16}{v}" for k, v in res.files.items()] + ["", f"done in {res.seconds:.1f} s"]
     click.echo("\n".join(lines))

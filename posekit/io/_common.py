@@ -6,11 +6,16 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._checks import first_non_increasing
 from ..errors import PosekitError
+from ..sync import apply_stamp_policy
+
+if TYPE_CHECKING:
+    from ..trajectory import Trajectory
 
 # A stored quaternion whose norm is off 1 by more than this is an error; within it, it is normalised.
 QUAT_NORM_TOL = 1e-3
@@ -80,6 +85,24 @@ def check_unit_quats(q_wxyz: np.ndarray, where: Callable[[int], str]) -> np.ndar
             f"{where(i)}: quaternion has norm {n[i]:.6g}, expected a unit quaternion (tolerance {QUAT_NORM_TOL:g})"
         )
     return q_wxyz / n[:, None]
+
+
+def stamped_trajectory(
+    timestamps: np.ndarray,
+    quats: np.ndarray,
+    positions: np.ndarray,
+    path: object,
+    where: Callable[[int], str],
+    duplicates: Any = "first",
+    sort: bool = False,
+    **per_frame: Any,
+) -> Trajectory:
+    """The Trajectory of rows read from ``path`` in file order, through the duplicate policy
+    (:func:`posekit.sync.apply_stamp_policy`; ``where(i)`` names row ``i``, ``per_frame`` are its
+    ``covariance`` / ``names`` / ``extras``)."""
+    traj, _ = apply_stamp_policy(timestamps, quats, positions, duplicates=duplicates, sort=sort, source=str(path),
+                                 where=where, **per_frame)
+    return traj  # type: ignore[no-any-return]
 
 
 def check_increasing(timestamps: np.ndarray, path: object, line_numbers: np.ndarray) -> None:

@@ -40,11 +40,12 @@ from .. import quat as Q
 from ..errors import PosekitError
 from ..pose import Pose
 from ..trajectory import Trajectory
-from ._common import QUAT_NORM_TOL, check_unit_quats, data_lines, read_text
+from ._common import QUAT_NORM_TOL, at_lines, check_unit_quats, data_lines, read_text, stamped_trajectory
+from .registry import _COLMAP_FILES
 
 __all__ = ["read_colmap", "write_colmap", "model_folder", "timestamps_from_names", "TIMES_FILE"]
 
-MODEL_FILES = ("cameras", "images", "points3D", "rigs", "frames")
+MODEL_FILES = _COLMAP_FILES  # a .txt / .bin file of one of these names is a model file
 TIMES_FILE = "posekit_timestamps.txt"
 _NAME_TIME_TOL = 5.000001e-10  # seconds: half the last digit of a name's nine decimals
 _NUM = re.compile(r"\d+(?:\.\d+)?")
@@ -142,8 +143,13 @@ def _isnum(s: str) -> bool:
     return True
 
 
-def read_colmap(path: str | os.PathLike[str]) -> Trajectory:
-    """Read a COLMAP model (folder, or a file in it) into ``world_from_cam`` poses; see the module docstring."""
+def read_colmap(path: str | os.PathLike[str], duplicates: str = "first", sort: bool = False) -> Trajectory:
+    """Read a COLMAP model (folder, or a file in it) into ``world_from_cam`` poses; see the module docstring.
+
+    ``duplicates``: the policy for images that share a timestamp in ``posekit_timestamps.txt``
+    (:func:`posekit.sync.apply_stamp_policy`; errors and warnings name the file's line). The images of a model
+    are a set, not a sequence, so they are always put in time order (``sort`` changes nothing here).
+    """
     import pycolmap
 
     folder, _ = model_folder(path)
@@ -172,16 +178,17 @@ def read_colmap(path: str | os.PathLike[str]) -> Trajectory:
         raise PosekitError(f"{folder}: duplicate image name {dup[0]!r}")
     cam_from_world = Pose(q, trans)
     if (folder / TIMES_FILE).is_file():
-        t, order = _sidecar_times(folder / TIMES_FILE, names)
-        cam_from_world = cam_from_world[order]
-        names = [names[k] for k in order]
-    else:
-        t = timestamps_from_names(names)
-    return Trajectory.from_cam_from_world(t, cam_from_world, names=names)
+        t, lines = _sidecar_times(folder / TIMES_FILE, names)
+        order = np.argsort(t, kind="stable")  # a model's images are a set: time order is theirs
+        w = cam_from_world.inverse()[order]
+        return stamped_trajectory(t[order], w.quat, w.translation, folder / TIMES_FILE,
+                                  at_lines(folder / TIMES_FILE, lines[order]), duplicates,
+                                  names=[names[k] for k in order])
+    return Trajectory.from_cam_from_world(timestamps_from_names(names), cam_from_world, names=names)
 
 
 def _sidecar_times(path: Path, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Timestamps of ``names`` from ``posekit_timestamps.txt`` and the order that sorts them by time."""
+    """Timestamps of ``names`` from ``posekit_timestamps.txt`` and the line each came from (in ``names`` order)."""
     table: dict[str, tuple[float, int]] = {}
     for lineno, line in data_lines(read_text(path)):
         parts = line.strip().split(maxsplit=1)
@@ -206,16 +213,7 @@ def _sidecar_times(path: Path, names: list[str]) -> tuple[np.ndarray, np.ndarray
             f"delete the file to take the timestamps from the image names)"
         )
     t = np.array([table[n][0] for n in names], dtype=np.float64)
-    order = np.argsort(t, kind="stable")
-    t_sorted = t[order]
-    same = np.flatnonzero(np.diff(t_sorted) <= 0)
-    if same.size:
-        a, b = names[order[same[0]]], names[order[same[0] + 1]]
-        raise PosekitError(
-            f"{path}:{table[b][1]}: image {b!r} has the same timestamp {float(t_sorted[same[0] + 1])!r} as {a!r} "
-            f"(line {table[a][1]}); timestamps must differ"
-        )
-    return t_sorted, order
+    return t, np.array([table[n][1] for n in names])
 
 
 def _names_for(trajectory: Trajectory) -> list[str]:

@@ -15,17 +15,16 @@ import re
 import numpy as np
 
 from ..errors import PosekitError
-from ..pose import Pose
 from ..trajectory import Trajectory
 from ._common import (
     at_lines,
     atomic_write_text,
-    check_increasing,
     check_unit_quats,
     data_lines,
     format_rows,
     parse_numeric_rows,
     read_text,
+    stamped_trajectory,
 )
 
 __all__ = ["read_euroc", "write_euroc", "parse_euroc", "format_euroc"]
@@ -47,8 +46,9 @@ def _header_names(text: str) -> list[str] | None:
     return None
 
 
-def parse_euroc(text: str, path: object = "<string>") -> Trajectory:
-    """Parse EuRoC CSV text into a Trajectory; errors name ``path`` and the line."""
+def parse_euroc(text: str, path: object = "<string>", duplicates: str = "first", sort: bool = False) -> Trajectory:
+    """Parse EuRoC CSV text into a Trajectory; errors name ``path`` and the line. ``duplicates`` / ``sort``: the
+    duplicate policy (:func:`posekit.sync.apply_stamp_policy`), applied to the integer nanoseconds."""
     lines = data_lines(text)
     if not lines:
         raise PosekitError(f"{path}: no poses found (expected lines of '{_FIELDS}')")
@@ -72,9 +72,9 @@ def parse_euroc(text: str, path: object = "<string>") -> Trajectory:
     what = _FIELDS if n_cols == 8 else f"{_FIELDS} and {n_cols - 8} more columns like the first line"
     arr = parse_numeric_rows(rest, path, n_cols - 1, what, sep=",")
     linenos = np.array([n for n, _ in lines])
-    check_increasing(ns, path, linenos)
+    where = at_lines(path, linenos)
     t = (ns // 1_000_000_000).astype(np.float64) + (ns % 1_000_000_000).astype(np.float64) * 1e-9
-    q = check_unit_quats(arr[:, 3:7], at_lines(path, linenos))
+    q = check_unit_quats(arr[:, 3:7], where)
     extras = {}
     if n_cols > 8:
         names = _header_names(text)
@@ -82,12 +82,13 @@ def parse_euroc(text: str, path: object = "<string>") -> Trajectory:
             names = [f"col{k}" for k in range(n_cols)]
         for k in range(8, n_cols):
             extras[names[k] or f"col{k}"] = arr[:, k - 1].copy()
-    return Trajectory(t, Pose(q, arr[:, 0:3]), extras=extras)
+    return stamped_trajectory(t, q, arr[:, 0:3], path, where, duplicates, sort, extras=extras)
 
 
-def read_euroc(path: str | os.PathLike[str]) -> Trajectory:
-    """Read an EuRoC CSV file (``timestamp [ns], p_xyz, q_wxyz``, world_from_body)."""
-    return parse_euroc(read_text(path), path)
+def read_euroc(path: str | os.PathLike[str], duplicates: str = "first", sort: bool = False) -> Trajectory:
+    """Read an EuRoC CSV file (``timestamp [ns], p_xyz, q_wxyz``, world_from_body); ``duplicates`` / ``sort`` as
+    in :func:`parse_euroc`."""
+    return parse_euroc(read_text(path), path, duplicates, sort)
 
 
 def format_euroc(trajectory: Trajectory) -> str:

@@ -19,6 +19,7 @@ Numbers are written with ``%.12g`` (12 significant digits: rotation entries good
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -28,13 +29,14 @@ from ..errors import PosekitError
 from ..pose import Pose
 from ..trajectory import Trajectory
 from ._common import (
+    at_lines,
     atomic_write_text,
-    check_increasing,
     check_rotation_matrices,
     data_lines,
     format_rows,
     parse_numeric_rows,
     read_text,
+    stamped_trajectory,
 )
 
 __all__ = ["read_kitti", "write_kitti", "parse_kitti", "format_kitti", "sidecar_times_path"]
@@ -48,8 +50,21 @@ def sidecar_times_path(path: str | os.PathLike[str]) -> Path:
     return p.with_name(p.stem + ".times.txt")
 
 
-def parse_kitti(text: str, path: object = "<string>", timestamps: np.ndarray | None = None) -> Trajectory:
-    """Parse KITTI text (12 numbers a line) into a Trajectory; ``timestamps`` default to the frame index."""
+def parse_kitti(
+    text: str,
+    path: object = "<string>",
+    timestamps: np.ndarray | None = None,
+    duplicates: str = "first",
+    sort: bool = False,
+    times_where: Callable[[int], str] | None = None,
+) -> Trajectory:
+    """Parse KITTI text (12 numbers a line) into a Trajectory; ``timestamps`` default to the frame index.
+
+    Matrices are accepted when ``max |RᵀR − I| <= 1e-3`` and ``det R > 0`` (float32-rounded files, with
+    diagonals of 0.99999994, are fine) and projected onto the nearest rotation; further off is an error naming
+    the line. ``duplicates`` / ``sort`` apply to the timestamps (:func:`posekit.sync.apply_stamp_policy`);
+    ``times_where(i)`` names where time ``i`` came from (the times file's line).
+    """
     lines = data_lines(text)
     if not lines:
         raise PosekitError(f"{path}: no poses found (expected lines of 12 numbers: {_FIELDS})")
@@ -59,34 +74,41 @@ def parse_kitti(text: str, path: object = "<string>", timestamps: np.ndarray | N
     check_rotation_matrices(m[:, :, :3], path, lineno)
     q = Q.from_matrix(m[:, :, :3])
     if timestamps is None:
-        timestamps = np.arange(len(arr), dtype=np.float64)
-    elif len(timestamps) != len(arr):
+        return Trajectory(np.arange(len(arr), dtype=np.float64), Pose(q, m[:, :, 3]), has_times=False)
+    if len(timestamps) != len(arr):
         raise PosekitError(f"{path}: {len(arr)} poses but {len(timestamps)} timestamps")
-    return Trajectory(timestamps, Pose(q, m[:, :, 3]))
+    return stamped_trajectory(np.asarray(timestamps, dtype=np.float64), q, m[:, :, 3], path,
+                              times_where or at_lines(path, lineno), duplicates, sort)
 
 
-def _read_times(path: Path) -> np.ndarray:
+def _read_times(path: Path) -> tuple[np.ndarray, np.ndarray]:
     lines = data_lines(read_text(path))
     arr = parse_numeric_rows(lines, path, 1, "time in seconds")[:, 0]
-    check_increasing(arr, path, np.array([n for n, _ in lines]))
-    return arr
+    return arr, np.array([n for n, _ in lines])
 
 
-def read_kitti(path: str | os.PathLike[str], times: str | os.PathLike[str] | None = None) -> Trajectory:
-    """Read a KITTI pose file; timestamps from ``times``, a sidecar, ``times.txt`` or the index (module doc)."""
+def read_kitti(
+    path: str | os.PathLike[str],
+    times: str | os.PathLike[str] | None = None,
+    duplicates: str = "first",
+    sort: bool = False,
+) -> Trajectory:
+    """Read a KITTI pose file; timestamps from ``times``, a sidecar, ``times.txt`` or the index (module doc).
+    ``duplicates`` / ``sort``: the duplicate policy for the times (errors name the times file's line)."""
     p = Path(path)
     text = read_text(p)
     candidates = [Path(times)] if times is not None else [sidecar_times_path(p), p.with_name("times.txt")]
     tpath = next((c for c in candidates if c.is_file() and c.resolve() != p.resolve()), None)
     if times is not None and tpath is None:
         raise PosekitError(f"{times}: no such times file")
-    t = None
+    t, where = None, None
     if tpath is not None:
-        t = _read_times(tpath)
+        t, tlines = _read_times(tpath)
         n = len(data_lines(text))
         if len(t) != n:
             raise PosekitError(f"{p}: {n} poses but {tpath} holds {len(t)} times; expected one time per pose")
-    return parse_kitti(text, p, t)
+        where = at_lines(tpath, tlines)
+    return parse_kitti(text, p, t, duplicates, sort, where)
 
 
 def format_kitti(trajectory: Trajectory) -> str:

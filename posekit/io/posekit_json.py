@@ -26,11 +26,10 @@ from typing import Any
 import numpy as np
 import orjson
 
-from .._checks import first_non_increasing
 from ..errors import PosekitError
 from ..pose import Pose
 from ..trajectory import Trajectory
-from ._common import atomic_write_text, check_unit_quats, read_text
+from ._common import atomic_write_text, check_unit_quats, read_text, stamped_trajectory
 
 __all__ = ["read_json", "write_json", "to_json_dict", "from_json_dict", "FORMAT_KEY", "VERSION"]
 
@@ -82,8 +81,9 @@ def _array(d: dict[str, Any], key: str, shape_tail: tuple[int, ...], path: objec
     return arr
 
 
-def from_json_dict(d: Any, path: object = "<json>") -> Trajectory:
-    """Trajectory from the dict of :func:`to_json_dict`; every key and shape is checked."""
+def from_json_dict(d: Any, path: object = "<json>", duplicates: str = "first", sort: bool = False) -> Trajectory:
+    """Trajectory from the dict of :func:`to_json_dict`; every key and shape is checked. ``duplicates`` /
+    ``sort``: the duplicate policy (:func:`posekit.sync.apply_stamp_policy`)."""
     if not isinstance(d, dict) or d.get("format") != FORMAT_KEY:
         got = d.get("format") if isinstance(d, dict) else type(d).__name__
         raise PosekitError(f"{path}: expected a JSON object with \"format\": \"{FORMAT_KEY}\", got {got!r}")
@@ -99,10 +99,6 @@ def from_json_dict(d: Any, path: object = "<json>") -> Trajectory:
         raise PosekitError(f"{path}: {n} timestamps but {len(q)} quaternions and {len(c)} positions")
     if n == 0:
         raise PosekitError(f"{path}: no poses found")
-    hit = first_non_increasing(t)
-    if hit is not None:
-        i, kind = hit
-        raise PosekitError(f"{path}: key 'timestamps'[{i}]: {kind} timestamp {t[i]!r} after {t[i - 1]!r}")
     q = check_unit_quats(q, lambda i: f"{path}: key 'quat_wxyz'[{i}]")
     cov = None
     if d.get("covariance") is not None:
@@ -120,23 +116,25 @@ def from_json_dict(d: Any, path: object = "<json>") -> Trajectory:
             raise PosekitError(f"{path}: key 'extras'[{k!r}]: expected {{dtype, shape, data}} ({exc})") from None
         extras[k] = arr
     try:
-        return Trajectory(t, Pose(q, c), covariance=cov, names=names, extras=extras)
-    except PosekitError as exc:
+        Trajectory(np.arange(n, dtype=np.float64), Pose(q, c), covariance=cov, names=names, extras=extras)
+    except PosekitError as exc:  # shapes and values of the per-frame data
         raise PosekitError(f"{path}: {exc}") from None
+    return stamped_trajectory(t, q, c, path, lambda i: f"{path}: key 'timestamps'[{i}]", duplicates, sort,
+                              covariance=cov, names=names, extras=extras)
 
 
-def read_json(path: str | os.PathLike[str]) -> Trajectory:
-    """Read a posekit JSON trajectory file."""
-    return parse_json(read_text(path), path)
+def read_json(path: str | os.PathLike[str], duplicates: str = "first", sort: bool = False) -> Trajectory:
+    """Read a posekit JSON trajectory file (``duplicates`` / ``sort`` as in :func:`from_json_dict`)."""
+    return parse_json(read_text(path), path, duplicates, sort)
 
 
-def parse_json(text: str, path: object = "<string>") -> Trajectory:
+def parse_json(text: str, path: object = "<string>", duplicates: str = "first", sort: bool = False) -> Trajectory:
     """Parse posekit JSON text; a syntax error names the line and column."""
     try:
         d = orjson.loads(text)
     except orjson.JSONDecodeError as exc:  # a json.JSONDecodeError: line and column are known
         raise PosekitError(f"{path}:{exc.lineno}: invalid JSON at column {exc.colno} ({exc.msg})") from None
-    return from_json_dict(d, path)
+    return from_json_dict(d, path, duplicates, sort)
 
 
 def format_json(trajectory: Trajectory) -> str:

@@ -12,17 +12,16 @@ import numpy as np
 
 from .. import quat as Q
 from ..errors import PosekitError
-from ..pose import Pose
 from ..trajectory import Trajectory
 from ._common import (
     at_lines,
     atomic_write_text,
-    check_increasing,
     check_unit_quats,
     data_lines,
     format_rows,
     parse_numeric_rows,
     read_text,
+    stamped_trajectory,
 )
 
 __all__ = ["read_tum", "write_tum", "parse_tum", "format_tum"]
@@ -30,22 +29,23 @@ __all__ = ["read_tum", "write_tum", "parse_tum", "format_tum"]
 _FIELDS = "timestamp tx ty tz qx qy qz qw"
 
 
-def parse_tum(text: str, path: object = "<string>") -> Trajectory:
-    """Parse TUM text into a Trajectory; errors name ``path`` and the line."""
+def parse_tum(text: str, path: object = "<string>", duplicates: str = "first", sort: bool = False) -> Trajectory:
+    """Parse TUM text into a Trajectory; errors name ``path`` and the line. ``duplicates`` / ``sort``: the
+    duplicate policy (:func:`posekit.sync.apply_stamp_policy`)."""
     lines = data_lines(text)
     if not lines:
         raise PosekitError(f"{path}: no poses found (expected lines of '{_FIELDS}')")
     arr = parse_numeric_rows(lines, path, 8, _FIELDS)
     lineno = np.array([n for n, _ in lines])
-    t = arr[:, 0]
-    check_increasing(t, path, lineno)
-    q = check_unit_quats(Q.from_xyzw(arr[:, 4:8]), at_lines(path, lineno))
-    return Trajectory(t, Pose(q, arr[:, 1:4]))
+    where = at_lines(path, lineno)
+    q = check_unit_quats(Q.from_xyzw(arr[:, 4:8]), where)
+    return stamped_trajectory(arr[:, 0], q, arr[:, 1:4], path, where, duplicates, sort)
 
 
-def read_tum(path: str | os.PathLike[str]) -> Trajectory:
-    """Read a TUM file (``timestamp tx ty tz qx qy qz qw``, world_from_cam)."""
-    return parse_tum(read_text(path), path)
+def read_tum(path: str | os.PathLike[str], duplicates: str = "first", sort: bool = False) -> Trajectory:
+    """Read a TUM file (``timestamp tx ty tz qx qy qz qw``, world_from_cam); ``duplicates`` / ``sort`` as in
+    :func:`parse_tum`."""
+    return parse_tum(read_text(path), path, duplicates, sort)
 
 
 def format_tum(trajectory: Trajectory) -> str:
