@@ -27,7 +27,7 @@ def orientation_series(trajectory: Trajectory) -> dict[str, np.ndarray]:
 
     Returns a dict of
         ``"t"`` ``(N,)`` s; ``"roll"``, ``"pitch"``, ``"yaw"`` ``(N,)`` degrees, the intrinsic ``ZYX`` Euler
-        angles (``R = Rz(yaw) Ry(pitch) Rx(roll)``), each unwrapped over time; ``"angle_to_first"`` ``(N,)``
+        angles (``R = Rz(yaw) Ry(pitch) Rx(roll)``), each wrapped to (−180°, 180°]; ``"angle_to_first"`` ``(N,)``
         degrees, ``angle(q_0* ⊗ q_i)``; ``"t_mid"`` ``(N-1,)`` s and ``"angular_speed"`` ``(N-1,)`` deg/s,
         ``angle(q_i* ⊗ q_{i+1}) / (t_{i+1} − t_i)``.
     """
@@ -35,7 +35,8 @@ def orientation_series(trajectory: Trajectory) -> dict[str, np.ndarray]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", Q.GimbalLockWarning)
         ypr = Q.to_euler(q, "ZYX")
-    ypr = np.rad2deg(np.unwrap(ypr, axis=0))
+    ypr = np.rad2deg(ypr)
+    ypr = np.where(ypr <= -180.0, ypr + 360.0, ypr)  # (−180, 180]: files plotted together share one range
     t = trajectory.timestamps
     out = {
         "t": t,
@@ -128,6 +129,11 @@ def plot_trajectories(
     ax_speed = fig.add_subplot(2, 2, 4)
     colors = [f"C{i % 10}" for i in range(len(data))]
     styles = ["-", "--", ":", "-."]
+    # the time axis counts seconds from the earliest first stamp (1.3e9-s Unix times would print as an offset);
+    # trajectories without times (KITTI without a times file) are drawn against their frame index
+    timed = all(t.has_times for t in data.values())
+    t0 = min(float(t.timestamps[0]) for t in data.values() if len(t)) if timed else 0.0
+    xlabel = "t [s]" if timed else "frame"
     for k, (label, traj) in enumerate(data.items()):
         c = colors[k]
         pos = traj.positions
@@ -139,12 +145,12 @@ def plot_trajectories(
             tips = pos[idx] + length * R[:, :, axis]
             ax3.add_collection3d(Line3DCollection(np.stack([pos[idx], tips], axis=1), colors=axis_color,
                                                   linewidths=0.8, alpha=0.7))
-        ser = orientation_series(traj)
+        ser = orientation_series(traj if timed else traj.replace(timestamps=np.arange(len(traj), dtype=float)))
         for j, name in enumerate(("roll", "pitch", "yaw")):
-            ax_euler.plot(ser["t"], ser[name], color=c, linestyle=styles[j % 4],
+            ax_euler.plot(ser["t"] - t0, ser[name], color=c, linestyle=styles[j % 4],
                           label=f"{label} {name}" if len(data) > 1 else name)
-        ax_first.plot(ser["t"], ser["angle_to_first"], color=c, label=label)
-        ax_speed.plot(ser["t_mid"], ser["angular_speed"], color=c, label=label)
+        ax_first.plot(ser["t"] - t0, ser["angle_to_first"], color=c, label=label)
+        ax_speed.plot(ser["t_mid"] - t0, ser["angular_speed"], color=c, label=label)
     centre = 0.5 * (all_pos.min(axis=0) + all_pos.max(axis=0))
     half = 0.5 * (extent if extent > 0 else 1.0) + length
     ax3.set_xlim(centre[0] - half, centre[0] + half)
@@ -155,14 +161,17 @@ def plot_trajectories(
     ax3.set_ylabel("y [m]")
     ax3.set_zlabel("z [m]")
     ax3.set_title("camera centres and axes (x r, y g, z b)")
-    ax_euler.set_title("roll / pitch / yaw (intrinsic ZYX)")
+    ax_euler.set_title("roll / pitch / yaw (intrinsic ZYX, wrapped to ±180°)")
+    ax_euler.set_ylim(-185, 185)
     ax_euler.set_ylabel("deg")
     ax_first.set_title("angle to first frame")
     ax_first.set_ylabel("deg")
     ax_speed.set_title("angular speed")
-    ax_speed.set_ylabel("deg/s")
+    ax_speed.set_ylabel("deg/s" if timed else "deg/frame")
     for ax in (ax_euler, ax_first, ax_speed):
-        ax.set_xlabel("t [s]")
+        ax.set_xlabel(xlabel if timed else "frame")
+        if timed:
+            ax.set_xlabel(f"t [s] from {t0:.9g}" if abs(t0) >= 1e4 else xlabel)
         ax.grid(True, alpha=0.3)
     ax_euler.legend(fontsize="small", ncol=max(1, len(data)))
     if len(data) > 1:
@@ -190,14 +199,15 @@ def plot_errors(eval_result: Any, path: str | os.PathLike[str], *, title: str | 
         (eval_result.rpe, "rot_deg", "RPE rotation", "deg"),
         (eval_result.rpe, "trans_m", "RPE translation", "m"),
     ]
+    t0 = float(eval_result.ape.timestamps[0]) if len(eval_result.ape.timestamps) else 0.0  # seconds from here
     for k, (res, key, name, unit) in enumerate(panels):
         ax = fig.add_subplot(2, 2, k + 1)
         e = getattr(res, key)
-        ax.plot(res.timestamps, e, color=f"C{k}", linewidth=1)
+        ax.plot(res.timestamps - t0, e, color=f"C{k}", linewidth=1)
         rmse = float(np.sqrt(np.mean(e * e)))
         ax.axhline(rmse, color="k", linestyle="--", linewidth=0.8, label=f"rmse {rmse:.4g} {unit}")
         ax.set_title(name)
-        ax.set_xlabel("t [s]")
+        ax.set_xlabel(f"t [s] from {t0:.9g}" if abs(t0) >= 1e4 else "t [s]")
         ax.set_ylabel(unit)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize="small")

@@ -93,3 +93,18 @@ def test_import_plot_does_not_import_matplotlib():
     code = "import sys, posekit.plot; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_yaw_is_wrapped_for_long_turns():
+    # 1000 degrees of yaw in 0.5-degree steps: the panel shows (-180, 180], never an unwrapped 1000
+    from posekit.plot import orientation_series
+
+    yaw = np.radians(np.arange(0, 1000, 0.5))
+    q = Q.from_axis_angle([0, 0, 1], yaw[:, None] * np.ones((1, 1)))
+    traj = Trajectory(np.arange(len(yaw)) / 30.0, Pose(q.reshape(-1, 4), np.zeros((len(yaw), 3))))
+    ser = orientation_series(traj)
+    assert ser["yaw"].max() <= 180.0 and ser["yaw"].min() > -180.0
+    want = (np.degrees(yaw) + 180.0) % 360.0 - 180.0
+    want = np.where(want <= -180.0, want + 360.0, want)
+    np.testing.assert_allclose(np.where(np.isclose(ser["yaw"], 180.0), -180.0, ser["yaw"]),
+                               np.where(np.isclose(want, 180.0), -180.0, want), atol=1e-9)

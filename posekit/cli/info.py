@@ -1,0 +1,64 @@
+"""The ``info`` command: what each trajectory file holds."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import click
+
+from ._common import _meta, json_option, print_json, read_options
+
+
+def _line(d: dict[str, Any]) -> str:
+    rate = f"{d['rate_hz']:.3f} Hz" if d["rate_hz"] is not None else "-"
+    head = f"{d['path']}: {d['format']}" + (f" topic {d['topic']}" if d["topic"] else "")
+    body = (
+        f"  frames {d['frames']}, duration {d['duration_s']:.3f} s, mean rate {rate}, path length "
+        f"{d['path_length_m']:.4f} m, total rotation {d['total_rotation_deg']:.2f} deg\n"
+        f"  repeated stamps {d['repeated_stamps']}, unordered stamps {d['unordered_stamps']}, times "
+        f"{'yes' if d['has_times'] else 'no (frame index)'}, covariance {'yes' if d['has_covariance'] else 'no'}"
+    )
+    topics = "".join(f"\n  topic {t['name']} ({t['type']}, {t['count']} msgs)" for t in d["topics"])
+    return head + "\n" + body + topics
+
+
+@click.command("info")
+@click.argument("files", metavar="FILE...", nargs=-1, required=True, type=str)
+@click.option("--from", "from_fmt", type=str, default=None, help="Format of the files (default: detect).")
+@read_options()
+@json_option
+def info(files: tuple[str, ...], from_fmt: str | None, as_json: bool) -> None:
+    """What each trajectory file holds: format, frames, duration, mean rate, path length, total rotation,
+    repeated and unordered stamps, covariance; for a bag, each pose topic with its type and count.
+
+    \b
+    Example:
+      posekit info groundtruth.txt est.tum
+      posekit info recording.bag --topic /tf:world.camera --json
+
+    \b
+    --json prints one object per file, one per line: {"path", "format", "topic", "frames", "duration_s",
+    "rate_hz", "path_length_m", "total_rotation_deg", "repeated_stamps", "unordered_stamps", "has_times",
+    "has_covariance", "topics": [{"name", "type", "count"}]}.
+    """
+    from posekit.io.info import describe
+
+    meta = _meta()
+    options: dict[str, Any] = {}
+    for d in (describe(f, from_fmt, **_options(f, from_fmt, meta, options)).to_dict() for f in files):
+        if as_json:
+            print_json(d)
+        else:
+            click.echo(_line(d))
+
+
+def _options(path: str, fmt: str | None, meta: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
+    from posekit.io import detect_format, get_format
+
+    f = get_format(detect_format(path, fmt))
+    options = dict(base)
+    if meta.get("topic") is not None and "topic" in f.read_options:
+        options["topic"] = meta["topic"]
+    if meta.get("kitti_times") is not None and "times" in f.read_options:
+        options["times"] = meta["kitti_times"]
+    return options

@@ -1,0 +1,82 @@
+"""What a trajectory file holds: :func:`describe` gives the figures ``posekit info`` prints."""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .. import quat as Q
+from ..sync import DuplicateTimestampsWarning
+from .registry import detect_format, get_format
+
+__all__ = ["describe", "TrajectoryInfo"]
+
+
+@dataclass(frozen=True)
+class TrajectoryInfo:
+    """Figures of one trajectory file (or one bag topic).
+
+    Attributes:
+        path, format, topic: where it came from (``topic`` None outside bags).
+        frames: poses after the duplicate policy ``first``; duration_s: last minus first stamp, seconds;
+        rate_hz: mean frame rate ``(frames − 1) / duration`` (None for one frame or no times);
+        path_length_m: summed distance between consecutive camera centres;
+        total_rotation_deg: summed angle between consecutive orientations;
+        repeated_stamps: lines dropped as repeats of an earlier stamp; unordered_stamps: lines out of time order;
+        has_times: whether the file holds times (a KITTI file without times does not);
+        has_covariance: whether it holds per-frame covariance;
+        topics: for a bag, ``[{"name", "type", "count"}]`` of its pose topics.
+    """
+
+    path: str
+    format: str
+    frames: int
+    duration_s: float
+    rate_hz: float | None
+    path_length_m: float
+    total_rotation_deg: float
+    repeated_stamps: int
+    unordered_stamps: int
+    has_times: bool
+    has_covariance: bool
+    topic: str | None = None
+    topics: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+def describe(path: str | os.PathLike[str], format: str | None = None, **options: Any) -> TrajectoryInfo:  # noqa: A002
+    """Read ``path`` (sorting, keeping the first of repeated stamps, counting both) and give its figures.
+
+    ``options`` are the reader's (``topic=`` for a bag, ``times=`` for KITTI).
+    """
+    fmt = get_format(detect_format(path, format))
+    topics: list[dict[str, Any]] = []
+    if "topic" in fmt.read_options:
+        from .ros import list_pose_topics
+
+        topics = [{"name": t.name, "type": t.msgtype, "count": t.count} for t in list_pose_topics(path)]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DuplicateTimestampsWarning)
+        traj = fmt.read(path, duplicates="first", sort=True, **options)
+    repeated = unordered = 0
+    for w in caught:
+        if isinstance(w.message, DuplicateTimestampsWarning):
+            repeated += w.message.report.dropped
+            unordered += w.message.report.sorted_rows
+    n = len(traj)
+    duration = float(traj.timestamps[-1] - traj.timestamps[0]) if n else 0.0
+    steps = np.linalg.norm(np.diff(traj.positions, axis=0), axis=1) if n > 1 else np.zeros(0)
+    turns = Q.angle_between(traj.quats[1:], traj.quats[:-1]) if n > 1 else np.zeros(0)
+    return TrajectoryInfo(
+        path=str(path), format=fmt.name, frames=n, duration_s=duration,
+        rate_hz=(n - 1) / duration if n > 1 and duration > 0 and traj.has_times else None,
+        path_length_m=float(steps.sum()), total_rotation_deg=float(np.degrees(turns.sum())),
+        repeated_stamps=repeated, unordered_stamps=unordered, has_times=traj.has_times,
+        has_covariance=traj.covariance is not None, topic=options.get("topic"), topics=topics,
+    )
