@@ -43,6 +43,9 @@ CHARUCO_DEFAULTS: dict[str, Any] = {
     "min_corners": 6,
     "pnp": "sqpnp",
     "subpix": True,
+    "corner_model": True,
+    "model_window": 6,
+    "model_max_chi2": 3.0,
     "subpix_sigma": 1.0,
     "outlier_px": 1.5,
     "detector": "opencv",
@@ -104,7 +107,10 @@ def plain_opencv_pose(image: np.ndarray, board: Any, K: np.ndarray, dist: np.nda
         return None
     obj = np.asarray(board.getChessboardCorners(), np.float64)[ids.ravel()]
     pts = corners.reshape(-1, 2).astype(np.float64)
-    ok, rvec, tvec = cv2.solvePnP(obj, pts, K, dist, flags=cv2.SOLVEPNP_SQPNP)
+    try:
+        ok, rvec, tvec = cv2.solvePnP(obj, pts, K, dist, flags=cv2.SOLVEPNP_SQPNP)
+    except cv2.error:  # SQPnP asserts on some near-degenerate corner sets (OpenCV 5.1)
+        return None
     if not ok:
         return None
     rvec, tvec = cv2.solvePnPRefineLM(obj, pts, K, dist, rvec, tvec)
@@ -139,6 +145,19 @@ class CharucoEstimator:
         self.width, self.height = int(width), int(height)
         self.gap = 0.5 * (float(target["square_length"]) - float(target["marker_length"]))
         self._colmap_camera = None
+        if not 2 <= self.options["model_window"] <= 20:
+            raise PosekitError(f"options: model_window must be in [2, 20] pixels, got {self.options['model_window']}")
+        if not self.options["model_max_chi2"] > 1:
+            raise PosekitError(f"options: model_max_chi2 must be > 1, got {self.options['model_max_chi2']}")
+        self.corner_model = None
+        if self.options["subpix"] and self.options["corner_model"]:
+            from .corners import CornerModel
+
+            self.corner_model = CornerModel(
+                self.board, float(target["square_length"]), float(target["marker_length"]),
+                int(self.board.getDictionary().markerSize), window=self.options["model_window"],
+                max_chi2=self.options["model_max_chi2"],
+            )
 
     # ------------------------------------------------------------------ stages
     def _subpix(self, image: np.ndarray, pts: np.ndarray, rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
@@ -183,6 +202,27 @@ class CharucoEstimator:
         refined[moved] = pts[moved]
         return refined
 
+    def _refine_pose(
+        self, obj: np.ndarray, pts: np.ndarray, rvec: np.ndarray, tvec: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """LM on the reprojection error with the outlier test: ``(rvec, tvec, keep (n,) bool, RMS px of kept)``."""
+        import cv2
+
+        opt = self.options
+        keep = np.ones(len(obj), bool)
+        for _ in range(3):
+            rvec, tvec = cv2.solvePnPRefineLM(obj[keep], pts[keep], self.K, self.dist, rvec, tvec)
+            proj, _ = cv2.projectPoints(obj, rvec, tvec, self.K, self.dist)
+            res = np.linalg.norm(proj.reshape(-1, 2) - pts, axis=1)
+            sigma_hat = np.median(res[keep]) / 1.1774
+            new_keep = res <= max(opt["outlier_px"], 4.0 * sigma_hat)
+            if np.array_equal(new_keep, keep) or new_keep.sum() < opt["min_corners"]:
+                break
+            keep = new_keep
+        proj, _ = cv2.projectPoints(obj[keep], rvec, tvec, self.K, self.dist)
+        rms = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - pts[keep]) ** 2, axis=1))))
+        return rvec, tvec, keep, rms
+
     def estimate(
         self, image: np.ndarray, name: str = "", index: int = 0, timestamp: float = 0.0
     ) -> tuple[FrameDiagnostics, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
@@ -216,31 +256,48 @@ class CharucoEstimator:
             return diag, None, None, None
         self._obj = obj = self.object_points[ids]
         pts = corners.reshape(-1, 2).astype(np.float64)
-        if opt["pnp"] == "sqpnp":
-            ok, rvec, tvec = cv2.solvePnP(obj, pts, self.K, self.dist, flags=cv2.SOLVEPNP_SQPNP)
-        else:
-            n_solutions, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, pts, self.K, self.dist, flags=cv2.SOLVEPNP_IPPE)
-            ok = bool(n_solutions)
-            if ok:
-                best = int(np.argmin(np.asarray(errs).ravel()))
-                rvec, tvec = rvecs[best], tvecs[best]
+        try:
+            if opt["pnp"] == "sqpnp":
+                ok, rvec, tvec = cv2.solvePnP(obj, pts, self.K, self.dist, flags=cv2.SOLVEPNP_SQPNP)
+            else:
+                n_sol, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, pts, self.K, self.dist, flags=cv2.SOLVEPNP_IPPE)
+                ok = bool(n_sol)
+                if ok:
+                    best = int(np.argmin(np.asarray(errs).ravel()))
+                    rvec, tvec = rvecs[best], tvecs[best]
+        except cv2.error:  # SQPnP asserts on some near-degenerate corner sets (OpenCV 5.1)
+            ok = False
         t2 = time.perf_counter()
         diag.times["solve"] = t2 - t1
         if not ok or float(tvec.ravel()[2]) <= 0:
             diag.reason = "pose not found (PnP failed)"
             return diag, None, None, None
-        if opt["subpix"]:
-            pts = self._subpix(image, pts, rvec, tvec)
-        keep = np.ones(len(ids), bool)
-        for _ in range(3):
-            rvec, tvec = cv2.solvePnPRefineLM(obj[keep], pts[keep], self.K, self.dist, rvec, tvec)
-            proj, _ = cv2.projectPoints(obj, rvec, tvec, self.K, self.dist)
-            res = np.linalg.norm(proj.reshape(-1, 2) - pts, axis=1)
-            sigma_hat = np.median(res[keep]) / 1.1774
-            new_keep = res <= max(opt["outlier_px"], 4.0 * sigma_hat)
-            if np.array_equal(new_keep, keep) or new_keep.sum() < opt["min_corners"]:
-                break
-            keep = new_keep
+        if self.corner_model is not None:
+            tc = time.perf_counter()
+            fit = self.corner_model.fit(image, ids, obj, pts, rvec, tvec, self.K, self.dist)
+            diag.times["corners"] = time.perf_counter() - tc
+            diag.blur_px, diag.noise_grey, diag.n_model = fit.blur_px, fit.noise, int(fit.ok.sum())
+            plain = self._refine_pose(obj, pts, rvec, tvec)
+            diag.corners = "plain"
+            chosen = plain
+            if fit.ok.sum() >= max(opt["min_corners"], len(ids) // 2):
+                sel = np.flatnonzero(fit.ok)
+                model = self._refine_pose(obj[sel], fit.points[sel], rvec, tvec)
+                diag.rms_plain_px = plain[3]
+                diag.rms_model_px = model[3]
+                # the model's corners are kept where the board fits them better than the detector's
+                if model[3] <= plain[3]:
+                    keep_full = np.zeros(len(ids), bool)
+                    keep_full[sel[model[2]]] = True
+                    chosen = (model[0], model[1], keep_full, model[3])
+                    pts = fit.points
+                    diag.corners = "model"
+            rvec, tvec, keep = chosen[0], chosen[1], chosen[2]
+        else:
+            if opt["subpix"]:
+                pts = self._subpix(image, pts, rvec, tvec)
+            diag.corners = "subpix" if opt["subpix"] else "detector"
+            rvec, tvec, keep, _ = self._refine_pose(obj, pts, rvec, tvec)
         t3 = time.perf_counter()
         diag.times["refine"] = t3 - t2
         m = int(keep.sum())

@@ -36,7 +36,15 @@ class FrameDiagnostics:
         ids: ChArUco corner ids used ``(n,)``; ``image_points`` their refined pixel positions ``(n, 2)``.
         colmap_rotation_deg / colmap_position_m: difference between the pycolmap cross-check and this estimate;
             colmap_cov_ratio: our rotation covariance over pycolmap's (trace ratio, 1 = agreement).
-        times: seconds per stage (``read``, ``detect``, ``solve``, ``refine``, ``check``).
+        corners: (ChArUco) which corners the pose was computed from: ``"model"`` (the blurred-corner model fit,
+            :mod:`posekit.estimate.corners`), ``"plain"`` (the detector's corners: the model fit was poor or fitted
+            the board worse, see ``rms_model_px`` / ``rms_plain_px``), ``"subpix"`` (``corner_model=False``:
+            cornerSubPix on a smoothed copy) or ``"detector"`` (``subpix=False``).
+        blur_px, noise_grey: the image's blur (Gaussian σ, px) and noise (grey levels) estimated by the corner fits;
+            n_model: corners the model fitted well.
+        rms_model_px, rms_plain_px: reprojection RMS of the pose from the model's corners and from the detector's.
+        times: seconds per stage (``read``, ``detect``, ``solve``, ``corners`` (the model fit, part of
+            ``refine``), ``refine``, ``check``).
     """
 
     name: str
@@ -54,6 +62,12 @@ class FrameDiagnostics:
     colmap_rotation_deg: float | None = None
     colmap_position_m: float | None = None
     colmap_cov_ratio: float | None = None
+    corners: str = ""
+    blur_px: float = float("nan")
+    noise_grey: float = float("nan")
+    n_model: int = 0
+    rms_model_px: float = float("nan")
+    rms_plain_px: float = float("nan")
     times: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -69,6 +83,13 @@ class FrameDiagnostics:
             "n_outliers": int(self.n_outliers),
             "rms_reprojection_px": _num(self.rms_px),
         }
+        if self.corners:
+            out["corners"] = self.corners
+            for key in ("blur_px", "noise_grey", "rms_model_px", "rms_plain_px"):
+                if math.isfinite(getattr(self, key)):
+                    out[key] = _num(getattr(self, key))
+            if self.corners in ("model", "plain") and self.n_model:
+                out["n_model"] = int(self.n_model)
         if self.ids is not None:
             out["ids"] = [int(i) for i in self.ids]
         if self.colmap_rotation_deg is not None:

@@ -1,0 +1,285 @@
+"""Compiled kernel behind :mod:`posekit.estimate.corners`: the blurred ChArUco corner model fitted per corner.
+
+Model (one corner, see :mod:`posekit.estimate.corners` for the derivation): local board coordinates
+``(x, y) = h(q − δ)`` of pixel ``q`` (``h``: the corner's local homography pixel → board, in units of the
+square-to-marker gap ``g``, y flipped so that the (+, +) quadrant is white), pixel distances ``u = x·p₁``,
+``v = y·p₂`` to the two board lines through the corner, and
+
+    P(u, v; σ) = ½ (1 + E(u/σ) E(v/σ)) − Φ((u − p₁)/σ) Φ((v − p₂)/σ) − Φ((−u − p₁)/σ) Φ((−v − p₂)/σ)
+    I(q) = B + C · P
+
+with ``Φ`` the standard normal CDF and ``E(z) = 2Φ(z) − 1``: a checkerboard X-junction blurred by a Gaussian of
+``σ`` pixels, plus the black borders of the two markers in the white squares (from ``x, y = 1``), each edge an
+erf profile across its line (exact for a straight edge; the products are exact for orthogonal lines and
+point-symmetric always). Parameters ``(δx, δy, B, C, σ)`` by Gauss-Newton with Levenberg damping.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+_jit = nb.njit(cache=True, nogil=True, fastmath=True, error_model="numpy")
+
+_INV_SQRT2 = 0.7071067811865476
+_INV_SQRT2PI = 0.3989422804014327
+_SAT = 5.5  # |z| beyond which Φ is taken as 0 or 1 and φ as 0 (both within 2e-8)
+# Abramowitz & Stegun 7.1.26: erf(x) = 1 − (a₁t + … + a₅t⁵) e^(−x²), t = 1/(1 + p x), |error| ≤ 1.5e-7
+_P = 0.3275911
+_A1, _A2, _A3, _A4, _A5 = 0.254829592, -0.284496736, 1.421413741, -1.453152027, 1.061405429
+
+
+@_jit
+def _cdf_pdf(z: float) -> tuple[float, float]:
+    """(Φ(z), φ(z)), one exp."""
+    if z > _SAT:
+        return 1.0, 0.0
+    if z < -_SAT:
+        return 0.0, 0.0
+    e = math.exp(-0.5 * z * z)
+    x = abs(z) * _INV_SQRT2
+    t = 1.0 / (1.0 + _P * x)
+    tail = 0.5 * t * (_A1 + t * (_A2 + t * (_A3 + t * (_A4 + t * _A5)))) * e  # = 1 − Φ(|z|)
+    return (1.0 - tail if z >= 0 else tail), _INV_SQRT2PI * e
+
+
+@_jit
+def _model(u: float, v: float, p1: float, p2: float, s: float, g: np.ndarray) -> float:
+    """P and its derivatives: g = [dP/du, dP/dv, dP/dσ]; g[3] = 1 when the pixel is flat (all |z| > 3)."""
+    a = u / s
+    b = v / s
+    Fa, fa = _cdf_pdf(a)
+    Fb, fb = _cdf_pdf(b)
+    Ea = 2.0 * Fa - 1.0
+    Eb = 2.0 * Fb - 1.0
+    P = 0.5 * (1.0 + Ea * Eb)
+    du = fa * Eb
+    dv = Ea * fb
+    ds = -(a * fa * Eb + b * Ea * fb)
+    flat = abs(a) > 3.0 and abs(b) > 3.0
+    a1 = (u - p1) / s
+    b1 = (v - p2) / s
+    if a1 > -_SAT and b1 > -_SAT:
+        Fa, ga = _cdf_pdf(a1)
+        Fb, gb = _cdf_pdf(b1)
+        P -= Fa * Fb
+        du -= ga * Fb
+        dv -= Fa * gb
+        ds += a1 * ga * Fb + b1 * Fa * gb
+        flat = flat and (a1 < -3.0 or b1 < -3.0 or (a1 > 3.0 and b1 > 3.0))
+    a2 = (-u - p1) / s
+    b2 = (-v - p2) / s
+    if a2 > -_SAT and b2 > -_SAT:
+        Fa, ga = _cdf_pdf(a2)
+        Fb, gb = _cdf_pdf(b2)
+        P -= Fa * Fb
+        du += ga * Fb
+        dv += Fa * gb
+        ds += a2 * ga * Fb + b2 * Fa * gb
+        flat = flat and (a2 < -3.0 or b2 < -3.0 or (a2 > 3.0 and b2 > 3.0))
+    g[0] = du / s
+    g[1] = dv / s
+    g[2] = ds / s
+    g[3] = 1.0 if flat else 0.0
+    return P
+
+
+@_jit
+def _solve(A: np.ndarray, b: np.ndarray, n: int, x: np.ndarray) -> bool:
+    """Solve the symmetric positive definite n x n system A x = b by Cholesky (A, b untouched)."""
+    L = np.zeros((5, 5))
+    for i in range(n):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if s <= 1e-300:
+                    return False
+                L[i, i] = math.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    y = np.zeros(5)
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return True
+
+
+@_jit
+def _accumulate(img, c0, c1, R, mask, x0, y0, jq, p1, p2, dx, dy, B, C, s, A, b, flat):
+    """Cost Σ r² at (dx, dy, B, C, s), JᵀJ (A), Jᵀr (b); flat = [Σ r², count] over the flat pixels.
+    Local coordinates are linear in δ: (x, y)(q − δ) = (x₀, y₀)(q) − jq δ."""
+    g = np.zeros(4)
+    cost = 0.0
+    for i in range(5):
+        b[i] = 0.0
+        for j in range(5):
+            A[i, j] = 0.0
+    flat[0] = 0.0
+    flat[1] = 0.0
+    J = np.zeros(5)
+    P = 2 * R + 1
+    sx = jq[0] * dx + jq[1] * dy
+    sy = jq[2] * dx + jq[3] * dy
+    # dI/dδ = C (dP/du du/dδ + dP/dv dv/dδ), du/dδ = −p₁ ∂x/∂q, dv/dδ = −p₂ ∂y/∂q
+    j00, j01, j10, j11 = p1 * jq[0], p1 * jq[1], p2 * jq[2], p2 * jq[3]
+    for idx in range(P * P):
+        if not mask[idx]:
+            continue
+        iy = idx // P
+        ix = idx - iy * P
+        x = x0[idx] - sx
+        y = y0[idx] - sy
+        Pm = _model(x * p1, y * p2, p1, p2, s, g)
+        r = float(img[c1 - R + iy, c0 - R + ix]) - (B + C * Pm)
+        cost += r * r
+        if g[3] > 0:
+            flat[0] += r * r
+            flat[1] += 1.0
+        J[0] = -C * (g[0] * j00 + g[1] * j10)
+        J[1] = -C * (g[0] * j01 + g[1] * j11)
+        J[2] = 1.0
+        J[3] = Pm
+        J[4] = C * g[2]
+        for i in range(5):
+            b[i] += J[i] * r
+            for j in range(i + 1):
+                A[i, j] += J[i] * J[j]
+    for i in range(5):
+        for j in range(i + 1, 5):
+            A[i, j] = A[j, i]
+    return cost
+
+
+@_jit
+def fit_corners(img, cen, hinv, jq, pscale, limits, R, sigma0, sigma_lo, sigma_hi, iters, tol, out, cov):
+    """Fit the corner model at every corner.
+
+    Args:
+        img: ``(H, W)`` uint8 image. cen: ``(n, 2)`` int64 window centres (pixels). hinv: ``(n, 9)`` pixel → local
+            board homographies (row-major). jq: ``(n, 4)`` ``∂(x, y)/∂q`` at the corner (row-major 2x2).
+            pscale: ``(n, 2)`` ``p₁, p₂`` (pixels per gap across each line). limits: ``(n, 4)``
+            ``[x_max, y_max, x_data, y_data]``: pixels are used where ``|x| < x_max``, ``|y| < y_max`` and, in the
+            white quadrants, not both ``|x| > x_data`` and ``|y| > y_data`` (clear of the markers' data bits).
+            R: window half-width (pixels). sigma0: initial blur; sigma_lo, sigma_hi: its bounds. iters: at most
+            this many Gauss-Newton steps; tol: stop when a step moves the corner less than this (px).
+        out: ``(n, 10)`` written: ``δx, δy, σ, B, C, Σ r², pixels used, steps, Σ r² flat, flat pixels``
+            (``steps = −1``: no fit). cov: ``(n, 3)`` written: the ``δ`` block of ``(JᵀJ)⁻¹`` (xx, xy, yy), to be
+            scaled by the noise variance.
+    """
+    n = cen.shape[0]
+    H, W = img.shape
+    P = 2 * R + 1
+    A = np.zeros((5, 5))
+    Ad = np.zeros((5, 5))
+    b = np.zeros(5)
+    step = np.zeros(5)
+    flat = np.zeros(2)
+    mask = np.zeros(P * P, np.bool_)
+    x0 = np.zeros(P * P)
+    y0 = np.zeros(P * P)
+    e = np.zeros(5)
+    col = np.zeros(5)
+    for k in range(n):
+        c0, c1 = cen[k, 0], cen[k, 1]
+        out[k, 7] = -1.0
+        if c0 - R < 0 or c1 - R < 0 or c0 + R >= W or c1 + R >= H:
+            continue
+        h = hinv[k]
+        p1, p2 = pscale[k, 0], pscale[k, 1]
+        m = 0
+        lo_v = 255.0
+        hi_v = 0.0
+        for iy in range(P):
+            qy = c1 - R + iy
+            for ix in range(P):
+                qx = c0 - R + ix
+                w = h[6] * qx + h[7] * qy + h[8]
+                x = (h[0] * qx + h[1] * qy + h[2]) / w
+                y = (h[3] * qx + h[4] * qy + h[5]) / w
+                use = abs(x) < limits[k, 0] and abs(y) < limits[k, 1]
+                if use and x * y > 0 and abs(x) > limits[k, 2] and abs(y) > limits[k, 3]:
+                    use = False
+                mask[iy * P + ix] = use
+                x0[iy * P + ix] = x
+                y0[iy * P + ix] = y
+                if use:
+                    m += 1
+                    v = float(img[qy, qx])
+                    lo_v = min(lo_v, v)
+                    hi_v = max(hi_v, v)
+        if m < 12 or hi_v - lo_v < 1.0:
+            continue
+        dx, dy, s = 0.0, 0.0, sigma0
+        B, C = lo_v, hi_v - lo_v
+        # photometric start: linear least squares for B, C at δ = 0, σ = sigma0
+        _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, dx, dy, B, C, s, A, b, flat)
+        det = A[2, 2] * A[3, 3] - A[2, 3] * A[3, 2]
+        if det > 1e-12:
+            B += (A[3, 3] * b[2] - A[2, 3] * b[3]) / det
+            C += (A[2, 2] * b[3] - A[3, 2] * b[2]) / det
+        cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, dx, dy, B, C, s, A, b, flat)
+        lam = 1e-4
+        steps = 0
+        ok = True
+        prev = (dx, dy, B, C, s)
+        for _ in range(iters):
+            for i in range(5):
+                for j in range(5):
+                    Ad[i, j] = A[i, j]
+                Ad[i, i] = A[i, i] * (1.0 + lam) + 1e-9
+            if not _solve(Ad, b, 5, step):
+                ok = False
+                break
+            # a step is at most half a pixel in position and a third of σ
+            lim = max(abs(step[0]), abs(step[1])) / 0.5
+            lim = max(lim, abs(step[4]) / (0.33 * s), 1.0)
+            prev = (dx, dy, B, C, s)
+            dx += step[0] / lim
+            dy += step[1] / lim
+            B += step[2] / lim
+            C += step[3] / lim
+            s = min(max(s + step[4] / lim, sigma_lo), sigma_hi)
+            ncost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, dx, dy, B, C, s, A, b, flat)
+            steps += 1
+            if ncost > cost * (1.0 + 1e-9):  # worse: back, damp, try again
+                dx, dy, B, C, s = prev
+                lam = lam * 100.0 if lam < 1e2 else lam
+                cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, dx, dy, B, C, s, A, b, flat)
+                if lam >= 1e2:
+                    break
+                continue
+            cost = ncost
+            lam = max(lam * 0.1, 1e-6)
+            if abs(step[0]) + abs(step[1]) < tol * lim:
+                break
+        if not ok or abs(dx) > R or abs(dy) > R or C <= 0:
+            continue
+        # δ block of (JᵀJ)⁻¹ at the solution
+        good = True
+        for j in range(2):
+            for i in range(5):
+                e[i] = 1.0 if i == j else 0.0
+            if not _solve(A, e, 5, col):
+                good = False
+                break
+            if j == 0:
+                cov[k, 0] = col[0]
+                cov[k, 1] = col[1]
+            else:
+                cov[k, 2] = col[1]
+        if not good:
+            continue
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3], out[k, 4] = dx, dy, s, B, C
+        out[k, 5], out[k, 6], out[k, 7] = cost, m, steps
+        out[k, 8], out[k, 9] = flat[0], flat[1]
