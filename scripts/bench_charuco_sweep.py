@@ -26,8 +26,8 @@ TARGET = {"type": "charuco", "squares_x": 8, "squares_y": 6, "square_length": 0.
           "dictionary": "DICT_5X5_100"}
 WIDTH, HEIGHT, F = 800, 600, 700.0
 LENSES = {"pinhole": [0.0, 0.0, 0.0, 0.0, 0.0], "barrel": [-0.25, 0.08, 0.0, 0.0, 0.0]}
-BLURS = (0.0, 0.3, 0.6, 0.9, 1.2, 1.6)
-NOISES = (1.0, 2.0, 3.0, 4.0)
+BLURS = (0.0, 0.4, 0.8, 1.2, 1.6)
+NOISES = (1.0, 2.5, 4.0)
 
 
 def camera_matrix() -> np.ndarray:
@@ -126,7 +126,7 @@ def table(rows: list[dict[str, Any]]) -> str:
            "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in rows:
         flag = "" if r["ratio"] <= 0.75 else " ✗"
-        out.append(f"| {r['formation']} | {r['lens']} | {r['blur']:.1f} | {r['noise']:.0f} | {r['n']} | "
+        out.append(f"| {r['formation']} | {r['lens']} | {r['blur']:.1f} | {r["noise"]:g} | {r['n']} | "
                    f"{r['ours']:.4f} | {r['plain']:.4f} | {r['ratio']:.2f}{flag} | {r['nees']:.2f} | "
                    f"{r['fallback']} |")
     ratios = np.array([r["ratio"] for r in rows])

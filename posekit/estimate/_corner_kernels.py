@@ -1,7 +1,7 @@
 """Compiled kernel behind :mod:`posekit.estimate.corners`: the blurred ChArUco corner model fitted per corner.
 
-Model (one corner, see :mod:`posekit.estimate.corners` for the derivation): local board coordinates
-``(x, y) = h(q − δ)`` of pixel ``q`` (``h``: the corner's local homography pixel → board, in units of the
+Model (one corner, see :mod:`posekit.estimate.corners`): local board coordinates ``(x, y) = h(q − δ)`` of pixel
+``q`` (``h``: the corner's pixel → board map, quadratic about the corner, lens distortion included, in units of the
 square-to-marker gap ``g``, y flipped so that the (+, +) quadrant is white), pixel distances ``u = x·p₁``,
 ``v = y·p₂`` to the two board lines through the corner, and
 
@@ -11,7 +11,10 @@ square-to-marker gap ``g``, y flipped so that the (+, +) quadrant is white), pix
 with ``Φ`` the standard normal CDF and ``E(z) = 2Φ(z) − 1``: a checkerboard X-junction blurred by a Gaussian of
 ``σ`` pixels, plus the black borders of the two markers in the white squares (from ``x, y = 1``), each edge an
 erf profile across its line (exact for a straight edge; the products are exact for orthogonal lines and
-point-symmetric always). Parameters ``(δx, δy, B, C, σ)`` by Gauss-Newton with Levenberg damping.
+point-symmetric always). The four marker-border lines are free (``u = m₁ p₁``, ``u = −m₂ p₁``, ``v = m₃ p₂``,
+``v = −m₄ p₂``, nominally ``m = 1``): a board image puts its markers on whole pixels, so on paper they sit up to
+half a pixel of the image from their nominal place, and a fixed model would pull the corner towards them.
+Parameters ``(δx, δy, B, C, σ, m₁…m₄)`` by Gauss-Newton with Levenberg damping.
 """
 
 from __future__ import annotations
@@ -23,9 +26,11 @@ import numpy as np
 
 _jit = nb.njit(cache=True, nogil=True, fastmath=True, error_model="numpy")
 
+NP = 9  # parameters per corner: δx, δy, B, C, σ, and the four marker-border lines (m1..m4, local gap units)
+
 _INV_SQRT2 = 0.7071067811865476
 _INV_SQRT2PI = 0.3989422804014327
-_SAT = 5.5  # |z| beyond which Φ is taken as 0 or 1 and φ as 0 (both within 2e-8)
+_SAT = 4.75  # |z| beyond which Φ is taken as 0 or 1 and φ as 0 (both within 1.1e-6)
 # Abramowitz & Stegun 7.1.26: erf(x) = 1 − (a₁t + … + a₅t⁵) e^(−x²), t = 1/(1 + p x), |error| ≤ 1.5e-7
 _P = 0.3275911
 _A1, _A2, _A3, _A4, _A5 = 0.254829592, -0.284496736, 1.421413741, -1.453152027, 1.061405429
@@ -46,8 +51,9 @@ def _cdf_pdf(z: float) -> tuple[float, float]:
 
 
 @_jit
-def _model(u: float, v: float, p1: float, p2: float, s: float, g: np.ndarray) -> float:
-    """P and its derivatives: g = [dP/du, dP/dv, dP/dσ]; g[3] = 1 when the pixel is flat (all |z| > 3)."""
+def _model(u: float, v: float, m1: float, m2: float, m3: float, m4: float, s: float, g: np.ndarray) -> float:
+    """P and its derivatives. The marker borders' lines are at u = m1, u = −m2, v = m3, v = −m4 (pixels).
+    g = [dP/du, dP/dv, dP/dσ, dP/dm1, dP/dm2, dP/dm3, dP/dm4, flat] (flat = 1 when all |z| > 3)."""
     a = u / s
     b = v / s
     Fa, fa = _cdf_pdf(a)
@@ -59,8 +65,12 @@ def _model(u: float, v: float, p1: float, p2: float, s: float, g: np.ndarray) ->
     dv = Ea * fb
     ds = -(a * fa * Eb + b * Ea * fb)
     flat = abs(a) > 3.0 and abs(b) > 3.0
-    a1 = (u - p1) / s
-    b1 = (v - p2) / s
+    g[3] = 0.0
+    g[4] = 0.0
+    g[5] = 0.0
+    g[6] = 0.0
+    a1 = (u - m1) / s
+    b1 = (v - m3) / s
     if a1 > -_SAT and b1 > -_SAT:
         Fa, ga = _cdf_pdf(a1)
         Fb, gb = _cdf_pdf(b1)
@@ -68,9 +78,11 @@ def _model(u: float, v: float, p1: float, p2: float, s: float, g: np.ndarray) ->
         du -= ga * Fb
         dv -= Fa * gb
         ds += a1 * ga * Fb + b1 * Fa * gb
+        g[3] = ga * Fb / s
+        g[5] = Fa * gb / s
         flat = flat and (a1 < -3.0 or b1 < -3.0 or (a1 > 3.0 and b1 > 3.0))
-    a2 = (-u - p1) / s
-    b2 = (-v - p2) / s
+    a2 = (-u - m2) / s
+    b2 = (-v - m4) / s
     if a2 > -_SAT and b2 > -_SAT:
         Fa, ga = _cdf_pdf(a2)
         Fb, gb = _cdf_pdf(b2)
@@ -78,18 +90,20 @@ def _model(u: float, v: float, p1: float, p2: float, s: float, g: np.ndarray) ->
         du += ga * Fb
         dv += Fa * gb
         ds += a2 * ga * Fb + b2 * Fa * gb
+        g[4] = ga * Fb / s
+        g[6] = Fa * gb / s
         flat = flat and (a2 < -3.0 or b2 < -3.0 or (a2 > 3.0 and b2 > 3.0))
     g[0] = du / s
     g[1] = dv / s
     g[2] = ds / s
-    g[3] = 1.0 if flat else 0.0
+    g[7] = 1.0 if flat else 0.0
     return P
 
 
 @_jit
 def _solve(A: np.ndarray, b: np.ndarray, n: int, x: np.ndarray) -> bool:
     """Solve the symmetric positive definite n x n system A x = b by Cholesky (A, b untouched)."""
-    L = np.zeros((5, 5))
+    L = np.zeros((NP, NP))
     for i in range(n):
         for j in range(i + 1):
             s = A[i, j]
@@ -101,7 +115,7 @@ def _solve(A: np.ndarray, b: np.ndarray, n: int, x: np.ndarray) -> bool:
                 L[i, i] = math.sqrt(s)
             else:
                 L[i, j] = s / L[j, j]
-    y = np.zeros(5)
+    y = np.zeros(NP)
     for i in range(n):
         s = b[i]
         for k in range(i):
@@ -116,19 +130,23 @@ def _solve(A: np.ndarray, b: np.ndarray, n: int, x: np.ndarray) -> bool:
 
 
 @_jit
-def _accumulate(img, c0, c1, R, mask, x0, y0, jq, p1, p2, dx, dy, B, C, s, A, b, flat):
-    """Cost Σ r² at (dx, dy, B, C, s), JᵀJ (A), Jᵀr (b); flat = [Σ r², count] over the flat pixels.
-    Local coordinates are linear in δ: (x, y)(q − δ) = (x₀, y₀)(q) − jq δ."""
-    g = np.zeros(4)
+def _accumulate(img, c0, c1, R, mask, x0, y0, jq, p1, p2, th, prior, A, b, flat):
+    """Cost Σ r² + prior at the parameters ``th`` (NP,), with JᵀJ (A) and Jᵀr (b) (the prior included);
+    flat = [Σ r², count] over the flat pixels. Local coordinates are linear in δ:
+    (x, y)(q − δ) = (x₀, y₀)(q) − jq δ. The prior pulls each marker line to its nominal place (1 gap):
+    ``prior · ((m − 1) p)²`` in grey levels² (p: pixels per gap across that line)."""
+    g = np.zeros(8)
     cost = 0.0
-    for i in range(5):
+    for i in range(NP):
         b[i] = 0.0
-        for j in range(5):
+        for j in range(NP):
             A[i, j] = 0.0
     flat[0] = 0.0
     flat[1] = 0.0
-    J = np.zeros(5)
+    J = np.zeros(NP)
     P = 2 * R + 1
+    dx, dy, B, C, s = th[0], th[1], th[2], th[3], th[4]
+    m1, m2, m3, m4 = th[5] * p1, th[6] * p1, th[7] * p2, th[8] * p2
     sx = jq[0] * dx + jq[1] * dy
     sy = jq[2] * dx + jq[3] * dy
     # dI/dδ = C (dP/du du/dδ + dP/dv dv/dδ), du/dδ = −p₁ ∂x/∂q, dv/dδ = −p₂ ∂y/∂q
@@ -140,10 +158,10 @@ def _accumulate(img, c0, c1, R, mask, x0, y0, jq, p1, p2, dx, dy, B, C, s, A, b,
         ix = idx - iy * P
         x = x0[idx] - sx
         y = y0[idx] - sy
-        Pm = _model(x * p1, y * p2, p1, p2, s, g)
+        Pm = _model(x * p1, y * p2, m1, m2, m3, m4, s, g)
         r = float(img[c1 - R + iy, c0 - R + ix]) - (B + C * Pm)
         cost += r * r
-        if g[3] > 0:
+        if g[7] > 0:
             flat[0] += r * r
             flat[1] += 1.0
         J[0] = -C * (g[0] * j00 + g[1] * j10)
@@ -151,27 +169,40 @@ def _accumulate(img, c0, c1, R, mask, x0, y0, jq, p1, p2, dx, dy, B, C, s, A, b,
         J[2] = 1.0
         J[3] = Pm
         J[4] = C * g[2]
-        for i in range(5):
+        J[5] = C * g[3] * p1
+        J[6] = C * g[4] * p1
+        J[7] = C * g[5] * p2
+        J[8] = C * g[6] * p2
+        for i in range(NP):
             b[i] += J[i] * r
             for j in range(i + 1):
                 A[i, j] += J[i] * J[j]
-    for i in range(5):
-        for j in range(i + 1, 5):
+    for i in range(4):
+        p = p1 if i < 2 else p2
+        w = prior * p * p
+        A[5 + i, 5 + i] += w
+        b[5 + i] += w * (1.0 - th[5 + i])
+        cost += w * (th[5 + i] - 1.0) ** 2
+    for i in range(NP):
+        for j in range(i + 1, NP):
             A[i, j] = A[j, i]
     return cost
 
 
 @_jit
-def fit_corners(img, cen, hinv, jq, pscale, limits, R, sigma0, sigma_lo, sigma_hi, iters, tol, out, cov):
+def fit_corners(img, cen, centre, coef, jq, pscale, limits, R, sigma0, sigma_lo, sigma_hi, prior, iters, tol, out,
+                cov):
     """Fit the corner model at every corner.
 
     Args:
-        img: ``(H, W)`` uint8 image. cen: ``(n, 2)`` int64 window centres (pixels). hinv: ``(n, 9)`` pixel → local
-            board homographies (row-major). jq: ``(n, 4)`` ``∂(x, y)/∂q`` at the corner (row-major 2x2).
+        img: ``(H, W)`` uint8 image. cen: ``(n, 2)`` int64 window centres (pixels). centre: ``(n, 2)`` the
+            corners' projections; coef: ``(n, 12)`` the pixel → local board map about them, quadratic in
+            ``(du, dv) = q − centre``: ``x = c₀ + c₁ du + c₂ dv + c₃ du² + c₄ du dv + c₅ dv²`` (``y``: ``c₆…c₁₁``). jq: ``(n, 4)`` ``∂(x, y)/∂q`` at the corner (row-major 2x2).
             pscale: ``(n, 2)`` ``p₁, p₂`` (pixels per gap across each line). limits: ``(n, 4)``
             ``[x_max, y_max, x_data, y_data]``: pixels are used where ``|x| < x_max``, ``|y| < y_max`` and, in the
             white quadrants, not both ``|x| > x_data`` and ``|y| > y_data`` (clear of the markers' data bits).
-            R: window half-width (pixels). sigma0: initial blur; sigma_lo, sigma_hi: its bounds. iters: at most
+            R: window half-width (pixels). sigma0: initial blur; sigma_lo, sigma_hi: its bounds. prior: weight of
+            the marker lines' prior (grey levels² per pixel² of displacement). iters: at most
             this many Gauss-Newton steps; tol: stop when a step moves the corner less than this (px).
         out: ``(n, 10)`` written: ``δx, δy, σ, B, C, Σ r², pixels used, steps, Σ r² flat, flat pixels``
             (``steps = −1``: no fit). cov: ``(n, 3)`` written: the ``δ`` block of ``(JᵀJ)⁻¹`` (xx, xy, yy), to be
@@ -180,22 +211,24 @@ def fit_corners(img, cen, hinv, jq, pscale, limits, R, sigma0, sigma_lo, sigma_h
     n = cen.shape[0]
     H, W = img.shape
     P = 2 * R + 1
-    A = np.zeros((5, 5))
-    Ad = np.zeros((5, 5))
-    b = np.zeros(5)
-    step = np.zeros(5)
+    A = np.zeros((NP, NP))
+    Ad = np.zeros((NP, NP))
+    b = np.zeros(NP)
+    step = np.zeros(NP)
+    th = np.zeros(NP)
+    prev = np.zeros(NP)
     flat = np.zeros(2)
     mask = np.zeros(P * P, np.bool_)
     x0 = np.zeros(P * P)
     y0 = np.zeros(P * P)
-    e = np.zeros(5)
-    col = np.zeros(5)
+    e = np.zeros(NP)
+    col = np.zeros(NP)
     for k in range(n):
         c0, c1 = cen[k, 0], cen[k, 1]
         out[k, 7] = -1.0
         if c0 - R < 0 or c1 - R < 0 or c0 + R >= W or c1 + R >= H:
             continue
-        h = hinv[k]
+        h = coef[k]
         p1, p2 = pscale[k, 0], pscale[k, 1]
         m = 0
         lo_v = 255.0
@@ -204,9 +237,10 @@ def fit_corners(img, cen, hinv, jq, pscale, limits, R, sigma0, sigma_lo, sigma_h
             qy = c1 - R + iy
             for ix in range(P):
                 qx = c0 - R + ix
-                w = h[6] * qx + h[7] * qy + h[8]
-                x = (h[0] * qx + h[1] * qy + h[2]) / w
-                y = (h[3] * qx + h[4] * qy + h[5]) / w
+                du = qx - centre[k, 0]
+                dv = qy - centre[k, 1]
+                x = h[0] + h[1] * du + h[2] * dv + h[3] * du * du + h[4] * du * dv + h[5] * dv * dv
+                y = h[6] + h[7] * du + h[8] * dv + h[9] * du * du + h[10] * du * dv + h[11] * dv * dv
                 use = abs(x) < limits[k, 0] and abs(y) < limits[k, 1]
                 if use and x * y > 0 and abs(x) > limits[k, 2] and abs(y) > limits[k, 3]:
                     use = False
@@ -218,44 +252,36 @@ def fit_corners(img, cen, hinv, jq, pscale, limits, R, sigma0, sigma_lo, sigma_h
                     v = float(img[qy, qx])
                     lo_v = min(lo_v, v)
                     hi_v = max(hi_v, v)
-        if m < 12 or hi_v - lo_v < 1.0:
+        if m < 16 or hi_v - lo_v < 1.0:
             continue
-        dx, dy, s = 0.0, 0.0, sigma0
-        B, C = lo_v, hi_v - lo_v
-        # photometric start: linear least squares for B, C at δ = 0, σ = sigma0
-        _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, dx, dy, B, C, s, A, b, flat)
-        det = A[2, 2] * A[3, 3] - A[2, 3] * A[3, 2]
-        if det > 1e-12:
-            B += (A[3, 3] * b[2] - A[2, 3] * b[3]) / det
-            C += (A[2, 2] * b[3] - A[3, 2] * b[2]) / det
-        cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, dx, dy, B, C, s, A, b, flat)
-        lam = 1e-4
+        th[:] = 0.0
+        th[2], th[3], th[4] = lo_v, hi_v - lo_v, sigma0  # the first (undamped) step solves for B, C (linear)
+        th[5:] = 1.0
+        cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, flat)
+        lam = 0.0
         steps = 0
         ok = True
-        prev = (dx, dy, B, C, s)
         for _ in range(iters):
-            for i in range(5):
-                for j in range(5):
+            for i in range(NP):
+                for j in range(NP):
                     Ad[i, j] = A[i, j]
                 Ad[i, i] = A[i, i] * (1.0 + lam) + 1e-9
-            if not _solve(Ad, b, 5, step):
+            if not _solve(Ad, b, NP, step):
                 ok = False
                 break
             # a step is at most half a pixel in position and a third of σ
             lim = max(abs(step[0]), abs(step[1])) / 0.5
-            lim = max(lim, abs(step[4]) / (0.33 * s), 1.0)
-            prev = (dx, dy, B, C, s)
-            dx += step[0] / lim
-            dy += step[1] / lim
-            B += step[2] / lim
-            C += step[3] / lim
-            s = min(max(s + step[4] / lim, sigma_lo), sigma_hi)
-            ncost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, dx, dy, B, C, s, A, b, flat)
+            lim = max(lim, abs(step[4]) / (0.33 * th[4]), 1.0)
+            prev[:] = th
+            for i in range(NP):
+                th[i] += step[i] / lim
+            th[4] = min(max(th[4], sigma_lo), sigma_hi)
+            ncost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, flat)
             steps += 1
             if ncost > cost * (1.0 + 1e-9):  # worse: back, damp, try again
-                dx, dy, B, C, s = prev
-                lam = lam * 100.0 if lam < 1e2 else lam
-                cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, dx, dy, B, C, s, A, b, flat)
+                th[:] = prev
+                lam = max(lam * 100.0, 1e-3)
+                cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, flat)
                 if lam >= 1e2:
                     break
                 continue
@@ -263,14 +289,14 @@ def fit_corners(img, cen, hinv, jq, pscale, limits, R, sigma0, sigma_lo, sigma_h
             lam = max(lam * 0.1, 1e-6)
             if abs(step[0]) + abs(step[1]) < tol * lim:
                 break
-        if not ok or abs(dx) > R or abs(dy) > R or C <= 0:
+        if not ok or abs(th[0]) > R or abs(th[1]) > R or th[3] <= 0:
             continue
         # δ block of (JᵀJ)⁻¹ at the solution
         good = True
         for j in range(2):
-            for i in range(5):
+            for i in range(NP):
                 e[i] = 1.0 if i == j else 0.0
-            if not _solve(A, e, 5, col):
+            if not _solve(A, e, NP, col):
                 good = False
                 break
             if j == 0:
@@ -280,6 +306,6 @@ def fit_corners(img, cen, hinv, jq, pscale, limits, R, sigma0, sigma_lo, sigma_h
                 cov[k, 2] = col[1]
         if not good:
             continue
-        out[k, 0], out[k, 1], out[k, 2], out[k, 3], out[k, 4] = dx, dy, s, B, C
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3], out[k, 4] = th[0], th[1], th[4], th[2], th[3]
         out[k, 5], out[k, 6], out[k, 7] = cost, m, steps
         out[k, 8], out[k, 9] = flat[0], flat[1]

@@ -2,8 +2,8 @@
 
 Each corner is fitted over a small window (Duda & Frese, "Accurate detection and localization of checkerboard
 corners for calibration", BMVC 2018, extended to the black marker borders around a ChArUco corner): the ideal board
-pattern near the corner, mapped into the image by the corner's local homography (from the current pose, lens
-distortion included), blurred by an isotropic Gaussian of ``σ`` pixels, with a local black level ``B`` and
+pattern near the corner, mapped into the image by a local quadratic fit of the current pose's projection (lens
+distortion and perspective included), blurred by an isotropic Gaussian of ``σ`` pixels, with a local black level ``B`` and
 contrast ``C``. The unknowns per corner are its image position and ``σ, B, C``; nothing about blur or noise comes
 from the user. The model and its Gauss-Newton fit are in :mod:`posekit.estimate._corner_kernels`.
 
@@ -65,6 +65,7 @@ class CornerModel:
         self.sigma0 = float(sigma0)
         self.max_chi2 = float(max_chi2)
         self.iterations = int(iterations)
+        self.prior = (2.0 / 0.25) ** 2  # marker lines: 0.25 px standard deviation against 2 grey levels of noise
         self.eps = _white_quadrant_sign(board, self.L)
 
     def fit(self, image: np.ndarray, ids: np.ndarray, obj: np.ndarray, start: np.ndarray, rvec: np.ndarray,
@@ -79,18 +80,14 @@ class CornerModel:
         g = self.g
         ex = np.array([1.0, 0.0, 0.0])
         ey = np.array([0.0, 1.0, 0.0]) * self.eps[ids][:, None]
-        local = np.array([[0.0, 0.0], [-1.5, -1.5], [1.5, -1.5], [1.5, 1.5], [-1.5, 1.5]])
+        grid = np.linspace(-1.5, 1.5, 5)
+        local = np.stack(np.meshgrid(grid, grid), -1).reshape(-1, 2)  # (25, 2), local (0, 0) at index 12
         pts3 = obj[:, None, :] + g * (local[None, :, 0, None] * ex + local[None, :, 1, None] * ey[:, None, :])
         proj, _ = cv2.projectPoints(pts3.reshape(-1, 3), rvec, tvec, K, dist)
-        proj = proj.reshape(n, 5, 2)
-        H = _homographies(local[1:], proj[:, 1:])  # local -> pixel
-        hinv = np.linalg.inv(H)
-        centre = proj[:, 0]
-        # ∂(x, y)/∂q at the corner
-        qh = np.concatenate([centre, np.ones((n, 1))], axis=1)
-        w = np.einsum("nj,nj->n", hinv[:, 2], qh)
-        xy = np.einsum("nij,nj->ni", hinv[:, :2], qh) / w[:, None]
-        jq = (hinv[:, :2, :2] - xy[:, :, None] * hinv[:, 2:3, :2]) / w[:, None, None]
+        proj = proj.reshape(n, len(local), 2)
+        centre = proj[:, 12].copy()
+        coef = _quadratic_maps(proj - centre[:, None, :], local)  # pixel offset -> local, (n, 2, 6)
+        jq = coef[:, :, 1:3].copy()  # ∂(x, y)/∂q at the corner
         pscale = 1.0 / np.linalg.norm(jq, axis=2)  # pixels per gap, across each line
         margin = 2.5 * self.sigma0 + 1.0
         lim = np.empty((n, 4))
@@ -101,10 +98,11 @@ class CornerModel:
         out = np.zeros((n, 10))
         cov = np.zeros((n, 3))
         img = np.ascontiguousarray(image, dtype=np.uint8)
-        fit_corners(img, cen, np.ascontiguousarray(hinv.reshape(n, 9)), np.ascontiguousarray(jq.reshape(n, 4)),
-                    np.ascontiguousarray(pscale), lim, R, self.sigma0, 0.2, 4.0, self.iterations, 2e-3, out, cov)
+        fit_corners(img, cen, centre, np.ascontiguousarray(coef.reshape(n, 12)), np.ascontiguousarray(jq.reshape(n, 4)),
+                    np.ascontiguousarray(pscale), lim, R, self.sigma0, 0.2, 4.0, self.prior, self.iterations, 2e-3, out,
+                    cov)
         good = out[:, 7] >= 0
-        dof = np.maximum(out[:, 6] - 5, 1)
+        dof = np.maximum(out[:, 6] - 9, 1)
         var = out[:, 5] / dof
         n_flat = out[good, 9].sum()
         # the image's noise: the residuals where the model is flat (pure noise), else all residuals
@@ -124,23 +122,14 @@ class CornerModel:
         return CornerFit(points, ok, sigma, chi2, np.where(good, std, np.nan), blur, float(np.sqrt(noise2)))
 
 
-def _homographies(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """``(n, 3, 3)`` homographies mapping the 4 points ``src`` ``(4, 2)`` to ``dst`` ``(n, 4, 2)`` (h₃₃ = 1)."""
-    n = dst.shape[0]
-    A = np.zeros((n, 8, 8))
-    bb = np.zeros((n, 8))
-    for i in range(4):
-        x, y = src[i]
-        u, v = dst[:, i, 0], dst[:, i, 1]
-        A[:, 2 * i, 0:3] = [x, y, 1.0]
-        A[:, 2 * i, 6] = -u * x
-        A[:, 2 * i, 7] = -u * y
-        A[:, 2 * i + 1, 3:6] = [x, y, 1.0]
-        A[:, 2 * i + 1, 6] = -v * x
-        A[:, 2 * i + 1, 7] = -v * y
-        bb[:, 2 * i], bb[:, 2 * i + 1] = u, v
-    h = np.linalg.solve(A, bb[..., None])[..., 0]
-    return np.concatenate([h, np.ones((n, 1))], axis=1).reshape(n, 3, 3)
+def _quadratic_maps(d: np.ndarray, local: np.ndarray) -> np.ndarray:
+    """Least-squares quadratic maps ``(n, 2, 6)`` from pixel offsets ``d`` ``(n, m, 2)`` to ``local`` ``(m, 2)``:
+    ``x = c · [1, du, dv, du², du dv, dv²]`` (the same for ``y``)."""
+    du, dv = d[..., 0], d[..., 1]
+    M = np.stack([np.ones_like(du), du, dv, du * du, du * dv, dv * dv], -1)  # (n, m, 6)
+    MtM = np.einsum("nmi,nmj->nij", M, M)
+    Mty = np.einsum("nmi,mk->nik", M, local)  # (n, 6, 2)
+    return np.swapaxes(np.linalg.solve(MtM, Mty), 1, 2)
 
 
 def _white_quadrant_sign(board: Any, square_length: float) -> np.ndarray:
