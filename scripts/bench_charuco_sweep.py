@@ -126,7 +126,7 @@ def table(rows: list[dict[str, Any]]) -> str:
            "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in rows:
         flag = "" if r["ratio"] <= 0.75 else " ✗"
-        out.append(f"| {r['formation']} | {r['lens']} | {r['blur']:.1f} | {r["noise"]:g} | {r['n']} | "
+        out.append(f"| {r['formation']} | {r['lens']} | {r['blur']:.1f} | {r['noise']:g} | {r['n']} | "
                    f"{r['ours']:.4f} | {r['plain']:.4f} | {r['ratio']:.2f}{flag} | {r['nees']:.2f} | "
                    f"{r['fallback']} |")
     ratios = np.array([r["ratio"] for r in rows])
