@@ -26,6 +26,8 @@ _LAZY = {
     "synth": "posekit.synth",
     "estimate": "posekit.estimate",
     "plot": "posekit.plot",
+    "regress": "posekit.regress",
+    "testing": "posekit.testing",
     "Pose": "posekit.pose:Pose",
     "Trajectory": "posekit.trajectory:Trajectory",
     "PosekitError": "posekit.errors:PosekitError",

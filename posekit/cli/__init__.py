@@ -25,6 +25,7 @@ _COMMANDS: dict[str, tuple[str, str, str]] = {
     "smooth": ("posekit.cli.smoothing", "smooth", "Smooth a jittery trajectory into a camera path."),
     "average": ("posekit.cli.smoothing", "average", "Average several estimates of one trajectory frame by frame."),
     "demo": ("posekit.cli.smoothing", "demo", "Run the whole pipeline on the default synthetic scene."),
+    "regress": ("posekit.cli.regress", "regress", "Check a pose estimator on a suite of synthetic scenes."),
 }
 
 
