@@ -26,6 +26,7 @@ _COMMANDS: dict[str, tuple[str, str, str]] = {
     "average": ("posekit.cli.smoothing", "average", "Average several estimates of one trajectory frame by frame."),
     "info": ("posekit.cli.info", "info", "What trajectory files hold: format, frames, rate, stamps, topics."),
     "demo": ("posekit.cli.smoothing", "demo", "Run the whole pipeline on the default synthetic scene."),
+    "regress": ("posekit.cli.regress", "regress", "Check a pose estimator on a suite of synthetic scenes."),
 }
 
 
