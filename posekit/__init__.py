@@ -28,6 +28,7 @@ _LAZY = {
     "plot": "posekit.plot",
     "Pose": "posekit.pose:Pose",
     "Trajectory": "posekit.trajectory:Trajectory",
+    "Quaternion": "posekit.quaternion:Quaternion",
     "PosekitError": "posekit.errors:PosekitError",
     "ConvergenceError": "posekit.errors:ConvergenceError",
     "slerp": "posekit.interp:slerp",
