@@ -30,6 +30,7 @@ _LAZY = {
     "testing": "posekit.testing",
     "Pose": "posekit.pose:Pose",
     "Trajectory": "posekit.trajectory:Trajectory",
+    "Quaternion": "posekit.quaternion:Quaternion",
     "PosekitError": "posekit.errors:PosekitError",
     "ConvergenceError": "posekit.errors:ConvergenceError",
     "slerp": "posekit.interp:slerp",
