@@ -33,8 +33,10 @@ PRECISION = {
     "euroc": (1e-9, 1e-9, 1e-11),
     "colmap": (1e-9, 1e-9, 1e-11),
     "json": (0.0, 0.0, 1e-15),
+    "rosbag": (1e-9, 1e-12, 1e-12),
 }
-PATHS = {"tum": "traj.tum", "kitti": "traj.kitti", "euroc": "traj.csv", "colmap": "model", "json": "traj.json"}
+PATHS = {"tum": "traj.tum", "kitti": "traj.kitti", "euroc": "traj.csv", "colmap": "model", "json": "traj.json",
+         "rosbag": "traj.mcap"}
 
 
 def random_trajectory(rng: np.random.Generator, n: int = 20, t0: float = 1.5, extras: bool = False) -> Trajectory:
@@ -75,7 +77,7 @@ def test_round_trip_every_format_by_extension(tmp_path, fmt):
     assert_same(back, read_trajectory(path2), PRECISION[fmt])
 
 
-@pytest.mark.parametrize("fmt", FORMATS)
+@pytest.mark.parametrize("fmt", [f for f in FORMATS if f != "rosbag"])  # a bag's kind (ROS 1/2, MCAP) is its suffix
 def test_round_trip_with_explicit_format_and_odd_extension(tmp_path, fmt):
     rng = np.random.default_rng(2)
     traj = random_trajectory(rng, n=7)

@@ -3,7 +3,8 @@
 Each corner is fitted over a small window (Duda & Frese, "Accurate detection and localization of checkerboard
 corners for calibration", BMVC 2018, extended to the black marker borders around a ChArUco corner): the ideal board
 pattern near the corner, mapped into the image by a local quadratic fit of the current pose's projection (lens
-distortion and perspective included), blurred by an isotropic Gaussian of ``σ`` pixels, with a local black level ``B`` and
+distortion and perspective included), blurred by an isotropic Gaussian of ``σ`` pixels, with a local black level
+``B`` and
 contrast ``C``. The unknowns per corner are its image position and ``σ, B, C``; nothing about blur or noise comes
 from the user. The model and its Gauss-Newton fit are in :mod:`posekit.estimate._corner_kernels`.
 

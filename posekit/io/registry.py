@@ -353,3 +353,16 @@ register_format(Format(
     parser="posekit.io.posekit_json:parse_json", formatter="posekit.io.posekit_json:format_json",
     sniff=lambda first, head: head.startswith("{"), has_covariance=True,
 ))
+
+
+
+def _ros2_folder(p: Path) -> bool:
+    return (p / "metadata.yaml").is_file()
+
+
+register_format(Format(
+    name="rosbag", description="ROS 1 .bag, ROS 2 bag folder or .mcap (posekit.io.ros): pose topics and TF chains",
+    suffixes=(".bag", ".mcap"), reader="posekit.io.ros:read_bag", writer="posekit.io.ros:write_bag",
+    read_options=("topic",), write_options=("topic", "frame_id"), has_covariance=True,
+    claims=lambda p, for_writing: p.is_dir() and _ros2_folder(p), folder=True, sniff=_ros2_folder,
+))
