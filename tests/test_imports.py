@@ -5,7 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-HEAVY = ["torch", "kornia", "cv2", "pycolmap", "matplotlib"]
+HEAVY = ["torch", "kornia", "cv2", "pycolmap", "matplotlib", "rosbags", "dask", "distributed"]
 
 
 def loaded_after(code: str) -> set[str]:

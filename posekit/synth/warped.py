@@ -27,21 +27,9 @@ from typing import Any
 
 import numpy as np
 
+from .targets import make_board  # the board of the scene-folder target (its frame), not an image formation
+
 __all__ = ["WarpedCharuco", "orbit_poses"]
-
-
-def _board(target: dict[str, Any]) -> Any:
-    import cv2
-
-    dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, str(target["dictionary"])))
-    board = cv2.aruco.CharucoBoard(
-        (int(target["squares_x"]), int(target["squares_y"])),
-        float(target["square_length"]),
-        float(target["marker_length"]),
-        dictionary,
-    )
-    board.setLegacyPattern(bool(target.get("legacy", False)))
-    return board
 
 
 def orbit_poses(
@@ -113,7 +101,7 @@ class WarpedCharuco:
     ):
         import cv2
 
-        self.board = _board(target)
+        self.board = make_board(target)
         self.K = np.asarray(K, np.float64).reshape(3, 3)
         self.dist = np.asarray(dist, np.float64).reshape(-1)
         self.width, self.height = int(width), int(height)
