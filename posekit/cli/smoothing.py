@@ -223,6 +223,6 @@ def demo(out_dir: str, as_json: bool, quiet: bool) -> None:
         f"{'error vs ground truth':26}{'raw':>12}{'smoothed':>12}{'gain':>8}",
     ]
     for label, a, b, g in res.rows:
-        lines.append(f"{label:26}{a:12.4f}{b:12.4f}" + (f"{g:7.1f}x" if g is not None else f"{'-':>8}"))
+        lines.append(f"{label:26}{a:12.6f}{b:12.6f}" + (f"{g:7.2f}x" if g is not None else f"{'-':>8}"))
     lines += ["", "files:"] + [f"  {k:16}{v}" for k, v in res.files.items()] + ["", f"done in {res.seconds:.1f} s"]
     click.echo("\n".join(lines))
