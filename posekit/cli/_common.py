@@ -38,6 +38,7 @@ __all__ = [
     "json_option",
     "format_option",
     "read_options",
+    "note_output",
     "FORMAT_CHOICES",
     "formats_help",
 ]
@@ -120,10 +121,10 @@ def read_input(path: str | os.PathLike[str], fmt: str | None = None, role: str |
             traj = parse_trajectory(sys.stdin.read(), fmt or "tum", path="<stdin>", **options)
         else:
             f = get_format(detect_format(path, fmt))
-            if topic is not None:
-                if "topic" not in f.read_options:
-                    raise PosekitError(f"{path}: --topic applies to bags; this is a {f.name} file")
+            if topic is not None and "topic" in f.read_options:
                 options["topic"] = topic
+            elif topic is not None and not meta.get("output_is_bag"):  # else --topic names the output's topic
+                raise PosekitError(f"{path}: --topic applies to bags; this is a {f.name} file")
             if meta.get("kitti_times") is not None and "times" in f.read_options:
                 options["times"] = meta["kitti_times"]
             traj = read_trajectory(path, format=f.name, **options)
@@ -134,6 +135,15 @@ def read_input(path: str | os.PathLike[str], fmt: str | None = None, role: str |
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     return traj
+
+
+def note_output(path: str | os.PathLike[str], fmt: str | None = None) -> None:
+    """Tell :func:`read_input` where the command writes: when that is a bag, ``--topic`` may name the output's
+    topic rather than an input's (``posekit convert traj.tum out.mcap --topic /camera/pose``)."""
+    from posekit.io import detect_format
+
+    if str(path) != "-" and "topic" in get_format(detect_format(path, fmt, for_writing=True)).write_options:
+        _meta()["output_is_bag"] = True
 
 
 def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:

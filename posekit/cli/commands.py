@@ -21,6 +21,7 @@ from ._common import (
     check_not_input,
     formats_help,
     json_option,
+    note_output,
     print_json,
     progress_hook,
     quiet_option,
@@ -176,6 +177,7 @@ def interpolate(
     if fps is not None and not fps > 0:
         raise PosekitError(f"--fps: expected a positive frame rate, got {fps}")
     check_not_input(out, [inp] + ([times_file] if times_file else []))
+    note_output(out, to_fmt)
     traj = read_input(inp, from_fmt)
     if fps is not None:
         result = traj.resample(fps, method=method)
@@ -213,6 +215,7 @@ def convert(inp: str, out: str, from_fmt: str | None, to_fmt: str | None, quiet:
       cat traj.tum | posekit convert - - --to euroc
     """
     check_not_input(out, [inp])
+    note_output(out, to_fmt)
     traj = read_input(inp, from_fmt)
     write_output(out, traj, to_fmt, inputs=[inp])
     if not quiet and out != "-":

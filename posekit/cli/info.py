@@ -10,8 +10,11 @@ from ._common import _meta, json_option, print_json, read_options
 
 
 def _line(d: dict[str, Any]) -> str:
-    rate = f"{d['rate_hz']:.3f} Hz" if d["rate_hz"] is not None else "-"
     head = f"{d['path']}: {d['format']}" + (f" topic {d['topic']}" if d["topic"] else "")
+    if d["frames"] is None:  # a bag of several pose topics: one block per topic
+        return head + "".join("\n  " + _line({**t, "path": "topic", "format": t["type"], "topic": t["name"],
+                                               "topics": []}).replace("\n", "\n  ") for t in d["topics"])
+    rate = f"{d['rate_hz']:.3f} Hz" if d["rate_hz"] is not None else "-"
     body = (
         f"  frames {d['frames']}, duration {d['duration_s']:.3f} s, mean rate {rate}, path length "
         f"{d['path_length_m']:.4f} m, total rotation {d['total_rotation_deg']:.2f} deg\n"

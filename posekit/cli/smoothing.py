@@ -20,6 +20,7 @@ from ._common import (
     FORMAT_CHOICES,
     check_not_input,
     json_option,
+    note_output,
     print_json,
     quiet_option,
     read_input,
@@ -92,6 +93,7 @@ def smooth(
         check_not_input(plot_path, [inp])
         if out != "-" and Path(plot_path).resolve() == Path(out).resolve():
             raise PosekitError(f"--plot: {plot_path} is the same file as the output")
+    note_output(out, to_fmt)
     traj = read_input(inp, from_fmt)
     result = smooth_api(traj, method=method, strength=strength, loss=loss, fps=fps)
     write_output(out, result.trajectory, to_fmt, inputs=[inp])
@@ -167,6 +169,7 @@ def average(
     if sum(p == "-" for p in inputs) > 1:
         raise PosekitError("average: only one IN can be read from stdin")
     check_not_input(out, list(inputs))
+    note_output(out, to_fmt)
     trajs = [read_input(p, from_fmt) for p in inputs]
     for p, tr in zip(inputs, trajs, strict=True):
         if len(tr) == 0:

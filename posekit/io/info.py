@@ -29,20 +29,22 @@ class TrajectoryInfo:
         repeated_stamps: lines dropped as repeats of an earlier stamp; unordered_stamps: lines out of time order;
         has_times: whether the file holds times (a KITTI file without times does not);
         has_covariance: whether it holds per-frame covariance;
-        topics: for a bag, ``[{"name", "type", "count"}]`` of its pose topics.
+        topics: for a bag, ``[{"name", "type", "count"}]`` of its pose topics; when no topic was chosen and the
+            bag has several, each entry also holds that topic's figures (the keys above) and the file's own
+            figures are None.
     """
 
     path: str
     format: str
-    frames: int
-    duration_s: float
+    frames: int | None
+    duration_s: float | None
     rate_hz: float | None
-    path_length_m: float
-    total_rotation_deg: float
-    repeated_stamps: int
-    unordered_stamps: int
-    has_times: bool
-    has_covariance: bool
+    path_length_m: float | None
+    total_rotation_deg: float | None
+    repeated_stamps: int | None
+    unordered_stamps: int | None
+    has_times: bool | None
+    has_covariance: bool | None
     topic: str | None = None
     topics: list[dict[str, Any]] = field(default_factory=list)
 
@@ -61,6 +63,12 @@ def describe(path: str | os.PathLike[str], format: str | None = None, **options:
         from .ros import list_pose_topics
 
         topics = [{"name": t.name, "type": t.msgtype, "count": t.count} for t in list_pose_topics(path)]
+        if options.get("topic") is None and len(topics) != 1:  # figures per topic
+            for t in topics:
+                d = describe(path, fmt.name, **{**options, "topic": t["name"]}).to_dict()
+                t.update({k: v for k, v in d.items() if k not in ("path", "format", "topic", "topics")})
+            return TrajectoryInfo(str(path), fmt.name, None, None, None, None, None, None, None, None, None,
+                                  topics=topics)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", DuplicateTimestampsWarning)
         traj = fmt.read(path, duplicates="first", sort=True, **options)
