@@ -14,11 +14,12 @@ import math
 import numpy as np
 import pytest
 
-from posekit import _smooth_kernels as K
 from posekit import quat as Q
 from posekit.errors import PosekitError
 from posekit.pose import Pose
 from posekit.smooth import Roughness, SmoothResult, roughness, smooth, smooth_trajectory
+from posekit.smooth import _kernels as K
+from posekit.smooth import spline as S
 from posekit.trajectory import Trajectory
 
 FPS = 30.0
@@ -463,27 +464,25 @@ def test_banded_cholesky_solve_and_selected_inverse_match_dense() -> None:
     assert K.cholesky_band(bad, p) == 0
 
 
-@pytest.mark.parametrize(("assemble", "band_p"), [(K.assemble, K.P), (K.assemble_jerk, K.P3)])
-def test_normal_equations_are_the_gradient_of_the_cost(assemble, band_p: int) -> None:
+def test_normal_equations_are_the_gradient_of_the_cost() -> None:
     """The assembled right-hand side is minus half the gradient of the cost along left perturbations, and the
     assembled matrix is the Gauss-Newton Hessian (checked on the linear position problem, where it is exact)."""
-    import posekit.smooth as S
-
+    assemble, band_p = K.assemble, K.P
     rng = np.random.default_rng(42)
     truth = _truth(12, rng, speed=3.0)
     noisy, _ = _noisy(truth, rng, outliers=0.0, rot_deg=5.0)
     data = np.ascontiguousarray(Q.unwrap(noisy.quats))
     W = np.ascontiguousarray(rng.uniform(0.5, 2.0, 12)[:, None, None] * np.eye(3))
-    ch = S._Channel("rot", data, W, 1.0)
+    ch = S.Channel("rot", data, W, 1.0)
     est = np.ascontiguousarray(Q.unwrap(truth.quats))
     t = truth.timestamps
 
     def cost(X: np.ndarray) -> float:
-        v, A, B, d = S._terms(ch, X)
+        v, A, B, d = S.terms(ch, X)
         band, rhs = np.zeros((36, band_p + 1)), np.zeros(36)
         return assemble(v, A, B, d, W, t, 0.01, 0.001, band, rhs)
 
-    v, A, B, d = S._terms(ch, est)
+    v, A, B, d = S.terms(ch, est)
     band, rhs = np.zeros((36, band_p + 1)), np.zeros(36)
     assemble(v, A, B, d, W, t, 0.01, 0.001, band, rhs)
     h = 1e-6
@@ -497,9 +496,9 @@ def test_normal_equations_are_the_gradient_of_the_cost(assemble, band_p: int) ->
         grad[j] = (cost(up) - cost(dn)) / (2 * h)
     np.testing.assert_allclose(rhs, -0.5 * grad, rtol=1e-4, atol=1e-6 * np.abs(grad).max())
     # position: cost(x + e) = cost(x) - 2 rhs·e + eᵀ M e exactly
-    pos = S._Channel("pos", np.ascontiguousarray(noisy.positions), W, 1.0)
+    pos = S.Channel("pos", np.ascontiguousarray(noisy.positions), W, 1.0)
     x0 = np.ascontiguousarray(truth.positions)
-    v, A, B, d = S._terms(pos, x0)
+    v, A, B, d = S.terms(pos, x0)
     band, rhs = np.zeros((36, band_p + 1)), np.zeros(36)
     c0 = assemble(v, A, B, d, W, t, 0.01, 0.001, band, rhs)
     M = np.zeros((36, 36))
@@ -507,7 +506,7 @@ def test_normal_equations_are_the_gradient_of_the_cost(assemble, band_p: int) ->
         M[np.arange(k, 36), np.arange(36 - k)] = band[k:, k]
     M = M + np.tril(M, -1).T
     e = rng.normal(size=36) * 1e-2
-    v2, A2, B2, d2 = S._terms(pos, x0 + e.reshape(12, 3))
+    v2, A2, B2, d2 = S.terms(pos, x0 + e.reshape(12, 3))
     c1 = assemble(v2, A2, B2, d2, W, t, 0.01, 0.001, np.zeros_like(band), np.zeros(36))
     assert c1 == pytest.approx(c0 - 2 * rhs @ e + e @ M @ e, rel=1e-9)
 
@@ -589,6 +588,45 @@ def test_window_and_squad_methods(method: str, rot_gain: float, pos_gain: float,
     # resampling
     up = smooth(noisy, method=method, strength=0.3, fps=50.0)
     np.testing.assert_allclose(np.diff(up.trajectory.timestamps), 0.02, atol=1e-9)
+
+
+@pytest.mark.parametrize("method", ["window", "squad"])
+def test_a_loss_the_method_does_not_support_names_both(method: str) -> None:
+    with pytest.raises(PosekitError, match=f"loss: loss 'tukey' does not go with method '{method}'"):
+        smooth(_small(), method=method, loss="tukey")
+
+
+def test_loss_none_is_the_method_default() -> None:
+    """``loss=None`` is Tukey for the spline (Tukey rejects a 40° outlier completely; Huber keeps it weighted)
+    and Cauchy for the window methods (the Cauchy weights of the window averages differ from Huber's)."""
+    rng = np.random.default_rng(62)
+    noisy, idx = _noisy(_truth(90, rng), rng, outliers=0.03, outlier_deg=40.0)
+    spline = smooth(noisy, strength=0.3)
+    assert np.all(spline.weights[idx] == 0.0)
+    assert np.all(smooth(noisy, strength=0.3, loss="huber").weights[idx] > 0.0)
+    for method in ("window", "squad"):
+        default = smooth(noisy, method=method, strength=0.3).quats
+        np.testing.assert_array_equal(default, smooth(noisy, method=method, strength=0.3, loss="cauchy").quats)
+        assert np.abs(default - smooth(noisy, method=method, strength=0.3, loss="huber").quats).max() > 1e-9
+
+
+def test_window_gcv_fits_each_grid_point_once(monkeypatch) -> None:
+    """Choosing the window strength fits each of the 10 grid strengths once (rotation and position from the same
+    fit), then the final fit at the chosen pair: at most 12 window passes."""
+    from posekit.smooth import window as W
+
+    calls = []
+    real = W.window_means
+
+    def counting(*args, **kwargs):
+        calls.append(args[2])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(W, "window_means", counting)
+    rng = np.random.default_rng(63)
+    smooth(_noisy(_truth(120, rng), rng)[0], method="window")
+    assert len(calls) <= W.GCV_GRID + 2
+    assert len(set(calls[: W.GCV_GRID])) == W.GCV_GRID  # one fit per grid strength
 
 
 def test_robust_loss_resists_outliers_that_l2_follows() -> None:

@@ -1,12 +1,13 @@
-"""Compiled loops behind :mod:`posekit.smooth` (numba, cached on disk).
+"""Compiled loops behind :mod:`posekit.smooth`'s spline (numba, cached on disk).
 
-The smoother solves block-pentadiagonal normal equations: 3 unknowns per frame (a rotation-vector correction
-or a position correction), coupled to the two neighbours on either side by the discrete acceleration penalty.
-Interleaving the unknowns (index ``3 k + axis``) makes that a symmetric banded matrix of half-bandwidth
-``P = 8``, stored as its lower band ``band[r, r - c] = M[r, c]`` for ``0 <= r - c <= P``. The solvers here are
-a banded Cholesky factorisation (``O(n P²)``), banded forward/back substitution (``O(n P)``), and the
-selected inverse inside the band (Takahashi's recurrence, ``O(n P²)``), which gives the diagonal blocks of
-``M⁻¹`` for the trace of the smoother matrix (GCV) and for the posterior covariance. All run in linear time.
+The spline solves banded normal equations: 3 unknowns per frame (a rotation-vector correction or a position
+correction), coupled by the jerk penalty to the three neighbours on either side (a jerk residual spans four
+frames). Interleaving the unknowns (index ``3 k + axis``) makes that a symmetric banded matrix of half-bandwidth
+``P = 11``, stored as its lower band ``band[r, r - c] = M[r, c]`` for ``0 <= r - c <= P`` (:func:`assemble`).
+The solvers here are a banded Cholesky factorisation (``O(n P²)``), banded forward/back substitution
+(``O(n P)``), and the selected inverse inside the band (Takahashi's recurrence, ``O(n P²)``), which gives the
+diagonal blocks of ``M⁻¹`` for the trace of the smoother matrix (GCV) and for the posterior covariance. All run
+in linear time.
 """
 
 from __future__ import annotations
@@ -15,9 +16,9 @@ import math
 
 import numpy as np
 
-from ._batch import jit as _jit
+from .._batch import jit as _jit
 
-P = 8  # half-bandwidth of the interleaved 3-per-frame pentadiagonal block system
+P = 11  # half-bandwidth: a jerk residual couples four consecutive frames (3 unknowns each, interleaved)
 
 
 # ---------------------------------------------------------------------------------------------- banded algebra
@@ -195,30 +196,34 @@ def _add_stencil(band, rhs, first, Gs, m, rho, lam):
 
 
 @_jit
-def assemble(v, A, B, d, W, t, lam_a, lam_v, band, rhs):
-    """Gauss-Newton normal equations ``band · ε = rhs`` and the current cost.
+def assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
+    """Gauss-Newton normal equations ``band · ε = rhs`` (lower band, half-width :data:`P`) and the current cost.
 
-    Cost ``Σ dᵢᵀ Wᵢ dᵢ + lam_a Σ_k |ρ_k|² + lam_v Σ_k |ν_k|²`` with ``ω_k = v_k / h_k``,
-    ``ρ_k = (ω_k - ω_{k-1}) / sqrt(h̄_k)``, ``h̄_k = (h_{k-1} + h_k) / 2`` (so ``Σ |ρ|² ≈ ∫ |ω'|² dt``) and
-    ``ν_k = v_k / sqrt(h_k)`` (``Σ |ν|² ≈ ∫ |ω|² dt``). A correction ``ε_k`` changes ``v_k`` by
-    ``A_k ε_{k+1} - B_k ε_k`` and ``d_i`` by ``-ε_i``.
+    Inputs: ``v`` ``(n-1, 3)`` relative steps ``v_k`` (``log(X_{k+1} ⊗ X_k*)``, or ``x_{k+1} − x_k``), their
+    Jacobian blocks ``A``, ``B`` ``(n-1, 3, 3)``, data residuals ``d`` ``(n, 3)``, information ``W`` ``(n, 3, 3)``,
+    times ``t`` ``(n,)`` (seconds), the jerk and velocity weights ``lam_j``, ``lam_v``. ``band`` ``(3n, P+1)`` and
+    ``rhs`` ``(3n,)`` are overwritten.
+
+    Cost ``Σ dᵢᵀ Wᵢ dᵢ + lam_j Σ_k |κ_k|² + lam_v Σ_k |ν_k|²`` with ``ω_k = v_k / h_k``, the accelerations
+    ``α_k = (ω_k − ω_{k−1}) / h̄_k`` at the frames (``h̄_k = (h_{k−1} + h_k) / 2``), the jerk residual
+    ``κ_k = sqrt(h̃_k) (α_{k+1} − α_k) / h̃_k`` (``h̃_k = (h̄_k + h̄_{k+1}) / 2``, so ``Σ |κ|² ≈ ∫ |d²ω/dt²|² dt``)
+    and ``ν_k = v_k / sqrt(h_k)`` (``Σ |ν|² ≈ ∫ |ω|² dt``). A correction ``ε`` (``3 k + axis``) changes ``v_k`` by
+    ``A_k ε_{k+1} − B_k ε_k`` and ``d_i`` by ``−ε_i``.
     """
     n = d.shape[0]
     band[:, :] = 0.0
     rhs[:] = 0.0
     cost = 0.0
-    # data
     for i in range(n):
         for a in range(3):
             s = 0.0
             for b in range(3):
                 s += W[i, a, b] * d[i, b]
-                if 3 * i + a >= 3 * i + b:
+                if a >= b:
                     band[3 * i + a, a - b] += W[i, a, b]
             rhs[3 * i + a] += s
             cost += d[i, a] * s
     rho = np.empty(3)
-    # velocity penalty
     if lam_v > 0.0:
         Gv = np.empty((2, 3, 3))
         for k in range(n - 1):
@@ -230,22 +235,27 @@ def assemble(v, A, B, d, W, t, lam_a, lam_v, band, rhs):
                     Gv[1, a, b] = A[k, a, b] / sh
                 cost += lam_v * rho[a] * rho[a]
             _add_stencil(band, rhs, k, Gv, 2, rho, lam_v)
-    # acceleration penalty
-    Gs = np.empty((3, 3, 3))
-    for k in range(1, n - 1):
-        h0 = t[k] - t[k - 1]
-        h1 = t[k + 1] - t[k]
-        sk = math.sqrt(0.5 * (h0 + h1))
-        f0 = 1.0 / (h0 * sk)
-        f1 = 1.0 / (h1 * sk)
+    Gs = np.empty((4, 3, 3))
+    for k in range(1, n - 2):
+        hm = t[k] - t[k - 1]
+        h0 = t[k + 1] - t[k]
+        hp = t[k + 2] - t[k + 1]
+        hb0 = 0.5 * (hm + h0)
+        hb1 = 0.5 * (h0 + hp)
+        hc = 0.5 * (hb0 + hb1)
+        sq = math.sqrt(hc)
+        cm = sq / (hb0 * hc)
+        cp = sq / (hb1 * hc)
+        c0 = -(cm + cp)
         for a in range(3):
-            rho[a] = v[k, a] * f1 - v[k - 1, a] * f0
-            cost += lam_a * rho[a] * rho[a]
+            rho[a] = cm * v[k - 1, a] / hm + c0 * v[k, a] / h0 + cp * v[k + 1, a] / hp
+            cost += lam_j * rho[a] * rho[a]
             for b in range(3):
-                Gs[0, a, b] = B[k - 1, a, b] * f0
-                Gs[1, a, b] = -B[k, a, b] * f1 - A[k - 1, a, b] * f0
-                Gs[2, a, b] = A[k, a, b] * f1
-        _add_stencil(band, rhs, k - 1, Gs, 3, rho, lam_a)
+                Gs[0, a, b] = -cm * B[k - 1, a, b] / hm
+                Gs[1, a, b] = cm * A[k - 1, a, b] / hm - c0 * B[k, a, b] / h0
+                Gs[2, a, b] = c0 * A[k, a, b] / h0 - cp * B[k + 1, a, b] / hp
+                Gs[3, a, b] = cp * A[k + 1, a, b] / hp
+        _add_stencil(band, rhs, k - 1, Gs, 4, rho, lam_j)
     return cost
 
 
@@ -307,62 +317,3 @@ def running_median(x, half, stride, out):
             med = 0.5 * (buf[w // 2 - 1] + buf[w // 2])
         for j in range(i0, min(i0 + stride, n)):
             out[j] = med
-
-
-P3 = 11  # half-bandwidth with the jerk penalty (a residual spans four frames)
-
-
-@_jit
-def assemble_jerk(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
-    """Like :func:`assemble` with the jerk penalty ``lam_j Σ_k |κ_k|²`` in place of the acceleration penalty.
-
-    ``κ_k = sqrt(h̃_k) (α_{k+1} − α_k) / h̃_k`` with the accelerations ``α_k = (ω_k − ω_{k−1}) / h̄_k`` at the
-    frames and ``h̃_k = (h̄_k + h̄_{k+1}) / 2``, so ``Σ |κ|² ≈ ∫ |d²ω/dt²|² dt``.
-    """
-    n = d.shape[0]
-    band[:, :] = 0.0
-    rhs[:] = 0.0
-    cost = 0.0
-    for i in range(n):
-        for a in range(3):
-            s = 0.0
-            for b in range(3):
-                s += W[i, a, b] * d[i, b]
-                if a >= b:
-                    band[3 * i + a, a - b] += W[i, a, b]
-            rhs[3 * i + a] += s
-            cost += d[i, a] * s
-    rho = np.empty(3)
-    if lam_v > 0.0:
-        Gv = np.empty((2, 3, 3))
-        for k in range(n - 1):
-            sh = math.sqrt(t[k + 1] - t[k])
-            for a in range(3):
-                rho[a] = v[k, a] / sh
-                for b in range(3):
-                    Gv[0, a, b] = -B[k, a, b] / sh
-                    Gv[1, a, b] = A[k, a, b] / sh
-                cost += lam_v * rho[a] * rho[a]
-            _add_stencil(band, rhs, k, Gv, 2, rho, lam_v)
-    Gs = np.empty((4, 3, 3))
-    for k in range(1, n - 2):
-        hm = t[k] - t[k - 1]
-        h0 = t[k + 1] - t[k]
-        hp = t[k + 2] - t[k + 1]
-        hb0 = 0.5 * (hm + h0)
-        hb1 = 0.5 * (h0 + hp)
-        hc = 0.5 * (hb0 + hb1)
-        sq = math.sqrt(hc)
-        cm = sq / (hb0 * hc)
-        cp = sq / (hb1 * hc)
-        c0 = -(cm + cp)
-        for a in range(3):
-            rho[a] = cm * v[k - 1, a] / hm + c0 * v[k, a] / h0 + cp * v[k + 1, a] / hp
-            cost += lam_j * rho[a] * rho[a]
-            for b in range(3):
-                Gs[0, a, b] = -cm * B[k - 1, a, b] / hm
-                Gs[1, a, b] = cm * A[k - 1, a, b] / hm - c0 * B[k, a, b] / h0
-                Gs[2, a, b] = c0 * A[k, a, b] / h0 - cp * B[k + 1, a, b] / hp
-                Gs[3, a, b] = cp * A[k + 1, a, b] / hp
-        _add_stencil(band, rhs, k - 1, Gs, 4, rho, lam_j)
-    return cost

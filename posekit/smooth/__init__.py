@@ -1,0 +1,232 @@
+"""Smoothing camera trajectories: robust, self-tuning and uncertainty-aware.
+
+The package: :mod:`~posekit.smooth.spline` (the default method and its compiled kernels,
+:mod:`~posekit.smooth._kernels`), :mod:`~posekit.smooth.window`, :mod:`~posekit.smooth.squad`,
+:mod:`~posekit.smooth.strength` (GCV), :mod:`~posekit.smooth.robust` (robust weights and scales) and
+:mod:`~posekit.smooth.result` (:class:`SmoothResult`, :class:`Roughness`). The public API is here.
+
+:func:`smooth` turns jittery per-frame ``world_from_cam`` poses into a smooth camera path, keeping the input
+timestamps (or resampling at ``fps``). Three methods:
+
+``"spline"`` (default)
+    A robust penalised fit on SO(3) × R³. The unknowns are the smoothed poses ``X_k`` at the frame times
+    ``t_k`` (jittered timestamps are used as they are). Rotation and position each minimise
+
+    ``E = Σ_i ρ(z_i) + λ_j Σ_k |α_{k+1} − α_k|² / h̃_k + λ_v Σ_k |ω_k|² h_k``,
+
+    with the data residual ``d_i = log(R_i ⊗ X_i*)`` (rotation vector, world frame, the convention of
+    :class:`~posekit.trajectory.Trajectory`'s covariance) weighted by the frame's information (``weights`` times
+    the inverse mean variance per axis of its covariance block, when there is one), the discrete world-frame
+    angular velocity
+    ``ω_k = log(X_{k+1} ⊗ X_k*) / h_k`` and acceleration ``α_k = (ω_k − ω_{k−1}) / h̄_k`` (``h_k = t_{k+1} − t_k``,
+    ``h̄_k = (h_{k−1} + h_k)/2``, ``h̃_k = (h̄_k + h̄_{k+1})/2``). So the penalty is ``λ_j ∫ |d²ω/dt²|² dt +
+    λ_v ∫ |ω|² dt``: a natural quintic smoothing spline (Reinsch's construction one order up, C4 in the limit),
+    written on the group. Penalising the jerk rather than the acceleration leaves the acceleration free at the
+    ends of the path (a cubic spline forces it to zero there, which biases the end frames of a turning camera)
+    and gives a flatter pass band. Position is the same fit in R³. It is solved by Gauss-Newton with exact
+    SO(3) Jacobians (``J_l⁻¹``, ``J_r⁻¹``) inside iteratively reweighted least squares, each step a banded
+    Cholesky solve (3 unknowns per frame, half-band 11) in linear time (:mod:`posekit.smooth.spline`,
+    :mod:`posekit.smooth._kernels`).
+
+    The strength ``τ`` (seconds) is the time constant of the smoother: on evenly weighted data its transfer
+    function is ``H(ω) = 1 / (1 + (ω τ / 10)² + (ω τ)⁶)``: motion slower than ``1/τ`` rad/s passes, faster
+    wiggles are removed. ``λ_j = τ⁶ w̄ / Δt`` and ``λ_v = (τ/10)² w̄ / Δt`` (``w̄`` the mean frame information,
+    ``Δt`` the median frame spacing). The small velocity term makes the infinitely stiff limit the weighted mean
+    pose instead of a quadratic in time, so a static camera converges to the average of its poses; on moving
+    paths it changes the result by ``O((ωτ/10)²)``. Strengths are capped at 50 frame spacings
+    (conditioning); when a constant pose explains the data best (GCV with a BIC-like margin), the strength is
+    ``inf`` and the output is the robust weighted mean (a static camera, or a static position).
+
+``"window"``
+    A robust, time-windowed average of the neighbouring poses of each frame: Gaussian weights in time of standard
+    deviation ``τ`` (truncated at ``±3τ``), times the frame's weight, times robust weights (Cauchy IRLS by default,
+    or Huber; scale the weighted median angle / distance, 8 rounds) around the weighted mean: rotations by
+    :func:`posekit.average.average_rotations` (Markley) per round, camera centres by the same IRLS in R³. The
+    window's mean is then moved to the frame's time along the window's own rate (a weighted least-squares line in
+    the tangent space at the mean, the local-linear correction), so that turns and the ends of the path are not
+    averaged into a lag. Simple and local; the spline is the better smoother.
+
+``"squad"``
+    Key poses every ``τ`` seconds, each a robust average (as ``"window"``) of the frames within ``±τ`` of the
+    key, at the kernel-weighted mean time of those frames, joined by SQUAD (rotation) and a natural cubic
+    spline (position).
+
+``strength=None`` chooses ``τ`` from the data, separately for rotation and position, by generalised cross-validation
+(Craven & Wahba 1979; :mod:`posekit.smooth.strength`): ``GCV(τ) = (RSS/m) / (1 − tr(H)/m)²``, ``m`` the number of
+observations, ``H`` the smoother ("hat") matrix, its trace from the selected inverse of the banded system
+(Takahashi's recurrence), at the robust weights, alternated with IRLS until the choice settles (≤ 4 passes). Long
+trajectories are scored on 4 evenly spaced chunks of 1,500 frames, so the choice has a fixed cost. For ``window`` /
+``squad`` the same criterion uses the kernel's self-weight (window) or three parameters per key (squad) as the
+trace, over a grid of strengths.
+
+Robustness: each frame's joint residual ``z_i = sqrt((s_rot/σ_rot)² + (s_pos/σ_pos)²)`` (``s`` the
+Mahalanobis residual norms, ``σ`` robust scales ``median(s) / 1.538``, the median of a χ with 3 degrees of
+freedom; the local scale is the larger of the global one and a running median over ±12 frames; ``z`` is
+further divided by the median ``z`` of the ±3 neighbouring frames over 2.5 where that is larger, so that only
+frames that disagree with their neighbours count as outliers) gets the Huber weight ``min(1, 3.5 / z)`` until
+IRLS settles (at most 15 iterations); then, once, Tukey's ``(1 − (z/9)²)²`` for ``z < 9`` and 0 beyond is
+computed from those Huber residuals and kept while Gauss-Newton finishes (a one-step redescending estimator:
+a rejected frame cannot keep itself rejected through the gap its rejection opens). Frames with ``z > 9`` are
+reported as outliers. Residual scales are floored at 5 % of the median frame-to-frame motion, so that on
+noise-free data the curve's own tiny bias is not taken for outliers.
+
+Roughness (:func:`roughness`): the RMS over frames of the finite-difference angular acceleration
+``|ω_k − ω_{k−1}| / h̄_k`` (rad/s²) and of the camera-centre acceleration (m/s², position units per s²).
+
+Output covariance (``spline``): the diagonal blocks of the inverse of the final normal equations, times the
+squared robust noise scale: an approximate posterior covariance of each smoothed pose, in the convention of
+:mod:`posekit.trajectory` (rotation block first; rotation-position cross terms zero).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .._checks import as_float_array, as_weights
+from ..choices import SmoothLoss, SmoothMethod, names, smooth_loss
+from ..errors import PosekitError
+from ..trajectory import Trajectory, as_trajectory
+from .result import Roughness, SmoothResult, roughness
+from .spline import smooth_spline
+from .squad import SQUAD
+from .window import WINDOW, smooth_local
+
+__all__ = ["smooth", "smooth_trajectory", "SmoothResult", "Roughness", "roughness", "METHODS", "LOSSES"]
+
+METHODS = names(SmoothMethod)
+LOSSES = names(SmoothLoss)
+MAX_OUTPUT_FRAMES = 10_000_000  # smooth(fps=) refuses to resample to more frames than this
+
+
+def _check_strength(strength: Any) -> tuple[float, float] | None:
+    if strength is None:
+        return None
+    if isinstance(strength, (tuple, list)) and len(strength) == 2:
+        vals = tuple(strength)
+    elif isinstance(strength, (tuple, list, np.ndarray)) and np.ndim(strength) > 0:
+        raise PosekitError(f"strength: expected a number of seconds or a pair (rotation, position), got {strength!r}")
+    else:
+        vals = (strength, strength)
+    out = []
+    for v in vals:
+        if isinstance(v, bool):
+            raise PosekitError(f"strength: expected seconds (a positive number), got {v!r}")
+        try:
+            f = float(v)
+        except (TypeError, ValueError):
+            raise PosekitError(f"strength: expected seconds (a positive number) or None, got {v!r}") from None
+        if not (np.isfinite(f) and f > 0):
+            raise PosekitError(f"strength: must be a positive finite number of seconds, got {v!r}")
+        out.append(f)
+    return out[0], out[1]
+
+
+def _check_choices(method: Any, loss: Any) -> tuple[SmoothMethod, SmoothLoss]:
+    if not isinstance(method, str) or method not in METHODS:
+        raise PosekitError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    if loss is not None and (not isinstance(loss, str) or loss not in LOSSES):
+        raise PosekitError(f"loss: expected one of {', '.join(LOSSES)}, got {loss!r}")
+    return smooth_loss(method, loss)  # refuses a loss the method does not support, naming both
+
+
+def smooth(
+    trajectory: Trajectory,
+    method: str = "spline",
+    strength: float | tuple[float, float] | None = None,
+    weights: Any = None,
+    *,
+    loss: str | None = None,
+    fps: float | None = None,
+    tol: float = 1e-7,
+    max_iter: int = 50,
+) -> SmoothResult:
+    """Smooth a jittery trajectory into a camera path.
+
+    Args:
+        trajectory: the noisy :class:`~posekit.trajectory.Trajectory` (``N >= 1`` frames, ``world_from_cam``);
+            quaternion signs may be arbitrary (the sequence is unwrapped first). A per-frame ``covariance``
+            (see :mod:`posekit.trajectory`) weights each frame by ``3 / tr(Σ)`` of its rotation block and of its
+            position block (the inverse mean variance per axis): frames with larger uncertainty pull less. The
+            blocks' shapes and the rotation-position cross terms are not used (PnP covariances couple the two
+            so strongly that a marginal block's shape misleads).
+        method: ``"spline"`` (default), ``"window"`` or ``"squad"`` (see the module docstring).
+        strength: time constant ``τ`` in seconds (a number, or a pair ``(rotation, position)``), or ``None`` to
+            choose it from the data by generalised cross-validation. Larger is smoother. Values above 50 median
+            frame spacings are capped there (the banded system's conditioning); ``SmoothResult.strength`` reports
+            the value used.
+        weights: optional ``(N,)`` non-negative per-frame weights multiplying the information (0 ignores a
+            frame, whose pose is then filled in by the curve). Only their ratios matter.
+        loss: robust loss against outlier frames (:class:`posekit.choices.SmoothLoss`), ``None`` for the method's
+            default (:data:`posekit.choices.SMOOTH_LOSSES`). ``"spline"``: ``"tukey"`` (default; Huber iterations
+            until IRLS settles, at most 15, then Tukey weights fixed from their residuals), ``"huber"``,
+            ``"cauchy"`` or ``"l2"`` (no down-weighting). ``"window"`` and ``"squad"``: ``"cauchy"`` (default),
+            ``"huber"`` or ``"l2"``; another loss raises :class:`~posekit.errors.PosekitError` naming both.
+        fps: if given, the output is resampled at ``t_0 + k / fps`` over the input's time span (C2 curves through
+            the smoothed frames: :class:`posekit.interp.RotationSpline` and a natural cubic spline for positions),
+            at most 10 million frames.
+        tol: convergence tolerance on the largest IRLS step (radians; position steps relative to the extent).
+        max_iter: iteration cap of each IRLS pass.
+
+    Returns:
+        :class:`SmoothResult` with the smoothed trajectory, the strength used, outlier frames, robust weights
+        and the roughness (RMS angular and positional acceleration) before and after.
+    """
+    trajectory = as_trajectory(trajectory)
+    method_c, loss_c = _check_choices(method, loss)
+    taus = _check_strength(strength)
+    n = len(trajectory)
+    if n == 0:
+        raise PosekitError("trajectory: has no frames")
+    base_w = np.ones(n) if weights is None else np.array(as_weights(weights, (n,), "weights"), dtype=np.float64)
+    if not (base_w > 0).any():
+        raise PosekitError("weights: all weights are zero; at least one frame must count")
+    if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 1):
+        raise PosekitError(f"max_iter: expected a positive integer, got {max_iter!r}")
+    tol_f = float(as_float_array(tol, "tol"))
+    if not (np.isfinite(tol_f) and tol_f > 0):
+        raise PosekitError(f"tol: expected a positive number, got {tol!r}")
+    out_times = None
+    if fps is not None:
+        fps_f = float(as_float_array(fps, "fps"))
+        if not (np.isfinite(fps_f) and fps_f > 0):
+            raise PosekitError(f"fps: expected a positive number of frames per second, got {fps!r}")
+        t = trajectory.timestamps
+        count = int(math.floor((t[-1] - t[0]) * fps_f + 1e-9)) + 1
+        if count > MAX_OUTPUT_FRAMES:
+            raise PosekitError(f"fps: {fps!r} would give {count} output frames (more than 10 million)")
+        out_times = t[0] + np.arange(count) / fps_f
+    before = roughness(trajectory)
+    if method_c is SmoothMethod.SPLINE:
+        res = smooth_spline(trajectory, taus, base_w, loss_c.value, tol_f, int(max_iter), out_times)
+    else:
+        local = WINDOW if method_c is SmoothMethod.WINDOW else SQUAD
+        res = smooth_local(trajectory, local, taus, base_w, loss_c.value, out_times)
+    return SmoothResult(
+        trajectory=res.trajectory,
+        strength=float(res.strength),
+        strength_position=float(res.strength_position),
+        outliers=np.asarray(res.outliers, dtype=np.int64),
+        weights=np.asarray(res.weights, dtype=np.float64),
+        roughness_before=before,
+        roughness_after=roughness(res.trajectory),
+        method=method_c.value,
+        noise_rotation=float(res.noise.rotation),
+        noise_position=float(res.noise.position),
+        covariance_scale=res.noise.covariance_scale,
+        iterations=int(res.iterations),
+        converged=bool(res.converged),
+    )
+
+
+def smooth_trajectory(
+    trajectory: Trajectory,
+    method: str = "spline",
+    strength: float | tuple[float, float] | None = None,
+    weights: Any = None,
+    **kwargs: Any,
+) -> Trajectory:
+    """``smooth(...).trajectory``: the smoothed :class:`~posekit.trajectory.Trajectory` only."""
+    return smooth(trajectory, method, strength, weights, **kwargs).trajectory

@@ -1,0 +1,146 @@
+"""What :func:`posekit.smooth.smooth` returns (:class:`SmoothResult`), the roughness measure (:func:`roughness`), and
+the typed record each method hands back to :func:`~posekit.smooth.smooth` (:class:`MethodOutput`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ..trajectory import Trajectory, TrajectoryView, as_trajectory
+from . import _kernels as K
+
+__all__ = ["Roughness", "SmoothResult", "roughness", "MethodOutput", "Noise"]
+
+
+class Roughness(NamedTuple):
+    """RMS finite-difference accelerations: ``rotation`` in rad/s², ``position`` in (position units)/s²."""
+
+    rotation: float
+    position: float
+
+
+@dataclass(frozen=True)
+class SmoothResult(TrajectoryView):
+    """What :func:`smooth` returns. It stands for its smoothed trajectory (a
+    :class:`~posekit.trajectory.TrajectoryView`): ``result.quats``, ``result.timestamps``, ... are the
+    trajectory's, and ``write_trajectory``, ``evaluate`` and ``plot`` take the result as they take a Trajectory.
+
+    Attributes:
+        trajectory: the smoothed :class:`~posekit.trajectory.Trajectory` (input timestamps, or the resampled
+            ones when ``fps`` is given), quaternions sign-continuous, ``names`` and ``extras`` kept when the
+            timestamps are kept, and (method ``"spline"``) a posterior covariance ``(N, 6, 6)``
+            (block-diagonal: rotation, position), scaled by the estimated noise.
+        strength: rotation time constant ``τ`` in seconds (chosen, or as given after the cap); ``inf`` when a
+            constant orientation fitted best (a camera that does not turn).
+        strength_position: position time constant in seconds (chosen separately; ``inf``: a constant position).
+        outliers: ``(K,)`` int indices of the input frames judged outliers (ascending).
+        weights: ``(N_in,)`` final robust weights per input frame in ``[0, 1]`` (0 for ``weights == 0``).
+        roughness_before / roughness_after: :class:`Roughness` of the input / output (see :func:`roughness`).
+        method: the method used.
+        noise_rotation: robust estimate of the per-axis rotation noise about the smoothed path, radians (at the
+            mean information of the frames when weights or a covariance make them differ).
+        noise_position: the same for position (position units).
+        covariance_scale: when a covariance weighted the fit, ``(rotation, position)``: how many times the
+            covariance's standard deviations the residuals about the smoothed path are (near 1 when the
+            covariance is right and the motion is smooth at the chosen strength; real shake that the path keeps
+            out counts as residual); ``None`` without a covariance.
+        iterations: IRLS iterations run (all passes).
+        converged: whether the last IRLS pass met its tolerance.
+    """
+
+    trajectory: Trajectory
+    strength: float
+    strength_position: float
+    outliers: np.ndarray
+    weights: np.ndarray
+    roughness_before: Roughness
+    roughness_after: Roughness
+    method: str = "spline"
+    noise_rotation: float = float("nan")
+    noise_position: float = float("nan")
+    covariance_scale: tuple[float, float] | None = None
+    iterations: int = 0
+    converged: bool = True
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready summary (no per-frame arrays except the outlier indices); an infinite strength (a constant
+        pose fitted best) is ``None``."""
+        return {
+            "method": self.method,
+            "frames": len(self.trajectory),
+            "strength_s": self.strength if math.isfinite(self.strength) else None,
+            "strength_position_s": self.strength_position if math.isfinite(self.strength_position) else None,
+            "outliers": [int(i) for i in self.outliers],
+            "roughness_before": {"rotation_rad_s2": self.roughness_before.rotation,
+                                 "position_s2": self.roughness_before.position},
+            "roughness_after": {"rotation_rad_s2": self.roughness_after.rotation,
+                                "position_s2": self.roughness_after.position},
+            "noise_rotation_deg": math.degrees(self.noise_rotation) if np.isfinite(self.noise_rotation) else None,
+            "noise_position": self.noise_position if np.isfinite(self.noise_position) else None,
+            "covariance_scale": None if self.covariance_scale is None else
+            {"rotation": self.covariance_scale[0], "position": self.covariance_scale[1]},
+            "iterations": self.iterations,
+            "converged": self.converged,
+        }
+
+
+class Noise(NamedTuple):
+    """The noise about a smoothed path: per-axis ``rotation`` (radians) and ``position`` (position units) at the
+    mean frame information, and ``covariance_scale`` (see :class:`SmoothResult`) or ``None``."""
+
+    rotation: float = float("nan")
+    position: float = float("nan")
+    covariance_scale: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class MethodOutput:
+    """What one smoothing method returns to :func:`~posekit.smooth.smooth`, which adds the roughness.
+
+    ``trajectory``: the smoothed trajectory; ``strength`` / ``strength_position``: the time constants used,
+    seconds; ``outliers`` ``(K,)`` input frame indices; ``weights`` ``(N_in,)`` robust weights in [0, 1].
+    """
+
+    trajectory: Trajectory
+    strength: float
+    strength_position: float
+    outliers: np.ndarray
+    weights: np.ndarray
+    noise: Noise = Noise()
+    iterations: int = 0
+    converged: bool = True
+
+
+def angular_velocity(q: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """World-frame angular velocity ``log(q_{k+1} ⊗ q_k*) / h_k`` ``(N-1, 3)``, rad/s, of unit quaternions
+    ``q`` ``(N, 4)`` (float64, contiguous) at times ``t`` ``(N,)``."""
+    v = np.empty((len(t) - 1, 3))
+    A = np.empty((len(t) - 1, 3, 3))
+    B = np.empty_like(A)
+    d = np.empty((len(t), 3))
+    K.rotation_terms(q, q, v, A, B, d)
+    return v / np.diff(t)[:, None]
+
+
+def roughness(trajectory: Trajectory) -> Roughness:
+    """RMS angular acceleration (rad/s²) and camera-centre acceleration (units/s²) of ``trajectory``.
+
+    With ``ω_k = log(q_{k+1} ⊗ q_k*) / h_k`` (world frame, sign-safe), the angular acceleration at interior
+    frame ``k`` is ``(ω_k − ω_{k−1}) / h̄_k``, ``h̄_k = (h_{k−1} + h_k)/2``; likewise for positions. The RMS is
+    over the ``N − 2`` interior frames (0 for fewer than 3 frames).
+    """
+    trajectory = as_trajectory(trajectory)
+    n = len(trajectory)
+    if n < 3:
+        return Roughness(0.0, 0.0)
+    t = trajectory.timestamps
+    q = np.ascontiguousarray(trajectory.quats, dtype=np.float64)
+    hb = 0.5 * (t[2:] - t[:-2])
+    w = angular_velocity(q, t)
+    a_rot = np.linalg.norm(np.diff(w, axis=0), axis=1) / hb
+    vel = np.diff(trajectory.positions.astype(np.float64), axis=0) / np.diff(t)[:, None]
+    a_pos = np.linalg.norm(np.diff(vel, axis=0), axis=1) / hb
+    return Roughness(float(np.sqrt(np.mean(a_rot**2))), float(np.sqrt(np.mean(a_pos**2))))

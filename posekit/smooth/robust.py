@@ -1,0 +1,176 @@
+"""Robust weights, residual scales and frame information of :mod:`posekit.smooth` (internal).
+
+The joint residual of a frame is ``z = sqrt((s_rot/σ_rot)² + (s_pos/σ_pos)²)``: ``s`` the Mahalanobis residual
+norms (rotation vector, position) under the frame's information, ``σ`` the robust scales (:func:`scale`), and ``z``
+divided down where the neighbouring frames' residuals are large too (:func:`contrast`). :func:`robust_weights`
+turns ``z`` into IRLS weights. The window and SQUAD methods average with their own weights (:func:`avg_weights`,
+:func:`robust_point_mean`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import PosekitError
+from ..trajectory import Trajectory
+from . import _kernels as K
+from .result import Noise
+
+__all__ = [
+    "information", "scalar_information", "mahalanobis", "scale", "contrast", "robust_weights", "joint_z",
+    "noise", "weighted_median", "robust_point_mean", "avg_weights", "OUTLIER_Z",
+]
+
+CHI3_MEDIAN = 1.5382  # median of a chi distribution with 3 degrees of freedom
+HUBER_K = 3.5
+TUKEY_C = 9.0
+CAUCHY_C = 4.0
+OUTLIER_Z = 9.0  # frames whose joint residual z exceeds this are reported as outliers
+LOCAL_HALF = 12  # the local scale is a running median over ±12 valid frames ...
+LOCAL_STRIDE = 5  # ... evaluated every 5 frames
+CONTRAST_HALF = 3
+Z_TYPICAL = 2.5  # about the median of a chi with 6 degrees of freedom (2.31)
+
+
+def information(trajectory: Trajectory, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame information matrices ``(N, 3, 3)`` for rotation and position (times ``weights`` ``(N,)``):
+    ``weights · I``, or with a covariance ``weights · 3 / tr(Σ_block) · I`` (after checking each block is positive
+    definite; a block that is not raises :class:`~posekit.errors.PosekitError` naming the frame)."""
+    n = len(trajectory)
+    cov = trajectory.covariance
+    if cov is None:
+        eye = np.broadcast_to(np.eye(3), (n, 3, 3))
+        wr = weights[:, None, None] * eye
+        return np.ascontiguousarray(wr), np.ascontiguousarray(wr)
+    out = []
+    for part, sl in (("rotation", slice(0, 3)), ("position", slice(3, 6))):
+        block = cov[:, sl, sl]
+        block = 0.5 * (block + np.swapaxes(block, 1, 2))
+        ev = np.linalg.eigvalsh(block)
+        bad = np.flatnonzero(~(ev[:, 0] > 0))
+        if bad.size:
+            i = int(bad[0])
+            raise PosekitError(
+                f"trajectory.covariance: the {part} block of frame {i} is not positive definite "
+                f"(smallest eigenvalue {ev[i, 0]:.3g})"
+            )
+        # isotropic: the frame's information is 1 / (mean variance per axis). The shapes of the marginal blocks of
+        # a PnP covariance are unreliable (rotation and position errors there are correlated at |ρ| ≈ 0.99, so a
+        # marginal block is nearly singular); the per-frame magnitudes are what tells good frames from bad.
+        info = 3.0 / np.trace(block, axis1=1, axis2=2)
+        out.append(np.ascontiguousarray(np.eye(3) * (info * weights)[:, None, None]))
+    return out[0], out[1]
+
+
+def scalar_information(traj: Trajectory, base_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame scalar weights ``(N,)`` for rotation and position: ``weights / (mean variance per axis)``."""
+    if traj.covariance is None:
+        return base_w, base_w
+    Wr, Wp = information(traj, base_w)  # validates the blocks
+    return np.trace(Wr, axis1=1, axis2=2) / 3, np.trace(Wp, axis1=1, axis2=2) / 3
+
+
+def mahalanobis(d: np.ndarray, W0: np.ndarray) -> np.ndarray:
+    """``sqrt(dᵢᵀ Wᵢ dᵢ)`` ``(N,)`` of residuals ``d`` ``(N, 3)`` under information ``W0`` ``(N, 3, 3)``."""
+    return np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", d, W0, d), 0.0))
+
+
+def scale(s: np.ndarray, valid: np.ndarray, floor: float) -> tuple[float, np.ndarray]:
+    """Global robust scale ``max(median(s) / 1.538, floor)`` of the residual norms ``s`` ``(N,)`` of the ``valid``
+    frames, and the local one ``(N,)`` (running median over ±12 valid frames, never below the global)."""
+    sv = np.ascontiguousarray(s[valid])
+    glob = max(float(np.median(sv)) / CHI3_MEDIAN, floor)
+    loc = np.empty_like(sv)
+    K.running_median(sv, LOCAL_HALF, LOCAL_STRIDE, loc)
+    full = np.full(s.shape, glob)
+    full[valid] = np.maximum(loc / CHI3_MEDIAN, glob)
+    return glob, full
+
+
+def contrast(z: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Scale joint residuals ``z`` ``(N,)`` down where their close neighbours (±3 valid frames) are large too
+    (by ``min(1, 2.5 / median of the neighbours)``); 0 for frames that are not ``valid``.
+
+    An outlier is a frame that disagrees with its neighbours; a run of large residuals (the bias of a strong
+    fit where the path turns, or at its ends) is the curve's doing, and rejecting it would feed on itself.
+    """
+    out = np.zeros_like(z)
+    zv = np.ascontiguousarray(z[valid])
+    nb = np.empty_like(zv)
+    K.running_median(zv, CONTRAST_HALF, 1, nb)
+    out[valid] = zv * np.minimum(1.0, Z_TYPICAL / np.maximum(nb, 1e-300))
+    return out
+
+
+def robust_weights(z: np.ndarray, loss: str) -> np.ndarray:
+    """IRLS weights of joint residuals ``z``: Huber ``min(1, 3.5/z)``, Cauchy ``1/(1 + (z/4)²)``, Tukey
+    ``(1 − (z/9)²)²`` for ``z < 9`` (else 0), or 1 (``l2``)."""
+    if loss == "l2":
+        return np.ones_like(z)
+    if loss == "huber":
+        return np.minimum(1.0, HUBER_K / np.maximum(z, 1e-300))
+    if loss == "cauchy":
+        return 1.0 / (1.0 + (z / CAUCHY_C) ** 2)
+    u = 1.0 - (z / TUKEY_C) ** 2
+    return np.where(u > 0, u * u, 0.0)
+
+
+def joint_z(X: np.ndarray, x: np.ndarray, q: np.ndarray, p: np.ndarray, wr: np.ndarray, wp: np.ndarray,
+            valid: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """Joint residuals ``z`` ``(N,)`` of data ``q`` ``(N, 4)``, ``p`` ``(N, 3)`` about the path ``X``, ``x`` with
+    scalar information ``wr``, ``wp`` ``(N,)``, and the global robust scales (rotation, position) without floors."""
+    d = np.empty((len(q), 3))
+    K.data_residuals(np.ascontiguousarray(X), np.ascontiguousarray(q), d)
+    s_r = np.linalg.norm(d, axis=1) * np.sqrt(wr)
+    s_p = np.linalg.norm(p - x, axis=1) * np.sqrt(wp)
+    sig_r, loc_r = scale(s_r, valid, 1e-12)
+    sig_p, loc_p = scale(s_p, valid, 1e-12)
+    return contrast(np.sqrt((s_r / loc_r) ** 2 + (s_p / loc_p) ** 2), valid), sig_r, sig_p
+
+
+def noise(sig_r: float, sig_p: float, wr: np.ndarray, wp: np.ndarray, valid: np.ndarray,
+          has_covariance: bool) -> Noise:
+    """The robust residual scales ``sig_*`` (residuals whitened by each frame's information) in data units:
+    divided by the root of the mean per-axis information ``wr`` / ``wp`` ``(N,)`` (rotation, position) of the
+    data frames (``valid``), so radians and position units whatever the weights; with a covariance, ``sig_*``
+    themselves are how many times the covariance's standard deviation the residuals are."""
+    info = (float(np.mean(wr[valid])), float(np.mean(wp[valid])))
+    return Noise(sig_r / math.sqrt(info[0]), sig_p / math.sqrt(info[1]),
+                 (float(sig_r), float(sig_p)) if has_covariance else None)
+
+
+def weighted_median(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Weighted median along the last axis of ``x`` ``(G, M)`` with weights ``w`` ``(G, M)`` (zero weights drop)."""
+    order = np.argsort(np.where(w > 0, x, np.inf), axis=1)
+    xs = np.take_along_axis(x, order, axis=1)
+    cw = np.cumsum(np.take_along_axis(w, order, axis=1), axis=1)
+    k = np.argmax(cw >= 0.5 * cw[:, -1:], axis=1)
+    return np.take_along_axis(xs, k[:, None], axis=1)[:, 0]
+
+
+def avg_weights(r: np.ndarray, loss: str) -> np.ndarray:
+    """Robust IRLS weights of normalised residuals ``r`` of the window averages (``huber``: ``min(1, 1/r)``;
+    ``cauchy``: ``1/(1 + r²)``)."""
+    if loss == "huber":
+        return np.minimum(1.0, 1.0 / np.maximum(r, 1e-300))
+    return 1.0 / (1.0 + r * r)
+
+
+def robust_point_mean(pts: np.ndarray, w: np.ndarray, loss: str, iters: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted robust mean of ``pts`` ``(G, M, 3)`` with weights ``(G, M)``: IRLS from the weighted mean, scale
+    the weighted median distance (:func:`avg_weights`; ``l2``: the weighted mean). Returns the means ``(G, 3)`` and
+    the final robust weights ``(G, M)``."""
+    tot = np.maximum(w.sum(axis=1), 1e-300)
+    mean = np.einsum("gm,gmk->gk", w, pts) / tot[:, None]
+    rw = np.ones_like(w)
+    if loss == "l2":
+        return mean, rw
+    for _ in range(iters):
+        dist = np.linalg.norm(pts - mean[:, None], axis=2)
+        sc = np.maximum(weighted_median(dist, w), 1e-12)[:, None]
+        rw = avg_weights(dist / sc, loss)
+        ww = w * rw
+        mean = np.einsum("gm,gmk->gk", ww, pts) / np.maximum(ww.sum(axis=1), 1e-300)[:, None]
+    return mean, rw

@@ -1,0 +1,53 @@
+"""The ``"squad"`` method of :func:`posekit.smooth.smooth` (internal).
+
+Key poses every ``τ`` seconds, each a robust average (as the window method's, with a triangular kernel of
+half-width ``τ``) of the frames within ``±τ`` of the key, at the kernel-weighted mean time of those frames, joined
+by SQUAD (rotation, :class:`posekit.interp.Squad`) and a natural cubic spline (position,
+:class:`posekit.interp.PositionCurve`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import quat as Q
+from .window import LocalData, LocalMethod, window_means
+
+__all__ = ["SQUAD"]
+
+
+def _keys(data: LocalData, tau: float, robust: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Key times ``(M,)`` (increasing, M ≥ 2), quats ``(M, 4)`` and positions ``(M, 3)`` about every ``tau`` s."""
+    t, duration = data.t, data.duration
+    count = max(2, int(math.ceil(duration / tau)) + 1)
+    centres = t[0] + np.linspace(0.0, duration, count)
+    qa, pa, tm = window_means(data, centres, (centres[1] - centres[0]), "tri", robust)
+    order = np.argsort(tm)
+    tm, qa, pa = tm[order], qa[order], pa[order]
+    keep = np.concatenate([[True], np.diff(tm) > 1e-9 * max(duration, 1.0)])
+    tm, qa, pa = tm[keep], qa[keep], pa[keep]
+    if len(tm) < 2:
+        tm = np.array([t[0], t[-1]])
+        qa, pa = np.repeat(qa[:1], 2, 0), np.repeat(pa[:1], 2, 0)
+    return tm, qa, pa
+
+
+def _squad_curve(data: LocalData, at: np.ndarray, tau_r: float, tau_p: float,
+                 robust: bool) -> tuple[np.ndarray, np.ndarray]:
+    from ..interp import PositionCurve, Squad
+
+    tm, qa, pa = _keys(data, tau_r, robust)
+    out_q = Squad(tm, Q.unwrap(qa), extrapolate=True)(at)
+    if tau_p != tau_r:  # one set of keys serves both channels when the strengths agree
+        tm, qa, pa = _keys(data, tau_p, robust)
+    return out_q, PositionCurve(tm, pa, kind="natural", extrapolate=True)(at)
+
+
+def _squad_trace(tau: float, frames: float, times: np.ndarray, dtbar: float) -> float:
+    # about three parameters per key, keys every τ over the frames' span
+    return 3.0 * (float(times[-1] - times[0]) / tau + 1.0)
+
+
+SQUAD = LocalMethod(_squad_curve, _squad_trace)
