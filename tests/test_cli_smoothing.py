@@ -104,6 +104,7 @@ def test_smooth_methods_fps_plot_and_summary(noisy_files, tmp_path: Path, capsys
         (["--fps", "0"], "--fps: expected a positive frame rate, got 0.0"),
         (["--json", "-o", "-"], "the trajectory and --json cannot both go to stdout"),
         (["--plot", "OUT"], "--plot: .* is the same file as the output"),
+        (["--method", "window", "--loss", "tukey"], "loss: loss 'tukey' does not go with method 'window'"),
     ],
 )
 def test_smooth_bad_options_exit_2(noisy_files, tmp_path: Path, capsys, args: list[str], message: str) -> None:

@@ -14,13 +14,13 @@ from typing import Any
 
 import click
 
+from posekit.choices import SMOOTH_LOSSES, SmoothLoss, names
 from posekit.errors import PosekitError
 
 from ._common import FORMAT_CHOICES, check_not_input, json_option, print_json, quiet_option, read_input, write_output
 
 _FMT = click.Choice(FORMAT_CHOICES, case_sensitive=False)
 _SMOOTH_METHODS = ("spline", "window", "squad")
-_LOSSES = ("tukey", "huber", "cauchy", "l2")
 _AVERAGE_METHODS = ("markley", "chordal", "geodesic", "median", "robust")
 
 
@@ -43,15 +43,16 @@ def _positive(value: float | None, name: str, what: str) -> None:
 @click.option("--strength", type=float, default=None,
               help="Time constant in seconds (larger is smoother). Default: chosen from the data (GCV).")
 @click.option("--fps", type=float, default=None, help="Resample the smoothed path at this frame rate.")
-@click.option("--loss", type=click.Choice(_LOSSES), default="tukey", show_default=True,
-              help="Robust loss against outlier frames (l2: none).")
+@click.option("--loss", type=click.Choice(names(SmoothLoss)), default=None,
+              help="Robust loss against outlier frames (l2: none). Default: the method's own ("
+              + ", ".join(f"{m.value}: {losses[0].value}" for m, losses in SMOOTH_LOSSES.items()) + ").")
 @click.option("--plot", "plot_path", type=str, default=None, help="Also save a PNG overlaying raw and smoothed.")
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Input format (default: detect; - is TUM).")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from OUT's extension).")
 @json_option
 @quiet_option
 def smooth(
-    inp: str, out: str, method: str, strength: float | None, fps: float | None, loss: str, plot_path: str | None,
+    inp: str, out: str, method: str, strength: float | None, fps: float | None, loss: str | None, plot_path: str | None,
     from_fmt: str | None, to_fmt: str | None, as_json: bool, quiet: bool,
 ) -> None:
     """Smooth a jittery trajectory into a camera path (robust to outlier frames, self-tuning).
