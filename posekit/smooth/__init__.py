@@ -80,7 +80,6 @@ squared robust noise scale: an approximate posterior covariance of each smoothed
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -91,7 +90,7 @@ from ..errors import PosekitError
 from ..trajectory import Trajectory, as_trajectory
 from .result import Roughness, SmoothResult, roughness
 from .spline import smooth_spline
-from .squad import SQUAD
+from .squad import SQUAD, check_keys
 from .window import WINDOW, smooth_local
 
 __all__ = ["smooth", "smooth_trajectory", "SmoothResult", "Roughness", "roughness", "METHODS", "LOSSES"]
@@ -122,6 +121,13 @@ def _check_strength(strength: Any) -> tuple[float, float] | None:
             raise PosekitError(f"strength: must be a positive finite number of seconds, got {v!r}")
         out.append(f)
     return out[0], out[1]
+
+
+def _scalar(value: Any, name: str, what: str) -> float:
+    arr = as_float_array(value, name)
+    if arr.ndim != 0:
+        raise PosekitError(f"{name}: expected {what} (a single number), got {value!r}")
+    return float(arr)
 
 
 def _check_choices(method: Any, loss: Any) -> tuple[SmoothMethod, SmoothLoss]:
@@ -185,19 +191,23 @@ def smooth(
         raise PosekitError("weights: all weights are zero; at least one frame must count")
     if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 1):
         raise PosekitError(f"max_iter: expected a positive integer, got {max_iter!r}")
-    tol_f = float(as_float_array(tol, "tol"))
+    tol_f = _scalar(tol, "tol", "a positive number")
     if not (np.isfinite(tol_f) and tol_f > 0):
         raise PosekitError(f"tol: expected a positive number, got {tol!r}")
     out_times = None
     if fps is not None:
-        fps_f = float(as_float_array(fps, "fps"))
+        fps_f = _scalar(fps, "fps", "a positive number of frames per second")
         if not (np.isfinite(fps_f) and fps_f > 0):
             raise PosekitError(f"fps: expected a positive number of frames per second, got {fps!r}")
         t = trajectory.timestamps
-        count = int(math.floor((t[-1] - t[0]) * fps_f + 1e-9)) + 1
-        if count > MAX_OUTPUT_FRAMES:
-            raise PosekitError(f"fps: {fps!r} would give {count} output frames (more than 10 million)")
+        with np.errstate(over="ignore"):
+            span = float(np.floor(float(t[-1] - t[0]) * fps_f + 1e-9)) + 1.0  # a float: inf for an absurd rate
+        if span > MAX_OUTPUT_FRAMES:
+            raise PosekitError(f"fps: {fps!r} would give {span:.4g} output frames (more than 10 million)")
+        count = int(span)
         out_times = t[0] + np.arange(count) / fps_f
+    if method_c is SmoothMethod.SQUAD and taus is not None:
+        check_keys(trajectory.timestamps, min(taus))  # bound the key count before allocating
     before = roughness(trajectory)
     if method_c is SmoothMethod.SPLINE:
         res = smooth_spline(trajectory, taus, base_w, loss_c.value, tol_f, int(max_iter), out_times)

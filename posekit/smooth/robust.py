@@ -34,17 +34,32 @@ CONTRAST_HALF = 3
 Z_TYPICAL = 2.5  # about the median of a chi with 6 degrees of freedom (2.31)
 
 
-def information(trajectory: Trajectory, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _unit(info: np.ndarray, valid: np.ndarray) -> float:
+    """The power of 4 nearest the mean of ``info`` over the ``valid`` frames. Dividing by it rescales the
+    information to about 1 exactly (a power of 4 is exact, and so is its root), so that information from
+    covariances of 1e-300 to 1e300 neither overflows nor underflows when the normal equations square it."""
+    mean = float(np.mean(info[valid])) if valid.any() else 1.0
+    if not (np.isfinite(mean) and mean > 0):
+        return 1.0
+    return 4.0 ** round(math.log(mean, 4))
+
+
+def information(trajectory: Trajectory, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
     """Per-frame information matrices ``(N, 3, 3)`` for rotation and position (times ``weights`` ``(N,)``):
     ``weights · I``, or with a covariance ``weights · 3 / tr(Σ_block) · I`` (after checking each block is positive
-    definite; a block that is not raises :class:`~posekit.errors.PosekitError` naming the frame)."""
+    definite; a block that is not raises :class:`~posekit.errors.PosekitError` naming the frame).
+
+    Each is divided by its unit (:func:`_unit`, a power of 4, 1 for weights without a covariance), returned third
+    as ``(rotation, position)``: the information is the matrices times the unit."""
     n = len(trajectory)
     cov = trajectory.covariance
+    valid = weights > 0
     if cov is None:
         eye = np.broadcast_to(np.eye(3), (n, 3, 3))
         wr = weights[:, None, None] * eye
-        return np.ascontiguousarray(wr), np.ascontiguousarray(wr)
+        return np.ascontiguousarray(wr), np.ascontiguousarray(wr), (1.0, 1.0)
     out = []
+    units = []
     for part, sl in (("rotation", slice(0, 3)), ("position", slice(3, 6))):
         block = cov[:, sl, sl]
         block = 0.5 * (block + np.swapaxes(block, 1, 2))
@@ -59,17 +74,27 @@ def information(trajectory: Trajectory, weights: np.ndarray) -> tuple[np.ndarray
         # isotropic: the frame's information is 1 / (mean variance per axis). The shapes of the marginal blocks of
         # a PnP covariance are unreliable (rotation and position errors there are correlated at |ρ| ≈ 0.99, so a
         # marginal block is nearly singular); the per-frame magnitudes are what tells good frames from bad.
-        info = 3.0 / np.trace(block, axis1=1, axis2=2)
-        out.append(np.ascontiguousarray(np.eye(3) * (info * weights)[:, None, None]))
-    return out[0], out[1]
+        with np.errstate(over="ignore", divide="ignore"):
+            info = 3.0 / np.trace(block, axis1=1, axis2=2)
+        if not np.all(np.isfinite(info)):  # a variance below about 1e-308 per axis
+            i = int(np.flatnonzero(~np.isfinite(info))[0])
+            raise PosekitError(
+                f"trajectory.covariance: the {part} block of frame {i} is too small to invert "
+                f"(trace {float(np.trace(block[i])):.3g})"
+            )
+        unit = _unit(info, valid)
+        units.append(unit)
+        out.append(np.ascontiguousarray(np.eye(3) * ((info * weights) / unit)[:, None, None]))
+    return out[0], out[1], (units[0], units[1])
 
 
-def scalar_information(traj: Trajectory, base_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-frame scalar weights ``(N,)`` for rotation and position: ``weights / (mean variance per axis)``."""
+def scalar_information(traj: Trajectory, base_w: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
+    """Per-frame scalar weights ``(N,)`` for rotation and position, ``weights / (mean variance per axis)``, in the
+    units of :func:`information` (returned third)."""
     if traj.covariance is None:
-        return base_w, base_w
-    Wr, Wp = information(traj, base_w)  # validates the blocks
-    return np.trace(Wr, axis1=1, axis2=2) / 3, np.trace(Wp, axis1=1, axis2=2) / 3
+        return base_w, base_w, (1.0, 1.0)
+    Wr, Wp, unit = information(traj, base_w)  # validates the blocks
+    return np.trace(Wr, axis1=1, axis2=2) / 3, np.trace(Wp, axis1=1, axis2=2) / 3, unit
 
 
 def mahalanobis(d: np.ndarray, W0: np.ndarray) -> np.ndarray:
@@ -131,14 +156,15 @@ def joint_z(X: np.ndarray, x: np.ndarray, q: np.ndarray, p: np.ndarray, wr: np.n
 
 
 def noise(sig_r: float, sig_p: float, wr: np.ndarray, wp: np.ndarray, valid: np.ndarray,
-          has_covariance: bool) -> Noise:
+          unit: tuple[float, float] | None) -> Noise:
     """The robust residual scales ``sig_*`` (residuals whitened by each frame's information) in data units:
     divided by the root of the mean per-axis information ``wr`` / ``wp`` ``(N,)`` (rotation, position) of the
     data frames (``valid``), so radians and position units whatever the weights; with a covariance, ``sig_*``
-    themselves are how many times the covariance's standard deviation the residuals are."""
+    themselves are how many times the covariance's standard deviation the residuals are: ``unit`` is the unit of
+    ``wr`` / ``wp`` (:func:`information`) with a covariance, ``None`` without one."""
     info = (float(np.mean(wr[valid])), float(np.mean(wp[valid])))
     return Noise(sig_r / math.sqrt(info[0]), sig_p / math.sqrt(info[1]),
-                 (float(sig_r), float(sig_p)) if has_covariance else None)
+                 None if unit is None else (float(sig_r * math.sqrt(unit[0])), float(sig_p * math.sqrt(unit[1]))))
 
 
 def weighted_median(x: np.ndarray, w: np.ndarray) -> np.ndarray:

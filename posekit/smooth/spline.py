@@ -38,6 +38,7 @@ FLOOR_POS = 1e-8  # times the extent of the positions, absolute floor
 TAU_CAP = 50.0  # strengths are capped at this many frame spacings (conditioning)
 EXACT = 1e-3  # data whose GCV noise is below this share of the median frame-to-frame motion are exact
 MIN_SPACING = 0.25  # the penalty treats closer frames as this share of the median spacing apart
+GROSS = 0.5 * math.pi  # a frame further than this from every prediction of its neighbours starts rejected
 GCV_PASSES = 4  # strength choice and IRLS alternate at most this many times
 GCV_MAX_ITER = 12  # IRLS iterations per pass while the strength is being chosen
 
@@ -70,10 +71,13 @@ class Problem:
     pos_scale: float
     loss: str
     tol: float
+    unit: tuple[float, float] = (1.0, 1.0)  # the information is W0 times this (robust.information)
+    start: np.ndarray | None = None  # (n,) weights every IRLS pass starts from (default: valid)
 
     def part(self, sl: slice) -> Problem:
         """The same problem on the frames ``sl`` (strength selection scores chunks of long trajectories)."""
-        return replace(self, rot=self.rot.part(sl), pos=self.pos.part(sl), t=self.t[sl], valid=self.valid[sl])
+        return replace(self, rot=self.rot.part(sl), pos=self.pos.part(sl), t=self.t[sl], valid=self.valid[sl],
+                       start=None if self.start is None else self.start[sl])
 
 
 @dataclass(frozen=True)
@@ -208,7 +212,9 @@ def irls(pb: Problem, taus: tuple[float, float], st: State, max_iter: int) -> St
     rejection opens)."""
     rot, pos, t, valid, loss = pb.rot, pb.pos, pb.t, pb.valid, pb.loss
     X, x = st.X, st.x
-    u = valid.astype(np.float64)  # every pass starts unweighted: no rejection carried over from another strength
+    # every pass starts unweighted (but for the gross frames, see _gross): no rejection carried over from another
+    # strength
+    u = valid.astype(np.float64) if pb.start is None else pb.start.copy()
     phase = "huber" if loss in ("tukey", "huber") else loss
     converged = False
     z_used = np.zeros(len(t))
@@ -260,7 +266,7 @@ def _problem(traj: Trajectory, base_w: np.ndarray, loss: str, tol: float) -> Pro
     n = len(t_in)
     q = np.ascontiguousarray(traj.quats)
     p = np.ascontiguousarray(traj.positions.astype(np.float64))
-    Wr0, Wp0 = information(traj, base_w)
+    Wr0, Wp0, unit = information(traj, base_w)
     valid = base_w > 0
     wr_bar = float(np.mean(np.trace(Wr0[valid], axis1=1, axis2=2))) / 3
     wp_bar = float(np.mean(np.trace(Wp0[valid], axis1=1, axis2=2))) / 3
@@ -282,7 +288,45 @@ def _problem(traj: Trajectory, base_w: np.ndarray, loss: str, tol: float) -> Pro
         max(FLOOR_STEP * med_p, FLOOR_POS * max(extent, 1e-3)) * math.sqrt(wp_bar),
     )
     return Problem(Channel("rot", q, Wr0, wr_bar), Channel("pos", p, Wp0, wp_bar), t, valid, dtbar, floors,
-                   max(extent, 1e-9), loss, tol)
+                   max(extent, 1e-9), loss, tol, unit)
+
+
+def _gross(q: np.ndarray, t: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Frames more than 90° from every prediction their valid neighbours make, and those predictions.
+
+    Each valid frame is predicted from its valid neighbours at constant angular velocity: by SLERP between the
+    previous and the next, and by extrapolation from the two before and from the two after. A frame far from all
+    three (``GROSS`` radians) disagrees with its neighbours by more than the linearised fit can handle: near π the
+    smoothing penalty on ``log(X_{k+1} ⊗ X_k*)`` saturates (the angle cannot exceed π), so a frame the fit starts
+    at, or is pulled to in an unweighted first step, can hold the curve there and push its neighbours out as
+    outliers instead. Such a frame starts from its closest prediction with weight 0; after the first step its
+    weight comes from its residual like every frame's. Returns ``(mask (n,), start quats (n, 4))``.
+    """
+    vi = np.flatnonzero(valid)
+    start = q.copy()
+    mask = np.zeros(len(q), dtype=bool)
+    if len(vi) < 4:
+        return mask, start
+    qv, tv = q[vi], t[vi]
+
+    def along(a: np.ndarray, b: np.ndarray, s: np.ndarray) -> np.ndarray:
+        # a ⊗ (a* ⊗ b)^s along the shorter arc (s outside [0, 1] extrapolates)
+        rel = Q.canonical(Q.multiply(Q.conjugate(a), b))
+        return Q.multiply(a, Q.power(rel, s))
+
+    m = len(vi)
+    preds = np.full((3, m, 4), np.nan)
+    preds[0, 1:-1] = along(qv[:-2], qv[2:], (tv[1:-1] - tv[:-2]) / (tv[2:] - tv[:-2]))
+    preds[1, 2:] = along(qv[:-2], qv[1:-1], (tv[2:] - tv[:-2]) / (tv[1:-1] - tv[:-2]))
+    preds[2, :-2] = along(qv[2:], qv[1:-1], (tv[2:] - tv[:-2]) / (tv[2:] - tv[1:-1]))
+    ang = np.full((3, m), np.inf)
+    have = ~np.isnan(preds[..., 0])
+    ang[have] = Q.angle_between(preds[have], np.broadcast_to(qv, (3, m, 4))[have])
+    best = np.argmin(ang, axis=0)
+    far = ang[best, np.arange(m)] > GROSS
+    mask[vi[far]] = True
+    start[vi[far]] = preds[best[far], np.flatnonzero(far)]
+    return mask, start
 
 
 def _choose_taus(pb: Problem, st0: State, max_iter: int) -> tuple[State, tuple[float, float]]:
@@ -317,7 +361,7 @@ def _choose_taus(pb: Problem, st0: State, max_iter: int) -> tuple[State, tuple[f
                 return rss, tr
 
             new.append(select_tau(fit, m, lo, hi, EXACT * pb.floors[k] / FLOOR_STEP))
-        done = all(a == b or abs(math.log(a / b)) < 0.05 for a, b in zip(new, taus, strict=True))
+        done = all(_same_strength(a, b) for a, b in zip(new, taus, strict=True))
         taus = (new[0], new[1])
         if done:
             break
@@ -326,6 +370,14 @@ def _choose_taus(pb: Problem, st0: State, max_iter: int) -> tuple[State, tuple[f
         return replace(last, iterations=iters, converged=True), taus
     st = State(last.X, last.x, last.u, last.z, iterations=iters) if whole else replace(st0, iterations=iters)
     return irls(pb, taus, st, max_iter), taus
+
+
+def _same_strength(a: float, b: float) -> bool:
+    """Whether two strengths (seconds, ``inf`` for a constant pose) agree: within 5 % in log space, or both
+    infinite. A finite strength never agrees with ``inf`` (their log-space distance is infinite)."""
+    if math.isinf(a) or math.isinf(b):
+        return a == b
+    return abs(math.log(a) - math.log(b)) < 0.05
 
 
 def _posterior(pb: Problem, st: State, taus: tuple[float, float]) -> np.ndarray:
@@ -364,10 +416,14 @@ def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np
     work = traj.replace(world_from_cam=Pose(q_in, traj.positions))
     pb = _problem(work, base_w, loss, tol)
     valid = pb.valid
-    # start from the data; frames without data start from their nearest frame with data
+    # start from the data (gross frames from their neighbours' prediction, with weight 0 at first); frames without
+    # data start from their nearest frame with data
+    gross, X0 = _gross(pb.rot.data, traj.timestamps, valid)
+    if gross.any():
+        pb = replace(pb, start=(valid & ~gross).astype(np.float64))
     near = np.flatnonzero(valid)[nearest(traj.timestamps[valid], pb.t)]
-    st = State(np.ascontiguousarray(pb.rot.data[near]), np.ascontiguousarray(pb.pos.data[near]),
-               valid.astype(float), np.zeros(n))
+    st = State(np.ascontiguousarray(X0[near]), np.ascontiguousarray(pb.pos.data[near]), valid.astype(float),
+               np.zeros(n))
     if taus is not None:
         cap = TAU_CAP * pb.dtbar
         taus = (min(taus[0], cap), min(taus[1], cap))
@@ -382,7 +438,8 @@ def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np
     _, sig_r, sig_p = joint_z(st.X, st.x, q_in, work.positions.astype(np.float64), wr, wp, valid)
     return MethodOutput(
         out, taus[0], taus[1], np.flatnonzero((st.z > OUTLIER_Z) & valid), st.u,
-        noise(sig_r, sig_p, wr, wp, valid, traj.covariance is not None), st.iterations, st.converged,
+        noise(sig_r, sig_p, wr, wp, valid, pb.unit if traj.covariance is not None else None), st.iterations,
+        st.converged,
     )
 
 

@@ -13,9 +13,30 @@ import math
 import numpy as np
 
 from .. import quat as Q
+from ..errors import PosekitError
 from .window import LocalData, LocalMethod, window_means
 
-__all__ = ["SQUAD"]
+__all__ = ["SQUAD", "check_keys", "MAX_KEYS_PER_FRAME"]
+
+MAX_KEYS_PER_FRAME = 4  # a strength may ask for at most 4 keys per frame (plus 1,000): more cannot be supported
+
+
+def check_keys(t: np.ndarray, tau: float) -> None:
+    """Refuse a strength ``tau`` (s) whose keys every ``tau`` over the span of ``t`` ``(N,)`` would number more than
+    ``4 N + 1000`` (keys between frames carry no data of their own), before anything is allocated.
+
+    Raises:
+        PosekitError: naming the strength, the span and the key count.
+    """
+    duration = float(t[-1] - t[0])
+    keys = duration / tau + 1.0  # a float: inf when tau is tiny
+    bound = MAX_KEYS_PER_FRAME * len(t) + 1000
+    if not keys <= bound:
+        raise PosekitError(
+            f"strength: {tau:.3g} s over a span of {duration:.6g} s would give {keys:.3g} SQUAD keys, more than "
+            f"{bound} ({MAX_KEYS_PER_FRAME} per frame + 1000); use a strength of at least "
+            f"{duration / (bound - 1):.3g} s"
+        )
 
 
 def _keys(data: LocalData, tau: float, robust: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -37,6 +37,7 @@ __all__ = ["LocalData", "LocalMethod", "window_means", "WINDOW", "smooth_local"]
 
 WINDOW_SIGMAS = 3.0  # the window method's Gaussian is cut at ±3 standard deviations
 AVG_IRLS = 8  # robust rounds of each window average
+WINDOW_ENTRIES = 1 << 19  # (centre, frame) pairs in one block of window averages (a few dozen float64 work values each)
 GCV_GRID = 10  # strengths tried, geometric from one frame spacing to min(duration / 2, 60 spacings)
 
 
@@ -83,12 +84,29 @@ def window_means(data: LocalData, centres: np.ndarray, tau: float, kernel: str,
                  robust: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Robust kernel-weighted averages around ``centres`` ``(G,)``: quats ``(G, 4)``, positions ``(G, 3)`` and the
     kernel's mean time ``(G,)``. ``kernel``: ``"gauss"`` (standard deviation ``tau``, cut at ±3τ, with the
-    local-linear correction) or ``"tri"`` (a triangle of half-width ``tau``)."""
+    local-linear correction) or ``"tri"`` (a triangle of half-width ``tau``).
+
+    The windows are padded to the widest, so the centres are taken in blocks of at most ``WINDOW_ENTRIES``
+    (centre, frame) pairs (at least one centre a block): memory stays bounded whatever the strength."""
+    half = WINDOW_SIGMAS * tau if kernel == "gauss" else tau
+    t = data.t
+    width = np.searchsorted(t, centres + half, side="right") - np.searchsorted(t, centres - half, side="left")
+    per = int(max(1, width.max(initial=1)))
+    block = max(1, WINDOW_ENTRIES // per)
+    if len(centres) <= block:
+        return _window_means(data, centres, tau, half, kernel, robust)
+    parts = [_window_means(data, centres[i : i + block], tau, half, kernel, robust)
+             for i in range(0, len(centres), block)]
+    return (np.concatenate([a for a, _, _ in parts]), np.concatenate([b for _, b, _ in parts]),
+            np.concatenate([c for _, _, c in parts]))
+
+
+def _window_means(data: LocalData, centres: np.ndarray, tau: float, half: float, kernel: str,
+                  robust: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     from ..average import average_rotations
 
     q, p, t = data.q, data.p, data.t
     loss = data.loss if robust else "l2"
-    half = WINDOW_SIGMAS * tau if kernel == "gauss" else tau
     idx, mask = windows(t, centres, half)
     u = (t[idx] - centres[:, None]) / tau
     k = np.exp(-0.5 * u * u) if kernel == "gauss" else np.maximum(0.0, 1.0 - np.abs(u))
@@ -158,7 +176,7 @@ def smooth_local(traj: Trajectory, method: LocalMethod, taus: tuple[float, float
     ``None``), resampled at ``out_times`` when given."""
     t = traj.timestamps
     n = len(t)
-    wr, wp = scalar_information(traj, base_w)  # validates a covariance
+    wr, wp, unit = scalar_information(traj, base_w)  # validates a covariance
     if n < 3:
         return smooth_short(traj, taus, base_w, out_times)
     valid = base_w > 0
@@ -194,4 +212,4 @@ def smooth_local(traj: Trajectory, method: LocalMethod, taus: tuple[float, float
     else:
         out = Trajectory(out_times, Pose(X, x))
     return MethodOutput(out, taus[0], taus[1], np.flatnonzero((z > OUTLIER_Z) & valid), u,
-                        noise(sig_r, sig_p, wr, wp, valid, traj.covariance is not None))
+                        noise(sig_r, sig_p, wr, wp, valid, unit if traj.covariance is not None else None))
