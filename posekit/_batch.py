@@ -21,6 +21,16 @@ TINY64 = 1e-300
 HUGE64 = 1e300
 
 
+def safe_norm(v: np.ndarray) -> float:
+    """Euclidean norm of one finite vector without under- or overflow (for messages): inf only beyond the range."""
+    v = np.asarray(v, dtype=np.float64)
+    m = float(np.abs(v).max(initial=0.0))
+    if not 0.0 < m < np.inf:
+        return m
+    with np.errstate(over="ignore"):
+        return float(m * np.sqrt(np.sum((v / m) ** 2)))
+
+
 def limits(dtype: np.dtype) -> tuple[float, float]:
     """Range of |q|² that can be normalised without under/overflow, for kernels computing in ``dtype``."""
     if dtype == np.float32:
@@ -57,7 +67,7 @@ def raise_bad_quat(q: np.ndarray, batch: tuple[int, ...], index: int, name: str,
     if not np.isfinite(qi).all():
         raise PosekitError(f"{name}: contains NaN or infinity{where(batch, index)}: {qi.tolist()}")
     if need_rotation:
-        n = float(np.sqrt(np.sum(qi.astype(np.float64) ** 2)))
+        n = safe_norm(qi)
         raise PosekitError(
             f"{name}: quaternion of norm {n:.3g}{where(batch, index)} is not a rotation "
             "(zero, or out of the range that can be normalised)"
@@ -81,15 +91,26 @@ def check_result(nbad: int, checks: list[tuple[np.ndarray, str, int, bool]], bat
             bad = np.broadcast_to(arr, batch + core).reshape((-1,) + core)[i]
             raise PosekitError(f"{name}: contains NaN or infinity{where(batch, i)}: {np.asarray(bad).tolist()}")
         if need_rotation:
-            n2 = np.einsum("...i,...i->...", arr.astype(np.float64), arr.astype(np.float64))
+            with np.errstate(over="ignore"):
+                n2 = np.einsum("...i,...i->...", arr.astype(np.float64), arr.astype(np.float64))
             lo, hi = limits(arr.dtype if arr.dtype == np.float32 else np.dtype(np.float64))
             i = first_index(~((n2 > lo) & (n2 < hi)), batch)
             if i is not None:
-                n = float(np.sqrt(np.broadcast_to(n2, batch).ravel()[i]))
+                n = safe_norm(np.broadcast_to(arr, batch + arr.shape[-1:]).reshape(-1, arr.shape[-1])[i])
                 raise PosekitError(
                     f"{name}: quaternion of norm {n:.3g}{where(batch, i)} is not a rotation "
                     "(zero, or out of the range that can be normalised)"
                 )
+
+
+def check_output(out: np.ndarray, core_ndim: int, batch: tuple[int, ...], message: Any) -> None:
+    """Raise ``PosekitError(message(i))`` for the first element ``i`` of ``out`` (over ``batch``) that is not
+    finite: a kernel's result that overflowed the float range although its inputs were finite."""
+    axes = tuple(range(out.ndim - core_ndim, out.ndim))
+    finite = np.isfinite(out).all(axis=axes) if core_ndim else np.isfinite(out)
+    i = first_index(~finite, batch)
+    if i is not None:
+        raise PosekitError(message(i))
 
 
 def unary(kernel: Any, q: Any, name: str, core_out: tuple[int, ...], need_rotation: bool = True) -> np.ndarray:

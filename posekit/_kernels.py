@@ -81,11 +81,13 @@ def multiply(a, b, out):
         k = 4 * i
         aw, ax, ay, az = a[k], a[k + 1], a[k + 2], a[k + 3]
         bw, bx, by, bz = b[k], b[k + 1], b[k + 2], b[k + 3]
-        out[k] = aw * bw - ax * bx - ay * by - az * bz
-        out[k + 1] = aw * bx + ax * bw + ay * bz - az * by
-        out[k + 2] = aw * by - ax * bz + ay * bw + az * bx
-        out[k + 3] = aw * bz + ax * by - ay * bx + az * bw
-        s = aw + ax + ay + az + bw + bx + by + bz
+        ow = aw * bw - ax * bx - ay * by - az * bz
+        ox = aw * bx + ax * bw + ay * bz - az * by
+        oy = aw * by - ax * bz + ay * bw + az * bx
+        oz = aw * bz + ax * by - ay * bx + az * bw
+        out[k], out[k + 1], out[k + 2], out[k + 3] = ow, ox, oy, oz
+        # a non-finite input makes a non-finite product, and so does an overflow of finite ones: both counted
+        s = ow + ox + oy + oz
         nbad += 0 if s - s == 0.0 else 1
     return nbad
 
@@ -100,15 +102,17 @@ def rotate(q, v, out, tiny, huge):
         n2 = w * w + x * x + y * y + z * z
         sv = vx + vy + vz
         ok = (n2 > tiny) & (n2 < huge) & (sv - sv == 0.0)
-        nbad += 0 if ok else 1
         s = 2.0 / n2
         # v' = v + w t + u x t with t = 2 (u x v) / |q|^2, u the vector part
         tx = s * (y * vz - z * vy)
         ty = s * (z * vx - x * vz)
         tz = s * (x * vy - y * vx)
-        out[j] = vx + w * tx + (y * tz - z * ty)
-        out[j + 1] = vy + w * ty + (z * tx - x * tz)
-        out[j + 2] = vz + w * tz + (x * ty - y * tx)
+        ox = vx + w * tx + (y * tz - z * ty)
+        oy = vy + w * ty + (z * tx - x * tz)
+        oz = vz + w * tz + (x * ty - y * tx)
+        out[j], out[j + 1], out[j + 2] = ox, oy, oz
+        so = ox + oy + oz  # overflow on the way (|v| beyond ~4e307) is counted too
+        nbad += 0 if (ok & (so - so == 0.0)) else 1
     return nbad
 
 
@@ -240,11 +244,13 @@ def angle_between(a, b, out, tiny, huge):
         nb = bw * bw + bx * bx + by * by + bz * bz
         ok = (na > tiny) & (na < huge) & (nb > tiny) & (nb < huge)
         nbad += 0 if ok else 1
-        # conj(a) * b
-        w = aw * bw + ax * bx + ay * by + az * bz
-        x = aw * bx - ax * bw - ay * bz + az * by
-        y = aw * by + ax * bz - ay * bw - az * bx
-        z = aw * bz - ax * by + ay * bx - az * bw
+        # conj(a) * b, scaled by 1 / (|a| |b|) before squaring: the product of two norms in range can be anywhere
+        # in (tiny, huge), and its square would over- or underflow (the angle does not depend on the scale)
+        s = 1.0 / (math.sqrt(na) * math.sqrt(nb))
+        w = (aw * bw + ax * bx + ay * by + az * bz) * s
+        x = (aw * bx - ax * bw - ay * bz + az * by) * s
+        y = (aw * by + ax * bz - ay * bw - az * bx) * s
+        z = (aw * bz - ax * by + ay * bx - az * bw) * s
         out[i] = 2.0 * atan_pos(math.sqrt(x * x + y * y + z * z), abs(w))
     return nbad
 
@@ -302,6 +308,27 @@ def _sinc(n):
     return math.sin(n) / n
 
 
+# |v|² of a 3-vector is computed directly when it lies in [_SQ_LO, _SQ_HI] (no under- or overflow on the way);
+# outside, the vector is first divided by its largest magnitude (rare: |v| beyond 1e±145).
+_SQ_LO, _SQ_HI = 1e-290, 1e290
+
+
+@_jit
+def norm3(x, y, z):
+    """``(m, r)`` with ``|(x, y, z)| = m · r`` and ``(x, y, z) / m`` finite (``r`` in [1, √3]): rescaled before
+    squaring when the squares would under- or overflow, so any finite vector has a finite, exact-to-an-ulp norm
+    ``m · r`` (``m = 0`` for the zero vector). Computed in float64 whatever the inputs' type."""
+    x, y, z = 1.0 * x, 1.0 * y, 1.0 * z
+    n2 = x * x + y * y + z * z
+    if n2 >= _SQ_LO and n2 <= _SQ_HI:
+        return math.sqrt(n2), 1.0
+    m = max(abs(x), abs(y), abs(z))
+    if not (m > 0.0 and m < math.inf):  # zero (or not finite: the wrapper raises)
+        return m, 1.0
+    a, b, c = x / m, y / m, z / m
+    return m, math.sqrt(a * a + b * b + c * c)
+
+
 @_jit
 def from_rotvec(v, out):
     nbad = 0
@@ -310,19 +337,36 @@ def from_rotvec(v, out):
         x, y, z = v[j], v[j + 1], v[j + 2]
         sv = x + y + z
         nbad += 0 if sv - sv == 0.0 else 1
-        h = 0.5 * math.sqrt(x * x + y * y + z * z)
-        s = 0.5 * _sinc(h)
-        out[k], out[k + 1], out[k + 2], out[k + 3] = math.cos(h), s * x, s * y, s * z
+        m, r = norm3(x, y, z)
+        h = (0.5 * m) * r  # half the angle, without overflow for |v| up to the float64 maximum
+        if h < 1e-3:
+            s = 0.5 * _sinc(h)
+            qx, qy, qz = s * x, s * y, s * z
+        else:  # sin(h) times the unit axis (v / m) / r
+            s = math.sin(h) / r
+            qx, qy, qz = s * (x / m), s * (y / m), s * (z / m)
+        out[k], out[k + 1], out[k + 2], out[k + 3] = math.cos(h), qx, qy, qz
     return nbad
 
 
 @_jit
 def _log_vec(w, x, y, z):
-    """Vector part of log(q) for q = (w, v): atan2(|v|, w) v / |v|; the x axis times pi for a negative real."""
-    n = math.sqrt(x * x + y * y + z * z)
-    if n > 0.0:
+    """Vector part of log(q) for q = (w, v): atan2(|v|, w) v / |v|; the x axis times pi for a negative real.
+
+    A vector too small to square (|v| < 1e-145) is rescaled first, so it keeps its own direction: log of
+    (−1, 0, 1e-200, 0) is π about y, and log of (1, 0, 1e-200, 0) is (0, 0, 1e-200, 0)."""
+    w, x, y, z = 1.0 * w, 1.0 * x, 1.0 * y, 1.0 * z
+    n2 = x * x + y * y + z * z
+    if n2 >= _SQ_LO:
+        n = math.sqrt(n2)
         s = atan_div(n, w) if w >= 0.0 else math.atan2(n, w) / n
         return s * x, s * y, s * z
+    m = max(abs(x), abs(y), abs(z))
+    if m > 0.0:
+        a, b, c = x / m, y / m, z / m
+        r = math.sqrt(a * a + b * b + c * c)
+        f = math.atan2(m * r, w) / r  # the angle times the unit direction (a, b, c) / r
+        return f * a, f * b, f * c
     if w >= 0.0:
         return 0.0, 0.0, 0.0
     return math.pi, 0.0, 0.0
@@ -344,37 +388,51 @@ def log(q, out, tiny, huge):
 
 
 @_jit
+def _exp_parts(w, x, y, z):
+    """e^w (cos|v|, sin|v| v/|v|) of q = (w, v), with |v| rescaled against overflow and the unit direction
+    formed before the scaling by e^w (so a tiny e^w times a large sin|v|/|v| · v does not underflow early)."""
+    m, r = norm3(x, y, z)
+    n = m * r
+    e = math.exp(w)
+    if n < 1e-3:
+        s = e * _sinc(n)
+        return e * math.cos(n), s * x, s * y, s * z
+    s = e * (math.sin(n) / r)
+    return e * math.cos(n), s * (x / m), s * (y / m), s * (z / m)
+
+
+@_jit
 def exp(q, out):
-    """General quaternion exponential e^w (cos|v|, sin|v| v/|v|)."""
+    """General quaternion exponential e^w (cos|v|, sin|v| v/|v|). Counts inputs that are not finite and
+    outputs that overflowed (e^w beyond the float range)."""
     nbad = 0
     for i in range(q.shape[0] // 4):
         k = 4 * i
         w, x, y, z = q[k], q[k + 1], q[k + 2], q[k + 3]
         sv = w + x + y + z
-        nbad += 0 if sv - sv == 0.0 else 1
-        n = math.sqrt(x * x + y * y + z * z)
-        e = math.exp(w)
-        s = e * _sinc(n)
-        out[k], out[k + 1], out[k + 2], out[k + 3] = e * math.cos(n), s * x, s * y, s * z
+        ok = sv - sv == 0.0
+        ow, ox, oy, oz = _exp_parts(w, x, y, z)
+        out[k], out[k + 1], out[k + 2], out[k + 3] = ow, ox, oy, oz
+        so = out[k] + out[k + 1] + out[k + 2] + out[k + 3]
+        ok = ok & (so - so == 0.0)
+        nbad += 0 if ok else 1
     return nbad
 
 
 @_jit
 def power(q, t, out, tiny, huge):
-    """q^t = exp(t log q), with one exponent t per quaternion."""
+    """q^t = exp(t log q), with one exponent t per quaternion. Counts invalid inputs and overflowed outputs."""
     nbad = 0
     for i in range(t.shape[0]):
         k = 4 * i
         w, x, y, z = q[k], q[k + 1], q[k + 2], q[k + 3]
-        ti = t[i]
+        ti = 1.0 * t[i]
         n2 = w * w + x * x + y * y + z * z
         ok = (n2 > tiny) & (n2 < huge) & (ti - ti == 0.0)
-        nbad += 0 if ok else 1
         lx, ly, lz = _log_vec(w, x, y, z)
-        lw = 0.5 * math.log(n2) * ti
-        lx, ly, lz = lx * ti, ly * ti, lz * ti
-        m = math.sqrt(lx * lx + ly * ly + lz * lz)
-        e = math.exp(lw)
-        s = e * _sinc(m)
-        out[k], out[k + 1], out[k + 2], out[k + 3] = e * math.cos(m), s * lx, s * ly, s * lz
+        ow, ox, oy, oz = _exp_parts(0.5 * math.log(n2) * ti, lx * ti, ly * ti, lz * ti)
+        out[k], out[k + 1], out[k + 2], out[k + 3] = ow, ox, oy, oz
+        so = out[k] + out[k + 1] + out[k + 2] + out[k + 3]
+        ok = ok & (so - so == 0.0)
+        nbad += 0 if ok else 1
     return nbad

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from . import _kernels as K
-from ._batch import broadcast_batch, check_result, flatten, limits, unary
+from ._batch import broadcast_batch, check_output, check_result, flatten, limits, unary
 from ._checks import as_float_array, as_matrices, as_quat, as_vectors, check_finite, float_dtype, where
 from .errors import PosekitError
 
@@ -76,7 +76,7 @@ def multiply(a: Any, b: Any) -> np.ndarray:
     """Hamilton product ``a ⊗ b`` of ``(..., 4)`` arrays (broadcasting): the rotation "apply b, then a".
 
     ``to_matrix(multiply(a, b)) == to_matrix(a) @ to_matrix(b)``. Any quaternions (not only unit ones);
-    NaN or infinity raises.
+    NaN or infinity raises, and so does a product beyond the float range.
     """
     a = as_quat(a, "a")
     b = as_quat(b, "b")
@@ -86,6 +86,8 @@ def multiply(a: Any, b: Any) -> np.ndarray:
     out = np.empty(batch + (4,), dtype=dtype)
     nbad = K.multiply(fa, fb, out.reshape(-1))
     check_result(nbad, [(a, "a", 1, False), (b, "b", 1, False)], batch)
+    if nbad:
+        check_output(out, 1, batch, lambda i: f"a, b: the product overflows {dtype}{where(batch, i)}")
     return out
 
 
@@ -97,18 +99,49 @@ def conjugate(q: Any) -> np.ndarray:
     return out
 
 
+def _norms(arr: np.ndarray, name: str) -> np.ndarray:
+    """Euclidean norms over the last axis of a finite float array, rescaled before squaring where the squares
+    would under- or overflow (so ``[1e160, 0, 0, 0]`` has norm 1e160 and ``[1e-200, 0, 0]`` norm 1e-200); a norm
+    beyond the float range raises."""
+    lo, hi = limits(arr.dtype)
+    flat = arr.reshape(-1, arr.shape[-1])
+    n2 = np.einsum("ni,ni->n", flat, flat)
+    out = np.sqrt(n2)
+    redo = np.flatnonzero(~((n2 > lo) & (n2 < hi)))
+    if redo.size:
+        sub = flat[redo]
+        m = np.abs(sub).max(axis=-1)
+        u = sub / np.where(m > 0, m, 1).astype(arr.dtype)[:, None]
+        with np.errstate(over="ignore"):
+            out[redo] = m * np.sqrt(np.einsum("ni,ni->n", u, u))
+        bad = np.flatnonzero(~np.isfinite(out))
+        if bad.size:
+            i = int(bad[0])
+            raise PosekitError(
+                f"{name}: norm beyond the {arr.dtype} range{where(arr.shape[:-1], i)}: {flat[i].tolist()}"
+            )
+    return out.reshape(arr.shape[:-1])
+
+
 def norm(q: Any) -> np.ndarray:
-    """Euclidean norm ``|q|``, shape ``(...)``."""
+    """Euclidean norm ``|q|``, shape ``(...)``; exact to an ulp for any finite ``q`` (rescaled before squaring
+    where ``|q|²`` would under- or overflow). A norm beyond the float range raises."""
     arr = as_quat(q, "q", finite=True)
-    return np.sqrt(np.einsum("...i,...i->...", arr, arr))
+    arr = arr.astype(float_dtype(arr), copy=False)
+    return _norms(arr, "q")
 
 
 def dot(a: Any, b: Any) -> np.ndarray:
-    """Four-dimensional dot product ``a · b``, shape ``(...)`` (``cos(θ/2)`` up to sign for unit inputs)."""
+    """Four-dimensional dot product ``a · b``, shape ``(...)`` (``cos(θ/2)`` up to sign for unit inputs); a
+    product beyond the float range raises."""
     a = as_quat(a, "a", finite=True)
     b = as_quat(b, "b", finite=True)
-    broadcast_batch("a", a, 1, "b", b, 1)
-    return np.sum(a * b, axis=-1)
+    batch = broadcast_batch("a", a, 1, "b", b, 1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = np.sum(a * b, axis=-1)
+    if not np.isfinite(out).all():
+        check_output(out, 0, batch, lambda i: f"a, b: the dot product overflows{where(batch, i)}")
+    return out
 
 
 def normalize(q: Any) -> np.ndarray:
@@ -130,16 +163,30 @@ def exp(q: Any) -> np.ndarray:
     """Quaternion exponential ``e^w (cos|v|, sin|v| · v/|v|)`` of ``q = (w, v)``, shape ``(..., 4)``.
 
     For a pure quaternion ``(0, θ/2 · axis)`` this is the unit quaternion of the rotation by θ about axis.
-    Series branch for ``|v| < 1e-3``.
+    Series branch for ``|v| < 1e-3``. ``|v|`` is rescaled before squaring, so any finite ``v`` works; a result
+    beyond the float range (``|exp(q)| = e^w``, so ``w > 709.78`` in float64, ``w > 88.72`` in float32) raises.
     """
-    return unary(K.exp, q, "q", (4,), need_rotation=False)
+    arr = as_quat(q, "q")
+    dtype = float_dtype(arr)
+    batch = arr.shape[:-1]
+    flat = flatten(arr, batch, (4,), dtype)
+    out = np.empty(batch + (4,), dtype=dtype)
+    nbad = K.exp(flat, out.reshape(-1))
+    check_result(nbad, [(arr, "q", 1, False)], batch)
+    if nbad:
+        w = np.broadcast_to(arr[..., 0], batch).ravel()
+        check_output(out, 1, batch, lambda i: (
+            f"q: exp(q) overflows {dtype}{where(batch, i)}: its norm is e^w with w = {float(w[i])!r}"
+        ))
+    return out
 
 
 def log(q: Any) -> np.ndarray:
     """Quaternion logarithm ``(ln|q|, atan2(|v|, w) · v/|v|)``, shape ``(..., 4)``; zero raises.
 
     For a unit quaternion of a rotation by θ about ``axis`` (with ``w ≥ 0``) it is ``(0, θ/2 · axis)``. No
-    sign is flipped: ``log(−q)`` differs from ``log(q)``. A negative real ``q`` returns the ``x`` axis.
+    sign is flipped: ``log(−q)`` differs from ``log(q)``. A negative real ``q`` returns the ``x`` axis; a vector
+    part too small to square (below 1e-145) is rescaled first and keeps its own direction.
     """
     return unary(K.log, q, "q", (4,))
 
@@ -148,16 +195,24 @@ def power(q: Any, t: Any) -> np.ndarray:
     """``q^t = exp(t · log q)``; ``t`` broadcasts against the leading dimensions of ``q``.
 
     For unit ``q`` this is the rotation about the same axis by ``t`` times the angle of the chosen sign.
+    float32 ``q`` gives float32 unless ``t`` is a float64 array (a scalar ``t`` never changes the type, as in
+    :func:`posekit.interp.slerp`). A result beyond the float range (``|q|^t`` or ``t · angle`` too large) raises.
     """
     arr = as_quat(q, "q")
     tt = as_float_array(t, "t")
     batch = broadcast_batch("q", arr, 1, "t", tt, 0)
-    dtype = float_dtype(arr, tt)
+    dtype = float_dtype(arr) if tt.ndim == 0 else float_dtype(arr, tt)
     fq = flatten(arr, batch, (4,), dtype)
     ft = flatten(tt, batch, (), dtype)
     out = np.empty(batch + (4,), dtype=dtype)
     nbad = K.power(fq, ft, out.reshape(-1), *limits(dtype))
     check_result(nbad, [(arr, "q", 1, True), (tt, "t", 0, False)], batch)
+    if nbad:
+        tb = np.broadcast_to(tt, batch).ravel()
+        check_output(out, 1, batch, lambda i: (
+            f"q, t: q^t overflows {dtype}{where(batch, i)} (t = {float(tb[i])!r}): |q|^t or t times the angle "
+            "is beyond the float range"
+        ))
     return out
 
 
@@ -171,6 +226,11 @@ def rotate(q: Any, v: Any) -> np.ndarray:
     out = np.empty(batch + (3,), dtype=dtype)
     nbad = K.rotate(fq, fv, out.reshape(-1), *limits(dtype))
     check_result(nbad, [(arr, "q", 1, True), (vec, "v", 1, False)], batch)
+    if nbad:
+        check_output(out, 1, batch, lambda i: (
+            f"v: rotating the vector overflows {dtype}{where(batch, i)} on the way "
+            "(|v| or |q| · |v| near the float range)"
+        ))
     return out
 
 
@@ -232,13 +292,19 @@ def unwrap(q: Any, axis: int = 0) -> np.ndarray:
     """
     arr = as_quat(q, "q", finite=True)
     arr = arr.astype(float_dtype(arr), copy=False)
+    if isinstance(axis, bool) or not isinstance(axis, (int, np.integer)):
+        raise PosekitError(f"axis: expected an integer, got {axis!r}")
+    axis = int(axis)
     if arr.ndim < 2:
         raise PosekitError(f"q: unwrap needs a sequence of quaternions (..., N, 4), got shape {arr.shape}")
     ax = axis if axis >= 0 else axis + arr.ndim - 1
     if not 0 <= ax < arr.ndim - 1:
         raise PosekitError(f"axis: {axis} is out of range for quaternions of shape {arr.shape}")
     a = np.moveaxis(arr, ax, 0)
-    d = np.sum(a[1:] * a[:-1], axis=-1)
+    # the sign of each dot product, from quaternions divided by their largest component (no overflow at 1e200)
+    m = np.abs(a).max(axis=-1, keepdims=True)
+    u = a / np.where(m > 0, m, 1)
+    d = np.sum(u[1:] * u[:-1], axis=-1)
     step = np.where(d < 0, -1.0, 1.0).astype(arr.dtype)
     sign = np.concatenate([np.ones_like(a[:1, ..., 0]), np.cumprod(step, axis=0)], axis=0)
     return np.moveaxis(a * sign[..., None], 0, ax)
@@ -290,7 +356,8 @@ def to_rotvec(q: Any) -> np.ndarray:
 def from_rotvec(rotvec: Any) -> np.ndarray:
     """Unit quaternions ``(cos(θ/2), sin(θ/2) · axis)`` of rotation vectors ``θ · axis`` ``(..., 3)``.
 
-    Not canonicalised: ``θ > π`` gives ``w < 0``, which keeps the map smooth.
+    Not canonicalised: ``θ > π`` gives ``w < 0``, which keeps the map smooth. ``θ`` is computed without under-
+    or overflow for any finite vector (rescaled before squaring).
     """
     vec = as_vectors(rotvec, "rotvec", finite=False)
     dtype = float_dtype(vec)
@@ -303,18 +370,23 @@ def from_rotvec(rotvec: Any) -> np.ndarray:
 
 
 def from_axis_angle(axis: Any, angle: Any, degrees: bool = False) -> np.ndarray:
-    """Unit quaternions of rotations by ``angle`` ``(...)`` about ``axis`` ``(..., 3)`` (normalised first)."""
+    """Unit quaternions of rotations by ``angle`` ``(...)`` about ``axis`` ``(..., 3)`` (normalised first: any
+    finite non-zero axis, its norm computed without under- or overflow; a zero axis raises)."""
     ax = as_vectors(axis, "axis")
     ang = as_float_array(angle, "angle")
     check_finite(ang, "angle", core_ndim=0)
-    n = np.linalg.norm(ax, axis=-1)
-    if (n == 0).any():
-        first = int(np.flatnonzero((n == 0).ravel())[0])
-        raise PosekitError(f"axis: zero-length axis{where(n.shape, first)}")
+    # the axis is divided by its largest component before it is normalised: an axis of norm 1e200, 1e-200 or a
+    # denormal is as good as a unit one
+    m = np.abs(ax).max(axis=-1)
+    if (m == 0).any():
+        first = int(np.flatnonzero((m == 0).ravel())[0])
+        raise PosekitError(f"axis: zero-length axis{where(m.shape, first)}")
+    u = ax / m[..., None]
+    u = u / np.sqrt(np.einsum("...i,...i->...", u, u))[..., None]
     if degrees:
         ang = np.deg2rad(ang)
     dtype = float_dtype(ax, ang)
-    return from_rotvec((ax / n[..., None] * np.asarray(ang)[..., None]).astype(dtype, copy=False))
+    return from_rotvec((u * np.asarray(ang)[..., None]).astype(dtype, copy=False))
 
 
 def to_axis_angle(q: Any, degrees: bool = False) -> tuple[np.ndarray, np.ndarray]:
