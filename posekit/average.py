@@ -21,6 +21,7 @@ import numpy as np
 
 from . import _average_kernels as AK
 from . import quat as Q
+from ._batch import safe_norm
 from ._checks import as_float_array, as_quat, as_weights
 from .choices import DEFAULT_ROBUST_LOSS, AverageMethod, RobustLoss, choose, names
 from .errors import ConvergenceError, PosekitError
@@ -76,12 +77,15 @@ def _grouped_weights(weights: Any, batch: tuple[int, ...], ax: int) -> np.ndarra
     w = np.moveaxis(w, ax, -1)
     gshape = w.shape[:-1]
     w2 = np.array(w, dtype=np.float64, order="C").reshape(-1, n)  # writable: numba types read-only arrays apart
-    total = w2.sum(axis=1)
-    zero = np.flatnonzero(~(total > 0))
+    top = w2.max(axis=1)
+    zero = np.flatnonzero(~(top > 0))
     if zero.size:
         g = int(zero[0])
         at = f" in group {tuple(int(i) for i in np.unravel_index(g, gshape))}" if gshape else ""
         raise PosekitError(f"weights: all {n} weights are zero{at}; at least one must be positive")
+    # Only the ratios matter: each group's weights are divided by their largest, so that sums of huge finite
+    # weights (1e308) do not overflow and tiny ones (denormals) do not lose their digits.
+    w2 /= top[:, None]
     return w2
 
 
@@ -161,7 +165,7 @@ class _Grouped:
             pos = _origin(batch, ax, bad)
             if not np.isfinite(qi).all():
                 raise PosekitError(f"quats: contains NaN or infinity{pos}: {qi.tolist()}")
-            n = float(np.linalg.norm(qi))
+            n = safe_norm(qi)
             raise PosekitError(f"quats: zero or unnormalisable quaternion (norm {n:.3g}){pos} is not a rotation")
 
     def markley(self) -> np.ndarray:
@@ -250,7 +254,8 @@ def average_rotations(
     Args:
         quats: ``(..., N, ..., 4)``; any norm and sign per member (each is used as ``±q/|q|``).
         weights: ``None`` (all 1), an array broadcastable to ``quats.shape[:-1]``, or ``(N,)`` shared by all
-            groups; non-negative and finite, not all zero within a group. Zero weights drop members.
+            groups; non-negative and finite, not all zero within a group. Zero weights drop members. Only their
+            ratios matter (each group's weights are divided by their largest first, so any finite scale works).
         method: one of
             * ``"markley"``: the eigenvector of the largest eigenvalue of ``M = Σ wᵢ qᵢqᵢᵀ/|qᵢ|²`` (Markley et al.
               2007); the sign of each ``qᵢ`` does not matter;

@@ -54,6 +54,34 @@ def test_18_4_angle_between_out_of_range_still_raises():
         Q.angle_between([1e-160, 0, 0, 0], [1.0, 0, 0, 0])
 
 
+# ---------------------------------------------------------------------------------------------- 18.5 huge weights
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("w", [1e308, 5e-324])
+def test_18_5_equal_huge_or_denormal_weights_give_the_unweighted_mean(method, w):
+    rng = np.random.default_rng(5)
+    q = Q.multiply(Q.from_rotvec(rng.normal(scale=0.3, size=(10, 3))), Q.random((), rng))
+    got = average_rotations(q, np.full(10, w), method=method)
+    ref = average_rotations(q, method=method)  # equal weights: the same estimate whatever their scale
+    assert np.isfinite(got).all()
+    assert Q.angle_between(got, ref) < 1e-12
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_18_5_huge_weights_keep_their_ratios(method):
+    rng = np.random.default_rng(6)
+    q = Q.from_rotvec(rng.normal(scale=0.2, size=(12, 3)))
+    w = rng.uniform(0.5, 2.0, 12)
+    got = average_rotations(q, w * 1e307, method=method)
+    assert Q.angle_between(got, average_rotations(q, w, method=method)) < 1e-12
+
+
+def test_18_5_average_poses_with_huge_weights():
+    rng = np.random.default_rng(7)
+    poses = Pose(Q.from_rotvec(rng.normal(scale=0.2, size=(8, 3))), rng.normal(size=(8, 3)))
+    got = average_poses(poses, np.full(8, 1e308))
+    np.testing.assert_allclose(got.translation, poses.translation.mean(axis=0), rtol=1e-14, atol=1e-15)
+
+
 # ---------------------------------------------------------------------------------------------- 18.7 log / power
 def test_18_7_log_of_negative_w_with_underflowing_vector_keeps_its_direction():
     # -1 + 1e-200 j is a rotation by (almost exactly) 2π about y: log = (0, π ŷ)
