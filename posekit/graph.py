@@ -50,6 +50,10 @@ class RotationGraphResult:
 # Above this many nodes the linear systems are solved by preconditioned conjugate gradients (sparse, O(E) per
 # product) instead of dense LAPACK; CG also avoids multi-threaded BLAS, which crawls on a loaded machine.
 _DENSE_MAX_NODES = 50
+# A graph of more nodes than this with too few edges to connect them (E < N - 1) is refused from the counts alone;
+# smaller ones get their components listed (which takes O(N) memory).
+_LIST_COMPONENTS_MAX = 1_000_000
+_MIN_REL_WEIGHT = 1e-12  # edge weights below this fraction of the largest count as zero
 
 
 def connected_components(n: int, src: np.ndarray, dst: np.ndarray) -> list[np.ndarray]:
@@ -74,13 +78,18 @@ def _fmt_component(c: np.ndarray, limit: int = 10) -> str:
 
 
 def _validate_graph(edges: Any, relative_quats: Any, weights: Any, n_nodes: Any):
-    e = np.asarray(edges)
+    try:
+        e = np.asarray(edges)
+    except (ValueError, TypeError) as exc:  # ragged nesting, or not a sequence at all
+        raise PosekitError(
+            f"edges: expected an integer array of shape (E, 2), got {type(edges).__name__} ({exc})"
+        ) from None
     if e.ndim != 2 or e.shape[1] != 2:
         raise PosekitError(f"edges: expected an integer array of shape (E, 2), got shape {e.shape}")
     if e.shape[0] == 0:
         raise PosekitError("edges: the graph has no edges")
     if e.dtype.kind not in "iu":
-        if e.dtype.kind == "f" and np.isfinite(e).all() and (e == np.round(e)).all():
+        if e.dtype.kind == "f" and (np.abs(e) < 2.0**62).all() and (e == np.round(e)).all():
             e = e.astype(np.int64)
         else:
             raise PosekitError(f"edges: expected integer node indices, got dtype {e.dtype}")
@@ -100,6 +109,11 @@ def _validate_graph(edges: Any, relative_quats: Any, weights: Any, n_nodes: Any)
         if (e >= n).any():
             k = int(np.flatnonzero((e >= n).any(axis=1))[0])
             raise PosekitError(f"edges: node index out of range in edge {k}: {e[k].tolist()} (n_nodes = {n})")
+    if n > e.shape[0] + 1 and n > _LIST_COMPONENTS_MAX:  # before anything of size n is allocated (10**12, say)
+        raise PosekitError(
+            f"graph is disconnected: {n} nodes (node indices up to {n - 1}) but only {e.shape[0]} edges, and a "
+            f"connected graph of {n} nodes needs at least {n - 1}"
+        )
     loops = np.flatnonzero(e[:, 0] == e[:, 1])
     if loops.size:
         k = int(loops[0])
@@ -118,7 +132,13 @@ def _validate_graph(edges: Any, relative_quats: Any, weights: Any, n_nodes: Any)
         wa = as_float_array(weights, "weights")
         if wa.shape != (e.shape[0],):
             raise PosekitError(f"weights: expected shape ({e.shape[0]},), one per edge, got shape {wa.shape}")
-        w = np.ascontiguousarray(as_weights(wa, (e.shape[0],), "weights"))
+        w = np.array(as_weights(wa, (e.shape[0],), "weights"), dtype=np.float64)
+        top = w.max()
+        if not top > 0:
+            raise PosekitError("weights: all edge weights are zero")
+        # only the ratios matter: scaled to a largest of 1 (1e300 works), and weights below _MIN_REL_WEIGHT of the
+        # largest are dropped, since the linear systems cannot resolve them (they would be singular in floating point)
+        w = np.where(w >= _MIN_REL_WEIGHT * top, w / top, 0.0)
     if n < 2:
         raise PosekitError(f"n_nodes: a view graph needs at least 2 nodes, got {n}")
     live = w > 0
@@ -269,7 +289,8 @@ def rotation_graph(
         edges: ``(E, 2)`` integer node indices; edge ``e = (i, j)`` carries ``relative_quats[e]``.
         relative_quats: ``(E, 4)`` quaternions ``[w, x, y, z]`` of ``cam_j_from_cam_i = R_j R_i⁻¹``, where
             ``R_i`` is ``cam_i_from_world``. Any norm or sign.
-        weights: ``(E,)`` non-negative edge weights (default 1); a zero-weight edge is ignored.
+        weights: ``(E,)`` non-negative edge weights (default 1); a zero-weight edge is ignored, and so is one whose
+            weight is below 1e-12 of the largest (the linear systems cannot resolve it). Only the ratios matter.
         n_nodes: number of nodes ``N`` (default ``edges.max() + 1``); every node must be connected.
         loss: ``"cauchy"`` (default) or ``"huber"``, the robust loss ρ of the refinement.
         scale: robust scale ``s`` in radians (Cauchy ``ρ = s²/2 · log(1 + r²/s²)``, Huber corner ``s``). Default:

@@ -82,6 +82,18 @@ def test_18_5_average_poses_with_huge_weights():
     np.testing.assert_allclose(got.translation, poses.translation.mean(axis=0), rtol=1e-14, atol=1e-15)
 
 
+# ---------------------------------------------------------------------------------------------- 18.6 ragged edges
+@pytest.mark.parametrize("edges", [[[0, 1], [1]], [[0, 1], [1, 2, 3]], [[0, [1]], [1, 2]]])
+def test_18_6_ragged_rotation_graph_edges_raise_posekit_error(edges):
+    with pytest.raises(PosekitError, match=r"edges: expected an integer array of shape \(E, 2\)"):
+        rotation_graph(edges, Q.identity(2))
+
+
+def test_18_6_ragged_relative_quats_raise_posekit_error():
+    with pytest.raises(PosekitError, match="relative_quats"):
+        rotation_graph([[0, 1], [1, 2]], [[1.0, 0, 0, 0], [1.0, 0, 0]])
+
+
 # ---------------------------------------------------------------------------------------------- 18.7 log / power
 def test_18_7_log_of_negative_w_with_underflowing_vector_keeps_its_direction():
     # -1 + 1e-200 j is a rotation by (almost exactly) 2π about y: log = (0, π ŷ)
