@@ -101,13 +101,21 @@ def as_matrices(m: Any, name: str, shape: tuple[int, int] = (3, 3), finite: bool
 
 
 def as_timestamps(t: Any, name: str = "times", min_len: int = 1) -> np.ndarray:
-    """Validate a 1-D float64 array of finite, strictly increasing times in seconds."""
+    """Validate a 1-D float64 array of finite, strictly increasing times in seconds, whose span
+    ``t[-1] − t[0]`` is finite too."""
     arr = as_float_array(t, name).astype(np.float64, copy=False)
     if arr.ndim != 1:
         raise PosekitError(f"{name}: expected a 1-D array of times, got shape {arr.shape}")
     if arr.shape[0] < min_len:
         raise PosekitError(f"{name}: expected at least {min_len} times, got {arr.shape[0]}")
     check_finite(arr, name, core_ndim=0)
+    with np.errstate(over="ignore"):
+        span = arr[-1] - arr[0] if arr.shape[0] > 1 else 0.0
+    if not np.isfinite(span):
+        raise PosekitError(
+            f"{name}: the span {float(arr[0])!r} .. {float(arr[-1])!r} s is beyond the float64 range (differences of "
+            "these times overflow)"
+        )
     hit = first_non_increasing(arr)
     if hit is not None:
         i, kind = hit

@@ -637,7 +637,10 @@ def _squad_one(buf, row, xi, out, i, deriv):
     )
     e0, e1, e2 = _jexp(V0, V1, V2, second)
     S0, S1, S2 = _jmul(A0, A1, A2, e0, e1, e2, second)
-    _write_rates(out, i, S0, S1, S2, deriv, 1.0 / dt if deriv == 1 else 1.0 / (dt * dt))
+    _write_rates(out, i, S0, S1, S2, deriv, 1.0 / dt)
+    if deriv == 2:  # the second 1 / dt apart: 1 / dt² alone overflows at spacings under 1e-154
+        for j in range(3):
+            out[i, j] = out[i, j] / dt
 
 
 @_jit
@@ -948,7 +951,9 @@ def spline_coefs(dt, r, omega, coef):
 
 
 @_jit
-def spline_curve(times, grid, q, coef, x, out, deriv, extrapolate):
+def spline_curve(times, grid, q, coef, x, out, deriv, extrapolate, inv_unit):
+    """Evaluate the C2 spline; ``coef`` is in time units of ``1 / inv_unit`` seconds (a power of two near the key
+    spacing, so that the polynomials neither under- nor overflow whatever the spacing in seconds)."""
     bad = -1
     lo, hi = times[0], times[-1]
     for i in range(x.shape[0]):
@@ -960,7 +965,7 @@ def spline_curve(times, grid, q, coef, x, out, deriv, extrapolate):
                 out[i, j] = 0.0
             continue
         k = _locate(times, grid, xi)
-        tau = xi - times[k]
+        tau = (xi - times[k]) * inv_unit
         # half the rotation vector: v = theta / 2
         v0 = 0.5 * (((coef[k, 2, 0] * tau + coef[k, 1, 0]) * tau + coef[k, 0, 0]) * tau)
         v1 = 0.5 * (((coef[k, 2, 1] * tau + coef[k, 1, 1]) * tau + coef[k, 0, 1]) * tau)
@@ -984,7 +989,10 @@ def spline_curve(times, grid, q, coef, x, out, deriv, extrapolate):
             3.0 * coef[k, 2, 2] * tau + coef[k, 1, 2],
         )
         e0, e1, e2 = _jexp((v0, v1, v2), d1, d2, deriv == 2)
-        _write_rates(out, i, e0, e1, e2, deriv, 1.0)
+        _write_rates(out, i, e0, e1, e2, deriv, inv_unit)
+        if deriv == 2:
+            for j in range(3):
+                out[i, j] = out[i, j] * inv_unit
     return bad
 
 

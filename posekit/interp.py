@@ -19,7 +19,8 @@ Key-frame curves (built once, evaluated at any query times, in the style of SciP
     chosen by the unwrapping, exactly at the key times). A query time equal to a key time belongs to the segment
     that starts there (the last key to the last segment): one-sided derivatives at keys are the right-hand ones.
     Query times outside ``[times[0], times[-1]]`` raise unless ``extrapolate=True``, which evaluates the first
-    or last segment's formula beyond its interval.
+    or last segment's formula beyond its interval. float32 keys give float32 values (computed in float64); a
+    derivative beyond the float range (keys 1e-160 s apart, say) raises.
 
 Positions
     :class:`PositionCurve` gives the matching curves for points (linear, C1 cubic Hermite, C2 natural cubic
@@ -73,7 +74,8 @@ def _pairwise(kernel: Any, q0: Any, q1: Any, t: Any) -> np.ndarray:
         tiny, huge = B.limits(dtype)
         for arr, name in ((fa, "q0"), (fb, "q1")):
             qi = arr[bad].astype(np.float64)
-            n2 = float(np.sum(qi * qi)) if np.isfinite(qi).all() else np.nan
+            n = B.safe_norm(qi) if np.isfinite(qi).all() else np.nan
+            n2 = n * n
             if not tiny < n2 < huge:
                 B.raise_bad_quat(np.broadcast_to(a if name == "q0" else b, batch + (4,)), batch, bad, name, True)
         raise PosekitError(f"t: contains NaN or infinity{where(batch, bad)}")
@@ -151,6 +153,7 @@ class _KeyCurve:
         if q.ndim != 2 or q.shape[0] != t.shape[0]:
             n = t.shape[0]
             raise PosekitError(f"quats: expected shape ({n}, 4) to match the {n} times, got {q.shape}")
+        self._dtype = float_dtype(q)  # float32 keys give float32 values (computed in float64)
         q = B.unary(K.normalize, q.astype(np.float64, copy=False), "quats", (4,))
         self.times: np.ndarray = t
         self.quats: np.ndarray = np.ascontiguousarray(Q.unwrap(q))
@@ -173,7 +176,15 @@ class _KeyCurve:
         bad = self._evaluate(x, out, d)
         if bad >= 0:
             _raise_query(x, shape, bad, self.times)
-        return out.reshape(shape + out.shape[1:])
+        if d and not np.isfinite(out).all():  # rates of keys 1e-160 s apart, say: beyond the float range
+            i = int(np.flatnonzero(~np.isfinite(out).all(axis=1))[0])
+            raise PosekitError(
+                f"derivative: the {'angular velocity' if d == 1 else 'angular acceleration'} at query time "
+                f"{float(x[i])!r}{where(shape, i)} is beyond the float64 range (keys too close in time for their "
+                "rotation)"
+            )
+        res = out.reshape(shape + out.shape[1:])
+        return res if self._dtype == np.float64 else res.astype(self._dtype)
 
     def _evaluate(self, x: np.ndarray, out: np.ndarray, derivative: int) -> int:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -301,20 +312,27 @@ class RotationSpline(_KeyCurve):
         super().__init__(times, quats, extrapolate)
         r = np.ascontiguousarray(2.0 * self._log)
         omega = np.empty((len(self), 3))
-        steps = IK.spline_rates(self._dt, r, omega, int(max_iter), 1e-13, False)
+        # The equations are solved in a time unit near the median key spacing, a power of two so that the scaling
+        # is exact (same bits as in seconds when nothing under- or overflows): in seconds, keys 1e-150 s apart
+        # have rates of 1e150 rad/s, whose squares in the equations overflow.
+        self._unit = float(2.0 ** np.clip(np.round(np.log2(np.median(self._dt))), -1000, 1000))
+        dt = self._dt / self._unit
+        steps = IK.spline_rates(dt, r, omega, int(max_iter), 1e-13, False)
         if steps < 0:  # plain Newton wandered off: retry with step halving
-            steps = IK.spline_rates(self._dt, r, omega, int(max_iter), 1e-13, True)
+            steps = IK.spline_rates(dt, r, omega, int(max_iter), 1e-13, True)
         if steps < 0:
             raise ConvergenceError(
                 f"RotationSpline: the angular-rate equations did not converge in {max_iter} Newton steps "
                 "(keys too far apart for their spacing; add keys or use Squad)"
             )
-        self.angular_rates: np.ndarray = omega
         self._coef = np.empty((len(self) - 1, 3, 3))
-        IK.spline_coefs(self._dt, r, omega, self._coef)
+        IK.spline_coefs(dt, r, omega, self._coef)
+        self.angular_rates: np.ndarray = omega / self._unit
 
     def _evaluate(self, x: np.ndarray, out: np.ndarray, derivative: int) -> int:
-        return IK.spline_curve(self.times, self._grid, self.quats, self._coef, x, out, derivative, self.extrapolate)
+        return IK.spline_curve(
+            self.times, self._grid, self.quats, self._coef, x, out, derivative, self.extrapolate, 1.0 / self._unit
+        )
 
 
 # ---------------------------------------------------------------------------------------------- positions

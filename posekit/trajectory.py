@@ -26,7 +26,10 @@ from .choices import InterpMethod, names
 from .errors import PosekitError
 from .pose import Pose
 
-__all__ = ["Trajectory", "TrajectoryView", "as_trajectory"]
+__all__ = ["Trajectory", "TrajectoryView", "as_trajectory", "MAX_RESAMPLED"]
+
+# Trajectory.resample refuses to make more frames than this (the same cap as smooth(fps=)): about 0.6 GB of poses
+MAX_RESAMPLED = 10_000_000
 
 
 class Trajectory:
@@ -184,7 +187,8 @@ class Trajectory:
     def resample(self, fps: float, method: str = "squad") -> Trajectory:
         """Sample at ``fps`` frames per second: times ``t_0 + k / fps`` for ``k = 0, 1, ...`` while
         ``≤ t_last`` (a last sample within 1e-9 frame of ``t_last`` is placed on it), via :meth:`interpolate`
-        with ``method``. Covariance, names and extras are not carried over."""
+        with ``method``. Covariance, names and extras are not carried over. More than ``MAX_RESAMPLED``
+        (10 million) frames is an error naming the count, raised before anything is allocated."""
         try:
             rate = float(fps)
         except (TypeError, ValueError):
@@ -194,7 +198,13 @@ class Trajectory:
         if len(self) < 2:
             raise PosekitError(f"resample: needs a trajectory of at least 2 frames, got {len(self)}")
         t0, t1 = float(self.timestamps[0]), float(self.timestamps[-1])
-        count = int(np.floor((t1 - t0) * rate + 1e-9)) + 1
+        frames = np.floor((t1 - t0) * rate + 1e-9) + 1  # a float: may be 1e300 or inf
+        if not frames <= MAX_RESAMPLED:
+            raise PosekitError(
+                f"fps: {fps!r} over the {t1 - t0:.6g} s of the trajectory would give {frames:.6g} frames "
+                f"(more than {MAX_RESAMPLED:,})"
+            )
+        count = int(frames)
         times = t0 + np.arange(count) / rate
         times[-1] = min(times[-1], t1)
         return self.interpolate(times, method=method)

@@ -31,6 +31,46 @@ def _traj(t, rng=0):
     return Trajectory.from_arrays(t, Q.random(len(t), rng), np.random.default_rng(rng).normal(size=(len(t), 3)))
 
 
+# ---------------------------------------------------------------------------------------------- 18.3 sizes
+def test_18_3_resample_at_1e12_fps_names_the_frame_count_before_allocating():
+    traj = _traj([0.0, 1.0, 2.0])
+    tracemalloc.start()
+    try:
+        with pytest.raises(PosekitError, match=r"fps: .* would give 2e\+12 frames \(more than 10,000,000\)"):
+            traj.resample(1e12)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 1 << 20  # refused before anything of that size was allocated
+    with pytest.raises(PosekitError, match="inf frames"):
+        traj.resample(1e308)  # (t1 - t0) * fps overflows: still a message, not an OverflowError
+
+
+def test_18_3_resample_cap_is_on_the_frame_count():
+    traj = _traj([0.0, 1.0])
+    with pytest.raises(PosekitError, match=r"would give 1e\+07 frames|would give 10000001 frames"):
+        traj.resample(MAX_RESAMPLED)  # 10,000,001 frames over 1 s: one over
+    assert len(traj.resample(1000)) == 1001
+
+
+def test_18_3_rotation_graph_node_index_1e12_is_refused_naming_the_size():
+    tracemalloc.start()
+    try:
+        with pytest.raises(PosekitError, match=r"1000000000001 nodes .* only 1 edges"):
+            rotation_graph([[0, 10**12]], [[1.0, 0, 0, 0]])
+        with pytest.raises(PosekitError, match=r"1000001 nodes .* only 2 edges"):
+            rotation_graph([[0, 1], [1, 2]], Q.random(2, 1), n_nodes=10**6 + 1)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 1 << 20
+
+
+def test_18_3_rotation_graph_float_index_beyond_int64_is_refused():
+    with pytest.raises(PosekitError, match="integer node indices"):
+        rotation_graph(np.array([[0.0, 1e300]]), [[1.0, 0, 0, 0]])
+
+
 # ---------------------------------------------------------------------------------------------- 18.4 angle_between
 @pytest.mark.parametrize("scale", [1e-100, 1e100, 1e-145, 1e145])
 def test_18_4_angle_between_is_norm_insensitive_at_extreme_scales(scale):
@@ -129,3 +169,112 @@ def test_18_7_exp_log_round_trip_through_underflow():
         )
         if q[0] > 0:
             np.testing.assert_allclose(back[1:], q[1:], rtol=1e-14, atol=0)
+
+
+# ------------------------------------------------------------------------------------------ 18.8 NaN for finite input
+def test_18_8_from_rotvec_of_a_huge_vector():
+    q = Q.from_rotvec([1e155, 0, 0])  # θ/2 = 5e154: the quaternion (cos θ/2, sin θ/2 x̂)
+    np.testing.assert_allclose(q, [math.cos(5e154), math.sin(5e154), 0, 0], rtol=1e-15, atol=1e-16)
+    q = Q.from_rotvec([0, -1.5e308, 1.5e308])  # |v| beyond the float range, θ/2 is not
+    h = 0.5 * 1.5e308 * math.sqrt(2)
+    s = math.sin(h) / math.sqrt(2)
+    np.testing.assert_allclose(q, [math.cos(h), 0, -s, s], rtol=1e-14, atol=1e-16)
+
+
+def test_18_8_from_rotvec_of_a_tiny_vector():
+    np.testing.assert_array_equal(Q.from_rotvec([3e-200, 0, -4e-200]), [1.0, 1.5e-200, 0, -2e-200])
+
+
+@pytest.mark.parametrize("scale", [1e200, 1e-200, 5e-324, 1.7e308])
+def test_18_8_from_axis_angle_with_extreme_axis_norms(scale):
+    want = [math.cos(0.5), 0, math.sin(0.5), 0]
+    np.testing.assert_allclose(Q.from_axis_angle([0, scale, 0], 1.0), want, rtol=1e-15, atol=1e-17)
+    np.testing.assert_allclose(Q.from_axis_angle([0, scale, scale], 1.0),
+                               [math.cos(0.5), 0, math.sin(0.5) / math.sqrt(2), math.sin(0.5) / math.sqrt(2)],
+                               rtol=1e-15, atol=1e-17)  # fmt: skip
+
+
+def test_18_8_from_axis_angle_zero_axis_still_raises():
+    with pytest.raises(PosekitError, match="zero-length axis"):
+        Q.from_axis_angle([0.0, 0, 0], 1.0)
+
+
+def test_18_8_norm_without_overflow_or_underflow():
+    assert Q.norm([1e160, 0, 0, 0]) == 1e160
+    assert Q.norm([0, 3e-200, 4e-200, 0]) == pytest.approx(5e-200, rel=1e-15)
+    assert Q.norm([1e308, 1e308, 0, 0]) == pytest.approx(math.sqrt(2) * 1e308, rel=1e-15)
+    assert Q.norm(np.array([1e30, 0, 0, 0], np.float32)) == np.float32(1e30)
+    np.testing.assert_allclose(Q.norm([[1e160, 0, 0, 0], [0, 3.0, 4.0, 0]]), [1e160, 5.0], rtol=1e-15)
+    with pytest.raises(PosekitError, match="norm beyond the float64 range"):
+        Q.norm([1.7e308, 1.7e308, 0, 0])
+
+
+def test_18_8_exp_overflow_raises_and_underflow_is_zero():
+    with pytest.raises(PosekitError, match=r"exp\(q\) overflows float64.* w = 1000.0"):
+        Q.exp([1000.0, 0, 0, 0])
+    with pytest.raises(PosekitError, match="overflows float32"):
+        Q.exp(np.array([100.0, 0, 0, 0], np.float32))
+    np.testing.assert_array_equal(Q.exp([-1000.0, 0, 0, 0]), [0, 0, 0, 0])  # e^-1000 underflows to 0: correct
+    assert Q.exp([709.0, 0, 0, 0])[0] == pytest.approx(math.exp(709.0), rel=1e-15)
+
+
+def test_18_8_exp_of_a_huge_vector():
+    np.testing.assert_allclose(Q.exp([0, 1e200, 0, 0]), [math.cos(1e200), math.sin(1e200), 0, 0], rtol=1e-15)
+    np.testing.assert_allclose(Q.exp([0, 0, 3e-200, 4e-200]), [1.0, 0, 3e-200, 4e-200], rtol=1e-15)
+
+
+def test_18_8_power_overflow_raises():
+    with pytest.raises(PosekitError, match=r"q\^t overflows"):
+        Q.power([2.0, 0, 0, 0], 2000.0)
+
+
+def _keys():
+    rv = np.array([[0, 0, 0], [0.1, 0, 0], [0.2, 0.1, 0], [0.3, 0, 0.05], [0.5, -0.1, 0.1]])
+    return np.array([0.0, 1.0, 2.5, 3.0, 4.5]), Q.from_rotvec(rv)
+
+
+@pytest.mark.parametrize("cls", [RotationSpline, Squad, Slerp])
+@pytest.mark.parametrize("spacing", [1e-150, 1e150])
+def test_18_8_key_curves_are_invariant_to_the_time_unit(cls, spacing):
+    # A curve through the same keys at times scaled by c: q(c t) the same, ω scaled by 1/c, α by 1/c²
+    t, q = _keys()
+    x = np.linspace(0, 4.5, 23)
+    ref = cls(t, q)
+    got = cls(t * spacing, q)
+    assert Q.angle_between(got(x * spacing), ref(x)).max() < 1e-13
+    np.testing.assert_allclose(got(x * spacing, 1) * spacing, ref(x, 1), rtol=1e-11, atol=1e-13)
+    if spacing > 1:
+        np.testing.assert_allclose(got(x * spacing, 2) * spacing * spacing, ref(x, 2), rtol=1e-10, atol=1e-12)
+
+
+def test_18_8_key_curve_derivative_beyond_the_float_range_raises():
+    t, q = _keys()
+    curve = Squad(t * 1e-170, q)
+    assert np.isfinite(curve(t * 1e-170, 1)).all()  # 1e170 rad/s: representable
+    with pytest.raises(PosekitError, match="angular acceleration .* beyond the float64 range"):
+        curve(t * 1e-170, 2)  # 1e340 rad/s²: not
+
+
+def test_18_8_timestamps_whose_span_overflows_are_refused():
+    with pytest.raises(PosekitError, match="span .* beyond the float64 range"):
+        Slerp([-1e308, 1e308], Q.identity(2))
+
+
+# ---------------------------------------------------------------------------------------------- 18.11 float32
+@pytest.mark.parametrize("cls", [Slerp, Squad, RotationSpline])
+@pytest.mark.parametrize("derivative", [0, 1, 2])
+def test_18_11_key_curves_keep_float32(cls, derivative):
+    t, q = _keys()
+    got = cls(t, q.astype(np.float32))(np.linspace(0, 4.5, 7), derivative)
+    assert got.dtype == np.float32
+    ref = cls(t, q)(np.linspace(0, 4.5, 7), derivative)
+    np.testing.assert_allclose(got, ref, rtol=2e-6, atol=2e-6)
+
+
+@pytest.mark.parametrize("t", [0.5, np.float64(0.25), 2])
+def test_18_11_power_keeps_float32_for_a_scalar_exponent(t):
+    q = Q.random(5, 3).astype(np.float32)
+    got = Q.power(q, t)
+    assert got.dtype == np.float32
+    np.testing.assert_allclose(got, Q.power(q.astype(np.float64), t), rtol=0, atol=3e-6)
+    assert Q.power(q, np.full(5, t, dtype=np.float64)).dtype == np.float64  # a float64 array of t decides
