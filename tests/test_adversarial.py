@@ -260,6 +260,94 @@ def test_18_8_timestamps_whose_span_overflows_are_refused():
         Slerp([-1e308, 1e308], Q.identity(2))
 
 
+# ---------------------------------------------------------------------------------------------- 18.9 error types
+def test_18_9_euroc_timestamp_of_23_digits(tmp_path):
+    text = "#timestamp [ns], p_x [m], p_y [m], p_z [m], q_w [], q_x [], q_y [], q_z []\n"
+    text += "1,0,0,0,1,0,0,0\n12345678901234567890123,0,0,0,1,0,0,0\n"
+    with pytest.raises(PosekitError, match=r"<x>:3: timestamp '12345678901234567890123' \(23 characters\).*64-bit"):
+        parse_trajectory(text, "euroc", path="<x>")
+
+
+BAD_EXTRAS = [
+    "[1]",
+    '"abc"',
+    "3",
+    '{"a": [1]}',
+    '{"a": {"dtype": "O", "shape": [1], "data": [1]}}',
+    '{"a": {"dtype": "float64", "shape": [-1], "data": [1]}}',
+    '{"a": {"dtype": "float64", "shape": [2], "data": [1]}}',
+    '{"a": {"dtype": "U999999999", "shape": [1], "data": ["x"]}}',
+    '{"a": {"dtype": [1], "shape": [1], "data": [1]}}',
+]
+
+
+@pytest.mark.parametrize("extras", BAD_EXTRAS)
+def test_18_9_json_extras_of_wrong_types(extras):
+    text = (
+        '{"format": "posekit-trajectory", "version": 1, "timestamps": [0.0], "quat_wxyz": [[1, 0, 0, 0]], '
+        f'"position": [[0, 0, 0]], "extras": {extras}}}'
+    )
+    with pytest.raises(PosekitError, match=r"<j>: key 'extras'"):
+        parse_trajectory(text, "json", path="<j>")
+
+
+@pytest.mark.parametrize("axis", [0.5, "0", None, True])
+def test_18_9_unwrap_with_a_non_integer_axis(axis):
+    with pytest.raises(PosekitError, match="axis: expected an integer"):
+        Q.unwrap(Q.random((3, 2), 1), axis=axis)
+
+
+# ---------------------------------------------------------------------------------------------- 18.10 writers
+CLOSE = np.array([0.0, 1.0, 1.0 + 4e-10, 2.0])  # frames 1 and 2 are 0.4 ns apart
+
+
+@pytest.mark.parametrize("fmt, name", [("tum", "t.tum"), ("euroc", "t.csv"), ("kitti", "t.kitti"),
+                                       ("colmap", "model")])  # fmt: skip
+def test_18_10_writers_refuse_timestamps_under_1ns_apart(tmp_path, fmt, name):
+    with pytest.raises(PosekitError, match=r"frames 1 and 2 are 0.4 ns apart .* keeps timestamps to 1 ns"):
+        write_trajectory(tmp_path / name, _traj(CLOSE), format=fmt)
+    assert not (tmp_path / name).exists()
+
+
+def test_18_10_writer_error_names_the_frames_by_name():
+    traj = _traj(CLOSE).replace(names=["a.png", "b.png", "c.png", "d.png"])
+    with pytest.raises(PosekitError, match=r"frames 1 \('b.png'\) and 2 \('c.png'\)"):
+        format_trajectory(traj, "tum")
+
+
+@pytest.mark.parametrize("fmt", ["tum", "euroc"])
+def test_18_10_the_rule_is_the_distance_not_the_rounding(fmt):
+    # 0.6 ns apart but on either side of a half nanosecond, so the file would hold 1.000000000 and 1.000000001:
+    # refused all the same (the rule does not depend on where a pair falls between nanoseconds)
+    t = np.array([0.0, 1.0000000002, 1.0000000008])
+    with pytest.raises(PosekitError, match="frames 1 and 2 are 0.6 ns apart"):
+        format_trajectory(_traj(t), fmt)
+
+
+@pytest.mark.parametrize("fmt", ["tum", "euroc", "json"])
+def test_18_10_stamps_2ns_apart_are_written_and_read_back(fmt):
+    t = np.array([0.0, 1.0, 1.0 + 2e-9, 2.0])
+    back = parse_trajectory(format_trajectory(_traj(t), fmt), fmt)
+    assert (np.diff(back.timestamps) > 0).all()
+    np.testing.assert_allclose(back.timestamps, t, rtol=0, atol=1e-9)
+
+
+def test_18_10_json_keeps_sub_nanosecond_stamps_exactly(tmp_path):
+    write_trajectory(tmp_path / "t.json", _traj(CLOSE))
+    np.testing.assert_array_equal(read_trajectory(tmp_path / "t.json").timestamps, CLOSE)
+
+
+def test_18_10_euroc_keeps_neighbouring_epoch_floats_apart():
+    # adjacent float64 values near 1.7e9 s are 238 ns apart; t * 1e9 in float64 (256 ns steps) gave both the same
+    # nanosecond. The writer takes whole seconds and the fraction apart.
+    t0 = 1.7e9 + 0.123
+    t = np.array([t0, np.nextafter(t0, np.inf), np.nextafter(np.nextafter(t0, np.inf), np.inf)])
+    text = format_trajectory(_traj(t), "euroc")
+    ns = [int(line.split(",")[0]) for line in text.splitlines()[1:]]
+    assert ns == sorted(set(ns))
+    assert ns == [round(Fraction(float(v)) * 10**9) for v in t]  # the exact nearest nanosecond
+
+
 # ---------------------------------------------------------------------------------------------- 18.11 float32
 @pytest.mark.parametrize("cls", [Slerp, Squad, RotationSpline])
 @pytest.mark.parametrize("derivative", [0, 1, 2])

@@ -167,3 +167,41 @@ def _is_float(s: str) -> bool:
     except ValueError:
         return False
     return True
+
+
+def check_time_resolution(
+    timestamps: np.ndarray,
+    fmt: str,
+    names: list[str] | None = None,
+    written: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> None:
+    """Refuse timestamps that a text file (which keeps them to 1 ns) cannot keep apart.
+
+    Consecutive timestamps less than 1 ns apart, or (only pairs under 2 ns apart can) written as the same text,
+    would give a file with repeated timestamps that does not read back. ``written(i)`` gives the values the
+    ``fmt`` file holds for frames ``i`` (default: ``"%.9f"`` of the seconds, the TUM / KITTI-times text). The
+    error names both frames (with their names when given), their times and their distance.
+    """
+    t = np.asarray(timestamps, dtype=np.float64)
+    if t.shape[0] < 2:
+        return
+    gap = np.diff(t)
+    idx = np.flatnonzero(gap < 2e-9) + 1
+    if not idx.size:
+        return
+    if written is None:
+        written = lambda i: np.array([f"{v:.9f}" for v in t[i].tolist()])  # noqa: E731
+    bad = idx[(gap[idx - 1] < 1e-9) | (written(idx) == written(idx - 1))]
+    if bad.size:
+        i = int(bad[0])
+
+        def frame(k: int) -> str:
+            return f"{k}" + (f" ({names[k]!r})" if names is not None else "")
+
+        raise PosekitError(
+            f"trajectory: frames {frame(i - 1)} and {frame(i)} are {(t[i] - t[i - 1]) * 1e9:.3g} ns apart "
+            f"(t = {t[i - 1]!r} and {t[i]!r} s); a {fmt} file keeps timestamps to 1 ns and could not tell them "
+            f"apart when read back ({bad.size} such pair(s)). Drop or merge one of them, or write posekit JSON "
+            "(lossless)"
+        )
+

@@ -40,7 +40,7 @@ from .. import quat as Q
 from ..errors import PosekitError
 from ..pose import Pose
 from ..trajectory import Trajectory
-from ._common import QUAT_NORM_TOL, check_unit_quats, data_lines, read_text
+from ._common import QUAT_NORM_TOL, check_time_resolution, check_unit_quats, data_lines, read_text
 
 __all__ = ["read_colmap", "write_colmap", "model_folder", "timestamps_from_names", "TIMES_FILE"]
 
@@ -225,7 +225,9 @@ def _names_for(trajectory: Trajectory) -> list[str]:
         return list(trajectory.names)
     t = trajectory.timestamps
     if (t >= 0).all():
-        return [f"{v:020.9f}.png" for v in t.tolist()]
+        names = [f"{v:020.9f}.png" for v in t.tolist()]
+        check_time_resolution(t, "COLMAP (image names from the timestamps)", None, written=lambda i: np.array(names)[i])
+        return names
     return [f"{i:06d}.png" for i in range(len(t))]
 
 

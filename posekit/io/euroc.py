@@ -21,6 +21,7 @@ from ._common import (
     at_lines,
     atomic_write_text,
     check_increasing,
+    check_time_resolution,
     check_unit_quats,
     data_lines,
     format_rows,
@@ -65,7 +66,13 @@ def parse_euroc(text: str, path: object = "<string>") -> Trajectory:
     try:
         ns = np.array(first).astype(np.int64)
     except (ValueError, OverflowError):
-        k = next(i for i, h in enumerate(first) if not _INT.match(h))
+        k = next((i for i, h in enumerate(first) if not _INT.match(h)), None)
+        if k is None:  # all integers, one beyond int64 (over 292 years in nanoseconds)
+            k = next(i for i, h in enumerate(first) if not -(2**63) <= int(h) < 2**63)
+            raise PosekitError(
+                f"{path}:{lines[k][0]}: timestamp {first[k].strip()!r} ({len(first[k].strip())} characters) does "
+                "not fit a 64-bit integer of nanoseconds"
+            ) from None
         raise PosekitError(
             f"{path}:{lines[k][0]}: {first[k].strip()!r} is not an integer timestamp in nanoseconds"
         ) from None
@@ -91,13 +98,21 @@ def read_euroc(path: str | os.PathLike[str]) -> Trajectory:
 
 
 def format_euroc(trajectory: Trajectory) -> str:
-    """EuRoC CSV text: integer ns timestamps, positions to 1 nm, canonical (``q_w ≥ 0``) quaternions to 1e-12."""
+    """EuRoC CSV text: integer ns timestamps, positions to 1 nm, canonical (``q_w ≥ 0``) quaternions to 1e-12.
+
+    The nanoseconds are the seconds' nearest integer multiple of 1 ns, from the whole seconds and the fraction
+    apart (``t · 1e9`` in float64 would be coarser than 1 ns beyond 2^53 ns, 104 days). Timestamps that 1 ns
+    cannot keep apart are refused, naming the frames.
+    """
     from .. import quat as Q
 
-    ns = np.round(trajectory.timestamps * 1e9)
-    if np.abs(ns).max(initial=0) >= 2**63:
-        raise PosekitError("trajectory: timestamps too large for int64 nanoseconds")
-    ns_str = ns.astype(np.int64).astype(str)
+    t = trajectory.timestamps
+    if np.abs(t).max(initial=0) >= 9.2e9:
+        raise PosekitError("trajectory: timestamps too large for int64 nanoseconds (|t| >= 9.2e9 s)")
+    whole = np.floor(t)
+    ns = whole.astype(np.int64) * 1_000_000_000 + np.round((t - whole) * 1e9).astype(np.int64)
+    check_time_resolution(t, "EuRoC", trajectory.names, written=lambda i: ns[i])
+    ns_str = ns.astype(str)
     body = format_rows(np.column_stack([trajectory.positions, Q.canonical(trajectory.quats)]),
                        ["%.9f"] * 3 + ["%.12f"] * 4, sep=",")
     rows = body.splitlines()

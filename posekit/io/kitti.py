@@ -13,6 +13,7 @@ A times file must hold exactly one number per pose, else it is an error naming b
 The writer writes the poses and, when the timestamps are not the frame index (or a times file already sits
 beside the output, which would otherwise be read back with the wrong times), the sidecar ``<stem>.times.txt``;
 ``times=False`` never writes one, ``times=True`` always does. It never writes or overwrites a plain ``times.txt``.
+Timestamps the sidecar cannot keep apart (under 1 ns between neighbours) are refused, naming the frames.
 Numbers are written with ``%.12g`` (12 significant digits: rotation entries good to about 1e-12).
 """
 
@@ -31,6 +32,7 @@ from ._common import (
     atomic_write_text,
     check_increasing,
     check_rotation_matrices,
+    check_time_resolution,
     data_lines,
     format_rows,
     parse_numeric_rows,
@@ -104,5 +106,6 @@ def write_kitti(path: str | os.PathLike[str], trajectory: Trajectory, times: boo
         times = not is_index or side.exists() or p.with_name("times.txt").exists()
     text = format_kitti(trajectory)
     if times:
+        check_time_resolution(trajectory.timestamps, "KITTI times", trajectory.names)
         atomic_write_text(side, format_rows(trajectory.timestamps[:, None], ["%.9f"]))
     atomic_write_text(p, text)

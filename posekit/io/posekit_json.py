@@ -76,10 +76,31 @@ def _array(d: dict[str, Any], key: str, shape_tail: tuple[int, ...], path: objec
     if arr.ndim != 1 + len(shape_tail) or arr.shape[1:] != shape_tail:
         want = "(N" + "".join(f", {s}" for s in shape_tail) + ")"
         raise PosekitError(f"{path}: key {key!r}: expected shape {want}, got {arr.shape}")
-    bad = ~np.isfinite(arr).reshape(len(arr), -1).all(axis=1)
+    bad = ~np.isfinite(arr).reshape(len(arr), -1).all(axis=1) if arr.size else np.zeros(len(arr), dtype=bool)
     if bad.any():
         raise PosekitError(f"{path}: key {key!r}[{int(np.flatnonzero(bad)[0])}]: NaN or infinity")
     return arr
+
+
+def _extra(spec: Any, where: str) -> np.ndarray:
+    """One entry of ``"extras"``: ``{"dtype": numeric or unicode, "shape": [N, ...], "data": nested lists}``."""
+    if not isinstance(spec, dict) or not {"dtype", "shape", "data"} <= spec.keys():
+        got = sorted(spec) if isinstance(spec, dict) else type(spec).__name__
+        raise PosekitError(f"{where}: expected an object with keys dtype, shape and data, got {got}")
+    shape = spec["shape"]
+    if not isinstance(shape, list) or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape):
+        raise PosekitError(f"{where}: key 'shape': expected a list of non-negative integers, got {shape!r}")
+    try:
+        dtype = np.dtype(spec["dtype"])
+    except (TypeError, ValueError):
+        dtype = None
+    if dtype is None or dtype.kind not in "biufU" or dtype.itemsize > 1 << 20:
+        raise PosekitError(f"{where}: key 'dtype': expected a numeric or unicode numpy dtype (strings up to "
+                            f"256 Ki characters), got {spec['dtype']!r}")
+    try:
+        return np.array(spec["data"], dtype=dtype).reshape(shape)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise PosekitError(f"{where}: data does not match dtype {dtype} and shape {shape} ({exc})") from None
 
 
 def from_json_dict(d: Any, path: object = "<json>") -> Trajectory:
@@ -113,12 +134,13 @@ def from_json_dict(d: Any, path: object = "<json>") -> Trajectory:
     if names is not None and (not isinstance(names, list) or not all(isinstance(s, str) for s in names)):
         raise PosekitError(f"{path}: key 'names': expected a list of strings or null")
     extras = {}
-    for k, spec in (d.get("extras") or {}).items():
-        try:
-            arr = np.array(spec["data"], dtype=np.dtype(spec["dtype"])).reshape(spec["shape"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise PosekitError(f"{path}: key 'extras'[{k!r}]: expected {{dtype, shape, data}} ({exc})") from None
-        extras[k] = arr
+    raw_extras = d.get("extras")
+    if raw_extras is not None and not isinstance(raw_extras, dict):
+        raise PosekitError(
+            f"{path}: key 'extras': expected an object of name: {{dtype, shape, data}}, got {type(raw_extras).__name__}"
+        )
+    for k, spec in (raw_extras or {}).items():
+        extras[k] = _extra(spec, f"{path}: key 'extras'[{k!r}]")
     try:
         return Trajectory(t, Pose(q, c), covariance=cov, names=names, extras=extras)
     except PosekitError as exc:

@@ -18,6 +18,7 @@ from ._common import (
     at_lines,
     atomic_write_text,
     check_increasing,
+    check_time_resolution,
     check_unit_quats,
     data_lines,
     format_rows,
@@ -49,7 +50,11 @@ def read_tum(path: str | os.PathLike[str]) -> Trajectory:
 
 
 def format_tum(trajectory: Trajectory) -> str:
-    """TUM text: timestamps to 1 ns, positions to 1 nm, canonical (``qw ≥ 0``) quaternions to 1e-12."""
+    """TUM text: timestamps to 1 ns, positions to 1 nm, canonical (``qw ≥ 0``) quaternions to 1e-12.
+
+    Timestamps that 1 ns cannot keep apart (less than 1 ns between neighbours) are refused, naming the frames.
+    """
+    check_time_resolution(trajectory.timestamps, "TUM", trajectory.names)
     q = Q.to_xyzw(Q.canonical(trajectory.quats))
     data = np.column_stack([trajectory.timestamps, trajectory.positions, q])
     return f"# {_FIELDS}\n" + format_rows(data, ["%.9f"] * 4 + ["%.12f"] * 4)
