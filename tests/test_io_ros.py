@@ -611,3 +611,46 @@ def test_importing_the_module_does_not_import_rosbags():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
     assert out.stdout.strip() == "False"
+
+
+# ============================================================================================ against evo
+EVO = DATA / "evo_reference.json"  # scripts/evo_reference.py: evo 1.38.1's own figures on these files
+
+
+@pytest.mark.parametrize("key,path", [("ros1_bag", "freiburg1_xyz.bag"), ("ros2_mcap", "freiburg1_xyz_mcap"),
+                                      ("ros2_mcap", "freiburg1_xyz_mcap/freiburg1_xyz_mcap.mcap"),
+                                      ("tf_ros1_chain_vs_perturbed", None)])
+def test_eval_of_bag_trajectories_matches_evo(key, path):
+    import json
+
+    from posekit.evaluate import evaluate
+    from posekit.io.tum import read_tum
+
+    entry = json.loads(EVO.read_text())["pairs"][key]
+    if path is None:
+        ref = ros.read_bag(DATA / entry["ref"], entry["ref_topic"])
+        est = read_tum(DATA / entry["est"])
+    else:
+        ref = ros.read_bag(DATA / path, entry["ref_topic"])
+        est = ros.read_bag(DATA / path, entry["est_topic"])
+    for align in ("none", "se3"):
+        res = evaluate(est, ref, align=align)
+        assert res.pairs == entry["ape"][align]["trans"]["pairs"]
+        for ours, theirs in ((res.ape.to_dict()["trans_m"], entry["ape"][align]["trans"]),
+                             (res.ape.to_dict()["rot_deg"], entry["ape"][align]["rot_deg"]),
+                             (res.rpe.to_dict()["trans_m"], entry["rpe"]["trans"]),
+                             (res.rpe.to_dict()["rot_deg"], entry["rpe"]["rot_deg"])):
+            for stat in ("rmse", "mean", "median", "max"):
+                assert ours[stat] == pytest.approx(theirs[stat], rel=1e-6), (key, align, stat)
+
+
+def test_bag_of_the_tum_pair_holds_the_tum_files_exactly():
+    from posekit.io.tum import read_tum
+
+    for topic, name in (("/groundtruth", "freiburg1_xyz-groundtruth.txt"), ("/rgbdslam", "freiburg1_xyz-rgbdslam.txt")):
+        tum = read_tum(DATA / name)
+        for bag in ("freiburg1_xyz.bag", "freiburg1_xyz_mcap"):
+            b = ros.read_bag(DATA / bag, topic)
+            np.testing.assert_array_equal(b.positions, tum.positions)
+            np.testing.assert_allclose(b.timestamps, tum.timestamps, rtol=0, atol=5e-7)
+            assert Q.angle_between(b.quats, tum.quats).max() < 1e-6  # TUM's quaternions: 6 decimals, renormalised
