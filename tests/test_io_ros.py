@@ -654,3 +654,48 @@ def test_bag_of_the_tum_pair_holds_the_tum_files_exactly():
             np.testing.assert_array_equal(b.positions, tum.positions)
             np.testing.assert_allclose(b.timestamps, tum.timestamps, rtol=0, atol=5e-7)
             assert Q.angle_between(b.quats, tum.quats).max() < 1e-6  # TUM's quaternions: 6 decimals, renormalised
+
+
+@pytest.mark.parametrize("compressed", [False, True])
+def test_direct_mcap_walk_matches_rosbags_reader(tmp_path, compressed):
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+    rng = np.random.default_rng(9)
+    store = _store(False)
+    n = 1500  # ~900-byte messages on two topics: more than one 1 MiB chunk
+    ns, xyz, q = random_rows(rng, n)
+    a = ros.encode_pose_stamped_cdr(ns, xyz, q, "map" * 300)
+    b = ros.encode_pose_stamped_cdr(ns[::-1], xyz, q, "camera_link")  # another record size
+    folder = tmp_path / "two"
+    w = Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP)
+    if compressed:
+        w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    log = rng.permutation(n).astype(np.int64) * 1000 + 10**15  # log times out of order, with a tie
+    log[5] = log[4]
+    with w:
+        ca = w.add_connection("/a", ros.POSE_STAMPED, typestore=store)
+        cb = w.add_connection("/b", ros.POSE_STAMPED, typestore=store)
+        for i in range(n):
+            w.write(ca, int(log[i]), a[i])
+            if i % 3 == 0:
+                w.write(cb, int(log[i]), b[i])
+    from rosbags.rosbag2.storage_mcap import McapReader
+
+    index = McapReader(mcap_file(folder))
+    index.open()
+    assert len(index.chunks) > 1
+    index.close()
+    with ros._open(folder) as bag:
+        assert bag.mcap_files == [mcap_file(folder)]
+        for topic in ("/a", "/b"):
+            conns = [c for c in bag.connections if c.topic == topic]
+            via_rosbags = ros.decode_pose_stamped_cdr([r for _, _, r in bag.messages(conns)])
+            direct = ros._mcap_pose_stamped(bag.mcap_files, topic)
+            assert direct is not None and len(direct[0]) == (n if topic == "/a" else (n + 2) // 3)
+            for x, y in zip(direct, via_rosbags, strict=True):
+                np.testing.assert_array_equal(x, y)
+        assert ros._mcap_pose_stamped(bag.mcap_files, "/nope") is None
+    # what the walk does not expect leaves it to rosbags: a cut file is None here, an error from read_bag
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(mcap_file(folder).read_bytes()[:-100])
+    assert ros._mcap_pose_stamped([cut], "/a") is None

@@ -55,6 +55,12 @@ Bad input (a truncated or corrupt bag, a topic of an unsupported type, an empty 
 that never connects) raises :class:`~posekit.errors.PosekitError` with one line naming the file (and the topic);
 rosbags' own exceptions never escape.
 
+**Speed**: ``PoseStamped`` topics are decoded in bulk with numpy (:func:`decode_pose_stamped_cdr`,
+:func:`decode_pose_stamped_ros1`, checked against rosbags' deserializer in the tests); in MCAP files (bare, or a
+folder's uncompressed MCAP storage) their records are also found by walking the file directly (chunks decompressed
+and CRC-checked by rosbags), in rosbags' message order, which avoids rosbags' per-message iteration; anything that
+walk does not expect is left to rosbags. Other types go through rosbags' deserializer message by message.
+
 :func:`write_bag` writes ``geometry_msgs/msg/PoseStamped``, or ``PoseWithCovarianceStamped`` when the trajectory
 has covariance: ``.mcap`` → one ROS 2 MCAP file; ``.bag`` → ROS 1; a path without suffix (or an existing empty
 folder) → a ROS 2 bag folder (sqlite3 ``.db3`` + ``metadata.yaml``). The write is atomic.
@@ -65,6 +71,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import struct
 import tempfile
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -188,29 +195,37 @@ class _Bag:
     ``deserialize(raw, msgtype)``; ``ros1`` tells the serialization."""
 
     def __init__(self, path: Path):
-        from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
 
         self.path = path
         self._stack = contextlib.ExitStack()
-        if path.is_file() and path.suffix.lower() == ".mcap":
-            from rosbags.rosbag2.storage_mcap import McapReader
+        self.ros1 = path.is_file() and path.suffix.lower() == ".bag"
+        reader: Any
+        if self.ros1:
+            from rosbags.rosbag1 import Reader as Reader1
 
-            reader = McapReader(path)
-            reader.open()
-            self._stack.callback(reader.close)
-            self.connections = list(reader.connections)
-            self.ros1 = False
-            self.typestore = _typestore_from(self.connections, get_typestore(Stores.LATEST))
-            self._messages = lambda conns: reader.messages(conns)
+            reader = Reader1(path)
         else:
-            any_reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
-            any_reader.open()
-            self._stack.callback(any_reader.close)
-            self.connections = list(any_reader.connections)
-            self.ros1 = not any_reader.is2
-            self.typestore = any_reader.typestore
-            self._messages = lambda conns: any_reader.messages(connections=conns)
+            from rosbags.rosbag2 import Reader as Reader2
+
+            reader = Reader2(path)  # a bag folder, or a bare .mcap file
+        reader.open()
+        self._stack.callback(reader.close)
+        self.connections = list(reader.connections)
+        self.typestore = _typestore_from(self.connections, get_typestore(Stores.ROS1_NOETIC if self.ros1 else
+                                                                         Stores.LATEST), self.ros1)
+        self._messages = lambda conns: reader.messages(connections=conns)
+        # the MCAP files, for the direct PoseStamped path: a bare .mcap, or a folder's uncompressed MCAP storage
+        self.mcap_files: list[Path] = []
+        storage: Any = getattr(reader, "storage", None)
+        if type(storage).__name__ == "McapReader":
+            self.mcap_files = [path]
+        elif storage is not None:
+            storages = list(getattr(storage, "storages", []))
+            meta = getattr(storage, "metadata", None)
+            if (storages and not getattr(meta, "compression_mode", "?")
+                    and all(type(x).__name__ == "McapReader" for x in storages)):
+                self.mcap_files = [Path(x.path) for x in storages]
 
     def close(self) -> None:
         self._stack.close()
@@ -234,15 +249,25 @@ class _Bag:
         return out
 
 
-def _typestore_from(connections: Sequence[Any], fallback: Any) -> Any:
-    """The typestore to deserialize a bare MCAP file's messages: ``fallback`` (rosbags' latest ROS 2 types) when it
-    knows every message type posekit reads from the file, else one built from the definitions the file embeds
-    (parsing them costs a few hundred ms, so it is done only when needed)."""
+def _typestore_from(connections: Sequence[Any], fallback: Any, ros1: bool) -> Any:
+    """The typestore to deserialize the bag's messages: ``fallback`` (rosbags' ROS 1 Noetic or latest ROS 2 types)
+    when it knows every message type posekit reads from the bag with the bag's hash (ROS 1 md5, ROS 2 RIHS01; a
+    connection without one is taken on trust), else one built from the definitions the bag embeds (parsing them
+    costs a few hundred ms, so it is done only when needed)."""
     from rosbags.interfaces import MessageDefinitionFormat
     from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
     wanted = set(POSE_MSGTYPES) | {TF_MSGTYPE}
-    if all(c.msgtype in fallback.types for c in connections if c.msgtype in wanted):
+
+    def known(c: Any) -> bool:
+        if c.msgtype not in fallback.types:
+            return False
+        if not c.digest:
+            return True
+        have = fallback.generate_msgdef(c.msgtype)[1] if ros1 else fallback.hash_rihs01(c.msgtype)
+        return bool(have == c.digest)
+
+    if all(known(c) for c in connections if c.msgtype in wanted):
         return fallback
     typs: dict[str, Any] = {}
     for c in connections:
@@ -251,7 +276,10 @@ def _typestore_from(connections: Sequence[Any], fallback: Any) -> Any:
         if c.msgdef.format == MessageDefinitionFormat.MSG:
             typs.update(get_types_from_msg(c.msgdef.data, c.msgtype))
         elif c.msgdef.format == MessageDefinitionFormat.IDL:
-            typs.update(get_types_from_idl(c.msgdef.data))
+            sep = "=" * 80 + "\n"
+            data = c.msgdef.data
+            for idl in (data.split(sep)[1:] if data.startswith(f"{sep}IDL: ") else [data]):
+                typs.update(get_types_from_idl(idl.split("\n", 1)[1] if idl.startswith("IDL: ") else idl))
     if not typs:
         return fallback
     store = get_typestore(Stores.EMPTY)
@@ -463,6 +491,11 @@ def _finish(
 # -------------------------------------------------------------------------------------------- direct topics
 def _read_direct(bag: _Bag, path: Path, topic: str, msgtype: str, conns: list[Any], duplicates: Any,
                  sort: bool) -> Trajectory:
+    if msgtype == POSE_STAMPED and bag.mcap_files:
+        fast = _mcap_pose_stamped(bag.mcap_files, topic)
+        if fast is not None:
+            ns, xyz, q_xyzw = fast
+            return _finish(path, topic, ns, q_xyzw, xyz, None, duplicates, sort)
     with _guard(path, topic):
         raws = [bytes(raw) for _, _, raw in bag.messages(conns)]
     if not raws:
@@ -515,10 +548,15 @@ def decode_pose_stamped_cdr(raws: Sequence[bytes]) -> tuple[np.ndarray, np.ndarr
     if n == 0:
         return None
     lengths = np.fromiter((len(r) for r in raws), dtype=np.int64, count=n)
-    if lengths.min() < 16 + 1 + 56:
-        return None
     starts = np.r_[0, np.cumsum(lengths)[:-1]]
-    buf = np.frombuffer(b"".join(raws), dtype=np.uint8)
+    return _decode_cdr_at(np.frombuffer(b"".join(raws), dtype=np.uint8), starts, lengths)
+
+
+def _decode_cdr_at(buf: np.ndarray, starts: np.ndarray, lengths: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """:func:`decode_pose_stamped_cdr` of the payloads ``buf[starts[i] : starts[i] + lengths[i]]``."""
+    if len(starts) == 0 or lengths.min() < 16 + 1 + 56:
+        return None
     head = _gather(buf, starts, 16)
     if not ((head[:, 0] == 0) & (head[:, 1] == 1)).all():
         return None
@@ -552,6 +590,108 @@ def decode_pose_stamped_ros1(raws: Sequence[bytes]) -> tuple[np.ndarray, np.ndar
         return None
     vals = _gather(buf, starts + 16 + slen, 56).view("<f8")
     return sec * 10**9 + nsec, vals[:, 0:3].copy(), vals[:, 3:7].copy()
+
+
+_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _mcap_string(buf: bytes, pos: int) -> tuple[str, int]:
+    (n,) = _U32.unpack_from(buf, pos)
+    return buf[pos + 4 : pos + 4 + n].decode("utf-8"), pos + 4 + n
+
+
+def _mcap_scan(buf: bytes, start: int, end: int, chunks: list[bytes], schemas: dict[int, str],
+               channels: dict[int, tuple[int, str, str]], rows: list[np.ndarray], part: int) -> None:
+    """Walk the MCAP records of ``buf[start:end]``: schemas, channels, and messages as ``(M, 5)`` int64 rows
+    ``(channel, log_time, part, payload offset, payload size)`` (``part`` = the index in ``chunks`` of the buffer
+    holding them); chunks are decompressed (rosbags' ``decompress``, which checks size and CRC) and walked in
+    turn."""
+    from rosbags.rosbag2.storage_mcap import decompress
+
+    unpack_u64, unpack_u16 = _U64.unpack_from, _U16.unpack_from
+    view = np.frombuffer(buf, dtype=np.uint8)
+    pos = start
+    while pos < end:
+        op = buf[pos]
+        (size,) = unpack_u64(buf, pos + 1)
+        body = pos + 9
+        nxt = body + size
+        if nxt > end:
+            raise ValueError(f"record at byte {pos} runs past the end")
+        if op == 0x05:
+            if size < 22:
+                raise ValueError(f"message record at byte {pos} is too short")
+            # a run of message records of this same size (one channel, one frame id: the usual case) is read in
+            # bulk: record k starts at pos + k * stride as long as the records before it were such messages
+            stride = 9 + size
+            count = (end - pos) // stride
+            idx = pos + np.arange(count, dtype=np.int64) * stride
+            same = (view[idx] == 0x05) & (_gather(view, idx + 1, 8).view("<u8")[:, 0] == size)
+            k = count if same.all() else int(np.argmin(same))
+            idx = idx[:k]
+            rows.append(np.column_stack([
+                _gather(view, idx + 9, 2).view("<u2")[:, 0].astype(np.int64),
+                _gather(view, idx + 15, 8).view("<u8")[:, 0].astype(np.int64),
+                np.full(k, part, dtype=np.int64), idx + 31, np.full(k, size - 22, dtype=np.int64),
+            ]))
+            pos += k * stride
+            continue
+        if op == 0x06:
+            (usize,) = unpack_u64(buf, body + 16)
+            (crc,) = _U32.unpack_from(buf, body + 24)
+            compression, p = _mcap_string(buf, body + 28)
+            (csize,) = unpack_u64(buf, p)
+            data = bytes(buf[p + 8 : p + 8 + csize])
+            raw = decompress(data, compression, usize, crc)
+            chunks.append(raw)
+            _mcap_scan(raw, 0, len(raw), chunks, schemas, channels, rows, len(chunks) - 1)
+        elif op == 0x04:
+            (cid,) = unpack_u16(buf, body)
+            (sid,) = unpack_u16(buf, body + 2)
+            topic, p = _mcap_string(buf, body + 4)
+            encoding, _ = _mcap_string(buf, p)
+            channels[cid] = (sid, topic, encoding)
+        elif op == 0x03:
+            (sid,) = unpack_u16(buf, body)
+            schemas[sid] = _mcap_string(buf, body + 2)[0]
+        elif op == 0x02:  # footer
+            return
+        pos = nxt
+
+
+def _mcap_pose_stamped(files: Sequence[Path], topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The PoseStamped messages of ``topic`` in MCAP ``files``, read by walking the records directly and decoding
+    the payloads in bulk (rosbags' per-message iteration is most of the time otherwise). Messages come in rosbags'
+    order: by log time, ties in file, chunk and record order. None (the caller reads through rosbags, which
+    reports what is wrong) when the files hold anything this walk does not expect."""
+    try:
+        parts: list[bytes] = []
+        rows: list[np.ndarray] = []
+        for f in files:
+            data = f.read_bytes()
+            if data[:8] != _MCAP_MAGIC or data[-8:] != _MCAP_MAGIC:
+                return None
+            schemas: dict[int, str] = {}
+            channels: dict[int, tuple[int, str, str]] = {}
+            file_rows: list[np.ndarray] = []
+            parts.append(data)
+            _mcap_scan(data, 8, len(data) - 8, parts, schemas, channels, file_rows, len(parts) - 1)
+            wanted = [cid for cid, (sid, t, enc) in channels.items()
+                      if t == topic and enc == "cdr" and schemas.get(sid) == POSE_STAMPED]
+            if file_rows:
+                these = np.concatenate(file_rows)
+                rows.append(these[np.isin(these[:, 0], wanted)])
+        arr = np.concatenate(rows) if rows else np.zeros((0, 5), dtype=np.int64)
+        if len(arr) == 0:
+            return None
+        arr = arr[np.argsort(arr[:, 1], kind="stable")]
+        sizes = np.array([len(b) for b in parts], dtype=np.int64)
+        base = np.r_[0, np.cumsum(sizes)[:-1]]
+        buf = np.frombuffer(b"".join(parts), dtype=np.uint8)
+        return _decode_cdr_at(buf, base[arr[:, 2]] + arr[:, 3], arr[:, 4])
+    except Exception:  # noqa: BLE001 - anything unexpected: the rosbags path reads (or reports) it
+        return None
 
 
 # -------------------------------------------------------------------------------------------- TF
