@@ -590,6 +590,10 @@ def test_write_is_atomic_and_refuses_what_it_cannot_do(tmp_path, monkeypatch):
         ros.write_bag(tmp_path / "full", traj)
     ros.write_bag(tmp_path / "emptydir", traj)
     assert (tmp_path / "emptydir" / "metadata.yaml").is_file() and len(ros.read_bag(tmp_path / "emptydir")) == 2
+    (tmp_path / "plainfile").write_text("x")
+    with pytest.raises(PosekitError, match=r"plainfile: exists and is not a folder"):
+        ros.write_bag(tmp_path / "plainfile", traj)
+    (tmp_path / "plainfile").unlink()
     with pytest.raises(PosekitError, match=r"cannot tell the bag kind from the suffix '\.txt'"):
         ros.write_bag(tmp_path / "x.txt", traj)
     with pytest.raises(PosekitError, match=r"output folder .*nowhere does not exist"):

@@ -431,7 +431,8 @@ def _read_named(bag: _Bag, path: Path, name: str, duplicates: Any, sort: bool) -
         typ, _, conns = topics[name]
         return _read_direct(bag, path, name, typ, conns, duplicates, sort)
     tf = _split_tf_name(name, topics)
-    assert tf is not None  # noqa: S101 - names come from list_pose_topics
+    if tf is None:  # names come from _all_topics, so this is not expected
+        raise PosekitError(f"{path}: no pose topic {name!r}")
     return _read_tf(bag, path, *tf, duplicates, sort)
 
 
@@ -967,6 +968,9 @@ def _bag_kind(target: Path) -> str:
                                "empty folder")
         return "folder"
     if ext == "":
+        if target.exists():
+            raise PosekitError(f"{target}: exists and is not a folder; a ROS 2 bag folder is written to a new or "
+                               "empty folder")
         return "folder"
     raise PosekitError(f"{target}: cannot tell the bag kind from the suffix {ext!r} (use .mcap, .bag, or a path "
                        "without suffix for a ROS 2 bag folder)")
