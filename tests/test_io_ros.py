@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -602,9 +601,7 @@ def test_write_is_atomic_and_refuses_what_it_cannot_do(tmp_path, monkeypatch):
         ros.write_bag(tmp_path / "neg.mcap", Trajectory([-1.0, 0.0], Pose(Q.identity(2), np.zeros((2, 3)))))
     with pytest.raises(PosekitError, match=r"topic: expected a ROS topic name"):
         ros.write_bag(tmp_path / "t.mcap", traj, topic="has space")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert sorted(os.listdir(tmp_path)) == ["emptydir", "full", "keep.mcap"]
+    assert sorted(os.listdir(tmp_path)) == ["emptydir", "full", "keep.mcap"]  # the refusals left nothing
 
 
 def test_importing_the_module_does_not_import_rosbags():
