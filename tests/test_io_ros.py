@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -590,6 +589,10 @@ def test_write_is_atomic_and_refuses_what_it_cannot_do(tmp_path, monkeypatch):
         ros.write_bag(tmp_path / "full", traj)
     ros.write_bag(tmp_path / "emptydir", traj)
     assert (tmp_path / "emptydir" / "metadata.yaml").is_file() and len(ros.read_bag(tmp_path / "emptydir")) == 2
+    (tmp_path / "plainfile").write_text("x")
+    with pytest.raises(PosekitError, match=r"plainfile: exists and is not a folder"):
+        ros.write_bag(tmp_path / "plainfile", traj)
+    (tmp_path / "plainfile").unlink()
     with pytest.raises(PosekitError, match=r"cannot tell the bag kind from the suffix '\.txt'"):
         ros.write_bag(tmp_path / "x.txt", traj)
     with pytest.raises(PosekitError, match=r"output folder .*nowhere does not exist"):
@@ -598,9 +601,7 @@ def test_write_is_atomic_and_refuses_what_it_cannot_do(tmp_path, monkeypatch):
         ros.write_bag(tmp_path / "neg.mcap", Trajectory([-1.0, 0.0], Pose(Q.identity(2), np.zeros((2, 3)))))
     with pytest.raises(PosekitError, match=r"topic: expected a ROS topic name"):
         ros.write_bag(tmp_path / "t.mcap", traj, topic="has space")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert sorted(os.listdir(tmp_path)) == ["emptydir", "full", "keep.mcap"]
+    assert sorted(os.listdir(tmp_path)) == ["emptydir", "full", "keep.mcap"]  # the refusals left nothing
 
 
 def test_importing_the_module_does_not_import_rosbags():
@@ -611,3 +612,91 @@ def test_importing_the_module_does_not_import_rosbags():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
     assert out.stdout.strip() == "False"
+
+
+# ============================================================================================ against evo
+EVO = DATA / "evo_reference.json"  # scripts/evo_reference.py: evo 1.38.1's own figures on these files
+
+
+@pytest.mark.parametrize("key,path", [("ros1_bag", "freiburg1_xyz.bag"), ("ros2_mcap", "freiburg1_xyz_mcap"),
+                                      ("ros2_mcap", "freiburg1_xyz_mcap/freiburg1_xyz_mcap.mcap"),
+                                      ("tf_ros1_chain_vs_perturbed", None)])
+def test_eval_of_bag_trajectories_matches_evo(key, path):
+    import json
+
+    from posekit.evaluate import evaluate
+    from posekit.io.tum import read_tum
+
+    entry = json.loads(EVO.read_text())["pairs"][key]
+    if path is None:
+        ref = ros.read_bag(DATA / entry["ref"], entry["ref_topic"])
+        est = read_tum(DATA / entry["est"])
+    else:
+        ref = ros.read_bag(DATA / path, entry["ref_topic"])
+        est = ros.read_bag(DATA / path, entry["est_topic"])
+    for align in ("none", "se3"):
+        res = evaluate(est, ref, align=align)
+        assert res.pairs == entry["ape"][align]["trans"]["pairs"]
+        for ours, theirs in ((res.ape.to_dict()["trans_m"], entry["ape"][align]["trans"]),
+                             (res.ape.to_dict()["rot_deg"], entry["ape"][align]["rot_deg"]),
+                             (res.rpe.to_dict()["trans_m"], entry["rpe"]["trans"]),
+                             (res.rpe.to_dict()["rot_deg"], entry["rpe"]["rot_deg"])):
+            for stat in ("rmse", "mean", "median", "max"):
+                assert ours[stat] == pytest.approx(theirs[stat], rel=1e-6), (key, align, stat)
+
+
+def test_bag_of_the_tum_pair_holds_the_tum_files_exactly():
+    from posekit.io.tum import read_tum
+
+    for topic, name in (("/groundtruth", "freiburg1_xyz-groundtruth.txt"), ("/rgbdslam", "freiburg1_xyz-rgbdslam.txt")):
+        tum = read_tum(DATA / name)
+        for bag in ("freiburg1_xyz.bag", "freiburg1_xyz_mcap"):
+            b = ros.read_bag(DATA / bag, topic)
+            np.testing.assert_array_equal(b.positions, tum.positions)
+            np.testing.assert_allclose(b.timestamps, tum.timestamps, rtol=0, atol=5e-7)
+            assert Q.angle_between(b.quats, tum.quats).max() < 1e-6  # TUM's quaternions: 6 decimals, renormalised
+
+
+@pytest.mark.parametrize("compressed", [False, True])
+def test_direct_mcap_walk_matches_rosbags_reader(tmp_path, compressed):
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+    rng = np.random.default_rng(9)
+    store = _store(False)
+    n = 1500  # ~900-byte messages on two topics: more than one 1 MiB chunk
+    ns, xyz, q = random_rows(rng, n)
+    a = ros.encode_pose_stamped_cdr(ns, xyz, q, "map" * 300)
+    b = ros.encode_pose_stamped_cdr(ns[::-1], xyz, q, "camera_link")  # another record size
+    folder = tmp_path / "two"
+    w = Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP)
+    if compressed:
+        w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    log = rng.permutation(n).astype(np.int64) * 1000 + 10**15  # log times out of order, with a tie
+    log[5] = log[4]
+    with w:
+        ca = w.add_connection("/a", ros.POSE_STAMPED, typestore=store)
+        cb = w.add_connection("/b", ros.POSE_STAMPED, typestore=store)
+        for i in range(n):
+            w.write(ca, int(log[i]), a[i])
+            if i % 3 == 0:
+                w.write(cb, int(log[i]), b[i])
+    from rosbags.rosbag2.storage_mcap import McapReader
+
+    index = McapReader(mcap_file(folder))
+    index.open()
+    assert len(index.chunks) > 1
+    index.close()
+    with ros._open(folder) as bag:
+        assert bag.mcap_files == [mcap_file(folder)]
+        for topic in ("/a", "/b"):
+            conns = [c for c in bag.connections if c.topic == topic]
+            via_rosbags = ros.decode_pose_stamped_cdr([r for _, _, r in bag.messages(conns)])
+            direct = ros._mcap_pose_stamped(bag.mcap_files, topic)
+            assert direct is not None and len(direct[0]) == (n if topic == "/a" else (n + 2) // 3)
+            for x, y in zip(direct, via_rosbags, strict=True):
+                np.testing.assert_array_equal(x, y)
+        assert ros._mcap_pose_stamped(bag.mcap_files, "/nope") is None
+    # what the walk does not expect leaves it to rosbags: a cut file is None here, an error from read_bag
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(mcap_file(folder).read_bytes()[:-100])
+    assert ros._mcap_pose_stamped([cut], "/a") is None
