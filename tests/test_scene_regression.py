@@ -1,11 +1,20 @@
-"""Regression bar on the committed synthetic scenes: render (reduced), estimate, compare with ground truth.
+"""Regression bar on the committed synthetic scenes, run through posekit's own suite machinery
+(:mod:`posekit.regress`: the harness that ``posekit regress`` gives users).
 
-Bounds come from ``synthetic_data/golden/regression.json``: the figures measured when it was written, each with an
-honest margin (``bound = max(1.5 × measured, measured + slack)``). Regenerate it (after a deliberate change) with::
+* ``synthetic_data/golden/suite.json``: the scenes (reduced renders), posekit's built-in estimators, the bounds;
+* ``synthetic_data/golden/plain_opencv.json``: the ChArUco scenes with OpenCV's plain pipeline
+  (``synthetic_data/golden/estimators.py``), the reference posekit's ChArUco estimator must beat;
+* ``synthetic_data/golden/regression.json``: the figures measured when the bounds were written (a baseline file of
+  ``suite.json``; the plain pipeline's under ``"plain_opencv"``).
+
+Each bound is ``max(1.5 × measured, measured + slack)`` (rounded to 4 decimals in the unit of the slack), tightened
+by the fixed TARGETS; a lower bound on the estimated frames is ``measured − 1``. The first test checks that the
+suite files hold exactly these bounds. Regenerate them (after a deliberate change) with::
 
     PYTHONPATH=. python tests/test_scene_regression.py --write-golden
 
-The measured figures are attached to each test with ``record_property`` (``--junitxml``) and printed (``-s``).
+and run them from the command line with ``posekit regress synthetic_data/golden/suite.json``. The measured
+figures are attached to each test with ``record_property`` (``--junitxml``) and printed (``-s``).
 """
 
 from __future__ import annotations
@@ -15,220 +24,217 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 
+from posekit.regress import (
+    PythonEstimator,
+    compare_to_baseline,
+    load_suite,
+    run_suite,
+    suite_from_dict,
+)
+
 DATA = Path(__file__).resolve().parents[1] / "synthetic_data"
-GOLDEN = DATA / "golden" / "regression.json"
+GOLDEN = DATA / "golden"
+SUITE = GOLDEN / "suite.json"
+PLAIN = GOLDEN / "plain_opencv.json"
+MEASURED = GOLDEN / "regression.json"
 COMMAND = "PYTHONPATH=. python tests/test_scene_regression.py --write-golden"
+MARGIN = ("bound = max(1.5 x measured, measured + slack) for errors, tightened by the fixed targets; "
+          "estimated frames >= measured - 1")
 
-# how each committed scene is rendered for the tests (small enough for CI)
+# how each committed scene is rendered and estimated for the tests (small enough for CI)
 SCENES: dict[str, dict[str, Any]] = {
-    "charuco_default": {"spec": "charuco_default.json", "size": None, "frames": 16, "method": "charuco"},
-    "charuco_hard": {"spec": "charuco_hard.json", "size": None, "frames": 16, "method": "charuco"},
-    "textured_room": {"spec": "textured_room.json", "size": [320, 240], "frames": 16, "method": "features"},
+    "charuco_default": {"spec": "charuco_default", "frames": 16, "estimator": "posekit:charuco", "align": "none"},
+    "charuco_hard": {"spec": "charuco_hard", "frames": 16, "estimator": "posekit:charuco", "align": "none"},
+    "textured_room": {"spec": "textured_room", "frames": 16, "size": [320, 240], "estimator": "posekit:features",
+                      "align": "so3"},
+}
+PLAIN_SCENES = {k: {kk: vv for kk, vv in v.items() if kk != "estimator"} for k, v in SCENES.items()
+                if v["estimator"] == "posekit:charuco"}
+PLAIN_ESTIMATOR = {"python": "estimators.py:plain_opencv"}
+
+# estimator -> metric -> (absolute slack, unit factor in which the bound is rounded); all upper bounds
+MARGINS: dict[str, dict[str, tuple[float, float]]] = {
+    "posekit:charuco": {
+        "ape_rot_deg_median": (0.005, 1.0),
+        "ape_rot_deg_p90": (0.01, 1.0),
+        "ape_trans_m_median": (0.1, 1000.0),  # 0.1 mm, rounded in mm
+        "diag.median_rms_px": (0.05, 1.0),
+        "diag.max_colmap_rotation_deg": (0.001, 1.0),
+    },
+    "posekit:features": {"ape_rot_deg_median": (0.1, 1.0), "ape_rot_deg_max": (0.2, 1.0)},
+    "plain": {"ape_rot_deg_median": (0.01, 1.0)},
 }
 
-# metric -> (kind, absolute slack): "max" metrics must stay below their bound, "min" above
-METRICS = {
-    "median_rotation_deg": ("max", 0.005),
-    "p90_rotation_deg": ("max", 0.01),
-    "median_position_mm": ("max", 0.1),
-    "plain_median_rotation_deg": ("max", 0.01),
-    "median_rms_px": ("max", 0.05),
-    "max_colmap_rotation_deg": ("max", 0.001),
-    "n_estimated": ("min", 1),
-    "graph_median_deg": ("max", 0.1),
-    "graph_max_deg": ("max", 0.2),
+# fixed targets (what the estimators are for), merged with the measured bounds: the tighter of the two wins
+TARGETS: dict[str, dict[str, Any]] = {
+    "charuco_default": {
+        "max": {"ape_rot_deg_median": 0.05, "nees_mean": 2.0, "diag.n_disagreements": 0,
+                "diag.max_colmap_rotation_deg": 0.01, "diag.median_colmap_cov_ratio": 1.05},
+        "min": {"nees_mean": 0.5, "diag.median_colmap_cov_ratio": 0.95},
+        "min_estimated": 1.0,  # every frame
+    },
+    "charuco_hard": {  # the board leaves the image: frames fail, for the two reasons that can explain it
+        "max": {"ape_rot_deg_median": 0.1, "nees_mean": 3.0, "diag.n_failed_other": 0, "diag.n_unaccounted": 0},
+        "min": {"nees_mean": 0.5, "diag.n_failed": 1, "diag.n_failed_board_not_found": 1},
+    },
+    "textured_room": {"max": {"ape_rot_deg_median": 0.5}, "min_estimated": 1.0},
 }
 
 
-def measure(name: str, workdir: Path) -> dict[str, Any]:
-    """Render scene ``name`` as configured in SCENES into ``workdir`` and measure the estimate against truth."""
-    import cv2
-
-    from posekit import quat as Q
-    from posekit.estimate import from_scene, read_image
-    from posekit.estimate._geometry import normalised_errors, rotation_errors
-    from posekit.estimate.charuco import plain_opencv_pose
-    from posekit.synth import read_scene, render_scene
-    from posekit.synth.targets import make_board
-
-    cfg = SCENES[name]
-    size = tuple(cfg["size"]) if cfg["size"] else None
-    folder = render_scene(DATA / cfg["spec"], workdir / name, size=size, frames=cfg["frames"])
-    scene = read_scene(folder)
-    gt = scene.groundtruth
-    result = from_scene(folder, method=cfg["method"])
-    out: dict[str, Any] = {"n_frames": len(scene.frames), "n_estimated": result.n_estimated,
-                           "n_disagreements": len(result.disagreements)}
-    if cfg["method"] == "charuco":
-        err = rotation_errors(result.trajectory, gt)
-        idx = [scene.names.index(n) for n in result.trajectory.names]
-        pos = np.linalg.norm(result.trajectory.positions - gt.positions[idx], axis=1) * 1000
-        board = make_board(scene.target)
-        plain = []
-        for i in range(len(scene.frames)):
-            o = plain_opencv_pose(read_image(scene, i), board, scene.camera.K, scene.camera.dist)
-            if o is not None:
-                R, _ = cv2.Rodrigues(o[0])
-                plain.append(float(np.degrees(Q.angle_between(Q.from_matrix(R.T), gt.quats[i]))))
-        nees = normalised_errors(result.trajectory, gt)
-        out.update(
-            median_rotation_deg=float(np.median(err)),
-            p90_rotation_deg=float(np.percentile(err, 90)),
-            median_position_mm=float(np.median(pos)),
-            plain_median_rotation_deg=float(np.median(plain)),
-            plain_n=len(plain),
-            nees_mean=float(nees.mean()),
-            median_rms_px=float(np.median(result.trajectory.extras["rms_reprojection_px"])),
-            max_colmap_rotation_deg=float(max(f.colmap_rotation_deg for f in result.frames if f.ok)),
-            median_colmap_cov_ratio=float(np.median([f.colmap_cov_ratio for f in result.frames if f.ok])),
-            failures=dict(result.failures),
-        )
-    else:
-        err = rotation_errors(result.trajectory, gt, align=True)
-        chain = rotation_errors(result.chained, gt, align=True)
-        out.update(
-            graph_median_deg=float(np.median(err)),
-            graph_max_deg=float(np.max(err)),
-            chained_median_deg=float(np.median(chain)),
-            chained_max_deg=float(np.max(chain)),
-            n_chained=len(result.chained),
-            n_pairs_used=int(sum(p["used"] for p in result.pairs)),
-            failures=dict(result.failures),
-        )
-    return out
+def _bound(measured: float, slack: float, unit: float) -> float:
+    m = measured * unit
+    return round(max(1.5 * m, m + slack), 4) / unit
 
 
-def bounds_for(measured: dict[str, Any]) -> dict[str, float]:
-    b: dict[str, float] = {}
-    for key, (kind, slack) in METRICS.items():
-        if key not in measured:
-            continue
-        m = measured[key]
-        b[key] = round(max(1.5 * m, m + slack), 4) if kind == "max" else max(0, m - slack)
-    return b
+def suite_doc(table: dict[str, dict[str, Any]], measured: dict[str, Any] | None, margins: dict[str, Any],
+              targets: dict[str, dict[str, Any]], estimator: Any = None) -> dict[str, Any]:
+    """The suite document of ``table`` with bounds from ``measured`` (a baseline's ``scenes``) and ``targets``;
+    without ``measured``, a suite to measure with (its margin metrics bounded by 1e6, so that they are computed)."""
+    scenes = []
+    for name, cfg in table.items():
+        entry: dict[str, Any] = {"name": name, **cfg}
+        if measured is None:
+            entry["max"] = {metric: 1e6 for metric in margins[cfg.get("estimator", "plain")]}
+        else:
+            values = measured[name]["values"]
+            mx: dict[str, float] = {}
+            for metric, (slack, unit) in margins[cfg.get("estimator", "plain")].items():
+                mx[metric] = _bound(values[metric], slack, unit)
+            mn: dict[str, float] = {}
+            t = targets.get(name, {})
+            for metric, v in t.get("max", {}).items():
+                mx[metric] = min(mx.get(metric, v), v)
+            for metric, v in t.get("min", {}).items():
+                mn[metric] = max(mn.get(metric, v), v)
+            n = round(values["estimated"] * cfg["frames"])
+            entry["max"] = mx
+            if mn:
+                entry["min"] = mn
+            entry["min_estimated"] = max(max(0, n - 1) / cfg["frames"], t.get("min_estimated", 0.0))
+        scenes.append(entry)
+    doc: dict[str, Any] = {"description": f"posekit's golden regression suite; written by {COMMAND}: {MARGIN}"}
+    if estimator is not None:
+        doc["estimator"] = estimator
+    doc["scenes"] = scenes
+    return doc
 
 
-def write_golden(workdir: Path) -> dict[str, Any]:
+def write_golden(cache: Any) -> dict[str, Any]:
+    """Measure both suites (no bounds), then write regression.json, suite.json and plain_opencv.json."""
     import cv2
     import pycolmap
 
     import posekit
 
-    doc: dict[str, Any] = {
-        "generated_by": COMMAND,
-        "versions": {"posekit": posekit.__version__, "opencv": cv2.__version__, "pycolmap": pycolmap.__version__},
-        "margin": "bound = max(1.5 x measured, measured + slack) for errors; n_estimated >= measured - 1",
-        "scenes": {},
-    }
-    for name, cfg in SCENES.items():
-        from posekit.synth import load_spec
+    def measure(path: Path, table: dict[str, Any], estimator: Any) -> dict[str, Any]:
+        bare = suite_from_dict(suite_doc(table, None, MARGINS, {}, estimator), source=path, base_dir=path.parent)
+        return run_suite(bare, cache=cache).to_baseline()
 
-        m = measure(name, workdir)
-        doc["scenes"][name] = {**cfg, "seed": load_spec(DATA / cfg["spec"]).seed, "measured": m,
-                               "bounds": bounds_for(m)}
-    GOLDEN.parent.mkdir(exist_ok=True)
-    GOLDEN.write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
+    ours = measure(SUITE, SCENES, None)
+    plain = measure(PLAIN, PLAIN_SCENES, PLAIN_ESTIMATOR)
+    doc = {"generated_by": COMMAND,
+           "versions": {"posekit": posekit.__version__, "opencv": cv2.__version__, "pycolmap": pycolmap.__version__},
+           "margin": MARGIN, **ours, "plain_opencv": plain}
+    GOLDEN.mkdir(exist_ok=True)
+    MEASURED.write_text(json.dumps(doc, indent=2) + "\n")
+    SUITE.write_text(json.dumps(suite_doc(SCENES, ours["scenes"], MARGINS, TARGETS), indent=2) + "\n")
+    PLAIN.write_text(json.dumps(suite_doc(PLAIN_SCENES, plain["scenes"], MARGINS, {}, PLAIN_ESTIMATOR), indent=2)
+                     + "\n")
     return doc
 
 
 # ---------------------------------------------------------------------------------------------- tests
 @pytest.fixture(scope="module")
-def golden() -> dict[str, Any]:
-    return json.loads(GOLDEN.read_text())
+def measured() -> dict[str, Any]:
+    return json.loads(MEASURED.read_text())
 
 
 @pytest.fixture(scope="module")
-def measured(tmp_path_factory):
-    cache: dict[str, dict[str, Any]] = {}
-    root = tmp_path_factory.mktemp("regression")
-
-    def get(name: str) -> dict[str, Any]:
-        if name not in cache:
-            cache[name] = measure(name, root)
-        return cache[name]
-
-    return get
+def golden_run(posekit_scene_cache):
+    return run_suite(load_suite(SUITE), cache=posekit_scene_cache)
 
 
-def _report(record_property, name: str, m: dict[str, Any]) -> str:
-    figures = {k: (round(v, 5) if isinstance(v, float) else v) for k, v in m.items() if k != "failures"}
+@pytest.fixture(scope="module")
+def plain_run(posekit_scene_cache):
+    return run_suite(load_suite(PLAIN), cache=posekit_scene_cache)
+
+
+def _report(record_property, result) -> str:
+    figures = {k: round(v, 6) for k, v in result.values.items()}
     for k, v in figures.items():
-        record_property(f"{name}.{k}", v)
-    text = f"{name}: " + ", ".join(f"{k}={v}" for k, v in figures.items())
+        record_property(f"{result.name}.{k}", v)
+    text = f"{result.name}: " + ", ".join(f"{k}={v}" for k, v in figures.items())
     print(text)
     return text
 
 
-def test_golden_file_matches_the_scene_table(golden):
-    assert golden["generated_by"] == COMMAND
-    assert set(golden["scenes"]) == set(SCENES)
-    for name, cfg in SCENES.items():
-        g = golden["scenes"][name]
-        assert {k: g[k] for k in cfg} == cfg, f"{name}: SCENES and the golden file disagree; rerun {COMMAND}"
+def test_suite_files_hold_the_bounds_of_the_measured_figures(measured):
+    assert measured["generated_by"] == COMMAND
+    assert set(measured["scenes"]) == set(SCENES) and set(measured["plain_opencv"]["scenes"]) == set(PLAIN_SCENES)
+    want = suite_doc(SCENES, measured["scenes"], MARGINS, TARGETS)
+    assert json.loads(SUITE.read_text()) == want, f"suite.json differs from the tables and regression.json; {COMMAND}"
+    want_plain = suite_doc(PLAIN_SCENES, measured["plain_opencv"]["scenes"], MARGINS, {}, PLAIN_ESTIMATOR)
+    assert json.loads(PLAIN.read_text()) == want_plain, f"plain_opencv.json differs; rerun {COMMAND}"
+    for name, cfg in SCENES.items():  # the measured figures are of the scenes as configured
+        stored = measured["scenes"][name]
+        assert (stored["spec"], stored["frames"], stored["align"]) == (cfg["spec"], cfg["frames"], cfg["align"])
+    # every bound is at least as tight as its fixed target
+    suite = load_suite(SUITE)
+    for name, t in TARGETS.items():
+        cfg = suite.scene(name)
+        assert all(cfg.max[k] <= v for k, v in t.get("max", {}).items()), name
+        assert all(cfg.min[k] >= v for k, v in t.get("min", {}).items()), name
+        assert cfg.min_estimated >= t.get("min_estimated", 0.0)
 
 
 @pytest.mark.parametrize("name", list(SCENES))
-def test_scene_within_golden_bounds(name, golden, measured, record_property):
-    m = measured(name)
-    text = _report(record_property, name, m)
-    bounds = golden["scenes"][name]["bounds"]
-    assert bounds, name
-    for key, bound in bounds.items():
-        kind = METRICS[key][0]
-        if kind == "max":
-            assert m[key] <= bound, f"{key} = {m[key]:.5g} > bound {bound} ({text})"
-        else:
-            assert m[key] >= bound, f"{key} = {m[key]} < bound {bound} ({text})"
+def test_scene_passes_its_golden_suite(name, golden_run, record_property):
+    result = golden_run.scene(name)
+    text = _report(record_property, result)
+    assert result.error is None, result.failures() + result.tail
+    assert len(result.checks) >= 3, "a scene without checks proves nothing"
+    assert result.status == "pass", "\n".join(result.failures()) + f"\n({text})"
 
 
-@pytest.mark.parametrize("name", ["charuco_default", "charuco_hard"])
-def test_charuco_at_least_as_good_as_plain_opencv(name, measured):
-    m = measured(name)
-    assert m["median_rotation_deg"] <= m["plain_median_rotation_deg"], (
-        f"{name}: ours {m['median_rotation_deg']:.4f} deg vs plain CharucoDetector+SQPnP+LM "
-        f"{m['plain_median_rotation_deg']:.4f} deg"
-    )
-    assert m["n_estimated"] >= m["plain_n"]
+def test_plain_opencv_within_its_golden_bounds(plain_run, record_property):
+    for result in plain_run.scenes:
+        _report(record_property, result)
+    assert plain_run.passed, "\n".join(plain_run.failures())
 
 
-def test_charuco_default_targets(measured):
-    m = measured("charuco_default")
-    assert m["n_estimated"] == m["n_frames"] == 16
-    assert m["median_rotation_deg"] < 0.05, m
-    assert 0.5 < m["nees_mean"] < 2.0, f"normalised error {m['nees_mean']:.2f}: covariance inconsistent"
-    assert m["n_disagreements"] == 0 and m["max_colmap_rotation_deg"] < 0.01
-    assert abs(m["median_colmap_cov_ratio"] - 1) < 0.05, "our rotation covariance and pycolmap's differ"
+@pytest.mark.parametrize("name", list(PLAIN_SCENES))
+def test_charuco_at_least_as_good_as_plain_opencv(name, golden_run, plain_run):
+    # plain OpenCV's run is the baseline; tolerance 0: ours may be no worse, on the median and the frame count
+    checks = compare_to_baseline(golden_run, plain_run.to_baseline(), tolerance=0,
+                                 metrics=["ape_rot_deg_median", "estimated"], scenes=[name])
+    assert [c.metric for c in checks] == ["ape_rot_deg_median", "estimated"]
+    assert all(c.passed for c in checks), [c.message() for c in checks if not c.passed]
 
 
-def test_charuco_hard_reports_lost_board(measured):
-    m = measured("charuco_hard")
-    assert m["failures"], "the hard scene takes the board out of the image"
-    reasons = list(m["failures"].values())
-    assert all(r.startswith(("board not found", "too few corners")) for r in reasons), reasons
-    assert any(r.startswith("board not found") for r in reasons), "some frames do not show the board at all"
-    assert m["n_estimated"] + len(m["failures"]) == m["n_frames"]
-    assert m["median_rotation_deg"] < 0.1
-    assert 0.5 < m["nees_mean"] < 3.0, m["nees_mean"]
+def test_rotation_graph_beats_chaining_relative_rotations(golden_run, posekit_scene_cache):
+    # the same scene, estimated by chaining consecutive relative rotations (kept by the features estimator), is the
+    # baseline the rotation graph must beat
+    chained = golden_run.scene("textured_room").estimate.raw.chained
+    one = {k: v for k, v in SCENES["textured_room"].items() if k != "estimator"}
+    suite = suite_from_dict({"scenes": [{"name": "textured_room", **one, "min_estimated": 0.0}]})
+    chain_run = run_suite(suite, PythonEstimator(lambda scene: chained, label="features, chained"),
+                          cache=posekit_scene_cache)
+    assert chain_run.scene("textured_room").error is None
+    checks = compare_to_baseline(golden_run, chain_run.to_baseline(), tolerance=0, metrics=["ape_rot_deg_median"],
+                                 scenes=["textured_room"])
+    assert len(checks) == 1 and checks[0].passed, checks[0].message()
 
 
-def test_textured_room_targets(measured):
-    m = measured("textured_room")
-    assert m["n_estimated"] == m["n_frames"]
-    assert m["graph_median_deg"] < 0.5, m
-    assert m["graph_median_deg"] < m["chained_median_deg"], (
-        f"rotation graph {m['graph_median_deg']:.3f} deg should beat chaining {m['chained_median_deg']:.3f} deg"
-    )
-
-
-if __name__ == "__main__":  # pragma: no cover - regenerates the golden file
+if __name__ == "__main__":  # pragma: no cover - regenerates the golden files
     import tempfile
+
+    from posekit.regress import SceneCache
 
     if "--write-golden" not in sys.argv:
         print(f"usage: {COMMAND}")
         sys.exit(2)
     with tempfile.TemporaryDirectory() as tmp:
-        doc = write_golden(Path(tmp))
-    print(json.dumps({k: v["measured"] for k, v in doc["scenes"].items()}, indent=2))
+        doc = write_golden(SceneCache(tmp))
+    print(json.dumps({k: v["values"] for k, v in doc["scenes"].items()}, indent=2))
