@@ -409,7 +409,11 @@ class CommandEstimator(Estimator):
                 sig = str(-proc.returncode)
             raise EstimatorFailed(f"killed by signal {sig}", tail)
         if proc.returncode != 0:
-            raise EstimatorFailed(f"exited with status {proc.returncode}", tail)
+            reason = f"exited with status {proc.returncode}"
+            if 128 < proc.returncode < 128 + 65:  # how a shell reports a child killed by a signal
+                with contextlib.suppress(ValueError):
+                    reason += f" (killed by signal {signal.Signals(proc.returncode - 128).name})"
+            raise EstimatorFailed(reason, tail)
         if not output.exists():
             raise EstimatorFailed(f"exited with status 0 but wrote nothing to {output}", tail)
         try:
@@ -461,8 +465,10 @@ class PythonEstimator(Estimator):
             raise EstimatorFailed(f"timed out after {timeout_s:g} s (interrupted)",
                                   _tail(buf_err.getvalue()) or _tail(buf_out.getvalue())) from None
         except Exception as exc:  # noqa: BLE001 - whatever the user's function raises is a failed scene
-            tb = traceback.format_exception(type(exc), exc, exc.__traceback__.tb_next if exc.__traceback__ else None)
-            lines = _tail(buf_err.getvalue(), 4) + _tail("".join(tb))
+            frames = exc.__traceback__
+            while frames is not None and frames.tb_frame.f_code.co_filename == __file__:  # posekit's own frames
+                frames = frames.tb_next
+            lines = _tail(buf_err.getvalue(), 4) + _tail("".join(traceback.format_exception(type(exc), exc, frames)))
             raise EstimatorFailed(f"raised {type(exc).__name__}: {exc}", lines[-TAIL_LINES:]) from None
         tail = _tail(buf_err.getvalue())
         if isinstance(value, Estimate):
@@ -861,13 +867,17 @@ class Check:
     def op(self) -> str:
         return "<=" if self.upper else ">="
 
+    def _baseline_note(self) -> str:
+        b = self.baseline if self.baseline is not None else float("nan")
+        tol = abs(self.limit / b - 1) if b else 0.0
+        return f"baseline {b:.6g} {'+' if self.upper else '-'}{100 * tol:.3g}%"
+
     @property
     def threshold(self) -> str:
         """The limit as the table shows it: ``<= 0.05``, or ``<= 0.011 (baseline 0.01 +10%)``."""
         text = f"{self.op} {self.limit:.6g}"
-        if self.kind == "baseline" and self.baseline is not None:
-            tol = abs(self.limit / self.baseline - 1) if self.baseline else 0.0
-            text += f" (baseline {self.baseline:.6g} {'+' if self.upper else '-'}{100 * tol:.3g}%)"
+        if self.kind == "baseline":
+            text += f" ({self._baseline_note()})"
         return text
 
     def message(self) -> str:
@@ -875,9 +885,8 @@ class Check:
         if self.value is None:
             return f"{self.scene}: {self.metric}: {self.note or 'no value'} (limit {self.op} {self.limit:.6g})"
         rel = ("<=" if self.value <= self.limit else ">") if self.upper else (">=" if self.value >= self.limit else "<")
-        what = {"max": "max", "min": "min", "estimated": "min_estimated", "baseline": "baseline"}[self.kind]
-        extra = f" {self.threshold.split(' ', 2)[2]}" if self.kind == "baseline" and self.baseline is not None else ""
-        return f"{self.scene}: {self.metric} = {self.value:.6g} {rel} {self.limit:.6g} ({what}{extra})"
+        what = {"max": "max", "min": "min", "estimated": "min_estimated"}.get(self.kind) or self._baseline_note()
+        return f"{self.scene}: {self.metric} = {self.value:.6g} {rel} {self.limit:.6g} ({what})"
 
     def to_dict(self) -> dict[str, Any]:
         return {"metric": self.metric, "kind": self.kind, "value": self.value, "op": self.op, "limit": self.limit,
