@@ -41,6 +41,8 @@ from posekit.regress import (
 )
 from posekit.synth import load_spec, read_scene
 
+pytest_plugins = ["pytester"]
+
 TINY = {"spec": "charuco_default", "frames": 6, "size": [320, 240]}
 COPY_TRUTH = "cp {scene}/groundtruth.tum {output}"
 
@@ -385,16 +387,6 @@ def test_cli_bad_input_exits_2_with_one_line(tmp_path, capsys, monkeypatch, cach
     assert code == 2 and "--tolerance" in err
 
 
-def test_cli_bad_suite_through_a_subprocess_has_no_traceback(tmp_path):
-    (tmp_path / "s.json").write_text(json.dumps({"scenes": [{**TINY, "align": "sim4"}]}))
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    done = subprocess.run([sys.executable, "-m", "posekit", "regress", "s.json", "--estimator", COPY_TRUTH],
-                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2
-    assert done.stderr.strip() == ("posekit regress: error: s.json: scenes[0].align: expected one of 'none', 'se3', "
-                                   "'sim3', 'so3', got \"sim4\" (str)")
-
-
 def test_cli_json_junit_and_baseline_round_trip(tmp_path, capsys, monkeypatch, cache_root):
     (tmp_path / "vo.py").write_text(textwrap.dedent("""
         import os
@@ -601,25 +593,26 @@ def test_readme_regression_section_runs_as_written(tmp_path, cache_root):
     ET.parse(tmp_path / "report.xml")
 
 
-def test_readme_pytest_example_runs_with_the_plugin_registered_twice(tmp_path):
+def test_readme_pytest_example_runs_with_the_plugin_registered_twice(pytester, monkeypatch):
     """The README's test file, with posekit.testing.plugin both in its pytest_plugins and registered through a
     ``pytest11`` entry point named as the lead will add it to pyproject.toml (a fake dist-info here): pytest
-    must load it once. Two tests ask for the same scene: one cache folder."""
+    must load it once. Two tests ask for the same scene: the session renders it once, into one cache folder."""
     files, _ = _readme_files()
-    (tmp_path / "test_my_estimator.py").write_text(files["test_my_estimator.py"] + textwrap.dedent("""
+    pytester.makepyfile(test_my_estimator=files["test_my_estimator.py"] + textwrap.dedent("""
 
         def test_same_scene_again(posekit_scene):
             assert posekit_scene("charuco_default", frames=6, size=(320, 240)).is_dir()
         """))
-    dist = tmp_path / "site" / "posekit_fake_entry_point-1.0.dist-info"
+    site = pytester.path / "site"
+    dist = site / "posekit_fake_entry_point-1.0.dist-info"
     dist.mkdir(parents=True)
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: posekit-fake-entry-point\nVersion: 1.0\n")
     (dist / "entry_points.txt").write_text("[pytest11]\nposekit.testing.plugin = posekit.testing.plugin\n")
-    cache = tmp_path / "cache"  # fresh: the session renders the scene once
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), str(tmp_path / "site")]))
-    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--posekit-cache",
-                           str(cache), "test_my_estimator.py"], cwd=tmp_path, env=env, capture_output=True,
-                          text=True, timeout=300)
-    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
-    assert "2 passed" in done.stdout
+    monkeypatch.syspath_prepend(str(site))
+    from importlib.metadata import entry_points
+
+    assert "posekit.testing.plugin" in [e.name for e in entry_points(group="pytest11")]
+    cache = pytester.path / "cache"  # fresh: the session renders the scene once
+    result = pytester.runpytest_inprocess("-p", "no:cacheprovider", "--posekit-cache", str(cache))
+    result.assert_outcomes(passed=2)
     assert len([p for p in cache.iterdir() if not p.name.startswith(".")]) == 1

@@ -39,9 +39,13 @@ def posekit_scene_cache(pytestconfig: pytest.Config) -> Any:
     """The :class:`posekit.regress.SceneCache` shared by the session."""
     from posekit.regress import SceneCache
 
-    root = pytestconfig.getoption("posekit_cache")
+    # a plugin loaded late (pytest_plugins in a test module) may have missed the option parsing: then defaults
+    root = pytestconfig.getoption("posekit_cache", default=None)
     if not root:
-        ini = pytestconfig.getini("posekit_cache")
+        try:
+            ini = pytestconfig.getini("posekit_cache")
+        except ValueError:
+            ini = ""
         root = str(pytestconfig.rootpath / ini) if ini else None
     return SceneCache(root)
 
