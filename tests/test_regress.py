@@ -429,6 +429,40 @@ def test_cli_json_junit_and_baseline_round_trip(tmp_path, capsys, monkeypatch, c
     assert float(props["ape_rot_deg_max"]) == pytest.approx(0.3)
 
 
+def test_output_format_work_dir_and_the_command_line_estimator_wins(tmp_path, capsys, monkeypatch, cache_root,
+                                                                  posekit_scene_cache):
+    from posekit.io import write_trajectory
+
+    gt = read_scene(posekit_scene_cache.scene("charuco_default", frames=6, size=(320, 240))).groundtruth
+    write_trajectory(tmp_path / "truth.csv", gt, format="euroc")
+    # the suite's own estimator would fail; the command line's replaces it
+    suite = write_suite(tmp_path, [{**TINY, "max": {"ape_rot_deg_max": 1e-6, "ape_trans_m_max": 1e-6},
+                                    "estimator": "sh -c 'exit 5' {scene} {output}"}])
+    monkeypatch.chdir(tmp_path)
+    copy = "sh -c 'cp truth.csv \"$1\"' {scene} {output}"
+    code, out, err = cli([str(suite), "--estimator", copy, "--output-format", "euroc", "--work-dir", "work"], capsys,
+                         cache_root)
+    assert code == 0, err
+    assert (tmp_path / "work" / "charuco_default" / "estimate.csv").is_file()
+    code, out, err = cli([str(suite)], capsys, cache_root)
+    assert code == 1 and "exited with status 5" in err
+
+
+def test_in_process_timeout_from_another_thread(posekit_scene_cache):
+    import threading
+
+    def slow(scene_dir):
+        time.sleep(3)
+        return read_scene(scene_dir).groundtruth
+
+    box = {}
+    suite = suite_from_dict({"scenes": [{**TINY, "timeout_s": 0.5}]})
+    worker = threading.Thread(target=lambda: box.setdefault("r", run_suite(suite, slow, cache=posekit_scene_cache)))
+    worker.start()
+    worker.join(20)
+    assert box["r"].scenes[0].error == "timed out after 0.5 s (interrupted)"
+
+
 def test_junit_reports_a_failed_estimator_as_an_error(tmp_path, capsys, monkeypatch, cache_root):
     suite = write_suite(tmp_path, [{**TINY, "name": "a"}, {**TINY, "name": "b"}])
     monkeypatch.chdir(tmp_path)
