@@ -18,6 +18,7 @@ import click
 _COMMANDS: dict[str, tuple[str, str, str]] = {
     "synth": ("posekit.cli.commands", "synth", "Render a synthetic scene folder from a scene spec."),
     "estimate": ("posekit.cli.commands", "estimate", "Estimate camera poses from a scene folder's images."),
+    "scene": ("posekit.cli.scene", "scene", "Write the scene.json of a folder of your own images."),
     "interpolate": ("posekit.cli.commands", "interpolate", "Resample a trajectory (SLERP, SQUAD or spline)."),
     "convert": ("posekit.cli.commands", "convert", "Convert a trajectory between file formats."),
     "eval": ("posekit.cli.commands", "eval_cmd", "APE / RPE of an estimated trajectory against a reference."),

@@ -98,6 +98,11 @@ def _charuco(scene: Any, wrap: Any, options: dict[str, Any]) -> EstimateResult:
     from .charuco import CharucoEstimator
 
     cam = scene.camera
+    if not scene.target:
+        raise PosekitError(
+            f"{scene.root / 'scene.json'}: target: missing; method 'charuco' needs a charuco target "
+            "(method 'features' needs none)"
+        )
     est = CharucoEstimator(scene.target, cam.K, cam.dist, cam.width, cam.height, **options)
     frames: list[FrameDiagnostics] = []
     failures: dict[str, str] = {}

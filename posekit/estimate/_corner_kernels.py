@@ -53,7 +53,8 @@ def _cdf_pdf(z: float) -> tuple[float, float]:
 @_jit
 def _model(u: float, v: float, m1: float, m2: float, m3: float, m4: float, s: float, g: np.ndarray) -> float:
     """P and its derivatives. The marker borders' lines are at u = m1, u = −m2, v = m3, v = −m4 (pixels).
-    g = [dP/du, dP/dv, dP/dσ, dP/dm1, dP/dm2, dP/dm3, dP/dm4, flat] (flat = 1 when all |z| > 3)."""
+    g = [dP/du, dP/dv, dP/dσ, dP/dm1, dP/dm2, dP/dm3, dP/dm4, flat] (flat = 1 beyond 3 σ and 2 px of
+    every line)."""
     a = u / s
     b = v / s
     Fa, fa = _cdf_pdf(a)
@@ -64,7 +65,8 @@ def _model(u: float, v: float, m1: float, m2: float, m3: float, m4: float, s: fl
     du = fa * Eb
     dv = Ea * fb
     ds = -(a * fa * Eb + b * Ea * fb)
-    flat = abs(a) > 3.0 and abs(b) > 3.0
+    zf = max(3.0, 2.0 / s)  # flat: 3 σ and 2 px from every line
+    flat = abs(a) > zf and abs(b) > zf
     g[3] = 0.0
     g[4] = 0.0
     g[5] = 0.0
@@ -80,7 +82,7 @@ def _model(u: float, v: float, m1: float, m2: float, m3: float, m4: float, s: fl
         ds += a1 * ga * Fb + b1 * Fa * gb
         g[3] = ga * Fb / s
         g[5] = Fa * gb / s
-        flat = flat and (a1 < -3.0 or b1 < -3.0 or (a1 > 3.0 and b1 > 3.0))
+        flat = flat and (a1 < -zf or b1 < -zf or (a1 > zf and b1 > zf))
     a2 = (-u - m2) / s
     b2 = (-v - m4) / s
     if a2 > -_SAT and b2 > -_SAT:
@@ -92,7 +94,7 @@ def _model(u: float, v: float, m1: float, m2: float, m3: float, m4: float, s: fl
         ds += a2 * ga * Fb + b2 * Fa * gb
         g[4] = ga * Fb / s
         g[6] = Fa * gb / s
-        flat = flat and (a2 < -3.0 or b2 < -3.0 or (a2 > 3.0 and b2 > 3.0))
+        flat = flat and (a2 < -zf or b2 < -zf or (a2 > zf and b2 > zf))
     g[0] = du / s
     g[1] = dv / s
     g[2] = ds / s
@@ -130,9 +132,9 @@ def _solve(A: np.ndarray, b: np.ndarray, n: int, x: np.ndarray) -> bool:
 
 
 @_jit
-def _accumulate(img, c0, c1, R, mask, x0, y0, jq, p1, p2, th, prior, A, b, flat):
+def _accumulate(img, c0, c1, R, mask, x0, y0, jq, p1, p2, th, prior, A, b, res, isflat):
     """Cost Σ r² + prior at the parameters ``th`` (NP,), with JᵀJ (A) and Jᵀr (b) (the prior included);
-    flat = [Σ r², count] over the flat pixels. Local coordinates are linear in δ:
+    res, isflat: each pixel's residual and whether the model is flat there. Local coordinates are linear in δ:
     (x, y)(q − δ) = (x₀, y₀)(q) − jq δ. The prior pulls each marker line to its nominal place (1 gap):
     ``prior · ((m − 1) p)²`` in grey levels² (p: pixels per gap across that line)."""
     g = np.zeros(8)
@@ -141,8 +143,6 @@ def _accumulate(img, c0, c1, R, mask, x0, y0, jq, p1, p2, th, prior, A, b, flat)
         b[i] = 0.0
         for j in range(NP):
             A[i, j] = 0.0
-    flat[0] = 0.0
-    flat[1] = 0.0
     J = np.zeros(NP)
     P = 2 * R + 1
     dx, dy, B, C, s = th[0], th[1], th[2], th[3], th[4]
@@ -161,9 +161,8 @@ def _accumulate(img, c0, c1, R, mask, x0, y0, jq, p1, p2, th, prior, A, b, flat)
         Pm = _model(x * p1, y * p2, m1, m2, m3, m4, s, g)
         r = float(img[c1 - R + iy, c0 - R + ix]) - (B + C * Pm)
         cost += r * r
-        if g[7] > 0:
-            flat[0] += r * r
-            flat[1] += 1.0
+        res[idx] = r
+        isflat[idx] = g[7] > 0
         J[0] = -C * (g[0] * j00 + g[1] * j10)
         J[1] = -C * (g[0] * j01 + g[1] * j11)
         J[2] = 1.0
@@ -204,7 +203,8 @@ def fit_corners(img, cen, centre, coef, jq, pscale, limits, R, sigma0, sigma_lo,
             R: window half-width (pixels). sigma0: initial blur; sigma_lo, sigma_hi: its bounds. prior: weight of
             the marker lines' prior (grey levels² per pixel² of displacement). iters: at most
             this many Gauss-Newton steps; tol: stop when a step moves the corner less than this (px).
-        out: ``(n, 10)`` written: ``δx, δy, σ, B, C, Σ r², pixels used, steps, Σ r² flat, flat pixels``
+        out: ``(n, 10)`` written: ``δx, δy, σ, B, C, Σ r², pixels used, steps, Σ ½ Δr², pairs`` (the last two:
+            differences of residuals between neighbouring flat pixels, for the noise)
             (``steps = −1``: no fit). cov: ``(n, 3)`` written: the ``δ`` block of ``(JᵀJ)⁻¹`` (xx, xy, yy), to be
             scaled by the noise variance.
     """
@@ -217,7 +217,8 @@ def fit_corners(img, cen, centre, coef, jq, pscale, limits, R, sigma0, sigma_lo,
     step = np.zeros(NP)
     th = np.zeros(NP)
     prev = np.zeros(NP)
-    flat = np.zeros(2)
+    res = np.zeros(P * P)
+    isflat = np.zeros(P * P, np.bool_)
     mask = np.zeros(P * P, np.bool_)
     x0 = np.zeros(P * P)
     y0 = np.zeros(P * P)
@@ -245,6 +246,7 @@ def fit_corners(img, cen, centre, coef, jq, pscale, limits, R, sigma0, sigma_lo,
                 if use and x * y > 0 and abs(x) > limits[k, 2] and abs(y) > limits[k, 3]:
                     use = False
                 mask[iy * P + ix] = use
+                isflat[iy * P + ix] = False
                 x0[iy * P + ix] = x
                 y0[iy * P + ix] = y
                 if use:
@@ -257,7 +259,7 @@ def fit_corners(img, cen, centre, coef, jq, pscale, limits, R, sigma0, sigma_lo,
         th[:] = 0.0
         th[2], th[3], th[4] = lo_v, hi_v - lo_v, sigma0  # the first (undamped) step solves for B, C (linear)
         th[5:] = 1.0
-        cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, flat)
+        cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, res, isflat)
         lam = 0.0
         steps = 0
         ok = True
@@ -276,12 +278,12 @@ def fit_corners(img, cen, centre, coef, jq, pscale, limits, R, sigma0, sigma_lo,
             for i in range(NP):
                 th[i] += step[i] / lim
             th[4] = min(max(th[4], sigma_lo), sigma_hi)
-            ncost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, flat)
+            ncost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, res, isflat)
             steps += 1
             if ncost > cost * (1.0 + 1e-9):  # worse: back, damp, try again
                 th[:] = prev
                 lam = max(lam * 100.0, 1e-3)
-                cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, flat)
+                cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, res, isflat)
                 if lam >= 1e2:
                     break
                 continue
@@ -308,4 +310,17 @@ def fit_corners(img, cen, centre, coef, jq, pscale, limits, R, sigma0, sigma_lo,
             continue
         out[k, 0], out[k, 1], out[k, 2], out[k, 3], out[k, 4] = th[0], th[1], th[4], th[2], th[3]
         out[k, 5], out[k, 6], out[k, 7] = cost, m, steps
-        out[k, 8], out[k, 9] = flat[0], flat[1]
+        # noise: differences of neighbouring flat pixels' residuals (blind to a misfit of the levels B, C)
+        sd = 0.0
+        nd = 0.0
+        for idx in range(P * P):
+            if not (mask[idx] and isflat[idx]):
+                continue
+            ix = idx % P
+            if ix + 1 < P and mask[idx + 1] and isflat[idx + 1]:
+                sd += 0.5 * (res[idx] - res[idx + 1]) ** 2
+                nd += 1.0
+            if idx + P < P * P and mask[idx + P] and isflat[idx + P]:
+                sd += 0.5 * (res[idx] - res[idx + P]) ** 2
+                nd += 1.0
+        out[k, 8], out[k, 9] = sd, nd

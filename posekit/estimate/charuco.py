@@ -209,6 +209,7 @@ class CharucoEstimator:
         import cv2
 
         opt = self.options
+        rvec, tvec = rvec.copy(), tvec.copy()  # solvePnPRefineLM writes into its arguments
         keep = np.ones(len(obj), bool)
         for _ in range(3):
             rvec, tvec = cv2.solvePnPRefineLM(obj[keep], pts[keep], self.K, self.dist, rvec, tvec)
