@@ -399,7 +399,7 @@ def _edit_json(scene: Path, edit) -> Path:
          r"scene\.json: target\.dictionary: unknown ArUco dictionary 'DICT_5X5_1000000'"),
         (lambda d: d["target"].pop("square_length"), r"target\.square_length: missing required field"),
         (lambda d: d["target"].update(squares_x="8"), r"target\.squares_x: expected an integer"),
-        (lambda d: d.pop("target"), r"scene\.json: target: missing required field"),
+        (lambda d: d.update(target=[1]), r"scene\.json: target: expected a JSON object"),
     ],
 )
 def test_read_scene_errors_name_file_and_field(tiny_scene, tmp_path, edit, match):

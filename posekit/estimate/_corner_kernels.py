@@ -196,7 +196,8 @@ def fit_corners(img, cen, centre, coef, jq, pscale, limits, R, sigma0, sigma_lo,
     Args:
         img: ``(H, W)`` uint8 image. cen: ``(n, 2)`` int64 window centres (pixels). centre: ``(n, 2)`` the
             corners' projections; coef: ``(n, 12)`` the pixel → local board map about them, quadratic in
-            ``(du, dv) = q − centre``: ``x = c₀ + c₁ du + c₂ dv + c₃ du² + c₄ du dv + c₅ dv²`` (``y``: ``c₆…c₁₁``). jq: ``(n, 4)`` ``∂(x, y)/∂q`` at the corner (row-major 2x2).
+            ``(du, dv) = q − centre``: ``x = c₀ + c₁ du + c₂ dv + c₃ du² + c₄ du dv + c₅ dv²`` (``y``: ``c₆…c₁₁``).
+            jq: ``(n, 4)`` ``∂(x, y)/∂q`` at the corner (row-major 2x2).
             pscale: ``(n, 2)`` ``p₁, p₂`` (pixels per gap across each line). limits: ``(n, 4)``
             ``[x_max, y_max, x_data, y_data]``: pixels are used where ``|x| < x_max``, ``|y| < y_max`` and, in the
             white quadrants, not both ``|x| > x_data`` and ``|y| > y_data`` (clear of the markers' data bits).

@@ -3,16 +3,19 @@
 Each corner is fitted over a small window (Duda & Frese, "Accurate detection and localization of checkerboard
 corners for calibration", BMVC 2018, extended to the black marker borders around a ChArUco corner): the ideal board
 pattern near the corner, mapped into the image by a local quadratic fit of the current pose's projection (lens
-distortion and perspective included), blurred by an isotropic Gaussian of ``σ`` pixels, with a local black level ``B`` and
-contrast ``C``. The unknowns per corner are its image position and ``σ, B, C``; nothing about blur or noise comes
-from the user. The model and its Gauss-Newton fit are in :mod:`posekit.estimate._corner_kernels`.
+distortion and perspective included), blurred by an isotropic Gaussian of ``σ`` pixels, with a local black level
+``B`` and contrast ``C``; the four marker-border lines next to the corner are free (a board image puts its markers
+on whole pixels, up to half a pixel of the image from their nominal place). The unknowns per corner are its
+image position, ``σ, B, C`` and those lines; nothing about blur or noise comes from the user. The model and its
+Gauss-Newton fit are in :mod:`posekit.estimate._corner_kernels`.
 
 Pixels used: a ``(2R + 1)²`` window around the projected corner, inside the square-to-marker pattern the model
 describes and kept ``margin`` pixels (``2.5 σ₀ + 1``) clear of the markers' data bits.
 
-From the fits: the image's blur (median ``σ``), its noise (grey levels, ``sqrt`` of the median residual variance
-per degree of freedom) and per corner a ``χ²`` (its residual variance over the image's noise variance) and the
-predicted standard deviation of its position.
+From the fits: the image's blur (median ``σ``), its noise (grey levels: from the differences of the residuals of
+neighbouring pixels where the model is flat, blind to a misfit of the levels) and per corner a ``χ²`` (its
+residual variance over the image's noise variance) and the predicted standard deviation of its position. A corner
+whose residual variance exceeds ``max_chi2`` times the median corner's is not used (occlusion, glare).
 """
 
 from __future__ import annotations

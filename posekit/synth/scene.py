@@ -79,7 +79,8 @@ class Camera:
 
 @dataclass
 class Scene:
-    """A parsed scene folder: ``root``, ``camera``, ``target`` (dict; ``{}`` when scene.json has none), ``frames`` (list of :class:`Frame`) and
+    """A parsed scene folder: ``root``, ``camera``, ``target`` (dict; ``{}`` when scene.json has none), ``frames``
+    (list of :class:`Frame`) and
     ``groundtruth`` (``world_from_cam`` :class:`~posekit.trajectory.Trajectory` with image names, or ``None``)."""
 
     root: Path
@@ -311,7 +312,7 @@ def read_camera_file(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarr
     try:
         fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
         ok = fs.isOpened()
-    except cv2.error as exc:
+    except (cv2.error, SystemError) as exc:  # a parse error surfaces as either
         raise PosekitError(f"{p}: not an OpenCV FileStorage file ({str(exc).strip().splitlines()[-1]})") from None
     if not ok:
         raise PosekitError(f"{p}: not an OpenCV FileStorage file (YAML, XML or JSON)")
