@@ -1,7 +1,8 @@
 """Benchmark of posekit.estimate on the default synthetic scenes, one core (``cv2.setNumThreads(1)``).
 
 ChArUco (800x600, ``synthetic_data/charuco_default.json``): ms per frame by stage (PNG decode, detect, solve,
-refine = sub-pixel corners + LM + outlier test + covariance) and frames per second, against the plain OpenCV
+refine = the blurred-corner model fit + LM on the model's and on the detector's corners + outlier test +
+covariance) and frames per second, against the plain OpenCV
 pipeline (default CharucoDetector + SQPnP + solvePnPRefineLM) and pycolmap's ``estimate_and_refine_absolute_pose``
 on the same corners. Features (640x480, ``synthetic_data/textured_room.json``): detect, match, solve (E / H and
 hypotheses), refine (loop-consistency selection + rotation_graph), and pycolmap's ``estimate_relative_pose`` on
@@ -49,7 +50,8 @@ def bench_charuco(folder: Path, repeats: int) -> dict[str, float]:
     n = len(images)
 
     def once() -> dict[str, float]:
-        t = {"decode": 0.0, "detect": 0.0, "solve": 0.0, "refine": 0.0, "plain": 0.0, "colmap": 0.0, "fast": 0.0}
+        t = {"decode": 0.0, "detect": 0.0, "solve": 0.0, "refine": 0.0, "corners": 0.0, "plain": 0.0, "colmap": 0.0,
+             "fast": 0.0}
         corr = []
         for blob in blobs:
             t0 = time.perf_counter()
@@ -60,6 +62,7 @@ def bench_charuco(folder: Path, repeats: int) -> dict[str, float]:
             t["detect"] += diag.times.get("detect", 0.0)
             t["solve"] += diag.times.get("solve", 0.0)
             t["refine"] += diag.times.get("refine", 0.0) + diag.times.get("covariance", 0.0)
+            t["corners"] += diag.times.get("corners", 0.0)
             if diag.ok:
                 corr.append((diag.image_points, est.object_points[diag.ids]))
         for img in images:
@@ -102,7 +105,8 @@ def table(ch: dict[str, float], ft: dict[str, float], n_ch: int, n_ft: int) -> s
         f"| ChArUco 800x600 ({n_ch} frames) | decode PNG | {ch['decode']:.2f} | cv2.imdecode |",
         f"| | detect | {ch['detect']:.2f} | CharucoDetector (OpenCV's parameters) |",
         f"| | solve | {ch['solve']:.3f} | SQPnP |",
-        f"| | refine | {ch['refine']:.3f} | sub-pixel corners + LM + outliers + covariance |",
+        f"| | refine | {ch['refine']:.3f} | corner model + LM (model and plain corners) + outliers + covariance |",
+        f"| | of which corner model | {ch['corners']:.3f} | blurred-corner fit per corner (numba) |",
         f"| | **total (images in memory)** | **{ours:.2f}** | **{1000 / ours:.0f} fps** |",
         f"| | total with PNG decode | {ours + ch['decode']:.2f} | {1000 / (ours + ch['decode']):.0f} fps |",
         f"| | total, detector='fast' | {ch['fast']:.2f} | {1000 / ch['fast']:.0f} fps (in memory) |",

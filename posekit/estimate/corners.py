@@ -115,7 +115,8 @@ class CornerModel:
             noise2 = float(np.median(var[good])) if good.any() else float("nan")
         # a corner whose fit explains its pixels much worse than the others' (occlusion, glare, a wrong corner)
         ref = float(np.median(var[good])) if good.any() else float("nan")
-        chi2 = np.where(good, var / noise2, np.inf)
+        with np.errstate(divide="ignore", invalid="ignore"):  # noise2 = 0 on a noise-free image
+            chi2 = np.where(good, var / noise2, np.inf)
         ok = good & (var <= self.max_chi2 * ref)
         points = np.asarray(start, np.float64).copy()
         points[ok] = centre[ok] + out[ok, :2]
