@@ -136,3 +136,8 @@ def test_cli_scene(user_images, tmp_path, capsys):
     small = _write_camera(tmp_path / "small.yaml", size=(640, 480))
     code, _, err = run_main(["scene", str(src), "-o", str(tmp_path / "s4"), "--camera", str(small)], capsys)
     assert code == 2 and "the intrinsics are for 640x480 images" in err and not (tmp_path / "s4").exists()
+
+
+def test_cli_scene_help_has_an_example(capsys):
+    code, out, _ = run_main(["scene", "--help"], capsys)
+    assert code == 0 and "Example" in out and "posekit scene my_images -o my_scene" in out
