@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip install --quiet --disable-pip-version-check -c constraints.txt
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test bench lint fuzz clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,10 @@ lint: $(VENV)/.installed-test
 
 test: lint
 	$(PY) -m pytest -q
+
+# the fuzz suite (tests/test_fuzz*.py) at 100 times the examples that `make test` runs
+fuzz: $(VENV)/.installed-test
+	POSEKIT_FUZZ=1 $(PY) -m pytest -q tests/test_fuzz.py tests/test_fuzz_smooth.py
 
 bench: $(VENV)/.installed-test
 	$(PY) scripts/run_benchmarks.py

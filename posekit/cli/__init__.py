@@ -25,7 +25,7 @@ _COMMANDS: dict[str, tuple[str, str, str]] = {
     "plot": ("posekit.cli.commands", "plot", "Plot one or more trajectories to a PNG."),
     "smooth": ("posekit.cli.smoothing", "smooth", "Smooth a jittery trajectory into a camera path."),
     "average": ("posekit.cli.smoothing", "average", "Average several estimates of one trajectory frame by frame."),
-    "info": ("posekit.cli.info", "info", "What trajectory files hold: format, frames, rate, stamps, topics."),
+    "info": ("posekit.cli.info", "info", "What trajectory files hold: frames, rate, stamps, bag topics."),
     "demo": ("posekit.cli.smoothing", "demo", "Run the whole pipeline on the default synthetic scene."),
     "regress": ("posekit.cli.regress", "regress", "Check a pose estimator on a suite of synthetic scenes."),
 }
