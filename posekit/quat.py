@@ -163,8 +163,9 @@ def exp(q: Any) -> np.ndarray:
     """Quaternion exponential ``e^w (cos|v|, sin|v| · v/|v|)`` of ``q = (w, v)``, shape ``(..., 4)``.
 
     For a pure quaternion ``(0, θ/2 · axis)`` this is the unit quaternion of the rotation by θ about axis.
-    Series branch for ``|v| < 1e-3``. ``|v|`` is rescaled before squaring, so any finite ``v`` works; a result
-    beyond the float range (``|exp(q)| = e^w``, so ``w > 709.78`` in float64, ``w > 88.72`` in float32) raises.
+    Series branch for ``|v| < 1e-3``. ``|v|`` is rescaled before squaring, so any ``v`` of finite length works; a
+    result beyond the float range (``|exp(q)| = e^w``, so ``w > 709.78`` in float64, ``w > 88.72`` in float32)
+    raises, and so does a ``v`` whose length itself is beyond the float range (its angle is not representable).
     """
     arr = as_quat(q, "q")
     dtype = float_dtype(arr)
@@ -175,9 +176,16 @@ def exp(q: Any) -> np.ndarray:
     check_result(nbad, [(arr, "q", 1, False)], batch)
     if nbad:
         w = np.broadcast_to(arr[..., 0], batch).ravel()
-        check_output(out, 1, batch, lambda i: (
-            f"q: exp(q) overflows {dtype}{where(batch, i)}: its norm is e^w with w = {float(w[i])!r}"
-        ))
+        v = np.broadcast_to(arr[..., 1:], batch + (3,)).reshape(-1, 3)
+
+        def message(i: int) -> str:
+            m = float(np.abs(v[i]).max())
+            if m > 0 and not np.isfinite(m * np.sqrt(np.sum((v[i].astype(np.float64) / m) ** 2))):
+                return (f"q: exp(q): the vector part's length overflows {dtype}{where(batch, i)} "
+                        "(its angle is not representable)")
+            return f"q: exp(q) overflows {dtype}{where(batch, i)}: its norm is e^w with w = {float(w[i])!r}"
+
+        check_output(out, 1, batch, message)
     return out
 
 

@@ -366,3 +366,10 @@ def test_18_11_power_keeps_float32_for_a_scalar_exponent(t):
     assert got.dtype == np.float32
     np.testing.assert_allclose(got, Q.power(q.astype(np.float64), t), rtol=0, atol=3e-6)
     assert Q.power(q, np.full(5, t, dtype=np.float64)).dtype == np.float64  # a float64 array of t decides
+
+
+def test_exp_of_a_vector_part_at_the_float_limit_names_its_length():
+    from posekit import quat as _Q
+
+    with pytest.raises(PosekitError, match=r"exp\(q\): the vector part's length overflows float64"):
+        _Q.exp([0.0, 0.0, 1.7e308, 1.7e308])

@@ -141,8 +141,10 @@ def test_fuzz_log_exp(q):
 @fuzz_settings(60)
 @given(st.lists(finite, min_size=4, max_size=4).map(np.array))
 def test_fuzz_exp_any_finite(q):
-    # |exp(q)| = e^w: representable below w = 709.78 (beyond, PosekitError)
+    # |exp(q)| = e^w: representable below w = 709.78 (beyond, PosekitError); so must the angle |v| be
     ok = True if q[0] < 709 else (False if q[0] > 710 else None)
+    if hypot(q[1:]) > 1.79e308:  # |v| within rounding of the float range: raising is as right as an answer
+        ok = None if math.isfinite(hypot(q[1:])) else False
     out = outcome(lambda: Q.exp(q), ok)
     if out is not None:
         assert all_finite(out)
@@ -161,7 +163,9 @@ def test_fuzz_power(q, s, t):
     if out is None:
         return
     assert all_finite(out)
-    if in_range(qs) and abs(t * math.log(hypot(qs))) < 300:
+    # the axis survives the scaling unless a vector component underflowed to zero (then -1's axis is arbitrary)
+    axis_kept = bool(((qs[1:] != 0) == (q[1:] != 0)).all())
+    if in_range(qs) and abs(t * math.log(hypot(qs))) < 300 and axis_kept:
         half = Q.power(qs, t / 2)
         np.testing.assert_allclose(Q.multiply(half, half) / hypot(out), out / hypot(out), atol=1e-11)
         un = Q.power(unit(q), t)  # a unit quaternion's power: the angle times t, about the same axis

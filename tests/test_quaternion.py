@@ -168,8 +168,6 @@ def test_repr():
     assert repr(Quaternion(1e-17, 1, np.sqrt(2), 1)) == "i + 1.4142136j + k"
     assert repr(Quaternion(1e-17, 0, 0, 0)) == "1e-17"
     assert repr(Quaternion(1e8, 3, 0, 0)) == "1e+08" and repr(Quaternion(1e8, 30, 0, 0)) == "1e+08 + 30i"
-    huge = Quaternion(1e200, 0, 0, 0) * Quaternion(1e200, 0, 0, 0)  # overflows to infinity (IEEE)
-    assert repr(huge) == "inf"
     assert str(Quaternion(1, 0, 0, 0)) == "1"
     text = repr(Quaternion.identity(2))
     assert text.startswith("Quaternion([[1") and text.endswith("]])") and text.count("[") == 3
@@ -471,11 +469,9 @@ def test_operator_validation():
                lambda z: z.rotate([1.0, 0, 0]), lambda z: z**0.5, lambda z: 1 / z):
         with pytest.raises(PosekitError, match=r"norm 0 at index 1"):
             op(zero)
-    # overflow follows IEEE; the next kernel reports the infinity
-    big = Quaternion(1e200, 0, 0, 0) * Quaternion(1e200, 0, 0, 0)
-    assert np.isinf(big.w)
-    with pytest.raises(PosekitError, match=r"contains NaN or infinity"):
-        big * big
+    # a product beyond float64 is an error, never a silent infinity (issue 18: finite input, finite output)
+    with pytest.raises(PosekitError, match=r"the product overflows float64"):
+        Quaternion(1e200, 0, 0, 0) * Quaternion(1e200, 0, 0, 0)
 
 
 # ---------------------------------------------------------------------------------------------- every entry point
