@@ -80,23 +80,29 @@ squared robust noise scale: an approximate posterior covariance of each smoothed
 
 from __future__ import annotations
 
+import math
+import warnings
 from typing import Any
 
 import numpy as np
 
+from .. import quat as Q
 from .._checks import as_float_array, as_weights
 from ..choices import SmoothLoss, SmoothMethod, names, smooth_loss
 from ..errors import PosekitError
 from ..trajectory import Trajectory, as_trajectory
-from .result import Roughness, SmoothResult, roughness
+from .result import MethodOutput, Roughness, SmoothResult, SmoothWarning, roughness
+from .robust import difference_noise
 from .spline import smooth_spline
 from .squad import SQUAD, check_keys
 from .window import WINDOW, smooth_local
 
-__all__ = ["smooth", "smooth_trajectory", "SmoothResult", "Roughness", "roughness", "METHODS", "LOSSES"]
+__all__ = ["smooth", "smooth_trajectory", "SmoothResult", "SmoothWarning", "Roughness", "roughness", "METHODS",
+           "LOSSES"]
 
 METHODS = names(SmoothMethod)
 LOSSES = names(SmoothLoss)
+NOISE_FACTOR = 4.0  # a result whose noise is off the data's own level by more than this warns (SmoothWarning)
 MAX_OUTPUT_FRAMES = 10_000_000  # smooth(fps=) refuses to resample to more frames than this
 
 
@@ -214,6 +220,7 @@ def smooth(
     else:
         local = WINDOW if method_c is SmoothMethod.WINDOW else SQUAD
         res = smooth_local(trajectory, local, taus, base_w, loss_c.value, out_times)
+    ratio, notes = _noise_check(trajectory, base_w, res)
     return SmoothResult(
         trajectory=res.trajectory,
         strength=float(res.strength),
@@ -228,7 +235,35 @@ def smooth(
         covariance_scale=res.noise.covariance_scale,
         iterations=int(res.iterations),
         converged=bool(res.converged),
+        noise_ratio=ratio,
+        warnings=notes,
     )
+
+
+def _noise_check(traj: Trajectory, base_w: np.ndarray, res: MethodOutput
+                 ) -> tuple[tuple[float, float] | None, tuple[str, ...]]:
+    """The noise about the path over the data's own (frame-to-frame) noise level, and a warning where they differ
+    by more than NOISE_FACTOR (one channel or both)."""
+    if len(traj) < 3 or not np.isfinite(res.noise.rotation):
+        return None, ()
+    q = np.ascontiguousarray(Q.unwrap(traj.quats.astype(np.float64)))
+    d_r, d_p = difference_noise(q, traj.positions.astype(np.float64), base_w > 0)
+    ratio = (res.noise.rotation / d_r if d_r > 0 else math.nan, res.noise.position / d_p if d_p > 0 else math.nan)
+    notes = []
+    for name, r, unit in (("rotation", ratio[0], "deg"), ("position", ratio[1], "")):
+        if math.isfinite(r) and not (1.0 / NOISE_FACTOR <= r <= NOISE_FACTOR):
+            noise = res.noise.rotation if name == "rotation" else res.noise.position
+            data = d_r if name == "rotation" else d_p
+            if name == "rotation":
+                noise, data = math.degrees(noise), math.degrees(data)
+            what = "removed motion as noise" if r > 1 else "kept noise as motion"
+            notes.append(
+                f"smooth: the {name} noise about the smoothed path ({noise:.3g}{unit}) is {r:.3g} times the data's own "
+                f"noise level from frame-to-frame differences ({data:.3g}{unit}); the smoother probably {what}"
+            )
+    for note in notes:
+        warnings.warn(note, SmoothWarning, stacklevel=3)
+    return ratio, tuple(notes)
 
 
 def smooth_trajectory(

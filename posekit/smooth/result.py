@@ -12,7 +12,7 @@ import numpy as np
 from ..trajectory import Trajectory, TrajectoryView, as_trajectory
 from . import _kernels as K
 
-__all__ = ["Roughness", "SmoothResult", "roughness", "MethodOutput", "Noise"]
+__all__ = ["Roughness", "SmoothResult", "SmoothWarning", "roughness", "MethodOutput", "Noise"]
 
 
 class Roughness(NamedTuple):
@@ -49,6 +49,12 @@ class SmoothResult(TrajectoryView):
             out counts as residual); ``None`` without a covariance.
         iterations: IRLS iterations run (all passes).
         converged: whether the last IRLS pass met its tolerance.
+        noise_ratio: ``(rotation, position)``: the noise about the smoothed path (``noise_rotation``,
+            ``noise_position``) over the data's own noise level from frame-to-frame differences
+            (:func:`posekit.smooth.robust.difference_noise`); near 1 when the smoother kept the motion and removed
+            the noise. ``None`` for fewer than 3 frames.
+        warnings: messages about the result; a ``noise_ratio`` outside ``[1/4, 4]`` (the smoother removed motion
+            as noise, or kept noise as motion) is one, also issued as a :class:`SmoothWarning`.
     """
 
     trajectory: Trajectory
@@ -64,6 +70,8 @@ class SmoothResult(TrajectoryView):
     covariance_scale: tuple[float, float] | None = None
     iterations: int = 0
     converged: bool = True
+    noise_ratio: tuple[float, float] | None = None
+    warnings: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready summary (no per-frame arrays except the outlier indices); an infinite strength (a constant
@@ -84,7 +92,18 @@ class SmoothResult(TrajectoryView):
             {"rotation": self.covariance_scale[0], "position": self.covariance_scale[1]},
             "iterations": self.iterations,
             "converged": self.converged,
+            "noise_ratio": None if self.noise_ratio is None else
+            {"rotation": _finite_or_none(self.noise_ratio[0]), "position": _finite_or_none(self.noise_ratio[1])},
+            "warnings": list(self.warnings),
         }
+
+
+class SmoothWarning(UserWarning):
+    """A smoothing result that disagrees with the data (see :attr:`SmoothResult.warnings`)."""
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
 
 
 class Noise(NamedTuple):

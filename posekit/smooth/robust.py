@@ -20,7 +20,7 @@ from .result import Noise
 
 __all__ = [
     "information", "scalar_information", "mahalanobis", "scale", "contrast", "robust_weights", "joint_z",
-    "noise", "weighted_median", "robust_point_mean", "avg_weights", "OUTLIER_Z",
+    "noise", "difference_noise", "weighted_median", "robust_point_mean", "avg_weights", "OUTLIER_Z",
 ]
 
 CHI3_MEDIAN = 1.5382  # median of a chi distribution with 3 degrees of freedom
@@ -165,6 +165,27 @@ def noise(sig_r: float, sig_p: float, wr: np.ndarray, wp: np.ndarray, valid: np.
     info = (float(np.mean(wr[valid])), float(np.mean(wp[valid])))
     return Noise(sig_r / math.sqrt(info[0]), sig_p / math.sqrt(info[1]),
                  None if unit is None else (float(sig_r * math.sqrt(unit[0])), float(sig_p * math.sqrt(unit[1]))))
+
+
+def difference_noise(q: np.ndarray, p: np.ndarray, valid: np.ndarray) -> tuple[float, float]:
+    """The data's own per-axis noise level (rotation radians, position units) from frame-to-frame differences of the
+    ``valid`` frames of ``q`` ``(N, 4)`` (unit, float64) and ``p`` ``(N, 3)``, whatever the smoother did.
+
+    White noise of ``σ`` per axis gives second differences ``n_{k+1} − 2 n_k + n_{k−1}`` of ``6 σ²`` per axis,
+    so ``σ ≈ median |Δ² x| / (√6 · 1.538)`` (the median of a χ with 3 degrees of freedom; the median ignores the
+    odd outlier frame). Smooth motion adds its second difference (acceleration × spacing²), small at video rates.
+    ``nan`` for fewer than 3 valid frames.
+    """
+    vi = np.flatnonzero(valid)
+    if len(vi) < 3:
+        return math.nan, math.nan
+    qv = np.ascontiguousarray(q[vi])
+    steps = np.empty((len(vi) - 1, 3))
+    K.data_residuals(np.ascontiguousarray(qv[:-1]), np.ascontiguousarray(qv[1:]), steps)
+    d2r = np.linalg.norm(np.diff(steps, axis=0), axis=1)
+    d2p = np.linalg.norm(np.diff(p[vi], n=2, axis=0), axis=1)
+    c = math.sqrt(6.0) * CHI3_MEDIAN
+    return float(np.median(d2r)) / c, float(np.median(d2p)) / c
 
 
 def weighted_median(x: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -14,6 +14,7 @@ strength is chosen by GCV (:mod:`posekit.smooth.strength`), alternated with IRLS
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -26,7 +27,7 @@ from ..trajectory import Trajectory
 from . import _kernels as K
 from .result import MethodOutput
 from .robust import OUTLIER_Z, contrast, information, joint_z, mahalanobis, noise, robust_weights, scale
-from .strength import GCV_FRAMES, chunks, select_tau
+from .strength import GCV_FRAMES, chunks, select_tau, static_wins
 
 __all__ = ["Channel", "Problem", "State", "terms", "irls", "smooth_spline", "TAU_CAP", "HUBER_ITERS"]
 
@@ -360,7 +361,8 @@ def _choose_taus(pb: Problem, st0: State, max_iter: int) -> tuple[State, tuple[f
                     tr += b
                 return rss, tr
 
-            new.append(select_tau(fit, m, lo, hi, EXACT * pb.floors[k] / FLOOR_STEP))
+            confirm = None if whole else _whole_check(pb, st0, k)
+            new.append(select_tau(fit, m, lo, hi, EXACT * pb.floors[k] / FLOOR_STEP, confirm))
         done = all(_same_strength(a, b) for a, b in zip(new, taus, strict=True))
         taus = (new[0], new[1])
         if done:
@@ -370,6 +372,23 @@ def _choose_taus(pb: Problem, st0: State, max_iter: int) -> tuple[State, tuple[f
         return replace(last, iterations=iters, converged=True), taus
     st = State(last.X, last.x, last.u, last.z, iterations=iters) if whole else replace(st0, iterations=iters)
     return irls(pb, taus, st, max_iter), taus
+
+
+def _whole_check(pb: Problem, st0: State, k: int) -> Callable[[float], bool]:
+    """For channel ``k`` (0 rotation, 1 position) of a trajectory scored on chunks: whether a constant pose also
+    beats the curve at a strength on *all* frames (one Gauss-Newton step from the start, the start weights, GCV with
+    the same margin). A few slowly moving chunks can each look static while the whole path moves; choosing the
+    constant for it then collapses the result (issue 15: 43° RMSE from 700,000 frames on)."""
+    ch = (pb.rot, pb.pos)[k]
+    est = (st0.X, st0.x)[k]
+    u = pb.valid.astype(np.float64) if pb.start is None else pb.start
+    W = np.ascontiguousarray(u[:, None, None] * ch.W0)
+    m = max(3.0 * float((u > 0).sum()), 4.0)
+
+    def fit(tau: float) -> tuple[float, float]:
+        return _fit_terms(ch, est, W, pb.t, tau, pb.dtbar)
+
+    return lambda tau: static_wins(fit, m, tau)
 
 
 def _same_strength(a: float, b: float) -> bool:

@@ -17,7 +17,7 @@ import numpy as np
 from . import _kernels as K
 from .robust import robust_weights, scale
 
-__all__ = ["chunks", "gcv", "select_tau", "local_gcv", "GCV_FRAMES"]
+__all__ = ["chunks", "gcv", "select_tau", "static_wins", "local_gcv", "GCV_FRAMES"]
 
 GCV_FRAMES = 6000  # trajectories up to this many frames are scored whole ...
 GCV_CHUNKS = 4  # ... longer ones on this many evenly spaced chunks of GCV_FRAMES / GCV_CHUNKS frames
@@ -40,7 +40,7 @@ def gcv(rss: float, tr: float, m: float) -> float:
 
 
 def select_tau(fit: Callable[[float], tuple[float, float]], m: float, lo: float, hi: float,
-               exact: float = 0.0) -> float:
+               exact: float = 0.0, confirm_static: Callable[[float], bool] | None = None) -> float:
     """Minimise GCV over ``log τ`` in ``[lo, hi]`` (seconds): a coarse grid, then golden-section refinement.
 
     ``fit(τ)`` returns ``(RSS, tr H)`` of the fit at strength ``τ`` (``τ = inf``: one constant pose), summed over
@@ -74,12 +74,20 @@ def select_tau(fit: Callable[[float], tuple[float, float]], m: float, lo: float,
             fd = score(math.exp(dd))
     best = min([(fc, c), (fd, dd), (float(scores[j]), math.log(grid[j]))])
     # a constant pose (3 parameters) wins unless the curve beats it by more than a BIC-like margin
-    if score(math.inf) <= best[0] * (1.0 + 3.0 * math.log(m) / m):
+    if score(math.inf) <= best[0] * (1.0 + 3.0 * math.log(m) / m) and (
+        confirm_static is None or confirm_static(math.exp(best[1]))
+    ):
         return math.inf  # a constant pose explains the data best (a static camera)
     rss, tr = terms[math.exp(best[1])]
     if math.sqrt(rss / max(m - tr, 1.0)) < exact:
         return lo  # exact data: interpolate
     return math.exp(best[1])
+
+
+def static_wins(fit: Callable[[float], tuple[float, float]], m: float, tau: float) -> bool:
+    """Whether a constant pose beats the curve at strength ``tau`` by GCV with the BIC-like margin of
+    :func:`select_tau`, ``fit`` and ``m`` those of the frames to be judged."""
+    return gcv(*fit(math.inf), m) <= gcv(*fit(tau), m) * (1.0 + 3.0 * math.log(m) / m)
 
 
 def local_gcv(kind: int, qa: np.ndarray, pa: np.ndarray, q: np.ndarray, p: np.ndarray, wr: np.ndarray,
