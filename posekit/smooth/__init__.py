@@ -102,7 +102,7 @@ __all__ = ["smooth", "smooth_trajectory", "SmoothResult", "SmoothWarning", "Roug
 
 METHODS = names(SmoothMethod)
 LOSSES = names(SmoothLoss)
-NOISE_FACTOR = 4.0  # a result whose noise is off the data's own level by more than this warns (SmoothWarning)
+NOISE_FACTOR = 4.0  # a result whose noise is above the data's own level by more than this warns (SmoothWarning)
 MAX_OUTPUT_FRAMES = 10_000_000  # smooth(fps=) refuses to resample to more frames than this
 
 
@@ -243,7 +243,7 @@ def smooth(
 def _noise_check(traj: Trajectory, base_w: np.ndarray, res: MethodOutput
                  ) -> tuple[tuple[float, float] | None, tuple[str, ...]]:
     """The noise about the path over the data's own (frame-to-frame) noise level, and a warning where they differ
-    by more than NOISE_FACTOR (one channel or both)."""
+    above it by more than NOISE_FACTOR (one channel or both)."""
     if len(traj) < 3 or not np.isfinite(res.noise.rotation):
         return None, ()
     q = np.ascontiguousarray(Q.unwrap(traj.quats.astype(np.float64)))
@@ -251,12 +251,14 @@ def _noise_check(traj: Trajectory, base_w: np.ndarray, res: MethodOutput
     ratio = (res.noise.rotation / d_r if d_r > 0 else math.nan, res.noise.position / d_p if d_p > 0 else math.nan)
     notes = []
     for name, r, unit in (("rotation", ratio[0], "deg"), ("position", ratio[1], "")):
-        if math.isfinite(r) and not (1.0 / NOISE_FACTOR <= r <= NOISE_FACTOR):
+        # only the side where the result is worse than it says: the noise-free data a strength of a frame or two
+        # interpolates, or frames of very unequal covariance, leave ratios well below 1 that are right
+        if math.isfinite(r) and r > NOISE_FACTOR:
             noise = res.noise.rotation if name == "rotation" else res.noise.position
             data = d_r if name == "rotation" else d_p
             if name == "rotation":
                 noise, data = math.degrees(noise), math.degrees(data)
-            what = "removed motion as noise" if r > 1 else "kept noise as motion"
+            what = "removed motion as noise"
             notes.append(
                 f"smooth: the {name} noise about the smoothed path ({noise:.3g}{unit}) is {r:.3g} times the data's own "
                 f"noise level from frame-to-frame differences ({data:.3g}{unit}); the smoother probably {what}"

@@ -53,8 +53,8 @@ class SmoothResult(TrajectoryView):
             ``noise_position``) over the data's own noise level from frame-to-frame differences
             (:func:`posekit.smooth.robust.difference_noise`); near 1 when the smoother kept the motion and removed
             the noise. ``None`` for fewer than 3 frames.
-        warnings: messages about the result; a ``noise_ratio`` outside ``[1/4, 4]`` (the smoother removed motion
-            as noise, or kept noise as motion) is one, also issued as a :class:`SmoothWarning`.
+        warnings: messages about the result; a ``noise_ratio`` above 4 (the smoother removed motion as noise)
+            is one, also issued as a :class:`SmoothWarning`.
     """
 
     trajectory: Trajectory
