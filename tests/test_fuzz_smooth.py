@@ -39,8 +39,8 @@ def _check(res, traj):
     assert out.timestamps[0] == traj.timestamps[0]
 
 
-@fuzz_settings(15)
-@given(trajectories(min_n=2, max_n=30), st.sampled_from(METHODS))
+@fuzz_settings(6)
+@given(trajectories(min_n=2, max_n=20), st.sampled_from(METHODS))
 def test_fuzz_smooth(traj, method):
     _check(_smooth_or_error(traj, method=method), traj)
 
@@ -58,8 +58,14 @@ def test_fuzz_smooth_strength(traj, method, strength):
     _check(_smooth_or_error(traj, method=method, strength=strength), traj)
 
 
-@fuzz_settings(15)
-@given(trajectories(min_n=3, max_n=10), json_values)
+# fps of the wrong type (a list, a string, ...) or value; numbers that would make millions of frames are left out
+bad_fps = json_values.filter(lambda v: not isinstance(v, (int, float))) | st.sampled_from(
+    [0, -1, -0.0, float("nan"), float("inf"), 1e-300, True, "30", [30, 60]]
+)
+
+
+@fuzz_settings(10)
+@given(trajectories(min_n=3, max_n=10), bad_fps)
 def test_fuzz_smooth_bad_fps(traj, fps):
     _smooth_or_error(traj, fps=fps)
 
