@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from . import _kernels as K
-from ._batch import broadcast_batch, check_output, check_result, flatten, limits, unary
+from ._batch import broadcast_batch, check_output, check_result, flatten, limits, safe_norm, unary
 from ._checks import as_float_array, as_matrices, as_quat, as_vectors, check_finite, float_dtype, where
 from .errors import PosekitError
 
@@ -163,8 +163,9 @@ def exp(q: Any) -> np.ndarray:
     """Quaternion exponential ``e^w (cos|v|, sin|v| · v/|v|)`` of ``q = (w, v)``, shape ``(..., 4)``.
 
     For a pure quaternion ``(0, θ/2 · axis)`` this is the unit quaternion of the rotation by θ about axis.
-    Series branch for ``|v| < 1e-3``. ``|v|`` is rescaled before squaring, so any finite ``v`` works; a result
-    beyond the float range (``|exp(q)| = e^w``, so ``w > 709.78`` in float64, ``w > 88.72`` in float32) raises.
+    Series branch for ``|v| < 1e-3``. ``|v|`` is rescaled before squaring, so any ``v`` of finite norm works; a
+    result beyond the float range (``|exp(q)| = e^w``, so ``w > 709.78`` in float64, ``w > 88.72`` in float32)
+    raises, and so does a ``v`` whose norm itself is beyond it.
     """
     arr = as_quat(q, "q")
     dtype = float_dtype(arr)
@@ -174,10 +175,14 @@ def exp(q: Any) -> np.ndarray:
     nbad = K.exp(flat, out.reshape(-1))
     check_result(nbad, [(arr, "q", 1, False)], batch)
     if nbad:
-        w = np.broadcast_to(arr[..., 0], batch).ravel()
-        check_output(out, 1, batch, lambda i: (
-            f"q: exp(q) overflows {dtype}{where(batch, i)}: its norm is e^w with w = {float(w[i])!r}"
-        ))
+        rows = np.broadcast_to(arr, batch + (4,)).reshape(-1, 4)
+
+        def message(i: int) -> str:
+            w, v = float(rows[i, 0]), safe_norm(rows[i, 1:])
+            why = f"its norm is e^w with w = {w!r}" if np.isfinite(v) else "the angle |v| is beyond the float range"
+            return f"q: exp(q) overflows {dtype}{where(batch, i)}: {why}"
+
+        check_output(out, 1, batch, message)
     return out
 
 

@@ -216,6 +216,8 @@ def test_18_8_exp_overflow_raises_and_underflow_is_zero():
         Q.exp(np.array([100.0, 0, 0, 0], np.float32))
     np.testing.assert_array_equal(Q.exp([-1000.0, 0, 0, 0]), [0, 0, 0, 0])  # e^-1000 underflows to 0: correct
     assert Q.exp([709.0, 0, 0, 0])[0] == pytest.approx(math.exp(709.0), rel=1e-15)
+    with pytest.raises(PosekitError, match=r"the angle \|v\| is beyond the float range"):
+        Q.exp([0, 0, 1.3e308, 1.3e308])
 
 
 def test_18_8_exp_of_a_huge_vector():

@@ -143,6 +143,8 @@ def test_fuzz_log_exp(q):
 def test_fuzz_exp_any_finite(q):
     # |exp(q)| = e^w: representable below w = 709.78 (beyond, PosekitError)
     ok = True if q[0] < 709 else (False if q[0] > 710 else None)
+    if math.isinf(hypot(q[1:])):  # an angle beyond the float range
+        ok = False
     out = outcome(lambda: Q.exp(q), ok)
     if out is not None:
         assert all_finite(out)
@@ -343,7 +345,8 @@ def test_fuzz_resample_and_interpolate(traj, method, fps):
 def test_fuzz_resample_size_is_bounded(t, log_fps):
     traj = Trajectory(t, Pose(Q.identity(len(t)), np.zeros((len(t), 3))))
     fps = 10.0**log_fps
-    frames = (t[-1] - t[0]) * fps
+    with np.errstate(over="ignore"):
+        frames = (t[-1] - t[0]) * fps
     if frames > 2e7:
         with pytest.raises(PosekitError, match="frames"):
             traj.resample(fps)
