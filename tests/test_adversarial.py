@@ -216,6 +216,8 @@ def test_18_8_exp_overflow_raises_and_underflow_is_zero():
         Q.exp(np.array([100.0, 0, 0, 0], np.float32))
     np.testing.assert_array_equal(Q.exp([-1000.0, 0, 0, 0]), [0, 0, 0, 0])  # e^-1000 underflows to 0: correct
     assert Q.exp([709.0, 0, 0, 0])[0] == pytest.approx(math.exp(709.0), rel=1e-15)
+    with pytest.raises(PosekitError, match=r"the angle \|v\| is beyond the float range"):
+        Q.exp([0, 0, 1.3e308, 1.3e308])
 
 
 def test_18_8_exp_of_a_huge_vector():
@@ -371,5 +373,5 @@ def test_18_11_power_keeps_float32_for_a_scalar_exponent(t):
 def test_exp_of_a_vector_part_at_the_float_limit_names_its_length():
     from posekit import quat as _Q
 
-    with pytest.raises(PosekitError, match=r"exp\(q\): the vector part's length overflows float64"):
+    with pytest.raises(PosekitError, match=r"exp\(q\) overflows float64: the angle \|v\| is beyond the float range"):
         _Q.exp([0.0, 0.0, 1.7e308, 1.7e308])

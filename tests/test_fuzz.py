@@ -347,7 +347,8 @@ def test_fuzz_resample_and_interpolate(traj, method, fps):
 def test_fuzz_resample_size_is_bounded(t, log_fps):
     traj = Trajectory(t, Pose(Q.identity(len(t)), np.zeros((len(t), 3))))
     fps = 10.0**log_fps
-    frames = (t[-1] - t[0]) * fps
+    with np.errstate(over="ignore"):
+        frames = (t[-1] - t[0]) * fps
     if frames > 2e7:
         with pytest.raises(PosekitError, match="frames"):
             traj.resample(fps)
