@@ -700,3 +700,44 @@ def test_direct_mcap_walk_matches_rosbags_reader(tmp_path, compressed):
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(mcap_file(folder).read_bytes()[:-100])
     assert ros._mcap_pose_stamped([cut], "/a") is None
+
+
+@pytest.mark.parametrize("compression", [None, "BZ2", "LZ4"])
+def test_direct_ros1_walk_matches_rosbags_reader(tmp_path, compression):
+    from rosbags.rosbag1 import Writer as W1
+
+    rng = np.random.default_rng(10)
+    store = _store(True)
+    n = 1500  # ~900-byte messages on two topics: more than one 1 MiB chunk
+    ns, xyz, q = random_rows(rng, n)
+    a = ros.encode_pose_stamped_ros1(ns, xyz, q, "map" * 300)
+    b = ros.encode_pose_stamped_ros1(ns[::-1], xyz, q, "camera_link")
+    log = rng.permutation(n).astype(np.int64) * 1000 + 10**15  # receive times out of order, with a tie
+    if compression == "BZ2":  # rosbags decompresses a chunk per message that jumps chunks: keep bz2 in order
+        log.sort()
+    log[5] = log[4]
+    path = tmp_path / "two.bag"
+    w = W1(path)
+    if compression:
+        w.set_compression(getattr(W1.CompressionFormat, compression))
+    with w:
+        ca = w.add_connection("/a", ros.POSE_STAMPED, typestore=store)
+        cb = w.add_connection("/b", ros.POSE_STAMPED, typestore=store)
+        for i in range(n):
+            w.write(ca, int(log[i]), a[i])
+            if i % 3 == 0:
+                w.write(cb, int(log[i]), b[i])
+    with ros._open(path) as bag:
+        for topic in ("/a", "/b"):
+            conns = [c for c in bag.connections if c.topic == topic]
+            via_rosbags = ros.decode_pose_stamped_ros1([r for _, _, r in bag.messages(conns)])
+            direct = ros._bag1_pose_stamped(path, topic)
+            assert direct is not None and len(direct[0]) == (n if topic == "/a" else (n + 2) // 3)
+            for x, y in zip(direct, via_rosbags, strict=True):
+                np.testing.assert_array_equal(x, y)
+    assert ros._bag1_pose_stamped(path, "/nope") is None
+    cut = tmp_path / "cut.bag"
+    cut.write_bytes(path.read_bytes()[: len(path.read_bytes()) // 2])
+    assert ros._bag1_pose_stamped(cut, "/a") is None
+    with pytest.raises(PosekitError, match=r"cut\.bag: cannot be read as a ROS bag"):
+        ros.read_bag(cut, "/a")

@@ -57,9 +57,9 @@ rosbags' own exceptions never escape.
 
 **Speed**: ``PoseStamped`` topics are decoded in bulk with numpy (:func:`decode_pose_stamped_cdr`,
 :func:`decode_pose_stamped_ros1`, checked against rosbags' deserializer in the tests); in MCAP files (bare, or a
-folder's uncompressed MCAP storage) their records are also found by walking the file directly (chunks decompressed
-and CRC-checked by rosbags), in rosbags' message order, which avoids rosbags' per-message iteration; anything that
-walk does not expect is left to rosbags. Other types go through rosbags' deserializer message by message.
+folder's uncompressed MCAP storage) and ROS 1 bags their records are also found by walking the file directly
+(chunks decompressed, and for MCAP CRC-checked, by rosbags' own decompressors), in rosbags' message order, which
+avoids rosbags' per-message iteration; anything that walk does not expect is left to rosbags. Other types go through rosbags' deserializer message by message.
 
 :func:`write_bag` writes ``geometry_msgs/msg/PoseStamped``, or ``PoseWithCovarianceStamped`` when the trajectory
 has covariance: ``.mcap`` → one ROS 2 MCAP file; ``.bag`` → ROS 1; a path without suffix (or an existing empty
@@ -492,8 +492,8 @@ def _finish(
 # -------------------------------------------------------------------------------------------- direct topics
 def _read_direct(bag: _Bag, path: Path, topic: str, msgtype: str, conns: list[Any], duplicates: Any,
                  sort: bool) -> Trajectory:
-    if msgtype == POSE_STAMPED and bag.mcap_files:
-        fast = _mcap_pose_stamped(bag.mcap_files, topic)
+    if msgtype == POSE_STAMPED and (bag.mcap_files or bag.ros1):
+        fast = _bag1_pose_stamped(bag.path, topic) if bag.ros1 else _mcap_pose_stamped(bag.mcap_files, topic)
         if fast is not None:
             ns, xyz, q_xyzw = fast
             return _finish(path, topic, ns, q_xyzw, xyz, None, duplicates, sort)
@@ -579,10 +579,15 @@ def decode_pose_stamped_ros1(raws: Sequence[bytes]) -> tuple[np.ndarray, np.ndar
     if n == 0:
         return None
     lengths = np.fromiter((len(r) for r in raws), dtype=np.int64, count=n)
-    if lengths.min() < 16 + 56:
-        return None
     starts = np.r_[0, np.cumsum(lengths)[:-1]]
-    buf = np.frombuffer(b"".join(raws), dtype=np.uint8)
+    return _decode_ros1_at(np.frombuffer(b"".join(raws), dtype=np.uint8), starts, lengths)
+
+
+def _decode_ros1_at(buf: np.ndarray, starts: np.ndarray, lengths: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """:func:`decode_pose_stamped_ros1` of the payloads ``buf[starts[i] : starts[i] + lengths[i]]``."""
+    if len(starts) == 0 or lengths.min() < 16 + 56:
+        return None
     head = _gather(buf, starts, 16)
     sec = head[:, 4:8].copy().view("<u4")[:, 0].astype(np.int64)
     nsec = head[:, 8:12].copy().view("<u4")[:, 0].astype(np.int64)
@@ -597,6 +602,32 @@ _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
+_STREAK = 8  # same-size message records seen one by one before a bulk read of the run is tried
+
+
+def _bulk_run(pos: int, end: int, stride: int, matches: Callable[[np.ndarray], np.ndarray]
+              ) -> tuple[int, np.ndarray]:
+    """Records at ``pos, pos + stride, ...`` for as long as ``matches`` holds (record k starts at
+    ``pos + k * stride`` exactly when the k records before it were such records): ``(next pos, their starts)``.
+    Checked in windows that double from 64, so a short run costs little and a long one is read in a few numpy
+    passes."""
+    found = []
+    window = 64
+    while True:
+        count = min(window, (end - pos) // stride)
+        if count <= 0:
+            break
+        idx = pos + np.arange(count, dtype=np.int64) * stride
+        same = matches(idx)
+        k = count if same.all() else int(np.argmin(same))
+        found.append(idx[:k])
+        pos += k * stride
+        if k < count:
+            break
+        window *= 2
+    return pos, (np.concatenate(found) if found else np.zeros(0, dtype=np.int64))
+
+
 def _mcap_string(buf: bytes, pos: int) -> tuple[str, int]:
     (n,) = _U32.unpack_from(buf, pos)
     return buf[pos + 4 : pos + 4 + n].decode("utf-8"), pos + 4 + n
@@ -607,11 +638,13 @@ def _mcap_scan(buf: bytes, start: int, end: int, chunks: list[bytes], schemas: d
     """Walk the MCAP records of ``buf[start:end]``: schemas, channels, and messages as ``(M, 5)`` int64 rows
     ``(channel, log_time, part, payload offset, payload size)`` (``part`` = the index in ``chunks`` of the buffer
     holding them); chunks are decompressed (rosbags' ``decompress``, which checks size and CRC) and walked in
-    turn."""
+    turn. A run of message records of one size (one channel and frame id: the usual case) is read in bulk."""
     from rosbags.rosbag2.storage_mcap import decompress
 
     unpack_u64, unpack_u16 = _U64.unpack_from, _U16.unpack_from
     view = np.frombuffer(buf, dtype=np.uint8)
+    scalars: list[tuple[int, int, int, int, int]] = []
+    streak, last = 0, -1
     pos = start
     while pos < end:
         op = buf[pos]
@@ -623,20 +656,25 @@ def _mcap_scan(buf: bytes, start: int, end: int, chunks: list[bytes], schemas: d
         if op == 0x05:
             if size < 22:
                 raise ValueError(f"message record at byte {pos} is too short")
-            # a run of message records of this same size (one channel, one frame id: the usual case) is read in
-            # bulk: record k starts at pos + k * stride as long as the records before it were such messages
-            stride = 9 + size
-            count = (end - pos) // stride
-            idx = pos + np.arange(count, dtype=np.int64) * stride
-            same = (view[idx] == 0x05) & (_gather(view, idx + 1, 8).view("<u8")[:, 0] == size)
-            k = count if same.all() else int(np.argmin(same))
-            idx = idx[:k]
-            rows.append(np.column_stack([
-                _gather(view, idx + 9, 2).view("<u2")[:, 0].astype(np.int64),
-                _gather(view, idx + 15, 8).view("<u8")[:, 0].astype(np.int64),
-                np.full(k, part, dtype=np.int64), idx + 31, np.full(k, size - 22, dtype=np.int64),
-            ]))
-            pos += k * stride
+            (cid,) = unpack_u16(buf, body)
+            (log_time,) = unpack_u64(buf, body + 6)
+            scalars.append((cid, log_time, part, body + 22, size - 22))
+            streak, last = (streak + 1, size) if size == last else (1, size)
+            pos = nxt
+            if streak >= _STREAK:
+                streak = 0
+
+                def same_size(idx: np.ndarray, size: int = size) -> np.ndarray:
+                    return (view[idx] == 0x05) & (_gather(view, idx + 1, 8).view("<u8")[:, 0] == size)
+
+                pos, idx = _bulk_run(pos, end, 9 + size, same_size)
+                if len(idx):
+                    rows.append(np.column_stack([
+                        _gather(view, idx + 9, 2).view("<u2")[:, 0].astype(np.int64),
+                        _gather(view, idx + 15, 8).view("<u8")[:, 0].astype(np.int64),
+                        np.full(len(idx), part, dtype=np.int64), idx + 31,
+                        np.full(len(idx), size - 22, dtype=np.int64),
+                    ]))
             continue
         if op == 0x06:
             (usize,) = unpack_u64(buf, body + 16)
@@ -657,8 +695,10 @@ def _mcap_scan(buf: bytes, start: int, end: int, chunks: list[bytes], schemas: d
             (sid,) = unpack_u16(buf, body)
             schemas[sid] = _mcap_string(buf, body + 2)[0]
         elif op == 0x02:  # footer
-            return
+            break
         pos = nxt
+    if scalars:
+        rows.append(np.array(scalars, dtype=np.int64).reshape(-1, 5))
 
 
 def _mcap_pose_stamped(files: Sequence[Path], topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -686,11 +726,125 @@ def _mcap_pose_stamped(files: Sequence[Path], topic: str) -> tuple[np.ndarray, n
         arr = np.concatenate(rows) if rows else np.zeros((0, 5), dtype=np.int64)
         if len(arr) == 0:
             return None
-        arr = arr[np.argsort(arr[:, 1], kind="stable")]
+        arr = arr[np.lexsort((arr[:, 3], arr[:, 2], arr[:, 1]))]  # log time, then file order
         sizes = np.array([len(b) for b in parts], dtype=np.int64)
         base = np.r_[0, np.cumsum(sizes)[:-1]]
         buf = np.frombuffer(b"".join(parts), dtype=np.uint8)
         return _decode_cdr_at(buf, base[arr[:, 2]] + arr[:, 3], arr[:, 4])
+    except Exception:  # noqa: BLE001 - anything unexpected: the rosbags path reads (or reports) it
+        return None
+
+
+_BAG1_MAGIC = b"#ROSBAG V2.0\n"
+
+
+def _bag1_fields(buf: bytes, pos: int, end: int) -> dict[str, tuple[int, int]]:
+    """A ROS 1 record header ``buf[pos:end]``: field name → (value offset, value length)."""
+    out = {}
+    while pos < end:
+        (n,) = _U32.unpack_from(buf, pos)
+        field = buf[pos + 4 : pos + 4 + n]
+        eq = field.index(b"=")
+        out[field[:eq].decode("ascii")] = (pos + 4 + eq + 1, n - eq - 1)
+        pos += 4 + n
+    if pos != end:
+        raise ValueError("record header overruns")
+    return out
+
+
+def _bag1_scan(buf: bytes, start: int, end: int, parts: list[bytes], conns: dict[int, str],
+               rows: list[np.ndarray], part: int) -> None:
+    """Walk the ROS 1 bag records of ``buf[start:end]``: connections (id → topic) and message data records as
+    ``(M, 5)`` int64 rows ``(conn, time ns, part, payload offset, payload size)``; chunks are decompressed (none,
+    bz2 or lz4, with rosbags' decompressors) and walked in turn. A run of message records laid out like the first
+    (same header template and sizes, only the values differing) is read in bulk."""
+    from rosbags.rosbag1.reader import decompressors
+
+    view = np.frombuffer(buf, dtype=np.uint8)
+    scalars: list[tuple[int, int, int, int, int]] = []
+    streak, last = 0, -1
+    pos = start
+    while pos < end:
+        (hlen,) = _U32.unpack_from(buf, pos)
+        hend = pos + 4 + hlen
+        fields = _bag1_fields(buf, pos + 4, hend)
+        (dlen,) = _U32.unpack_from(buf, hend)
+        data = hend + 4
+        nxt = data + dlen
+        if nxt > end:
+            raise ValueError(f"record at byte {pos} runs past the end")
+        op = buf[fields["op"][0]]
+        if op == 0x02:
+            (conn_at, _), (time_at, _) = fields["conn"], fields["time"]
+            (cid,) = _U32.unpack_from(buf, conn_at)
+            (secs,) = _U32.unpack_from(buf, time_at)
+            (nsecs,) = _U32.unpack_from(buf, time_at + 4)
+            scalars.append((cid, secs * 10**9 + nsecs, part, data, dlen))
+            stride = nxt - pos
+            streak, last = (streak + 1, stride) if stride == last else (1, stride)
+            if streak >= _STREAK:
+                streak = 0
+                # the template: this record's header and length words, except the values of conn and time
+                mask = np.ones(hlen + 8, dtype=bool)
+                mask[conn_at - pos : conn_at - pos + 4] = False
+                mask[time_at - pos : time_at - pos + 8] = False
+                template = view[pos : pos + hlen + 8][mask]
+
+                def same_layout(idx: np.ndarray, mask: np.ndarray = mask, template: np.ndarray = template,
+                                width: int = hlen + 8) -> np.ndarray:
+                    return (_gather(view, idx, width)[:, mask] == template).all(axis=1)
+
+                nxt, idx = _bulk_run(nxt, end, stride, same_layout)
+                if len(idx):
+                    t = _gather(view, idx + (time_at - pos), 8).copy().view("<u4").astype(np.int64)
+                    rows.append(np.column_stack([
+                        _gather(view, idx + (conn_at - pos), 4).copy().view("<u4")[:, 0].astype(np.int64),
+                        t[:, 0] * 10**9 + t[:, 1],
+                        np.full(len(idx), part, dtype=np.int64), idx + (data - pos),
+                        np.full(len(idx), dlen, dtype=np.int64),
+                    ]))
+            pos = nxt
+            continue
+        if op == 0x05:
+            comp_at, comp_len = fields["compression"]
+            compression = buf[comp_at : comp_at + comp_len].decode("ascii")
+            (size,) = _U32.unpack_from(buf, fields["size"][0])
+            raw = decompressors[compression](bytes(buf[data:nxt]))
+            if len(raw) != size:
+                raise ValueError("chunk size mismatch")
+            parts.append(raw)
+            _bag1_scan(raw, 0, len(raw), parts, conns, rows, len(parts) - 1)
+        elif op == 0x07:
+            (cid,) = _U32.unpack_from(buf, fields["conn"][0])
+            topic_at, topic_len = fields["topic"]
+            conns[cid] = buf[topic_at : topic_at + topic_len].decode("utf-8")
+        pos = nxt
+    if scalars:
+        rows.append(np.array(scalars, dtype=np.int64).reshape(-1, 5))
+
+
+def _bag1_pose_stamped(path: Path, topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The PoseStamped messages of ``topic`` in a ROS 1 bag, by walking its records directly (like
+    :func:`_mcap_pose_stamped`): rosbags' order (receive time, ties in file order), None when anything is
+    unexpected. The type was checked by the caller through rosbags' connection list."""
+    try:
+        data = path.read_bytes()
+        if not data.startswith(_BAG1_MAGIC):
+            return None
+        parts = [data]
+        conns: dict[int, str] = {}
+        rows: list[np.ndarray] = []
+        _bag1_scan(data, len(_BAG1_MAGIC), len(data), parts, conns, rows, 0)
+        wanted = [cid for cid, t in conns.items() if t == topic]
+        arr = np.concatenate(rows) if rows else np.zeros((0, 5), dtype=np.int64)
+        arr = arr[np.isin(arr[:, 0], wanted)]
+        if len(arr) == 0:
+            return None
+        arr = arr[np.lexsort((arr[:, 3], arr[:, 2], arr[:, 1]))]  # receive time, then file order
+        sizes = np.array([len(b) for b in parts], dtype=np.int64)
+        base = np.r_[0, np.cumsum(sizes)[:-1]]
+        buf = np.frombuffer(b"".join(parts), dtype=np.uint8)
+        return _decode_ros1_at(buf, base[arr[:, 2]] + arr[:, 3], arr[:, 4])
     except Exception:  # noqa: BLE001 - anything unexpected: the rosbags path reads (or reports) it
         return None
 
