@@ -1060,7 +1060,8 @@ class SuiteResult:
 def junit_xml(result: SuiteResult) -> str:
     """JUnit XML of a run (what CI systems read): one ``<testsuite>`` named after the suite, and per scene a
     testcase ``estimator`` (an ``<error>`` with the stderr tail when it failed) and one testcase per check
-    (classname ``SUITE.SCENE``, name the metric; a ``<failure>`` whose message names the value and the limit).
+    (classname ``SUITE.SCENE``, name ``METRIC (max|min|baseline)`` or ``estimated``; a ``<failure>`` whose message
+    names the value and the limit).
     The figures are ``<properties>`` of the scene's ``estimator`` testcase."""
     suite_name = result.suite.name
     checks = result.checks
@@ -1092,7 +1093,7 @@ def junit_xml(result: SuiteResult) -> str:
             se = ET.SubElement(case, "system-err")
             se.text = "\n".join(s.tail)
         for c in s.checks:
-            name = c.metric if c.kind != "baseline" else f"{c.metric} (baseline)"
+            name = c.metric if c.kind == "estimated" else f"{c.metric} ({c.kind})"  # unique within the scene
             tc = ET.SubElement(ts, "testcase", classname=cls, name=name, time="0")
             if not c.passed:
                 f = ET.SubElement(tc, "failure", message=c.message(), type=c.kind)
@@ -1168,6 +1169,8 @@ def compare_to_baseline(result: SuiteResult, baseline: Baseline | Mapping[str, A
     """Checks of ``result``'s figures against ``baseline``'s: a metric fails when it got worse by more than
     ``tolerance`` (relative): ``value > b (1 + tolerance)`` where lower is better, ``value < b (1 − tolerance)``
     where higher is better.
+
+    A zero baseline value allows no increase at all.
 
     Args:
         metrics: the metrics compared (default: those the scene's ``max`` or ``min`` names, and ``estimated``).

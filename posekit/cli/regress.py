@@ -80,7 +80,7 @@ def regress(suite_path: str, estimator_cmd: str | None, python_target: str | Non
     timeout_s, writes nothing or writes a malformed file fails its scene, reported with its stderr's last
     lines; the other scenes still run.
     """
-    from posekit.regress import builtin_estimator, estimator_from_string, load_suite, python_estimator, run_suite
+    from posekit.regress import estimator_from_string, load_suite, python_estimator, run_suite
 
     if estimator_cmd is not None and python_target is not None:
         raise PosekitError("give either --estimator or --python, not both")
@@ -96,8 +96,7 @@ def regress(suite_path: str, estimator_cmd: str | None, python_target: str | Non
     if python_target is not None:
         estimator = python_estimator(python_target)
     elif estimator_cmd is not None:
-        estimator = (builtin_estimator(estimator_cmd) if estimator_cmd.startswith("posekit:")
-                     else estimator_from_string(estimator_cmd, output_format))
+        estimator = estimator_from_string(estimator_cmd, output_format)  # posekit:NAME or a shell command
     result = run_suite(suite, estimator, cache=cache_dir, baseline=None if update_baseline else baseline_path,
                        tolerance=tolerance, work_dir=work_dir, progress=progress_hook("regress", quiet))
     if junit_path is not None:
