@@ -14,6 +14,9 @@ from __future__ import annotations
 import math
 
 import numba as nb
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 _jit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
@@ -78,19 +81,142 @@ def atan_div(s, c):
     return (1.0 + r) / c if small else (y0 + ((x + x * r) + more)) / s
 
 
+# ---------------------------------------------------------------------------------------------- Hamilton product
+# The product is written with explicit 2-lane vectors (LLVM IR through numba intrinsics): lanes (w, x) and (y, z),
+#   (w, x) = ((aw (bw, bx) + ax (−bx, bw)) + ay (−by, bz)) + az (−bz, −by)
+#   (y, z) = ((aw (by, bz) + ax (−bz, by)) + ay (bw, −bx)) + az (bx, bw)
+# which are the scalar formulas term by term in the same order (x − y is x + (−y) in IEEE arithmetic), so the
+# result is bit for bit that of the plain loop. Why not let LLVM vectorise the plain loop: it loads 4 doubles at a
+# time, and numpy aligns arrays to 16 bytes only, so every other 32-byte load straddles a cache line; 16-byte
+# vectors never do. Large results are written with streaming (non-temporal) stores, which skip reading each
+# output cache line before writing it: a quarter of the memory traffic of an out-of-cache product.
+_I32 = ir.IntType(32)
+_STREAM_MIN = 1 << 17  # quaternions (4 MiB of float64 output): above this the result does not stay in L2 anyway
+
+
+def _lanes(*idx: int) -> ir.Constant:
+    return ir.Constant(ir.VectorType(_I32, len(idx)), [ir.Constant(_I32, i) for i in idx])
+
+
+def _product_codegen(stream: bool):
+    def codegen(context, builder, signature, args):
+        aty, bty, oty, _ = signature.args
+        a = context.make_array(aty)(context, builder, args[0])
+        b = context.make_array(bty)(context, builder, args[1])
+        o = context.make_array(oty)(context, builder, args[2])
+        k = args[3]
+        ft = context.get_value_type(aty.dtype)
+        v2 = ir.VectorType(ft, 2)
+        undef = ir.Constant(v2, ir.Undefined)
+
+        def at(arr, off):
+            return builder.gep(arr.data, [builder.add(k, ir.Constant(k.type, off))], inbounds=True)
+
+        def pair(arr, off):
+            return builder.bitcast(at(arr, off), v2.as_pointer())
+
+        def splat(off):
+            x = builder.insert_element(undef, builder.load(at(a, off)), ir.Constant(_I32, 0))
+            return builder.shuffle_vector(x, undef, _lanes(0, 0))
+
+        def signs(v, s0, s1):
+            return builder.fmul(v, ir.Constant(v2, [s0, s1]))
+
+        aw, ax, ay, az = splat(0), splat(1), splat(2), splat(3)
+        blo = builder.load(pair(b, 0), align=aty.dtype.bitwidth // 8)
+        bhi = builder.load(pair(b, 2), align=aty.dtype.bitwidth // 8)
+        swlo = builder.shuffle_vector(blo, undef, _lanes(1, 0))
+        swhi = builder.shuffle_vector(bhi, undef, _lanes(1, 0))
+        lo = builder.fmul(aw, blo)
+        lo = builder.fadd(lo, builder.fmul(ax, signs(swlo, -1.0, 1.0)))
+        lo = builder.fadd(lo, builder.fmul(ay, signs(bhi, -1.0, 1.0)))
+        lo = builder.fadd(lo, builder.fmul(az, signs(swhi, -1.0, -1.0)))
+        hi = builder.fmul(aw, bhi)
+        hi = builder.fadd(hi, builder.fmul(ax, signs(swhi, -1.0, 1.0)))
+        hi = builder.fadd(hi, builder.fmul(ay, signs(blo, 1.0, -1.0)))
+        hi = builder.fadd(hi, builder.fmul(az, swlo))
+        if stream:
+            md = builder.module.add_metadata([ir.Constant(_I32, 1)])
+            builder.store(lo, pair(o, 0), align=16).set_metadata("nontemporal", md)
+            builder.store(hi, pair(o, 2), align=16).set_metadata("nontemporal", md)
+        else:
+            builder.store(lo, pair(o, 0), align=oty.dtype.bitwidth // 8)
+            builder.store(hi, pair(o, 2), align=oty.dtype.bitwidth // 8)
+        return builder.extract_element(lo, ir.Constant(_I32, 0))
+
+    return codegen
+
+
+def _product_signature(a, b, out, k):
+    arrays = (a, b, out)
+    if not all(isinstance(x, types.Array) and x.ndim == 1 and x.layout == "C" for x in arrays):
+        return None  # only flat C-contiguous arrays (what the wrappers pass): a typing error otherwise
+    if not (isinstance(k, types.Integer) and a.dtype == b.dtype == out.dtype and a.dtype in (types.float32,
+                                                                                            types.float64)):
+        return None
+    return a.dtype(a, b, out, k)
+
+
+@intrinsic
+def _product_at(typingctx, a, b, out, k):
+    """``out[k:k+4] = a[k:k+4] ⊗ b[k:k+4]``; returns the product's ``w``."""
+    sig = _product_signature(a, b, out, k)
+    return None if sig is None else (sig, _product_codegen(stream=False))
+
+
+@intrinsic
+def _product_streamed_at(typingctx, a, b, out, k):
+    """As ``_product_at`` with streaming stores (``out + k`` must be 16-byte aligned)."""
+    sig = _product_signature(a, b, out, k)
+    return None if sig is None else (sig, _product_codegen(stream=True))
+
+
+@intrinsic
+def _can_stream(typingctx, out):
+    """Whether ``out`` (float64) starts on a 16-byte boundary, as streaming 16-byte stores need."""
+
+    def codegen(context, builder, signature, args):
+        if signature.args[0].dtype != types.float64:
+            return ir.Constant(ir.IntType(1), 0)
+        arr = context.make_array(signature.args[0])(context, builder, args[0])
+        addr = builder.ptrtoint(arr.data, ir.IntType(64))
+        return builder.icmp_unsigned("==", builder.and_(addr, ir.Constant(ir.IntType(64), 15)),
+                                     ir.Constant(ir.IntType(64), 0))
+
+    return types.boolean(out), codegen
+
+
+@intrinsic
+def _store_fence(typingctx):
+    """A full memory fence: streaming stores are weakly ordered, this makes them visible before returning."""
+
+    def codegen(context, builder, signature, args):
+        builder.fence("seq_cst")
+        return context.get_dummy_value()
+
+    return types.none(), codegen
+
+
 @_jit
 def multiply(a, b, out):
+    """``out = a ⊗ b`` per quaternion; returns the number of elements whose product has a non-finite ``w``.
+
+    ``w = aw bw − ax bx − ay by − az bz`` holds every component of both inputs, each times one of the other's
+    components, so a NaN or infinity in an input element makes its ``w`` NaN or infinite (infinity times zero
+    is NaN): checking ``w`` checks all eight inputs. A finite product that overflows is counted too (a false
+    alarm, which the wrapper's re-check clears).
+    """
+    n = a.shape[0] // 4
     nbad = 0
-    for i in range(a.shape[0] // 4):
-        k = 4 * i
-        aw, ax, ay, az = a[k], a[k + 1], a[k + 2], a[k + 3]
-        bw, bx, by, bz = b[k], b[k + 1], b[k + 2], b[k + 3]
-        out[k] = aw * bw - ax * bx - ay * by - az * bz
-        out[k + 1] = aw * bx + ax * bw + ay * bz - az * by
-        out[k + 2] = aw * by - ax * bz + ay * bw + az * bx
-        out[k + 3] = aw * bz + ax * by - ay * bx + az * bw
-        s = aw + ax + ay + az + bw + bx + by + bz
-        nbad += 0 if s - s == 0.0 else 1
+    if n >= _STREAM_MIN and _can_stream(out):
+        for i in range(n):
+            w = _product_streamed_at(a, b, out, 4 * i)
+            nbad += 0 if w - w == 0.0 else 1
+        _store_fence()
+    else:
+        for i in range(n):
+            w = _product_at(a, b, out, 4 * i)
+            nbad += 0 if w - w == 0.0 else 1
     return nbad
 
 
