@@ -27,7 +27,8 @@ Batches
 Validity
     Construction requires finite values (NaN or infinity raises :class:`~posekit.errors.PosekitError`).
     The algebra accepts any quaternion, unit or not (``1 + 4i + 4j − 4k`` is a fine quaternion). Arithmetic follows
-    IEEE rules (a product of huge values can overflow to infinity; the next kernel that meets it raises).
+    IEEE rules: a product of huge values can overflow to infinity, and the next product, inverse, norm or rotation
+    that meets it raises.
     Operations that need a non-zero quaternion (inverse, normalisation, log, powers, rotations) raise for a
     zero one.
 
@@ -159,7 +160,11 @@ class Quaternion:
         Quaternion is left to you, ``p * q.inverse()`` or ``q.inverse() * p``, since the two differ.
 
     ``p == q`` is exact and elementwise: a boolean array of the broadcast batch shape (tolerant comparisons:
-    :meth:`angle_to`, or :func:`numpy.allclose` on ``np.asarray``). Quaternions are therefore not hashable.
+    :meth:`angle_to`, or :func:`numpy.allclose`). Quaternions are therefore not hashable.
+
+    ``repr`` reads like the algebra, ``1 + 4i + 4j - 4k``: components to 8 significant digits of the largest one
+    (so rounding residue such as ``1e-17`` next to ``1`` reads as 0), zero terms left out; a batch prints as
+    ``Quaternion([[w, x, y, z], ...])``.
     """
 
     __slots__ = ("_q",)
