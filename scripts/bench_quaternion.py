@@ -64,9 +64,9 @@ def main(argv: list[str] | None = None) -> str:
     import quaternion as npq  # numpy-quaternion
 
     rng = np.random.default_rng(0)
-    a, b = Q.random(n, rng), Q.random(n, rng)
+    p, q = Quaternion(Q.random(n, rng)), Quaternion(Q.random(n, rng))
+    a, b = np.asarray(p), np.asarray(q)  # the functions read the very same memory (where it lies changes timings)
     v = rng.normal(size=(n, 3))
-    p, q = Quaternion(a), Quaternion(b)
 
     ops: list[tuple[str, str, Callable[[], Any], Callable[[], Any]]] = [
         ("p * q", "quat.multiply(a, b)", lambda: p * q, lambda: Q.multiply(a, b)),
@@ -132,8 +132,8 @@ def main(argv: list[str] | None = None) -> str:
         f"pyquaternion {metadata.version('pyquaternion')}\n\n"
         + ops_table
         + f"\n\nratio: median over {rep} alternating runs of Quaternion time / function time; worst {worst:.2f}x. "
-        "The function side gets plain writable arrays, the Quaternion side its own arrays; both run the same "
-        "posekit.quat code.\n\n"
+        "Both sides read the same memory (the functions get `np.asarray` of the "
+        "Quaternions) and run the same posekit.quat code.\n\n"
         "### the Hamilton product beside numpy-quaternion and pyquaternion\n\n"
         + prod_table
         + "\n\ntargets: on the batch, Quaternion / numpy-quaternion < 1 (median of alternating runs); one pair, "
