@@ -59,7 +59,8 @@ rosbags' own exceptions never escape.
 :func:`decode_pose_stamped_ros1`, checked against rosbags' deserializer in the tests); in MCAP files (bare, or a
 folder's uncompressed MCAP storage) and ROS 1 bags their records are also found by walking the file directly
 (chunks decompressed, and for MCAP CRC-checked, by rosbags' own decompressors), in rosbags' message order, which
-avoids rosbags' per-message iteration; anything that walk does not expect is left to rosbags. Other types go through rosbags' deserializer message by message.
+avoids rosbags' per-message iteration; anything that walk does not expect is left to rosbags. Other types go
+through rosbags' deserializer message by message.
 
 :func:`write_bag` writes ``geometry_msgs/msg/PoseStamped``, or ``PoseWithCovarianceStamped`` when the trajectory
 has covariance: ``.mcap`` → one ROS 2 MCAP file; ``.bag`` → ROS 1; a path without suffix (or an existing empty
