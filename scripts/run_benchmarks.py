@@ -25,7 +25,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("posekit", "numpy", "numba", "opencv-contrib-python-headless", "pycolmap", "matplotlib", "torch",
-            "kornia", "click", "tqdm")
+            "kornia", "click", "tqdm", "rosbags", "numpy-quaternion", "pyquaternion")
 
 
 def machine_info() -> str:

@@ -196,3 +196,20 @@ def test_readme_cli_tour_runs(in_tmp):
         assert done.returncode == 0, f"{line}\n{done.stderr[-2000:]}"
     assert (in_tmp / "paths.png").stat().st_size > 10_000
     assert (in_tmp / "demo_out" / "smoothed.json").exists()
+
+
+def test_readme_real_data_commands_run(tmp_path):
+    section = re.search(r"## Real data\n(.*?)\n## ", README, re.S)
+    assert section, "the README has no Real data section"
+    blocks = re.findall(r"```bash\n(.*?)```", section.group(1), re.S)
+    lines = [ln for b in blocks for ln in b.splitlines() if ln.strip()]
+    assert any("tf_example.bag" in ln for ln in lines) and any("freiburg1_xyz" in ln for ln in lines)
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "tests" / "data").symlink_to(ROOT / "tests" / "data")
+    for line in lines:
+        argv = shlex.split(line, comments=True)
+        assert argv[0] == "posekit", line
+        done = subprocess.run([sys.executable, "-m", "posekit", *argv[1:]], capture_output=True, text=True,
+                              cwd=tmp_path, timeout=300)
+        assert done.returncode == 0, f"{line}\n{done.stderr[-2000:]}"
+    assert (tmp_path / "odom_smooth.mcap").stat().st_size > 1000
