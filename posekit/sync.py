@@ -310,8 +310,8 @@ def apply_stamp_policy(
             pp[g] = p[members].mean(axis=0)
             if cc is not None:
                 cc[g] = cov[members].mean(axis=0)  # type: ignore[index]
-            for key, v in ex.items():
-                if np.issubdtype(v.dtype, np.number):
+            for key, v in ex.items():  # floating extras are averaged; integer ones (exact stamps) keep the first
+                if np.issubdtype(v.dtype, np.floating):
                     xx[key] = xx[key].astype(np.result_type(v.dtype, np.float64))
                     xx[key][g] = v[members].mean(axis=0)
     traj = Trajectory(as_timestamps(tt, "timestamps"), Pose(qq, pp), covariance=cc, names=names_out, extras=xx)

@@ -375,3 +375,20 @@ def test_unknown_reader_option_is_named(tmp_path):
     path.write_text("0 0 0 0 0 0 0 1\n")
     with pytest.raises(PosekitError, match=r"format 'tum' takes no option 'topic'"):
         read_trajectory(path, topic="/pose")
+
+
+def test_tum_keeps_unix_stamps_to_the_nanosecond(tmp_path):
+    # float64 seconds near 1.7e9 resolve ~0.24 us; the nine decimals of the file are kept as int64 nanoseconds
+    text = "1714741164.177519307 0 0 0 0 0 0 1\n1714741164.177520308 1 0 0 0 0 0 1\n"
+    traj = parse_trajectory(text, "tum")
+    np.testing.assert_array_equal(traj.extras["stamp_ns"], [1714741164177519307, 1714741164177520308])
+    assert format_trajectory(traj, "tum").splitlines()[1:] == [
+        "1714741164.177519307 0.000000000 0.000000000 0.000000000 0.000000000000 0.000000000000 0.000000000000 "
+        "1.000000000000",
+        "1714741164.177520308 1.000000000 0.000000000 0.000000000 0.000000000000 0.000000000000 0.000000000000 "
+        "1.000000000000",
+    ]
+    # small times are exact in float64 already: nothing is kept, and stale nanoseconds are not printed
+    assert "stamp_ns" not in parse_trajectory("0.5 0 0 0 0 0 0 1\n", "tum").extras
+    moved = traj.replace(timestamps=traj.timestamps + 1.0)
+    assert format_trajectory(moved, "tum").splitlines()[1].startswith("1714741165.177519")

@@ -560,9 +560,9 @@ def test_round_trip_through_tum_and_json(tmp_path):
     bt = ros.read_bag(tmp_path / "t.bag")
     np.testing.assert_allclose(bt.positions, xyz, rtol=0, atol=1e-9)  # TUM prints 9 decimals
     assert Q.angle_between(bt.quats, a.quats).max() < 1e-11
-    # TUM's float seconds: the same float64 stamps, so the nanoseconds within half a float64 ulp at 1.7e9 s
+    # TUM prints the stamps from the exact nanoseconds and reads them back exactly: bag -> TUM -> bag to 1 ns
     np.testing.assert_array_equal(bt.timestamps, a.timestamps)
-    assert np.abs(bt.extras["stamp_ns"] - ns).max() <= 120
+    np.testing.assert_array_equal(bt.extras["stamp_ns"], ns)
 
 
 def test_write_is_atomic_and_refuses_what_it_cannot_do(tmp_path, monkeypatch):

@@ -228,3 +228,57 @@ def check_time_resolution(
             "(lossless)"
         )
 
+
+
+# ---------------------------------------------------------------------------------------------- exact stamps
+# A float64 second count near 1.7e9 s resolves only about 0.24 µs; readers of files whose stamps are exact
+# nanoseconds (bags, and TUM text with nine decimals) keep them in extras[STAMP_NS] (int64), and writers that can
+# print nanoseconds use them, so bag -> TUM -> bag keeps every stamp to the nanosecond.
+STAMP_NS = "stamp_ns"
+_EXACT_BELOW = 2.0**22  # seconds: below this a float64 second count is exact to well under a nanosecond
+
+
+def stamp_seconds(ns: np.ndarray) -> np.ndarray:
+    """``sec + nanosec · 1e-9`` (as evo computes it) from integer nanoseconds ``(N,)``."""
+    sec, nsec = np.divmod(np.asarray(ns, dtype=np.int64), 10**9)
+    return sec.astype(np.float64) + nsec.astype(np.float64) * 1e-9
+
+
+def exact_stamps_ns(timestamps: np.ndarray, extras: Any) -> np.ndarray | None:
+    """The frames' integer nanoseconds from ``extras[STAMP_NS]`` when it is there and agrees with ``timestamps``
+    (seconds) to 1 µs; else None (the extras are stale, or absent)."""
+    ex = extras.get(STAMP_NS) if extras else None
+    t = np.asarray(timestamps, dtype=np.float64)
+    if ex is None or not np.issubdtype(ex.dtype, np.integer) or ex.shape != t.shape:
+        return None
+    ns = ex.astype(np.int64)
+    return ns if bool(np.all(np.abs(stamp_seconds(ns) - t) <= 1e-6)) else None
+
+
+def ns_from_decimal_text(tokens: list[str]) -> np.ndarray | None:
+    """Exact integer nanoseconds of decimal second counts such as ``"1305031098.885999918"`` (at most nine
+    decimals, no exponent); None when one of them is not of that form or the values are small enough for float64
+    seconds to be exact (then nothing needs keeping)."""
+    out = np.empty(len(tokens), dtype=np.int64)
+    big = False
+    for i, tok in enumerate(tokens):
+        whole, dot, frac = tok.strip().partition(".")
+        neg = whole.startswith("-")
+        digits = whole[1:] if neg or whole.startswith("+") else whole
+        if not digits.isdigit() or (dot and not (frac.isdigit() and len(frac) <= 9)) or len(digits) > 10:
+            return None
+        value = int(digits) * 10**9 + (int(frac.ljust(9, "0")) if frac else 0)
+        out[i] = -value if neg else value
+        big = big or int(digits) >= _EXACT_BELOW
+    return out if big else None
+
+
+def format_stamps(timestamps: np.ndarray, extras: Any) -> list[str] | None:
+    """``"%.9f"`` texts of the frames' stamps printed from their exact nanoseconds (:func:`exact_stamps_ns`), or
+    None when there are none (print the float seconds)."""
+    ns = exact_stamps_ns(timestamps, extras)
+    if ns is None:
+        return None
+    sec, nsec = np.divmod(ns, 10**9)
+    return [f"{s}.{n:09d}" if s >= 0 else f"-{-(s * 10**9 + n) // 10**9}.{-(s * 10**9 + n) % 10**9:09d}"
+            for s, n in zip(sec.tolist(), nsec.tolist(), strict=True)]

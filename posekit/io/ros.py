@@ -86,6 +86,7 @@ from .. import quat as Q
 from ..errors import PosekitError
 from ..pose import Pose
 from ..trajectory import Trajectory, as_trajectory
+from . import _common
 from ._common import check_unit_quats
 
 __all__ = [
@@ -154,10 +155,7 @@ def posekit_to_ros_covariance(cov: Any) -> np.ndarray:
     return c[..., _PERM[:, None], _PERM[None, :]]
 
 
-def _stamp_seconds(ns: np.ndarray) -> np.ndarray:
-    """``sec + nanosec * 1e-9`` as evo computes it, from integer nanoseconds."""
-    sec, nsec = np.divmod(ns, 10**9)
-    return sec.astype(np.float64) + nsec.astype(np.float64) * 1e-9
+_stamp_seconds = _common.stamp_seconds  # ``sec + nanosec * 1e-9`` as evo computes it, from integer nanoseconds
 
 
 # ============================================================================================ opening bags
@@ -1062,11 +1060,9 @@ def _stamps_ns(traj: Trajectory) -> np.ndarray:
     """Integer nanoseconds of each frame: ``extras["stamp_ns"]`` when it is there and agrees with the timestamps
     (to 1 µs), else the nearest nanosecond of each float timestamp."""
     t = traj.timestamps
-    ex = traj.extras.get("stamp_ns")
-    if ex is not None and np.issubdtype(ex.dtype, np.integer) and ex.shape == t.shape:
-        ns = ex.astype(np.int64)
-        if np.all(np.abs(_stamp_seconds(ns) - t) <= 1e-6):
-            return ns
+    ns = _common.exact_stamps_ns(t, traj.extras)
+    if ns is not None:
+        return ns
     sec = np.floor(t)
     frac = np.round((t - sec) * 1e9).astype(np.int64)
     return sec.astype(np.int64) * 10**9 + frac

@@ -13,17 +13,7 @@ import numpy as np
 from .. import quat as Q
 from ..errors import PosekitError
 from ..trajectory import Trajectory
-from ._common import (
-    at_lines,
-    atomic_write_text,
-    check_time_resolution,
-    check_unit_quats,
-    data_lines,
-    format_rows,
-    parse_numeric_rows,
-    read_text,
-    stamped_trajectory,
-)
+from . import _common as C
 
 __all__ = ["read_tum", "write_tum", "parse_tum", "format_tum"]
 
@@ -32,21 +22,27 @@ _FIELDS = "timestamp tx ty tz qx qy qz qw"
 
 def parse_tum(text: str, path: object = "<string>", duplicates: str = "first", sort: bool = False) -> Trajectory:
     """Parse TUM text into a Trajectory; errors name ``path`` and the line. ``duplicates`` / ``sort``: the
-    duplicate policy (:func:`posekit.sync.apply_stamp_policy`)."""
-    lines = data_lines(text)
+    duplicate policy (:func:`posekit.sync.apply_stamp_policy`).
+
+    Stamps of nine decimals or fewer at Unix-time scale (beyond what float64 seconds keep to the nanosecond) are
+    also kept exactly, as int64 nanoseconds in ``extras["stamp_ns"]``; :func:`format_tum` and the bag writer print
+    from them, so a bag -> TUM -> bag round trip keeps every stamp to 1 ns."""
+    lines = C.data_lines(text)
     if not lines:
         raise PosekitError(f"{path}: no poses found (expected lines of '{_FIELDS}')")
-    arr = parse_numeric_rows(lines, path, 8, _FIELDS)
+    arr = C.parse_numeric_rows(lines, path, 8, _FIELDS)
     lineno = np.array([n for n, _ in lines])
-    where = at_lines(path, lineno)
-    q = check_unit_quats(Q.from_xyzw(arr[:, 4:8]), where)
-    return stamped_trajectory(arr[:, 0], q, arr[:, 1:4], path, where, duplicates, sort)
+    where = C.at_lines(path, lineno)
+    q = C.check_unit_quats(Q.from_xyzw(arr[:, 4:8]), where)
+    ns = C.ns_from_decimal_text([t.split(None, 1)[0] for _, t in lines])
+    extras = {} if ns is None else {C.STAMP_NS: ns}
+    return C.stamped_trajectory(arr[:, 0], q, arr[:, 1:4], path, where, duplicates, sort, extras=extras)
 
 
 def read_tum(path: str | os.PathLike[str], duplicates: str = "first", sort: bool = False) -> Trajectory:
     """Read a TUM file (``timestamp tx ty tz qx qy qz qw``, world_from_cam); ``duplicates`` / ``sort`` as in
     :func:`parse_tum`."""
-    return parse_tum(read_text(path), path, duplicates, sort)
+    return parse_tum(C.read_text(path), path, duplicates, sort)
 
 
 def format_tum(trajectory: Trajectory) -> str:
@@ -54,13 +50,17 @@ def format_tum(trajectory: Trajectory) -> str:
 
     Timestamps that 1 ns cannot keep apart (less than 1 ns between neighbours) are refused, naming the frames.
     """
-    check_time_resolution(trajectory.timestamps, "TUM", trajectory.names)
+    C.check_time_resolution(trajectory.timestamps, "TUM", trajectory.names)
     q = Q.to_xyzw(Q.canonical(trajectory.quats))
-    data = np.column_stack([trajectory.timestamps, trajectory.positions, q])
-    return f"# {_FIELDS}\n" + format_rows(data, ["%.9f"] * 4 + ["%.12f"] * 4)
+    stamps = C.format_stamps(trajectory.timestamps, trajectory.extras)  # exact nanoseconds, when kept
+    if stamps is None:
+        data = np.column_stack([trajectory.timestamps, trajectory.positions, q])
+        return f"# {_FIELDS}\n" + C.format_rows(data, ["%.9f"] * 4 + ["%.12f"] * 4)
+    rest = C.format_rows(np.column_stack([trajectory.positions, q]), ["%.9f"] * 3 + ["%.12f"] * 4).splitlines()
+    return f"# {_FIELDS}\n" + "".join(f"{s} {r}\n" for s, r in zip(stamps, rest, strict=True))
 
 
 def write_tum(path: str | os.PathLike[str], trajectory: Trajectory) -> None:
     """Write a TUM file atomically (see :func:`format_tum` for the precision)."""
-    atomic_write_text(path, format_tum(trajectory))
+    C.atomic_write_text(path, format_tum(trajectory))
 
