@@ -17,11 +17,13 @@ import numpy as np
 from ..errors import PosekitError
 from ..trajectory import Trajectory
 from ._common import (
+    STAMP_NS,
     at_lines,
     atomic_write_text,
     check_time_resolution,
     check_unit_quats,
     data_lines,
+    exact_stamps_ns,
     format_rows,
     parse_numeric_rows,
     read_text,
@@ -89,6 +91,8 @@ def parse_euroc(text: str, path: object = "<string>", duplicates: str = "first",
             names = [f"col{k}" for k in range(n_cols)]
         for k in range(8, n_cols):
             extras[names[k] or f"col{k}"] = arr[:, k - 1].copy()
+    if np.abs(ns).max() >= 2**22 * 10**9:  # Unix-time stamps: float64 seconds lose the nanoseconds; keep them
+        extras[STAMP_NS] = ns
     return stamped_trajectory(t, q, arr[:, 0:3], path, where, duplicates, sort, extras=extras)
 
 
@@ -110,8 +114,10 @@ def format_euroc(trajectory: Trajectory) -> str:
     t = trajectory.timestamps
     if np.abs(t).max(initial=0) >= 9.2e9:
         raise PosekitError("trajectory: timestamps too large for int64 nanoseconds (|t| >= 9.2e9 s)")
-    whole = np.floor(t)
-    ns = whole.astype(np.int64) * 1_000_000_000 + np.round((t - whole) * 1e9).astype(np.int64)
+    ns = exact_stamps_ns(t, trajectory.extras)  # the file's (or a bag's) own nanoseconds, when kept
+    if ns is None:
+        whole = np.floor(t)
+        ns = whole.astype(np.int64) * 1_000_000_000 + np.round((t - whole) * 1e9).astype(np.int64)
     check_time_resolution(t, "EuRoC", trajectory.names, written=lambda i: ns[i])
     ns_str = ns.astype(str)
     body = format_rows(np.column_stack([trajectory.positions, Q.canonical(trajectory.quats)]),
