@@ -392,3 +392,26 @@ def test_tum_keeps_unix_stamps_to_the_nanosecond(tmp_path):
     assert "stamp_ns" not in parse_trajectory("0.5 0 0 0 0 0 0 1\n", "tum").extras
     moved = traj.replace(timestamps=traj.timestamps + 1.0)
     assert format_trajectory(moved, "tum").splitlines()[1].startswith("1714741165.177519")
+
+
+def test_kitti_float32_rounded_matrices_are_read(tmp_path):
+    # real KITTI files hold float32-rounded matrices (diagonals of 0.99999994): accepted, to float32 accuracy
+    rng = np.random.default_rng(21)
+    q = Q.random(50, rng)
+    R = Q.to_matrix(q).astype(np.float32)
+    c = rng.normal(scale=100, size=(50, 3)).astype(np.float32)
+    rows = np.concatenate([R, c[:, :, None]], axis=2).reshape(50, 12)
+    path = tmp_path / "00.txt"
+    path.write_text("".join(" ".join(f"{v:.8e}" for v in r) + "\n" for r in rows))
+    (tmp_path / "times.txt").write_text("".join(f"{0.1 * k:.6e}\n" for k in range(50)))
+    traj = read_trajectory(path)
+    assert detect_format(path) == "kitti" and traj.has_times
+    assert Q.angle_between(traj.quats, q).max() < 1e-6
+    np.testing.assert_allclose(traj.timestamps, 0.1 * np.arange(50), atol=1e-12)
+    one = R[0].astype(np.float64)
+    assert np.abs(one.T @ one - np.eye(3)).max() > 0  # the file's rotation is not exactly orthonormal
+    # a matrix far from a rotation is an error naming the line
+    rows[7, :3] *= 1.1
+    path.write_text("".join(" ".join(f"{v:.8e}" for v in r) + "\n" for r in rows))
+    with pytest.raises(PosekitError, match=r"00\.txt:8: rotation part is not a rotation matrix"):
+        read_trajectory(path)
