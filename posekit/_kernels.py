@@ -362,7 +362,12 @@ def from_matrix_project(m, out, exact_tol):
 
 @_jit
 def angle_between(a, b, out, tiny, huge):
+    # conj(a) * b gives the angle as 2 atan2(|v|, |w|), which does not depend on the scale of a or b. When both
+    # |a|² and |b|² lie in (sqrt(tiny), sqrt(huge)), the product's squares stay in range and no scaling is needed
+    # (one vectorised pass, the common case); the others are redone scaled by 1 / (|a| |b|) before squaring.
     nbad = 0
+    nfar = 0
+    lo, hi = math.sqrt(tiny), math.sqrt(huge)
     for i in range(out.shape[0]):
         k = 4 * i
         aw, ax, ay, az = a[k], a[k + 1], a[k + 2], a[k + 3]
@@ -371,14 +376,28 @@ def angle_between(a, b, out, tiny, huge):
         nb = bw * bw + bx * bx + by * by + bz * bz
         ok = (na > tiny) & (na < huge) & (nb > tiny) & (nb < huge)
         nbad += 0 if ok else 1
-        # conj(a) * b, scaled by 1 / (|a| |b|) before squaring: the product of two norms in range can be anywhere
-        # in (tiny, huge), and its square would over- or underflow (the angle does not depend on the scale)
-        s = 1.0 / (math.sqrt(na) * math.sqrt(nb))
-        w = (aw * bw + ax * bx + ay * by + az * bz) * s
-        x = (aw * bx - ax * bw - ay * bz + az * by) * s
-        y = (aw * by + ax * bz - ay * bw - az * bx) * s
-        z = (aw * bz - ax * by + ay * bx - az * bw) * s
+        near = (na > lo) & (na < hi) & (nb > lo) & (nb < hi)
+        nfar += 0 if near else 1
+        w = aw * bw + ax * bx + ay * by + az * bz
+        x = aw * bx - ax * bw - ay * bz + az * by
+        y = aw * by + ax * bz - ay * bw - az * bx
+        z = aw * bz - ax * by + ay * bx - az * bw
         out[i] = 2.0 * atan_pos(math.sqrt(x * x + y * y + z * z), abs(w))
+    if nfar:
+        for i in range(out.shape[0]):
+            k = 4 * i
+            aw, ax, ay, az = a[k], a[k + 1], a[k + 2], a[k + 3]
+            bw, bx, by, bz = b[k], b[k + 1], b[k + 2], b[k + 3]
+            na = aw * aw + ax * ax + ay * ay + az * az
+            nb = bw * bw + bx * bx + by * by + bz * bz
+            if (na > lo) & (na < hi) & (nb > lo) & (nb < hi):
+                continue
+            s = 1.0 / (math.sqrt(na) * math.sqrt(nb))
+            w = (aw * bw + ax * bx + ay * by + az * bz) * s
+            x = (aw * bx - ax * bw - ay * bz + az * by) * s
+            y = (aw * by + ax * bz - ay * bw - az * bx) * s
+            z = (aw * bz - ax * by + ay * bx - az * bw) * s
+            out[i] = 2.0 * atan_pos(math.sqrt(x * x + y * y + z * z), abs(w))
     return nbad
 
 

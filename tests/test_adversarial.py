@@ -369,3 +369,13 @@ def test_18_11_power_keeps_float32_for_a_scalar_exponent(t):
     np.testing.assert_allclose(got, Q.power(q.astype(np.float64), t), rtol=0, atol=3e-6)
     assert Q.power(q, np.full(5, t, dtype=np.float64)).dtype == np.float64  # a float64 array of t decides
 
+
+
+def test_angle_between_mixes_plain_and_rescaled_elements_in_one_batch():
+    # the kernel takes the unscaled formula where |a|², |b|² are moderate and redoes the others scaled: a batch
+    # holding both kinds gives every element its own right angle (2 pi / 3 here, at any scale)
+    a = np.array([1.0, 1.0, 0, 0]) / np.sqrt(2)
+    b = np.array([1.0, 0, 1.0, 0]) / np.sqrt(2)
+    scales = np.array([1.0, 1e-100, 1e100, 1e-170, 1e170, 3.0])
+    got = Q.angle_between(a * scales[:, None], b * scales[::-1, None])
+    np.testing.assert_allclose(got, np.full(6, 2 * np.pi / 3), rtol=0, atol=1e-15)
