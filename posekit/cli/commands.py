@@ -15,6 +15,7 @@ import click
 from posekit.choices import AlignMethod, DeltaUnit, EstimateMethod, InterpMethod, names
 from posekit.errors import PosekitError
 
+from ._batch import BATCH_HELP, batch_options, run_batch, uses_batch_options, wants_batch
 from ._common import (
     FORMAT_CHOICES,
     _store,
@@ -91,26 +92,39 @@ def synth(spec: str, out_dir: str, frames: int | None, size: tuple[int, int] | N
 
 # ---------------------------------------------------------------------------------------------- estimate
 @click.command("estimate")
-@click.argument("scene_dir", type=click.Path(file_okay=False, path_type=str))
-@click.option("-o", "--output", "out", required=True, help="Trajectory file to write (- = stdout).")
+@click.argument("scenes", metavar="SCENE...", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=str))
+@click.option("-o", "--output", "out", required=True,
+              help="Trajectory file to write (- = stdout). Several scenes: an output folder (SCENE.json each).")
 @click.option("--method", type=click.Choice(names(EstimateMethod)), default="charuco", show_default=True,
               help="ChArUco board detection + PnP, or feature matching between frames.")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from the extension).")
+@batch_options
 @json_option
 @quiet_option
-def estimate(scene_dir: str, out: str, method: str, to_fmt: str | None, as_json: bool, quiet: bool) -> None:
+def estimate(scenes: tuple[str, ...], out: str, method: str, to_fmt: str | None, recursive: bool, jobs: int | None,
+             scheduler: str | None, resume: bool, summary_path: str | None, as_json: bool, quiet: bool) -> None:
     """Estimate camera poses (world_from_cam) from a scene folder's images.
 
     \b
     Example:
       posekit estimate out/scene -o out/est.json --method charuco --json
       posekit eval out/est.json out/scene/groundtruth.tum --align se3
+      posekit estimate scenes/ -o estimates/ --jobs 2 --summary estimate.csv
+
+    {batch} Each scene folder (holding scene.json) is one sequence: SCENE... are scenes, or folders of scenes.
 
     Use a .json output to keep per-frame covariance and diagnostics. With --json, prints the estimate's
     figures as one JSON object on stdout (EstimateResult.to_dict(): method, n_frames, n_estimated, n_failed,
     failed {image: reason}, rms_reprojection_px {median, max}, disagreements, options, frames [per-frame
     diagnostics]).
     """
+    batch = wants_batch(scenes, recursive, scenes=True)
+    if batch or uses_batch_options(jobs, scheduler, resume, summary_path):
+        run_batch("estimate", scenes, out, options={"method": method}, to=to_fmt, recursive=recursive, jobs=jobs,
+                  scheduler=scheduler, resume=resume, summary_path=summary_path, as_json=as_json, quiet=quiet,
+                  single_output=not batch)
+        return
+    (scene_dir,) = scenes
     if not Path(scene_dir).is_dir():
         raise PosekitError(f"{scene_dir}: no such scene folder")
     _stdout_clash(out, as_json)
@@ -148,8 +162,9 @@ def _read_times(path: str) -> Any:
 
 
 @click.command("interpolate")
-@click.argument("inp", metavar="IN", type=str)
-@click.option("-o", "--output", "out", required=True, help="Trajectory file to write (- = stdout).")
+@click.argument("inputs", metavar="IN...", nargs=-1, required=True, type=str)
+@click.option("-o", "--output", "out", required=True,
+              help="Trajectory file to write (- = stdout). Several inputs: an output folder.")
 @click.option("--fps", type=float, default=None, help="Resample at this many frames per second.")
 @click.option("--times", "times_file", type=str, default=None,
               help="Query times: one number (seconds) per line, or a trajectory file whose timestamps to use.")
@@ -159,10 +174,13 @@ def _read_times(path: str) -> Any:
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from the extension).")
 @click.option("--extrapolate", is_flag=True, help="Allow --times outside the input's time range.")
 @read_options(times_flag="--kitti-times")
+@batch_options
+@json_option
 @quiet_option
 def interpolate(
-    inp: str, out: str, fps: float | None, times_file: str | None, method: str,
-    from_fmt: str | None, to_fmt: str | None, extrapolate: bool, quiet: bool,
+    inputs: tuple[str, ...], out: str, fps: float | None, times_file: str | None, method: str,
+    from_fmt: str | None, to_fmt: str | None, extrapolate: bool, recursive: bool, jobs: int | None,
+    scheduler: str | None, resume: bool, summary_path: str | None, as_json: bool, quiet: bool,
 ) -> None:
     """Resample a trajectory at a frame rate or at given times (SLERP, SQUAD or a rotation spline).
 
@@ -170,11 +188,27 @@ def interpolate(
     Example:
       posekit interpolate est.tum -o est_100hz.tum --fps 100 --method squad
       posekit interpolate est.tum -o at_gt.tum --times groundtruth.tum --method slerp
+      posekit interpolate 'runs/*.tum' -o resampled/ --fps 100 --summary interp.json
+
+    {batch} --json (batch only) prints the summary.
     """
     if (fps is None) == (times_file is None):
         raise PosekitError("interpolate: give exactly one of --fps F or --times FILE")
     if fps is not None and not fps > 0:
         raise PosekitError(f"--fps: expected a positive frame rate, got {fps}")
+    batch = wants_batch(inputs, recursive)
+    if batch or uses_batch_options(jobs, scheduler, resume, summary_path):
+        if times_file == "-":
+            raise PosekitError("--times -: a batch reads the query times from a file; name it")
+        opts = {"format": from_fmt, "fps": fps, "times": times_file, "method": method,
+                "extrapolate": extrapolate or None}
+        run_batch("interpolate", inputs, out, options={k: v for k, v in opts.items() if v is not None}, to=to_fmt,
+                  recursive=recursive, jobs=jobs, scheduler=scheduler, resume=resume, summary_path=summary_path,
+                  as_json=as_json, quiet=quiet, single_output=not batch)
+        return
+    if as_json:
+        raise PosekitError("--json: interpolate prints a summary in batch mode only")
+    (inp,) = inputs
     check_not_input(out, [inp] + ([times_file] if times_file else []))
     traj = read_input(inp, from_fmt)
     if fps is not None:
@@ -189,15 +223,20 @@ def interpolate(
 
 # ---------------------------------------------------------------------------------------------- convert
 @click.command("convert")
-@click.argument("inp", metavar="IN", type=str)
-@click.argument("out", metavar="OUT", type=str)
+@click.argument("paths", metavar="IN [OUT]", nargs=-1, required=True, type=str)
+@click.option("-o", "--output", "out_opt", default=None,
+              help="Output (then every argument is an input): a file, or with several inputs a folder.")
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Input format (default: detect; - is TUM).")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from OUT's extension).")
 @click.option("--out-topic", type=str, default=None, expose_value=False, callback=_store,
               help="Topic of a bag OUT (default: --topic, else /posekit/pose).")
 @read_options()
+@batch_options
+@json_option
 @quiet_option
-def convert(inp: str, out: str, from_fmt: str | None, to_fmt: str | None, quiet: bool) -> None:
+def convert(paths: tuple[str, ...], out_opt: str | None, from_fmt: str | None, to_fmt: str | None, recursive: bool,
+            jobs: int | None, scheduler: str | None, resume: bool, summary_path: str | None, as_json: bool,
+            quiet: bool) -> None:
     """Convert a trajectory between any two formats posekit reads and writes.
 
     \b
@@ -211,7 +250,28 @@ def convert(inp: str, out: str, from_fmt: str | None, to_fmt: str | None, quiet:
       posekit convert data.csv traj.tum
       posekit convert traj.tum sparse/0 --to colmap
       cat traj.tum | posekit convert - - --to euroc
+      posekit convert kitti_poses/ -o tum_poses/ --to tum --jobs 2
+
+    {batch} In a batch, give the output folder with -o (IN OUT stays the single form).
     """
+    if out_opt is not None:
+        inputs, out = paths, out_opt
+    elif len(paths) == 2 and not wants_batch(paths[:1], recursive):
+        inputs, out = paths[:1], paths[1]
+    elif len(paths) == 1 and not wants_batch(paths, recursive):
+        raise click.UsageError("Missing argument 'OUT'.")
+    else:
+        raise PosekitError("convert: several inputs (or a folder, a glob, --recursive) need -o OUTPUT_FOLDER")
+    batch = wants_batch(inputs, recursive)
+    if batch or uses_batch_options(jobs, scheduler, resume, summary_path):
+        opts = {"format": from_fmt}
+        run_batch("convert", inputs, out, options={k: v for k, v in opts.items() if v is not None}, to=to_fmt,
+                  recursive=recursive, jobs=jobs, scheduler=scheduler, resume=resume, summary_path=summary_path,
+                  as_json=as_json, quiet=quiet, single_output=not batch)
+        return
+    if as_json:
+        raise PosekitError("--json: convert prints a summary in batch mode only")
+    (inp,) = inputs
     check_not_input(out, [inp])
     traj = read_input(inp, from_fmt)
     write_output(out, traj, to_fmt, inputs=[inp])
@@ -235,8 +295,10 @@ def _table(d: dict[str, Any]) -> str:
 
 
 @click.command("eval")
-@click.argument("est", type=str)
-@click.argument("ref", type=str)
+@click.argument("paths", metavar="EST [REF]", nargs=-1, required=True, type=str)
+@click.option("--ref", "ref_opt", type=str, default=None,
+              help="Batch: the references, a folder (paired with the estimates by relative path, else by stem) "
+                   "or one file for all; then every argument is an estimate.")
 @click.option("--align", "align", type=click.Choice(names(AlignMethod)), default="none", show_default=True,
               help="Umeyama alignment of the estimate onto the reference before the errors.")
 @click.option("--max-dt", type=float, default=0.01, show_default=True, help="Timestamp association tolerance, s.")
@@ -248,10 +310,13 @@ def _table(d: dict[str, Any]) -> str:
 @click.option("--ref-format", type=_FMT, default=None, help="Format of REF (default: detect).")
 @click.option("--plot", "plot_path", type=str, default=None, help="Also save a PNG of the errors over time.")
 @read_options(roles=("est", "ref"))
+@batch_options
 @json_option
+@quiet_option
 def eval_cmd(
-    est: str, ref: str, align: str, max_dt: float, offset: float, delta: float, delta_unit: str,
-    est_format: str | None, ref_format: str | None, plot_path: str | None, as_json: bool,
+    paths: tuple[str, ...], ref_opt: str | None, align: str, max_dt: float, offset: float, delta: float,
+    delta_unit: str, est_format: str | None, ref_format: str | None, plot_path: str | None, recursive: bool,
+    jobs: int | None, scheduler: str | None, resume: bool, summary_path: str | None, as_json: bool, quiet: bool,
 ) -> None:
     """APE / RPE of an estimated trajectory against a reference, as evo computes them.
 
@@ -262,6 +327,10 @@ def eval_cmd(
     Example:
       posekit eval est.tum groundtruth.tum --align se3 --json
       posekit eval est.tum groundtruth.tum --align sim3 --plot errors.png
+      posekit eval smoothed/ --ref groundtruth/ --recursive --align se3 --summary eval.csv
+
+    {batch} Estimates are paired with the references of --ref DIR by relative path, else by stem; a name
+    that matches none (or several) is reported as failed, never guessed.
 
     \b
     --json prints one object:
@@ -271,6 +340,26 @@ def eval_cmd(
     """
     from posekit.evaluate import evaluate
 
+    if ref_opt is None and len(paths) == 2 and not wants_batch(paths[:1], recursive):
+        est, ref = paths
+    elif ref_opt is None and len(paths) == 1 and not wants_batch(paths, recursive):
+        raise click.UsageError("Missing argument 'REF'.")
+    elif ref_opt is None:
+        raise PosekitError("eval: several estimates (or a folder, a glob, --recursive) need --ref FILE|DIR")
+    if ref_opt is not None or uses_batch_options(jobs, scheduler, resume, summary_path):
+        if plot_path is not None:
+            raise PosekitError("--plot: plots one pair; leave it out of a batch")
+        if resume:
+            raise PosekitError("--resume: eval writes no outputs to be up to date; leave it out")
+        if delta_unit == "frames" and delta != int(delta):
+            raise PosekitError(f"--delta: expected a whole number of frames, got {delta}")
+        opts = {"format": est_format, "ref_format": ref_format, "align": align, "max_dt": max_dt, "offset": offset,
+                "delta": delta, "delta_unit": delta_unit}
+        run_batch("eval", paths if ref_opt is not None else paths[:1], None,
+                  options={k: v for k, v in opts.items() if v is not None}, recursive=recursive, jobs=jobs,
+                  scheduler=scheduler, summary_path=summary_path, as_json=as_json, quiet=quiet,
+                  ref=ref_opt if ref_opt is not None else paths[1], single_output=ref_opt is None)
+        return
     if est == "-" and ref == "-":
         raise PosekitError("eval: EST and REF cannot both be read from stdin")
     if plot_path is not None:
@@ -290,6 +379,10 @@ def eval_cmd(
         print_json(d)
     else:
         click.echo(_table(d))
+
+
+for _cmd in (estimate, interpolate, convert, eval_cmd):
+    _cmd.help = (_cmd.help or "").replace("{batch}", BATCH_HELP)
 
 
 # ---------------------------------------------------------------------------------------------- plot

@@ -16,6 +16,7 @@ import click
 from posekit.choices import AverageMethod, RobustLoss, SmoothLoss, SmoothMethod, names
 from posekit.errors import PosekitError
 
+from ._batch import BATCH_HELP, batch_options, run_batch, uses_batch_options, wants_batch
 from ._common import (
     FORMAT_CHOICES,
     check_not_input,
@@ -45,8 +46,9 @@ def _positive(value: float | None, name: str, what: str) -> None:
 
 # ---------------------------------------------------------------------------------------------- smooth
 @click.command("smooth")
-@click.argument("inp", metavar="IN", type=str)
-@click.option("-o", "--output", "out", required=True, help="Trajectory file to write (- = stdout); format from OUT.")
+@click.argument("inputs", metavar="IN...", nargs=-1, required=True, type=str)
+@click.option("-o", "--output", "out", required=True,
+              help="Trajectory file to write (- = stdout); format from OUT. Several inputs: an output folder.")
 @click.option("--method", type=click.Choice(_SMOOTH_METHODS), default="spline", show_default=True,
               help="Robust penalised spline, robust windowed average, or robust keys joined by SQUAD.")
 @click.option("--strength", type=float, default=None,
@@ -58,11 +60,13 @@ def _positive(value: float | None, name: str, what: str) -> None:
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Input format (default: detect; - is TUM).")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from OUT's extension).")
 @read_options()
+@batch_options
 @json_option
 @quiet_option
 def smooth(
-    inp: str, out: str, method: str, strength: float | None, fps: float | None, loss: str, plot_path: str | None,
-    from_fmt: str | None, to_fmt: str | None, as_json: bool, quiet: bool,
+    inputs: tuple[str, ...], out: str, method: str, strength: float | None, fps: float | None, loss: str,
+    plot_path: str | None, from_fmt: str | None, to_fmt: str | None, recursive: bool, jobs: int | None,
+    scheduler: str | None, resume: bool, summary_path: str | None, as_json: bool, quiet: bool,
 ) -> None:
     """Smooth a jittery trajectory into a camera path (robust to outlier frames, self-tuning).
 
@@ -74,6 +78,10 @@ def smooth(
       posekit smooth est.json -o smooth.tum --plot smooth.png --json
       posekit smooth est.tum -o smooth.tum --method squad --strength 0.3
       posekit eval smooth.tum groundtruth.tum
+      posekit smooth runs/ -o smoothed/ --recursive --jobs 4 --summary smooth.csv
+      posekit smooth 'runs/*/est.tum' -o smoothed/ --scheduler tcp://10.0.0.5:8786 --resume
+
+    {batch}
 
     \b
     --json prints one object: {"method", "frames", "strength_s", "strength_position_s" (null: a constant
@@ -87,6 +95,16 @@ def smooth(
     _stdout_clash(out, as_json)
     _positive(strength, "--strength", "a positive number of seconds")
     _positive(fps, "--fps", "a positive frame rate")
+    batch = wants_batch(inputs, recursive)
+    if batch or uses_batch_options(jobs, scheduler, resume, summary_path):
+        if plot_path is not None:
+            raise PosekitError("--plot: plots one input; leave it out of a batch")
+        opts = {"format": from_fmt, "method": method, "strength": strength, "loss": loss, "fps": fps}
+        run_batch("smooth", inputs, out, options={k: v for k, v in opts.items() if v is not None}, to=to_fmt,
+                  recursive=recursive, jobs=jobs, scheduler=scheduler, resume=resume, summary_path=summary_path,
+                  as_json=as_json, quiet=quiet, single_output=not batch)
+        return
+    (inp,) = inputs
     check_not_input(out, [inp])
     if plot_path is not None:
         check_not_input(plot_path, [inp])
@@ -118,6 +136,9 @@ def _summary(result: Any, out: str) -> str:
         f"{_seconds(result.strength_position)}, {len(result.outliers)} outlier frame(s)); "
         f"RMS angular acceleration {rb.rotation:.3g} -> {ra.rotation:.3g} rad/s²"
     )
+
+
+smooth.help = (smooth.help or "").replace("{batch}", BATCH_HELP)
 
 
 # ---------------------------------------------------------------------------------------------- average
