@@ -6,6 +6,7 @@ failed sequence, the summary). Light at import: posekit.batch loads nothing heav
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -93,14 +94,14 @@ def run_batch(
     if output == "-":
         raise PosekitError("-o -: a batch writes files; name an output folder")
     if summary_path is not None:
+        if Path(summary_path).suffix.lower() not in (".csv", ".json"):
+            raise PosekitError(f"--summary: {summary_path}: expected a .csv or .json file")
         check_not_input(summary_path, [*inputs, *([ref] if ref else [])])
     meta = _meta()
     opts = dict(options)
     for key in _READ_KEYS:
         if meta.get(key) is not None and key in batch.OPTIONS[command]:
             opts[key] = meta[key]
-    if meta.get("topic") is not None and command == "eval":
-        opts["topic"] = meta["topic"]
     if single_output:
         name = Path(inputs[0]).name or inputs[0]
         if output is not None:
@@ -109,6 +110,8 @@ def run_batch(
     else:
         exclude = [summary_path] if summary_path else []
         tasks = batch.plan(command, inputs, output, to=to, recursive=recursive, ref=ref, exclude=exclude)
+    stack = contextlib.ExitStack()
+    client = stack.enter_context(batch.connect(scheduler, name="--scheduler")) if scheduler is not None else None
     bar = None if quiet else _bar(command, len(tasks))
 
     def say(line: str) -> None:
@@ -121,21 +124,20 @@ def run_batch(
         for rep in r.repairs:
             say(f"posekit: warning: {rep['message']}")
         if r.status == "failed":
-            say(f"posekit {command}: failed: {r.name}: {r.error}")
+            err = r.error or ""
+            named = r.input in err or r.name in err
+            say(f"posekit {command}: failed: {err if named else f'{r.name}: {err}'}")
         if bar is not None:
             bar.update(1)
 
     t0 = time.perf_counter()
-    try:
-        if scheduler is not None:
-            with batch.connect(scheduler, name="--scheduler") as client:
-                result = batch.run(command, tasks, client=client, to=to, resume=resume, options=opts,
-                                   progress=progress)
-        else:
-            result = batch.run(command, tasks, jobs=jobs, to=to, resume=resume, options=opts, progress=progress)
-    finally:
-        if bar is not None:
-            bar.close()
+    with stack:
+        try:
+            result = batch.run(command, tasks, jobs=jobs, client=client, to=to, resume=resume, options=opts,
+                               progress=progress)
+        finally:
+            if bar is not None:
+                bar.close()
     if summary_path is not None:
         result.write_summary(summary_path)
     if as_json:
@@ -147,7 +149,7 @@ def run_batch(
         click.echo(f"posekit {command}: {n} sequence(s): {ok} ok, {failed} failed, {skipped} skipped, in "
                    f"{time.perf_counter() - t0:.1f} s on {result.where}{where}{summ}", err=True)
     if result.failed:
-        raise click.exceptions.Exit(1)
+        sys.exit(1)
 
 
 def _bar(command: str, total: int) -> Any:
