@@ -371,3 +371,53 @@ def test_scheduler_without_dask_exits_2_with_the_install_hint(tree: Path) -> Non
     assert "needs dask.distributed, which is not installed; install the dask extra: pip install 'posekit[dask]'" \
         in done.stderr
     assert not (tree.parent / "out").exists()
+
+
+# ---------------------------------------------------------------------------------------------- faults
+def test_a_dask_worker_killed_mid_run(tmp_path: Path, monkeypatch) -> None:
+    """A real scheduler and two worker processes on 127.0.0.1; one worker is killed (SIGKILL) while it holds
+    tasks. The run finishes, every output is whole and the same bytes as a sequential run's, the summary is the
+    sequential run's, and no temporary file is left."""
+    import logging
+    import signal
+
+    from distributed import Client, LocalCluster
+
+    def too_long(signum, frame):
+        raise TimeoutError("the fault test ran past 120 s")
+
+    monkeypatch.chdir(tmp_path)
+    Path("runs").mkdir()
+    for i in range(8):
+        write_trajectory(f"runs/s{i}.tum", make_traj(300, 50 + i))
+    sequential = batch.run("smooth", ["runs"], jobs=1, output="seq")
+    previous = signal.signal(signal.SIGALRM, too_long)
+    signal.alarm(120)
+    try:
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                          dashboard_address=None, silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
+            assert all(addr.startswith("tcp://127.0.0.1:") for addr in client.scheduler_info()["workers"])
+            pids = client.run(os.getpid)
+            killed: list[tuple[str, int]] = []
+
+            def kill_one(result, done, total):
+                if done == 2 and not killed:
+                    busy = [a for a, keys in client.processing().items() if keys and a in pids]
+                    assert busy, "no worker holds a task at the kill"
+                    os.kill(pids[busy[0]], signal.SIGKILL)
+                    killed.append((busy[0], len(client.processing()[busy[0]])))
+
+            res = batch.run("smooth", ["runs"], client=client, output="dask", progress=kill_one)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    assert killed and killed[0][1] >= 1
+    assert [s.status for s in res.sequences] == ["ok"] * 8, [s.error for s in res.failed]
+    for s in sequential.sequences:
+        assert Path("dask", s.name).read_bytes() == Path(s.output).read_bytes(), s.name
+        assert len(read_trajectory(Path("dask", s.name))) == 300
+    assert sorted(os.listdir("dask")) == sorted(os.listdir("seq"))  # no temporary file left
+    strip = [{k: v for k, v in r.items() if k != "output"} for r in res.summary()["rows"]]
+    assert strip == [{k: v for k, v in r.items() if k != "output"} for r in sequential.summary()["rows"]]
+    assert res.summary()["mean"] == sequential.summary()["mean"]
+    assert res.summary()["median"] == sequential.summary()["median"]
