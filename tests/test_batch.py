@@ -421,3 +421,37 @@ def test_a_dask_worker_killed_mid_run(tmp_path: Path, monkeypatch) -> None:
     assert strip == [{k: v for k, v in r.items() if k != "output"} for r in sequential.summary()["rows"]]
     assert res.summary()["mean"] == sequential.summary()["mean"]
     assert res.summary()["median"] == sequential.summary()["median"]
+
+
+def test_readme_two_commands_smooth_and_evaluate_a_folder(tmp_path: Path, capsys, monkeypatch) -> None:
+    """The README's first "Many sequences" block as written (in this process, with --jobs 1 -q appended)."""
+    import re
+    import shlex
+
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    block = re.search(r"## Many sequences.*?```bash\n(.*?)```", readme, re.S).group(1)
+    lines = [ln for ln in block.splitlines() if ln.strip()]
+    assert len(lines) == 2
+    monkeypatch.chdir(tmp_path)
+    for i, sub in enumerate(("day1/a", "day1/b", "day2/a")):
+        truth = make_traj(90, 200 + i)
+        Path("runs", sub).parent.mkdir(parents=True, exist_ok=True)
+        Path("groundtruth", sub).parent.mkdir(parents=True, exist_ok=True)
+        write_trajectory(f"groundtruth/{sub}.txt", Trajectory(truth.timestamps, Pose(Q.from_rotvec(
+            np.column_stack([0.3 * np.sin(0.4 * truth.timestamps), 0.2 * np.sin(0.3 * truth.timestamps + 1),
+                             0.25 * np.cos(0.35 * truth.timestamps)])), truth.positions)), format="tum")
+        write_trajectory(f"runs/{sub}.tum", truth)
+    for line in lines:
+        argv = shlex.split(line)
+        assert argv[0] == "posekit"
+        code, _, err = run_main(argv[1:] + ["--jobs", "1", "-q"], capsys)
+        assert code == 0, (line, err)
+    rows = list(csv.DictReader(io.StringIO(Path("eval.csv").read_text())))
+    assert [r["sequence"] for r in rows] == ["day1/a.tum", "day1/b.tum", "day2/a.tum", "mean", "median"]
+    assert [r["ref"] for r in rows[:3]] == ["groundtruth/day1/a.txt", "groundtruth/day1/b.txt",
+                                           "groundtruth/day2/a.txt"]
+    raw = [evaluate(read_trajectory(f"runs/{s}.tum"), read_trajectory(f"groundtruth/{s}.txt"), align="se3")
+           for s in ("day1/a", "day1/b", "day2/a")]
+    for r, e in zip(rows, raw, strict=False):  # smoothing the jitter brings the frame-to-frame error down
+        assert float(r["rpe_rot_deg_rmse"]) < e.rpe.rot_stats.rmse
+    assert len(list(csv.DictReader(io.StringIO(Path("smooth.csv").read_text())))) == 5
