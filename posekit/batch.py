@@ -1136,9 +1136,17 @@ def connect(scheduler: str, *, name: str = "scheduler", timeout: float = 10.0) -
     import logging
 
     if local_n is not None:
+        import dask
+
         env = {k: "1" for k in THREAD_ENV}
-        with distributed.LocalCluster(n_workers=local_n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                      dashboard_address=None, env=env, silence_logs=logging.ERROR) as cluster, \
+        # distributed sets MALLOC_TRIM_THRESHOLD_ in its workers, which also fixes glibc's mmap threshold: every
+        # array above 64 KiB is then mapped and unmapped afresh (measured: about twice the system time on
+        # smoothing); a batch run's workers keep glibc's adaptive default
+        spawn_env = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
+                     if k != "MALLOC_TRIM_THRESHOLD_"}
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": spawn_env}), \
+                distributed.LocalCluster(n_workers=local_n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                         dashboard_address=None, env=env, silence_logs=logging.ERROR) as cluster, \
                 distributed.Client(cluster) as client:
             yield client
         return

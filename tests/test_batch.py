@@ -455,3 +455,16 @@ def test_readme_two_commands_smooth_and_evaluate_a_folder(tmp_path: Path, capsys
     for r, e in zip(rows, raw, strict=False):  # smoothing the jitter brings the frame-to-frame error down
         assert float(r["rpe_rot_deg_rmse"]) < e.rpe.rot_stats.rmse
     assert len(list(csv.DictReader(io.StringIO(Path("smooth.csv").read_text())))) == 5
+
+
+def test_single_form_with_batch_options_writes_the_format_of_out(tree: Path, tmp_path: Path, capsys,
+                                                                  monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_main(["smooth", "runs/a.tum", "-o", "a.csv", "--summary", "one.json", "-q",
+                             "--strength", "0.3"], capsys)
+    assert code == 0, err
+    assert Path("a.csv").read_text().lower().startswith("#timestamp")  # EuRoC, as `posekit smooth a.tum -o a.csv`
+    code, _, err = run_main(["smooth", "runs/a.tum", "-o", "plain.csv", "-q", "--strength", "0.3"], capsys)
+    assert code == 0 and Path("plain.csv").read_bytes() == Path("a.csv").read_bytes()
+    row = json.loads(Path("one.json").read_text())["rows"][0]
+    assert (row["sequence"], row["output"], row["frames"]) == ("a.tum", "a.csv", 40)

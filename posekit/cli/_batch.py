@@ -105,7 +105,10 @@ def run_batch(
     if single_output:
         name = Path(inputs[0]).name or inputs[0]
         if output is not None:
+            from posekit.io.registry import detect_format
+
             check_not_input(output, [inputs[0], *([ref] if ref else [])])
+            to = detect_format(output, to, for_writing=True)  # the single form: OUT's format, as without options
         tasks = [batch.Task(name=name, input=inputs[0], output=output, ref=ref)]
     else:
         exclude = [summary_path] if summary_path else []
