@@ -169,3 +169,18 @@ def test_a_covariance_too_small_to_invert_names_the_frame() -> None:
 def test_sequence_arguments_raise_posekit_error(kwargs: dict, match: str) -> None:
     with pytest.raises(PosekitError, match=match):
         smooth(_turning(10, 14)[0], **kwargs)
+
+
+def test_squad_strength_search_keeps_to_the_key_bound_on_far_apart_bursts():
+    # pairs of frames 0.6 ms apart, 1440 s between pairs: the median spacing is 0.6 ms, and a strength search from
+    # there would ask for millions of SQUAD keys per candidate (a fuzz case that ran for minutes); the search starts
+    # at the smallest strength the key bound allows instead
+    from posekit.smooth.squad import MAX_KEYS_PER_FRAME
+
+    t = np.cumsum(np.tile([6e-4, 1440.0], 7))
+    rng = np.random.default_rng(3)
+    traj = Trajectory(t, Pose(Q.random(len(t), rng), rng.normal(size=(len(t), 3))))
+    res = smooth(traj, method="squad")
+    floor = (t[-1] - t[0]) / (MAX_KEYS_PER_FRAME * len(t) + 999)
+    assert res.strength >= floor and res.strength_position >= floor
+    assert np.isfinite(res.quats).all() and len(res.trajectory) == len(t)

@@ -71,4 +71,9 @@ def _squad_trace(tau: float, frames: float, times: np.ndarray, dtbar: float) -> 
     return 3.0 * (float(times[-1] - times[0]) / tau + 1.0)
 
 
-SQUAD = LocalMethod(_squad_curve, _squad_trace)
+def min_strength(t: np.ndarray) -> float:
+    """The smallest strength (s) :func:`check_keys` accepts on frames at ``t`` ``(N,)``."""
+    return float(t[-1] - t[0]) / (MAX_KEYS_PER_FRAME * len(t) + 999)
+
+
+SQUAD = LocalMethod(_squad_curve, _squad_trace, min_strength)

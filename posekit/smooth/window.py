@@ -64,10 +64,12 @@ Curve = Callable[[LocalData, np.ndarray, float, float, bool], tuple[np.ndarray, 
 @dataclass(frozen=True)
 class LocalMethod:
     """A local method: its ``curve`` and, for GCV, the trace of its smoother ``trace(tau, frames, times, dtbar)``
-    (strength ``tau`` s, the number of frames that count, their times ``(N,)``, the median spacing s)."""
+    (strength ``tau`` s, the number of frames that count, their times ``(N,)``, the median spacing s), and the
+    smallest strength it supports on frames at ``times`` (``min_strength(times)``, s; 0: any)."""
 
     curve: Curve
     trace: Callable[[float, float, np.ndarray, float], float]
+    min_strength: Callable[[np.ndarray], float] = lambda times: 0.0
 
 
 def windows(t: np.ndarray, centres: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
@@ -190,7 +192,10 @@ def smooth_local(traj: Trajectory, method: LocalMethod, taus: tuple[float, float
         # fitted once, without robust weights, and scored for rotation and position
         sl = slice(0, min(n, GCV_FRAMES))
         dtbar = data.dtbar
-        grid = np.geomspace(1.0 * dtbar, min(max(data.duration / 2, 2 * dtbar), 60 * dtbar), GCV_GRID)
+        # the grid starts at the median spacing, or at the method's smallest strength when that is larger (SQUAD on
+        # bursts of frames far apart: keys every median spacing would number millions)
+        lo_tau = max(1.0 * dtbar, method.min_strength(t))
+        grid = np.geomspace(lo_tau, max(min(max(data.duration / 2, 2 * dtbar), 60 * dtbar), lo_tau), GCV_GRID)
         scores = np.empty((2, len(grid)))
         for i, g in enumerate(grid):
             qa, pa = method.curve(data, t[sl], float(g), float(g), False)
