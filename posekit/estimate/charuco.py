@@ -13,8 +13,11 @@ Pipeline per frame (``cv2`` throughout):
    its markers, ``σ = subpix_sigma``; corners with ``gap − 1 − 2σ < 3`` px keep the detector's own sub-pixel
    position); then Levenberg-Marquardt (``cv2.solvePnPRefineLM``) on the reprojection error; corners whose
    residual exceeds ``max(outlier_px, 4 σ̂)`` are dropped and the pose refined again.
-4. **covariance**: ``Σ_rt = σ² (JᵀJ)⁻¹`` with ``J`` the reprojection Jacobian w.r.t. ``(rvec, tvec)`` from
-   ``cv2.projectPoints`` and ``σ² = Σ r² / (2n − 6)``, converted to posekit's ``world_from_cam`` convention by
+4. **covariance**: ``Σ_rt = (JᵀJ)⁻¹ Jᵀ Σ_e J (JᵀJ)⁻¹`` with ``J`` the reprojection Jacobian w.r.t. ``(rvec,
+   tvec)`` from ``cv2.projectPoints`` and ``Σ_e`` the corner errors' covariance measured from the residuals by
+   :func:`correlated_covariance`: ``σ² I`` (so ``Σ_rt = σ² (JᵀJ)⁻¹``, ``σ² = Σ r² / (2n − 6)``) unless the
+   residuals of neighbouring corners are correlated beyond chance, then ``σ² (I + ρ G)`` with ``G`` a Gaussian
+   of one square on the board; converted to posekit's ``world_from_cam`` convention by
    :func:`posekit.estimate._geometry.world_from_cam_covariance`.
 5. **check** (``cross_check=True``): ``pycolmap.estimate_and_refine_absolute_pose`` on the same corners (with
    ``return_covariance=True``); the frame is a disagreement when the rotations differ by more than
@@ -33,7 +36,7 @@ import numpy as np
 from ..errors import PosekitError
 from .result import FrameDiagnostics
 
-__all__ = ["CHARUCO_DEFAULTS", "CharucoEstimator", "plain_opencv_pose", "make_detector"]
+__all__ = ["CHARUCO_DEFAULTS", "CharucoEstimator", "correlated_covariance", "plain_opencv_pose", "make_detector"]
 
 # Corners whose markers are closer than this (window half-width, pixels) keep the detector's sub-pixel position:
 # a smaller window would reach into the markers, and smoothing would pull the corner towards them.
@@ -92,6 +95,55 @@ def make_detector(board: Any, kind: str = "opencv") -> Any:
     elif kind != "opencv":
         raise PosekitError(f"options: detector expects 'fast' or 'opencv', got {kind!r}")
     return cv2.aruco.CharucoDetector(board, cv2.aruco.CharucoParameters(), dp)
+
+
+def correlated_covariance(
+    J: np.ndarray, r: np.ndarray, grid: np.ndarray, length: float = 1.0, z_min: float = 1.5
+) -> tuple[np.ndarray, float, float, float]:
+    """Pose covariance from reprojection residuals whose errors may be correlated between nearby corners.
+
+    Model of the corner errors (pixels, the same for x and y, none between x and y):
+    ``Σ_e = σ² (I + ρ G)``, ``G_ij = exp(−|g_i − g_j|² / (2 ℓ²))`` for ``i ≠ j`` (``g``: board grid positions,
+    ``ℓ = length`` squares). The least-squares pose absorbs part of the errors, so the residuals ``r = M e``
+    (``M = I − J (JᵀJ)⁻¹ Jᵀ``) have ``E[r rᵀ] = M Σ_e M``. ``σ²`` and ``ρ`` are solved from two moments of the
+    residuals, ``rᵀr`` and ``rᵀ N r`` (``N``: pairs of board neighbours, same coordinate), against their
+    expectations. ``ρ`` is used only where ``rᵀ N r`` exceeds its value under independent errors by more than
+    ``z_min`` standard deviations (Gaussian quadratic form, ``Var = 2 σ⁴ tr((N − q₀ I) M)²``); otherwise
+    ``ρ = 0`` and the result is the usual ``σ² (JᵀJ)⁻¹``, ``σ² = rᵀr / tr M``. ``ρ`` is clipped to [0, 0.9].
+
+    Args:
+        J: ``(2n, 6)`` Jacobian of the projections (x, y interleaved) w.r.t. ``(rvec, tvec)``; r: ``(2n,)``
+            residuals (pixels, same order); grid: ``(n, 2)`` corner positions on the board in squares.
+    Returns:
+        ``(Σ_rt (6, 6), σ² (px²), ρ, z)``.
+    """
+    m2 = len(r)
+    A = np.linalg.inv(J.T @ J)
+    M = np.eye(m2) - J @ A @ J.T
+    b1 = float(r @ r)
+    a11 = float(np.trace(M))
+    sigma2 = b1 / max(a11, 1e-12)
+    d2 = np.sum((grid[:, None, :] - grid[None, :, :]) ** 2, axis=-1)
+    I2 = np.eye(2)
+    N = np.kron(((d2 > 0.5) & (d2 < 1.5)).astype(np.float64), I2)
+    if b1 <= 0 or not N.any():
+        return sigma2 * A, sigma2, 0.0, 0.0
+    q0 = float(np.sum(N * M)) / a11
+    T = (N - q0 * np.eye(m2)) @ M
+    b2 = float(r @ N @ r)
+    z = (b2 - q0 * b1) / (sigma2 * np.sqrt(2.0 * max(float(np.sum(T * T.T)), 1e-300)))
+    if not z > z_min:
+        return sigma2 * A, sigma2, 0.0, float(z)
+    G = np.kron(np.exp(-d2 / (2.0 * length * length)) - np.eye(len(grid)), I2)
+    MGM = M @ G @ M
+    a12, a22 = float(np.trace(MGM)), float(np.sum(N * MGM))
+    q = b2 / b1
+    den = a22 - q * a12
+    rho = float(np.clip((q * a11 - float(np.sum(N * M))) / den, 0.0, 0.9)) if den > 0 else 0.9
+    sigma2 = b1 / (a11 + rho * a12)
+    JA = J @ A
+    cov = sigma2 * (A + rho * JA.T @ G @ JA)
+    return cov, sigma2, rho, float(z)
 
 
 def plain_opencv_pose(image: np.ndarray, board: Any, K: np.ndarray, dist: np.ndarray, detector: Any = None) -> Any:
@@ -313,10 +365,9 @@ class CharucoEstimator:
         if rms > 5.0:
             diag.reason = f"pose not found (reprojection RMS {rms:.2f} px after refinement)"
             return diag, None, None, None
-        sigma2 = float(r @ r) / max(2 * m - 6, 1)
         J = jac[:, :6]
         try:
-            cov_rt = sigma2 * np.linalg.inv(J.T @ J)
+            cov_rt, sigma2, rho, _ = correlated_covariance(J, r, obj_k[:, :2] / float(self.target["square_length"]))
         except np.linalg.LinAlgError:
             diag.reason = "degenerate geometry (singular normal equations)"
             return diag, None, None, None
@@ -325,6 +376,7 @@ class CharucoEstimator:
         diag.ok = True
         diag.rms_px = rms
         diag.sigma_px = float(np.sqrt(sigma2))
+        diag.error_correlation = rho
         diag.ids = ids[keep]
         diag.image_points = pts_k
         return diag, rvec.reshape(3), tvec.reshape(3), cov

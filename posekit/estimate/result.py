@@ -32,7 +32,8 @@ class FrameDiagnostics:
         n_detected: corners detected (ChArUco) or keypoints (features).
         n_outliers: corners rejected by the reprojection test after refinement.
         rms_px: RMS reprojection error of the used corners, pixels (features: RMS Sampson distance).
-        sigma_px: per-coordinate noise estimate ``sqrt(Σ r² / (2n − 6))`` used to scale the covariance.
+        sigma_px: per-coordinate noise estimate ``σ`` used to scale the covariance (``sqrt(Σ r² / (2n − 6))`` where
+            ``error_correlation`` is 0).
         ids: ChArUco corner ids used ``(n,)``; ``image_points`` their refined pixel positions ``(n, 2)``.
         colmap_rotation_deg / colmap_position_m: difference between the pycolmap cross-check and this estimate;
             colmap_cov_ratio: our rotation covariance over pycolmap's (trace ratio, 1 = agreement).
@@ -43,6 +44,9 @@ class FrameDiagnostics:
         blur_px, noise_grey: the image's blur (Gaussian σ, px) and noise (grey levels) estimated by the corner fits;
             n_model: corners the model fitted well.
         rms_model_px, rms_plain_px: reprojection RMS of the pose from the model's corners and from the detector's.
+        error_correlation: (ChArUco) ``ρ`` of the corner errors' correlation between board neighbours, measured
+            from the residuals (0 where the test finds no correlation); the covariance accounts for it (see
+            :func:`posekit.estimate.charuco.correlated_covariance`).
         times: seconds per stage (``read``, ``detect``, ``solve``, ``corners`` (the model fit, part of
             ``refine``), ``refine``, ``check``).
     """
@@ -68,6 +72,7 @@ class FrameDiagnostics:
     n_model: int = 0
     rms_model_px: float = float("nan")
     rms_plain_px: float = float("nan")
+    error_correlation: float = 0.0
     times: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -88,6 +93,7 @@ class FrameDiagnostics:
             for key in ("blur_px", "noise_grey", "rms_model_px", "rms_plain_px"):
                 if math.isfinite(getattr(self, key)):
                     out[key] = _num(getattr(self, key))
+            out["error_correlation"] = _num(self.error_correlation)
             if self.corners in ("model", "plain") and self.n_model:
                 out["n_model"] = int(self.n_model)
         if self.ids is not None:
