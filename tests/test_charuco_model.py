@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from posekit.estimate import from_scene
-from posekit.estimate.charuco import CharucoEstimator, plain_opencv_pose
+from posekit.estimate.charuco import CharucoEstimator, correlated_covariance, neighbour_matrices, plain_opencv_pose
 from posekit.estimate.corners import CornerModel
 from posekit.synth import read_scene
 from posekit.synth.scene import write_scene_json
@@ -157,3 +157,88 @@ def test_corner_model_off_is_the_old_subpix_path(warped_scene):
     root, _, _ = warped_scene
     r = from_scene(read_scene(root), corner_model=False, cross_check=False)
     assert {f.corners for f in r.frames} == {"subpix"}
+
+
+# the inner corners of an 8x6 board, in squares
+GRID = np.stack(np.meshgrid(np.arange(1, 8), np.arange(1, 6)), -1).reshape(-1, 2).astype(float)
+
+
+def _jacobian(seed):
+    rng = np.random.default_rng(seed)
+    obj = np.column_stack([GRID * 0.035, np.zeros(len(GRID))])
+    rvec = np.array([0.3, -0.2, 0.1]) + rng.normal(0, 0.05, 3)
+    tvec = np.array([-0.14, -0.1, 0.4])
+    cam = np.array([[700.0, 0, 399.5], [0, 700.0, 299.5], [0, 0, 1]])
+    _, jac = cv2.projectPoints(obj, rvec, tvec, cam, np.zeros(5))
+    return jac[:, :6]
+
+
+def _dense(J, r, grid, length=1.0, z_min=1.5):
+    """The same estimate with the (2n, 2n) matrices written out (the definitions in the docstring)."""
+    n2 = len(r)
+    A = np.linalg.inv(J.T @ J)
+    M = np.eye(n2) - J @ A @ J.T
+    d2 = np.sum((grid[:, None] - grid[None]) ** 2, -1)
+    N = np.kron(((d2 > 0.5) & (d2 < 1.5)).astype(float), np.eye(2))
+    G = np.kron(np.exp(-d2 / (2 * length**2)) - np.eye(len(grid)), np.eye(2))
+    b1, b2, a11 = r @ r, r @ N @ r, np.trace(M)
+    q0 = np.sum(N * M) / a11
+    T = (N - q0 * np.eye(n2)) @ M
+    z = (b2 - q0 * b1) / (b1 / a11 * np.sqrt(2 * np.trace(T @ T)))
+    if z <= z_min:
+        return b1 / a11 * A, b1 / a11, 0.0, z
+    MGM = M @ G @ M
+    a12, a22 = np.trace(MGM), np.sum(N * MGM)
+    q = b2 / b1
+    rho = float(np.clip((q * a11 - np.sum(N * M)) / (a22 - q * a12), 0, 0.9))
+    s2 = b1 / (a11 + rho * a12)
+    Se = s2 * (np.eye(n2) + rho * G)
+    return A @ J.T @ Se @ J @ A, s2, rho, z
+
+
+def _draws(J, rho0, sigma, k, rng):
+    n = len(GRID)
+    _, G = neighbour_matrices(GRID)
+    L = np.linalg.cholesky(np.kron(np.eye(n) + rho0 * G, np.eye(2)))
+    A = np.linalg.inv(J.T @ J)
+    for _ in range(k):
+        e = sigma * (L @ rng.standard_normal(2 * n))
+        dx = A @ J.T @ e  # the linearised least-squares pose error
+        yield dx, e - J @ dx
+
+
+def test_correlated_covariance_agrees_with_the_dense_formulas():
+    J = _jacobian(0)
+    rng = np.random.default_rng(1)
+    seen = set()
+    for rho0 in (0.0, 0.6):
+        for _, r in _draws(J, rho0, 0.1, 20, rng):
+            got, want = correlated_covariance(J, r, GRID), _dense(J, r, GRID)
+            np.testing.assert_allclose(got[0], want[0], rtol=1e-9, atol=0)
+            np.testing.assert_allclose(got[1:], want[1:], rtol=1e-9, atol=1e-12)
+            seen.add(got[2] > 0)
+    assert seen == {True, False}  # both branches were taken
+
+
+def test_correlated_covariance_is_consistent_where_errors_are_correlated():
+    """Errors drawn from σ² (I + ρ₀ G) with known ρ₀; the pose error is the linearised least-squares one, so its
+    true covariance is known; NEES over 6 (the pose's dimension) is 1 for a consistent covariance."""
+    J = _jacobian(2)
+    rng = np.random.default_rng(3)
+    for rho0 in (0.0, 0.5):
+        nees, nees_iid, rhos = [], [], []
+        for dx, r in _draws(J, rho0, 0.1, 400, rng):
+            cov, s2, rho, _ = correlated_covariance(J, r, GRID)
+            nees.append(dx @ np.linalg.solve(cov, dx))
+            nees_iid.append(dx @ np.linalg.solve(r @ r / (len(r) - 6) * np.linalg.inv(J.T @ J), dx))
+            rhos.append(rho)
+        nees, nees_iid, rhos = np.mean(nees) / 6, np.mean(nees_iid) / 6, np.array(rhos)
+        if rho0 == 0:
+            # independent errors: the test rarely fires (one-sided 1.5 sd) and the covariance stays σ² (JᵀJ)⁻¹
+            assert 0.85 < nees < 1.15 and 0.85 < nees_iid < 1.15, (nees, nees_iid)
+            assert np.mean(rhos > 0) < 0.15, np.mean(rhos > 0)
+        else:
+            # correlated errors: σ² (JᵀJ)⁻¹ is far too small; the measured correlation brings the NEES near 1
+            assert nees_iid > 2.0, nees_iid
+            assert 0.8 < nees < 1.45, nees
+            assert 0.3 < rhos.mean() < 0.6, rhos.mean()

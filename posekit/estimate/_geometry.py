@@ -35,6 +35,12 @@ def skew(v: Any) -> np.ndarray:
     )
 
 
+def _skew3(v: np.ndarray) -> np.ndarray:
+    """``skew`` of one 3-vector, without the batch machinery (the estimators call it once a frame)."""
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
 def left_jacobian(rvec: Any) -> np.ndarray:
     """Left Jacobian of SO(3) at rotation vector ``r`` (3,): ``exp(r + δ) ≈ exp(J_l(r) δ) exp(r)``.
 
@@ -42,7 +48,7 @@ def left_jacobian(rvec: Any) -> np.ndarray:
     """
     r = np.asarray(rvec, dtype=np.float64).reshape(3)
     th = float(np.linalg.norm(r))
-    S = skew(r)
+    S = _skew3(r)
     if th < 1e-6:
         return np.eye(3) + 0.5 * S + S @ S / 6.0
     return np.eye(3) + (1 - np.cos(th)) / th**2 * S + (th - np.sin(th)) / th**3 * (S @ S)
@@ -65,7 +71,7 @@ def world_from_cam_covariance(cov_rvec_tvec: Any, rvec: Any, tvec: Any) -> np.nd
     Jl = left_jacobian(r)
     G = np.zeros((6, 6))
     G[:3, :3] = -R.T @ Jl
-    G[3:, :3] = -R.T @ skew(t) @ Jl
+    G[3:, :3] = -R.T @ _skew3(t) @ Jl
     G[3:, 3:] = -R.T
     C = G @ np.asarray(cov_rvec_tvec, dtype=np.float64) @ G.T
     return 0.5 * (C + C.T)

@@ -36,7 +36,8 @@ import numpy as np
 from ..errors import PosekitError
 from .result import FrameDiagnostics
 
-__all__ = ["CHARUCO_DEFAULTS", "CharucoEstimator", "correlated_covariance", "plain_opencv_pose", "make_detector"]
+__all__ = ["CHARUCO_DEFAULTS", "CharucoEstimator", "correlated_covariance", "make_detector", "neighbour_matrices",
+           "plain_opencv_pose"]
 
 # Corners whose markers are closer than this (window half-width, pixels) keep the detector's sub-pixel position:
 # a smaller window would reach into the markers, and smoothing would pull the corner towards them.
@@ -98,7 +99,8 @@ def make_detector(board: Any, kind: str = "opencv") -> Any:
 
 
 def correlated_covariance(
-    J: np.ndarray, r: np.ndarray, grid: np.ndarray, length: float = 1.0, z_min: float = 1.5
+    J: np.ndarray, r: np.ndarray, grid: np.ndarray, length: float = 1.0, z_min: float = 1.5,
+    matrices: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, float, float, float]:
     """Pose covariance from reprojection residuals whose errors may be correlated between nearby corners.
 
@@ -114,36 +116,60 @@ def correlated_covariance(
     Args:
         J: ``(2n, 6)`` Jacobian of the projections (x, y interleaved) w.r.t. ``(rvec, tvec)``; r: ``(2n,)``
             residuals (pixels, same order); grid: ``(n, 2)`` corner positions on the board in squares.
+        matrices: ``(N, G)`` ``(n, n)`` per coordinate, if already at hand (:func:`neighbour_matrices` of
+            ``grid``); ``grid`` is then not used.
     Returns:
         ``(Σ_rt (6, 6), σ² (px²), ρ, z)``.
     """
-    m2 = len(r)
+    # Everything is reduced to (n, n) per-coordinate and (6, 6) products: with P = J A Jᵀ (A = (JᵀJ)⁻¹),
+    # M = I − P, tr M = 2n − 6, and traces of products with P are traces of A times Jᵀ X J.
+    n = len(grid)
     A = np.linalg.inv(J.T @ J)
-    M = np.eye(m2) - J @ A @ J.T
+    Jx, Jy = J[0::2], J[1::2]
+    rx, ry = r[0::2], r[1::2]
     b1 = float(r @ r)
-    a11 = float(np.trace(M))
-    sigma2 = b1 / max(a11, 1e-12)
-    d2 = np.sum((grid[:, None, :] - grid[None, :, :]) ** 2, axis=-1)
-    I2 = np.eye(2)
-    N = np.kron(((d2 > 0.5) & (d2 < 1.5)).astype(np.float64), I2)
-    if b1 <= 0 or not N.any():
+    a11 = float(2 * n - 6)
+    sigma2 = b1 / a11
+    Nm, Gm = neighbour_matrices(grid, length) if matrices is None else matrices
+    n_pairs = float(Nm.sum())
+    if b1 <= 0 or n_pairs == 0:
         return sigma2 * A, sigma2, 0.0, 0.0
-    q0 = float(np.sum(N * M)) / a11
-    T = (N - q0 * np.eye(m2)) @ M
-    b2 = float(r @ N @ r)
-    z = (b2 - q0 * b1) / (sigma2 * np.sqrt(2.0 * max(float(np.sum(T * T.T)), 1e-300)))
+    NJx, NJy = Nm @ Jx, Nm @ Jy
+    JNJ = Jx.T @ NJx + Jy.T @ NJy
+    AJNJ = A @ JNJ
+    sum_NM = -float(np.trace(AJNJ))  # Σ N∘M (N has a zero diagonal)
+    q0 = sum_NM / a11
+    b2 = float(rx @ Nm @ rx + ry @ Nm @ ry)
+    # tr((N − q₀I) M)² = tr(BB) − 2 tr(P BB) + tr(A JᵀBJ A JᵀBJ), B = N − q₀ I
+    tr_BB = 2.0 * n_pairs + 2 * n * q0 * q0
+    tr_PBB = float(np.trace(A @ (NJx.T @ NJx + NJy.T @ NJy))) - 2 * q0 * float(np.trace(AJNJ)) + 6 * q0 * q0
+    Cq = AJNJ - q0 * np.eye(6)
+    tr_TT = tr_BB - 2 * tr_PBB + float(np.sum(Cq * Cq.T))
+    z = (b2 - q0 * b1) / (sigma2 * np.sqrt(2.0 * max(tr_TT, 1e-300)))
     if not z > z_min:
         return sigma2 * A, sigma2, 0.0, float(z)
-    G = np.kron(np.exp(-d2 / (2.0 * length * length)) - np.eye(len(grid)), I2)
-    MGM = M @ G @ M
-    a12, a22 = float(np.trace(MGM)), float(np.sum(N * MGM))
+    GJx, GJy = Gm @ Jx, Gm @ Jy
+    AJGJ = A @ (Jx.T @ GJx + Jy.T @ GJy)
+    a12 = -float(np.trace(AJGJ))  # tr(M G M) = tr(G M)
+    # Σ N∘(M G M) = tr(NG) − 2 tr(A JᵀGNJ) + tr(A JᵀGJ A JᵀNJ)
+    a22 = (2.0 * float(np.sum(Nm * Gm)) - 2.0 * float(np.trace(A @ (GJx.T @ NJx + GJy.T @ NJy)))
+           + float(np.sum(AJGJ * AJNJ.T)))
     q = b2 / b1
     den = a22 - q * a12
-    rho = float(np.clip((q * a11 - float(np.sum(N * M))) / den, 0.0, 0.9)) if den > 0 else 0.9
+    rho = float(np.clip((q * a11 - sum_NM) / den, 0.0, 0.9)) if den > 0 else 0.9
     sigma2 = b1 / (a11 + rho * a12)
-    JA = J @ A
-    cov = sigma2 * (A + rho * JA.T @ G @ JA)
+    cov = sigma2 * (A + rho * AJGJ @ A)
     return cov, sigma2, rho, float(z)
+
+
+def neighbour_matrices(grid: np.ndarray, length: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """``(N, G)`` ``(n, n)`` for board positions ``grid`` ``(n, 2)`` (squares): ``N_ij = 1`` for grid neighbours
+    (distance 1), ``G_ij = exp(−|g_i − g_j|² / (2 length²))`` for ``i ≠ j``; both 0 on the diagonal."""
+    d2 = np.sum((grid[:, None, :] - grid[None, :, :]) ** 2, axis=-1)
+    N = ((d2 > 0.5) & (d2 < 1.5)).astype(np.float64)
+    G = np.exp(-d2 / (2.0 * length * length))
+    np.fill_diagonal(G, 0.0)
+    return N, G
 
 
 def plain_opencv_pose(image: np.ndarray, board: Any, K: np.ndarray, dist: np.ndarray, detector: Any = None) -> Any:
@@ -196,6 +222,7 @@ class CharucoEstimator:
         self.dist = np.asarray(dist, np.float64).reshape(-1)
         self.width, self.height = int(width), int(height)
         self.gap = 0.5 * (float(target["square_length"]) - float(target["marker_length"]))
+        self._neighbours, self._kernel = neighbour_matrices(self.object_points[:, :2] / float(target["square_length"]))
         self._colmap_camera = None
         if not 2 <= self.options["model_window"] <= 20:
             raise PosekitError(f"options: model_window must be in [2, 20] pixels, got {self.options['model_window']}")
@@ -367,7 +394,9 @@ class CharucoEstimator:
             return diag, None, None, None
         J = jac[:, :6]
         try:
-            cov_rt, sigma2, rho, _ = correlated_covariance(J, r, obj_k[:, :2] / float(self.target["square_length"]))
+            idk = ids[keep]
+            mats = (self._neighbours[np.ix_(idk, idk)], self._kernel[np.ix_(idk, idk)])
+            cov_rt, sigma2, rho, _ = correlated_covariance(J, r, obj_k[:, :2], matrices=mats)
         except np.linalg.LinAlgError:
             diag.reason = "degenerate geometry (singular normal equations)"
             return diag, None, None, None
