@@ -452,7 +452,8 @@ class CharucoEstimator:
         With ``covariance`` (this frame's, posekit convention) also ``diag.colmap_cov_ratio``:
         ``tr Σ_θ / (4 σ² tr Σ_colmap,rot)``. pycolmap's rotation block is over its quaternion tangent
         (``δq ≈ [1, δ]``, i.e. ``δθ = 2 δ``) and unscaled by the pixel noise, hence ``4 σ²``; the trace is the same
-        in every frame, so the ratio is 1 when the two covariances agree.
+        in every frame, so the ratio is 1 when the two covariances agree. pycolmap assumes independent corner
+        errors: where ``diag.error_correlation`` is above 0 the ratio is above 1 by the correlation's share.
         """
         import cv2
 
