@@ -11,8 +11,7 @@ Pipeline per frame (``cv2`` throughout):
    the image, with a search window sized from the initial pose so that it stays clear of the markers
    (half-width ``w = clip(gap − 1 − 2 σ, 3, 8)`` px, ``gap`` = the smallest projected distance from a corner to
    its markers, ``σ = subpix_sigma``; corners with ``gap − 1 − 2σ < 3`` px keep the detector's own sub-pixel
-   position); then Gauss-Newton on the reprojection error (the minimum ``cv2.solvePnPRefineLM`` finds, in a
-   tenth of its time); corners whose
+   position); then Levenberg-Marquardt (``cv2.solvePnPRefineLM``) on the reprojection error; corners whose
    residual exceeds ``max(outlier_px, 4 σ̂)`` are dropped and the pose refined again.
 4. **covariance**: ``Σ_rt = (JᵀJ)⁻¹ Jᵀ Σ_e J (JᵀJ)⁻¹`` with ``J`` the reprojection Jacobian w.r.t. ``(rvec,
    tvec)`` from ``cv2.projectPoints`` and ``Σ_e`` the corner errors' covariance measured from the residuals by
@@ -282,60 +281,27 @@ class CharucoEstimator:
         refined[moved] = pts[moved]
         return refined
 
-    def _gauss_newton(self, obj: np.ndarray, pts: np.ndarray, x: np.ndarray, iters: int = 10) -> np.ndarray:
-        """Least-squares ``[rvec, tvec]`` (6,) of the reprojection error from ``x``: Gauss-Newton on
-        ``cv2.projectPoints``' Jacobian, the step halved while the cost rises; stops when a step changes no
-        parameter by more than 1e-12 (relative). The same minimum as ``cv2.solvePnPRefineLM`` (OpenCV 5.1 runs
-        all 20 of its LM iterations there, about 10x the time)."""
-        import cv2
-
-        K, dist = self.K, self.dist
-        proj, jac = cv2.projectPoints(obj, x[:3], x[3:], K, dist)
-        r = (pts - proj.reshape(-1, 2)).ravel()
-        cost = float(r @ r)
-        for _ in range(iters):
-            J = jac[:, :6]
-            try:
-                dx = np.linalg.solve(J.T @ J, J.T @ r)
-            except np.linalg.LinAlgError:
-                break
-            step = 1.0
-            while True:
-                xn = x + step * dx
-                proj, jac_n = cv2.projectPoints(obj, xn[:3], xn[3:], K, dist)
-                r_n = (pts - proj.reshape(-1, 2)).ravel()
-                cost_n = float(r_n @ r_n)
-                if cost_n <= cost or step < 1e-3:
-                    break
-                step *= 0.5
-            if cost_n > cost:
-                break
-            x, r, jac, cost = xn, r_n, jac_n, cost_n
-            if np.max(np.abs(step * dx)) <= 1e-12 * (1.0 + np.max(np.abs(x))):
-                break
-        return x
-
     def _refine_pose(
         self, obj: np.ndarray, pts: np.ndarray, rvec: np.ndarray, tvec: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-        """Least squares on the reprojection error (:meth:`_gauss_newton`) with the outlier test:
-        ``(rvec (3, 1), tvec (3, 1), keep (n,) bool, RMS px of kept)``."""
+        """LM on the reprojection error with the outlier test: ``(rvec, tvec, keep (n,) bool, RMS px of kept)``."""
         import cv2
 
         opt = self.options
-        x = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(np.float64)
+        rvec, tvec = rvec.copy(), tvec.copy()  # solvePnPRefineLM writes into its arguments
         keep = np.ones(len(obj), bool)
         for _ in range(3):
-            x = self._gauss_newton(obj[keep], pts[keep], x)
-            proj, _ = cv2.projectPoints(obj, x[:3], x[3:], self.K, self.dist)
+            rvec, tvec = cv2.solvePnPRefineLM(obj[keep], pts[keep], self.K, self.dist, rvec, tvec)
+            proj, _ = cv2.projectPoints(obj, rvec, tvec, self.K, self.dist)
             res = np.linalg.norm(proj.reshape(-1, 2) - pts, axis=1)
             sigma_hat = np.median(res[keep]) / 1.1774
             new_keep = res <= max(opt["outlier_px"], 4.0 * sigma_hat)
             if np.array_equal(new_keep, keep) or new_keep.sum() < opt["min_corners"]:
                 break
             keep = new_keep
-        rms = float(np.sqrt(np.mean(res[keep] ** 2)))
-        return x[:3].reshape(3, 1), x[3:].reshape(3, 1), keep, rms
+        proj, _ = cv2.projectPoints(obj[keep], rvec, tvec, self.K, self.dist)
+        rms = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - pts[keep]) ** 2, axis=1))))
+        return rvec, tvec, keep, rms
 
     def estimate(
         self, image: np.ndarray, name: str = "", index: int = 0, timestamp: float = 0.0
