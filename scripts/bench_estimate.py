@@ -1,7 +1,7 @@
 """Benchmark of posekit.estimate on the default synthetic scenes, one core (``cv2.setNumThreads(1)``).
 
 ChArUco (800x600, ``synthetic_data/charuco_default.json``): ms per frame by stage (PNG decode, detect, solve,
-refine = the blurred-corner model fit + Gauss-Newton on the model's and on the detector's corners + outlier test +
+refine = the blurred-corner model fit + LM on the model's and on the detector's corners + outlier test +
 covariance) and frames per second, against the plain OpenCV
 pipeline (default CharucoDetector + SQPnP + solvePnPRefineLM) and pycolmap's ``estimate_and_refine_absolute_pose``
 on the same corners. Features (640x480, ``synthetic_data/textured_room.json``): detect, match, solve (E / H and
@@ -105,7 +105,7 @@ def table(ch: dict[str, float], ft: dict[str, float], n_ch: int, n_ft: int) -> s
         f"| ChArUco 800x600 ({n_ch} frames) | decode PNG | {ch['decode']:.2f} | cv2.imdecode |",
         f"| | detect | {ch['detect']:.2f} | CharucoDetector (OpenCV's parameters) |",
         f"| | solve | {ch['solve']:.3f} | SQPnP |",
-        f"| | refine | {ch['refine']:.3f} | corner model + Gauss-Newton (model, plain) + outliers + covariance |",
+        f"| | refine | {ch['refine']:.3f} | corner model + LM (model and plain corners) + outliers + covariance |",
         f"| | of which corner model | {ch['corners']:.3f} | blurred-corner fit per corner (numba) |",
         f"| | **total (images in memory)** | **{ours:.2f}** | **{1000 / ours:.0f} fps** |",
         f"| | total with PNG decode | {ours + ch['decode']:.2f} | {1000 / (ours + ch['decode']):.0f} fps |",
