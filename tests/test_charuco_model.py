@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
+from posekit.errors import PosekitError
 from posekit.estimate import from_scene
 from posekit.estimate.charuco import CharucoEstimator, correlated_covariance, neighbour_matrices, plain_opencv_pose
 from posekit.estimate.corners import CornerModel
@@ -218,6 +219,11 @@ def test_correlated_covariance_agrees_with_the_dense_formulas():
             np.testing.assert_allclose(got[1:], want[1:], rtol=1e-9, atol=1e-12)
             seen.add(got[2] > 0)
     assert seen == {True, False}  # both branches were taken
+    # the board's matrices given instead of the grid: the same result
+    np.testing.assert_array_equal(correlated_covariance(J, r, None, matrices=neighbour_matrices(GRID))[0],
+                                  correlated_covariance(J, r, GRID)[0])
+    with pytest.raises(PosekitError, match="grid is needed"):
+        correlated_covariance(J, r, None)
 
 
 def test_correlated_covariance_is_consistent_where_errors_are_correlated():

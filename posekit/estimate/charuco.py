@@ -99,7 +99,7 @@ def make_detector(board: Any, kind: str = "opencv") -> Any:
 
 
 def correlated_covariance(
-    J: np.ndarray, r: np.ndarray, grid: np.ndarray, length: float = 1.0, z_min: float = 1.5,
+    J: np.ndarray, r: np.ndarray, grid: np.ndarray | None, length: float = 1.0, z_min: float = 1.5,
     matrices: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, float, float, float]:
     """Pose covariance from reprojection residuals whose errors may be correlated between nearby corners.
@@ -123,14 +123,19 @@ def correlated_covariance(
     """
     # Everything is reduced to (n, n) per-coordinate and (6, 6) products: with P = J A Jᵀ (A = (JᵀJ)⁻¹),
     # M = I − P, tr M = 2n − 6, and traces of products with P are traces of A times Jᵀ X J.
-    n = len(grid)
+    n = len(r) // 2
     A = np.linalg.inv(J.T @ J)
     Jx, Jy = J[0::2], J[1::2]
     rx, ry = r[0::2], r[1::2]
     b1 = float(r @ r)
     a11 = float(2 * n - 6)
     sigma2 = b1 / a11
-    Nm, Gm = neighbour_matrices(grid, length) if matrices is None else matrices
+    if matrices is None:
+        if grid is None:
+            raise PosekitError("correlated_covariance: grid is needed when matrices is not given")
+        Nm, Gm = neighbour_matrices(grid, length)
+    else:
+        Nm, Gm = matrices
     n_pairs = float(Nm.sum())
     if b1 <= 0 or n_pairs == 0:
         return sigma2 * A, sigma2, 0.0, 0.0
