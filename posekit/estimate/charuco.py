@@ -13,8 +13,11 @@ Pipeline per frame (``cv2`` throughout):
    its markers, ``σ = subpix_sigma``; corners with ``gap − 1 − 2σ < 3`` px keep the detector's own sub-pixel
    position); then Levenberg-Marquardt (``cv2.solvePnPRefineLM``) on the reprojection error; corners whose
    residual exceeds ``max(outlier_px, 4 σ̂)`` are dropped and the pose refined again.
-4. **covariance**: ``Σ_rt = σ² (JᵀJ)⁻¹`` with ``J`` the reprojection Jacobian w.r.t. ``(rvec, tvec)`` from
-   ``cv2.projectPoints`` and ``σ² = Σ r² / (2n − 6)``, converted to posekit's ``world_from_cam`` convention by
+4. **covariance**: ``Σ_rt = (JᵀJ)⁻¹ Jᵀ Σ_e J (JᵀJ)⁻¹`` with ``J`` the reprojection Jacobian w.r.t. ``(rvec,
+   tvec)`` from ``cv2.projectPoints`` and ``Σ_e`` the corner errors' covariance measured from the residuals by
+   :func:`correlated_covariance`: ``σ² I`` (so ``Σ_rt = σ² (JᵀJ)⁻¹``, ``σ² = Σ r² / (2n − 6)``) unless the
+   residuals of neighbouring corners are correlated beyond chance, then ``σ² (I + ρ G)`` with ``G`` a Gaussian
+   of one square on the board; converted to posekit's ``world_from_cam`` convention by
    :func:`posekit.estimate._geometry.world_from_cam_covariance`.
 5. **check** (``cross_check=True``): ``pycolmap.estimate_and_refine_absolute_pose`` on the same corners (with
    ``return_covariance=True``); the frame is a disagreement when the rotations differ by more than
@@ -33,7 +36,8 @@ import numpy as np
 from ..errors import PosekitError
 from .result import FrameDiagnostics
 
-__all__ = ["CHARUCO_DEFAULTS", "CharucoEstimator", "plain_opencv_pose", "make_detector"]
+__all__ = ["CHARUCO_DEFAULTS", "CharucoEstimator", "correlated_covariance", "make_detector", "neighbour_matrices",
+           "plain_opencv_pose"]
 
 # Corners whose markers are closer than this (window half-width, pixels) keep the detector's sub-pixel position:
 # a smaller window would reach into the markers, and smoothing would pull the corner towards them.
@@ -94,6 +98,85 @@ def make_detector(board: Any, kind: str = "opencv") -> Any:
     return cv2.aruco.CharucoDetector(board, cv2.aruco.CharucoParameters(), dp)
 
 
+def correlated_covariance(
+    J: np.ndarray, r: np.ndarray, grid: np.ndarray | None, length: float = 1.0, z_min: float = 1.5,
+    matrices: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, float, float, float]:
+    """Pose covariance from reprojection residuals whose errors may be correlated between nearby corners.
+
+    Model of the corner errors (pixels, the same for x and y, none between x and y):
+    ``Σ_e = σ² (I + ρ G)``, ``G_ij = exp(−|g_i − g_j|² / (2 ℓ²))`` for ``i ≠ j`` (``g``: board grid positions,
+    ``ℓ = length`` squares). The least-squares pose absorbs part of the errors, so the residuals ``r = M e``
+    (``M = I − J (JᵀJ)⁻¹ Jᵀ``) have ``E[r rᵀ] = M Σ_e M``. ``σ²`` and ``ρ`` are solved from two moments of the
+    residuals, ``rᵀr`` and ``rᵀ N r`` (``N``: pairs of board neighbours, same coordinate), against their
+    expectations. ``ρ`` is used only where ``rᵀ N r`` exceeds its value under independent errors by more than
+    ``z_min`` standard deviations (Gaussian quadratic form, ``Var = 2 σ⁴ tr((N − q₀ I) M)²``); otherwise
+    ``ρ = 0`` and the result is the usual ``σ² (JᵀJ)⁻¹``, ``σ² = rᵀr / tr M``. ``ρ`` is clipped to [0, 0.9].
+
+    Args:
+        J: ``(2n, 6)`` Jacobian of the projections (x, y interleaved) w.r.t. ``(rvec, tvec)``; r: ``(2n,)``
+            residuals (pixels, same order); grid: ``(n, 2)`` corner positions on the board in squares.
+        matrices: ``(N, G)`` ``(n, n)`` per coordinate, if already at hand (:func:`neighbour_matrices` of
+            ``grid``); ``grid`` is then not used.
+    Returns:
+        ``(Σ_rt (6, 6), σ² (px²), ρ, z)``.
+    """
+    # Everything is reduced to (n, n) per-coordinate and (6, 6) products: with P = J A Jᵀ (A = (JᵀJ)⁻¹),
+    # M = I − P, tr M = 2n − 6, and traces of products with P are traces of A times Jᵀ X J.
+    n = len(r) // 2
+    A = np.linalg.inv(J.T @ J)
+    Jx, Jy = J[0::2], J[1::2]
+    rx, ry = r[0::2], r[1::2]
+    b1 = float(r @ r)
+    a11 = float(2 * n - 6)
+    sigma2 = b1 / a11
+    if matrices is None:
+        if grid is None:
+            raise PosekitError("correlated_covariance: grid is needed when matrices is not given")
+        Nm, Gm = neighbour_matrices(grid, length)
+    else:
+        Nm, Gm = matrices
+    n_pairs = float(Nm.sum())
+    if b1 <= 0 or n_pairs == 0:
+        return sigma2 * A, sigma2, 0.0, 0.0
+    NJx, NJy = Nm @ Jx, Nm @ Jy
+    JNJ = Jx.T @ NJx + Jy.T @ NJy
+    AJNJ = A @ JNJ
+    sum_NM = -float(np.trace(AJNJ))  # Σ N∘M (N has a zero diagonal)
+    q0 = sum_NM / a11
+    b2 = float(rx @ Nm @ rx + ry @ Nm @ ry)
+    # tr((N − q₀I) M)² = tr(BB) − 2 tr(P BB) + tr(A JᵀBJ A JᵀBJ), B = N − q₀ I
+    tr_BB = 2.0 * n_pairs + 2 * n * q0 * q0
+    tr_PBB = float(np.trace(A @ (NJx.T @ NJx + NJy.T @ NJy))) - 2 * q0 * float(np.trace(AJNJ)) + 6 * q0 * q0
+    Cq = AJNJ - q0 * np.eye(6)
+    tr_TT = tr_BB - 2 * tr_PBB + float(np.sum(Cq * Cq.T))
+    z = (b2 - q0 * b1) / (sigma2 * np.sqrt(2.0 * max(tr_TT, 1e-300)))
+    if not z > z_min:
+        return sigma2 * A, sigma2, 0.0, float(z)
+    GJx, GJy = Gm @ Jx, Gm @ Jy
+    AJGJ = A @ (Jx.T @ GJx + Jy.T @ GJy)
+    a12 = -float(np.trace(AJGJ))  # tr(M G M) = tr(G M)
+    # Σ N∘(M G M) = tr(NG) − 2 tr(A JᵀGNJ) + tr(A JᵀGJ A JᵀNJ)
+    a22 = (2.0 * float(np.sum(Nm * Gm)) - 2.0 * float(np.trace(A @ (GJx.T @ NJx + GJy.T @ NJy)))
+           + float(np.sum(AJGJ * AJNJ.T)))
+    q = b2 / b1
+    den = a22 - q * a12
+    rho = float(np.clip((q * a11 - sum_NM) / den, 0.0, 0.9)) if den > 0 else 0.9
+    sigma2 = b1 / (a11 + rho * a12)
+    cov = sigma2 * (A + rho * AJGJ @ A)
+    return cov, sigma2, rho, float(z)
+
+
+def neighbour_matrices(grid: np.ndarray, length: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """``(N, G)`` ``(n, n)`` for board positions ``grid`` ``(n, 2)`` (squares): ``N_ij = 1`` for grid neighbours
+    (distance 1), ``G_ij = exp(−|g_i − g_j|² / (2 length²))`` for ``i ≠ j``; both 0 on the diagonal."""
+    d2 = np.sum((grid[:, None, :] - grid[None, :, :]) ** 2, axis=-1)
+    N = ((d2 > 0.5) & (d2 < 1.5)).astype(np.float64)
+    G = np.exp(-d2 / (2.0 * length * length))
+    np.fill_diagonal(G, 0.0)
+    return N, G
+
+
 def plain_opencv_pose(image: np.ndarray, board: Any, K: np.ndarray, dist: np.ndarray, detector: Any = None) -> Any:
     """The plain OpenCV reference pipeline: default ``CharucoDetector`` + SQPnP + ``solvePnPRefineLM``.
 
@@ -144,6 +227,7 @@ class CharucoEstimator:
         self.dist = np.asarray(dist, np.float64).reshape(-1)
         self.width, self.height = int(width), int(height)
         self.gap = 0.5 * (float(target["square_length"]) - float(target["marker_length"]))
+        self._neighbours, self._kernel = neighbour_matrices(self.object_points[:, :2] / float(target["square_length"]))
         self._colmap_camera = None
         if not 2 <= self.options["model_window"] <= 20:
             raise PosekitError(f"options: model_window must be in [2, 20] pixels, got {self.options['model_window']}")
@@ -313,10 +397,11 @@ class CharucoEstimator:
         if rms > 5.0:
             diag.reason = f"pose not found (reprojection RMS {rms:.2f} px after refinement)"
             return diag, None, None, None
-        sigma2 = float(r @ r) / max(2 * m - 6, 1)
         J = jac[:, :6]
         try:
-            cov_rt = sigma2 * np.linalg.inv(J.T @ J)
+            idk = ids[keep]
+            mats = (self._neighbours[np.ix_(idk, idk)], self._kernel[np.ix_(idk, idk)])
+            cov_rt, sigma2, rho, _ = correlated_covariance(J, r, obj_k[:, :2], matrices=mats)
         except np.linalg.LinAlgError:
             diag.reason = "degenerate geometry (singular normal equations)"
             return diag, None, None, None
@@ -325,6 +410,7 @@ class CharucoEstimator:
         diag.ok = True
         diag.rms_px = rms
         diag.sigma_px = float(np.sqrt(sigma2))
+        diag.error_correlation = rho
         diag.ids = ids[keep]
         diag.image_points = pts_k
         return diag, rvec.reshape(3), tvec.reshape(3), cov
@@ -337,7 +423,8 @@ class CharucoEstimator:
         With ``covariance`` (this frame's, posekit convention) also ``diag.colmap_cov_ratio``:
         ``tr Σ_θ / (4 σ² tr Σ_colmap,rot)``. pycolmap's rotation block is over its quaternion tangent
         (``δq ≈ [1, δ]``, i.e. ``δθ = 2 δ``) and unscaled by the pixel noise, hence ``4 σ²``; the trace is the same
-        in every frame, so the ratio is 1 when the two covariances agree.
+        in every frame, so the ratio is 1 when the two covariances agree. pycolmap assumes independent corner
+        errors: where ``diag.error_correlation`` is above 0 the ratio is above 1 by the correlation's share.
         """
         import cv2
 
