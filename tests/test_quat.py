@@ -486,3 +486,50 @@ def test_euler_round_trip_property(seq, a, b, c):
         b = abs(b) + 0.05
     ang = np.array([a, b, c])
     np.testing.assert_allclose(Q.to_euler(Q.from_euler(seq, ang), seq), ang, atol=1e-10)
+
+
+# ---------------------------------------------------------------------------------------------- gaps (issue 17)
+@pytest.mark.parametrize("seq", ["xyz", "ZYX", "zxz", "YXY"])
+def test_euler_just_outside_the_gimbal_lock_band_keeps_all_three_angles(seq):
+    """1e-6 and 1e-4 rad from the lock (the band is 1e-7 rad) nothing is locked: the given angles come back, each
+    outer one to about 1e-16 / distance, with no warning; 5e-8 rad from it the lock applies."""
+    proper = seq[0].lower() == seq[2].lower()
+    locks = [0.0, np.pi] if proper else [np.pi / 2, -np.pi / 2]
+    for lock in locks:
+        inward = 1.0 if lock in (0.0, -np.pi / 2) else -1.0
+        for dist in (1e-6, 1e-4):
+            ang = np.array([0.4, lock + inward * dist, -0.3])
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")
+                back = Q.to_euler(Q.from_euler(seq, ang), seq)
+            np.testing.assert_allclose(back, ang, atol=1e-8)
+        with pytest.warns(Q.GimbalLockWarning, match="gimbal lock"):
+            back = Q.to_euler(Q.from_euler(seq, [0.4, lock + inward * 5e-8, -0.3]), seq)
+        assert back[2] == 0 if seq.islower() else back[0] == 0
+
+
+def test_from_matrix_tolerance_boundary():
+    """A rotation scaled by (1 + d) has max |RᵀR − I| = (1 + d)² − 1: d = 2e-4 (4e-4 < 1e-3) is projected back to
+    the rotation itself (its polar factor), d = 1e-3 and 1e-2 (2e-3, 2e-2 > 1e-3) raise; a wider tolerance
+    accepts them."""
+    rng = np.random.default_rng(171)
+    q = Q.canonical(Q.random(20, rng))
+    R = Q.to_matrix(q)
+    back = Q.from_matrix(R * (1 + 2e-4))
+    assert Q.angle_between(back, q).max() < 1e-12
+    for d, err in ((1e-3, "0.002"), (1e-2, "0.0201")):
+        with pytest.raises(PosekitError, match=rf"R: not a rotation matrix at index 0: max \|RᵀR − I\| = {err}"):
+            Q.from_matrix(R * (1 + d))
+        assert Q.angle_between(Q.from_matrix(R * (1 + d), orthonormal_tol=0.05), q).max() < 1e-12
+    with pytest.raises(PosekitError, match="tolerance 0.01"):
+        Q.from_matrix(R * 1.01, orthonormal_tol=0.01)
+
+
+def test_log_of_a_negative_real_quaternion():
+    """−s (s > 0) is a rotation by 2π: log is (ln s, π, 0, 0) (the x axis, as documented), and exp undoes it."""
+    for s in (1.0, 2.0, 0.25):
+        lg = Q.log(np.array([-s, 0.0, 0.0, 0.0]))
+        np.testing.assert_allclose(lg, [np.log(s), np.pi, 0.0, 0.0], atol=1e-15)
+        np.testing.assert_allclose(Q.exp(lg), [-s, 0.0, 0.0, 0.0], atol=1e-15)
+    # the vector part's own direction is kept however small it is (here 1e-200 along y)
+    np.testing.assert_allclose(Q.log(np.array([-1.0, 0.0, 1e-200, 0.0])), [0.0, 0.0, np.pi, 0.0], atol=1e-15)
