@@ -392,3 +392,57 @@ def test_an_alignment_stands_for_its_aligned_trajectory():
     aligned = align(est, ref, "sim3")
     assert ape(aligned, ref).trans_m.max() < 1e-9
     assert ape(aligned, ref).trans_m.max() == pytest.approx(ape(est, ref, align="sim3").trans_m.max(), abs=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------- gaps (issue 17)
+def test_association_keeps_a_pair_exactly_max_dt_apart():
+    """``dt <= max_dt`` is kept (evo's rule): binary-exact times 0.25 s apart pair at max_dt = 0.25, not at 0.125."""
+    from posekit.sync import match_nearest
+
+    ia, ib, dt = match_nearest([0.0, 1.0], [0.25, 1.5], 0.25)
+    assert ia.tolist() == [0] and ib.tolist() == [0] and dt.tolist() == [0.25]
+    est = Trajectory([0.0, 1.0, 2.0], Pose.identity(3))
+    ref = Trajectory([0.25, 1.125, 2.5], Pose.identity(3))
+    assert associate(est, ref, max_dt=0.25).pairs.tolist() == [[0, 0], [1, 1]]
+    assert associate(est, ref, max_dt=0.125).pairs.tolist() == [[1, 1]]
+    assert associate(est, ref, max_dt=0.0, offset=0.125).pairs.tolist() == [[1, 1]]
+
+
+def test_association_of_equal_lengths_pairs_each_estimate_frame():
+    """Equally long: each estimate frame takes its nearest reference frame (the estimate is 'the shorter'), so
+    est [0, 1] with ref [0.75, 1] gives (0, 0), (1, 1); the other way round would give (1, 0), (1, 1)."""
+    from posekit.sync import match_nearest
+
+    ia, ib, _ = match_nearest([0.0, 1.0], [0.75, 1.0], 1.0)
+    assert ia.tolist() == [0, 1] and ib.tolist() == [0, 1]
+    ia, ib, _ = match_nearest([0.75, 1.0], [0.0, 1.0], 1.0)
+    assert ia.tolist() == [0, 1] and ib.tolist() == [1, 1]
+    # one longer than the other: each frame of the shorter one pairs (here the reference's)
+    ia, ib, _ = match_nearest([0.0, 0.5, 1.0], [0.75, 1.0], 1.0)
+    assert ia.tolist() == [1, 2] and ib.tolist() == [0, 1]
+
+
+def test_rpe_pairs_by_distance_and_angle_come_from_the_estimate():
+    """The estimate walks 1 m (turns 10°) per frame, the reference 2 m (5°): with delta 1.5 m (19.5°) the pairs are
+    every second estimate frame, (0, 2), (2, 4), ..., where the estimate moved 2 m (20°) and the reference 4 m
+    (10°): errors of 2 m (10°) each. Pairs from the reference would be every frame (every fourth)."""
+    n = 10
+    i = np.arange(n, dtype=float)
+    line = Trajectory(i, Pose.identity(n))
+    est = line.replace(world_from_cam=Pose(Q.identity(n), np.outer(i, [1.0, 0, 0])))
+    ref = line.replace(world_from_cam=Pose(Q.identity(n), np.outer(i, [2.0, 0, 0])))
+    r = rpe(est, ref, delta=1.5, delta_unit="meters")
+    assert r.pairs.tolist() == [[0, 2], [2, 4], [4, 6], [6, 8]]
+    np.testing.assert_allclose(r.trans_m, 2.0, atol=1e-12)
+    np.testing.assert_allclose(r.rot_deg, 0.0, atol=1e-12)
+    r = rpe(ref, est, delta=3.0, delta_unit="meters")
+    assert r.pairs.tolist() == [[0, 2], [2, 4], [4, 6], [6, 8]]
+    z = [0.0, 0.0, 1.0]
+    est = line.replace(world_from_cam=Pose(Q.from_axis_angle(z, 10.0 * i, degrees=True), np.zeros((n, 3))))
+    ref = line.replace(world_from_cam=Pose(Q.from_axis_angle(z, 5.0 * i, degrees=True), np.zeros((n, 3))))
+    for delta, unit in ((19.5, "degrees"), (np.deg2rad(19.5), "radians")):
+        r = rpe(est, ref, delta=delta, delta_unit=unit)
+        assert r.pairs.tolist() == [[0, 2], [2, 4], [4, 6], [6, 8]]
+        np.testing.assert_allclose(r.rot_deg, 10.0, atol=1e-9)
+        np.testing.assert_allclose(r.trans_m, 0.0, atol=1e-12)
+    assert rpe(ref, est, delta=19.5, delta_unit="degrees").pairs.tolist() == [[0, 4], [4, 8]]
