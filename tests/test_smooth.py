@@ -673,3 +673,54 @@ def test_only_weight_ratios_matter() -> None:
     # a covariance proportional to 1 / weights is the same as those weights
     inv = smooth(noisy, strength=0.3, weights=1 / w).trajectory
     assert np.rad2deg(Q.angle_between(c1.quats, inv.quats)).max() < 1e-6
+
+
+# ---------------------------------------------------------------------------------------------- gaps (issue 17)
+def test_fps_on_one_and_two_frames_is_linear_between_them() -> None:
+    """One or two frames are kept as they are; ``fps`` resamples them linearly: at ``s = k / 4`` of the way the
+    position is ``p0 + s (p1 − p0)`` and the orientation ``q0 ⊗ Rz(90° s)`` (SLERP), whatever the sign of q1."""
+    q0 = Q.from_axis_angle([1.0, 0, 0], 30.0, degrees=True)
+    q1 = Q.multiply(q0, Q.from_axis_angle([0, 0, 1.0], 90.0, degrees=True))
+    p0, p1 = np.array([1.0, -2.0, 0.5]), np.array([3.0, 2.0, -1.5])
+    two = Trajectory([2.0, 3.0], Pose(np.stack([q0, -q1]), np.stack([p0, p1])))
+    for method in ("spline", "window", "squad"):
+        out = smooth(two, method=method, fps=4.0).trajectory
+        s = np.arange(5) / 4.0
+        np.testing.assert_allclose(out.timestamps, 2.0 + s, atol=1e-12)
+        np.testing.assert_allclose(out.positions, p0 + s[:, None] * (p1 - p0), atol=1e-12)
+        want = Q.multiply(q0, Q.from_axis_angle([0, 0, 1.0], 90.0 * s, degrees=True))
+        assert Q.angle_between(out.quats, want).max() < 1e-12
+    one = Trajectory([5.0], Pose(q0, p0[None]))
+    out = smooth(one, fps=30.0).trajectory
+    np.testing.assert_array_equal(out.timestamps, [5.0])
+    np.testing.assert_allclose(out.positions, [p0], atol=0)
+    assert Q.angle_between(out.quats, q0).max() < 1e-15
+
+
+def test_resampled_fit_passes_through_the_plain_fit_at_every_input_time() -> None:
+    """The resampling curves interpolate the smoothed frames: at 60 fps over 30 fps input times (every second
+    output time is an input time) the resampled fit equals the plain fit at the same strengths, at every frame
+    (with a chosen strength the fit is checked at the first frame only: :func:`test_resampling_at_fps`)."""
+    rng = np.random.default_rng(171)
+    t = np.arange(120) / 30.0
+    truth = _motion(rng)(t)
+    noisy, _ = _noisy(truth, rng)
+    out = smooth(noisy, strength=(0.3, 0.4), fps=60.0).trajectory
+    np.testing.assert_allclose(out.timestamps[::2], t, atol=1e-12)
+    same = smooth(noisy, strength=(0.3, 0.4)).trajectory
+    assert np.rad2deg(Q.angle_between(out.quats[::2], same.quats)).max() < 1e-6
+    np.testing.assert_allclose(out.positions[::2], same.positions, atol=1e-8)
+    # and half-way between two frames it is not simply one of them
+    assert np.rad2deg(Q.angle_between(out.quats[1::2], same.quats[:-1])).min() > 1e-4
+
+
+def test_an_iteration_cap_too_small_reports_not_converged() -> None:
+    """One IRLS iteration cannot meet a 1e-7 tolerance on a noisy path with outliers; enough iterations do."""
+    rng = np.random.default_rng(172)
+    noisy, _ = _noisy(_truth(120, rng), rng, outliers=0.03, outlier_deg=30.0)
+    capped = smooth(noisy, strength=0.3, max_iter=1)
+    assert not capped.converged and capped.iterations >= 1
+    full = smooth(noisy, strength=0.3)
+    assert full.converged and full.iterations > capped.iterations
+    for method in ("window", "squad"):
+        assert smooth(noisy, method=method, strength=0.3).converged
