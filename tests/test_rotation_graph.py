@@ -94,6 +94,20 @@ def test_world_frame_does_not_matter_and_reference_is_node_0():
     rel_g = Q.multiply(RG[e[:, 1]], Q.conjugate(RG[e[:, 0]]))
     clean = Q.multiply(R[e[:, 1]], Q.conjugate(R[e[:, 0]]))
     assert np.max(Q.angle_between(rel_g, clean)) < 1e-12
+    # ... and the solver on the re-framed noisy input (the same noise on RG's relative rotations) gives the same
+    # cam_from_ref (relative to camera 0, which no world frame changes)
+    noise = Q.multiply(rel, Q.conjugate(clean))
+    reframed = rotation_graph(e, Q.multiply(noise, rel_g), scale=5 * DEG)
+    assert np.max(Q.angle_between(reframed.cam_from_ref, base.cam_from_ref)) < 1e-9
+    # a change of the camera frame (every R_i -> C R_i, so Q_e -> C Q_e C*) conjugates the result: the chordal
+    # cost and the residual angles are invariant under it
+    C = Q.random((), rng)
+    conj = rotation_graph(e, Q.multiply(Q.multiply(C, rel), Q.conjugate(C)), scale=5 * DEG)
+    expect_c = Q.multiply(Q.multiply(C, base.cam_from_ref), Q.conjugate(C))
+    assert np.max(Q.angle_between(conj.cam_from_ref, expect_c)) < 1e-8
+    # the answer is not the trivial one: the noise moved it off the truth, the check above is finer than that
+    truth = Q.multiply(R, Q.conjugate(R[0]))
+    assert np.max(Q.angle_between(base.cam_from_ref, truth)) > 100 * 1e-8
     # relabelling nodes 0 <-> 3 re-expresses the result in camera 3's frame
     swap = np.arange(15)
     swap[[0, 3]] = [3, 0]
