@@ -69,6 +69,14 @@ def test_convert_eval_plot_end_to_end(tmp_path):
     assert back.returncode == 0 and back.stderr == ""
     a, b = read_trajectory(est), read_trajectory(tmp_path / "back.tum")
     np.testing.assert_allclose(a.positions, b.positions, atol=1e-8)
+    assert np.rad2deg(Q.angle_between(a.quats, b.quats)).max() < 1e-6  # the COLMAP round trip keeps rotations too
+    # every converted file reads back as the trajectory that went in (the input file is the expected value)
+    for name, stamp_atol in (("est.csv", 1e-9), ("est.kitti", 1e-9), ("est.json", 0.0)):
+        c = read_trajectory(tmp_path / name)
+        assert len(c) == len(a), name
+        np.testing.assert_allclose(c.timestamps, a.timestamps, atol=stamp_atol, err_msg=name)
+        np.testing.assert_allclose(c.positions, a.positions, atol=1e-8, err_msg=name)
+        assert np.rad2deg(Q.angle_between(c.quats, a.quats)).max() < 1e-6, name
 
     r = run_posekit("eval", "est.csv", "ref.tum", "--align", "se3", "--json", "--plot", "err.png", cwd=tmp_path)
     assert r.returncode == 0, r.stderr

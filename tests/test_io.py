@@ -230,6 +230,30 @@ def test_write_is_atomic_and_leaves_no_temp_files(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["a.tum"]
 
 
+@pytest.mark.parametrize("exc", [OSError(28, "No space left on device"), KeyboardInterrupt()])
+def test_a_failed_write_leaves_the_existing_file_as_it_was(tmp_path, monkeypatch, exc):
+    """The rename is the last step: when it (or anything before it) fails, the old file keeps its bytes and the
+    temporary file is removed; an OSError becomes a PosekitError naming the file, anything else propagates."""
+    import posekit.io._common as common
+
+    rng = np.random.default_rng(8)
+    path = tmp_path / "a.tum"
+    write_trajectory(path, random_trajectory(rng, n=3))
+    before = path.read_bytes()
+
+    def failing_replace(src, dst):
+        assert os.path.getsize(src) > 0  # the new content was written to the temporary file
+        raise exc
+
+    monkeypatch.setattr(common.os, "replace", failing_replace)
+    expected = (PosekitError, "a.tum: cannot write \\(No space left") if isinstance(exc, OSError) else \
+        (KeyboardInterrupt, None)
+    with pytest.raises(expected[0], match=expected[1]):
+        write_trajectory(path, random_trajectory(rng, n=5))
+    assert path.read_bytes() == before
+    assert sorted(os.listdir(tmp_path)) == ["a.tum"]
+
+
 # ---------------------------------------------------------------------------------------------- malformed input
 TUM_OK = "0 0 0 0 0 0 0 1\n"
 MALFORMED = [
