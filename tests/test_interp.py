@@ -564,3 +564,30 @@ def test_position_curves():
         PositionCurve(times, np.where(np.arange(n)[:, None] == 2, np.nan, p))
     with pytest.raises(PosekitError, match=r"outside the key range"):
         PositionCurve(times, p)(times[-1] + 1)
+
+
+def test_position_curve_extrapolation_extends_the_end_segments():
+    """With ``extrapolate=True`` each end segment's polynomial continues: a cubic fitted (np.polyfit) to points
+    inside the first / last segment predicts the curve, its velocity and acceleration half a segment beyond the end
+    keys (the interior itself is checked against known answers in test_position_curves); a linear curve continues
+    along its end chords."""
+    rng = np.random.default_rng(71)
+    n = 8
+    times = np.cumsum(rng.uniform(0.5, 1.5, n))
+    p = rng.normal(size=(n, 3))
+    for kind in PositionCurve.KINDS:
+        c = PositionCurve(times, p, kind, extrapolate=True)
+        for k0, k1, side in ((0, 1, -1.0), (n - 2, n - 1, 1.0)):
+            t0, t1 = times[k0], times[k1]
+            inside = np.linspace(t0, t1, 9)
+            end = t1 if side > 0 else t0
+            outside = end + side * np.array([0.1, 0.3, 0.5]) * (t1 - t0)
+            for d in range(3):
+                fit = np.polyfit(inside - end, c(inside)[:, d], 3)
+                for der in range(3):
+                    want = np.polyval(np.polyder(fit, der), outside - end)
+                    np.testing.assert_allclose(c(outside, der)[:, d], want, atol=1e-9, err_msg=f"{kind} {der}")
+        if kind == "linear":
+            x = times[-1] + 0.7
+            chord = (p[-1] - p[-2]) / (times[-1] - times[-2])
+            np.testing.assert_allclose(c(x), p[-1] + 0.7 * chord, atol=1e-12)
