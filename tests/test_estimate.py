@@ -402,3 +402,51 @@ def test_features_frames_off_the_main_graph_are_reported_by_name(room_scene, tmp
         assert r.failures[names[k]] == f"not connected to the view graph of {names[0]}"
     assert r.trajectory.names == kept
     assert not r.frames[12].ok and r.frames[2].ok
+
+
+# ---------------------------------------------------------------------------------------------- gaps (issue 17)
+def test_features_pycolmap_relative_pose_cross_check(room_scene):
+    """With ``cross_check=True`` every used pair is also solved by pycolmap's ``estimate_relative_pose``; on this
+    noise-free scene the two agree (the pair's ``colmap_deg``) to well below the 0.5° disagreement limit, and the
+    relative rotations agree with the ground truth's; a limit below every difference flags each used pair."""
+    scene = read_scene(room_scene)
+    r = from_scene(room_scene, method="features", window=1, cross_check=True)
+    used = [p for p in r.pairs if p["used"]]
+    assert len(used) >= 10
+    diffs = np.array([p["colmap_deg"] for p in used])
+    assert np.isfinite(diffs).all() and np.median(diffs) < 0.2 and r.disagreements == {}
+    gt = {n: q for n, q in zip(scene.groundtruth.names or [f.file for f in scene.frames], scene.groundtruth.quats,
+                               strict=True)}
+    est = dict(zip(r.trajectory.names, r.trajectory.quats, strict=True))
+    checked = 0
+    for p in used:
+        a, b = p["pair"]
+        if a in est and b in est:  # cam_b_from_cam_a of the estimate against the ground truth's
+            rel_est = Q.multiply(Q.conjugate(est[b]), est[a])
+            rel_gt = Q.multiply(Q.conjugate(gt[b]), gt[a])
+            assert np.rad2deg(Q.angle_between(rel_est, rel_gt)) < 1.0, p["pair"]
+            checked += 1
+    assert checked >= 10
+    strict = from_scene(room_scene, method="features", window=1, cross_check=True,
+                        disagreement_deg=float(diffs.min()) / 2)
+    flagged = {f"{p['pair'][0]} -> {p['pair'][1]}" for p in strict.pairs if p["used"]}
+    assert set(strict.disagreements) == flagged
+    assert all(d["rotation_deg"] > float(diffs.min()) / 2 for d in strict.disagreements.values())
+
+
+@pytest.mark.parametrize(("dist", "model"), [([0.0] * 5, "PINHOLE"), ([-0.2, 0.05, 1e-3, -2e-3, 0.0], "OPENCV"),
+                                             ([-0.2, 0.05, 1e-3, -2e-3, 0.02], "FULL_OPENCV")])
+def test_colmap_camera_projects_as_opencv_does(dist, model):
+    """The pycolmap camera of an OpenCV camera (k3 ≠ 0: FULL_OPENCV) projects points where cv2.projectPoints does,
+    0.5 px apart (COLMAP's pixel centres)."""
+    import cv2
+
+    from posekit.estimate.colmap import colmap_camera
+
+    K = np.array([[500.0, 0, 319.5], [0, 480.0, 239.5], [0, 0, 1]])
+    cam = colmap_camera(K, np.array(dist), 640, 480)
+    assert cam.model.name == model
+    rng = np.random.default_rng(17)
+    pts = np.column_stack([rng.uniform(-0.6, 0.6, (50, 2)), np.ones(50)]) * rng.uniform(1, 5, (50, 1))
+    cv, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), K, np.array(dist))
+    np.testing.assert_allclose(np.asarray(cam.img_from_cam(pts)) - 0.5, cv.reshape(-1, 2), atol=1e-6)
