@@ -345,8 +345,10 @@ def test_features_orb_and_result_fields(room_scene, record_property):
     err = rotation_errors(r.trajectory, scene.groundtruth, align=True)
     record_property("room_orb_median_deg", float(np.median(err)))
     # ORB is much weaker than SIFT where one wall fills the view (its matches rarely leave the plane, so the
-    # planar two-fold ambiguity survives); it must still track the sweep (random rotations would be ~100 deg off)
-    assert np.median(err) < 25.0, np.median(err)
+    # planar two-fold ambiguity survives); it must still track the sweep (random rotations would be ~100 deg off).
+    # Measured: 9.25 deg (OpenCV 5.1, this scene); the bound leaves room for other OpenCV builds, not for a worse
+    # pipeline (25 deg passed a pipeline twice as bad)
+    assert np.median(err) < 14.0, np.median(err)
     assert all(p["used"] or p.get("reason") for p in r.pairs)
     json.dumps(r.to_dict())
 
