@@ -724,3 +724,18 @@ def test_an_iteration_cap_too_small_reports_not_converged() -> None:
     assert full.converged and full.iterations > capped.iterations
     for method in ("window", "squad"):
         assert smooth(noisy, method=method, strength=0.3).converged
+
+
+@pytest.mark.parametrize("method", ["window", "squad"])
+def test_window_and_squad_losses_down_weight_outliers(method: str) -> None:
+    """The robust losses of the window methods keep the path near the truth at gross outlier frames (30°);
+    ``"l2"`` is pulled towards them (measured worst error there, window / squad: cauchy 0.47° / 0.37°, huber
+    0.56° / 0.41°, l2 1.84° / 2.78°)."""
+    rng = np.random.default_rng(173)
+    truth = _truth(240, rng)
+    noisy, idx = _noisy(truth, rng, outliers=0.03, outlier_deg=30.0)
+    worst = {}
+    for loss in ("cauchy", "huber", "l2"):
+        res = smooth(noisy, method=method, strength=0.3, loss=loss)
+        worst[loss] = _errors(res.trajectory, truth)[0][idx].max()
+    assert worst["cauchy"] < 0.5 * worst["l2"] and worst["huber"] < worst["l2"]
