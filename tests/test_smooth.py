@@ -727,7 +727,7 @@ def test_an_iteration_cap_too_small_reports_not_converged() -> None:
 
 
 @pytest.mark.parametrize("method", ["window", "squad"])
-def test_window_and_squad_losses_down_weight_outliers(method: str) -> None:
+def test_window_and_squad_robust_losses_resist_outliers(method: str) -> None:
     """The robust losses of the window methods keep the path near the truth at gross outlier frames (30°);
     ``"l2"`` is pulled towards them (measured worst error there, window / squad: cauchy 0.47° / 0.37°, huber
     0.56° / 0.41°, l2 1.84° / 2.78°)."""
