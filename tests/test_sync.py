@@ -256,3 +256,8 @@ def test_stamp_report_messages(policy, verb):
         warnings.simplefilter("error")
         apply_stamp_policy(t, q, p, duplicates=policy, warn=False)
         apply_stamp_policy([0.0, 1.0], rot_z([0.0, 1.0]), np.zeros((2, 3)))  # nothing to report: no warning
+
+
+def test_no_rows_is_an_error_naming_the_timestamps():
+    with pytest.raises(PosekitError, match="^timestamps: expected at least 1 times, got 0$"):
+        apply_stamp_policy(np.zeros(0), np.zeros((0, 4)), np.zeros((0, 3)))
