@@ -70,6 +70,9 @@ def test_match_frames_by_name_and_by_time():
     assert ia.tolist() == [1] and ib.tolist() == [0]
     ia, ib = match_frames(a, c, tolerance=1e-5)
     assert ia.tolist() == [1, 3] and ib.tolist() == [0, 2]
+    assert ia.dtype == np.intp and ib.dtype == np.intp
+    ia, ib = match_frames(a, Trajectory([0.0], Pose.identity(1), names=["zz"]))  # no name in common
+    assert ia.size == ib.size == 0 and ia.dtype == np.intp and ib.dtype == np.intp
     ia, ib = match_frames(c, a, tolerance=0.5)
     assert ia.tolist() == [0, 1, 2] and ib.tolist() == [1, 2, 3]  # 2.5: the tie takes the earlier frame
     # exactly at the tolerance is a match (|dt| <= tolerance)
@@ -126,6 +129,13 @@ def test_interpolate_at_known_answers():
         np.testing.assert_allclose(out.positions, np.outer([0.5, 2.25, 4.75], [1.0, -1.0, 0.5]), atol=1e-12)
     with pytest.raises(PosekitError, match="method: unknown method 'cubic'"):
         interpolate_at(traj, [0.5], method="cubic")
+    # the default is Squad (C1): the same numbers as method="squad", not those of the C2 spline
+    x = [0.5, 2.25, 4.75]
+    turn = Q.from_rotvec(np.column_stack([np.sin(t), 0.3 * t**2, 0 * t]))
+    bend = Trajectory(t, Pose(turn, np.outer(t**2, [1.0, 0, 0])))
+    default = interpolate_at(bend, x)
+    np.testing.assert_array_equal(default.quats, interpolate_at(bend, x, method="squad").quats)
+    assert np.abs(default.quats - interpolate_at(bend, x, method="spline").quats).max() > 1e-6
 
 
 # ---------------------------------------------------------------------------------------------- average_trajectories
@@ -149,6 +159,13 @@ def test_average_trajectories_known_answer():
     huber = average_trajectories([a, a], method="robust", loss="huber")
     assert huber.loss == "huber" and Q.angle_between(huber.trajectory.quats, a.quats).max() < 1e-9
     np.testing.assert_allclose(huber.trajectory.positions, a.positions, atol=1e-12)
+    # the loss is used: with one input 60° off, Huber and Cauchy weigh it differently; markley is the plain mean
+    off = a.replace(world_from_cam=Pose(Q.multiply(rot_z(60.0), a.quats), a.positions))
+    three = [a, a.replace(world_from_cam=Pose(Q.multiply(rot_z(2.0), a.quats), a.positions)), off]
+    got = {k: average_trajectories(three, method=m, loss=lo).trajectory.quats
+           for k, m, lo in (("h", "robust", "huber"), ("c", "robust", "cauchy"), ("m", "markley", None))}
+    assert np.rad2deg(Q.angle_between(got["h"], got["c"])).min() > 1e-3
+    assert np.rad2deg(Q.angle_between(got["m"], a.quats)).min() > 15.0  # the plain mean is pulled ~20° off
 
 
 def test_average_trajectories_errors():
@@ -159,6 +176,10 @@ def test_average_trajectories_errors():
         average_trajectories([a], loss="huber")
     with pytest.raises(PosekitError, match="^method: unknown method 'mean'"):
         average_trajectories([a], method="mean")
+    with pytest.raises(PosekitError, match="^loss: unknown loss 'l1'"):
+        average_trajectories([a], method="robust", loss="l1")
+    with pytest.raises(PosekitError, match=r"^trajectories\[1\]: expected a posekit.Trajectory"):
+        average_trajectories([a, "a.tum"])
     with pytest.raises(PosekitError, match=r"^average: no frame is in all 2 inputs within tolerance 0\.01 s$"):
         average_trajectories([a, Trajectory([0.5], Pose.identity(1))], require_all=True)
 
@@ -174,8 +195,8 @@ def rows():
 def test_duplicates_first_last_mean():
     t, q, p = rows()
     names = [f"f{i}" for i in range(6)]
-    cov = np.arange(6, dtype=float)[:, None, None] * np.ones((6, 6, 6))
-    extras = {"n": np.arange(6), "tag": np.array(list("abcdef"))}
+    cov = np.arange(6, dtype=float)[:, None, None] * np.ones((6, 6, 6)) + np.diag(np.arange(6.0))
+    extras = {"n": np.arange(6), "tag": np.array(list("abcdef")), "xy": np.column_stack([np.arange(6), -np.arange(6)])}
     kw = dict(covariance=cov, names=names, extras=extras, warn=False)
     first, rep = apply_stamp_policy(t, q, p, duplicates="first", **kw)
     np.testing.assert_array_equal(first.timestamps, [0.0, 1.0, 2.0])
@@ -191,6 +212,9 @@ def test_duplicates_first_last_mean():
     np.testing.assert_allclose(mean.positions[:, 0], [0.0, 2.0, 4.5], atol=1e-15)
     assert np.rad2deg(Q.angle_between(mean.quats, rot_z([0.0, 20.0, 45.0]))).max() < 1e-9
     np.testing.assert_allclose(mean.covariance[:, 0, 0], [0.0, 2.0, 4.5])
+    np.testing.assert_allclose(mean.covariance[:, 5, 5], [5.0, 7.0, 9.5])  # per element: i + 5 on the last diagonal
+    np.testing.assert_allclose(mean.extras["xy"], [[0.0, 0.0], [2.0, -2.0], [4.5, -4.5]])
+    np.testing.assert_array_equal(mean.quats[0], q[0])  # a row without repeats is kept as read, not re-averaged
     assert mean.names == ["f0", "f1", "f4"]  # the first name of each run
     np.testing.assert_allclose(mean.extras["n"], [0.0, 2.0, 4.5])  # numeric extras averaged (as floats)
     assert mean.extras["tag"].tolist() == ["a", "b", "e"]  # others: the first
@@ -218,6 +242,13 @@ def test_duplicates_error_and_decreasing_stamps_name_the_rows():
         apply_stamp_policy(back, rot_z([0.0, 1, 2, 3]), np.zeros((4, 3)), where=where)
     with pytest.raises(PosekitError, match="^row 2: decreasing timestamp"):
         apply_stamp_policy(back, rot_z([0.0, 1, 2, 3]), np.zeros((4, 3)))
+    # the first decrease is named, not an earlier repeat or small step
+    with pytest.raises(PosekitError, match=r"^row 4: decreasing timestamp 0\.5 \(previous 1\.5 at row 3\)"):
+        apply_stamp_policy([0.0, 1.0, 1.0, 1.5, 0.5], rot_z([0.0, 1, 2, 3, 4]), np.zeros((5, 3)))
+    with pytest.raises(PosekitError, match="^timestamps: "):
+        apply_stamp_policy(["a", "b"], rot_z([0.0, 1]), np.zeros((2, 3)))
+    with pytest.raises(PosekitError, match="^timestamps: "):
+        apply_stamp_policy([0.0, np.nan, 2.0], rot_z([0.0, 1, 2]), np.zeros((3, 3)))
     with pytest.raises(PosekitError, match="^duplicates: unknown duplicates 'keep'"):
         apply_stamp_policy(t, q, p, duplicates="keep")
 
@@ -261,3 +292,17 @@ def test_stamp_report_messages(policy, verb):
 def test_no_rows_is_an_error_naming_the_timestamps():
     with pytest.raises(PosekitError, match="^timestamps: expected at least 1 times, got 0$"):
         apply_stamp_policy(np.zeros(0), np.zeros((0, 4)), np.zeros((0, 3)))
+
+
+def test_sort_keeps_file_order_among_equal_stamps():
+    """100 rows, 20 stamps 5 times each, shuffled: sorted stably, ``first`` keeps the earliest row of each stamp in
+    file order and ``last`` the latest (numpy's default quicksort would reorder equal stamps)."""
+    rng = np.random.default_rng(174)
+    t = np.repeat(np.arange(20.0), 5)
+    rng.shuffle(t)
+    r = np.arange(100, dtype=float)
+    p = np.outer(r, [1.0, 0, 0])
+    for policy, pick in (("first", np.argmax), ("last", lambda m: 99 - np.argmax(m[::-1]))):
+        traj, _ = apply_stamp_policy(t, rot_z(r), p, sort=True, duplicates=policy, warn=False)
+        want = [pick(t == s) for s in range(20)]
+        np.testing.assert_array_equal(traj.positions[:, 0], want)
