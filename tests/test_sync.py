@@ -214,7 +214,11 @@ def test_duplicates_first_last_mean():
     np.testing.assert_allclose(mean.covariance[:, 0, 0], [0.0, 2.0, 4.5])
     np.testing.assert_allclose(mean.covariance[:, 5, 5], [5.0, 7.0, 9.5])  # per element: i + 5 on the last diagonal
     np.testing.assert_allclose(mean.extras["xy"], [[0.0, 0.0], [2.0, -2.0], [4.5, -4.5]])
-    np.testing.assert_array_equal(mean.quats[0], q[0])  # a row without repeats is kept as read, not re-averaged
+    # a row without repeats is kept as read, not re-averaged (an average of one rotation is only close to it)
+    qr = Q.random(4, np.random.default_rng(175))
+    kept, _ = apply_stamp_policy([0.0, 1.0, 1.0, 2.0], qr, np.zeros((4, 3)), duplicates="mean", warn=False)
+    read, _ = apply_stamp_policy([0.0, 1.0, 1.0, 2.0], qr, np.zeros((4, 3)), duplicates="first", warn=False)
+    np.testing.assert_array_equal(kept.quats[[0, 2]], read.quats[[0, 2]])
     assert mean.names == ["f0", "f1", "f4"]  # the first name of each run
     np.testing.assert_allclose(mean.extras["n"], [0.0, 2.0, 4.5])  # numeric extras averaged (as floats)
     assert mean.extras["tag"].tolist() == ["a", "b", "e"]  # others: the first
