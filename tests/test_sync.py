@@ -310,3 +310,14 @@ def test_sort_keeps_file_order_among_equal_stamps():
         traj, _ = apply_stamp_policy(t, rot_z(r), p, sort=True, duplicates=policy, warn=False)
         want = [pick(t == s) for s in range(20)]
         np.testing.assert_array_equal(traj.positions[:, 0], want)
+
+
+def test_integer_rows_are_averaged_as_floats():
+    """Rows given as integers (positions, covariance) are read as float64: the mean of 1, 2, 3 is 2 and of 4, 5 is
+    4.5 (an integer array would truncate it to 4)."""
+    t, q, _ = rows()
+    p = [[i, 0, 0] for i in range(6)]
+    cov = [np.eye(6, dtype=int) * i for i in range(6)]
+    mean, _ = apply_stamp_policy(t, q, p, duplicates="mean", covariance=cov, warn=False)
+    np.testing.assert_array_equal(mean.positions[:, 0], [0.0, 2.0, 4.5])
+    np.testing.assert_array_equal(mean.covariance[:, 0, 0], [0.0, 2.0, 4.5])
