@@ -446,3 +446,124 @@ def test_rpe_pairs_by_distance_and_angle_come_from_the_estimate():
         np.testing.assert_allclose(r.rot_deg, 10.0, atol=1e-9)
         np.testing.assert_allclose(r.trans_m, 0.0, atol=1e-12)
     assert rpe(ref, est, delta=19.5, delta_unit="degrees").pairs.tolist() == [[0, 4], [4, 8]]
+
+
+# ---------------------------------------------------------------------------------------------- from the mutation run
+def _line(n=6, step=1.0, t0=0.0):
+    """n frames 1 s apart moving ``step`` m along x, turning 10° a frame about z (binary-exact times)."""
+    i = np.arange(n, dtype=float)
+    turn = Q.from_axis_angle([0, 0, 1.0], 10.0 * i, degrees=True)
+    return Trajectory(t0 + i, Pose(turn, np.outer(step * i, [1, 0, 0])))
+
+
+def test_every_function_names_the_trajectory_argument_it_rejects():
+    t = _line()
+    for fn in (associate, align, ape, rpe, evaluate):
+        with pytest.raises(PosekitError, match="^est: expected a posekit.Trajectory"):
+            fn("est.tum", t)
+        with pytest.raises(PosekitError, match="^ref: expected a posekit.Trajectory"):
+            fn(t, "ref.tum")
+
+
+def test_defaults_no_alignment_max_dt_10_ms_consecutive_frames():
+    ref = _line()
+    moved = ref.replace(world_from_cam=Pose(ref.quats, ref.positions + [0.0, 3.0, 4.0]))  # 5 m off, same turns
+    np.testing.assert_allclose(ape(moved, ref).trans_m, 5.0, atol=1e-12)  # align="none" by default
+    r = evaluate(moved, ref)
+    np.testing.assert_allclose(r.ape.trans_m, 5.0, atol=1e-12)
+    assert r.rpe.pairs.tolist() == [[0, 1], [1, 2], [2, 3], [3, 4], [4, 5]]  # delta = 1 frame by default
+    assert rpe(moved, ref).pairs.tolist() == r.rpe.pairs.tolist()
+    np.testing.assert_allclose(align(moved, ref).translation, [0.0, -3.0, -4.0], atol=1e-12)  # se3 by default
+    assert align(moved, ref).method == "se3" and r.align == "none"
+    late = ref.replace(timestamps=ref.timestamps + 0.015)  # 15 ms: beyond the default max_dt of 10 ms
+    for fn in (associate, align, ape, rpe, evaluate):
+        with pytest.raises(PosekitError, match=r"no matching timestamps within max_dt = 0\.01 s"):
+            fn(late, ref)
+        fn(ref.replace(timestamps=ref.timestamps + 0.0078125), ref)  # 7.8 ms: within it
+    for fn in (align, ape, rpe, evaluate):  # the offset reaches the association
+        fn(ref.replace(timestamps=ref.timestamps + 0.5), ref, offset=-0.5)
+
+
+def test_no_alignment_is_the_identity_and_se3_needs_three_frames():
+    ref = _line()
+    moved = ref.replace(world_from_cam=Pose(Q.multiply(Q.from_axis_angle([1.0, 0, 0], 0.3), ref.quats),
+                                            Q.rotate(Q.from_axis_angle([1.0, 0, 0], 0.3), ref.positions) + 1.0))
+    none = align(moved, ref, "none")
+    assert none.method == "none" and none.scale == 1.0
+    np.testing.assert_array_equal(none.rotation, np.eye(3))
+    np.testing.assert_array_equal(none.translation, np.zeros(3))
+    np.testing.assert_array_equal(none.positions, moved.positions)
+    se3 = align(moved, ref, "se3")
+    assert se3.method == "se3" and ape(se3, ref).trans_m.max() < 1e-12
+    for m in ("se3", "sim3"):
+        assert align(moved[:3], ref, m).method == m  # three frames are enough
+        with pytest.raises(PosekitError, match=f"^align: {m} alignment needs at least 3 associated frames, got 2$"):
+            align(moved[:2], ref, m)
+
+
+def test_results_carry_their_inputs():
+    ref = _line()
+    est = ref.replace(timestamps=ref.timestamps + 0.0078125)
+    a = ape(est, ref)
+    np.testing.assert_array_equal(a.timestamps, est.timestamps)
+    r = rpe(est, ref, delta=2.0, delta_unit="meters")
+    assert r.delta == 2.0 and r.delta_unit == "meters" and len(r.association) == 6
+    assert r.alignment.method == "none"
+    assert r.pairs.tolist() == [[0, 2], [2, 4]]  # the path reaches exactly 2 m at frames 2 and 4 (>= delta)
+    np.testing.assert_array_equal(r.timestamps, est.timestamps[[2, 4]])
+    one = rpe(est[:3], ref, delta=2.0, delta_unit="meters")  # exactly one pair
+    assert one.pairs.tolist() == [[0, 2]]
+    d = evaluate(est, ref, align="se3", delta=2.0, delta_unit="meters", max_dt=0.0625).to_dict()
+    assert set(d) == {"pairs", "ape", "rpe", "align", "scale", "max_dt", "rpe_pairs", "delta", "delta_unit"}
+    assert (d["align"], d["scale"], d["max_dt"], d["rpe_pairs"], d["delta"], d["delta_unit"], d["pairs"]) == \
+        ("se3", 1.0, 0.0625, 2, 2.0, "meters", 6)
+    assert evaluate(est, ref, align="sim3").to_dict()["scale"] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_delta_validation_messages():
+    t = _line()
+    with pytest.raises(PosekitError, match="^delta: expected a number, got 'x'$"):
+        rpe(t, t, delta="x", delta_unit="meters")
+    with pytest.raises(PosekitError, match="^delta: expected a positive meter count, got 0$"):
+        rpe(t, t, delta=0, delta_unit="meters")
+    with pytest.raises(PosekitError, match="^delta: expected a positive degree count, got -1$"):
+        rpe(t, t, delta=-1, delta_unit="degrees")
+    with pytest.raises(PosekitError, match=r"^delta: an angle between poses is at most 3\.14159 radians, got 4$"):
+        rpe(t, t, delta=4, delta_unit="radians")
+    turn = Trajectory(np.arange(3.0), Pose(Q.from_axis_angle([0, 0, 1.0], [0.0, 90.0, 180.0], degrees=True),
+                                           np.zeros((3, 3))))
+    assert rpe(turn, turn, delta=180.0, delta_unit="degrees").pairs.tolist() == [[0, 2]]  # 180° itself is allowed
+    with pytest.raises(PosekitError, match="^delta_unit: expected one of frames, meters, degrees, radians, got 's'$"):
+        rpe(t, t, delta_unit="s")
+    with pytest.raises(PosekitError, match="^offset: expected a finite number, got nan$"):
+        ape(t, t, offset=float("nan"))
+    with pytest.raises(PosekitError, match="^max_dt: expected a finite non-negative number, got -1$"):
+        ape(t, t, max_dt=-1)
+
+
+def test_umeyama_edge_cases():
+    with pytest.raises(PosekitError, match=r"^umeyama: expected two \(N, 3\) point sets, got \(3,\) and \(3,\)$"):
+        umeyama(np.zeros(3), np.zeros(3))
+    x = np.array([[0.0, 0, 0], [1.0, 2, 3]])
+    R, t, s = umeyama(x, x + [1.0, 2, 3], with_scale=True)  # two points are enough (the rotation about them is free)
+    np.testing.assert_allclose(s * x @ R.T + t, x + [1.0, 2, 3], atol=1e-12)
+    assert s == pytest.approx(1.0)
+    with pytest.raises(PosekitError, match="^umeyama: the estimate's camera centres coincide; the sim3 scale is"):
+        umeyama(np.ones((4, 3)), np.arange(12.0).reshape(4, 3), with_scale=True)
+
+
+def test_association_array_and_error_stats_access():
+    ref = _line()
+    a = associate(ref, ref)
+    f = np.asarray(a, dtype=np.float32)
+    assert f.dtype == np.float32 and f.tolist() == [[i, i] for i in range(6)]
+    st = ErrorStats.of(np.array([3.0, 4.0, 0.0, 1.0]))
+    want = {"rmse": np.sqrt(26 / 4), "mean": 2.0, "median": 2.0, "max": 4.0, "min": 0.0, "std": np.sqrt(2.5)}
+    for k, v in want.items():
+        assert st[k] == pytest.approx(v, abs=1e-15), k
+    with pytest.raises(KeyError, match="'p90'"):
+        st["p90"]
+    assert st.to_dict(full=True) == pytest.approx(want, abs=1e-15)
+    assert set(st.to_dict()) == {"rmse", "mean", "median", "max"}
+    with pytest.raises(PosekitError, match="^errors: no values to summarise$"):
+        ErrorStats.of(np.array([]))
