@@ -495,6 +495,10 @@ def test_no_alignment_is_the_identity_and_se3_needs_three_frames():
     np.testing.assert_array_equal(none.positions, moved.positions)
     se3 = align(moved, ref, "se3")
     assert se3.method == "se3" and ape(se3, ref).trans_m.max() < 1e-12
+    for fn in (ape, rpe, evaluate):  # the method reaches the alignment
+        r = fn(moved, ref, align="se3")
+        assert r.alignment.method == "se3"
+        assert (r.ape if fn is evaluate else r).trans_m.max() < 1e-12
     for m in ("se3", "sim3"):
         assert align(moved[:3], ref, m).method == m  # three frames are enough
         with pytest.raises(PosekitError, match=f"^align: {m} alignment needs at least 3 associated frames, got 2$"):
@@ -548,6 +552,7 @@ def test_umeyama_edge_cases():
     R, t, s = umeyama(x, x + [1.0, 2, 3], with_scale=True)  # two points are enough (the rotation about them is free)
     np.testing.assert_allclose(s * x @ R.T + t, x + [1.0, 2, 3], atol=1e-12)
     assert s == pytest.approx(1.0)
+    assert umeyama(x, 2 * x)[2] == 1.0 and umeyama(x, 2 * x, with_scale=True)[2] == pytest.approx(2.0)  # no scale
     with pytest.raises(PosekitError, match="^umeyama: the estimate's camera centres coincide; the sim3 scale is"):
         umeyama(np.ones((4, 3)), np.arange(12.0).reshape(4, 3), with_scale=True)
 
@@ -555,6 +560,7 @@ def test_umeyama_edge_cases():
 def test_association_array_and_error_stats_access():
     ref = _line()
     a = associate(ref, ref)
+    assert np.asarray(a).dtype == np.intp
     f = np.asarray(a, dtype=np.float32)
     assert f.dtype == np.float32 and f.tolist() == [[i, i] for i in range(6)]
     st = ErrorStats.of(np.array([3.0, 4.0, 0.0, 1.0]))
