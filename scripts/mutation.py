@@ -151,19 +151,33 @@ def report(results: list[dict], notes: dict[str, str], argv: list[str]) -> str:
         "segfault, left out of the score. The numba kernels (decorated `@_jit`) are not mutated by mutmut; their",
         "pure-Python callers are.",
         "",
-        "| module | mutants | killed | timeout | survived | no tests | other | score | wall |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "A note in `scripts/mutation_notes.json` explains each survivor: an equivalent mutant (no input can tell it",
+        "from the code), an unreachable branch, or what is not tested; \"explained\" counts the survivors with a note.",
+        "",
+        "| module | mutants | killed | timeout | survived | no tests | other | score | explained | wall |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     total = {KILLED: 0, TIMEOUT: 0, SURVIVED: 0, NO_TESTS: 0, "other": 0}
+    explained_all = 0
     for r in results:
         c = r["counts"]
         for k in total:
             total[k] += c[k]
+        explained = sum(name in notes for name in r["survivors"])
+        explained_all += explained
         lines.append(f"| {r['module']} | {sum(c.values())} | {c[KILLED]} | {c[TIMEOUT]} | {c[SURVIVED]} | "
-                     f"{c[NO_TESTS]} | {c['other']} | {100 * score(c):.1f} % | {r['wall_s'] / 60:.0f} min |")
+                     f"{c[NO_TESTS]} | {c['other']} | {100 * score(c):.1f} % | {explained} of {len(r['survivors'])} | "
+                     f"{r['wall_s'] / 60:.0f} min |")
     if len(results) > 1:
+        n_surv = sum(len(r["survivors"]) for r in results)
         lines.append(f"| all | {sum(total.values())} | {total[KILLED]} | {total[TIMEOUT]} | {total[SURVIVED]} | "
-                     f"{total[NO_TESTS]} | {total['other']} | {100 * score(total):.1f} % | |")
+                     f"{total[NO_TESTS]} | {total['other']} | {100 * score(total):.1f} % | {explained_all} of {n_surv} "
+                     "| |")
+    missing = [m for m in CORE if m not in {r["module"] for r in results}]
+    if missing:
+        cmd = f"python scripts/mutation.py {' '.join(missing)}"
+        lines += ["", f"Not in this report: {', '.join(missing)} (`{cmd}` adds them; `--no-run` rewrites the report "
+                  "from the runs kept in `build/mutation/`)."]
     for r in results:
         if not r["survivors"]:
             continue
