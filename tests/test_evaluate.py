@@ -480,6 +480,7 @@ def test_defaults_no_alignment_max_dt_10_ms_consecutive_frames():
         with pytest.raises(PosekitError, match=r"no matching timestamps within max_dt = 0\.01 s"):
             fn(late, ref)
         fn(ref.replace(timestamps=ref.timestamps + 0.0078125), ref)  # 7.8 ms: within it
+        fn(late, ref, max_dt=0.02)  # and a given max_dt reaches the association
     for fn in (align, ape, rpe, evaluate):  # the offset reaches the association
         fn(ref.replace(timestamps=ref.timestamps + 0.5), ref, offset=-0.5)
 
@@ -522,6 +523,7 @@ def test_results_carry_their_inputs():
     assert (d["align"], d["scale"], d["max_dt"], d["rpe_pairs"], d["delta"], d["delta_unit"], d["pairs"]) == \
         ("se3", 1.0, 0.0625, 2, 2.0, "meters", 6)
     assert evaluate(est, ref, align="sim3").to_dict()["scale"] == pytest.approx(1.0, abs=1e-12)
+    assert evaluate(est, ref).to_dict()["rpe_pairs"] == 5  # consecutive frames
 
 
 def test_delta_validation_messages():
