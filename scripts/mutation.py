@@ -44,7 +44,8 @@ CORE: dict[str, tuple[list[str], list[str]]] = {
     "smooth": (["posekit/smooth/*.py"], ["tests/test_smooth.py", "tests/test_smooth_adversarial.py"]),
     "trajectory": (["posekit/trajectory.py"], ["tests/test_trajectory_interp.py", "tests/test_evaluate.py",
                                                 "tests/test_io.py"]),
-    "pose": (["posekit/pose.py"], ["tests/test_pose.py"]),
+    "pose": (["posekit/pose.py"], ["tests/test_pose.py", "tests/test_crosscheck_quat.py", "tests/test_io_colmap.py",
+                                   "tests/test_trajectory_interp.py"]),
     "sync": (["posekit/sync.py"], ["tests/test_sync.py", "tests/test_evaluate.py", "tests/test_trajectory_interp.py",
                                    "tests/test_io.py", "tests/test_average.py"]),
 }
