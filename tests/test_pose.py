@@ -160,3 +160,79 @@ def test_trajectory_validation():
         Trajectory([0.0, 1, 2], np.zeros((3, 7)))
     with pytest.raises(PosekitError, match="unknown field"):
         make_traj().replace(speed=1)
+
+
+# ---------------------------------------------------------------------------------------------- from the mutation run
+def test_pose_messages_name_the_argument():
+    with pytest.raises(PosekitError, match="^quat: "):
+        Pose([1.0, 0, 0], [0.0, 0, 0])
+    with pytest.raises(PosekitError, match=r"^quat and translation: batch shapes \(2,\) and \(3,\) do not broadcast$"):
+        Pose(Q.identity(2), np.zeros((3, 3)))
+    with pytest.raises(PosekitError, match="^points: "):
+        Pose.identity().apply([1.0, 2.0])
+    for bad in ("x", np.zeros((2, 4)), np.zeros((4, 3))):
+        with pytest.raises(PosekitError, match="^T: "):
+            Pose.from_matrix(bad)
+    T = np.eye(4)
+    T[3, 0] = 1e-6
+    with pytest.raises(PosekitError, match=r"^T: last row of a 4x4 pose must be \[0, 0, 0, 1\], got e\.g\. \[1\.e-06"):
+        Pose.from_matrix(T)
+    with pytest.raises(PosekitError, match="^rvec: "):
+        Pose.from_rvec_tvec("x", [0.0, 0, 0])
+    with pytest.raises(PosekitError, match="^tvec: "):
+        Pose.from_rvec_tvec([0.0, 0, 0], "x")
+    with pytest.raises(PosekitError, match="^rvec: "):
+        Pose.from_rvec_tvec([0.0, 0], [0.0, 0, 0])
+    with pytest.raises(PosekitError, match="^tvec: "):
+        Pose.from_rvec_tvec([0.0, 0, 0], [0.0, 0])
+    with pytest.raises(PosekitError, match="^poses: cannot stack an empty sequence$"):
+        Pose.stack([])
+    with pytest.raises(TypeError, match="^len\\(\\) of an unbatched Pose$"):
+        len(Pose.identity())
+    with pytest.raises(IndexError, match="^Pose index must select along the batch dimensions only$"):
+        Pose.identity(3)[0, 1]
+
+
+def test_pose_single_matrices_columns_and_defaults():
+    q = Q.from_axis_angle([0.0, 0, 1], 0.5)
+    T = Pose(q, [1.0, 2, 3]).to_matrix()
+    for m in (T, T[:3]):  # one 4x4 and one 3x4 matrix (ndim 2)
+        p = Pose.from_matrix(m)
+        assert p.shape == () and p.allclose(Pose(q, [1.0, 2, 3]), atol=1e-12)
+    assert Pose(q, [1.0, 2, 3]).to_matrix3x4().shape == (3, 4)
+    loose = T.copy()
+    loose[:3, :3] *= 1.01  # 2 % off orthonormal: beyond the default 1e-3, within a given tolerance
+    with pytest.raises(PosekitError, match="not a rotation matrix"):
+        Pose.from_matrix(loose)
+    assert Pose.from_matrix(loose, orthonormal_tol=0.05).allclose(Pose(q, [1.0, 2, 3]), atol=1e-12)
+    col = Pose.from_rvec_tvec(np.array([[0.0], [0.0], [0.5]]), np.array([[1.0], [2.0], [3.0]]))  # OpenCV's (3, 1)
+    assert col.shape == () and col.allclose(Pose(q, [1.0, 2, 3]), atol=1e-12)
+    both = Pose.from_rvec_tvec(np.zeros((2, 3, 1)), np.ones((2, 3, 1)))
+    assert both.shape == (2,)
+    np.testing.assert_array_equal(both.translation, np.ones((2, 3)))
+    assert Pose.identity(3).shape == (3,) and Pose.identity().shape == ()
+    np.testing.assert_array_equal(Pose.identity(2).quat, [[1.0, 0, 0, 0]] * 2)
+    np.testing.assert_array_equal(Pose.identity(2).translation, np.zeros((2, 3)))
+    np.testing.assert_array_equal(Pose(None, [1.0, 2, 3]).quat, [1.0, 0, 0, 0])
+    f32 = Pose(Q.identity(2).astype(np.float32), np.zeros((2, 3), np.float32))
+    assert f32.quat.dtype == f32.translation.dtype == f32.to_matrix().dtype == np.float32
+    assert Pose(Q.identity().astype(np.float32), np.zeros(3)).quat.dtype == np.float64  # the wider of the two
+    a, b = Pose.identity(3), Pose(Q.from_axis_angle([1.0, 0, 0], [0.1, 0.2, 0.3]), np.ones((3, 3)))
+    s = Pose.stack([a, b], axis=1)
+    assert s.shape == (3, 2)
+    np.testing.assert_array_equal(s.translation[:, 1], np.ones((3, 3)))
+    np.testing.assert_array_equal(s.quat[:, 1], b.quat)
+
+
+def test_allclose_tolerances_and_repr():
+    p = Pose(Q.identity(), [1.0, 2.0, 3.0])
+    assert p.allclose(Pose(Q.identity(), [1.0, 2.0, 3.0 + 5e-10]))
+    assert not p.allclose(Pose(Q.identity(), [1.0, 2.0, 3.0 + 2e-9]))  # absolute: 2e-9 > 1e-9 whatever the size
+    assert not p.allclose(Pose(Q.identity(), [1.0, 2.0, 3.5]), atol=0.4)
+    assert not p.allclose(Pose(Q.from_axis_angle([0, 0, 1.0], 0.5), [1.0, 2.0, 3.0]), atol=0.4)  # rotation off only
+    assert p.allclose(Pose(Q.from_axis_angle([0, 0, 1.0], 0.25), [1.0, 2.0, 3.0]), atol=0.25)  # <= atol
+    assert repr(Pose(Q.identity(), [1.0, 2.0, 3.1234567])) == \
+        "Pose(quat_wxyz=[1., 0., 0., 0.], translation=[1.      , 2.      , 3.123457])"
+    turned = repr(Pose(Q.from_axis_angle([0, 0, 1.0], 1.0), np.zeros(3)))
+    assert turned.startswith("Pose(quat_wxyz=[0.877583, 0.      ,")
+    assert repr(Pose.identity(3)) == "Pose(batch shape (3,), dtype float64)"
