@@ -177,6 +177,9 @@ def test_pose_messages_name_the_argument():
     T[3, 0] = 1e-6
     with pytest.raises(PosekitError, match=r"^T: last row of a 4x4 pose must be \[0, 0, 0, 1\], got e\.g\. \[1\.e-06"):
         Pose.from_matrix(T)
+    T[3, 0] = 5e-9  # the last row is checked to 1e-9, absolutely
+    with pytest.raises(PosekitError, match="^T: last row of a 4x4 pose must be"):
+        Pose.from_matrix(T)
     with pytest.raises(PosekitError, match="^rvec: "):
         Pose.from_rvec_tvec("x", [0.0, 0, 0])
     with pytest.raises(PosekitError, match="^tvec: "):
@@ -217,6 +220,7 @@ def test_pose_single_matrices_columns_and_defaults():
     f32 = Pose(Q.identity(2).astype(np.float32), np.zeros((2, 3), np.float32))
     assert f32.quat.dtype == f32.translation.dtype == f32.to_matrix().dtype == np.float32
     assert Pose(Q.identity().astype(np.float32), np.zeros(3)).quat.dtype == np.float64  # the wider of the two
+    assert Pose(Q.identity(), np.zeros(3, np.float32)).translation.dtype == np.float64
     a, b = Pose.identity(3), Pose(Q.from_axis_angle([1.0, 0, 0], [0.1, 0.2, 0.3]), np.ones((3, 3)))
     s = Pose.stack([a, b], axis=1)
     assert s.shape == (3, 2)
