@@ -240,3 +240,33 @@ def test_allclose_tolerances_and_repr():
     turned = repr(Pose(Q.from_axis_angle([0, 0, 1.0], 1.0), np.zeros(3)))
     assert turned.startswith("Pose(quat_wxyz=[0.877583, 0.      ,")
     assert repr(Pose.identity(3)) == "Pose(batch shape (3,), dtype float64)"
+
+
+def test_concatenate_and_the_pycolmap_kornia_edges():
+    import pycolmap
+    import torch
+
+    from posekit.pose import concatenate
+
+    a = Pose(Q.from_axis_angle([0, 0, 1.0], [0.1, 0.2]), [[1.0, 0, 0], [2.0, 0, 0]])
+    b = Pose(Q.from_axis_angle([1.0, 0, 0], [0.3]), [[0.0, 5, 0]])
+    c = concatenate([a, b])
+    assert c.shape == (3,)
+    np.testing.assert_array_equal(c.quat, np.concatenate([a.quat, b.quat]))
+    np.testing.assert_array_equal(c.translation, [[1.0, 0, 0], [2.0, 0, 0], [0.0, 5, 0]])
+    grid = concatenate([Pose.identity((2, 1)), Pose(Q.identity((2, 2)), np.ones((2, 2, 3)))], axis=1)
+    assert grid.shape == (2, 3)
+    np.testing.assert_array_equal(grid.translation[:, 1:], np.ones((2, 2, 3)))
+    # one pose to pycolmap: pycolmap's own matrix of the Rigid3d is ours (an independent conversion)
+    one = Pose(Q.from_axis_angle([1.0, 2, 3], 0.7), [0.5, -1.0, 2.0])
+    rigid = one.to_pycolmap()
+    np.testing.assert_allclose(np.asarray(rigid.matrix()), one.to_matrix3x4(), atol=1e-12)
+    assert Pose.from_pycolmap(rigid).allclose(one, atol=1e-12)
+    with pytest.raises(PosekitError, match=r"^to_pycolmap: needs a pose or a 1-D batch, got batch shape \(2, 1\)$"):
+        Pose.identity((2, 1)).to_pycolmap()
+    with pytest.raises(PosekitError, match=r"^rigid\[1\]: expected pycolmap.Rigid3d or Rotation3d, got str$"):
+        Pose.from_pycolmap([pycolmap.Rigid3d(), "x"])
+    with pytest.raises(PosekitError, match="^se3: expected kornia Se3 or a torch tensor, got str$"):
+        Pose.from_kornia("x")
+    se3 = Pose(one.quat.astype(np.float32), one.translation.astype(np.float32)).to_kornia()
+    assert se3.so3.q.data.dtype == torch.float64 and se3.t.dtype == torch.float64
