@@ -2,9 +2,12 @@
 
 A Python block's ``print(...)  # -> VALUE`` states what that print shows: the test captures each print's output
 and compares it with VALUE. Numbers are compared with a tolerance (relative 1e-6, absolute 1e-9), a number
-written ``~X`` within one unit of its last written digit (``~0.6`` is 0.5 to 0.7); everything between the
+written ``~X`` within one unit of its last written digit (``~0.6`` is 0.5 to 0.7), a number written ``<X``
+(no space) below X (for values at the rounding level, such as a round trip's error); everything between the
 numbers must match as text, ignoring spaces and commas (so ``# -> [0, 1, 0]`` matches numpy's ``[0. 1. 0.]``).
-A ``# ->`` comment anywhere but at the end of a print statement is an error: every such value is checked.
+A note may follow the value after a second ``#`` (``# -> ~0.6  # degrees``); it is not compared.
+A ``# ->`` comment anywhere but at the end of a print statement is an error: every such value is checked, and
+every print of every README block states its value (:func:`test_every_readme_print_states_its_value`).
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ def in_tmp(tmp_path, monkeypatch):
 
 
 ARROW = "# ->"
-NUMBER = re.compile(r"(~?)([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?\b(?:nan|inf)\b)")
+NUMBER = re.compile(r"([~<]?)([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?\b(?:nan|inf)\b)")
 
 
 def printed_checks(source: str) -> list[tuple[int, int, str]]:
@@ -60,7 +63,7 @@ def printed_checks(source: str) -> list[tuple[int, int, str]]:
             end = node.end_lineno or node.lineno
             comment = comments.get(end, "")
             if comment.startswith(ARROW):
-                checks.append((node.lineno, end, comment[len(ARROW):].strip()))
+                checks.append((node.lineno, end, comment[len(ARROW):].split("#", 1)[0].strip()))
     stray = sorted({line for line, c in comments.items() if c.startswith(ARROW)} - {c[1] for c in checks})
     if stray:
         raise AssertionError(f"'{ARROW}' comment on line(s) {stray} does not end a print statement")
@@ -96,6 +99,10 @@ def matches(printed: str, expected: str) -> bool:
         g, w = float(got), float(want)
         if math.isnan(w) or math.isnan(g):
             if not (math.isnan(w) and math.isnan(g)):
+                return False
+            continue
+        if approx == "<":
+            if not g < w:
                 return False
             continue
         tol = _unit_of_last_digit(want) if approx else 1e-9 + 1e-6 * abs(w)
@@ -134,13 +141,10 @@ def test_readme_python_block_runs(index, in_tmp):
     assert not failures, "\n".join(failures)
 
 
-def test_readme_values_are_checked():
-    """The quaternion tour states its values, and the checker rejects wrong ones."""
-    tour = re.search(r"## Quaternions from the ground up\n(.*?)\n## ", README, re.S)
-    assert tour, "the README has no section 'Quaternions from the ground up'"
-    blocks = re.findall(r"```python\n(.*?)```", tour.group(1), re.S)
-    assert len(blocks) >= 4 and sum(len(printed_checks(b)) for b in blocks) >= 30
-    for block in blocks:  # every print of the tour states its value
+def test_every_readme_print_states_its_value():
+    """Every print in every README Python block carries a ``# -> VALUE`` (so every printed value is checked)."""
+    assert sum(len(printed_checks(b)) for b in PY_BLOCKS) >= 13
+    for block in PY_BLOCKS:
         n_prints = len(re.findall(r"^\s*print\(", block, re.M))
         assert len(printed_checks(block)) == n_prints, block
 
@@ -165,6 +169,9 @@ def test_readme_values_are_checked():
         ("0.58", "~0.6", True),
         ("0.75", "~0.6", False),
         ("[1. 2.]", "[1, 2, 3]", False),
+        ("6.006052602031798e-16", "<1e-15", True),
+        ("2.1e-15", "<1e-15", False),
+        ("True 1.27e-16", "True <1e-15", True),
         ("nan", "nan", True),
         ("nan", "0", False),
     ],
@@ -174,7 +181,7 @@ def test_printed_value_matching(printed, expected, ok):
 
 
 def test_checker_reports_wrong_values_and_stray_arrows():
-    good = "x = 3\nprint(x + 4)  # -> 7\nprint(\n    x,\n    x)  # -> 3 3\n"
+    good = "x = 3\nprint(x + 4)  # -> 7  # a note: 8\nprint(\n    x,\n    x)  # -> 3 3\n"
     assert run_checked(good, "good block") == []
     bad = "print(2 + 2)  # -> 5\nfor n in range(2):\n    print(n)  # -> 0\n"
     failures = run_checked(bad, "bad block")
