@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip install --quiet --disable-pip-version-check -c constraints.txt
 
-.PHONY: demo test bench lint fuzz clean
+.PHONY: demo test bench lint fuzz mutation clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -31,6 +31,14 @@ test: lint
 # the fuzz suite (tests/test_fuzz*.py) at 100 times the examples that `make test` runs
 fuzz: $(VENV)/.installed-test
 	POSEKIT_FUZZ=1 $(PY) -m pytest -q tests/test_fuzz.py tests/test_fuzz_smooth.py
+
+# mutation testing of the core modules (mutmut 3; hours on 2 cores); writes MUTATION.md
+mutation: $(VENV)/.installed-mutation
+	$(PY) scripts/mutation.py
+
+$(VENV)/.installed-mutation: pyproject.toml constraints.txt | $(PY)
+	$(PIP) -e '.[test,mutation]'
+	touch $@ $(VENV)/.installed-test $(VENV)/.installed-base
 
 bench: $(VENV)/.installed-test
 	$(PY) scripts/run_benchmarks.py
