@@ -169,6 +169,10 @@ def interpolate_at(trajectory: Any, times: Any, method: str = "squad", extrapola
 
 
 # ---------------------------------------------------------------------------------------------- duplicates
+# The extras entry of exact integer nanosecond stamps (bags, and TUM / EuRoC text at Unix-time scale): the readers
+# keep the file's stamps there, since float64 seconds near 1.7e9 s resolve only about 0.24 µs.
+STAMP_NS = "stamp_ns"
+
 @dataclass(frozen=True)
 class StampReport:
     """What :func:`apply_stamp_policy` did to a table of stamps read from ``source``.
@@ -310,8 +314,8 @@ def apply_stamp_policy(
             pp[g] = p[members].mean(axis=0)
             if cc is not None:
                 cc[g] = cov[members].mean(axis=0)  # type: ignore[index]
-            for key, v in ex.items():  # floating extras are averaged; integer ones (exact stamps) keep the first
-                if np.issubdtype(v.dtype, np.floating):
+            for key, v in ex.items():  # numeric extras are averaged, but exact stamps keep the first (no rounding)
+                if np.issubdtype(v.dtype, np.number) and key != STAMP_NS:
                     xx[key] = xx[key].astype(np.result_type(v.dtype, np.float64))
                     xx[key][g] = v[members].mean(axis=0)
     traj = Trajectory(as_timestamps(tt, "timestamps"), Pose(qq, pp), covariance=cc, names=names_out, extras=xx)

@@ -439,3 +439,13 @@ def test_kitti_float32_rounded_matrices_are_read(tmp_path):
     path.write_text("".join(" ".join(f"{v:.8e}" for v in r) + "\n" for r in rows))
     with pytest.raises(PosekitError, match=r"00\.txt:8: rotation part is not a rotation matrix"):
         read_trajectory(path)
+
+
+def test_mean_policy_keeps_exact_stamps_integer(tmp_path):
+    path = tmp_path / "u.tum"
+    path.write_text("1714741164.177519307 0 0 0 0 0 0 1\n1714741164.177519307 2 0 0 0 0 0 1\n"
+                    "1714741165.000000001 0 0 0 0 0 0 1\n")
+    traj = read_trajectory(path, duplicates="mean")
+    assert traj.extras["stamp_ns"].dtype == np.int64
+    np.testing.assert_array_equal(traj.extras["stamp_ns"], [1714741164177519307, 1714741165000000001])
+    np.testing.assert_array_equal(traj.positions[:, 0], [1.0, 0.0])

@@ -12,6 +12,7 @@ import numpy as np
 
 from .._checks import first_non_increasing
 from ..errors import PosekitError
+from ..sync import STAMP_NS as _STAMP_NS
 from ..sync import apply_stamp_policy
 
 if TYPE_CHECKING:
@@ -234,7 +235,7 @@ def check_time_resolution(
 # A float64 second count near 1.7e9 s resolves only about 0.24 µs; readers of files whose stamps are exact
 # nanoseconds (bags, and TUM text with nine decimals) keep them in extras[STAMP_NS] (int64), and writers that can
 # print nanoseconds use them, so bag -> TUM -> bag keeps every stamp to the nanosecond.
-STAMP_NS = "stamp_ns"
+STAMP_NS = _STAMP_NS
 _EXACT_BELOW = 2.0**22  # seconds: below this a float64 second count is exact to well under a nanosecond
 
 
