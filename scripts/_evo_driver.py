@@ -1,7 +1,7 @@
 """The evo side of ``scripts/evo_reference.py`` and ``scripts/bench_ros.py``: run ONLY with the Python of a throwaway
 venv that holds evo 1.38.1 (``python3 -m venv /tmp/evo_venv && /tmp/evo_venv/bin/pip install evo==1.38.1``),
-never with the project's venv. It does not import posekit (its figures must not depend on posekit) and imports no
-scipy itself (evo does, inside that venv).
+never with the project's venv. It does not import posekit (its figures must not depend on posekit), and it imports
+none of evo's own dependencies itself (evo brings them into that venv).
 
 Subcommands (each prints one JSON object on stdout):
 

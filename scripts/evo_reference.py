@@ -1,11 +1,11 @@
 """Record evo's APE / RPE figures on the real test files into ``tests/data/evo_reference.json``.
 
 evo is not a dependency of posekit: this script runs evo 1.38.1 in a throwaway venv through a subprocess
-(``scripts/_evo_driver.py``, which imports neither posekit nor scipy itself). Make the venv once::
+(``scripts/_evo_driver.py``, which imports neither posekit nor evo's dependencies itself). Make the venv once::
 
     python3 -m venv /tmp/evo_venv && /tmp/evo_venv/bin/pip install evo==1.38.1
 
-(evo pulls scipy into that venv; that is fine, it is not the project's). Then::
+(evo brings its own dependencies into that venv, which is not the project's). Then::
 
     python scripts/evo_reference.py [--venv /tmp/evo_venv] [--make-data]
 
