@@ -98,7 +98,7 @@ def run_batch(
             raise PosekitError(f"--summary: {summary_path}: expected a .csv or .json file")
         check_not_input(summary_path, [*inputs, *([ref] if ref else [])])
     meta = _meta()
-    opts = dict(options)
+    opts = {k: v for k, v in options.items() if v is not None}  # an option left unset is not passed on
     for key in _READ_KEYS:
         if meta.get(key) is not None and key in batch.OPTIONS[command]:
             opts[key] = meta[key]

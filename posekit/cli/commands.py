@@ -203,7 +203,7 @@ def interpolate(
             raise PosekitError("--times -: a batch reads the query times from a file; name it")
         opts = {"format": from_fmt, "fps": fps, "times": times_file, "method": method,
                 "extrapolate": extrapolate or None}
-        run_batch("interpolate", inputs, out, options={k: v for k, v in opts.items() if v is not None}, to=to_fmt,
+        run_batch("interpolate", inputs, out, options=opts, to=to_fmt,
                   recursive=recursive, jobs=jobs, scheduler=scheduler, resume=resume, summary_path=summary_path,
                   as_json=as_json, quiet=quiet, single_output=not batch)
         return
@@ -267,7 +267,7 @@ def convert(paths: tuple[str, ...], out_opt: str | None, from_fmt: str | None, t
     batch = wants_batch(inputs, recursive)
     if batch or uses_batch_options(jobs, scheduler, resume, summary_path):
         opts = {"format": from_fmt}
-        run_batch("convert", inputs, out, options={k: v for k, v in opts.items() if v is not None}, to=to_fmt,
+        run_batch("convert", inputs, out, options=opts, to=to_fmt,
                   recursive=recursive, jobs=jobs, scheduler=scheduler, resume=resume, summary_path=summary_path,
                   as_json=as_json, quiet=quiet, single_output=not batch)
         return
@@ -359,7 +359,7 @@ def eval_cmd(
         opts = {"format": est_format, "ref_format": ref_format, "align": align, "max_dt": max_dt, "offset": offset,
                 "delta": delta, "delta_unit": delta_unit}
         run_batch("eval", paths if ref_opt is not None else paths[:1], None,
-                  options={k: v for k, v in opts.items() if v is not None}, recursive=recursive, jobs=jobs,
+                  options=opts, recursive=recursive, jobs=jobs,
                   scheduler=scheduler, summary_path=summary_path, as_json=as_json, quiet=quiet,
                   ref=ref_opt if ref_opt is not None else paths[1], single_output=ref_opt is None)
         return

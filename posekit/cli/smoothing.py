@@ -101,7 +101,7 @@ def smooth(
         if plot_path is not None:
             raise PosekitError("--plot: plots one input; leave it out of a batch")
         opts = {"format": from_fmt, "method": method, "strength": strength, "loss": loss, "fps": fps}
-        run_batch("smooth", inputs, out, options={k: v for k, v in opts.items() if v is not None}, to=to_fmt,
+        run_batch("smooth", inputs, out, options=opts, to=to_fmt,
                   recursive=recursive, jobs=jobs, scheduler=scheduler, resume=resume, summary_path=summary_path,
                   as_json=as_json, quiet=quiet, single_output=not batch)
         return

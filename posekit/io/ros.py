@@ -533,6 +533,15 @@ def _gather(buf: np.ndarray, offsets: np.ndarray, size: int) -> np.ndarray:
     return buf[offsets[:, None] + np.arange(size)]
 
 
+def _joined(raws: Sequence[bytes]) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Payloads as one byte buffer with each one's start and length ``(N,)``; None for no payloads."""
+    if len(raws) == 0:
+        return None
+    lengths = np.fromiter((len(r) for r in raws), dtype=np.int64, count=len(raws))
+    starts = np.r_[0, np.cumsum(lengths)[:-1]]
+    return np.frombuffer(b"".join(raws), dtype=np.uint8), starts, lengths
+
+
 def decode_pose_stamped_cdr(raws: Sequence[bytes]) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Bulk-decode CDR (ROS 2, little-endian) ``geometry_msgs/msg/PoseStamped`` payloads with numpy.
 
@@ -544,12 +553,8 @@ def decode_pose_stamped_cdr(raws: Sequence[bytes]) -> tuple[np.ndarray, np.ndarr
         ``(stamp_ns (N,) int64, xyz (N, 3), q_xyzw (N, 4))``, or None when any payload does not fit this layout
         (big-endian, too short): the caller then deserializes message by message.
     """
-    n = len(raws)
-    if n == 0:
-        return None
-    lengths = np.fromiter((len(r) for r in raws), dtype=np.int64, count=n)
-    starts = np.r_[0, np.cumsum(lengths)[:-1]]
-    return _decode_cdr_at(np.frombuffer(b"".join(raws), dtype=np.uint8), starts, lengths)
+    joined = _joined(raws)
+    return None if joined is None else _decode_cdr_at(*joined)
 
 
 def _decode_cdr_at(buf: np.ndarray, starts: np.ndarray, lengths: np.ndarray
@@ -574,12 +579,8 @@ def decode_pose_stamped_ros1(raws: Sequence[bytes]) -> tuple[np.ndarray, np.ndar
     """Bulk-decode ROS 1 ``geometry_msgs/PoseStamped`` payloads: ``uint32 seq``, ``uint32 secs``, ``uint32 nsecs``,
     ``frame_id`` (``uint32`` length + bytes, no NUL), 7 little-endian ``float64`` (position, orientation x y z w),
     no padding. Same return as :func:`decode_pose_stamped_cdr`; None when a payload's length does not fit."""
-    n = len(raws)
-    if n == 0:
-        return None
-    lengths = np.fromiter((len(r) for r in raws), dtype=np.int64, count=n)
-    starts = np.r_[0, np.cumsum(lengths)[:-1]]
-    return _decode_ros1_at(np.frombuffer(b"".join(raws), dtype=np.uint8), starts, lengths)
+    joined = _joined(raws)
+    return None if joined is None else _decode_ros1_at(*joined)
 
 
 def _decode_ros1_at(buf: np.ndarray, starts: np.ndarray, lengths: np.ndarray
