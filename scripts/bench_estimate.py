@@ -67,7 +67,7 @@ def bench_charuco(folder: Path, repeats: int) -> dict[str, float]:
                 corr.append((diag.image_points, est.object_points[diag.ids]))
         for img in images:
             diag = fast.estimate(img)[0]
-            t["fast"] += sum(diag.times.values())
+            t["fast"] += sum(v for k, v in diag.times.items() if k != "corners")  # "refine" includes "corners"
         for img in images:
             t0 = time.perf_counter()
             plain_opencv_pose(img, est.board, cam.K, cam.dist, plain_det)

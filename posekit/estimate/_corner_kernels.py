@@ -31,23 +31,40 @@ NP = 9  # parameters per corner: δx, δy, B, C, σ, and the four marker-border 
 _INV_SQRT2 = 0.7071067811865476
 _INV_SQRT2PI = 0.3989422804014327
 _SAT = 4.75  # |z| beyond which Φ is taken as 0 or 1 and φ as 0 (both within 1.1e-6)
-# Abramowitz & Stegun 7.1.26: erf(x) = 1 − (a₁t + … + a₅t⁵) e^(−x²), t = 1/(1 + p x), |error| ≤ 1.5e-7
-_P = 0.3275911
-_A1, _A2, _A3, _A4, _A5 = 0.254829592, -0.284496736, 1.421413741, -1.453152027, 1.061405429
+# Φ and φ by cubic Hermite interpolation in a table of exact values (nodes every 1/32 on [−_SAT, _SAT], slopes
+# φ and −zφ): interpolation error below 4e-9 for both, and no exp or division per call
+_STEP = 1.0 / 32.0
+_NODES = int(round(2 * _SAT / _STEP))
+
+
+def _normal_table() -> np.ndarray:
+    """``(nodes + 2, 4)``: per node ``z``, ``[Φ, h φ, φ, h (−z φ)]`` (``h``: the node step), as the kernel reads."""
+    z = -_SAT + _STEP * np.arange(_NODES + 2)
+    pdf = np.exp(-0.5 * z * z) * _INV_SQRT2PI
+    cdf = np.array([0.5 * math.erfc(-float(t) * _INV_SQRT2) for t in z])
+    return np.ascontiguousarray(np.stack([cdf, _STEP * pdf, pdf, _STEP * (-z * pdf)], 1))
+
+
+_TABLE = _normal_table()
 
 
 @_jit
 def _cdf_pdf(z: float) -> tuple[float, float]:
-    """(Φ(z), φ(z)), one exp."""
-    if z > _SAT:
+    """(Φ(z), φ(z)) from :data:`_TABLE` (cubic Hermite between nodes)."""
+    if z >= _SAT:
         return 1.0, 0.0
-    if z < -_SAT:
+    if z <= -_SAT:
         return 0.0, 0.0
-    e = math.exp(-0.5 * z * z)
-    x = abs(z) * _INV_SQRT2
-    t = 1.0 / (1.0 + _P * x)
-    tail = 0.5 * t * (_A1 + t * (_A2 + t * (_A3 + t * (_A4 + t * _A5)))) * e  # = 1 − Φ(|z|)
-    return (1.0 - tail if z >= 0 else tail), _INV_SQRT2PI * e
+    t = (z + _SAT) * (1.0 / _STEP)
+    i = int(t)
+    f = t - i
+    g = 1.0 - f
+    h00 = (1.0 + 2.0 * f) * g * g
+    h10 = f * g * g
+    h01 = f * f * (3.0 - 2.0 * f)
+    h11 = f * f * (f - 1.0)
+    return (h00 * _TABLE[i, 0] + h10 * _TABLE[i, 1] + h01 * _TABLE[i + 1, 0] + h11 * _TABLE[i + 1, 1],
+            h00 * _TABLE[i, 2] + h10 * _TABLE[i, 3] + h01 * _TABLE[i + 1, 2] + h11 * _TABLE[i + 1, 3])
 
 
 @_jit
@@ -132,18 +149,14 @@ def _solve(A: np.ndarray, b: np.ndarray, n: int, x: np.ndarray) -> bool:
 
 
 @_jit
-def _accumulate(img, c0, c1, R, mask, x0, y0, jq, p1, p2, th, prior, A, b, res, isflat):
+def _accumulate(img, c0, c1, R, mask, x0, y0, jq, p1, p2, th, prior, A, b, res, isflat, Jt):
     """Cost Σ r² + prior at the parameters ``th`` (NP,), with JᵀJ (A) and Jᵀr (b) (the prior included);
-    res, isflat: each pixel's residual and whether the model is flat there. Local coordinates are linear in δ:
+    res, isflat: each pixel's residual and whether the model is flat there; Jt: ``(NP, (2R + 1)²)`` work array
+    (each pixel's Jacobian, zero where not used). Local coordinates are linear in δ:
     (x, y)(q − δ) = (x₀, y₀)(q) − jq δ. The prior pulls each marker line to its nominal place (1 gap):
     ``prior · ((m − 1) p)²`` in grey levels² (p: pixels per gap across that line)."""
     g = np.zeros(8)
     cost = 0.0
-    for i in range(NP):
-        b[i] = 0.0
-        for j in range(NP):
-            A[i, j] = 0.0
-    J = np.zeros(NP)
     P = 2 * R + 1
     dx, dy, B, C, s = th[0], th[1], th[2], th[3], th[4]
     m1, m2, m3, m4 = th[5] * p1, th[6] * p1, th[7] * p2, th[8] * p2
@@ -153,6 +166,9 @@ def _accumulate(img, c0, c1, R, mask, x0, y0, jq, p1, p2, th, prior, A, b, res, 
     j00, j01, j10, j11 = p1 * jq[0], p1 * jq[1], p2 * jq[2], p2 * jq[3]
     for idx in range(P * P):
         if not mask[idx]:
+            res[idx] = 0.0
+            for i in range(NP):
+                Jt[i, idx] = 0.0
             continue
         iy = idx // P
         ix = idx - iy * P
@@ -163,29 +179,71 @@ def _accumulate(img, c0, c1, R, mask, x0, y0, jq, p1, p2, th, prior, A, b, res, 
         cost += r * r
         res[idx] = r
         isflat[idx] = g[7] > 0
-        J[0] = -C * (g[0] * j00 + g[1] * j10)
-        J[1] = -C * (g[0] * j01 + g[1] * j11)
-        J[2] = 1.0
-        J[3] = Pm
-        J[4] = C * g[2]
-        J[5] = C * g[3] * p1
-        J[6] = C * g[4] * p1
-        J[7] = C * g[5] * p2
-        J[8] = C * g[6] * p2
-        for i in range(NP):
-            b[i] += J[i] * r
-            for j in range(i + 1):
-                A[i, j] += J[i] * J[j]
+        Jt[0, idx] = -C * (g[0] * j00 + g[1] * j10)
+        Jt[1, idx] = -C * (g[0] * j01 + g[1] * j11)
+        Jt[2, idx] = 1.0
+        Jt[3, idx] = Pm
+        Jt[4, idx] = C * g[2]
+        Jt[5, idx] = C * g[3] * p1
+        Jt[6, idx] = C * g[4] * p1
+        Jt[7, idx] = C * g[5] * p2
+        Jt[8, idx] = C * g[6] * p2
+    # JᵀJ and Jᵀr as dot products over the pixels (contiguous rows: vectorised, the sums stay in registers)
+    for i in range(NP):
+        sb = 0.0
+        for idx in range(P * P):
+            sb += Jt[i, idx] * res[idx]
+        b[i] = sb
+        for j in range(i + 1):
+            sa = 0.0
+            for idx in range(P * P):
+                sa += Jt[i, idx] * Jt[j, idx]
+            A[i, j] = sa
+            A[j, i] = sa
     for i in range(4):
         p = p1 if i < 2 else p2
         w = prior * p * p
         A[5 + i, 5 + i] += w
         b[5 + i] += w * (1.0 - th[5 + i])
         cost += w * (th[5 + i] - 1.0) ** 2
-    for i in range(NP):
-        for j in range(i + 1, NP):
-            A[i, j] = A[j, i]
     return cost
+
+
+@_jit
+def quadratic_maps(d, local, coef):
+    """Least-squares quadratic maps from pixel offsets to local board coordinates, per corner.
+
+    Args:
+        d: ``(n, m, 2)`` pixel offsets of ``m`` board points from each corner's projection; local: ``(m, 2)``
+            their local board coordinates. coef: ``(n, 12)`` written: ``x = c₀ + c₁ du + c₂ dv + c₃ du² +
+            c₄ du dv + c₅ dv²`` (``y``: ``c₆…c₁₁``), by the normal equations (Cholesky).
+    """
+    n, m = d.shape[0], d.shape[1]
+    A = np.zeros((NP, NP))
+    bx = np.zeros(NP)
+    by = np.zeros(NP)
+    cx = np.zeros(NP)
+    cy = np.zeros(NP)
+    row = np.zeros(6)
+    for k in range(n):
+        A[:, :] = 0.0
+        bx[:] = 0.0
+        by[:] = 0.0
+        for p in range(m):
+            du, dv = d[k, p, 0], d[k, p, 1]
+            row[0], row[1], row[2], row[3], row[4], row[5] = 1.0, du, dv, du * du, du * dv, dv * dv
+            for i in range(6):
+                bx[i] += row[i] * local[p, 0]
+                by[i] += row[i] * local[p, 1]
+                for j in range(i + 1):
+                    A[i, j] += row[i] * row[j]
+        for i in range(6):
+            for j in range(i):
+                A[j, i] = A[i, j]
+        ok = _solve(A, bx, 6, cx) and _solve(A, by, 6, cy)
+        for i in range(6):
+            coef[k, i] = cx[i] if ok else np.nan
+            coef[k, 6 + i] = cy[i] if ok else np.nan
 
 
 @_jit
@@ -220,6 +278,7 @@ def fit_corners(img, cen, centre, coef, jq, pscale, limits, R, sigma0, sigma_lo,
     prev = np.zeros(NP)
     res = np.zeros(P * P)
     isflat = np.zeros(P * P, np.bool_)
+    Jt = np.zeros((NP, P * P))
     mask = np.zeros(P * P, np.bool_)
     x0 = np.zeros(P * P)
     y0 = np.zeros(P * P)
@@ -260,7 +319,7 @@ def fit_corners(img, cen, centre, coef, jq, pscale, limits, R, sigma0, sigma_lo,
         th[:] = 0.0
         th[2], th[3], th[4] = lo_v, hi_v - lo_v, sigma0  # the first (undamped) step solves for B, C (linear)
         th[5:] = 1.0
-        cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, res, isflat)
+        cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, res, isflat, Jt)
         lam = 0.0
         steps = 0
         ok = True
@@ -279,12 +338,12 @@ def fit_corners(img, cen, centre, coef, jq, pscale, limits, R, sigma0, sigma_lo,
             for i in range(NP):
                 th[i] += step[i] / lim
             th[4] = min(max(th[4], sigma_lo), sigma_hi)
-            ncost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, res, isflat)
+            ncost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, res, isflat, Jt)
             steps += 1
             if ncost > cost * (1.0 + 1e-9):  # worse: back, damp, try again
                 th[:] = prev
                 lam = max(lam * 100.0, 1e-3)
-                cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, res, isflat)
+                cost = _accumulate(img, c0, c1, R, mask, x0, y0, jq[k], p1, p2, th, prior, A, b, res, isflat, Jt)
                 if lam >= 1e2:
                     break
                 continue

@@ -27,6 +27,9 @@ import numpy as np
 
 __all__ = ["CornerFit", "CornerModel"]
 
+_GRID = np.linspace(-1.5, 1.5, 5)
+_LOCAL = np.stack(np.meshgrid(_GRID, _GRID), -1).reshape(-1, 2)  # (25, 2) local board points, (0, 0) at index 12
+
 
 @dataclass
 class CornerFit:
@@ -77,20 +80,20 @@ class CornerModel:
         (rvec, tvec)``; ``start`` ``(n, 2)`` are the positions returned where a fit fails."""
         import cv2
 
-        from ._corner_kernels import fit_corners
+        from ._corner_kernels import fit_corners, quadratic_maps
 
         n = len(ids)
         g = self.g
         ex = np.array([1.0, 0.0, 0.0])
         ey = np.array([0.0, 1.0, 0.0]) * self.eps[ids][:, None]
-        grid = np.linspace(-1.5, 1.5, 5)
-        local = np.stack(np.meshgrid(grid, grid), -1).reshape(-1, 2)  # (25, 2), local (0, 0) at index 12
+        local = _LOCAL
         pts3 = obj[:, None, :] + g * (local[None, :, 0, None] * ex + local[None, :, 1, None] * ey[:, None, :])
         proj, _ = cv2.projectPoints(pts3.reshape(-1, 3), rvec, tvec, K, dist)
         proj = proj.reshape(n, len(local), 2)
         centre = proj[:, 12].copy()
-        coef = _quadratic_maps(proj - centre[:, None, :], local)  # pixel offset -> local, (n, 2, 6)
-        jq = coef[:, :, 1:3].copy()  # ∂(x, y)/∂q at the corner
+        coef = np.empty((n, 12))
+        quadratic_maps(proj - centre[:, None, :], local, coef)  # pixel offset -> local, x: coef[:, :6], y: [:, 6:]
+        jq = coef.reshape(n, 2, 6)[:, :, 1:3].copy()  # ∂(x, y)/∂q at the corner
         pscale = 1.0 / np.linalg.norm(jq, axis=2)  # pixels per gap, across each line
         margin = 2.5 * self.sigma0 + 1.0
         lim = np.empty((n, 4))
@@ -101,7 +104,7 @@ class CornerModel:
         out = np.zeros((n, 10))
         cov = np.zeros((n, 3))
         img = np.ascontiguousarray(image, dtype=np.uint8)
-        fit_corners(img, cen, centre, np.ascontiguousarray(coef.reshape(n, 12)), np.ascontiguousarray(jq.reshape(n, 4)),
+        fit_corners(img, cen, centre, coef, np.ascontiguousarray(jq.reshape(n, 4)),
                     np.ascontiguousarray(pscale), lim, R, self.sigma0, 0.2, 4.0, self.prior, self.iterations, 2e-3, out,
                     cov)
         good = out[:, 7] >= 0
@@ -124,15 +127,6 @@ class CornerModel:
         sigma = np.where(good, out[:, 2], np.nan)
         blur = float(np.median(sigma[ok])) if ok.any() else float("nan")
         return CornerFit(points, ok, sigma, chi2, np.where(good, std, np.nan), blur, float(np.sqrt(noise2)))
-
-
-def _quadratic_maps(d: np.ndarray, local: np.ndarray) -> np.ndarray:
-    """Least-squares quadratic maps ``(n, 2, 6)`` from pixel offsets ``d`` ``(n, m, 2)`` to ``local`` ``(m, 2)``:
-    ``x = c · [1, du, dv, du², du dv, dv²]`` (the same for ``y``)."""
-    du, dv = d[..., 0], d[..., 1]
-    M = np.stack([np.ones_like(du), du, dv, du * du, du * dv, dv * dv], -1)  # (n, m, 6)
-    Mt = np.swapaxes(M, 1, 2)  # batched matmul: about 2x faster than the einsum forms here
-    return np.swapaxes(np.linalg.solve(Mt @ M, Mt @ local), 1, 2)
 
 
 def _white_quadrant_sign(board: Any, square_length: float) -> np.ndarray:
