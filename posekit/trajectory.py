@@ -217,9 +217,7 @@ class Trajectory:
         times[-1] = min(times[-1], t1)
         return self.interpolate(times, method=method)
 
-    def __repr__(self) -> str:
-        if len(self) == 0:
-            return "Trajectory(0 frames)"
+    def __repr__(self) -> str:  # a Trajectory has at least one frame (the constructor checks)
         return (
             f"Trajectory({len(self)} frames, t = {self.timestamps[0]:.6g} .. {self.timestamps[-1]:.6g} s"
             + (", with covariance" if self.covariance is not None else "")

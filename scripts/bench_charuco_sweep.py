@@ -10,7 +10,8 @@ estimated), their ratio (posekit / plain; the target is ≤ 0.75), posekit's mea
 ``δθᵀ Σ_θ⁻¹ δθ`` (3 when the covariance is consistent; the target is 2.1–4.2) and the frames that fell back to the
 plain corners.
 
-Run: ``PYTHONPATH=. python scripts/bench_charuco_sweep.py [--frames 30] [--quick]``
+Run: ``PYTHONPATH=. python scripts/bench_charuco_sweep.py [--frames 30] [--quick] [--seeds 0 1 2]
+[--formation warped] [--lens barrel] [--blur 0.8] [--noise 2.5]``
 """
 
 from __future__ import annotations
@@ -104,19 +105,21 @@ def run_scene(formation: str, lens: str, blur: float, noise: float, n: int = 30,
         t_corner.append(diag.times.get("corners", 0.0))
     mo, mp = float(np.median(e_ours)), float(np.median(e_plain))
     return {"formation": formation, "lens": lens, "blur": blur, "noise": noise, "n": len(e_ours),
-            "ours": mo, "plain": mp, "ratio": mo / mp, "nees": float(np.mean(nees)),
-            "fallback": sum(p == "plain" for p in paths), "corners_ms": 1000 * float(np.mean(t_corner)),
+            "seed": seed, "ours": mo, "plain": mp, "ratio": mo / mp, "nees": float(np.mean(nees)),
+            "nees_frames": nees,
+            "fallback": sum(p == "plain" for p in paths), "corners_ms": 1000 * float(np.median(t_corner)),
             "worse_frames": int(np.sum(np.array(e_ours) > np.array(e_plain)))}
 
 
 def sweep(blurs=BLURS, noises=NOISES, formations=tuple(FORMATIONS), lenses=tuple(LENSES), n: int = 30,
-          seed: int = 0, **options: Any) -> list[dict[str, Any]]:
+          seeds=(0,), **options: Any) -> list[dict[str, Any]]:
     rows = []
     for formation in formations:
         for lens in lenses:
             for blur in blurs:
                 for noise in noises:
-                    rows.append(run_scene(formation, lens, blur, noise, n, seed, **options))
+                    for seed in seeds:
+                        rows.append(run_scene(formation, lens, blur, noise, n, seed, **options))
     return rows
 
 
@@ -131,10 +134,28 @@ def table(rows: list[dict[str, Any]]) -> str:
                    f"{r['fallback']} |")
     ratios = np.array([r["ratio"] for r in rows])
     nees = np.array([r["nees"] for r in rows])
+    in_range = int(np.sum((nees >= 2.1) & (nees <= 4.2)))
     out += ["", f"{len(rows)} scenes: ratio posekit / plain OpenCV median {np.median(ratios):.2f}, worst "
             f"{ratios.max():.2f} (target ≤ 0.75: met in {int(np.sum(ratios <= 0.75))} of {len(rows)}); "
-            f"rotation NEES {nees.min():.2f}–{nees.max():.2f} (target 2.1–4.2); corner refinement "
-            f"{np.mean([r['corners_ms'] for r in rows]):.2f} ms / frame (mean)."]
+            f"rotation NEES per scene {nees.min():.2f}–{nees.max():.2f} (target 2.1–4.2: met in {in_range} of "
+            f"{len(rows)}); corner refinement {np.median([r['corners_ms'] for r in rows]):.2f} ms / frame (median)."]
+    # the mean NEES of 30 frames is itself a noisy figure (its spread over seeds of one configuration is about
+    # ±1): pooled over every frame of an image formation it says whether the covariance is calibrated
+    pooled = []
+    for formation in dict.fromkeys(r["formation"] for r in rows):
+        for lens in dict.fromkeys(r["lens"] for r in rows):
+            frames = [v for r in rows if r["formation"] == formation and r["lens"] == lens for v in r["nees_frames"]]
+            if frames:
+                pooled.append(f"{formation} {lens} {np.mean(frames):.2f} ({len(frames)} frames)")
+    out.append("Rotation NEES pooled over all frames: " + "; ".join(pooled) + ".")
+    seeds = sorted({r["seed"] for r in rows})
+    if len(seeds) > 1:
+        out.append(f"Per configuration over seeds {', '.join(map(str, seeds))}:")
+        for key in dict.fromkeys((r["formation"], r["lens"], r["blur"], r["noise"]) for r in rows):
+            sel = [r for r in rows if (r["formation"], r["lens"], r["blur"], r["noise"]) == key]
+            out.append(f"- {key[0]} {key[1]} blur {key[2]:.1f} noise {key[3]:g}: NEES per seed "
+                       + " ".join(f"{r['nees']:.2f}" for r in sel)
+                       + ", ratio per seed " + " ".join(f"{r['ratio']:.2f}" for r in sel))
     return "\n".join(out)
 
 
@@ -143,16 +164,19 @@ def main(argv: list[str] | None = None) -> str:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=30)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0], help="scene seeds (default 0)")
     ap.add_argument("--quick", action="store_true", help="blur 0, 0.9, 1.6 and noise 1, 4 only")
+    ap.add_argument("--formation", choices=tuple(FORMATIONS), nargs="+", default=list(FORMATIONS))
+    ap.add_argument("--lens", choices=tuple(LENSES), nargs="+", default=list(LENSES))
+    ap.add_argument("--blur", type=float, nargs="+", help="blur σ values (px; default the sweep's)")
+    ap.add_argument("--noise", type=float, nargs="+", help="noise σ values (grey levels; default the sweep's)")
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
     t0 = time.perf_counter()
-    if args.quick:
-        rows = sweep((0.0, 0.9, 1.6), (1.0, 4.0), n=args.frames, seed=args.seed)
-    else:
-        rows = sweep(n=args.frames, seed=args.seed)
-    text = table(rows) + f" Sweep time {time.perf_counter() - t0:.0f} s."
+    blurs = args.blur or ((0.0, 0.9, 1.6) if args.quick else BLURS)
+    noises = args.noise or ((1.0, 4.0) if args.quick else NOISES)
+    rows = sweep(blurs, noises, tuple(args.formation), tuple(args.lens), n=args.frames, seeds=tuple(args.seeds))
+    text = table(rows) + f"\nSweep time {time.perf_counter() - t0:.0f} s."
     print(text)
     return text
 
