@@ -35,19 +35,24 @@ NOTES = Path(__file__).resolve().parent / "mutation_notes.json"
 # module -> (files to mutate, test files that cover them). The test files are those that exercise the module
 # directly; mutmut then picks, per mutant, the tests among them that reach the mutated function.
 CORE: dict[str, tuple[list[str], list[str]]] = {
-    "quat": (["posekit/quat.py"], ["tests/test_quat.py", "tests/test_crosscheck_quat.py"]),
-    "interp": (["posekit/interp.py"], ["tests/test_interp.py", "tests/test_trajectory_interp.py"]),
-    "average": (["posekit/average.py"], ["tests/test_average.py"]),
-    "evaluate": (["posekit/evaluate.py"], ["tests/test_evaluate.py"]),
+    "quat": (["posekit/quat.py"], ["tests/test_quat.py", "tests/test_crosscheck_quat.py", "tests/test_quaternion.py",
+                                   "tests/test_multiply_kernel.py", "tests/test_adversarial.py", "tests/test_fuzz.py"]),
+    "interp": (["posekit/interp.py"], ["tests/test_interp.py", "tests/test_trajectory_interp.py",
+                                       "tests/test_adversarial.py", "tests/test_fuzz.py"]),
+    "average": (["posekit/average.py"], ["tests/test_average.py", "tests/test_rotation_graph.py",
+                                         "tests/test_adversarial.py", "tests/test_fuzz.py"]),
+    "evaluate": (["posekit/evaluate.py"], ["tests/test_evaluate.py", "tests/test_adversarial.py"]),
     "io": (["posekit/io/*.py"], ["tests/test_io.py", "tests/test_io_colmap.py", "tests/test_io_registry.py",
-                                  "tests/test_io_ros.py", "tests/test_realdata.py"]),
-    "smooth": (["posekit/smooth/*.py"], ["tests/test_smooth.py", "tests/test_smooth_adversarial.py"]),
+                                  "tests/test_io_ros.py", "tests/test_realdata.py", "tests/test_adversarial.py"]),
+    "smooth": (["posekit/smooth/*.py"], ["tests/test_smooth.py", "tests/test_smooth_adversarial.py",
+                                         "tests/test_fuzz_smooth.py"]),
     "trajectory": (["posekit/trajectory.py"], ["tests/test_trajectory.py", "tests/test_trajectory_interp.py",
-                                                "tests/test_evaluate.py", "tests/test_io.py"]),
+                                                "tests/test_evaluate.py", "tests/test_io.py",
+                                                "tests/test_adversarial.py"]),
     "pose": (["posekit/pose.py"], ["tests/test_pose.py", "tests/test_crosscheck_quat.py", "tests/test_io_colmap.py",
-                                   "tests/test_trajectory_interp.py"]),
+                                   "tests/test_trajectory_interp.py", "tests/test_adversarial.py"]),
     "sync": (["posekit/sync.py"], ["tests/test_sync.py", "tests/test_evaluate.py", "tests/test_trajectory_interp.py",
-                                   "tests/test_io.py", "tests/test_average.py"]),
+                                   "tests/test_io.py", "tests/test_average.py", "tests/test_adversarial.py"]),
 }
 
 KILLED, SURVIVED, TIMEOUT, NO_TESTS = "killed", "survived", "timeout", "no tests"
@@ -105,7 +110,8 @@ def run_module(module: str, max_children: int, python: str, rerun: bool = True) 
         raise SystemExit(f"mutation: no earlier run of {module} in {work}")
     if rerun:
         prepare(module, work)
-    env = dict(os.environ, PYTHONPATH=str(work), NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1",
+    # CI=1: hypothesis runs derandomised (tests/conftest.py), so a mutant is killed or not the same way every run
+    env = dict(os.environ, PYTHONPATH=str(work), CI="1", NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1",
                OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1", MPLBACKEND="Agg")
     log = work / "mutmut-run.log"
     returncode = 0

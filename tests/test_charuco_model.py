@@ -248,3 +248,44 @@ def test_correlated_covariance_is_consistent_where_errors_are_correlated():
             assert nees_iid > 2.0, nees_iid
             assert 0.8 < nees < 1.45, nees
             assert 0.3 < rhos.mean() < 0.6, rhos.mean()
+
+
+def test_normal_cdf_and_pdf_of_the_kernel_match_erfc_and_exp():
+    """The corner kernel's Φ and φ (cubic Hermite in a table) against math.erfc and the Gaussian, off the nodes."""
+    import math
+
+    from posekit.estimate._corner_kernels import _SAT, _cdf_pdf
+
+    z = np.linspace(-_SAT + 1e-3, _SAT - 1e-3, 20001) + 1e-4  # off the table's nodes
+    cdf = np.array([_cdf_pdf(float(t))[0] for t in z])
+    pdf = np.array([_cdf_pdf(float(t))[1] for t in z])
+    np.testing.assert_allclose(cdf, [0.5 * math.erfc(-t / math.sqrt(2)) for t in z], atol=5e-9, rtol=0)
+    np.testing.assert_allclose(pdf, np.exp(-0.5 * z * z) / math.sqrt(2 * math.pi), atol=5e-9, rtol=0)
+    assert _cdf_pdf(_SAT + 0.1) == (1.0, 0.0) and _cdf_pdf(-_SAT - 0.1) == (0.0, 0.0)
+
+
+def test_quadratic_maps_recover_an_exact_quadratic():
+    """Local coordinates made exactly quadratic in the pixel offsets: the least-squares map returns the
+    coefficients that made them, for every corner."""
+    from posekit.estimate._corner_kernels import quadratic_maps
+
+    rng = np.random.default_rng(3)
+    n, m = 4, 25
+    d = rng.normal(scale=4.0, size=(n, m, 2))
+    true = rng.normal(size=(n, 12))
+    du, dv = d[..., 0], d[..., 1]
+    basis = np.stack([np.ones_like(du), du, dv, du * du, du * dv, dv * dv], -1)  # (n, m, 6)
+    # the kernel takes one set of local points shared by all corners: solve for offsets that map onto them
+    local = rng.normal(size=(m, 2))
+    coef = np.empty((n, 12))
+    for k in range(n):
+        exact = np.stack([basis[k] @ true[k, :6], basis[k] @ true[k, 6:]], -1)
+        d1 = d[k:k + 1]
+        out = np.empty((1, 12))
+        quadratic_maps(d1, exact, out)
+        np.testing.assert_allclose(out[0], true[k], atol=1e-9)
+    quadratic_maps(d, local, coef)  # a generic target: the normal equations' solution, per corner
+    for k in range(n):
+        sol = np.linalg.lstsq(basis[k], local, rcond=None)[0]
+        np.testing.assert_allclose(coef[k, :6], sol[:, 0], atol=1e-9)
+        np.testing.assert_allclose(coef[k, 6:], sol[:, 1], atol=1e-9)
