@@ -35,8 +35,9 @@ NOTES = Path(__file__).resolve().parent / "mutation_notes.json"
 # module -> (files to mutate, test files that cover them). The test files are those that exercise the module
 # directly; mutmut then picks, per mutant, the tests among them that reach the mutated function.
 CORE: dict[str, tuple[list[str], list[str]]] = {
-    "quat": (["posekit/quat.py"], ["tests/test_quat.py", "tests/test_crosscheck_quat.py", "tests/test_quaternion.py",
-                                   "tests/test_multiply_kernel.py", "tests/test_adversarial.py", "tests/test_fuzz.py"]),
+    "quat": (["posekit/quat.py"], ["tests/test_quat.py", "tests/test_quat_contract.py", "tests/test_crosscheck_quat.py",
+                                   "tests/test_quaternion.py", "tests/test_multiply_kernel.py",
+                                   "tests/test_adversarial.py", "tests/test_fuzz.py"]),
     "interp": (["posekit/interp.py"], ["tests/test_interp.py", "tests/test_trajectory_interp.py",
                                        "tests/test_adversarial.py", "tests/test_fuzz.py"]),
     "average": (["posekit/average.py"], ["tests/test_average.py", "tests/test_rotation_graph.py",
