@@ -1,0 +1,222 @@
+"""The contract of posekit.interp, function by function and class by class.
+
+Errors name the bad argument first; float32 keys give float32 values; the caller's arrays are not written; and
+the documented closed forms hold: Slerp's constant body rate ``2 log(q_k* q_k+1) / Δ_k``, Squad's Shoemake
+control points at uniform spacing, Catmull-Rom tangents and chord slopes of the Hermite positions, zero
+acceleration at the ends of the natural curves.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from posekit import quat as Q
+from posekit.errors import ConvergenceError, PosekitError
+from posekit.interp import PositionCurve, RotationSpline, Slerp, Squad, nlerp, slerp
+
+UNIT = np.array([0.5, 0.5, 0.5, 0.5])
+ID = np.array([1.0, 0.0, 0.0, 0.0])
+NAN4 = np.array([np.nan, 0.0, 0.0, 1.0])
+CURVES = [Slerp, Squad, RotationSpline]
+
+
+def _z(deg):
+    a = np.radians(np.asarray(deg, dtype=float))
+    return np.stack([np.cos(a / 2), 0 * a, 0 * a, np.sin(a / 2)], -1)
+
+
+def _message(call) -> str:
+    with pytest.raises(PosekitError) as err:
+        call()
+    return str(err.value)
+
+
+# ---------------------------------------------------------------- slerp and nlerp
+@pytest.mark.parametrize("fn", [slerp, nlerp])
+def test_pairwise_errors_name_the_argument(fn):
+    assert _message(lambda: fn(NAN4, UNIT, 0.5)).startswith("q0: ")
+    assert _message(lambda: fn(UNIT, NAN4, 0.5)).startswith("q1: ")
+    assert _message(lambda: fn(np.zeros(4), UNIT, 0.5)).startswith("q0: ")
+    assert _message(lambda: fn(UNIT, np.zeros(4), 0.5)).startswith("q1: ")
+    assert _message(lambda: fn(UNIT, ID, np.nan)).startswith("t: contains NaN or infinity")
+    assert _message(lambda: fn(np.zeros(5), UNIT, 0.5)).startswith("q0: expected ")
+    assert _message(lambda: fn(UNIT, np.zeros(3), 0.5)).startswith("q1: expected ")
+    assert _message(lambda: fn(UNIT, ID, "half")).startswith("t: expected ")
+    msg = _message(lambda: fn(np.tile(UNIT, (2, 1)), np.tile(ID, (3, 1)), 0.5))
+    assert msg == "q0, q1 and t: leading shapes (2,), (3,) and () do not broadcast", msg
+    msg = _message(lambda: fn(np.tile(UNIT, (2, 1)), ID, [[0.1, 0.2, 0.3]] * 4))
+    assert msg.startswith("q0, q1 and t: leading shapes (2,), () and (4, 3)"), msg
+    # the bad element is located in the broadcast batch
+    q0 = np.tile(UNIT, (3, 1))
+    q0[2] = np.nan
+    assert re.match(r"^q0: contains NaN or infinity at index 2\b", _message(lambda: fn(q0, ID, 0.5)))
+    t = np.array([0.1, np.inf, 0.3])
+    assert re.match(r"^t: contains NaN or infinity at index 1\b", _message(lambda: fn(UNIT, ID, t)))
+
+
+@pytest.mark.parametrize("fn", [slerp, nlerp])
+def test_pairwise_dtype_rule_and_untouched_inputs(fn):
+    a32, b32 = UNIT.astype(np.float32), _z([70.0]).astype(np.float32)[0]
+    assert fn(a32, b32, 0.5).dtype == np.float32  # a scalar t never changes the type
+    assert fn(a32, b32, np.float64(0.5)).dtype == np.float32
+    assert fn(a32, b32, np.array([0.2, 0.5])).dtype == np.float64  # a float64 array t does
+    assert fn(a32, b32, np.array([0.2, 0.5], np.float32)).dtype == np.float32
+    assert fn(UNIT, ID, 0.5).dtype == np.float64
+    a, b, t = np.tile(UNIT, (3, 1)) * 2, _z([0.0, 50.0, 100.0]), np.array([0.0, 0.5, 1.0])
+    copies = [a.copy(), b.copy(), t.copy()]
+    out = fn(a, b, t)
+    for x, y in zip((a, b, t), copies):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_allclose(Q.norm(out), 1.0, atol=1e-15)
+    assert out.shape == (3, 4)
+
+
+def test_slerp_closed_form_along_one_axis():
+    # about z from 0° to 100°: slerp at t is the rotation by 100 t degrees; nlerp meets it at 0, ½ and 1 only
+    t = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    np.testing.assert_allclose(slerp(_z(0.0), _z(100.0), t), _z(100.0 * t), atol=1e-15)
+    n = nlerp(_z(0.0), _z(100.0), t)
+    assert Q.angle_between(n[[0, 2, 4]], _z([0.0, 50.0, 100.0])).max() < 1e-15
+    assert Q.angle_between(n[1], _z(25.0))[()] > 1e-3
+    # the shorter arc: q1 and −q1 give the same rotations
+    assert Q.angle_between(slerp(_z(0.0), -_z(100.0), t), _z(100.0 * t)).max() < 1e-15
+
+
+# ---------------------------------------------------------------- key-frame curves
+@pytest.mark.parametrize("cls", CURVES)
+def test_curve_construction_errors(cls):
+    t3 = [0.0, 1.0, 2.0]
+    assert _message(lambda: cls(t3, _z([0.0, 10.0]))) == "quats: expected shape (3, 4) to match the 3 times, got (2, 4)"
+    assert _message(lambda: cls(t3, _z([0.0, 10.0, 20.0])[None])).startswith("quats: expected shape (3, 4)")
+    bad = _z([0.0, 10.0, 20.0])
+    bad[1] = np.nan
+    assert _message(lambda: cls(t3, bad)).startswith("quats: ")
+    bad[1] = 0.0
+    assert _message(lambda: cls(t3, bad)).startswith("quats: ")
+    assert _message(lambda: cls([0.0], _z([0.0]))) == "times: expected at least 2 times, got 1"
+    assert _message(lambda: cls([0.0, 0.0, 1.0], _z([0.0, 1.0, 2.0]))).startswith("times: must be strictly increasing")
+    assert _message(lambda: cls(t3, np.zeros((3, 5)))).startswith("quats: expected ")
+
+
+@pytest.mark.parametrize("cls", CURVES)
+def test_curve_queries_and_derivative_argument(cls):
+    c = cls([0.0, 1.0, 2.0], _z([0.0, 30.0, 50.0]))
+    for d in (3, -1, True, 1.0, "1", None):
+        assert _message(lambda d=d: c([0.5], derivative=d)) == f"derivative: expected one of [0, 1, 2], got {d!r}"
+    assert c([0.5], derivative=np.int64(1)).shape == (1, 3)
+    msg = _message(lambda: c(np.array([[0.5, 2.5]])))
+    assert msg == ("query_times: 2.5 at index (0, 1) is outside the key range [0.0, 2.0]; pass extrapolate=True to "
+                   "evaluate beyond the end keys"), msg
+    assert _message(lambda: c([-0.5])).startswith("query_times: -0.5 at index 0 is outside the key range")
+    assert _message(lambda: c([0.5, np.nan])).startswith("query_times: contains NaN or infinity at index 1")
+    assert _message(lambda: c("x")).startswith("query_times: expected ")
+    assert c(np.full((2, 3), 0.5)).shape == (2, 3, 4)
+    assert c(np.full((2, 3), 0.5), derivative=1).shape == (2, 3, 3)
+    assert c(0.5).shape == (4,)
+    e = cls([0.0, 1.0, 2.0], _z([0.0, 30.0, 50.0]), extrapolate=1)
+    assert e.extrapolate is True and e([2.5]).shape == (1, 4)
+    assert repr(c) == f"{cls.__name__}(3 keys, t = 0 .. 2 s)"
+    assert repr(e) == f"{cls.__name__}(3 keys, t = 0 .. 2 s, extrapolate)"
+    assert len(c) == 3
+
+
+@pytest.mark.parametrize("cls", CURVES)
+def test_curve_dtype_keys_and_untouched_inputs(cls):
+    t = np.array([0.0, 1.0, 2.5])
+    q = _z([0.0, 30.0, 50.0]) * np.array([1.0, -1.0, 1.0])[:, None] * 3  # unnormalised, a sign flip
+    q_before, t_before = q.copy(), t.copy()
+    c = cls(t, q)
+    np.testing.assert_array_equal(q, q_before)
+    np.testing.assert_array_equal(t, t_before)
+    np.testing.assert_allclose(c.quats, _z([0.0, 30.0, 50.0]), atol=1e-15)  # normalised and unwrapped
+    assert c([0.5]).dtype == np.float64
+    c32 = cls(t, q.astype(np.float32))
+    assert c32([0.5]).dtype == np.float32 and c32([0.5], derivative=1).dtype == np.float32
+    assert Q.angle_between(c(t), c.quats).max() < 1e-12  # through the keys
+
+
+def test_slerp_rates_are_the_chord_rates():
+    # 90° about z over 2 s, then 30° about z over 0.5 s: ω = (0, 0, π/4) then (0, 0, π/3) rad/s, α = 0
+    c = Slerp([0.0, 2.0, 2.5], _z([0.0, 90.0, 120.0]))
+    w = c([0.3, 1.9, 2.1, 2.4], derivative=1)
+    np.testing.assert_allclose(w, [[0, 0, np.pi / 4]] * 2 + [[0, 0, np.pi / 3]] * 2, atol=1e-14)
+    np.testing.assert_array_equal(c([0.3, 2.2], derivative=2), np.zeros((2, 3)))
+    np.testing.assert_allclose(c([1.0]), _z([45.0]), atol=1e-15)
+
+
+def test_squad_control_points():
+    rng = np.random.default_rng(4)
+    q = Q.unwrap(Q.normalize(Q.identity(6) + 0.3 * rng.normal(size=(6, 4))))
+    c = Squad(np.arange(6.0), q)  # uniform spacing: a_k = b_k = q_k exp(−(L⁺_k + L⁻_k) / 4) (Shoemake)
+    lp = Q.log(Q.multiply(Q.conjugate(c.quats[1:-1]), c.quats[2:]))
+    lm = Q.log(Q.multiply(Q.conjugate(c.quats[1:-1]), c.quats[:-2]))
+    shoemake = Q.multiply(c.quats[1:-1], Q.exp(-(lp + lm) / 4))
+    assert Q.angle_between(c.a[1:-1], shoemake).max() < 1e-12
+    assert Q.angle_between(c.b[1:-1], shoemake).max() < 1e-12
+    np.testing.assert_array_equal(c.a[0], c.quats[0])
+    np.testing.assert_array_equal(c.b[-1], c.quats[-1])
+    # keys on one geodesic at constant angular speed: a = b = q and the curve is slerp, for any spacing
+    t = np.array([0.0, 0.5, 2.0, 2.2])
+    g = Squad(t, _z(40.0 * t))
+    assert Q.angle_between(g.a, g.quats).max() < 1e-12 and Q.angle_between(g.b, g.quats).max() < 1e-12
+    x = np.linspace(0.0, 2.2, 23)
+    assert Q.angle_between(g(x), _z(40.0 * x)).max() < 1e-12
+    np.testing.assert_allclose(g(x, derivative=1), np.tile([0, 0, np.radians(40.0)], (23, 1)), atol=1e-12)
+
+
+def test_rotation_spline_is_natural_at_the_ends_and_reports_its_rates():
+    rng = np.random.default_rng(2)
+    t = np.cumsum(rng.uniform(0.5, 1.5, 7))
+    q = Q.from_rotvec(np.cumsum(rng.normal(scale=0.3, size=(7, 3)), axis=0))
+    c = RotationSpline(t, q)
+    np.testing.assert_allclose(c(t[[0, -1]], derivative=2), np.zeros((2, 3)), atol=1e-9)
+    np.testing.assert_allclose(c(t, derivative=1), c.angular_rates, atol=1e-9)
+    with pytest.raises(ConvergenceError, match=r"did not converge in 0 Newton steps"):
+        RotationSpline(t, q, max_iter=0)
+
+
+# ---------------------------------------------------------------- positions
+def test_position_curve_errors():
+    t = [0.0, 1.0, 2.0]
+    assert _message(lambda: PositionCurve(t, np.zeros((3, 3)), kind="cubic")) == (
+        "kind: expected one of ['linear', 'hermite', 'natural'], got 'cubic'")
+    assert _message(lambda: PositionCurve(t, np.zeros((2, 3)))) == (
+        "points: expected shape (3, D) to match the times, got (2, 3)")
+    assert _message(lambda: PositionCurve(t, np.zeros(3))) == (
+        "points: expected shape (3, D) to match the times, got (3,)")
+    p = np.zeros((3, 3))
+    p[1, 2] = np.inf
+    assert _message(lambda: PositionCurve(t, p)).startswith("points: contains NaN or infinity")
+    assert _message(lambda: PositionCurve([1.0], np.zeros((1, 3)))) == "times: expected at least 2 times, got 1"
+    c = PositionCurve(t, np.zeros((3, 2)))
+    assert _message(lambda: c([0.5], derivative=3)) == "derivative: expected one of [0, 1, 2], got 3"
+    assert _message(lambda: c([3.0])).startswith("query_times: 3.0 at index 0 is outside the key range [0.0, 2.0]")
+    assert PositionCurve(t, np.zeros((3, 2)), extrapolate=True)([3.0]).shape == (1, 2)
+
+
+def test_position_curve_closed_forms():
+    t = np.array([0.0, 1.0, 3.0, 4.0])
+    p = np.array([[0.0], [2.0], [3.0], [7.0]])
+    lin = PositionCurve(t, p, "linear")
+    np.testing.assert_allclose(lin([0.5, 2.0, 3.5]), [[1.0], [2.5], [5.0]], atol=1e-15)
+    np.testing.assert_allclose(lin([0.5, 2.0, 3.5], derivative=1), [[2.0], [0.5], [4.0]], atol=1e-15)
+    her = PositionCurve(t, p, "hermite")
+    # Catmull-Rom tangents inside ((3 − 0) / 3 = 1 at t = 1, (7 − 2) / 3 at t = 3), chord slopes at the ends
+    np.testing.assert_allclose(her(t, derivative=1)[:, 0], [2.0, 1.0, 5.0 / 3.0, 4.0], atol=1e-14)
+    np.testing.assert_allclose(her(t), p, atol=1e-15)
+    nat = PositionCurve(t, p, "natural")
+    np.testing.assert_allclose(nat(t[[0, -1]], derivative=2), np.zeros((2, 1)), atol=1e-13)
+    np.testing.assert_allclose(nat(t), p, atol=1e-14)
+    # C2: the second derivative agrees from both sides of an interior key
+    eps = 1e-7
+    left, right = nat([1.0 - eps, 1.0 + eps], derivative=2)[:, 0]
+    assert abs(left - right) < 1e-5
+    # extrapolation continues the end segments: linear keeps the chord, Hermite its cubic
+    ext = PositionCurve(t, p, "linear", extrapolate=True)
+    np.testing.assert_allclose(ext([5.0, -1.0]), [[11.0], [-2.0]], atol=1e-14)
+    before = p.copy()
+    PositionCurve(t, p, "natural")
+    np.testing.assert_array_equal(p, before)
