@@ -1,0 +1,184 @@
+"""The contract of posekit.average: errors that name what was wrong, the dtype rule, untouched inputs, and
+answers known in closed form (symmetric sets whose mean is the identity, spreads of rotations about one axis, the
+geometric median of points on a line, weights that only count by their ratios)."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from posekit import quat as Q
+from posekit.average import average_poses, average_rotations
+from posekit.errors import ConvergenceError, PosekitError
+from posekit.pose import Pose
+
+METHODS = ["markley", "chordal", "geodesic", "median", "robust"]
+
+
+def _z(deg):
+    a = np.radians(np.asarray(deg, dtype=float))
+    return np.stack([np.cos(a / 2), 0 * a, 0 * a, np.sin(a / 2)], -1)
+
+
+def _message(call) -> str:
+    with pytest.raises(PosekitError) as err:
+        call()
+    return str(err.value)
+
+
+def test_argument_errors_are_named_and_exact():
+    q = _z([0.0, 10.0, 20.0])
+    assert _message(lambda: average_rotations(q, method="mean")).startswith("method: ")
+    assert _message(lambda: average_rotations(q, method="robust", loss="l2")).startswith("loss: ")
+    assert _message(lambda: average_rotations(q, tol=-1)) == "tol: expected a non-negative number, got -1"
+    assert _message(lambda: average_rotations(q, tol=True)) == "tol: expected a non-negative number, got True"
+    assert _message(lambda: average_rotations(q, tol="0")) == "tol: expected a non-negative number, got '0'"
+    assert _message(lambda: average_rotations(q, tol=float("nan"))) == "tol: expected a non-negative number, got nan"
+    assert _message(lambda: average_rotations(q, max_iter=0)) == "max_iter: expected a positive integer, got 0"
+    assert _message(lambda: average_rotations(q, max_iter=True)) == "max_iter: expected a positive integer, got True"
+    assert _message(lambda: average_rotations(q, max_iter=2.0)) == "max_iter: expected a positive integer, got 2.0"
+    assert average_rotations(q, tol=0, max_iter=np.int64(1)).shape == (4,)  # tol 0 and max_iter 1 are allowed
+    assert _message(lambda: average_rotations(q[0])) == (
+        "quats: expected a batch (..., N, ...) to average over, got shape (4,)")
+    assert _message(lambda: average_rotations(q, axis=True)) == "axis: expected an integer, got True"
+    assert _message(lambda: average_rotations(q, axis=1)) == "axis: 1 is out of range for quats of batch shape (3,)"
+    assert _message(lambda: average_rotations(q, axis=-2)) == "axis: -2 is out of range for quats of batch shape (3,)"
+    assert _message(lambda: average_rotations(np.zeros((0, 4)))) == (
+        "quats: empty input, nothing to average: axis 0 has length 0 (shape (0, 4))")
+    assert _message(lambda: average_rotations(np.zeros((3, 5)))).startswith("quats: expected ")
+
+
+def test_quaternion_errors_locate_the_member():
+    q = np.tile(_z([0.0, 10.0, 20.0]), (2, 1, 1))  # (2, 3, 4): two groups along axis 1
+    q[1, 2] = np.nan
+    msg = _message(lambda: average_rotations(q, axis=1))
+    assert re.match(r"^quats: contains NaN or infinity at index \(1, 2\): \[nan, nan, nan, nan\]$", msg), msg
+    q[1, 2] = 0.0
+    msg = _message(lambda: average_rotations(q, axis=1))
+    assert msg == "quats: zero or unnormalisable quaternion (norm 0) at index (1, 2) is not a rotation", msg
+    # the same member seen along the other axis: groups are the columns
+    msg = _message(lambda: average_rotations(q, axis=0))
+    assert msg.endswith("at index (1, 2) is not a rotation"), msg
+    one = _z([0.0, 10.0, 20.0])
+    one[1] = 0.0
+    assert _message(lambda: average_rotations(one)).endswith("at index 1 is not a rotation")
+
+
+def test_weight_errors():
+    q = _z([0.0, 10.0, 20.0])
+    assert _message(lambda: average_rotations(q, weights=[1.0, -1.0, 1.0])).startswith(
+        "weights: must be non-negative; negative weight at index 1")
+    assert _message(lambda: average_rotations(q, weights=[0.0, 0.0, 0.0])) == (
+        "weights: all 3 weights are zero; at least one must be positive")
+    assert _message(lambda: average_rotations(q, weights=[1.0, 2.0])).startswith(
+        "weights: expected shape (3,) (or broadcastable to it), got (2,)")
+    qq = np.stack([q, q])  # (2, 3, 4), groups along axis 1
+    w = np.array([[1.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
+    assert _message(lambda: average_rotations(qq, weights=w, axis=1)) == (
+        "weights: all 3 weights are zero in group (1,); at least one must be positive")
+    assert _message(lambda: average_rotations(q, weights=[1.0, np.nan, 1.0])).startswith("weights: ")
+
+
+def test_scale_errors():
+    q = _z([0.0, 10.0, 20.0])
+    for bad in (0.0, -1.0, np.inf, np.nan):
+        assert _message(lambda b=bad: average_rotations(q, method="robust", scale=b)).startswith(
+            "scale: must be positive and finite, got")
+    qq = np.stack([q, q])
+    assert _message(lambda: average_rotations(qq, axis=1, method="robust", scale=[0.1, 0.2, 0.3])) == (
+        "scale: expected a number or an array of group shape (2,), got (3,)")
+    out = average_rotations(qq, axis=1, method="robust", scale=[0.1, 0.2])
+    assert out.shape == (2, 4)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_symmetric_sets_average_to_the_middle_with_the_known_spread(method):
+    # ±20° about z around a 30° rotation about x: every method gives the 30° rotation, spread 20° √(2/3)
+    # (members at −20°, 0°, +20°: RMS angle sqrt((400 + 0 + 400) / 3) degrees)
+    base = Q.from_axis_angle([1.0, 0.0, 0.0], 30.0, degrees=True)
+    q = Q.multiply(base, _z([-20.0, 0.0, 20.0]))
+    q = q * np.array([1.0, -1.0, 1.0])[:, None] * np.array([2.0, 1.0, 0.5])[:, None]  # signs and norms do not matter
+    mean, spread = average_rotations(q, method=method, return_spread=True)
+    assert Q.angle_between(mean, base)[()] < 1e-9
+    assert mean[0] >= 0  # canonical
+    np.testing.assert_allclose(spread, np.radians(20.0) * np.sqrt(2.0 / 3.0), rtol=1e-9)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_dtype_weights_ratios_and_untouched_inputs(method):
+    rng = np.random.default_rng(7)
+    q = Q.normalize(Q.identity(9) + 0.2 * rng.normal(size=(9, 4)))
+    w = rng.uniform(0.5, 2.0, 9)
+    q_before, w_before = q.copy(), w.copy()
+    m = average_rotations(q, weights=w, method=method)
+    np.testing.assert_array_equal(q, q_before)
+    np.testing.assert_array_equal(w, w_before)
+    assert m.dtype == np.float64
+    m32 = average_rotations(q.astype(np.float32), weights=w, method=method)
+    assert m32.dtype == np.float32
+    assert Q.angle_between(m32.astype(np.float64), m)[()] < 1e-5
+    # only the ratios of the weights matter, at any scale
+    for k in (1e-300, 1e300):
+        assert Q.angle_between(average_rotations(q, weights=w * k, method=method), m)[()] < 1e-12
+    # a zero weight drops its member
+    w0 = w.copy()
+    w0[4] = 0.0
+    assert Q.angle_between(average_rotations(q, weights=w0, method=method),
+                           average_rotations(np.delete(q, 4, 0), weights=np.delete(w, 4), method=method))[()] < 1e-12
+
+
+def test_shared_weights_and_groups_along_either_axis():
+    rng = np.random.default_rng(11)
+    q = Q.normalize(Q.identity((3, 5)) + 0.2 * rng.normal(size=(3, 5, 4)))
+    w = rng.uniform(0.5, 2.0, 5)
+    by_row = average_rotations(q, weights=w, axis=1)  # (5,) weights shared by the 3 groups
+    for g in range(3):
+        assert Q.angle_between(by_row[g], average_rotations(q[g], weights=w))[()] < 1e-14
+    by_col = average_rotations(q, axis=0)
+    for g in range(5):
+        assert Q.angle_between(by_col[g], average_rotations(q[:, g]))[()] < 1e-14
+    np.testing.assert_array_equal(average_rotations(q, axis=-1), average_rotations(q, axis=1))  # the last batch axis
+
+
+def test_iterative_methods_report_non_convergence():
+    rng = np.random.default_rng(5)
+    q = Q.normalize(Q.identity(50) + 0.5 * rng.normal(size=(50, 4)))
+    for method in ("geodesic", "median", "robust"):
+        with pytest.raises(ConvergenceError, match=rf"average_rotations\(method='{method}'"):
+            average_rotations(q, method=method, max_iter=1, tol=0.0)
+
+
+# ---------------------------------------------------------------- poses
+def test_average_poses_arguments():
+    p = Pose(_z([0.0, 10.0, 20.0]), np.zeros((3, 3)))
+    assert _message(lambda: average_poses([p])) == "poses: expected a posekit.Pose, got list"
+    assert _message(lambda: average_poses(p, colour=1, size=2)) == "average_poses: unexpected keyword(s) colour, size"
+    assert _message(lambda: average_poses(p, method="robust", translation_scale=0.0)).startswith(
+        "translation_scale: must be positive and finite")
+
+
+def test_average_poses_translations_by_method():
+    # centres on the x axis at 0, 1, 2, 10: mean 3.25; the geometric median of collinear points is any point
+    # between the two middle ones, and the Weiszfeld/Newton iteration from the mean ends on the inner member
+    # nearest to it (2); the robust estimate stays among the inliers (within [0, 2])
+    t = np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0], [10.0, 0, 0]])
+    p = Pose(Q.identity(4), t)
+    np.testing.assert_allclose(average_poses(p).translation, [3.25, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(average_poses(p, weights=[1, 1, 1, 0]).translation, [1.0, 0, 0], atol=1e-15)
+    med = average_poses(p, method="median").translation
+    assert 1.0 - 1e-9 <= med[0] <= 2.0 + 1e-9 and abs(med[1]) < 1e-12 and abs(med[2]) < 1e-12
+    rob = average_poses(p, method="robust").translation
+    assert 0.0 <= rob[0] <= 2.0 + 1e-9, rob
+    rob_s = average_poses(p, method="robust", translation_scale=0.5, loss="huber").translation
+    assert 0.0 <= rob_s[0] <= 2.5, rob_s
+    # an odd number of points in general position: the geometric median of a triangle's vertices and its
+    # centroid (with the centroid heavily weighted) is the centroid
+    tri = np.array([[0.0, 0, 0], [4.0, 0, 0], [0.0, 3.0, 0], [4 / 3, 1.0, 0]])
+    m = average_poses(Pose(Q.identity(4), tri), weights=[1, 1, 1, 10], method="median").translation
+    np.testing.assert_allclose(m, [4 / 3, 1.0, 0.0], atol=1e-9)
+    pose, spread = average_poses(p, return_spread=True)
+    assert spread == 0.0 and isinstance(pose, Pose)
+    p32 = Pose(Q.identity(4).astype(np.float32), t.astype(np.float32))
+    assert average_poses(p32).translation.dtype == np.float32
