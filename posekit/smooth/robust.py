@@ -136,9 +136,10 @@ def robust_weights(z: np.ndarray, loss: str) -> np.ndarray:
         return np.ones_like(z)
     if loss == "huber":
         return np.minimum(1.0, HUBER_K / np.maximum(z, 1e-300))
-    if loss == "cauchy":
-        return 1.0 / (1.0 + (z / CAUCHY_C) ** 2)
-    u = 1.0 - (z / TUKEY_C) ** 2
+    with np.errstate(over="ignore"):  # z of 1e200 and more: the square is inf and the weight is exactly 0
+        if loss == "cauchy":
+            return 1.0 / (1.0 + (z / CAUCHY_C) ** 2)
+        u = 1.0 - (z / TUKEY_C) ** 2
     return np.where(u > 0, u * u, 0.0)
 
 
