@@ -182,3 +182,37 @@ def test_average_poses_translations_by_method():
     assert spread == 0.0 and isinstance(pose, Pose)
     p32 = Pose(Q.identity(4).astype(np.float32), t.astype(np.float32))
     assert average_poses(p32).translation.dtype == np.float32
+
+
+def test_average_poses_over_a_two_dimensional_batch():
+    # groups along axis 1 of a (2, 3) batch, with per-member weights: each group's mean is its own weighted mean
+    rng = np.random.default_rng(8)
+    q = Q.normalize(Q.identity((2, 3)) + 0.1 * rng.normal(size=(2, 3, 4)))
+    t = rng.normal(size=(2, 3, 3))
+    w = rng.uniform(0.5, 2.0, (2, 3))
+    out = average_poses(Pose(q, t), weights=w, axis=1)
+    assert out.shape == (2,)
+    for g in range(2):
+        np.testing.assert_allclose(out.translation[g], (w[g, :, None] * t[g]).sum(0) / w[g].sum(), atol=1e-15)
+        assert Q.angle_between(out.quat[g], average_rotations(q[g], weights=w[g]))[()] < 1e-14
+    med = average_poses(Pose(q, t), axis=0, method="median")
+    for g in range(3):
+        one = average_poses(Pose(q[:, g], t[:, g]), method="median")
+        np.testing.assert_allclose(med.translation[g], one.translation, atol=1e-12)
+
+
+def test_float32_translations_are_averaged_in_float64():
+    # 2**24 + 1 + 1 is 2**24 in float32 arithmetic; in float64 the mean (2**24 + 2) / 3 = 5592406 exactly
+    t = np.array([[2.0**24, 0, 0], [1.0, 0, 0], [1.0, 0, 0]], np.float32)
+    out = average_poses(Pose(Q.identity(3).astype(np.float32), t))
+    assert out.translation.dtype == np.float32
+    assert out.translation[0] == np.float32(5592406.0)
+
+
+def test_the_moved_graph_names_still_resolve():
+    import posekit.average as A
+    import posekit.graph as G
+
+    assert A.rotation_graph is G.rotation_graph and A.RotationGraphResult is G.RotationGraphResult
+    with pytest.raises(AttributeError, match=r"^module 'posekit.average' has no attribute 'nothing'$"):
+        A.nothing  # noqa: B018
