@@ -272,3 +272,26 @@ def test_as_trajectory_names_what_it_got():
         as_trajectory(3)
     with pytest.raises(PosekitError, match=r"^reference: expected a posekit.Trajectory, got dict$"):
         as_trajectory({}, "reference")
+
+
+def test_more_messages_and_kwargs():
+    with pytest.raises(PosekitError, match=r"^timestamps: must be strictly increasing"):
+        Trajectory.from_arrays([0.0, 0.0], Q.identity(2), np.zeros((2, 3)))
+    with pytest.raises(PosekitError, match=r"^covariance: expected real numbers, got an array of dtype <U3$"):
+        _traj(2, covariance="big")
+    bad = np.tile(np.eye(6), (3, 1, 1))
+    bad[1, 4, 5] = np.inf
+    with pytest.raises(PosekitError, match=r"^covariance: contains NaN or infinity at index 1$"):
+        _traj(3, covariance=bad)
+    cfw = Pose(Q.identity(2), np.zeros((2, 3)))
+    tr = Trajectory.from_cam_from_world([0.0, 1.0], cfw, names=["a", "b"], has_times=False)
+    assert tr.names == ["a", "b"] and tr.has_times is False
+    assert _traj(3)[1:].has_times is True and _traj(3)[0].has_times is True
+    assert repr(_traj(3)) == "Trajectory(3 frames, t = 0 .. 1 s)"
+
+
+def test_resample_slow_rates_and_the_message_span():
+    tr = Trajectory.from_arrays([10.0, 14.0], Q.identity(2), np.zeros((2, 3)))
+    np.testing.assert_array_equal(tr.resample(0.5).timestamps, [10.0, 12.0, 14.0])
+    with pytest.raises(PosekitError, match=r"^fps: 1e\+300 over the 4 s of the trajectory would give 4e\+300 frames"):
+        tr.resample(1e300)
