@@ -8,24 +8,17 @@ import re
 
 import numpy as np
 import pytest
+from contract_helpers import error_message as _message
+from contract_helpers import z_rotations as _z
 
 from posekit import quat as Q
 from posekit.average import average_poses, average_rotations
-from posekit.errors import ConvergenceError, PosekitError
+from posekit.errors import ConvergenceError
 from posekit.pose import Pose
 
 METHODS = ["markley", "chordal", "geodesic", "median", "robust"]
 
 
-def _z(deg):
-    a = np.radians(np.asarray(deg, dtype=float))
-    return np.stack([np.cos(a / 2), 0 * a, 0 * a, np.sin(a / 2)], -1)
-
-
-def _message(call) -> str:
-    with pytest.raises(PosekitError) as err:
-        call()
-    return str(err.value)
 
 
 def test_argument_errors_are_named_and_exact():

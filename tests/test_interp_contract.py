@@ -12,9 +12,11 @@ import re
 
 import numpy as np
 import pytest
+from contract_helpers import error_message as _message
+from contract_helpers import z_rotations as _z
 
 from posekit import quat as Q
-from posekit.errors import ConvergenceError, PosekitError
+from posekit.errors import ConvergenceError
 from posekit.interp import PositionCurve, RotationSpline, Slerp, Squad, nlerp, slerp
 
 UNIT = np.array([0.5, 0.5, 0.5, 0.5])
@@ -23,15 +25,6 @@ NAN4 = np.array([np.nan, 0.0, 0.0, 1.0])
 CURVES = [Slerp, Squad, RotationSpline]
 
 
-def _z(deg):
-    a = np.radians(np.asarray(deg, dtype=float))
-    return np.stack([np.cos(a / 2), 0 * a, 0 * a, np.sin(a / 2)], -1)
-
-
-def _message(call) -> str:
-    with pytest.raises(PosekitError) as err:
-        call()
-    return str(err.value)
 
 
 # ---------------------------------------------------------------- slerp and nlerp

@@ -11,6 +11,7 @@ import re
 
 import numpy as np
 import pytest
+from contract_helpers import z_rotations
 
 from posekit import quat as Q
 from posekit.errors import PosekitError
@@ -22,12 +23,6 @@ def _traj(n: int = 4, seed: int = 0, **kwargs) -> Trajectory:
     rng = np.random.default_rng(seed)
     q = Q.canonical(Q.random(n, rng))
     return Trajectory.from_arrays(np.arange(n, dtype=float) * 0.5, q, rng.normal(size=(n, 3)), **kwargs)
-
-
-def _z_rotations(deg: list[float]) -> np.ndarray:
-    """Quaternions of rotations by ``deg`` about z, written out by hand: ``[cos(a/2), 0, 0, sin(a/2)]``."""
-    a = np.radians(np.asarray(deg, dtype=float))
-    return np.stack([np.cos(a / 2), np.zeros_like(a), np.zeros_like(a), np.sin(a / 2)], -1)
 
 
 # ---------------------------------------------------------------- construction and validation
@@ -76,15 +71,15 @@ def test_has_times_is_a_bool():
 def test_from_cam_from_world_stores_the_inverse():
     # cam_from_world: R = 90° about z, t = (1, 2, 3). The camera centre is −Rᵀ t; Rᵀ maps (x, y, z) to (y, −x, z),
     # so −Rᵀ t = −(2, −1, 3) = (−2, 1, −3); world_from_cam's rotation is Rᵀ: −90° about z.
-    cfw = Pose(_z_rotations([90.0]), [[1.0, 2.0, 3.0]])
+    cfw = Pose(z_rotations([90.0]), [[1.0, 2.0, 3.0]])
     tr = Trajectory.from_cam_from_world([0.0], cfw)
     np.testing.assert_allclose(tr.positions, [[-2.0, 1.0, -3.0]], atol=1e-15)
-    assert Q.angle_between(tr.quats, _z_rotations([-90.0]))[0] < 1e-12
+    assert Q.angle_between(tr.quats, z_rotations([-90.0]))[0] < 1e-12
     np.testing.assert_allclose(tr.cam_from_world.translation, [[1.0, 2.0, 3.0]], atol=1e-15)
 
 
 def test_views_and_duration():
-    q = _z_rotations([0.0, 10.0, 20.0])
+    q = z_rotations([0.0, 10.0, 20.0])
     p = np.arange(9.0).reshape(3, 3)
     tr = Trajectory.from_arrays([1.0, 1.5, 4.25], q, p)
     np.testing.assert_allclose(tr.quats, q, atol=1e-15)  # Pose normalises: equal to the last bit or so
@@ -124,7 +119,7 @@ def test_replace_copies_and_refuses_unknown_fields():
 
 
 def test_unwrapped_puts_neighbours_in_one_hemisphere():
-    q = _z_rotations([0.0, 30.0, 60.0, 90.0])
+    q = z_rotations([0.0, 30.0, 60.0, 90.0])
     flipped = q * np.array([1, -1, 1, -1])[:, None]
     tr = Trajectory.from_arrays(np.arange(4.0), flipped, np.ones((4, 3)))
     un = tr.unwrapped()
@@ -159,9 +154,9 @@ def test_interpolate_reproduces_the_knots_and_drops_per_frame_data(method):
 
 
 def test_slerp_halves_the_angle_and_interpolates_centres_linearly():
-    tr = Trajectory.from_arrays([0.0, 2.0], _z_rotations([0.0, 80.0]), [[0.0, 0.0, 0.0], [4.0, -2.0, 6.0]])
+    tr = Trajectory.from_arrays([0.0, 2.0], z_rotations([0.0, 80.0]), [[0.0, 0.0, 0.0], [4.0, -2.0, 6.0]])
     out = tr.interpolate([0.5, 1.0], method="slerp")
-    assert Q.angle_between(out.quats, _z_rotations([20.0, 40.0])).max() < 1e-12
+    assert Q.angle_between(out.quats, z_rotations([20.0, 40.0])).max() < 1e-12
     np.testing.assert_allclose(out.positions, [[1.0, -0.5, 1.5], [2.0, -1.0, 3.0]], atol=1e-14)
 
 
@@ -186,10 +181,10 @@ def test_spline_centres_are_the_natural_cubic_spline():
 
 
 def test_extrapolate_continues_the_end_intervals():
-    tr = Trajectory.from_arrays([0.0, 1.0], _z_rotations([0.0, 10.0]), [[0.0, 0, 0], [1.0, 0, 0]])
+    tr = Trajectory.from_arrays([0.0, 1.0], z_rotations([0.0, 10.0]), [[0.0, 0, 0], [1.0, 0, 0]])
     out = tr.interpolate([1.5, 2.0], method="slerp", extrapolate=True)
     np.testing.assert_allclose(out.positions[:, 0], [1.5, 2.0], atol=1e-14)
-    assert Q.angle_between(out.quats, _z_rotations([15.0, 20.0])).max() < 1e-12
+    assert Q.angle_between(out.quats, z_rotations([15.0, 20.0])).max() < 1e-12
 
 
 # ---------------------------------------------------------------- resampling
