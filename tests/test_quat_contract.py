@@ -187,3 +187,84 @@ def test_norm_rescales_exactly_around_the_squaring_limits():
     with pytest.raises(PosekitError, match=r"^q: norm beyond the float64 range at index 1: \[1e\+308"):
         Q.norm(np.array([[1.0, 0, 0, 0], [1e308, 1e308, 1e308, 1e308]]))
     assert Q.norm(np.zeros(4)) == 0.0
+
+
+# ---------------------------------------------------------------- specific paths, against hand-made answers
+def test_error_locations_in_two_dimensional_batches():
+    q = np.ones((2, 3, 4))
+    q[1, 2] = 1e308
+    with pytest.raises(PosekitError, match=r"^q: norm beyond the float64 range at index \(1, 2\): "):
+        Q.norm(q)
+    a = np.zeros((3, 4))
+    a[:, 0] = 1.0
+    a[1] = [1e200, 1e200, 0, 0]
+    b = a.copy()
+    b[1] = [1e200, -1e200, 0, 0]  # 1e400 − 1e400: inf − inf, an invalid operation, not only an overflow
+    with pytest.raises(PosekitError, match=r"^a, b: the dot product overflows at index 1$"):
+        Q.dot(a, b)
+
+
+def test_unwrap_axes_and_ties():
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(4, 3, 4)) * np.array([1e3, 1, 1e-3, 1])  # components of very different sizes
+    # along axis 0: each q[k] flipped where its dot product with the (unwrapped) q[k−1] is negative
+    want = q.copy()
+    for k in range(1, 4):
+        want[k] *= np.where(np.sum(want[k] * want[k - 1], axis=-1) < 0, -1.0, 1.0)[:, None]
+    np.testing.assert_array_equal(Q.unwrap(q, axis=0), want)
+    np.testing.assert_array_equal(Q.unwrap(q, axis=-2), want)
+    np.testing.assert_array_equal(Q.unwrap(q, axis=-1), Q.unwrap(q, axis=1))
+    np.testing.assert_array_equal(np.moveaxis(Q.unwrap(np.moveaxis(q, 1, 0), axis=0), 0, 1), Q.unwrap(q, axis=1))
+    # a dot product of exactly 0 (rotations 180° apart) is non-negative: no flip
+    np.testing.assert_array_equal(Q.unwrap(np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])), [[1, 0, 0, 0], [0, 1, 0, 0]])
+    with pytest.raises(PosekitError, match=r"^axis: 2 is out of range for quaternions of shape \(4, 3, 4\)$"):
+        Q.unwrap(q, axis=2)
+    with pytest.raises(PosekitError, match=r"^axis: -3 is out of range for quaternions of shape \(4, 3, 4\)$"):
+        Q.unwrap(q, axis=-3)
+    with pytest.raises(PosekitError, match=r"^axis: expected an integer, got 0.0$"):
+        Q.unwrap(q, axis=0.0)
+    with pytest.raises(PosekitError, match=r"^q: unwrap needs a sequence of quaternions \(\.\.\., N, 4\), got shape"):
+        Q.unwrap(q[0, 0])
+
+
+def test_axis_angle_types_names_and_default_unit():
+    with pytest.raises(PosekitError, match=r"^angle: expected "):
+        Q.from_axis_angle([1.0, 0, 0], "wide")
+    with pytest.raises(PosekitError, match=r"^angle: contains NaN or infinity at index 1$"):
+        Q.from_axis_angle([1.0, 0, 0], np.array([0.1, np.nan]))
+    with pytest.raises(PosekitError, match=r"^axis: zero-length axis at index 1$"):
+        Q.from_axis_angle(np.array([[1.0, 0, 0], [0, 0, 0]]), 0.1)
+    # the result type is the wider of the two arguments'
+    assert Q.from_axis_angle(np.ones(3), np.array([0.1], np.float32)).dtype == np.float64
+    assert Q.from_axis_angle(np.ones(3, np.float32), np.array([0.1])).dtype == np.float64
+    assert Q.from_axis_angle(np.ones(3, np.float32), np.array([0.1], np.float32)).dtype == np.float32
+    # radians unless told otherwise: 90° about z
+    axis, angle = Q.to_axis_angle(np.array([np.sqrt(0.5), 0, 0, np.sqrt(0.5)]))
+    np.testing.assert_allclose(angle, np.pi / 2, rtol=1e-15)
+    np.testing.assert_allclose(axis, [0, 0, 1], atol=1e-15)
+    _, deg = Q.to_axis_angle(np.array([np.sqrt(0.5), 0, 0, np.sqrt(0.5)]), degrees=True)
+    np.testing.assert_allclose(deg, 90.0, rtol=1e-14)
+
+
+def test_to_euler_range_ends_and_mixed_locks():
+    # the first and third angles lie in (−π, π]: a half turn about x comes back as +π, not −π
+    assert Q.to_euler(Q.from_euler("xyz", [np.pi, 0.0, 0.0]), "xyz")[0] == np.pi
+    assert Q.to_euler(Q.from_euler("xyz", [-np.pi, 0.0, 0.0]), "xyz")[0] == np.pi
+    # a batch with one frame in gimbal lock and one not: only the locked frame has its third angle set to 0
+    angles = np.array([[0.3, np.pi / 2, 0.2], [0.3, 0.4, 0.2], [0.1, -np.pi / 2, 0.5]])
+    q = Q.from_euler("xyz", angles)
+    with pytest.warns(Q.GimbalLockWarning) as record:
+        out = Q.to_euler(q, "xyz")
+    assert record[0].filename == __file__  # the warning points at the caller
+    np.testing.assert_allclose(out[1], angles[1], atol=1e-12)
+    assert out[0, 2] == 0.0 and out[2, 2] == 0.0
+    assert Q.angle_between(Q.from_euler("xyz", out), q).max() < 1e-9
+    # proper Euler angles locked at 0 and at π in one batch, with a free one
+    zxz = np.array([[0.4, 0.0, 0.3], [0.4, np.pi, 0.3], [0.4, 1.0, 0.3]])
+    qz = Q.from_euler("zxz", zxz)
+    with pytest.warns(Q.GimbalLockWarning):
+        oz = Q.to_euler(qz, "zxz")
+    np.testing.assert_allclose(oz[2], zxz[2], atol=1e-12)
+    np.testing.assert_allclose(oz[0], [0.7, 0.0, 0.0], atol=1e-12)  # at 0: the sum, in the first angle
+    np.testing.assert_allclose(oz[1], [0.1, np.pi, 0.0], atol=1e-12)  # at π: the difference
+    assert Q.angle_between(Q.from_euler("zxz", oz), qz).max() < 1e-9
