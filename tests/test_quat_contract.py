@@ -268,3 +268,41 @@ def test_to_euler_range_ends_and_mixed_locks():
     np.testing.assert_allclose(oz[0], [0.7, 0.0, 0.0], atol=1e-12)  # at 0: the sum, in the first angle
     np.testing.assert_allclose(oz[1], [0.1, np.pi, 0.0], atol=1e-12)  # at π: the difference
     assert Q.angle_between(Q.from_euler("zxz", oz), qz).max() < 1e-9
+
+
+MIXED = [
+    ("multiply", lambda a, b: Q.multiply(a, b), _quats, _quats),
+    ("angle_between", lambda a, b: Q.angle_between(a, b), _quats, _quats),
+    ("rotate", lambda a, b: Q.rotate(a, b), _quats, _vecs),
+    ("power", lambda a, b: Q.power(a, b), _quats, lambda d: np.array([0.1, 0.2, 0.3], d)),
+]
+
+
+@pytest.mark.parametrize("label, fn, make_a, make_b", MIXED, ids=[m[0] for m in MIXED])
+def test_mixed_float32_and_float64_arguments_give_float64(label, fn, make_a, make_b):
+    assert fn(make_a(np.float64), make_b(np.float32)).dtype == np.float64
+    assert fn(make_a(np.float32), make_b(np.float64)).dtype == np.float64
+    assert fn(make_a(np.float32), make_b(np.float32)).dtype == np.float32
+
+
+def test_overflow_messages_say_what_overflowed_and_where():
+    with pytest.raises(PosekitError) as err:
+        Q.exp(np.array([[0.0, 0, 0, 0], [1000.0, 0, 0, 0]]))
+    assert str(err.value) == "q: exp(q) overflows float64 at index 1: its norm is e^w with w = 1000.0"
+    with pytest.raises(PosekitError) as err:
+        Q.exp(np.array([0.0, 1.5e308, 1.5e308, 0.0]))
+    assert str(err.value) == "q: exp(q) overflows float64: the angle |v| is beyond the float range"
+    with pytest.raises(PosekitError) as err:
+        Q.power(np.array([[1.0, 0, 0, 0], [2.0, 0, 0, 0]]), 2000.0)
+    assert str(err.value) == ("q, t: q^t overflows float64 at index 1 (t = 2000.0): |q|^t or t times the angle is "
+                              "beyond the float range")
+    turn = Q.from_axis_angle([0.0, 0.0, 1.0], np.pi / 4)  # (1.7e308, 1.7e308, 0) turned by 45°: y = 2.4e308
+    with pytest.raises(PosekitError) as err:
+        Q.rotate(np.stack([Q.identity(), turn]), np.array([[1.0, 0, 0], [1.7e308, 1.7e308, 0]]))
+    assert str(err.value) == ("v: rotating the vector overflows float64 at index 1 on the way (|v| or |q| · |v| near "
+                              "the float range)")
+
+
+def test_canonical_of_zero_keeps_positive_zeros():
+    assert not np.signbit(Q.canonical(np.zeros(4))).any()
+    np.testing.assert_array_equal(Q.canonical(np.array([0.0, 0.0, -0.5, 0.5])), [0.0, 0.0, 0.5, -0.5])
