@@ -213,3 +213,59 @@ def test_position_curve_closed_forms():
     before = p.copy()
     PositionCurve(t, p, "natural")
     np.testing.assert_array_equal(p, before)
+
+
+def test_pairwise_mixed_dtypes_and_batch_shapes_in_the_message():
+    f32, f64 = np.float32, np.float64
+    a, b = UNIT, _z(70.0)
+    assert slerp(a.astype(f64), b.astype(f32), 0.5).dtype == f64
+    assert slerp(a.astype(f32), b.astype(f64), 0.5).dtype == f64
+    assert slerp(a.astype(f64), b.astype(f32), np.array([0.5], f32)).dtype == f64
+    assert slerp(a.astype(f32), b.astype(f64), np.array([0.5], f32)).dtype == f64
+    msg = _message(lambda: slerp(np.ones((2, 3, 4)), np.ones((4, 4)), 0.5))
+    assert msg == "q0, q1 and t: leading shapes (2, 3), (4,) and () do not broadcast", msg
+
+
+@pytest.mark.parametrize("cls", CURVES)
+def test_float32_keys_are_computed_in_float64(cls):
+    rng = np.random.default_rng(6)
+    t = np.array([0.0, 0.7, 1.5, 2.0])
+    q32 = Q.normalize(Q.identity(4) + 0.3 * rng.normal(size=(4, 4))).astype(np.float32)
+    x = np.linspace(0.0, 2.0, 9)
+    np.testing.assert_array_equal(cls(t, q32)(x), cls(t, q32.astype(np.float64))(x).astype(np.float32))
+
+
+def test_rates_beyond_the_float_range_are_errors_that_say_where():
+    slow = Slerp([0.0, 5e-309, 1.0], _z([0.0, 90.0, 100.0]))  # 90° in 5e-309 s: 3e308 rad/s
+    assert _message(lambda: slow([0.5, 1e-309], derivative=1)) == (
+        "derivative: the angular velocity at query time 1e-309 at index 1 is beyond the float64 range (keys too "
+        "close in time for their rotation)")
+    sq = Squad([0.0, 1e-160, 1.0], _z([0.0, 90.0, 100.0]))
+    assert _message(lambda: sq([0.5, 1e-161], derivative=2)) == (
+        "derivative: the angular acceleration at query time 1e-161 at index 1 is beyond the float64 range (keys "
+        "too close in time for their rotation)")
+
+
+def test_rotation_spline_rates_scale_exactly_with_time():
+    # the equations are solved in a power-of-two time unit: doubling every time halves the rates to the bit
+    rng = np.random.default_rng(9)
+    t = np.cumsum(rng.uniform(0.5, 1.5, 6)) * 8.0
+    q = Q.from_rotvec(np.cumsum(rng.normal(scale=0.3, size=(6, 3)), axis=0))
+    c, c2 = RotationSpline(t, q), RotationSpline(2 * t, q)
+    np.testing.assert_array_equal(c2.angular_rates, c.angular_rates / 2)
+    np.testing.assert_allclose(c(t, derivative=1), c.angular_rates, atol=1e-12)
+    with pytest.raises(ConvergenceError) as err:
+        RotationSpline(t, q, max_iter=0)
+    assert str(err.value) == ("RotationSpline: the angular-rate equations did not converge in 0 Newton steps (keys "
+                              "too far apart for their spacing; add keys or use Squad)")
+
+
+def test_position_curve_keeps_its_kind_and_computes_in_float64():
+    t = np.array([0.0, 1.0, 2.5, 3.0])
+    p32 = np.random.default_rng(1).normal(size=(4, 3)).astype(np.float32)
+    x = np.linspace(0.0, 3.0, 7)
+    for kind in PositionCurve.KINDS:
+        c = PositionCurve(t, p32, kind)
+        assert c.kind == kind
+        np.testing.assert_array_equal(c(x), PositionCurve(t, p32.astype(np.float64), kind)(x))
+    assert _message(lambda: PositionCurve(t, "far")).startswith("points: expected ")
