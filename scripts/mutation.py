@@ -113,9 +113,11 @@ def run_module(module: str, max_children: int, python: str, rerun: bool = True) 
         raise SystemExit(f"mutation: no earlier run of {module} in {work}")
     if rerun:
         prepare(module, work)
-    # CI=1: hypothesis runs derandomised (tests/conftest.py), so a mutant is killed or not the same way every run
-    env = dict(os.environ, PYTHONPATH=str(work), CI="1", NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1",
-               OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1", MPLBACKEND="Agg")
+    # CI=1: hypothesis runs derandomised (tests/conftest.py), so a mutant is killed or not the same way every run;
+    # NUMBA_BOUNDSCHECK=1: a mutant that makes a compiled kernel index past an array (a slice cut short, say) raises
+    # IndexError instead of reading whatever lies next to it in memory
+    env = dict(os.environ, PYTHONPATH=str(work), CI="1", NUMBA_BOUNDSCHECK="1", NUMBA_NUM_THREADS="1",
+               OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1", MPLBACKEND="Agg")
     log = work / "mutmut-run.log"
     returncode = 0
     if rerun:
