@@ -209,3 +209,86 @@ def test_the_moved_graph_names_still_resolve():
     assert A.rotation_graph is G.rotation_graph and A.RotationGraphResult is G.RotationGraphResult
     with pytest.raises(AttributeError, match=r"^module 'posekit.average' has no attribute 'nothing'$"):
         A.nothing  # noqa: B018
+
+
+def test_non_convergence_messages_are_exact():
+    rng = np.random.default_rng(5)
+    q = Q.normalize(Q.identity(50) + 0.5 * rng.normal(size=(50, 4)))
+    for method, what in (("geodesic", "average_rotations(method='geodesic')"),
+                         ("median", "average_rotations(method='median')"),
+                         ("robust", "average_rotations(method='robust'), median start")):
+        with pytest.raises(ConvergenceError) as err:
+            average_rotations(q, method=method, max_iter=1, tol=0.0)
+        assert re.fullmatch(re.escape(what) + r": did not converge in 1 iterations: last step 0\.0\d+ \(tol 0\); "
+                            r"1 of 1 group\(s\) unconverged\. Raise max_iter or tol\.", str(err.value)), str(err.value)
+    # translations: group 0 has one point repeated (converged at once), group 1 does not converge in one step
+    t = np.zeros((2, 4, 3))
+    t[1] = rng.normal(size=(4, 3))
+    with pytest.raises(ConvergenceError) as err:
+        average_poses(Pose(Q.identity((2, 4)), t), axis=1, method="median", max_iter=1, tol=0.0)
+    assert re.fullmatch(r"average_poses\(method='median'\): translation did not converge for group \(1,\) in 1 "
+                        r"iterations: last step \d\.\d+ \(tol 0\)", str(err.value)), str(err.value)
+
+
+def test_average_poses_passes_the_rotation_keywords_on():
+    rng = np.random.default_rng(12)
+    q = Q.normalize(Q.identity(30) + 0.05 * rng.normal(size=(30, 4)))
+    q[:8] = Q.normalize(Q.identity(8) + 2.0 * rng.normal(size=(8, 4)))  # outliers
+    p = Pose(q, rng.normal(size=(30, 3)))
+    for kw in ({"loss": "huber"}, {"scale": 0.3}, {"loss": "huber", "scale": 0.05}):
+        want = average_rotations(q, method="robust", **kw)
+        assert Q.angle_between(average_poses(p, method="robust", **kw).quat, want)[()] < 1e-12, kw
+    assert Q.angle_between(average_rotations(q, method="robust", loss="huber"),
+                           average_rotations(q, method="robust"))[()] > 1e-6  # the two losses do differ here
+    loose = average_poses(p, method="geodesic", tol=1e-2).quat
+    assert Q.angle_between(loose, average_rotations(q, method="geodesic", tol=1e-2))[()] < 1e-15
+    with pytest.raises(ConvergenceError):
+        average_poses(p, method="geodesic", max_iter=1, tol=0.0)
+
+
+def test_weights_of_other_types_and_shared_weights_along_the_first_axis():
+    q = _z([0.0, 10.0, 40.0])
+    assert _message(lambda: average_rotations(q, weights="heavy")) == (
+        "weights: expected real numbers, got an array of dtype <U5")
+    assert _message(lambda: average_rotations(q, method="robust", scale="big")) == (
+        "scale: expected real numbers, got an array of dtype <U3")
+    ints = average_rotations(q, weights=[1, 2, 3])  # integer weights are ratios like any others
+    assert Q.angle_between(ints, average_rotations(q, weights=[0.5, 1.0, 1.5]))[()] < 1e-15
+    rng = np.random.default_rng(13)
+    qq = Q.normalize(Q.identity((5, 3)) + 0.2 * rng.normal(size=(5, 3, 4)))
+    w = rng.uniform(0.5, 2.0, 5)  # (N,) weights for groups along axis 0 of a (5, 3) batch: shared by the 3 groups
+    out = average_rotations(qq, weights=w, axis=0)
+    for g in range(3):
+        assert Q.angle_between(out[g], average_rotations(qq[:, g], weights=w))[()] < 1e-14
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_float32_quaternions_are_averaged_in_float64(method):
+    rng = np.random.default_rng(14)
+    q32 = Q.normalize(Q.identity(7) + 0.3 * rng.normal(size=(7, 4))).astype(np.float32)
+    np.testing.assert_array_equal(average_rotations(q32, method=method),
+                                  average_rotations(q32.astype(np.float64), method=method).astype(np.float32))
+
+
+def test_weighted_robust_and_median_translations_follow_the_weights():
+    # all the weight on the two points at x = 10: the weighted estimates sit there, the unweighted near 0
+    t = np.array([[0.0, 0, 0], [0.0, 0, 0], [0.0, 0, 0], [10.0, 0, 0], [10.0, 0, 0]])
+    p = Pose(Q.identity(5), t)
+    w = [0.0, 0.0, 0.0, 1.0, 1.0]
+    for method in ("median", "robust"):
+        np.testing.assert_allclose(average_poses(p, weights=w, method=method).translation, [10.0, 0, 0], atol=1e-9)
+        np.testing.assert_allclose(average_poses(p, method=method).translation, [0.0, 0, 0], atol=1e-9)
+
+
+def test_large_groups_take_their_start_from_a_subsample():
+    # more than 20,000 members: the median's start (and the robust scale) come from a strided subsample, the
+    # answer from every member; the result is the same rotation as a direct iteration to the same tolerance
+    rng = np.random.default_rng(15)
+    n = 24_000
+    truth = Q.from_axis_angle([0.0, 1.0, 0.0], 0.4)
+    noise = Q.from_rotvec(rng.normal(scale=0.02, size=(n, 3)))
+    q = Q.multiply(truth, noise)
+    q[: n // 5] = Q.random(n // 5, rng)  # 20 % gross outliers
+    for method in ("median", "robust"):
+        m = average_rotations(q, method=method)
+        assert Q.angle_between(m, truth)[()] < 2e-3, method
