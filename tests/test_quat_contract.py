@@ -14,6 +14,7 @@ import warnings
 
 import numpy as np
 import pytest
+from contract_helpers import error_message as _msg
 
 from posekit import quat as Q
 from posekit.errors import PosekitError
@@ -306,3 +307,35 @@ def test_overflow_messages_say_what_overflowed_and_where():
 def test_canonical_of_zero_keeps_positive_zeros():
     assert not np.signbit(Q.canonical(np.zeros(4))).any()
     np.testing.assert_array_equal(Q.canonical(np.array([0.0, 0.0, -0.5, 0.5])), [0.0, 0.0, 0.5, -0.5])
+
+
+@pytest.mark.parametrize("label, fn, make_a, make_b", MIXED, ids=[m[0] for m in MIXED])
+def test_mixed_arguments_are_computed_as_float64(label, fn, make_a, make_b):
+    # a float32 argument beside a float64 one is widened first: the same bits as passing it as float64
+    a32, b64 = make_a(np.float32), make_b(np.float64)
+    np.testing.assert_array_equal(fn(a32, b64), fn(a32.astype(np.float64), b64))
+    a64, b32 = make_a(np.float64), make_b(np.float32)
+    np.testing.assert_array_equal(fn(a64, b32), fn(a64, b32.astype(np.float64)))
+
+
+def test_non_finite_vectors_and_matrices_are_reported_with_their_values():
+    v = np.array([[0.0, 0, 1.0], [np.nan, 0.0, 1.0]])
+    assert _msg(lambda: Q.rotate(Q.identity(), v)) == "v: contains NaN or infinity at index 1: [nan, 0.0, 1.0]"
+    assert _msg(lambda: Q.from_rotvec(v)) == "rotvec: contains NaN or infinity at index 1: [nan, 0.0, 1.0]"
+    assert _msg(lambda: Q.from_matrix(np.stack([np.eye(3), np.full((3, 3), np.nan)]))) == (
+        "R: contains NaN or infinity at index 1")
+    assert _msg(lambda: Q.power(Q.identity(), "x")) == "t: expected real numbers, got an array of dtype <U1"
+    np.testing.assert_array_equal(Q.rotate(Q.identity(2), np.zeros((2, 3))), np.zeros((2, 3)))  # zero is a vector
+
+
+def test_random_rotations_are_uniform():
+    # uniform on the 3-sphere (up to sign): every component has mean 0 and mean square 1/4 (canonical form aside)
+    q = Q.random(200_000, rng=3)
+    np.testing.assert_allclose(Q.norm(q), 1.0, atol=1e-15)
+    signed = q * np.where(np.random.default_rng(4).random(len(q)) < 0.5, -1.0, 1.0)[:, None]
+    np.testing.assert_allclose(signed.mean(axis=0), 0.0, atol=0.006)
+    np.testing.assert_allclose((q * q).mean(axis=0), 0.25, atol=0.003)
+    np.testing.assert_allclose(q[:, 1:].mean(axis=0), 0.0, atol=0.006)  # the vector part is symmetric as drawn
+    g = np.random.default_rng(5)
+    np.testing.assert_array_equal(Q.random(3, rng=g), Q.random(3, rng=np.random.default_rng(5)))
+
