@@ -269,3 +269,25 @@ def test_position_curve_keeps_its_kind_and_computes_in_float64():
         assert c.kind == kind
         np.testing.assert_array_equal(c(x), PositionCurve(t, p32.astype(np.float64), kind)(x))
     assert _message(lambda: PositionCurve(t, "far")).startswith("points: expected ")
+
+
+@pytest.mark.parametrize("fn", [slerp, nlerp])
+def test_pairwise_mixed_arguments_are_computed_as_float64(fn):
+    rng = np.random.default_rng(17)
+    a = Q.normalize(rng.normal(size=(50, 4)))
+    b = Q.normalize(rng.normal(size=(50, 4)))
+    t = rng.uniform(-0.5, 1.5, 50)
+    f32 = np.float32
+    np.testing.assert_array_equal(fn(a, b.astype(f32), t), fn(a, b.astype(f32).astype(float), t))
+    np.testing.assert_array_equal(fn(a.astype(f32), b, t), fn(a.astype(f32).astype(float), b, t))
+    np.testing.assert_array_equal(fn(a, b, t.astype(f32)), fn(a, b, t.astype(f32).astype(float)))
+
+
+def test_float32_points_whose_differences_round_in_float32():
+    # 1.5 − 2**24 needs 25 bits: float32 arithmetic would round it, the curve computes in float64
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    p32 = np.array([[2.0**24], [1.5], [3.0], [0.25]], np.float32)
+    x = np.linspace(0.0, 3.0, 13)
+    for kind in PositionCurve.KINDS:
+        np.testing.assert_array_equal(PositionCurve(t, p32, kind)(x, derivative=1),
+                                      PositionCurve(t, p32.astype(np.float64), kind)(x, derivative=1))
