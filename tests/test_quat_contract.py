@@ -257,6 +257,7 @@ def test_to_euler_range_ends_and_mixed_locks():
     with pytest.warns(Q.GimbalLockWarning) as record:
         out = Q.to_euler(q, "xyz")
     assert not record[0].filename.endswith("quat.py")  # it points at the caller, not at posekit's own line
+    assert str(record[0].message) == "to_euler: gimbal lock for seq 'xyz'; one outer angle is set to zero"
     np.testing.assert_allclose(out[1], angles[1], atol=1e-12)
     assert out[0, 2] == 0.0 and out[2, 2] == 0.0
     assert Q.angle_between(Q.from_euler("xyz", out), q).max() < 1e-9
