@@ -290,3 +290,10 @@ def test_resample_slow_rates_and_the_message_span():
     np.testing.assert_array_equal(tr.resample(0.5).timestamps, [10.0, 12.0, 14.0])
     with pytest.raises(PosekitError, match=r"^fps: 1e\+300 over the 4 s of the trajectory would give 4e\+300 frames"):
         tr.resample(1e300)
+
+
+def test_float32_covariance_is_stored_as_float64():
+    cov32 = np.tile(np.eye(6, dtype=np.float32) * np.float32(0.1), (2, 1, 1))
+    tr = _traj(2, covariance=cov32)
+    assert tr.covariance is not None and tr.covariance.dtype == np.float64
+    np.testing.assert_array_equal(tr.covariance, cov32.astype(np.float64))
