@@ -292,3 +292,48 @@ def test_large_groups_take_their_start_from_a_subsample():
     for method in ("median", "robust"):
         m = average_rotations(q, method=method)
         assert Q.angle_between(m, truth)[()] < 2e-3, method
+
+
+def _irls_1d(x, w, start, s, loss):
+    """Independent 1-D M-estimate: IRLS with Huber or Cauchy weights at scale s."""
+    m = start
+    for _ in range(2000):
+        r = np.abs(x - m)
+        if loss == "huber":
+            k = np.minimum(1.0, s / np.maximum(r, 1e-300))
+        else:
+            k = 1.0 / (1.0 + (r / s) ** 2)
+        m_new = float(np.sum(w * k * x) / np.sum(w * k))
+        if abs(m_new - m) < 1e-15:
+            break
+        m = m_new
+    return m
+
+
+@pytest.mark.parametrize("loss", ["huber", "cauchy"])
+def test_robust_translations_match_an_independent_m_estimate(loss):
+    # points on the x axis: the geometric median is the weighted median, and the M-estimate solves a 1-D equation
+    x = np.array([0.0, 0.3, 0.5, 0.9, 1.4, 6.0, 7.5])
+    w = np.array([1.0, 2.0, 1.5, 1.0, 3.0, 0.5, 2.5])
+    p = Pose(Q.identity(len(x)), np.stack([x, 0 * x, 0 * x], -1))
+    for s in (0.4, 2.0):
+        got = average_poses(p, weights=w, method="robust", loss=loss, translation_scale=s).translation
+        cum = np.cumsum(w[np.argsort(x)])  # the weighted (lower) median: where half the weight is reached
+        med = float(np.sort(x)[np.searchsorted(cum, cum[-1] / 2)])
+        want = _irls_1d(x, w, med, s, loss)
+        np.testing.assert_allclose(got, [want, 0.0, 0.0], atol=1e-9)
+    # the default scale: the weighted lower median of the distances from the weighted median
+    d = np.abs(x - med)
+    order = np.argsort(d)
+    cum = np.cumsum(w[order])
+    s0 = float(d[order][np.searchsorted(cum, cum[-1] / 2)])
+    got = average_poses(p, weights=w, method="robust", loss=loss).translation
+    np.testing.assert_allclose(got, [_irls_1d(x, w, med, s0, loss), 0.0, 0.0], atol=1e-9)
+
+
+def test_single_group_translation_non_convergence_names_no_group():
+    t = np.random.default_rng(3).normal(size=(5, 3))
+    with pytest.raises(ConvergenceError) as err:
+        average_poses(Pose(Q.identity(5), t), method="median", max_iter=1, tol=0.0)
+    assert re.fullmatch(r"average_poses\(method='median'\): translation did not converge in 1 iterations: last step "
+                        r"[\d.e+-]+ \(tol 0\)", str(err.value)), str(err.value)
