@@ -314,7 +314,7 @@ def _irls_1d(x, w, start, s, loss):
 def test_robust_translations_match_an_independent_m_estimate(loss):
     # points on the x axis: the geometric median is the weighted median, and the M-estimate solves a 1-D equation
     x = np.array([0.0, 0.3, 0.5, 0.9, 1.4, 6.0, 7.5])
-    w = np.array([1.0, 2.0, 1.5, 1.0, 3.0, 0.5, 2.5])
+    w = np.array([3.0, 2.0, 1.5, 1.0, 0.5, 4.0, 2.5])  # weighted scale 0.9, unweighted 0.6: the weights matter
     p = Pose(Q.identity(len(x)), np.stack([x, 0 * x, 0 * x], -1))
     for s in (0.4, 2.0):
         got = average_poses(p, weights=w, method="robust", loss=loss, translation_scale=s).translation
