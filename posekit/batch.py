@@ -661,6 +661,8 @@ def _smooth(task: Task, options: Mapping[str, Any], to: str | None) -> dict[str,
     _write(task, res.trajectory, to, _input_format(task.input, options), options.get("topic"))
     d = res.to_dict()
     d.pop("method", None)  # the run's option, not a figure
+    d.pop("strength_per_frame_s", None)  # a column per frame, not a figure of the sequence
+    d.pop("strength_range_s", None)
     d["outliers"] = len(res.outliers)
     if d.get("covariance_scale") is None:
         d["covariance_scale"] = {"rotation": None, "position": None}

@@ -88,6 +88,28 @@ def _check_path(path: Any) -> Path:
     return p
 
 
+def t0_of(data: Mapping[str, Trajectory]) -> float:
+    """The first stamp the time axes count from (0 when some trajectory has no times)."""
+    timed = all(t.has_times for t in data.values())
+    return min(float(t.timestamps[0]) for t in data.values() if len(t)) if timed else 0.0
+
+
+def _strength_panel(ax: Any, strengths: tuple[np.ndarray, np.ndarray], t0: float) -> None:
+    t, per = np.asarray(strengths[0], dtype=np.float64), np.asarray(strengths[1], dtype=np.float64)
+    if per.ndim != 2 or per.shape != (len(t), 2):
+        raise PosekitError(f"strengths: expected times (N,) and strengths (N, 2), got {t.shape} and {per.shape}")
+    finite = per[np.isfinite(per)]
+    top = float(finite.max()) * 2.0 if finite.size else 1.0
+    for k, name in enumerate(("rotation", "position")):
+        ax.plot(t - t0, np.where(np.isfinite(per[:, k]), per[:, k], top), label=name)
+    ax.set_yscale("log")
+    ax.set_title("smoothing strength per frame (time constant; top: constant)")
+    ax.set_ylabel("s")
+    ax.set_xlabel("t [s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+
+
 def plot_trajectories(
     trajectories: Mapping[str, Trajectory] | Sequence[Trajectory] | Trajectory,
     path: str | os.PathLike[str],
@@ -95,6 +117,7 @@ def plot_trajectories(
     axes_every: int | None = None,
     axes_length: float | None = None,
     title: str | None = None,
+    strengths: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Path:
     """Save a PNG of one or more trajectories overlaid.
 
@@ -102,7 +125,9 @@ def plot_trajectories(
     of ``R`` of ``world_from_cam``) drawn every ``axes_every`` frames (default: about 20 along the path) with
     length ``axes_length`` (default: 5% of the largest path extent); roll / pitch / yaw over time; the angle to
     the first frame; the angular speed (see :func:`orientation_series`). A legend names the trajectories
-    when there are several.
+    when there are several. With ``strengths`` ``(t (N,), per_frame (N, 2))`` (a smoothing strength per frame:
+    rotation, position, seconds, as :attr:`posekit.smooth.SmoothResult.strength_per_frame`), a last panel draws
+    them over time (log scale; an infinite strength, a constant fitted best, is drawn at the top).
 
     Args:
         trajectories: ``{label: Trajectory}``, a list of them (labelled ``trajectory 0``, ...) or one.
@@ -122,11 +147,14 @@ def plot_trajectories(
     extent = float(np.max(np.ptp(all_pos, axis=0))) if len(all_pos) > 1 else 1.0
     length = axes_length if axes_length is not None else 0.05 * (extent if extent > 0 else 1.0)
 
-    fig = Figure(figsize=(14, 9))
-    ax3 = fig.add_subplot(2, 2, 1, projection="3d")
-    ax_euler = fig.add_subplot(2, 2, 2)
-    ax_first = fig.add_subplot(2, 2, 3)
-    ax_speed = fig.add_subplot(2, 2, 4)
+    rows = 2 if strengths is None else 3
+    fig = Figure(figsize=(14, 9 if rows == 2 else 12))
+    ax3 = fig.add_subplot(rows, 2, 1, projection="3d")
+    ax_euler = fig.add_subplot(rows, 2, 2)
+    ax_first = fig.add_subplot(rows, 2, 3)
+    ax_speed = fig.add_subplot(rows, 2, 4)
+    if strengths is not None:
+        _strength_panel(fig.add_subplot(rows, 1, 3), strengths, t0_of(data))
     colors = [f"C{i % 10}" for i in range(len(data))]
     styles = ["-", "--", ":", "-."]
     # the time axis counts seconds from the earliest first stamp (1.3e9-s Unix times would print as an offset);

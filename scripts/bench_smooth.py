@@ -59,6 +59,44 @@ def make_noisy(n: int, seed: int = 0) -> tuple[Trajectory, Trajectory]:
     return truth, Trajectory(t, Pose(q, p))
 
 
+def four_segments(seed: int = 0, seconds: float = 50.0, rate: float = 30.0
+                  ) -> tuple[Trajectory, Trajectory, np.ndarray]:
+    """(truth, noisy, segment index ``(N,)``) of a recording whose motion changes (issue 15): ``seconds`` each of
+    static, an 8°/s pan about z (moving 0.1 m/s along x), a shake (a chirp from 1.5 to 2.3 Hz, 1.5° / 1.0° about x / y
+    and 1 cm along y), static again; 1° RMS rotation noise, 5 mm RMS position noise, 1 % outliers of 15°."""
+    rng = np.random.default_rng(seed)
+    n = int(round(4 * seconds * rate))
+    t = np.arange(n) / rate
+    seg = np.minimum((t // seconds).astype(int), 3)
+    ang = np.zeros((n, 3))
+    pos = np.zeros((n, 3))
+    tp = np.clip(t - seconds, 0.0, seconds)
+    ang[:, 2] = np.deg2rad(8.0) * tp
+    pos[:, 0] = 0.1 * tp
+    ts = np.clip(t - 2 * seconds, 0.0, seconds)
+    inside = seg == 2
+    phase = 2 * np.pi * (1.5 * ts + 0.4 * ts**2 / seconds)
+    ang[:, 0] += np.where(inside, np.deg2rad(1.5) * np.sin(phase), 0.0)
+    ang[:, 1] += np.where(inside, np.deg2rad(1.0) * np.cos(1.3 * phase), 0.0)
+    pos[:, 1] += np.where(inside, 0.01 * np.sin(phase + 1.0), 0.0)
+    truth = Trajectory(t, Pose(Q.from_rotvec(ang), pos))
+    q = Q.multiply(Q.from_rotvec(rng.normal(0, np.deg2rad(1.0) / np.sqrt(3), (n, 3))), truth.quats)
+    idx = rng.choice(n, max(1, n // 100), replace=False)
+    ax = rng.normal(size=(len(idx), 3))
+    q[idx] = Q.multiply(Q.from_rotvec(ax / np.linalg.norm(ax, axis=1, keepdims=True) * np.deg2rad(15)), q[idx])
+    p = pos + rng.normal(0, 0.005 / np.sqrt(3), (n, 3))
+    return truth, Trajectory(t, Pose(q, p)), seg
+
+
+def segment_rmse(result: object, truth: Trajectory, seg: np.ndarray) -> np.ndarray:
+    """``(segments, 2)``: RMS rotation error (degrees) and position error (mm) of ``result`` (a trajectory or a
+    SmoothResult) against ``truth`` over each segment of ``seg``."""
+    r = np.rad2deg(Q.angle_between(result.quats, truth.quats))  # type: ignore[attr-defined]
+    d = np.linalg.norm(result.positions - truth.positions, axis=1) * 1000.0  # type: ignore[attr-defined]
+    return np.array([[np.sqrt(np.mean(r[seg == k] ** 2)), np.sqrt(np.mean(d[seg == k] ** 2))]
+                     for k in range(int(seg.max()) + 1)])
+
+
 def _rms(a: Trajectory, b: Trajectory) -> tuple[float, float]:
     r = np.rad2deg(Q.angle_between(a.quats, b.quats))
     p = np.linalg.norm(a.positions - b.positions, axis=1)

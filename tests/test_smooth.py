@@ -472,19 +472,21 @@ def test_normal_equations_are_the_gradient_of_the_cost() -> None:
     truth = _truth(12, rng, speed=3.0)
     noisy, _ = _noisy(truth, rng, outliers=0.0, rot_deg=5.0)
     data = np.ascontiguousarray(Q.unwrap(noisy.quats))
-    W = np.ascontiguousarray(rng.uniform(0.5, 2.0, 12)[:, None, None] * np.eye(3))
-    ch = S.Channel("rot", data, W, 1.0)
+    w = rng.uniform(0.5, 2.0, 12)
+    W = np.ascontiguousarray(w[:, None, None] * np.eye(3))
+    ch = S.Channel("rot", data, w, 1.0)
+    lam_j, lam_v = np.full(12, 0.01), np.full(11, 0.001)
     est = np.ascontiguousarray(Q.unwrap(truth.quats))
     t = truth.timestamps
 
     def cost(X: np.ndarray) -> float:
         v, A, B, d = S.terms(ch, X)
         band, rhs = np.zeros((36, band_p + 1)), np.zeros(36)
-        return assemble(v, A, B, d, W, t, 0.01, 0.001, band, rhs)
+        return assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs)
 
     v, A, B, d = S.terms(ch, est)
     band, rhs = np.zeros((36, band_p + 1)), np.zeros(36)
-    assemble(v, A, B, d, W, t, 0.01, 0.001, band, rhs)
+    assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs)
     h = 1e-6
     grad = np.empty(36)
     for j in range(36):
@@ -496,18 +498,18 @@ def test_normal_equations_are_the_gradient_of_the_cost() -> None:
         grad[j] = (cost(up) - cost(dn)) / (2 * h)
     np.testing.assert_allclose(rhs, -0.5 * grad, rtol=1e-4, atol=1e-6 * np.abs(grad).max())
     # position: cost(x + e) = cost(x) - 2 rhs·e + eᵀ M e exactly
-    pos = S.Channel("pos", np.ascontiguousarray(noisy.positions), W, 1.0)
+    pos = S.Channel("pos", np.ascontiguousarray(noisy.positions), w, 1.0)
     x0 = np.ascontiguousarray(truth.positions)
     v, A, B, d = S.terms(pos, x0)
     band, rhs = np.zeros((36, band_p + 1)), np.zeros(36)
-    c0 = assemble(v, A, B, d, W, t, 0.01, 0.001, band, rhs)
+    c0 = assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs)
     M = np.zeros((36, 36))
     for k in range(band_p + 1):
         M[np.arange(k, 36), np.arange(36 - k)] = band[k:, k]
     M = M + np.tril(M, -1).T
     e = rng.normal(size=36) * 1e-2
     v2, A2, B2, d2 = S.terms(pos, x0 + e.reshape(12, 3))
-    c1 = assemble(v2, A2, B2, d2, W, t, 0.01, 0.001, np.zeros_like(band), np.zeros(36))
+    c1 = assemble(v2, A2, B2, d2, W, t, lam_j, lam_v, np.zeros_like(band), np.zeros(36))
     assert c1 == pytest.approx(c0 - 2 * rhs @ e + e @ M @ e, rel=1e-9)
 
 

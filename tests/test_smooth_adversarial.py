@@ -42,14 +42,11 @@ def test_still_camera_with_noisy_centres_has_no_math_domain_error() -> None:
     res = smooth(Trajectory(t, Pose(np.tile([1.0, 0, 0, 0], (6, 1)), centres)))
     assert res.strength == math.inf  # a camera that does not turn
     np.testing.assert_allclose(Q.angle_between(res.quats, [1.0, 0, 0, 0]), 0.0, atol=1e-12)
-    assert np.isfinite(res.positions).all() and np.isfinite(res.strength_position)
-
-
-def test_strengths_are_compared_in_log_space_with_infinities() -> None:
-    assert S._same_strength(math.inf, math.inf)
-    assert not S._same_strength(0.5, math.inf) and not S._same_strength(math.inf, 0.5)
-    assert S._same_strength(1.0, 1.04) and not S._same_strength(1.0, 1.06)
-    assert S._same_strength(1e-300, 1.04e-300)  # no underflow in a ratio
+    assert np.isfinite(res.positions).all()
+    # six white-noise centres: nothing for a curve to follow, so the constant (their mean) wins, judged on all six
+    assert res.strength_position == math.inf
+    w = res.weights
+    np.testing.assert_allclose(res.positions, np.broadcast_to(w @ centres / w.sum(), (6, 3)), atol=1e-12)
 
 
 # ---------------------------------------------------------------------------------------------- 18.2
@@ -139,7 +136,9 @@ def test_covariances_from_1e_minus_300_to_1e300_work(method: str, c: float) -> N
     ref = smooth(traj.replace(covariance=np.broadcast_to(np.eye(6), (60, 6, 6)).copy()), method=method)
     res = smooth(traj.replace(covariance=np.broadcast_to(c * np.eye(6), (60, 6, 6)).copy()), method=method)
     np.testing.assert_allclose(res.quats, ref.quats, atol=1e-12)
-    np.testing.assert_allclose(res.positions, ref.positions, atol=1e-12)
+    # positions to 1e-10 m: the information's unit rescales by a factor in [0.5, 2] (not a power of 2), and IRLS
+    # carries that last-bit rounding through its reweighting
+    np.testing.assert_allclose(res.positions, ref.positions, atol=1e-10)
     assert res.noise_rotation == pytest.approx(ref.noise_rotation, rel=1e-9)
     assert res.covariance_scale is not None and ref.covariance_scale is not None
     np.testing.assert_allclose(np.array(res.covariance_scale) * math.sqrt(c), ref.covariance_scale, rtol=1e-9)

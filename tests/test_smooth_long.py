@@ -1,55 +1,125 @@
-"""Long and changing recordings (issue 15, the parts built): a strength decision made on chunks of a long
-trajectory is checked on the whole of it, and a result whose noise disagrees with the data's own noise level warns.
-
-The 700,000-frame collapse is reproduced here scaled down: the same mechanism (every scored chunk static, the path
-moving between them) with chunks of 100 frames instead of 1,500 (``GCV_FRAMES`` patched to 400); the full-size
-check is ``scripts/bench_smooth.py``'s ``collapse_check``.
+"""Long and changing recordings (issue 15): a strength that follows the motion (chosen per frame by local GCV),
+no global decision from local evidence, blocks that keep memory bounded, and a result whose noise disagrees with the
+data's own noise level warns.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from posekit import quat as Q
 from posekit.pose import Pose
-from posekit.smooth import SmoothWarning, smooth, spline, strength
+from posekit.smooth import SmoothWarning, smooth, spline
 from posekit.smooth.robust import difference_noise
 from posekit.trajectory import Trajectory
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
+from bench_smooth import four_segments, make_noisy, segment_rmse  # noqa: E402
 
-def _static_in_chunks(n: int, chunks: list[tuple[int, int]], seed: int) -> tuple[Trajectory, np.ndarray]:
-    """30 Hz, still inside ``chunks`` (frame ranges), turning 20° (and moving 0.35 m) per 300 frames elsewhere;
-    1° RMS rotation noise, 5 mm RMS position noise."""
-    rng = np.random.default_rng(seed)
-    moving = np.ones(n, dtype=bool)
-    for a, b in chunks:
-        moving[a:b] = False
-    ang = np.cumsum(moving * math.radians(20.0) / 300)
-    truth = Q.from_rotvec(np.outer(ang, [0.0, 0.0, 1.0]))
+
+def _rmse_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.rad2deg(Q.angle_between(a, b)) ** 2)))
+
+
+def test_the_700k_frame_collapse_is_gone() -> None:
+    """Issue 15: 700,000 frames of a slowly moving 30 Hz recording (1° and 5 mm of noise, 1 % gross outliers) were
+    smoothed into one constant pose (43° RMSE) because chunks of it looked static. Now about 0.13°."""
+    truth, noisy = make_noisy(700_000, seed=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SmoothWarning)
+        res = smooth(noisy)
+    assert res.warnings == ()
+    assert np.isfinite(res.strength_per_frame).all()
+    raw = _rmse_deg(noisy.quats, truth.quats)
+    assert 1.5 < raw < 2.0  # the input: 1° per axis plus the outliers
+    assert _rmse_deg(res.quats, truth.quats) < 0.14
+
+
+@pytest.mark.parametrize("n", [10, 40, 300, 3000, 40_000])
+@pytest.mark.parametrize("speed", [0.0, 0.2, 1.0, 5.0])
+def test_no_length_or_speed_gives_a_result_worse_than_its_input(n: int, speed: float) -> None:
+    """A sweep of lengths and speeds (static to fast; 40,000 frames is two blocks): the smoothed path is never
+    further from the truth than the data, and nothing warns."""
+    rng = np.random.default_rng(n + int(10 * speed))
+    t = np.arange(n) / 30.0
+    rv = np.column_stack([speed * 0.4 * np.sin(0.7 * t), speed * 0.3 * np.sin(1.1 * t + 1), speed * 0.2 * t])
+    truth = Q.from_rotvec(rv)
+    pos = np.column_stack([speed * 0.1 * t, speed * 0.2 * np.sin(0.5 * t), np.zeros(n)])
     q = Q.multiply(Q.from_rotvec(rng.normal(0, math.radians(1) / math.sqrt(3), (n, 3))), truth)
-    p = np.outer(ang, [1.0, 0.0, 0.0]) + rng.normal(0, 0.005 / math.sqrt(3), (n, 3))
-    return Trajectory(np.arange(n) / 30.0, Pose(q, p)), truth
-
-
-def test_a_static_decision_on_chunks_is_checked_on_the_whole_trajectory(monkeypatch) -> None:
-    monkeypatch.setattr(spline, "GCV_FRAMES", 400)
-    monkeypatch.setattr(strength, "GCV_FRAMES", 400)
-    n, size = 2400, 400 // strength.GCV_CHUNKS
-    starts = np.linspace(0, n - size, strength.GCV_CHUNKS).astype(int)
-    assert [(s.start, s.stop) for s in strength.chunks(n)] == [(a, a + size) for a in starts]
-    traj, truth = _static_in_chunks(n, [(a, a + size) for a in starts], seed=1)
+    p = pos + rng.normal(0, 0.005 / math.sqrt(3), (n, 3))
+    traj = Trajectory(t, Pose(q, p))
     with warnings.catch_warnings():
         warnings.simplefilter("error", SmoothWarning)
         res = smooth(traj)
-    # before: both strengths inf (the chunks are still), the output one constant pose, 40° RMSE against 1° raw
-    assert math.isfinite(res.strength) and math.isfinite(res.strength_position)
-    rmse = float(np.sqrt(np.mean(Q.angle_between(res.quats, truth) ** 2)))
-    raw = float(np.sqrt(np.mean(Q.angle_between(traj.quats, truth) ** 2)))
-    assert rmse < 0.25 * raw
+    assert _rmse_deg(res.quats, truth) < _rmse_deg(q, truth)
+    err = np.sqrt(np.mean(np.sum((res.positions - pos) ** 2, axis=1)))
+    assert err < np.sqrt(np.mean(np.sum((p - pos) ** 2, axis=1)))
+
+
+def test_four_segments_each_within_1_3x_of_its_best_strength() -> None:
+    """Static / 8°/s pan / 1.5-2.3 Hz shake / static, 50 s each: each segment's error (rotation and position) is
+    within 1.3x of the best single strength for that segment, found with ground truth over 25 strengths, and no
+    worse than the best one strength for the whole recording (what a global choice could reach at best)."""
+    truth, noisy, seg = four_segments(seed=0)
+    res = smooth(noisy)
+    auto = segment_rmse(res, truth, seg)
+    taus = np.exp(np.linspace(math.log(0.02), math.log(2.0), 25))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SmoothWarning)  # the strong strengths remove the shake: they say so
+        fixed = np.array([segment_rmse(smooth(noisy, strength=float(tau)), truth, seg) for tau in taus])
+    best = fixed.min(axis=0)  # (4 segments, rotation / position)
+    assert np.all(auto <= 1.3 * best), (auto, best)
+    # the best single strength for the whole recording, per channel (ground truth, all segments pooled)
+    whole = np.sqrt(np.mean(fixed**2, axis=1))  # (25, 2): RMS over the segments (of equal length)
+    for k in range(2):
+        one = fixed[int(np.argmin(whole[:, k])), :, k]
+        assert np.all(auto[:, k] <= one + 1e-12), (k, auto[:, k], one)
+    # the position strength follows the motion: long where the camera is still, short in the shake (1 cm against
+    # 2.9 mm of noise per axis); the rotation shake (1.5° against 0.6° per axis) is best partly smoothed away
+    spf = res.strength_per_frame
+    assert np.median(spf[seg == 0, 1]) > 10 * np.median(spf[seg == 2, 1])
+
+
+def test_the_strength_per_frame_is_reported(tmp_path: Path) -> None:
+    truth, noisy, seg = four_segments(seed=1, seconds=10.0)
+    res = smooth(noisy)
+    spf = res.strength_per_frame
+    assert spf.shape == (len(noisy), 2) and np.all(spf > 0)
+    assert res.strength == pytest.approx(float(np.median(spf[:, 0])))
+    assert res.strength_position == pytest.approx(float(np.median(spf[:, 1])))
+    np.testing.assert_array_equal(res.trajectory.extras["strength_rotation_s"], spf[:, 0])
+    np.testing.assert_array_equal(res.trajectory.extras["strength_position_s"], spf[:, 1])
+    d = res.to_dict()
+    assert d["strength_per_frame_s"]["rotation"] == spf[:, 0].tolist()
+    assert d["strength_range_s"]["position"] == [float(spf[:, 1].min()), float(spf[:, 1].max())]
+    # a given strength is one for every frame
+    fixed = smooth(noisy, strength=(0.2, 0.3)).strength_per_frame
+    np.testing.assert_array_equal(fixed, np.broadcast_to([0.2, 0.3], fixed.shape))
+
+
+def test_blocks_join_without_a_seam(monkeypatch) -> None:
+    """A trajectory longer than a block is fitted block by block with context on either side: nearly the path of one
+    fit of the whole, at a given strength and with the strength chosen per frame. Not to the last bit: each block
+    takes its own robust scale (the median residual of its frames), so robust weights differ a little. The
+    differences are below 10 % of the smoothed path's own error (0.13°, 0.8 mm) and 1 % of the strengths."""
+    truth, noisy = make_noisy(5000, seed=4)
+    whole_fixed = smooth(noisy, strength=(0.4, 0.3))
+    whole_auto = smooth(noisy)
+    monkeypatch.setattr(spline, "BLOCK", 1500)
+    monkeypatch.setattr(spline, "MARGIN", 1024)
+    blocked_fixed = smooth(noisy, strength=(0.4, 0.3))
+    blocked_auto = smooth(noisy)
+    assert np.rad2deg(Q.angle_between(blocked_fixed.quats, whole_fixed.quats)).max() < 0.01
+    assert np.abs(blocked_fixed.positions - whole_fixed.positions).max() < 5e-5
+    np.testing.assert_allclose(blocked_auto.strength_per_frame, whole_auto.strength_per_frame, rtol=0.01)
+    assert np.rad2deg(Q.angle_between(blocked_auto.quats, whole_auto.quats)).max() < 0.03
+    assert np.abs(blocked_auto.positions - whole_auto.positions).max() < 5e-5
 
 
 def test_difference_noise_recovers_the_noise_level() -> None:

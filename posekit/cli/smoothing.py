@@ -57,7 +57,8 @@ def _positive(value: float | None, name: str, what: str) -> None:
 @click.option("--loss", type=click.Choice(names(SmoothLoss)), default=None,
               help="Robust loss against outlier frames (l2: none). Default: the method's own ("
               + ", ".join(f"{m.value}: {losses[0].value}" for m, losses in SMOOTH_LOSSES.items()) + ").")
-@click.option("--plot", "plot_path", type=str, default=None, help="Also save a PNG overlaying raw and smoothed.")
+@click.option("--plot", "plot_path", type=str, default=None,
+              help="Also save a PNG overlaying raw and smoothed, with the strength per frame.")
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Input format (default: detect; - is TUM).")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from OUT's extension).")
 @read_options()
@@ -89,7 +90,9 @@ def smooth(
     pose fitted best, i.e. a static camera), "outliers": [frame indices], "roughness_before" /
     "roughness_after": {"rotation_rad_s2", "position_s2"} (RMS accelerations), "noise_rotation_deg",
     "noise_position", "covariance_scale" ({"rotation", "position"}: residuals over the input covariance's
-    standard deviations, or null without one), "iterations", "converged", "input", "output"}.
+    standard deviations, or null without one), "iterations", "converged", "noise_ratio", "warnings",
+    "strength_range_s": {"rotation", "position"}: [min, max], "strength_per_frame_s": {"rotation": [...],
+    "position": [...]} (one per input frame, seconds; null: constant), "input", "output"}.
     """
     from posekit.smooth import smooth as smooth_api
 
@@ -118,7 +121,9 @@ def smooth(
     if plot_path is not None:
         from posekit.plot import plot_trajectories
 
-        plot_trajectories({"raw": traj, "smoothed": result.trajectory}, plot_path, title=f"posekit smooth ({method})")
+        plot_trajectories({"raw": traj, "smoothed": result.trajectory}, plot_path, title=f"posekit smooth ({method})",
+                          strengths=None if result.strength_per_frame is None else
+                          (traj.timestamps, result.strength_per_frame))
     if as_json:
         d = result.to_dict()
         d.update(input=inp, output=out)

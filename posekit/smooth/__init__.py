@@ -34,8 +34,11 @@ timestamps (or resampling at ``fps``). Three methods:
     ``Δt`` the median frame spacing). The small velocity term makes the infinitely stiff limit the weighted mean
     pose instead of a quadratic in time, so a static camera converges to the average of its poses; on moving
     paths it changes the result by ``O((ωτ/10)²)``. Strengths are capped at 50 frame spacings
-    (conditioning); when a constant pose explains the data best (GCV with a BIC-like margin), the strength is
-    ``inf`` and the output is the robust weighted mean (a static camera, or a static position).
+    (conditioning). The strength may vary along the path: a per-frame ``τ_k`` weights each jerk residual by the
+    strengths of the frames it joins, which leaves motion of constant acceleration unbiased whatever the variation;
+    the velocity term takes the smallest ``τ`` (a varying velocity weight would lag a steady pan). When a constant
+    pose explains the whole trajectory best (GCV with a BIC-like margin), the strength is ``inf`` and the output is
+    the robust weighted mean (a static camera, or a static position).
 
 ``"window"``
     A robust, time-windowed average of the neighbouring poses of each frame: Gaussian weights in time of standard
@@ -51,13 +54,25 @@ timestamps (or resampling at ``fps``). Three methods:
     key, at the kernel-weighted mean time of those frames, joined by SQUAD (rotation) and a natural cubic
     spline (position).
 
-``strength=None`` chooses ``τ`` from the data, separately for rotation and position, by generalised cross-validation
-(Craven & Wahba 1979; :mod:`posekit.smooth.strength`): ``GCV(τ) = (RSS/m) / (1 − tr(H)/m)²``, ``m`` the number of
-observations, ``H`` the smoother ("hat") matrix, its trace from the selected inverse of the banded system
-(Takahashi's recurrence), at the robust weights, alternated with IRLS until the choice settles (≤ 4 passes). Long
-trajectories are scored on 4 evenly spaced chunks of 1,500 frames, so the choice has a fixed cost. For ``window`` /
-``squad`` the same criterion uses the kernel's self-weight (window) or three parameters per key (squad) as the
-trace, over a grid of strengths.
+``strength=None`` (spline) chooses ``τ`` for every frame, separately for rotation and position, by local
+generalised cross-validation (Craven & Wahba 1979; :func:`posekit.smooth.spline.local_strength`): a pilot fit (IRLS at
+4 frame spacings) gives the robust weights; one fit at each of 21 strengths (geometric, 0.3 to 50 frame spacings)
+gives every frame's squared residual ``r_i`` and its share ``h_i`` of the smoother matrix's trace (from the selected
+inverse of the banded system, Takahashi's recurrence; rotations scored on the pilot path developed into R³); around
+each frame, over ±100 frames, ``GCV(τ) = (Σr/m) / (1 − Σh/m)²`` (``m`` the observations) is minimised (refined by a
+parabola in ``log τ``), and ``log τ`` is blended over ±100 frames twice (a triangular window). The strength so
+follows the motion: long where the camera is still, short where it shakes. Every decision is applied only where it
+was scored: the constant-pose verdict (``inf``) is judged on all frames, and only for trajectories fitted in one
+block. The strength of every frame is :attr:`SmoothResult.strength_per_frame` (and the trajectory's ``extras``
+``strength_rotation_s`` / ``strength_position_s``, ``"strength_per_frame_s"`` in ``--json``, a panel in ``--plot``);
+``strength`` / ``strength_position`` are their medians. Trajectories longer than 32,768 frames are fitted in blocks
+of that many frames with 1,024 frames of context on either side, so the memory the fit needs is that of one block.
+For ``window`` / ``squad`` a criterion of the same form uses the kernel's self-weight (window) or three parameters
+per key (squad) as the trace, over a grid of strengths, one strength for the whole path.
+
+A result whose noise about the path is more than 4 times the data's own noise level (from frame-to-frame
+differences, :func:`posekit.smooth.robust.difference_noise`) warns (:class:`SmoothWarning`) and says so in
+:attr:`SmoothResult.warnings` and ``noise_ratio`` (also in ``--json``).
 
 Robustness: each frame's joint residual ``z_i = sqrt((s_rot/σ_rot)² + (s_pos/σ_pos)²)`` (``s`` the
 Mahalanobis residual norms, ``σ`` robust scales ``median(s) / 1.538``, the median of a χ with 3 degrees of
@@ -221,8 +236,14 @@ def smooth(
         local = WINDOW if method_c is SmoothMethod.WINDOW else SQUAD
         res = smooth_local(trajectory, local, taus, base_w, loss_c.value, out_times)
     ratio, notes = _noise_check(trajectory, base_w, res)
+    per_frame = res.strengths if res.strengths is not None else np.column_stack(
+        [np.full(n, float(res.strength)), np.full(n, float(res.strength_position))])
+    out = res.trajectory
+    if out_times is None:
+        out = out.replace(extras={**out.extras, "strength_rotation_s": per_frame[:, 0],
+                                  "strength_position_s": per_frame[:, 1]})
     return SmoothResult(
-        trajectory=res.trajectory,
+        trajectory=out,
         strength=float(res.strength),
         strength_position=float(res.strength_position),
         outliers=np.asarray(res.outliers, dtype=np.int64),
@@ -237,6 +258,7 @@ def smooth(
         converged=bool(res.converged),
         noise_ratio=ratio,
         warnings=notes,
+        strength_per_frame=per_frame,
     )
 
 

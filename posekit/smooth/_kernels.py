@@ -201,8 +201,8 @@ def assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
 
     Inputs: ``v`` ``(n-1, 3)`` relative steps ``v_k`` (``log(X_{k+1} ⊗ X_k*)``, or ``x_{k+1} − x_k``), their
     Jacobian blocks ``A``, ``B`` ``(n-1, 3, 3)``, data residuals ``d`` ``(n, 3)``, information ``W`` ``(n, 3, 3)``,
-    times ``t`` ``(n,)`` (seconds), the jerk and velocity weights ``lam_j``, ``lam_v``. ``band`` ``(3n, P+1)`` and
-    ``rhs`` ``(3n,)`` are overwritten.
+    times ``t`` ``(n,)`` (seconds), the jerk and velocity weights ``lam_j`` ``(n,)`` (entry ``k`` weights ``κ_k``) and
+    ``lam_v`` ``(n-1,)`` (entry ``k`` weights ``ν_k``). ``band`` ``(3n, P+1)`` and ``rhs`` ``(3n,)`` are overwritten.
 
     Cost ``Σ dᵢᵀ Wᵢ dᵢ + lam_j Σ_k |κ_k|² + lam_v Σ_k |ν_k|²`` with ``ω_k = v_k / h_k``, the accelerations
     ``α_k = (ω_k − ω_{k−1}) / h̄_k`` at the frames (``h̄_k = (h_{k−1} + h_k) / 2``), the jerk residual
@@ -224,17 +224,18 @@ def assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
             rhs[3 * i + a] += s
             cost += d[i, a] * s
     rho = np.empty(3)
-    if lam_v > 0.0:
-        Gv = np.empty((2, 3, 3))
-        for k in range(n - 1):
-            sh = math.sqrt(t[k + 1] - t[k])
-            for a in range(3):
-                rho[a] = v[k, a] / sh
-                for b in range(3):
-                    Gv[0, a, b] = -B[k, a, b] / sh
-                    Gv[1, a, b] = A[k, a, b] / sh
-                cost += lam_v * rho[a] * rho[a]
-            _add_stencil(band, rhs, k, Gv, 2, rho, lam_v)
+    Gv = np.empty((2, 3, 3))
+    for k in range(n - 1):
+        if not lam_v[k] > 0.0:
+            continue
+        sh = math.sqrt(t[k + 1] - t[k])
+        for a in range(3):
+            rho[a] = v[k, a] / sh
+            for b in range(3):
+                Gv[0, a, b] = -B[k, a, b] / sh
+                Gv[1, a, b] = A[k, a, b] / sh
+            cost += lam_v[k] * rho[a] * rho[a]
+        _add_stencil(band, rhs, k, Gv, 2, rho, lam_v[k])
     Gs = np.empty((4, 3, 3))
     for k in range(1, n - 2):
         hm = t[k] - t[k - 1]
@@ -249,13 +250,13 @@ def assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
         c0 = -(cm + cp)
         for a in range(3):
             rho[a] = cm * v[k - 1, a] / hm + c0 * v[k, a] / h0 + cp * v[k + 1, a] / hp
-            cost += lam_j * rho[a] * rho[a]
+            cost += lam_j[k] * rho[a] * rho[a]
             for b in range(3):
                 Gs[0, a, b] = -cm * B[k - 1, a, b] / hm
                 Gs[1, a, b] = cm * A[k - 1, a, b] / hm - c0 * B[k, a, b] / h0
                 Gs[2, a, b] = c0 * A[k, a, b] / h0 - cp * B[k + 1, a, b] / hp
                 Gs[3, a, b] = cp * A[k + 1, a, b] / hp
-        _add_stencil(band, rhs, k - 1, Gs, 4, rho, lam_j)
+        _add_stencil(band, rhs, k - 1, Gs, 4, rho, lam_j[k])
     return cost
 
 
@@ -317,3 +318,90 @@ def running_median(x, half, stride, out):
             med = 0.5 * (buf[w // 2 - 1] + buf[w // 2])
         for j in range(i0, min(i0 + stride, n)):
             out[j] = med
+
+
+# ------------------------------------------------------------------------------------- scalar (position) system
+@_jit
+def assemble_iso(d, v, w, t, lam_j, lam_v, band, rhs):
+    """Normal equations ``band · ε = rhs`` of the linear (position) problem, and its cost: the energy of
+    :func:`assemble` with identity Jacobian blocks, scalar information ``w`` ``(n,)`` (every frame's information is
+    ``w_i I``) and a strength per residual: ``lam_j`` ``(n,)`` (entry ``k`` weights the jerk residual ``κ_k``,
+    ``1 <= k <= n - 3``) and ``lam_v`` ``(n - 1,)`` (entry ``k`` weights ``ν_k``). ``d`` ``(n, 3)`` are the data
+    residuals and ``v`` ``(n-1, 3)`` the steps of the current estimate. The three axes decouple into one scalar banded
+    system of half-width 3 (``band`` ``(n, 4)``, the same matrix for each axis) with the right-hand sides ``rhs``
+    ``(n, 3)``, so one Cholesky factorisation serves all three. ``band`` and ``rhs`` are overwritten.
+    """
+    n = d.shape[0]
+    cost = 0.0
+    for i in range(n):
+        band[i, 0] = w[i]
+        band[i, 1] = 0.0
+        band[i, 2] = 0.0
+        band[i, 3] = 0.0
+        for a in range(3):
+            rhs[i, a] = w[i] * d[i, a]
+            cost += w[i] * d[i, a] * d[i, a]
+    for k in range(n - 1):
+        lam = lam_v[k]
+        h = t[k + 1] - t[k]
+        c = lam / h
+        band[k, 0] += c
+        band[k + 1, 0] += c
+        band[k + 1, 1] -= c
+        for a in range(3):
+            cost += c * v[k, a] * v[k, a]
+            rhs[k, a] += c * v[k, a]
+            rhs[k + 1, a] -= c * v[k, a]
+    gs = np.empty(4)
+    rho = np.empty(3)
+    for k in range(1, n - 2):
+        lam = lam_j[k]
+        hm = t[k] - t[k - 1]
+        h0 = t[k + 1] - t[k]
+        hp = t[k + 2] - t[k + 1]
+        hb0 = 0.5 * (hm + h0)
+        hb1 = 0.5 * (h0 + hp)
+        hc = 0.5 * (hb0 + hb1)
+        sq = math.sqrt(hc)
+        cm = sq / (hb0 * hc)
+        cp = sq / (hb1 * hc)
+        c0 = -(cm + cp)
+        gs[0] = -cm / hm
+        gs[1] = cm / hm - c0 / h0
+        gs[2] = c0 / h0 - cp / hp
+        gs[3] = cp / hp
+        for a in range(3):
+            rho[a] = cm * v[k - 1, a] / hm + c0 * v[k, a] / h0 + cp * v[k + 1, a] / hp
+            cost += lam * rho[a] * rho[a]
+        for x in range(4):
+            r = k - 1 + x
+            for y in range(x + 1):
+                band[r, x - y] += lam * gs[x] * gs[y]
+            for a in range(3):
+                rhs[r, a] -= lam * gs[x] * rho[a]
+    return cost
+
+
+@_jit
+def solve_band3(L, p, b):
+    """Solve ``L Lᵀ x = b`` in place for the three columns of ``b`` ``(n, 3)`` given the banded factor ``L``."""
+    n = L.shape[0]
+    for i in range(n):
+        for a in range(3):
+            s = b[i, a]
+            for k in range(max(0, i - p), i):
+                s -= L[i, i - k] * b[k, a]
+            b[i, a] = s / L[i, 0]
+    for i in range(n - 1, -1, -1):
+        for a in range(3):
+            s = b[i, a]
+            for k in range(i + 1, min(n, i + p + 1)):
+                s -= L[k, k - i] * b[k, a]
+            b[i, a] = s / L[i, 0]
+
+
+@_jit
+def relative_steps(q, v):
+    """``v[k] = log(q[k+1] ⊗ q[k]*)`` ``(n-1, 3)`` (world-frame rotation vectors between consecutive frames)."""
+    for k in range(q.shape[0] - 1):
+        _log_rel(q, q, k + 1, k, v[k])

@@ -55,6 +55,11 @@ class SmoothResult(TrajectoryView):
             the noise. ``None`` for fewer than 3 frames.
         warnings: messages about the result; a ``noise_ratio`` above 4 (the smoother removed motion as noise)
             is one, also issued as a :class:`SmoothWarning`.
+        strength_per_frame: ``(N_in, 2)`` the strength at every input frame, seconds: column 0 rotation, column 1
+            position (``inf``: a constant fitted best). The automatic spline strength follows the motion, so it
+            varies; ``strength`` / ``strength_position`` are then its medians. Given strengths, and the window and
+            SQUAD methods, give constant columns. (Also in the trajectory's ``extras`` as ``strength_rotation_s``
+            and ``strength_position_s`` when the input timestamps are kept, so a posekit JSON file carries them.)
     """
 
     trajectory: Trajectory
@@ -72,10 +77,23 @@ class SmoothResult(TrajectoryView):
     converged: bool = True
     noise_ratio: tuple[float, float] | None = None
     warnings: tuple[str, ...] = ()
+    strength_per_frame: np.ndarray | None = None
 
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready summary (no per-frame arrays except the outlier indices); an infinite strength (a constant
-        pose fitted best) is ``None``."""
+    def to_dict(self, per_frame: bool = True) -> dict[str, Any]:
+        """A JSON-ready summary; an infinite strength (a constant pose fitted best) is ``None``. Per-frame arrays: the
+        outlier indices, and with ``per_frame`` the strength of every input frame (``"strength_per_frame_s"``:
+        ``{"rotation": [...], "position": [...]}``, seconds, ``None`` for a constant). ``"strength_range_s"``
+        gives each channel's ``[min, max]``."""
+        spf = self.strength_per_frame
+        extra: dict[str, Any] = {}
+        if spf is not None and len(spf):
+            extra["strength_range_s"] = {
+                name: [_finite_or_none(float(spf[:, k].min())), _finite_or_none(float(spf[:, k].max()))]
+                for k, name in enumerate(("rotation", "position"))}
+            if per_frame:
+                extra["strength_per_frame_s"] = {
+                    name: [None if not math.isfinite(v) else v for v in spf[:, k].tolist()]
+                    for k, name in enumerate(("rotation", "position"))}
         return {
             "method": self.method,
             "frames": len(self.trajectory),
@@ -95,7 +113,7 @@ class SmoothResult(TrajectoryView):
             "noise_ratio": None if self.noise_ratio is None else
             {"rotation": _finite_or_none(self.noise_ratio[0]), "position": _finite_or_none(self.noise_ratio[1])},
             "warnings": list(self.warnings),
-        }
+        } | extra
 
 
 class SmoothWarning(UserWarning):
@@ -120,7 +138,9 @@ class MethodOutput:
     """What one smoothing method returns to :func:`~posekit.smooth.smooth`, which adds the roughness.
 
     ``trajectory``: the smoothed trajectory; ``strength`` / ``strength_position``: the time constants used,
-    seconds; ``outliers`` ``(K,)`` input frame indices; ``weights`` ``(N_in,)`` robust weights in [0, 1].
+    seconds (the typical one when they vary along the path); ``outliers`` ``(K,)`` input frame indices; ``weights``
+    ``(N_in,)`` robust weights in [0, 1]; ``strengths``: the strength of every input frame ``(N_in, 2)`` (rotation,
+    position; seconds), or ``None`` where one strength holds for all.
     """
 
     trajectory: Trajectory
@@ -131,6 +151,7 @@ class MethodOutput:
     noise: Noise = Noise()
     iterations: int = 0
     converged: bool = True
+    strengths: np.ndarray | None = None  # (N_in, 2) per input frame (rotation, position), seconds; None: constant
 
 
 def angular_velocity(q: np.ndarray, t: np.ndarray) -> np.ndarray:

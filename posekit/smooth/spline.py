@@ -8,13 +8,12 @@ The unknowns are the smoothed poses ``X_k`` at the frame times ``t_k``. Rotation
 angular velocity ``ω_k = log(X_{k+1} ⊗ X_k*) / h_k`` and acceleration ``α_k = (ω_k − ω_{k−1}) / h̄_k``), by
 Gauss-Newton with exact SO(3) Jacobians inside iteratively reweighted least squares (:func:`irls`), each step a
 banded Cholesky solve in linear time (:mod:`posekit.smooth._kernels`). Position is the same fit in R³. The
-strength is chosen by GCV (:mod:`posekit.smooth.strength`), alternated with IRLS until the choice settles.
+strength may differ from frame to frame; by default it is chosen per frame by local GCV (:func:`local_strength`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -26,10 +25,11 @@ from ..sync import nearest
 from ..trajectory import Trajectory
 from . import _kernels as K
 from .result import MethodOutput
-from .robust import OUTLIER_Z, contrast, information, joint_z, mahalanobis, noise, robust_weights, scale
-from .strength import GCV_FRAMES, chunks, select_tau, static_wins
+from .robust import OUTLIER_Z, contrast, joint_z, noise, robust_weights, scalar_information, scale
+from .strength import gcv
 
-__all__ = ["Channel", "Problem", "State", "terms", "irls", "smooth_spline", "TAU_CAP", "HUBER_ITERS"]
+__all__ = ["Channel", "Problem", "State", "terms", "lams", "irls", "local_strength", "grid", "smooth_spline", "TAU_CAP",
+           "HUBER_ITERS"]
 
 VEL_FACTOR = 10.0  # the velocity term's time constant is strength / VEL_FACTOR
 HUBER_ITERS = 15  # cap on the Huber iterations before the Tukey weights are fixed
@@ -40,21 +40,30 @@ TAU_CAP = 50.0  # strengths are capped at this many frame spacings (conditioning
 EXACT = 1e-3  # data whose GCV noise is below this share of the median frame-to-frame motion are exact
 MIN_SPACING = 0.25  # the penalty treats closer frames as this share of the median spacing apart
 GROSS = 0.5 * math.pi  # a frame further than this from every prediction of its neighbours starts rejected
-GCV_PASSES = 4  # strength choice and IRLS alternate at most this many times
-GCV_MAX_ITER = 12  # IRLS iterations per pass while the strength is being chosen
+GCV_MAX_ITER = 12  # IRLS iterations of the pilot fit the strengths are scored from
+PILOT = 1.5  # the pilot fit's strength, frame spacings
+GRID = 21  # strengths scored, geometric from 0.3 frame spacings to TAU_CAP (or 10 times the duration)
+LOCAL_HALF = 100  # local GCV sums over ±100 frames around each frame (and blends the choice over as many)
+BLOCK = 32768  # longer trajectories are smoothed in blocks of this many frames ...
+MARGIN = 1024  # ... each fitted with this many frames of context on either side (memory stays bounded)
+_NO_BLOCKS = np.zeros((1, 3, 3))  # the Jacobian blocks the isotropic kernel does not read (positions)
 
 
 @dataclass(frozen=True)
 class Channel:
-    """One half of the problem (rotation on SO(3) or position in R³) with its data and information."""
+    """One half of the problem (rotation on SO(3) or position in R³) with its data and information: every frame's
+    information is ``w0[i] · I`` (isotropic; see :func:`posekit.smooth.robust.information`)."""
 
     kind: str  # "rot" or "pos"
     data: np.ndarray  # (n, 4) unit quaternions or (n, 3) positions
-    W0: np.ndarray  # (n, 3, 3) information without robust weights
-    wbar: float  # mean scalar information over valid frames
+    w0: np.ndarray  # (n,) scalar information without robust weights
+    wbar: float  # mean scalar information over valid frames (of the whole trajectory)
 
     def part(self, sl: slice) -> Channel:
-        return replace(self, data=self.data[sl], W0=self.W0[sl])
+        return replace(self, data=self.data[sl], w0=self.w0[sl])
+
+
+Strength = float | np.ndarray  # seconds: one for every frame, or (n,) per frame; inf: one constant pose
 
 
 @dataclass(frozen=True)
@@ -72,11 +81,11 @@ class Problem:
     pos_scale: float
     loss: str
     tol: float
-    unit: tuple[float, float] = (1.0, 1.0)  # the information is W0 times this (robust.information)
+    unit: tuple[float, float] = (1.0, 1.0)  # the information is w0 times this (robust.information)
     start: np.ndarray | None = None  # (n,) weights every IRLS pass starts from (default: valid)
 
     def part(self, sl: slice) -> Problem:
-        """The same problem on the frames ``sl`` (strength selection scores chunks of long trajectories)."""
+        """The same problem on the frames ``sl`` (a block of a long trajectory)."""
         return replace(self, rot=self.rot.part(sl), pos=self.pos.part(sl), t=self.t[sl], valid=self.valid[sl],
                        start=None if self.start is None else self.start[sl])
 
@@ -114,42 +123,94 @@ def terms(ch: Channel, est: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     return v, A, B, d
 
 
-def _lams(tau: float, wbar: float, dtbar: float) -> tuple[float, float]:
-    # λ_j = τ⁶ w̄ / Δt and λ_v = (τ/10)² w̄ / Δt: on evenly weighted data the transfer function is then
-    # H(ω) = 1 / (1 + (ω τ / 10)² + (ω τ)⁶) (the jerk penalty's ω⁶ against the data's weight w̄ / Δt per second)
-    return tau**6 * wbar / dtbar, (tau / VEL_FACTOR) ** 2 * wbar / dtbar
+def lams(tau: Strength, n: int, wbar: float, dtbar: float) -> tuple[np.ndarray, np.ndarray]:
+    """The penalty's weights ``(lam_j (n,), lam_v (n-1,))`` at strength ``tau`` (seconds, one or ``(n,)`` per frame).
+
+    ``λ_j = τ⁶ w̄ / Δt`` and ``λ_v = (τ/10)² w̄ / Δt``: on evenly weighted data the transfer function is then
+    ``H(ω) = 1 / (1 + (ω τ / 10)² + (ω τ)⁶)`` (the jerk penalty's ω⁶ against the data's weight ``w̄ / Δt`` per
+    second). A per-frame strength weights each jerk residual by the geometric mean of the strengths of the frames it
+    joins (entry ``k``: the step from frame ``k`` to ``k + 1``); the velocity term takes the smallest strength for all
+    frames (so that it damps no fast stretch of the path). A jerk weight that varies along the path leaves motion of
+    constant acceleration unbiased (its jerk is zero, whatever the weight), but a varying velocity weight would not:
+    the fit would move velocity from the frames where it is penalised more to those where it is penalised less, and
+    so lag a steady pan.
+    """
+    if np.ndim(tau) == 0:
+        tm = np.full(max(n - 1, 0), float(tau))
+        tv = float(tau)
+    else:
+        tau_a = np.asarray(tau, dtype=np.float64)
+        tm = np.sqrt(tau_a[:-1] * tau_a[1:])
+        tv = float(tau_a.min())
+    lam_v = np.full(max(n - 1, 0), (tv / VEL_FACTOR) ** 2 * (wbar / dtbar))
+    lam_j = np.zeros(n)
+    lam_j[: n - 1] = tm**6 * (wbar / dtbar)
+    return lam_j, lam_v
+
+
+def _singular(bad: int, t: np.ndarray, per: int) -> PosekitError:
+    k = bad // per
+    lo, hi = max(k - 3, 0), min(k + 4, len(t))
+    h = float(np.diff(t[lo:hi]).min()) if hi - lo > 1 else float("nan")
+    return PosekitError(
+        f"smooth: the normal equations are singular near frame {k} (t = {float(t[k]):.9g} s): too little data "
+        f"there, or timestamps too close together for the strength (closest spacing {h:.3g} s)"
+    )
 
 
 def _gn_step(
-    ch: Channel, est: np.ndarray, W: np.ndarray, t: np.ndarray, tau: float, dtbar: float
+    ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, tau: Strength, dtbar: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One Gauss-Newton step: returns ``(eps (3n,), L band, d (n, 3))``.
+    """One exact Gauss-Newton step (the full 3x3 Jacobian blocks) with frame information ``w`` ``(n,)``: returns
+    ``(eps (3n,), L band (3n, P+1), d (n, 3))``.
 
-    ``tau = inf`` fits one constant pose (the weighted mean): ``L`` is then the Cholesky factor of ``Σ Wᵢ``
-    repeated on every frame's diagonal block (so the selected inverse gives ``(Σ Wᵢ)⁻¹`` everywhere).
+    ``tau = inf`` fits one constant pose (the weighted mean): ``L`` is then the Cholesky factor of ``Σ wᵢ I``
+    repeated on every frame's diagonal block (so the selected inverse gives ``(Σ wᵢ)⁻¹ I`` everywhere).
     """
     n = est.shape[0]
-    if math.isinf(tau):
-        return _mean_step(ch, est, W)
+    if np.ndim(tau) == 0 and math.isinf(float(tau)):
+        return _mean_step(ch, est, w)
     v, A, B, d = terms(ch, est)
-    lam_j, lam_v = _lams(tau, ch.wbar, dtbar)
+    lam_j, lam_v = lams(tau, n, ch.wbar, dtbar)
     band = np.zeros((3 * n, K.P + 1))
     rhs = np.zeros(3 * n)
-    K.assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs)
+    K.assemble(v, A, B, d, np.ascontiguousarray(w[:, None, None] * np.eye(3)), t, lam_j, lam_v, band, rhs)
     bad = K.cholesky_band(band, K.P)
     if bad >= 0:
-        k = bad // 3
-        lo, hi = max(k - 3, 0), min(k + 4, n)
-        h = float(np.diff(t[lo:hi]).min()) if hi - lo > 1 else float("nan")
-        raise PosekitError(
-            f"smooth: the normal equations are singular near frame {k} (t = {float(t[k]):.9g} s): too little data "
-            f"there, or timestamps too close together for the strength (closest spacing {h:.3g} s)"
-        )
+        raise _singular(bad, t, 3)
     K.solve_band(band, K.P, rhs)
     return rhs, band, d
 
 
-def _mean_step(ch: Channel, est: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _iso_step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, lam: tuple[np.ndarray, np.ndarray]
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The solution step of the linear problem ``ch`` (positions, or a developed rotation path: identity Jacobians)
+    from ``est`` (:func:`posekit.smooth._kernels.assemble_iso`): ``(eps (n, 3), L band (n, 4), d (n, 3))``."""
+    n = est.shape[0]
+    band = np.empty((n, 4))
+    rhs = np.empty((n, 3))
+    v = np.ascontiguousarray(np.diff(est, axis=0))
+    d = np.ascontiguousarray(ch.data - est)
+    K.assemble_iso(d, v, w, t, lam[0], lam[1], band, rhs)
+    bad = K.cholesky_band(band, 3)
+    if bad >= 0:
+        raise _singular(bad, t, 1)
+    K.solve_band3(band, 3, rhs)
+    return rhs, band, d
+
+
+def _step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, tau: Strength, dtbar: float,
+          lam: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+    """The Gauss-Newton correction ``(n, 3)`` of ``ch`` at ``est``: for positions the scalar system (exact, the three
+    axes decouple), for rotations the exact one with the full Jacobian blocks (the isotropic Hessian misses how the
+    steps between frames turn with the path, a coupling the strong jerk weight makes large: iterated, it diverges),
+    and for a constant pose (``lam`` ``None``) the weighted mean."""
+    if lam is not None and ch.kind == "pos":
+        return _iso_step(ch, est, w, t, lam)[0]
+    return _gn_step(ch, est, w, t, tau, dtbar)[0].reshape(-1, 3)
+
+
+def _mean_step(ch: Channel, est: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     n = est.shape[0]
     ref = np.ascontiguousarray(np.broadcast_to(est[n // 2], est.shape))
     if ch.kind == "rot":
@@ -161,12 +222,10 @@ def _mean_step(ch: Channel, est: np.ndarray, W: np.ndarray) -> tuple[np.ndarray,
     else:
         d = np.ascontiguousarray(ch.data - ref)
         to_ref = ref - est
-    S = W.sum(axis=0)
-    try:
-        Lc = np.linalg.cholesky(S)
-    except np.linalg.LinAlgError:
-        raise PosekitError("smooth: no frame with non-zero weight to average") from None
-    mean = np.linalg.solve(S, np.einsum("nij,nj->i", W, d))
+    total = float(w.sum())
+    if not total > 0:
+        raise PosekitError("smooth: no frame with non-zero weight to average")
+    mean = (w @ d) / total
     if ch.kind == "rot":
         # est -> ref is a left step by to_ref; then apply mean: composing small steps, exact via quaternions
         tgt = np.empty((1, 4))
@@ -176,9 +235,7 @@ def _mean_step(ch: Channel, est: np.ndarray, W: np.ndarray) -> tuple[np.ndarray,
     else:
         eps = to_ref + mean
     band = np.zeros((3 * n, K.P + 1))
-    for a in range(3):
-        for b in range(a + 1):
-            band[a::3, a - b] = Lc[a, b]
+    band[:, 0] = math.sqrt(total)
     return np.ascontiguousarray(eps.reshape(-1)), band, d
 
 
@@ -191,43 +248,39 @@ def _update(ch: Channel, est: np.ndarray, eps: np.ndarray) -> np.ndarray:
     return est + e
 
 
-def _fit_terms(ch: Channel, est: np.ndarray, W: np.ndarray, t: np.ndarray, tau: float,
-               dtbar: float) -> tuple[float, float]:
-    """Weighted residual sum of squares and trace of the smoother matrix of one GN step at strength ``tau``."""
-    eps, L, d = _gn_step(ch, est, W, t, tau, dtbar)
-    if math.isinf(tau):
-        # d is relative to the common reference; the fit is the reference moved by the weighted mean of d
-        mean = np.linalg.solve(W.sum(axis=0), np.einsum("nij,nj->i", W, d))
-        e = d - mean
-        return float(np.einsum("ni,nij,nj->", e, W, e)), 3.0
-    Z = np.zeros_like(L)
-    K.selinv_band(L, K.P, Z)
-    return K.fit_terms(d, eps, W, Z)
+def _static_terms(ch: Channel, est: np.ndarray, w: np.ndarray) -> tuple[float, float]:
+    """Weighted residual sum of squares and smoother trace (3) of one constant pose fitted to ``ch``."""
+    _, _, d = _mean_step(ch, est, w)
+    # d is relative to the common reference; the fit is the reference moved by the weighted mean of d
+    e = d - (w @ d) / float(w.sum())
+    return float(w @ np.einsum("ni,ni->n", e, e)), 3.0
 
 
-def irls(pb: Problem, taus: tuple[float, float], st: State, max_iter: int) -> State:
-    """IRLS at fixed strengths ``taus`` (rotation, position; seconds) from the path of ``st``, at most
-    ``max_iter`` iterations. ``tukey``: Huber IRLS to convergence (a convex problem; at most ``HUBER_ITERS``
-    iterations), then Tukey weights computed once from the Huber residuals and kept while Gauss-Newton finishes
-    (a one-step redescending estimator: a rejected frame cannot keep itself rejected through the gap its
-    rejection opens)."""
+def irls(pb: Problem, taus: tuple[Strength, Strength], st: State, max_iter: int) -> State:
+    """IRLS at fixed strengths ``taus`` (rotation, position; seconds, one each or ``(n,)`` per frame) from the path
+    of ``st``, at most ``max_iter`` iterations. ``tukey``: Huber IRLS to convergence (a convex problem; at most
+    ``HUBER_ITERS`` iterations), then Tukey weights computed once from the Huber residuals and kept while
+    Gauss-Newton finishes (a one-step redescending estimator: a rejected frame cannot keep itself rejected through
+    the gap its rejection opens)."""
     rot, pos, t, valid, loss = pb.rot, pb.pos, pb.t, pb.valid, pb.loss
+    n = len(t)
     X, x = st.X, st.x
+    lam = [None if (np.ndim(tau) == 0 and math.isinf(float(tau))) else lams(tau, n, ch.wbar, pb.dtbar)
+           for tau, ch in zip(taus, (rot, pos), strict=True)]
     # every pass starts unweighted (but for the gross frames, see _gross): no rejection carried over from another
     # strength
     u = valid.astype(np.float64) if pb.start is None else pb.start.copy()
     phase = "huber" if loss in ("tukey", "huber") else loss
     converged = False
-    z_used = np.zeros(len(t))
+    z_used = np.zeros(n)
     sig_r = sig_p = 1.0
     it = 0
     huber_it = 0
+    sq_r, sq_p = np.sqrt(rot.w0), np.sqrt(pos.w0)
     for it in range(max_iter):  # noqa: B007 - `it` counts the iterations reported
-        Wr = np.ascontiguousarray(u[:, None, None] * rot.W0)
-        Wp = np.ascontiguousarray(u[:, None, None] * pos.W0)
-        eps_r, _, _ = _gn_step(rot, X, Wr, t, taus[0], pb.dtbar)
+        eps_r = _step(rot, X, u * rot.w0, t, taus[0], pb.dtbar, lam[0])
         X = _update(rot, X, eps_r)
-        eps_p, _, _ = _gn_step(pos, x, Wp, t, taus[1], pb.dtbar)
+        eps_p = _step(pos, x, u * pos.w0, t, taus[1], pb.dtbar, lam[1])
         x = _update(pos, x, eps_p)
         step = max(float(np.abs(eps_r).max(initial=0.0)), float(np.abs(eps_p).max(initial=0.0)) / pb.pos_scale)
         if phase == "fixed":
@@ -235,10 +288,10 @@ def irls(pb: Problem, taus: tuple[float, float], st: State, max_iter: int) -> St
                 converged = True
                 break
             continue
-        d_r = np.empty((len(t), 3))
+        d_r = np.empty((n, 3))
         K.data_residuals(X, rot.data, d_r)
-        s_r = mahalanobis(d_r, rot.W0)
-        s_p = mahalanobis(pos.data - x, pos.W0)
+        s_r = np.linalg.norm(d_r, axis=1) * sq_r
+        s_p = np.linalg.norm(pos.data - x, axis=1) * sq_p
         sig_r, loc_r = scale(s_r, valid, pb.floors[0])
         sig_p, loc_p = scale(s_p, valid, pb.floors[1])
         z = contrast(np.sqrt((s_r / loc_r) ** 2 + (s_p / loc_p) ** 2), valid)
@@ -261,35 +314,165 @@ def irls(pb: Problem, taus: tuple[float, float], st: State, max_iter: int) -> St
     return State(X, x, u, z_used, sig_r, sig_p, st.iterations + it + 1, converged)
 
 
-def _problem(traj: Trajectory, base_w: np.ndarray, loss: str, tol: float) -> Problem:
-    """The spline problem of ``traj`` (unwrapped float64 quaternions) with frame weights ``base_w``."""
+@dataclass(frozen=True)
+class Globals:
+    """What every block of a trajectory shares: the scalar information ``(n,)`` per channel, the penalty's time axis
+    ``(n,)``, the typical spacing, the floors, the position scale, the information unit (see :class:`Problem`)."""
+
+    wr: np.ndarray
+    wp: np.ndarray
+    wbar: tuple[float, float]
+    t: np.ndarray
+    dtbar: float
+    floors: tuple[float, float]
+    pos_scale: float
+    unit: tuple[float, float]
+
+
+def _globals(traj: Trajectory, q: np.ndarray, base_w: np.ndarray) -> Globals:
+    """The shared quantities of :class:`Globals` for ``traj`` (unwrapped float64 quaternions ``q``) with frame
+    weights ``base_w``."""
     t_in = traj.timestamps
     n = len(t_in)
-    q = np.ascontiguousarray(traj.quats)
-    p = np.ascontiguousarray(traj.positions.astype(np.float64))
-    Wr0, Wp0, unit = information(traj, base_w)
+    wr, wp, unit = scalar_information(traj, base_w)
     valid = base_w > 0
-    wr_bar = float(np.mean(np.trace(Wr0[valid], axis1=1, axis2=2))) / 3
-    wp_bar = float(np.mean(np.trace(Wp0[valid], axis1=1, axis2=2))) / 3
+    wr_bar, wp_bar = float(np.mean(wr[valid])), float(np.mean(wp[valid]))
     tv = t_in[valid]
     # typical spacing of the frames that carry data: the median, so that a gap in the recording does not count
     dtbar = float(np.median(np.diff(tv))) if len(tv) > 1 else float(t_in[-1] - t_in[0]) / (n - 1)
     # the penalty's time axis: spacings below a quarter of the typical one count as that (near-duplicate
     # timestamps would otherwise make the difference quotients, and the normal equations, blow up)
     t = np.concatenate([[0.0], np.cumsum(np.maximum(np.diff(t_in), MIN_SPACING * dtbar))]) + t_in[0]
-    extent = float(np.ptp(p[valid], axis=0).max()) if valid.any() else 0.0
+    p = traj.positions
+    pv = p[valid]
+    extent = float((pv.max(axis=0) - pv.min(axis=0)).max()) if valid.any() else 0.0
     # scale floors: a small share of the typical motion between frames (noise-free data must not make the
     # curve's own small bias look like outliers), and never below a tiny absolute level
-    step_r = np.empty((n, 3))
-    K.data_residuals(np.ascontiguousarray(q[np.r_[0, 0 : n - 1]]), q, step_r)
-    med_r = float(np.median(np.linalg.norm(step_r[1:], axis=1)))
+    step_r = np.empty((n - 1, 3))
+    K.relative_steps(q, step_r)
+    med_r = float(np.median(np.linalg.norm(step_r, axis=1)))
+    del step_r
     med_p = float(np.median(np.linalg.norm(np.diff(p, axis=0), axis=1)))
     floors = (
         max(FLOOR_STEP * med_r, FLOOR_ROT) * math.sqrt(wr_bar),
         max(FLOOR_STEP * med_p, FLOOR_POS * max(extent, 1e-3)) * math.sqrt(wp_bar),
     )
-    return Problem(Channel("rot", q, Wr0, wr_bar), Channel("pos", p, Wp0, wp_bar), t, valid, dtbar, floors,
-                   max(extent, 1e-9), loss, tol, unit)
+    return Globals(np.asarray(wr, np.float64), np.asarray(wp, np.float64), (wr_bar, wp_bar), t, dtbar, floors,
+                   max(extent, 1e-9), unit)
+
+
+def _problem(g: Globals, q: np.ndarray, p: np.ndarray, base_w: np.ndarray, sl: slice, loss: str,
+             tol: float) -> Problem:
+    """The spline problem of the frames ``sl`` (quaternions ``q`` unwrapped float64, positions ``p`` float64, frame
+    weights ``base_w``, all ``(n, ...)`` of the whole trajectory) with the shared quantities ``g``."""
+    return Problem(Channel("rot", np.ascontiguousarray(q[sl]), g.wr[sl], g.wbar[0]),
+                   Channel("pos", np.ascontiguousarray(p[sl]), g.wp[sl], g.wbar[1]), g.t[sl], base_w[sl] > 0,
+                   g.dtbar, g.floors, g.pos_scale, loss, tol, g.unit)
+
+
+def _window_sum(a: np.ndarray, half: int) -> np.ndarray:
+    """Sums of ``a`` ``(..., n)`` over the frames ``i - half .. i + half`` (cut short at the ends)."""
+    n = a.shape[-1]
+    c = np.zeros(a.shape[:-1] + (n + 1,))
+    np.cumsum(a, axis=-1, out=c[..., 1:])
+    idx = np.arange(n)
+    return c[..., np.minimum(idx + half + 1, n)] - c[..., np.maximum(idx - half, 0)]
+
+
+def grid(duration: float, dtbar: float) -> np.ndarray:
+    """The strengths scored (seconds): ``GRID`` of them, geometric from 0.3 frame spacings to the smaller of
+    ``TAU_CAP`` spacings and ten times the ``duration``."""
+    lo, hi = 0.3 * dtbar, min(max(10.0 * duration, 2 * dtbar), TAU_CAP * dtbar)
+    return np.exp(np.linspace(math.log(lo), math.log(hi), GRID))
+
+
+def _developed(ch: Channel, est: np.ndarray) -> tuple[Channel, np.ndarray]:
+    """The rotation channel ``ch`` at the path ``est`` ``(n, 4)`` as a curve in R³ for scoring strengths: the path
+    developed into ``θ_k = Σ_{j<k} log(X_{j+1} ⊗ X_j*)`` (world frame, the steps the penalty sees) and the data as
+    ``θ_i + log(R_i ⊗ X_i*)``. The penalty on the developed curve is the rotation penalty at ``est`` (the same steps
+    between frames); the two differ to first order only by how the Jacobians turn along the path, which moves the
+    residuals and traces that choose the strength, not the choice (the fit itself is then exact)."""
+    n = len(est)
+    steps = np.empty((n - 1, 3))
+    K.relative_steps(est, steps)
+    theta = np.zeros((n, 3))
+    np.cumsum(steps, axis=0, out=theta[1:])
+    d = np.empty((n, 3))
+    K.data_residuals(est, ch.data, d)
+    return replace(ch, kind="pos", data=theta + d), theta
+
+
+def _scores(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float,
+            taus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame weighted squared residuals and smoother-trace contributions ``(len(taus), n)`` of the fit at each
+    strength of ``taus`` (information ``w`` ``(n,)``), from the pilot path ``est``: positions exactly (one step of the
+    linear problem), rotations on the developed path (:func:`_developed`)."""
+    n = len(t)
+    if ch.kind == "rot":
+        ch, est = _developed(ch, est)
+    rss = np.empty((len(taus), n))
+    tr = np.empty((len(taus), n))
+    Z = np.empty((n, 4))
+    for g, tau in enumerate(taus):
+        eps, L, d = _iso_step(ch, est, w, t, lams(float(tau), n, ch.wbar, dtbar))
+        Z[:] = 0.0
+        K.selinv_band(L, 3, Z)
+        tr[g] = 3.0 * w * Z[:, 0]
+        e = d - eps
+        rss[g] = w * np.einsum("ni,ni->n", e, e)
+    return rss, tr
+
+
+def local_strength(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float, taus: np.ndarray,
+                   exact: float, half: int = LOCAL_HALF) -> np.ndarray:
+    """The strength ``(n,)`` (seconds) of every frame of ``ch``, chosen by local GCV around ``est`` (a pilot fit).
+
+    For each strength of ``taus`` (the grid), one Gauss-Newton step from ``est`` at information ``w`` ``(n,)`` (the
+    pilot's robust weights times the frames' information) gives each frame's weighted squared residual ``r_i`` and its
+    share of the smoother's trace ``h_i`` (the diagonal of the hat matrix, from the selected inverse). Around each
+    frame ``i``, over the frames ``j`` within ``±half``: ``GCV_i(τ) = (Σ r_j / m_i) / (1 − Σ h_j / m_i)²`` (``m_i``
+    three observations per frame that counts), minimised over the grid and refined by a parabola in ``log τ``.
+    Where the noise the best fit implies, ``sqrt(Σ r / (m − Σ h))``, is below ``exact`` the data are taken as exact
+    and the weakest strength is used. The choice is then blended: ``log τ`` averaged twice over ``±half`` frames (a
+    triangular window), so the strength follows the motion smoothly.
+    """
+    rss, tr = _scores(ch, est, w, t, dtbar, taus)
+    m = np.maximum(_window_sum(3.0 * (w > 0), half), 1.0)
+    R, T = _window_sum(rss, half), _window_sum(tr, half)
+    score = (R / m) / np.maximum(1.0 - T / m, 1e-9) ** 2
+    j = np.argmin(score, axis=0)
+    cols = np.arange(len(t))
+    lg = np.log(taus)
+    jj = np.clip(j, 1, len(taus) - 2)
+    a, b, c = score[jj - 1, cols], score[jj, cols], score[jj + 1, cols]
+    curv = a - 2.0 * b + c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        off = np.where(curv > 0, 0.5 * (a - c) / curv, 0.0)
+    inner = (j > 0) & (j < len(taus) - 1)
+    log_tau = np.where(inner, lg[jj] + np.clip(off, -1.0, 1.0) * (lg[1] - lg[0]), lg[j])
+    implied = np.sqrt(R[j, cols] / np.maximum(m - T[j, cols], 1.0))
+    log_tau = np.where(implied < exact, lg[0], log_tau)
+    ones = _window_sum(np.ones(len(t)), half)
+    for _ in range(2):
+        log_tau = _window_sum(log_tau, half) / ones
+    return np.exp(log_tau)
+
+
+def _static_wins(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float, tau: np.ndarray) -> bool:
+    """Whether one constant pose explains all the frames of ``ch`` better than the curve at the per-frame strengths
+    ``tau``: GCV of the constant (3 parameters) against GCV of the curve (scored as in :func:`_scores`), the constant
+    winning unless the curve beats it by more than a BIC-like margin ``1 + 3 log(m) / m``. Judged on the whole
+    trajectory, so the decision holds for every frame it is applied to."""
+    m = max(3.0 * float((w > 0).sum()), 4.0)
+    static = _static_terms(ch, est, w)
+    if ch.kind == "rot":
+        ch, est = _developed(ch, est)
+    eps, L, d = _iso_step(ch, est, w, t, lams(tau, len(t), ch.wbar, dtbar))
+    Z = np.zeros_like(L)
+    K.selinv_band(L, 3, Z)
+    e = d - eps
+    curve = (float(w @ np.einsum("ni,ni->n", e, e)), float(3.0 * (w @ Z[:, 0])))
+    return gcv(*static, m) <= gcv(*curve, m) * (1.0 + 3.0 * math.log(m) / m)
 
 
 def _gross(q: np.ndarray, t: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -330,89 +513,126 @@ def _gross(q: np.ndarray, t: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray,
     return mask, start
 
 
-def _choose_taus(pb: Problem, st0: State, max_iter: int) -> tuple[State, tuple[float, float]]:
-    """Strengths by GCV alternated with IRLS (at most ``GCV_PASSES`` passes), then the final IRLS at them."""
-    n, dtbar = len(pb.t), pb.dtbar
-    duration = float(pb.t[-1] - pb.t[0])
-    lo, hi = 0.3 * dtbar, min(max(10.0 * duration, 2 * dtbar), TAU_CAP * dtbar)
-    taus = (1.5 * dtbar, 1.5 * dtbar)
-    whole = n <= GCV_FRAMES
-    subs = [(pb.part(sl), State(st0.X[sl], st0.x[sl], st0.u[sl], st0.z[sl])) for sl in chunks(n)]
-    done = False
-    iters = 0
-    for _outer in range(GCV_PASSES):
-        passes = [irls(sp, taus, ss, min(max_iter, GCV_MAX_ITER)) for sp, ss in subs]
-        iters += sum(ps.iterations - ss.iterations for ps, (_, ss) in zip(passes, subs, strict=True))
-        subs = [(sp, ps) for (sp, _), ps in zip(subs, passes, strict=True)]
-        new = []
-        for k in range(2):
-            fits = []
-            for sp, ss in subs:
-                ch = (sp.rot, sp.pos)[k]
-                fits.append((ch, (ss.X, ss.x)[k], np.ascontiguousarray(ss.u[:, None, None] * ch.W0), sp.t))
-            m = max(3.0 * float(sum(int((W[:, 0, 0] + W[:, 1, 1] + W[:, 2, 2] > 0).sum()) for _, _, W, _ in fits)),
-                    4.0)
-
-            def fit(tau: float, fits: list = fits) -> tuple[float, float]:
-                rss = tr = 0.0
-                for ch, e, W, ts in fits:
-                    a, b = _fit_terms(ch, e, W, ts, tau, dtbar)
-                    rss += a
-                    tr += b
-                return rss, tr
-
-            confirm = None if whole else _whole_check(pb, st0, k)
-            new.append(select_tau(fit, m, lo, hi, EXACT * pb.floors[k] / FLOOR_STEP, confirm))
-        done = all(_same_strength(a, b) for a, b in zip(new, taus, strict=True))
-        taus = (new[0], new[1])
-        if done:
-            break
-    last = subs[0][1]
-    if whole and done and last.converged:
-        return replace(last, iterations=iters, converged=True), taus
-    st = State(last.X, last.x, last.u, last.z, iterations=iters) if whole else replace(st0, iterations=iters)
-    return irls(pb, taus, st, max_iter), taus
-
-
-def _whole_check(pb: Problem, st0: State, k: int) -> Callable[[float], bool]:
-    """For channel ``k`` (0 rotation, 1 position) of a trajectory scored on chunks: whether a constant pose also
-    beats the curve at a strength on *all* frames (one Gauss-Newton step from the start, the start weights, GCV with
-    the same margin). A few slowly moving chunks can each look static while the whole path moves; choosing the
-    constant for it then collapses the result (issue 15: 43° RMSE from 700,000 frames on)."""
-    ch = (pb.rot, pb.pos)[k]
-    est = (st0.X, st0.x)[k]
-    u = pb.valid.astype(np.float64) if pb.start is None else pb.start
-    W = np.ascontiguousarray(u[:, None, None] * ch.W0)
-    m = max(3.0 * float((u > 0).sum()), 4.0)
-
-    def fit(tau: float) -> tuple[float, float]:
-        return _fit_terms(ch, est, W, pb.t, tau, pb.dtbar)
-
-    return lambda tau: static_wins(fit, m, tau)
-
-
-def _same_strength(a: float, b: float) -> bool:
-    """Whether two strengths (seconds, ``inf`` for a constant pose) agree: within 5 % in log space, or both
-    infinite. A finite strength never agrees with ``inf`` (their log-space distance is infinite)."""
-    if math.isinf(a) or math.isinf(b):
-        return a == b
-    return abs(math.log(a) - math.log(b)) < 0.05
-
-
-def _posterior(pb: Problem, st: State, taus: tuple[float, float]) -> np.ndarray:
+def _posterior(pb: Problem, st: State, taus: tuple[Strength, Strength]) -> np.ndarray:
     """Posterior covariance ``(n, 6, 6)`` (rotation block, position block) at the final weights: the diagonal
-    blocks of the inverse normal equations times the squared robust noise scale."""
+    blocks of the inverse normal equations (exact Jacobians) times the squared robust noise scale."""
     n = len(pb.t)
     cov = np.zeros((n, 6, 6))
+    blocks = np.empty((n, 3, 3))
     for k, (ch, est, tau, sig) in enumerate(((pb.rot, st.X, taus[0], st.sig_r), (pb.pos, st.x, taus[1], st.sig_p))):
-        W = np.ascontiguousarray(st.u[:, None, None] * ch.W0)
-        _, L, _ = _gn_step(ch, est, W, pb.t, tau, pb.dtbar)
+        _, L, _ = _gn_step(ch, est, st.u * ch.w0, pb.t, tau, pb.dtbar)
         Z = np.zeros_like(L)
         K.selinv_band(L, K.P, Z)
-        blocks = np.empty((n, 3, 3))
+        del L
         K.diag_blocks(Z, blocks)
         cov[:, 3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = blocks * sig**2
     return cov
+
+
+@dataclass(frozen=True)
+class Fit:
+    """A block's fit: its state, the per-frame strengths ``(n,)`` (rotation, position; seconds, inf: constant) and
+    the posterior covariance ``(n, 6, 6)``."""
+
+    st: State
+    tau_r: np.ndarray
+    tau_p: np.ndarray
+    cov: np.ndarray
+
+
+def _fit_block(pb: Problem, taus: tuple[float, float] | None, taus_grid: np.ndarray, max_iter: int,
+               whole: bool) -> Fit:
+    """The spline fit of one block (or of the whole trajectory, ``whole``): from the data (gross frames from their
+    neighbours' prediction, with weight 0 at first; frames without data from their nearest frame with data), IRLS at
+    the strengths ``taus``, or at per-frame strengths chosen by local GCV around a pilot fit."""
+    valid = pb.valid
+    n = len(pb.t)
+    gross, X0 = _gross(pb.rot.data, pb.t, valid)
+    if gross.any():
+        pb = replace(pb, start=(valid & ~gross).astype(np.float64))
+    near = np.flatnonzero(valid)[nearest(pb.t[valid], pb.t)]
+    st = State(np.ascontiguousarray(X0[near]), np.ascontiguousarray(pb.pos.data[near]), valid.astype(float),
+               np.zeros(n))
+    if taus is not None:
+        st = irls(pb, taus, st, max_iter)
+        chosen: tuple[Strength, Strength] = taus
+    else:
+        pilot = irls(pb, (PILOT * pb.dtbar, PILOT * pb.dtbar), st, min(max_iter, GCV_MAX_ITER))
+        per: list[Strength] = []
+        for k, ch in enumerate((pb.rot, pb.pos)):
+            est = (pilot.X, pilot.x)[k]
+            w = pilot.u * ch.w0
+            tau = local_strength(ch, est, w, pb.t, pb.dtbar, taus_grid, EXACT * pb.floors[k] / FLOOR_STEP)
+            if whole and _static_wins(ch, est, w, pb.t, pb.dtbar, tau):
+                per.append(math.inf)
+            else:
+                per.append(tau)
+        chosen = (per[0], per[1])
+        st = irls(pb, chosen, replace(pilot, iterations=pilot.iterations), max_iter)
+    cov = _posterior(pb, st, chosen)
+    full = [np.full(n, float(c)) if np.ndim(c) == 0 else np.asarray(c, np.float64) for c in chosen]
+    return Fit(st, full[0], full[1], cov)
+
+
+def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np.ndarray, loss: str, tol: float,
+                  max_iter: int, out_times: np.ndarray | None) -> MethodOutput:
+    """The spline method on ``traj`` (frames with ``base_w > 0`` carry data) at strengths ``taus`` (or chosen per
+    frame by local GCV when ``None``), resampled at ``out_times`` when given.
+
+    Up to ``BLOCK`` frames are fitted at once. Longer trajectories are fitted block by block, each block of
+    ``BLOCK`` frames with ``MARGIN`` frames of context on either side (its own data, weights and strengths there),
+    keeping the block's own frames: the fit's influence decays as ``exp(−t / 2τ)`` (the slowest pole of ``H``), at
+    most ``TAU_CAP`` frames, so after a margin of ``MARGIN`` frames it is ``e⁻⁴⁰`` and the blocks join without a
+    seam, and the memory the fit needs stays that of one block."""
+    n = len(traj)
+    if n < 3:
+        return smooth_short(traj, taus, base_w, out_times)
+    q_in = np.ascontiguousarray(Q.unwrap(traj.quats.astype(np.float64)))
+    work = traj.replace(world_from_cam=Pose(q_in, traj.positions))
+    p_in = np.ascontiguousarray(traj.positions, dtype=np.float64)
+    g = _globals(work, q_in, base_w)
+    if taus is not None:
+        cap = TAU_CAP * g.dtbar
+        taus = (min(taus[0], cap), min(taus[1], cap))
+    taus_grid = grid(float(g.t[-1] - g.t[0]), g.dtbar)
+    X = np.empty((n, 4))
+    x = np.empty((n, 3))
+    u = np.empty(n)
+    z = np.empty(n)
+    tau_r = np.empty(n)
+    tau_p = np.empty(n)
+    cov = np.empty((n, 6, 6))
+    iterations = 0
+    converged = True
+    for b0 in range(0, n, BLOCK):
+        b1 = min(b0 + BLOCK, n)
+        lo, hi = max(b0 - MARGIN, 0), min(b1 + MARGIN, n)
+        if hi - lo < 3:
+            lo = max(hi - 3, 0)
+        pb = _problem(g, q_in, p_in, base_w, slice(lo, hi), loss, tol)
+        fit = _fit_block(pb, taus, taus_grid, max_iter, whole=(lo == 0 and hi == n))
+        keep = slice(b0 - lo, b1 - lo)
+        X[b0:b1], x[b0:b1], u[b0:b1], z[b0:b1] = fit.st.X[keep], fit.st.x[keep], fit.st.u[keep], fit.st.z[keep]
+        tau_r[b0:b1], tau_p[b0:b1], cov[b0:b1] = fit.tau_r[keep], fit.tau_p[keep], fit.cov[keep]
+        iterations += fit.st.iterations
+        converged = converged and fit.st.converged
+        del fit, pb
+    valid = base_w > 0
+    out = traj.replace(world_from_cam=Pose(Q.unwrap(X), x), covariance=cov)
+    if out_times is not None:
+        out = resample(out, out_times)
+    # the noise as reported: the robust scale of the final residuals, without the floors the fit works with
+    _, sig_r, sig_p = joint_z(X, x, q_in, p_in, g.wr, g.wp, valid)
+    return MethodOutput(
+        out, _typical(tau_r), _typical(tau_p), np.flatnonzero((z > OUTLIER_Z) & valid), u,
+        noise(sig_r, sig_p, g.wr, g.wp, valid, g.unit if traj.covariance is not None else None), iterations,
+        converged, np.column_stack([tau_r, tau_p]),
+    )
+
+
+def _typical(tau: np.ndarray) -> float:
+    """The strength reported as one number: the median of the per-frame strengths (inf when all are)."""
+    return float(np.median(tau))
 
 
 def smooth_short(traj: Trajectory, taus: tuple[float, float] | None, base_w: np.ndarray,
@@ -422,44 +642,6 @@ def smooth_short(traj: Trajectory, taus: tuple[float, float] | None, base_w: np.
     if out_times is not None:
         out = _resample_short(out, out_times)
     return MethodOutput(out, taus[0] if taus else 0.0, taus[1] if taus else 0.0, np.zeros(0, np.int64), base_w > 0)
-
-
-def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np.ndarray, loss: str, tol: float,
-                  max_iter: int, out_times: np.ndarray | None) -> MethodOutput:
-    """The spline method on ``traj`` (frames with ``base_w > 0`` carry data) at strengths ``taus`` (or chosen by
-    GCV when ``None``), resampled at ``out_times`` when given."""
-    n = len(traj)
-    if n < 3:
-        return smooth_short(traj, taus, base_w, out_times)
-    q_in = Q.unwrap(traj.quats.astype(np.float64))
-    work = traj.replace(world_from_cam=Pose(q_in, traj.positions))
-    pb = _problem(work, base_w, loss, tol)
-    valid = pb.valid
-    # start from the data (gross frames from their neighbours' prediction, with weight 0 at first); frames without
-    # data start from their nearest frame with data
-    gross, X0 = _gross(pb.rot.data, traj.timestamps, valid)
-    if gross.any():
-        pb = replace(pb, start=(valid & ~gross).astype(np.float64))
-    near = np.flatnonzero(valid)[nearest(traj.timestamps[valid], pb.t)]
-    st = State(np.ascontiguousarray(X0[near]), np.ascontiguousarray(pb.pos.data[near]), valid.astype(float),
-               np.zeros(n))
-    if taus is not None:
-        cap = TAU_CAP * pb.dtbar
-        taus = (min(taus[0], cap), min(taus[1], cap))
-        st = irls(pb, taus, st, max_iter)
-    else:
-        st, taus = _choose_taus(pb, st, max_iter)
-    out = traj.replace(world_from_cam=Pose(Q.unwrap(st.X), st.x), covariance=_posterior(pb, st, taus))
-    if out_times is not None:
-        out = resample(out, out_times)
-    # the noise as reported: the robust scale of the final residuals, without the floors the fit works with
-    wr, wp = pb.rot.W0[:, 0, 0], pb.pos.W0[:, 0, 0]
-    _, sig_r, sig_p = joint_z(st.X, st.x, q_in, work.positions.astype(np.float64), wr, wp, valid)
-    return MethodOutput(
-        out, taus[0], taus[1], np.flatnonzero((st.z > OUTLIER_Z) & valid), st.u,
-        noise(sig_r, sig_p, wr, wp, valid, pb.unit if traj.covariance is not None else None), st.iterations,
-        st.converged,
-    )
 
 
 def resample(smoothed: Trajectory, t_out: np.ndarray) -> Trajectory:
