@@ -9,7 +9,6 @@ scores the window and SQUAD fits, whose trace is the kernel's self-weight (windo
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
