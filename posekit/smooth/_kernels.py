@@ -24,21 +24,28 @@ P = 11  # half-bandwidth: a jerk residual couples four consecutive frames (3 unk
 # ---------------------------------------------------------------------------------------------- banded algebra
 @_jit
 def cholesky_band(band, p):
-    """In-place Cholesky ``M = L Lᵀ`` of a lower band; returns -1 or the first row whose pivot is not > 0."""
+    """In-place Cholesky ``M = L Lᵀ`` of a lower band; returns -1 or the first row whose pivot is not > 0.
+
+    Row by row; each pivot's reciprocal is kept, so a row's entries are multiplied by it rather than divided (one
+    division per row instead of one per entry, off the chain of dependent operations)."""
     n = band.shape[0]
+    inv = np.empty(n)
     for i in range(n):
         j0 = max(0, i - p)
-        for j in range(j0, i + 1):
+        for j in range(j0, i):
             s = band[i, i - j]
-            k0 = max(j0, j - p)
-            for k in range(k0, j):
+            for k in range(max(j0, j - p), j):
                 s -= band[i, i - k] * band[j, j - k]
-            if j == i:
-                if not (s > 0.0):
-                    return i
-                band[i, 0] = math.sqrt(s)
-            else:
-                band[i, i - j] = s / band[j, 0]
+            band[i, i - j] = s * inv[j]
+        s = band[i, 0]
+        for k in range(j0, i):
+            x = band[i, i - k]
+            s -= x * x
+        if not (s > 0.0):
+            return i
+        d = math.sqrt(s)
+        band[i, 0] = d
+        inv[i] = 1.0 / d
     return -1
 
 
@@ -228,12 +235,12 @@ def assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
     for k in range(n - 1):
         if not lam_v[k] > 0.0:
             continue
-        sh = math.sqrt(t[k + 1] - t[k])
+        ish = 1.0 / math.sqrt(t[k + 1] - t[k])
         for a in range(3):
-            rho[a] = v[k, a] / sh
+            rho[a] = v[k, a] * ish
             for b in range(3):
-                Gv[0, a, b] = -B[k, a, b] / sh
-                Gv[1, a, b] = A[k, a, b] / sh
+                Gv[0, a, b] = -B[k, a, b] * ish
+                Gv[1, a, b] = A[k, a, b] * ish
             cost += lam_v[k] * rho[a] * rho[a]
         _add_stencil(band, rhs, k, Gv, 2, rho, lam_v[k])
     Gs = np.empty((4, 3, 3))
@@ -248,14 +255,15 @@ def assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
         cm = sq / (hb0 * hc)
         cp = sq / (hb1 * hc)
         c0 = -(cm + cp)
+        em, e0, ep = cm / hm, c0 / h0, cp / hp
         for a in range(3):
-            rho[a] = cm * v[k - 1, a] / hm + c0 * v[k, a] / h0 + cp * v[k + 1, a] / hp
+            rho[a] = em * v[k - 1, a] + e0 * v[k, a] + ep * v[k + 1, a]
             cost += lam_j[k] * rho[a] * rho[a]
             for b in range(3):
-                Gs[0, a, b] = -cm * B[k - 1, a, b] / hm
-                Gs[1, a, b] = cm * A[k - 1, a, b] / hm - c0 * B[k, a, b] / h0
-                Gs[2, a, b] = c0 * A[k, a, b] / h0 - cp * B[k + 1, a, b] / hp
-                Gs[3, a, b] = cp * A[k + 1, a, b] / hp
+                Gs[0, a, b] = -em * B[k - 1, a, b]
+                Gs[1, a, b] = em * A[k - 1, a, b] - e0 * B[k, a, b]
+                Gs[2, a, b] = e0 * A[k, a, b] - ep * B[k + 1, a, b]
+                Gs[3, a, b] = ep * A[k + 1, a, b]
         _add_stencil(band, rhs, k - 1, Gs, 4, rho, lam_j[k])
     return cost
 
@@ -329,16 +337,19 @@ def assemble_iso(d, v, w, t, lam_j, lam_v, band, rhs):
     ``1 <= k <= n - 3``) and ``lam_v`` ``(n - 1,)`` (entry ``k`` weights ``ν_k``). ``d`` ``(n, 3)`` are the data
     residuals and ``v`` ``(n-1, 3)`` the steps of the current estimate. The three axes decouple into one scalar banded
     system of half-width 3 (``band`` ``(n, 4)``, the same matrix for each axis) with the right-hand sides ``rhs``
-    ``(n, 3)``, so one Cholesky factorisation serves all three. ``band`` and ``rhs`` are overwritten.
+    ``(n, 3)``, so one Cholesky factorisation serves all three. ``d``, ``v`` and ``rhs`` may have any number of
+    columns (problems sharing the information and the strengths: ``(n, 6)`` for two channels at once). ``band`` and
+    ``rhs`` are overwritten.
     """
     n = d.shape[0]
+    m = d.shape[1]
     cost = 0.0
     for i in range(n):
         band[i, 0] = w[i]
         band[i, 1] = 0.0
         band[i, 2] = 0.0
         band[i, 3] = 0.0
-        for a in range(3):
+        for a in range(m):
             rhs[i, a] = w[i] * d[i, a]
             cost += w[i] * d[i, a] * d[i, a]
     for k in range(n - 1):
@@ -348,12 +359,12 @@ def assemble_iso(d, v, w, t, lam_j, lam_v, band, rhs):
         band[k, 0] += c
         band[k + 1, 0] += c
         band[k + 1, 1] -= c
-        for a in range(3):
+        for a in range(m):
             cost += c * v[k, a] * v[k, a]
             rhs[k, a] += c * v[k, a]
             rhs[k + 1, a] -= c * v[k, a]
     gs = np.empty(4)
-    rho = np.empty(3)
+    rho = np.empty(m)
     for k in range(1, n - 2):
         lam = lam_j[k]
         hm = t[k] - t[k - 1]
@@ -370,30 +381,31 @@ def assemble_iso(d, v, w, t, lam_j, lam_v, band, rhs):
         gs[1] = cm / hm - c0 / h0
         gs[2] = c0 / h0 - cp / hp
         gs[3] = cp / hp
-        for a in range(3):
+        for a in range(m):
             rho[a] = cm * v[k - 1, a] / hm + c0 * v[k, a] / h0 + cp * v[k + 1, a] / hp
             cost += lam * rho[a] * rho[a]
         for x in range(4):
             r = k - 1 + x
             for y in range(x + 1):
                 band[r, x - y] += lam * gs[x] * gs[y]
-            for a in range(3):
+            for a in range(m):
                 rhs[r, a] -= lam * gs[x] * rho[a]
     return cost
 
 
 @_jit
 def solve_band3(L, p, b):
-    """Solve ``L Lᵀ x = b`` in place for the three columns of ``b`` ``(n, 3)`` given the banded factor ``L``."""
+    """Solve ``L Lᵀ x = b`` in place for each column of ``b`` ``(n, c)`` given the banded factor ``L``."""
     n = L.shape[0]
+    m = b.shape[1]
     for i in range(n):
-        for a in range(3):
+        for a in range(m):
             s = b[i, a]
             for k in range(max(0, i - p), i):
                 s -= L[i, i - k] * b[k, a]
             b[i, a] = s / L[i, 0]
     for i in range(n - 1, -1, -1):
-        for a in range(3):
+        for a in range(m):
             s = b[i, a]
             for k in range(i + 1, min(n, i + p + 1)):
                 s -= L[k, k - i] * b[k, a]
@@ -405,3 +417,31 @@ def relative_steps(q, v):
     """``v[k] = log(q[k+1] ⊗ q[k]*)`` ``(n-1, 3)`` (world-frame rotation vectors between consecutive frames)."""
     for k in range(q.shape[0] - 1):
         _log_rel(q, q, k + 1, k, v[k])
+
+
+@_jit
+def score_fits(d, v, w, t, lam_j, lam_v, band, rhs, Z, rss, tr):
+    """One fit of the linear (position) problem at one strength, for scoring it: assembles and factors
+    (:func:`assemble_iso`, :func:`cholesky_band`), solves for the step, and writes each frame's weighted squared
+    residual after the step ``rss`` ``(n, c)`` for each of ``c`` problems sharing one matrix (``d`` ``(n, 3 c)``, ``v``
+    ``(n-1, 3 c)``: three columns each) and its share of the smoother's trace ``tr`` ``(n,)`` (``3 w_i (M⁻¹)_ii``, the
+    same for each problem, from the selected inverse ``Z``). ``band``, ``rhs`` ``(n, 3 c)`` and ``Z`` ``(n, 4)`` are work arrays.
+    Returns the first bad pivot row, or -1."""
+    n = d.shape[0]
+    m = d.shape[1]
+    assemble_iso(d, v, w, t, lam_j, lam_v, band, rhs)
+    bad = cholesky_band(band, 3)
+    if bad >= 0:
+        return bad
+    solve_band3(band, 3, rhs)
+    Z[:, :] = 0.0
+    selinv_band(band, 3, Z)
+    for i in range(n):
+        for g in range(m // 3):
+            s = 0.0
+            for c in range(3 * g, 3 * g + 3):
+                e = d[i, c] - rhs[i, c]
+                s += e * e
+            rss[i, g] = w[i] * s
+        tr[i] = 3.0 * w[i] * Z[i, 0]
+    return -1

@@ -40,7 +40,7 @@ TAU_CAP = 50.0  # strengths are capped at this many frame spacings (conditioning
 EXACT = 1e-3  # data whose GCV noise is below this share of the median frame-to-frame motion are exact
 MIN_SPACING = 0.25  # the penalty treats closer frames as this share of the median spacing apart
 GROSS = 0.5 * math.pi  # a frame further than this from every prediction of its neighbours starts rejected
-GCV_MAX_ITER = 12  # IRLS iterations of the pilot fit the strengths are scored from
+PILOT_ITERS = 4  # Huber iterations of the pilot fit the strengths are scored from (then its Tukey weights, one step)
 PILOT = 1.5  # the pilot fit's strength, frame spacings
 GRID = 21  # strengths scored, geometric from 0.3 frame spacings to TAU_CAP (or 10 times the duration)
 LOCAL_HALF = 100  # local GCV sums over ±100 frames around each frame (and blends the choice over as many)
@@ -256,12 +256,16 @@ def _static_terms(ch: Channel, est: np.ndarray, w: np.ndarray) -> tuple[float, f
     return float(w @ np.einsum("ni,ni->n", e, e)), 3.0
 
 
-def irls(pb: Problem, taus: tuple[Strength, Strength], st: State, max_iter: int) -> State:
+def irls(pb: Problem, taus: tuple[Strength, Strength], st: State, max_iter: int,
+         huber_iters: int = HUBER_ITERS, until_weights: bool = False, weights: tuple[np.ndarray, np.ndarray] | None = None
+         ) -> State:
     """IRLS at fixed strengths ``taus`` (rotation, position; seconds, one each or ``(n,)`` per frame) from the path
     of ``st``, at most ``max_iter`` iterations. ``tukey``: Huber IRLS to convergence (a convex problem; at most
     ``HUBER_ITERS`` iterations), then Tukey weights computed once from the Huber residuals and kept while
     Gauss-Newton finishes (a one-step redescending estimator: a rejected frame cannot keep itself rejected through
-    the gap its rejection opens)."""
+    the gap its rejection opens). ``huber_iters`` caps the Huber iterations (the pilot fit takes few).
+    ``until_weights``: stop as soon as the robust weights are final (the Tukey weights fixed, or IRLS converged);
+    ``weights`` ``(u, z)``: start with these robust weights and joint residuals, fixed, and only finish the fit."""
     rot, pos, t, valid, loss = pb.rot, pb.pos, pb.t, pb.valid, pb.loss
     n = len(t)
     X, x = st.X, st.x
@@ -273,7 +277,10 @@ def irls(pb: Problem, taus: tuple[Strength, Strength], st: State, max_iter: int)
     phase = "huber" if loss in ("tukey", "huber") else loss
     converged = False
     z_used = np.zeros(n)
-    sig_r = sig_p = 1.0
+    if weights is not None:
+        u, z_used = weights[0].copy(), weights[1]
+        phase = "fixed"
+    sig_r, sig_p = (st.sig_r, st.sig_p) if weights is not None else (1.0, 1.0)
     it = 0
     huber_it = 0
     sq_r, sq_p = np.sqrt(rot.w0), np.sqrt(pos.w0)
@@ -288,8 +295,11 @@ def irls(pb: Problem, taus: tuple[Strength, Strength], st: State, max_iter: int)
                 converged = True
                 break
             continue
-        d_r = np.empty((n, 3))
-        K.data_residuals(X, rot.data, d_r)
+        if rot.kind == "rot":
+            d_r = np.empty((n, 3))
+            K.data_residuals(X, rot.data, d_r)
+        else:  # a developed rotation path (the pilot fit)
+            d_r = rot.data - X
         s_r = np.linalg.norm(d_r, axis=1) * sq_r
         s_p = np.linalg.norm(pos.data - x, axis=1) * sq_p
         sig_r, loc_r = scale(s_r, valid, pb.floors[0])
@@ -303,15 +313,25 @@ def irls(pb: Problem, taus: tuple[Strength, Strength], st: State, max_iter: int)
         if phase == "huber":
             huber_it += 1
         settled = step < pb.tol * 1e3 and du < 1e-3
-        if loss == "tukey" and phase == "huber" and (settled or huber_it >= HUBER_ITERS):
+        if loss == "tukey" and phase == "huber" and (settled or huber_it >= huber_iters):
             u = robust_weights(z, "tukey")
             u[~valid] = 0.0
             phase = "fixed"
+            if until_weights:
+                break
             continue
         if step < pb.tol and du < 1e-3:
             converged = True
             break
     return State(X, x, u, z_used, sig_r, sig_p, st.iterations + it + 1, converged)
+
+
+def _undevelop(lin: Problem, X0: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """A developed rotation path ``Y`` ``(n, 3)`` of :func:`_pilot`'s problem ``lin`` back on the group: each start
+    frame ``X0`` ``(n, 4)`` moved by its residual, ``exp(Y_k − θ_k) ⊗ X0_k``."""
+    X = np.empty_like(X0)
+    K.apply_step(X0, np.ascontiguousarray(Y - lin.rot.data), 1.0, X)
+    return X
 
 
 @dataclass(frozen=True)
@@ -402,46 +422,47 @@ def _developed(ch: Channel, est: np.ndarray) -> tuple[Channel, np.ndarray]:
     return replace(ch, kind="pos", data=theta + d), theta
 
 
-def _scores(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float,
+def _scores(chs: list[Channel], ests: list[np.ndarray], w: np.ndarray, t: np.ndarray, dtbar: float,
             taus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-frame weighted squared residuals and smoother-trace contributions ``(len(taus), n)`` of the fit at each
-    strength of ``taus`` (information ``w`` ``(n,)``), from the pilot path ``est``: positions exactly (one step of the
-    linear problem), rotations on the developed path (:func:`_developed`)."""
+    """Per-frame weighted squared residuals ``(len(chs), len(taus), n)`` and smoother-trace contributions
+    ``(len(taus), n)`` of the fits at each strength of ``taus``, for channels that share their information ``w``
+    ``(n,)`` and mean information (one factorisation serves them all), from the pilot paths ``ests``: positions
+    exactly (one step of the linear problem), rotations on the developed path (:func:`_developed`)."""
     n = len(t)
-    if ch.kind == "rot":
-        ch, est = _developed(ch, est)
-    rss = np.empty((len(taus), n))
+    ds, vs = [], []
+    for ch, est in zip(chs, ests, strict=True):
+        if ch.kind == "rot":
+            ch, est = _developed(ch, est)
+        ds.append(ch.data - est)
+        vs.append(np.diff(est, axis=0))
+    d = np.ascontiguousarray(np.concatenate(ds, axis=1))
+    v = np.ascontiguousarray(np.concatenate(vs, axis=1))
+    del ds, vs
+    rss = np.empty((len(chs), len(taus), n))
     tr = np.empty((len(taus), n))
+    band = np.empty((n, 4))
+    rhs = np.empty_like(d)
     Z = np.empty((n, 4))
+    r = np.empty((n, len(chs)))
     for g, tau in enumerate(taus):
-        eps, L, d = _iso_step(ch, est, w, t, lams(float(tau), n, ch.wbar, dtbar))
-        Z[:] = 0.0
-        K.selinv_band(L, 3, Z)
-        tr[g] = 3.0 * w * Z[:, 0]
-        e = d - eps
-        rss[g] = w * np.einsum("ni,ni->n", e, e)
+        lam_j, lam_v = lams(float(tau), n, chs[0].wbar, dtbar)
+        bad = K.score_fits(d, v, w, t, lam_j, lam_v, band, rhs, Z, r, tr[g])
+        if bad >= 0:
+            raise _singular(bad, t, 1)
+        rss[:, g] = r.T
     return rss, tr
 
 
-def local_strength(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float, taus: np.ndarray,
-                   exact: float, half: int = LOCAL_HALF) -> np.ndarray:
-    """The strength ``(n,)`` (seconds) of every frame of ``ch``, chosen by local GCV around ``est`` (a pilot fit).
-
-    For each strength of ``taus`` (the grid), one Gauss-Newton step from ``est`` at information ``w`` ``(n,)`` (the
-    pilot's robust weights times the frames' information) gives each frame's weighted squared residual ``r_i`` and its
-    share of the smoother's trace ``h_i`` (the diagonal of the hat matrix, from the selected inverse). Around each
-    frame ``i``, over the frames ``j`` within ``±half``: ``GCV_i(τ) = (Σ r_j / m_i) / (1 − Σ h_j / m_i)²`` (``m_i``
-    three observations per frame that counts), minimised over the grid and refined by a parabola in ``log τ``.
-    Where the noise the best fit implies, ``sqrt(Σ r / (m − Σ h))``, is below ``exact`` the data are taken as exact
-    and the weakest strength is used. The choice is then blended: ``log τ`` averaged twice over ``±half`` frames (a
-    triangular window), so the strength follows the motion smoothly.
-    """
-    rss, tr = _scores(ch, est, w, t, dtbar, taus)
+def _choose(rss: np.ndarray, tr: np.ndarray, w: np.ndarray, taus: np.ndarray, exact: float,
+            half: int = LOCAL_HALF) -> np.ndarray:
+    """The per-frame strength ``(n,)`` from the scores of :func:`_scores` of one channel (see
+    :func:`local_strength`)."""
+    n = rss.shape[1]
     m = np.maximum(_window_sum(3.0 * (w > 0), half), 1.0)
     R, T = _window_sum(rss, half), _window_sum(tr, half)
     score = (R / m) / np.maximum(1.0 - T / m, 1e-9) ** 2
     j = np.argmin(score, axis=0)
-    cols = np.arange(len(t))
+    cols = np.arange(n)
     lg = np.log(taus)
     jj = np.clip(j, 1, len(taus) - 2)
     a, b, c = score[jj - 1, cols], score[jj, cols], score[jj + 1, cols]
@@ -452,10 +473,27 @@ def local_strength(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, d
     log_tau = np.where(inner, lg[jj] + np.clip(off, -1.0, 1.0) * (lg[1] - lg[0]), lg[j])
     implied = np.sqrt(R[j, cols] / np.maximum(m - T[j, cols], 1.0))
     log_tau = np.where(implied < exact, lg[0], log_tau)
-    ones = _window_sum(np.ones(len(t)), half)
+    ones = _window_sum(np.ones(n), half)
     for _ in range(2):
         log_tau = _window_sum(log_tau, half) / ones
     return np.exp(log_tau)
+
+
+def local_strength(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float, taus: np.ndarray,
+                   exact: float, half: int = LOCAL_HALF) -> np.ndarray:
+    """The strength ``(n,)`` (seconds) of every frame of ``ch``, chosen by local GCV around ``est`` (a pilot fit).
+
+    For each strength of ``taus`` (the grid), one fit from ``est`` at information ``w`` ``(n,)`` (the pilot's robust
+    weights times the frames' information; rotations on the developed path) gives each frame's weighted squared
+    residual ``r_i`` and its share of the smoother's trace ``h_i`` (the diagonal of the hat matrix, from the selected
+    inverse). Around each frame ``i``, over the frames ``j`` within ``±half``: ``GCV_i(τ) = (Σ r_j / m_i) /
+    (1 − Σ h_j / m_i)²`` (``m_i`` three observations per frame that counts), minimised over the grid and refined by a
+    parabola in ``log τ``. Where the noise the best fit implies, ``sqrt(Σ r / (m − Σ h))``, is below ``exact`` the
+    data are taken as exact and the weakest strength is used. The choice is then blended: ``log τ`` averaged twice
+    over ``±half`` frames (a triangular window), so the strength follows the motion smoothly.
+    """
+    rss, tr = _scores([ch], [est], w, t, dtbar, taus)
+    return _choose(rss[0], tr, w, taus, exact, half)
 
 
 def _static_wins(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float, tau: np.ndarray) -> bool:
@@ -515,17 +553,30 @@ def _gross(q: np.ndarray, t: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray,
 
 def _posterior(pb: Problem, st: State, taus: tuple[Strength, Strength]) -> np.ndarray:
     """Posterior covariance ``(n, 6, 6)`` (rotation block, position block) at the final weights: the diagonal
-    blocks of the inverse normal equations (exact Jacobians) times the squared robust noise scale."""
+    blocks of the inverse normal equations (exact Jacobians; for positions the scalar system, whose inverse is the
+    same on each axis) times the squared robust noise scale."""
     n = len(pb.t)
     cov = np.zeros((n, 6, 6))
+    w = st.u * pb.rot.w0
+    _, L, _ = _gn_step(pb.rot, st.X, w, pb.t, taus[0], pb.dtbar)
+    Z = np.zeros_like(L)
+    K.selinv_band(L, K.P, Z)
+    del L
     blocks = np.empty((n, 3, 3))
-    for k, (ch, est, tau, sig) in enumerate(((pb.rot, st.X, taus[0], st.sig_r), (pb.pos, st.x, taus[1], st.sig_p))):
-        _, L, _ = _gn_step(ch, est, st.u * ch.w0, pb.t, tau, pb.dtbar)
-        Z = np.zeros_like(L)
-        K.selinv_band(L, K.P, Z)
-        del L
-        K.diag_blocks(Z, blocks)
-        cov[:, 3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = blocks * sig**2
+    K.diag_blocks(Z, blocks)
+    del Z
+    cov[:, :3, :3] = blocks * st.sig_r**2
+    del blocks
+    w = st.u * pb.pos.w0
+    if np.ndim(taus[1]) == 0 and math.isinf(float(taus[1])):
+        zp = np.full(n, 1.0 / float(w.sum()))
+    else:
+        _, Lp, _ = _iso_step(pb.pos, st.x, w, pb.t, lams(taus[1], n, pb.pos.wbar, pb.dtbar))
+        Zp = np.zeros_like(Lp)
+        K.selinv_band(Lp, 3, Zp)
+        zp = Zp[:, 0]
+    for a in range(3):
+        cov[:, 3 + a, 3 + a] = zp * st.sig_p**2
     return cov
 
 
@@ -538,6 +589,28 @@ class Fit:
     tau_r: np.ndarray
     tau_p: np.ndarray
     cov: np.ndarray
+
+
+def _pilot(pb: Problem, X0: np.ndarray, max_iter: int) -> tuple[Problem, State, np.ndarray]:
+    """The pilot fit the strengths are scored from: robust IRLS at ``PILOT`` frame spacings (``PILOT_ITERS`` Huber
+    iterations, then one step at their Tukey weights), with the rotations developed into R³ (:func:`_developed`:
+    ``θ_k = Σ_{j<k} log(X0_{j+1} ⊗ X0_j*)`` of the start path ``X0`` ``(n, 4)``), so the pilot is a linear problem
+    like the positions', solved by the scalar system. To first order the developed data are the path plus each frame's
+    own residual (the sum of steps telescopes), so the residuals, robust weights and strengths come out as on the
+    group; the frames that start rejected (``_gross``) stay rejected. Returns the developed problem, the pilot's state
+    in it and the pilot path back on the group ``(n, 4)``: each start frame moved by its residual,
+    ``exp(θ̂_k − θ_k) ⊗ X0_k``."""
+    n = len(pb.t)
+    steps = np.empty((n - 1, 3))
+    K.relative_steps(X0, steps)
+    y = np.zeros((n, 3))
+    np.cumsum(steps, axis=0, out=y[1:])
+    del steps
+    keep = pb.valid if pb.start is None else pb.start > 0
+    lin = replace(pb, rot=replace(pb.rot, kind="pos", data=y), valid=keep, start=None)
+    st = State(y.copy(), np.ascontiguousarray(pb.pos.data).copy(), keep.astype(np.float64), np.zeros(n))
+    pilot = irls(lin, (PILOT * pb.dtbar, PILOT * pb.dtbar), st, min(max_iter, PILOT_ITERS + 1), PILOT_ITERS)
+    return lin, pilot, _undevelop(lin, X0, pilot.X)
 
 
 def _fit_block(pb: Problem, taus: tuple[float, float] | None, taus_grid: np.ndarray, max_iter: int,
@@ -557,18 +630,35 @@ def _fit_block(pb: Problem, taus: tuple[float, float] | None, taus_grid: np.ndar
         st = irls(pb, taus, st, max_iter)
         chosen: tuple[Strength, Strength] = taus
     else:
-        pilot = irls(pb, (PILOT * pb.dtbar, PILOT * pb.dtbar), st, min(max_iter, GCV_MAX_ITER))
+        lin, pilot, X_pilot = _pilot(pb, st.X, max_iter)
+        chs, ests = [lin.rot, pb.pos], [pilot.X, pilot.x]
+        ws = [pilot.u * ch.w0 for ch in chs]
+        exacts = [EXACT * f / FLOOR_STEP for f in pb.floors]
+        if np.array_equal(ws[0], ws[1]) and chs[0].wbar == chs[1].wbar:  # no covariance: one factorisation
+            rss, tr = _scores(chs, ests, ws[0], pb.t, pb.dtbar, taus_grid)
+            scored = [(rss[0], tr), (rss[1], tr)]
+        else:
+            scored = []
+            for k in range(2):
+                rss, tr = _scores([chs[k]], [ests[k]], ws[k], pb.t, pb.dtbar, taus_grid)
+                scored.append((rss[0], tr))
         per: list[Strength] = []
-        for k, ch in enumerate((pb.rot, pb.pos)):
-            est = (pilot.X, pilot.x)[k]
-            w = pilot.u * ch.w0
-            tau = local_strength(ch, est, w, pb.t, pb.dtbar, taus_grid, EXACT * pb.floors[k] / FLOOR_STEP)
-            if whole and _static_wins(ch, est, w, pb.t, pb.dtbar, tau):
+        for k in range(2):
+            tau = _choose(scored[k][0], scored[k][1], ws[k], taus_grid, exacts[k])
+            if whole and _static_wins((pb.rot, pb.pos)[k], (X_pilot, pilot.x)[k], ws[k], pb.t, pb.dtbar, tau):
                 per.append(math.inf)
             else:
                 per.append(tau)
+        del scored
         chosen = (per[0], per[1])
-        st = irls(pb, chosen, replace(pilot, iterations=pilot.iterations), max_iter)
+        if gross.any():
+            # frames far from every prediction: their weights must come from their residuals on the group
+            st = irls(pb, chosen, replace(pilot, X=X_pilot), max_iter)
+        else:
+            # the robust weights by IRLS on the developed path (linear, cheap), then the exact fit at those weights
+            hub = irls(lin, chosen, pilot, max_iter, until_weights=True)
+            st = irls(pb, chosen, State(_undevelop(lin, st.X, hub.X), hub.x, hub.u, hub.z, hub.sig_r, hub.sig_p,
+                                        hub.iterations), max_iter, weights=(hub.u, hub.z))
     cov = _posterior(pb, st, chosen)
     full = [np.full(n, float(c)) if np.ndim(c) == 0 else np.asarray(c, np.float64) for c in chosen]
     return Fit(st, full[0], full[1], cov)
