@@ -425,8 +425,8 @@ def score_fits(d, v, w, t, lam_j, lam_v, band, rhs, Z, rss, tr):
     (:func:`assemble_iso`, :func:`cholesky_band`), solves for the step, and writes each frame's weighted squared
     residual after the step ``rss`` ``(n, c)`` for each of ``c`` problems sharing one matrix (``d`` ``(n, 3 c)``, ``v``
     ``(n-1, 3 c)``: three columns each) and its share of the smoother's trace ``tr`` ``(n,)`` (``3 w_i (M⁻¹)_ii``, the
-    same for each problem, from the selected inverse ``Z``). ``band``, ``rhs`` ``(n, 3 c)`` and ``Z`` ``(n, 4)`` are work arrays.
-    Returns the first bad pivot row, or -1."""
+    same for each problem, from the selected inverse ``Z``). ``band``, ``rhs`` ``(n, 3 c)`` and ``Z`` ``(n, 4)`` are
+    work arrays. Returns the first bad pivot row, or -1."""
     n = d.shape[0]
     m = d.shape[1]
     assemble_iso(d, v, w, t, lam_j, lam_v, band, rhs)

@@ -256,9 +256,8 @@ def _static_terms(ch: Channel, est: np.ndarray, w: np.ndarray) -> tuple[float, f
     return float(w @ np.einsum("ni,ni->n", e, e)), 3.0
 
 
-def irls(pb: Problem, taus: tuple[Strength, Strength], st: State, max_iter: int,
-         huber_iters: int = HUBER_ITERS, until_weights: bool = False, weights: tuple[np.ndarray, np.ndarray] | None = None
-         ) -> State:
+def irls(pb: Problem, taus: tuple[Strength, Strength], st: State, max_iter: int, huber_iters: int = HUBER_ITERS,
+         until_weights: bool = False, weights: tuple[np.ndarray, np.ndarray] | None = None) -> State:
     """IRLS at fixed strengths ``taus`` (rotation, position; seconds, one each or ``(n,)`` per frame) from the path
     of ``st``, at most ``max_iter`` iterations. ``tukey``: Huber IRLS to convergence (a convex problem; at most
     ``HUBER_ITERS`` iterations), then Tukey weights computed once from the Huber residuals and kept while
