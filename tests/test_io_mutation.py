@@ -1052,3 +1052,86 @@ def test_write_bag_errors_limits_and_cleanup(tmp_path, monkeypatch):
     monkeypatch.setattr(tempfile, "mkdtemp", spy)
     ros.write_bag(out / "s.bag", tr)
     assert seen == {"prefix": ".s.bag.", "suffix": ".tmp", "dir": out}
+
+
+# ============================================================================================ registry
+from posekit.io import registry as R  # noqa: E402
+
+
+def test_registry_option_and_stream_errors(tmp_path):
+    tum, colmap = R.FORMATS["tum"], R.FORMATS["colmap"]
+    f = tmp_path / "t.txt"
+    f.write_text("1 0 0 0 0 0 0 1\n")
+    assert _message(lambda: tum.read(f, topic="/x")) == \
+        "format 'tum' takes no option 'topic' when reading (options: duplicates, sort)"
+    tr = tum.read(f)
+    msg = _message(lambda: tum.write(tmp_path / "u.txt", tr, binary=True, b=1))
+    assert msg.startswith("format 'tum' takes no option 'b', 'binary' when writ") and msg.endswith(" (options: none)")
+    msg = _message(lambda: tum.parse("1 0 0 0 0 0 0 1\n", times="x"))
+    assert msg.startswith("format 'tum' takes no option 'times' when read") and " from a stream" in msg
+    assert msg.endswith(" (options: duplicates, sort)")
+    assert _message(lambda: tum.parse("")).startswith("<stdin>: no poses found")
+    assert _message(lambda: colmap.parse("x", "in")) == \
+        "in: format 'colmap' is not a text format and cannot be read from a stream"
+    assert _message(lambda: colmap.format(tr)) == \
+        "format 'colmap' is not a text format and cannot be written to a stream"
+    assert _message(lambda: R.format_trajectory(tr, "rosbag")) == \
+        "format 'rosbag' is a folder and cannot be written to a stream"
+    assert R.format_trajectory(tr) == R.FORMATS["tum"].format(tr)
+    with pytest.warns(DuplicateTimestampsWarning):
+        back = tum.parse("2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", sort=True)
+    assert back.timestamps.tolist() == [1.0, 2.0]
+    with pytest.warns(DuplicateTimestampsWarning):
+        assert R.parse_trajectory("2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", sort=True).timestamps.tolist() == [1.0, 2.0]
+    assert _message(lambda: R.parse_trajectory("", path="p")) == (
+        "p: no data lines; cannot tell the format (pass a format: tum, kitti, euroc, colmap, json, rosbag)")
+    assert _message(lambda: R.sniff_text("1 2 3\n")) == (
+        "<string>:1: cannot tell the format: 3 values on the first data line (8 = tum, 12 = kitti); pass a format: "
+        "tum, kitti, euroc, colmap, json, rosbag")
+    assert R.sniff_text("  \n {\"format\": 1}\n") == "json"
+    assert R.parse_trajectory("1 0 0 0 0 0 0 1\n", "tum", path="p").timestamps.tolist() == [1.0]
+    ro = R.Format(name="rox", description="d", reader=lambda p, **o: tr)
+    assert _message(lambda: ro.write(tmp_path / "r", tr)) == \
+        f"{tmp_path / 'r'}: format 'rox' cannot be written (read-only)"
+    assert _message(lambda: R.check_format("nope")) == \
+        "format: unknown format 'nope'; known: tum, kitti, euroc, colmap, json, rosbag"
+    assert R.format_names() == ("tum", "kitti", "euroc", "colmap", "json", "rosbag")
+
+
+def test_register_format_errors():
+    assert _message(lambda: R.register_format("x")) == "register_format: expected a posekit.io.Format, got str"
+    for name in ("Bad", "a-b"):
+        assert _message(lambda name=name: R.register_format(R.Format(name=name, description="", reader="m:f"))) == \
+            f"register_format: a format name is a lowercase identifier, got {name!r}"
+    for s in ("x", ".X"):
+        assert _message(lambda s=s: R.register_format(R.Format(name="zz", description="", reader="m:f",
+                                                               suffixes=(s,)))) == \
+            f"register_format: suffix {s!r} of 'zz' must be lowercase and start with '.'"
+    assert "zz" not in R.FORMATS
+
+
+def test_detect_format_by_suffix_folder_and_content(tmp_path):
+    assert R.detect_format(tmp_path / "new.txt", for_writing=True) == "tum"
+    assert R.detect_format(tmp_path / "NEW.TXT", for_writing=True) == "tum"
+    assert R.detect_format(tmp_path / "model", for_writing=True) == "colmap"
+    assert _message(lambda: R.detect_format(tmp_path / "a.xyz", for_writing=True)) == (
+        f"{tmp_path / 'a.xyz'}: cannot tell the format from the extension '.xyz'; pass one of tum, kitti, euroc, "
+        "colmap, json, rosbag")
+    assert R.detect_format(tmp_path / "missing.txt") == "tum"
+    assert _message(lambda: R.detect_format(tmp_path / "missing.xyz")) == f"{tmp_path / 'missing.xyz'}: no such file"
+    k = tmp_path / "k.TXT"
+    k.write_text("1 0 0 0 0 1 0 0 0 0 1 0\n")
+    assert R.detect_format(k) == "kitti"
+    odd = tmp_path / "odd.txt"
+    odd.write_text("1 2 3\n")
+    assert R.detect_format(odd) == "tum"  # a .txt the content does not tell: TUM
+    e = tmp_path / "e.dat"
+    e.write_text("#timestamp [ns], p_x [m]\n5,1,2,3,1,0,0,0\n")
+    assert R.detect_format(e) == "euroc"
+    u = tmp_path / "u.dat"
+    u.write_text("1 2 3\n")
+    assert _message(lambda: R.detect_format(u)).startswith(f"{u}:1: cannot tell the format: 3 values")
+    assert R.detect_format(tmp_path) == "colmap"
+    b = tmp_path / "b.dat"
+    b.write_bytes(b"# \xff\xfe\n1 0 0 0 0 0 0 1\n")  # undecodable bytes are replaced, not an error
+    assert R.detect_format(b) == "tum"
