@@ -116,7 +116,8 @@ def smooth(
             raise PosekitError(f"--plot: {plot_path} is the same file as the output")
     note_output(out, to_fmt)
     traj = read_input(inp, from_fmt)
-    result = smooth_api(traj, method=method, strength=strength, loss=loss, fps=fps)
+    result = smooth_api(traj, method=method, strength=strength, loss=loss, fps=fps,
+                        covariance=_keeps_covariance(out, to_fmt))
     write_output(out, result.trajectory, to_fmt, inputs=[inp])
     if plot_path is not None:
         from posekit.plot import plot_trajectories
@@ -130,6 +131,16 @@ def smooth(
         print_json(d)
     elif not quiet and out != "-":
         click.echo(_summary(result, out), err=True)
+
+
+def _keeps_covariance(out: str, to_fmt: str | None) -> bool:
+    """Whether the output format stores per-frame covariance (else the posterior need not be computed)."""
+    from posekit.io import detect_format
+    from posekit.io.registry import get_format
+
+    if out == "-":
+        return get_format(to_fmt or "tum").has_covariance
+    return get_format(detect_format(out, to_fmt, for_writing=True)).has_covariance
 
 
 def _seconds(x: float) -> str:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -30,8 +30,9 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
-    """Binary twin of :func:`atomic_write_text`."""
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes | Iterable[bytes]) -> Path:
+    """Binary twin of :func:`atomic_write_text`; ``data`` may also be an iterable of byte chunks, written one after
+    the other (a long file need not be in memory at once)."""
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
@@ -44,7 +45,11 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
         raise PosekitError(f"{target}: cannot write in {folder} ({exc.strerror or exc})") from None
     try:
         with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+            if isinstance(data, (bytes, bytearray, memoryview)):
+                fh.write(data)
+            else:
+                for chunk in data:
+                    fh.write(chunk)
         os.replace(tmp, target)
     except OSError as exc:
         if os.path.exists(tmp):
@@ -117,6 +122,28 @@ def check_increasing(timestamps: np.ndarray, path: object, line_numbers: np.ndar
         )
 
 
+def parse_numeric_texts(
+    numbers: np.ndarray, texts: list[str], path: object, n_fields: int, what: str, sep: str | None = None
+) -> np.ndarray:
+    """:func:`parse_numeric_rows` of the lines of :func:`data_line_arrays` (the ``(number, text)`` pairs are only
+    built when a line is bad and the slow pass has to find it)."""
+    arr = None
+    if texts:
+        try:
+            arr = np.loadtxt(texts, delimiter=sep, comments=None, ndmin=2, dtype=np.float64)
+        except ValueError:
+            arr = None
+        if arr is not None and arr.shape != (len(texts), n_fields):
+            arr = None
+    if arr is None:
+        return parse_numeric_rows(list(zip(numbers.tolist(), texts, strict=True)), path, n_fields, what, sep)
+    finite = np.isfinite(arr).all(axis=1)
+    if not finite.all():
+        i = int(np.flatnonzero(~finite)[0])
+        raise PosekitError(f"{path}:{int(numbers[i])}: NaN or infinity in ({what})")
+    return arr
+
+
 def parse_numeric_rows(
     lines: list[tuple[int, str]], path: object, n_fields: int, what: str, sep: str | None = None
 ) -> np.ndarray:
@@ -163,13 +190,35 @@ def data_lines(text: str, comment: str = "#") -> list[tuple[int, str]]:
     return [(i, ln) for i, ln in enumerate(text.splitlines(), 1) if ln.strip() and not ln.lstrip().startswith(comment)]
 
 
+def data_line_arrays(text: str, comment: str = "#") -> tuple[np.ndarray, list[str]]:
+    """:func:`data_lines` as ``(line numbers (K,) int64, texts)``: the same lines, without a tuple and an int object
+    per line (a long file's lines are then about half the memory)."""
+    all_lines = text.splitlines()
+    maybe = [i for i, ln in enumerate(all_lines) if not ln or ln[0] == comment or ln[0].isspace()]
+    odd = {i for i in maybe if not all_lines[i].strip() or all_lines[i].lstrip().startswith(comment)}
+    if not odd:  # every line is data: the common case
+        return np.arange(1, len(all_lines) + 1, dtype=np.int64), all_lines
+    number = np.fromiter((i + 1 for i in range(len(all_lines)) if i not in odd), dtype=np.int64)
+    texts = [ln for i, ln in enumerate(all_lines) if i not in odd]
+    return number, texts
+
+
+ROWS_PER_CHUNK = 65536  # long files are formatted and written this many rows at a time
+
+
 def format_rows(data: np.ndarray, fmts: list[str], sep: str = " ") -> str:
     """Rows of ``data`` ``(N, K)`` as text lines with one printf format per column (fast: one ``%`` call)."""
+    return "".join(format_row_chunks(data, fmts, sep))
+
+
+def format_row_chunks(data: np.ndarray, fmts: list[str], sep: str = " ") -> Iterator[str]:
+    """:func:`format_rows` of ``ROWS_PER_CHUNK`` rows at a time: the text of a long file in pieces, so that writing
+    it needs memory for one piece (one ``%`` call formats each)."""
     data = np.asarray(data, dtype=np.float64)
-    if data.shape[0] == 0:
-        return ""
     row = sep.join(fmts) + "\n"
-    return (row * data.shape[0]) % tuple(data.ravel().tolist())
+    for a in range(0, data.shape[0], ROWS_PER_CHUNK):
+        part = data[a : a + ROWS_PER_CHUNK]
+        yield (row * part.shape[0]) % tuple(part.ravel().tolist())
 
 
 def check_rotation_matrices(R: np.ndarray, path: object, line_numbers: np.ndarray, tol: float = 1e-3) -> None:
@@ -236,7 +285,7 @@ def check_time_resolution(
 # nanoseconds (bags, and TUM text with nine decimals) keep them in extras[STAMP_NS] (int64), and writers that can
 # print nanoseconds use them, so bag -> TUM -> bag keeps every stamp to the nanosecond.
 STAMP_NS = _STAMP_NS
-_EXACT_BELOW = 2.0**22  # seconds: below this a float64 second count is exact to well under a nanosecond
+EXACT_BELOW = _EXACT_BELOW = 2.0**22  # seconds: below this a float64 second count is exact to well under 1 ns
 
 
 def stamp_seconds(ns: np.ndarray) -> np.ndarray:
@@ -280,6 +329,11 @@ def format_stamps(timestamps: np.ndarray, extras: Any) -> list[str] | None:
     ns = exact_stamps_ns(timestamps, extras)
     if ns is None:
         return None
+    return ns_texts(ns)
+
+
+def ns_texts(ns: np.ndarray) -> list[str]:
+    """``"%.9f"`` texts of integer nanoseconds ``(N,)``, exactly."""
     sec, nsec = np.divmod(ns, 10**9)
     return [f"{s}.{n:09d}" if s >= 0 else f"-{-(s * 10**9 + n) // 10**9}.{-(s * 10**9 + n) % 10**9:09d}"
             for s, n in zip(sec.tolist(), nsec.tolist(), strict=True)]

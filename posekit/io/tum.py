@@ -7,6 +7,7 @@ converted to posekit's ``[w, x, y, z]`` here, at the edge.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -27,14 +28,17 @@ def parse_tum(text: str, path: object = "<string>", duplicates: str = "first", s
     Stamps of nine decimals or fewer at Unix-time scale (beyond what float64 seconds keep to the nanosecond) are
     also kept exactly, as int64 nanoseconds in ``extras["stamp_ns"]``; :func:`format_tum` and the bag writer print
     from them, so a bag -> TUM -> bag round trip keeps every stamp to 1 ns."""
-    lines = C.data_lines(text)
+    lineno, lines = C.data_line_arrays(text)
     if not lines:
         raise PosekitError(f"{path}: no poses found (expected lines of '{_FIELDS}')")
-    arr = C.parse_numeric_rows(lines, path, 8, _FIELDS)
-    lineno = np.array([n for n, _ in lines])
+    arr = C.parse_numeric_texts(lineno, lines, path, 8, _FIELDS)
     where = C.at_lines(path, lineno)
     q = C.check_unit_quats(Q.from_xyzw(arr[:, 4:8]), where)
-    ns = C.ns_from_decimal_text([t.split(None, 1)[0] for _, t in lines])
+    # only stamps at Unix-time scale need their nanoseconds kept (below 2^22 s float64 seconds are exact to well
+    # under 1 ns): the per-token parse is skipped for the others
+    big = float(np.abs(arr[:, 0]).max()) >= C.EXACT_BELOW
+    ns = C.ns_from_decimal_text([t.split(None, 1)[0] for t in lines]) if big else None
+    del lines
     extras = {} if ns is None else {C.STAMP_NS: ns}
     return C.stamped_trajectory(arr[:, 0], q, arr[:, 1:4], path, where, duplicates, sort, extras=extras)
 
@@ -50,17 +54,28 @@ def format_tum(trajectory: Trajectory) -> str:
 
     Timestamps that 1 ns cannot keep apart (less than 1 ns between neighbours) are refused, naming the frames.
     """
+    return "".join(_tum_chunks(trajectory))
+
+
+def _tum_chunks(trajectory: Trajectory) -> Iterator[str]:
+    """:func:`format_tum`'s text in pieces of :data:`posekit.io._common.ROWS_PER_CHUNK` lines (the checks first)."""
     C.check_time_resolution(trajectory.timestamps, "TUM", trajectory.names)
     q = Q.to_xyzw(Q.canonical(trajectory.quats))
-    stamps = C.format_stamps(trajectory.timestamps, trajectory.extras)  # exact nanoseconds, when kept
-    if stamps is None:
+    ns = C.exact_stamps_ns(trajectory.timestamps, trajectory.extras)  # exact nanoseconds, when kept
+    yield f"# {_FIELDS}\n"
+    if ns is None:
         data = np.column_stack([trajectory.timestamps, trajectory.positions, q])
-        return f"# {_FIELDS}\n" + C.format_rows(data, ["%.9f"] * 4 + ["%.12f"] * 4)
-    rest = C.format_rows(np.column_stack([trajectory.positions, q]), ["%.9f"] * 3 + ["%.12f"] * 4).splitlines()
-    return f"# {_FIELDS}\n" + "".join(f"{s} {r}\n" for s, r in zip(stamps, rest, strict=True))
+        yield from C.format_row_chunks(data, ["%.9f"] * 4 + ["%.12f"] * 4)
+        return
+    data = np.column_stack([trajectory.positions, q])
+    step = C.ROWS_PER_CHUNK
+    for a, chunk in zip(range(0, len(data), step), C.format_row_chunks(data, ["%.9f"] * 3 + ["%.12f"] * 4),
+                        strict=True):
+        stamps = C.ns_texts(ns[a : a + step])
+        yield "".join(f"{s} {r}\n" for s, r in zip(stamps, chunk.splitlines(), strict=True))
 
 
 def write_tum(path: str | os.PathLike[str], trajectory: Trajectory) -> None:
     """Write a TUM file atomically (see :func:`format_tum` for the precision)."""
-    C.atomic_write_text(path, format_tum(trajectory))
+    C.atomic_write_bytes(path, (chunk.encode("utf-8") for chunk in _tum_chunks(trajectory)))
 

@@ -169,6 +169,7 @@ def smooth(
     fps: float | None = None,
     tol: float = 1e-7,
     max_iter: int = 50,
+    covariance: bool = True,
 ) -> SmoothResult:
     """Smooth a jittery trajectory into a camera path.
 
@@ -196,6 +197,9 @@ def smooth(
             at most 10 million frames.
         tol: convergence tolerance on the largest IRLS step (radians; position steps relative to the extent).
         max_iter: iteration cap of each IRLS pass.
+        covariance: whether the spline computes the posterior covariance of the smoothed poses (``(N, 6, 6)``,
+            288 bytes per pose); ``False`` leaves the output trajectory without one (``posekit smooth`` does so when
+            the output format cannot store it).
 
     Returns:
         :class:`SmoothResult` with the smoothed trajectory, the strength used, outlier frames, robust weights
@@ -231,7 +235,8 @@ def smooth(
         check_keys(trajectory.timestamps, min(taus))  # bound the key count before allocating
     before = roughness(trajectory)
     if method_c is SmoothMethod.SPLINE:
-        res = smooth_spline(trajectory, taus, base_w, loss_c.value, tol_f, int(max_iter), out_times)
+        res = smooth_spline(trajectory, taus, base_w, loss_c.value, tol_f, int(max_iter), out_times,
+                            covariance=bool(covariance))
     else:
         local = WINDOW if method_c is SmoothMethod.WINDOW else SQUAD
         res = smooth_local(trajectory, local, taus, base_w, loss_c.value, out_times)

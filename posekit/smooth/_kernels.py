@@ -445,3 +445,4 @@ def score_fits(d, v, w, t, lam_j, lam_v, band, rhs, Z, rss, tr):
             rss[i, g] = w[i] * s
         tr[i] = 3.0 * w[i] * Z[i, 0]
     return -1
+

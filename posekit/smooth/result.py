@@ -158,11 +158,9 @@ def angular_velocity(q: np.ndarray, t: np.ndarray) -> np.ndarray:
     """World-frame angular velocity ``log(q_{k+1} ⊗ q_k*) / h_k`` ``(N-1, 3)``, rad/s, of unit quaternions
     ``q`` ``(N, 4)`` (float64, contiguous) at times ``t`` ``(N,)``."""
     v = np.empty((len(t) - 1, 3))
-    A = np.empty((len(t) - 1, 3, 3))
-    B = np.empty_like(A)
-    d = np.empty((len(t), 3))
-    K.rotation_terms(q, q, v, A, B, d)
-    return v / np.diff(t)[:, None]
+    K.relative_steps(q, v)
+    v /= np.diff(t)[:, None]
+    return v
 
 
 def roughness(trajectory: Trajectory) -> Roughness:

@@ -582,12 +582,12 @@ def _posterior(pb: Problem, st: State, taus: tuple[Strength, Strength]) -> np.nd
 @dataclass(frozen=True)
 class Fit:
     """A block's fit: its state, the per-frame strengths ``(n,)`` (rotation, position; seconds, inf: constant) and
-    the posterior covariance ``(n, 6, 6)``."""
+    the posterior covariance ``(n, 6, 6)`` (``None`` when not asked for)."""
 
     st: State
     tau_r: np.ndarray
     tau_p: np.ndarray
-    cov: np.ndarray
+    cov: np.ndarray | None
 
 
 def _pilot(pb: Problem, X0: np.ndarray, max_iter: int) -> tuple[Problem, State, np.ndarray]:
@@ -613,7 +613,7 @@ def _pilot(pb: Problem, X0: np.ndarray, max_iter: int) -> tuple[Problem, State, 
 
 
 def _fit_block(pb: Problem, taus: tuple[float, float] | None, taus_grid: np.ndarray, max_iter: int,
-               whole: bool) -> Fit:
+               whole: bool, covariance: bool = True) -> Fit:
     """The spline fit of one block (or of the whole trajectory, ``whole``): from the data (gross frames from their
     neighbours' prediction, with weight 0 at first; frames without data from their nearest frame with data), IRLS at
     the strengths ``taus``, or at per-frame strengths chosen by local GCV around a pilot fit."""
@@ -658,13 +658,13 @@ def _fit_block(pb: Problem, taus: tuple[float, float] | None, taus_grid: np.ndar
             hub = irls(lin, chosen, pilot, max_iter, until_weights=True)
             st = irls(pb, chosen, State(_undevelop(lin, st.X, hub.X), hub.x, hub.u, hub.z, hub.sig_r, hub.sig_p,
                                         hub.iterations), max_iter, weights=(hub.u, hub.z))
-    cov = _posterior(pb, st, chosen)
+    cov = _posterior(pb, st, chosen) if covariance else None
     full = [np.full(n, float(c)) if np.ndim(c) == 0 else np.asarray(c, np.float64) for c in chosen]
     return Fit(st, full[0], full[1], cov)
 
 
 def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np.ndarray, loss: str, tol: float,
-                  max_iter: int, out_times: np.ndarray | None) -> MethodOutput:
+                  max_iter: int, out_times: np.ndarray | None, covariance: bool = True) -> MethodOutput:
     """The spline method on ``traj`` (frames with ``base_w > 0`` carry data) at strengths ``taus`` (or chosen per
     frame by local GCV when ``None``), resampled at ``out_times`` when given.
 
@@ -690,7 +690,7 @@ def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np
     z = np.empty(n)
     tau_r = np.empty(n)
     tau_p = np.empty(n)
-    cov = np.empty((n, 6, 6))
+    cov = np.empty((n, 6, 6)) if covariance else None
     iterations = 0
     converged = True
     for b0 in range(0, n, BLOCK):
@@ -699,10 +699,12 @@ def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np
         if hi - lo < 3:
             lo = max(hi - 3, 0)
         pb = _problem(g, q_in, p_in, base_w, slice(lo, hi), loss, tol)
-        fit = _fit_block(pb, taus, taus_grid, max_iter, whole=(lo == 0 and hi == n))
+        fit = _fit_block(pb, taus, taus_grid, max_iter, whole=(lo == 0 and hi == n), covariance=covariance)
         keep = slice(b0 - lo, b1 - lo)
         X[b0:b1], x[b0:b1], u[b0:b1], z[b0:b1] = fit.st.X[keep], fit.st.x[keep], fit.st.u[keep], fit.st.z[keep]
-        tau_r[b0:b1], tau_p[b0:b1], cov[b0:b1] = fit.tau_r[keep], fit.tau_p[keep], fit.cov[keep]
+        tau_r[b0:b1], tau_p[b0:b1] = fit.tau_r[keep], fit.tau_p[keep]
+        if cov is not None and fit.cov is not None:
+            cov[b0:b1] = fit.cov[keep]
         iterations += fit.st.iterations
         converged = converged and fit.st.converged
         del fit, pb
