@@ -30,7 +30,8 @@ def cholesky_band(band, p):
     division per row instead of one per entry, off the chain of dependent operations)."""
     n = band.shape[0]
     inv = np.empty(n)
-    for i in range(n):
+    last = n if p != 3 else min(n, 3)  # p = 3 (the scalar penalty): the rows from the fourth on are unrolled
+    for i in range(last):
         j0 = max(0, i - p)
         for j in range(j0, i):
             s = band[i, i - j]
@@ -41,6 +42,19 @@ def cholesky_band(band, p):
         for k in range(j0, i):
             x = band[i, i - k]
             s -= x * x
+        if not (s > 0.0):
+            return i
+        d = math.sqrt(s)
+        band[i, 0] = d
+        inv[i] = 1.0 / d
+    for i in range(last, n):
+        a3 = band[i, 3] * inv[i - 3]
+        a2 = (band[i, 2] - a3 * band[i - 2, 1]) * inv[i - 2]
+        a1 = (band[i, 1] - a3 * band[i - 1, 2] - a2 * band[i - 1, 1]) * inv[i - 1]
+        band[i, 3] = a3
+        band[i, 2] = a2
+        band[i, 1] = a1
+        s = band[i, 0] - a1 * a1 - a2 * a2 - a3 * a3
         if not (s > 0.0):
             return i
         d = math.sqrt(s)
@@ -70,10 +84,12 @@ def selinv_band(L, p, Z):
     """Entries of ``M⁻¹`` inside the band (``Z[r, r - c]``, ``r >= c``), from ``M = L Lᵀ``.
 
     Takahashi's recurrence, bottom row first: for ``j >= i``,
-    ``Z_ji = δ_ij / L_ii² - (1 / L_ii) Σ_{k=i+1}^{i+p} L_ki Z_kj`` (``Z`` symmetric).
+    ``Z_ji = δ_ij / L_ii² - (1 / L_ii) Σ_{k=i+1}^{i+p} L_ki Z_kj`` (``Z`` symmetric); for ``p = 3`` (the scalar
+    penalty) unrolled.
     """
     n = L.shape[0]
-    for i in range(n - 1, -1, -1):
+    top = n - 4 if (p == 3 and n >= 4) else -1  # rows below this by the general recurrence, the rest unrolled
+    for i in range(n - 1, top, -1):
         kmax = min(n - 1, i + p)
         lii = L[i, 0]
         for j in range(kmax, i - 1, -1):
@@ -89,6 +105,19 @@ def selinv_band(L, p, Z):
                 Z[i, 0] = (1.0 / lii - s) / lii
             else:
                 Z[j, j - i] = -s / lii
+    # p = 3, unrolled: rows i+1 .. i+3 of Z are known
+    for i in range(top, -1, -1):
+        r = 1.0 / L[i, 0]
+        l1, l2, l3 = L[i + 1, 1], L[i + 2, 2], L[i + 3, 3]
+        z11, z22, z33 = Z[i + 1, 0], Z[i + 2, 0], Z[i + 3, 0]
+        z21, z32, z31 = Z[i + 2, 1], Z[i + 3, 1], Z[i + 3, 2]
+        a1 = -r * (l1 * z11 + l2 * z21 + l3 * z31)
+        a2 = -r * (l1 * z21 + l2 * z22 + l3 * z32)
+        a3 = -r * (l1 * z31 + l2 * z32 + l3 * z33)
+        Z[i + 1, 1] = a1
+        Z[i + 2, 2] = a2
+        Z[i + 3, 3] = a3
+        Z[i, 0] = r * (r - (l1 * a1 + l2 * a2 + l3 * a3))
 
 
 # ---------------------------------------------------------------------------------------------- SO(3) helpers
@@ -330,16 +359,46 @@ def running_median(x, half, stride, out):
 
 # ------------------------------------------------------------------------------------- scalar (position) system
 @_jit
-def assemble_iso(d, v, w, t, lam_j, lam_v, band, rhs):
+def penalty_coefficients(t, jc, vc):
+    """The penalty's difference coefficients at times ``t`` ``(n,)``, which every fit at those times shares:
+    ``vc[k] = 1 / h_k`` ``(n-1,)`` for the velocity residual and, for the jerk residual ``κ_k`` ``(1 <= k <= n-3)``,
+    ``jc[k] = (g_0, g_1, g_2, g_3, e_m, e_0, e_p)`` ``(n, 7)``: its weights on the four frames ``k-1 .. k+2`` and on
+    the three steps ``v_{k-1}, v_k, v_{k+1}`` (see :func:`assemble`)."""
+    n = t.shape[0]
+    for k in range(n - 1):
+        vc[k] = 1.0 / (t[k + 1] - t[k])
+    jc[:, :] = 0.0
+    for k in range(1, n - 2):
+        hm = t[k] - t[k - 1]
+        h0 = t[k + 1] - t[k]
+        hp = t[k + 2] - t[k + 1]
+        hb0 = 0.5 * (hm + h0)
+        hb1 = 0.5 * (h0 + hp)
+        hc = 0.5 * (hb0 + hb1)
+        sq = math.sqrt(hc)
+        cm = sq / (hb0 * hc)
+        cp = sq / (hb1 * hc)
+        c0 = -(cm + cp)
+        jc[k, 0] = -cm / hm
+        jc[k, 1] = cm / hm - c0 / h0
+        jc[k, 2] = c0 / h0 - cp / hp
+        jc[k, 3] = cp / hp
+        jc[k, 4] = cm / hm
+        jc[k, 5] = c0 / h0
+        jc[k, 6] = cp / hp
+
+
+@_jit
+def assemble_iso(d, v, w, jc, vc, lam_j, lam_v, band, rhs):
     """Normal equations ``band · ε = rhs`` of the linear (position) problem, and its cost: the energy of
     :func:`assemble` with identity Jacobian blocks, scalar information ``w`` ``(n,)`` (every frame's information is
     ``w_i I``) and a strength per residual: ``lam_j`` ``(n,)`` (entry ``k`` weights the jerk residual ``κ_k``,
-    ``1 <= k <= n - 3``) and ``lam_v`` ``(n - 1,)`` (entry ``k`` weights ``ν_k``). ``d`` ``(n, 3)`` are the data
-    residuals and ``v`` ``(n-1, 3)`` the steps of the current estimate. The three axes decouple into one scalar banded
-    system of half-width 3 (``band`` ``(n, 4)``, the same matrix for each axis) with the right-hand sides ``rhs``
-    ``(n, 3)``, so one Cholesky factorisation serves all three. ``d``, ``v`` and ``rhs`` may have any number of
-    columns (problems sharing the information and the strengths: ``(n, 6)`` for two channels at once). ``band`` and
-    ``rhs`` are overwritten.
+    ``1 <= k <= n - 3``) and ``lam_v`` ``(n - 1,)`` (entry ``k`` weights ``ν_k``); ``jc``, ``vc`` the times'
+    coefficients (:func:`penalty_coefficients`). ``d`` ``(n, 3)`` are the data residuals and ``v`` ``(n-1, 3)`` the
+    steps of the current estimate. The three axes decouple into one scalar banded system of half-width 3 (``band``
+    ``(n, 4)``, the same matrix for each axis) with the right-hand sides ``rhs`` ``(n, 3)``, so one Cholesky
+    factorisation serves all three. ``d``, ``v`` and ``rhs`` may have any number of columns (problems sharing the
+    information and the strengths: ``(n, 6)`` for two channels at once). ``band`` and ``rhs`` are overwritten.
     """
     n = d.shape[0]
     m = d.shape[1]
@@ -353,9 +412,7 @@ def assemble_iso(d, v, w, t, lam_j, lam_v, band, rhs):
             rhs[i, a] = w[i] * d[i, a]
             cost += w[i] * d[i, a] * d[i, a]
     for k in range(n - 1):
-        lam = lam_v[k]
-        h = t[k + 1] - t[k]
-        c = lam / h
+        c = lam_v[k] * vc[k]
         band[k, 0] += c
         band[k + 1, 0] += c
         band[k + 1, 1] -= c
@@ -363,53 +420,77 @@ def assemble_iso(d, v, w, t, lam_j, lam_v, band, rhs):
             cost += c * v[k, a] * v[k, a]
             rhs[k, a] += c * v[k, a]
             rhs[k + 1, a] -= c * v[k, a]
-    gs = np.empty(4)
-    rho = np.empty(m)
     for k in range(1, n - 2):
         lam = lam_j[k]
-        hm = t[k] - t[k - 1]
-        h0 = t[k + 1] - t[k]
-        hp = t[k + 2] - t[k + 1]
-        hb0 = 0.5 * (hm + h0)
-        hb1 = 0.5 * (h0 + hp)
-        hc = 0.5 * (hb0 + hb1)
-        sq = math.sqrt(hc)
-        cm = sq / (hb0 * hc)
-        cp = sq / (hb1 * hc)
-        c0 = -(cm + cp)
-        gs[0] = -cm / hm
-        gs[1] = cm / hm - c0 / h0
-        gs[2] = c0 / h0 - cp / hp
-        gs[3] = cp / hp
+        g0, g1, g2, g3 = jc[k, 0], jc[k, 1], jc[k, 2], jc[k, 3]
+        em, e0, ep = jc[k, 4], jc[k, 5], jc[k, 6]
+        band[k - 1, 0] += lam * g0 * g0
+        band[k, 0] += lam * g1 * g1
+        band[k, 1] += lam * g1 * g0
+        band[k + 1, 0] += lam * g2 * g2
+        band[k + 1, 1] += lam * g2 * g1
+        band[k + 1, 2] += lam * g2 * g0
+        band[k + 2, 0] += lam * g3 * g3
+        band[k + 2, 1] += lam * g3 * g2
+        band[k + 2, 2] += lam * g3 * g1
+        band[k + 2, 3] += lam * g3 * g0
         for a in range(m):
-            rho[a] = cm * v[k - 1, a] / hm + c0 * v[k, a] / h0 + cp * v[k + 1, a] / hp
-            cost += lam * rho[a] * rho[a]
-        for x in range(4):
-            r = k - 1 + x
-            for y in range(x + 1):
-                band[r, x - y] += lam * gs[x] * gs[y]
-            for a in range(m):
-                rhs[r, a] -= lam * gs[x] * rho[a]
+            rho = em * v[k - 1, a] + e0 * v[k, a] + ep * v[k + 1, a]
+            cost += lam * rho * rho
+            lr = lam * rho
+            rhs[k - 1, a] -= lr * g0
+            rhs[k, a] -= lr * g1
+            rhs[k + 1, a] -= lr * g2
+            rhs[k + 2, a] -= lr * g3
     return cost
 
 
 @_jit
 def solve_band3(L, p, b):
-    """Solve ``L Lᵀ x = b`` in place for each column of ``b`` ``(n, c)`` given the banded factor ``L``."""
+    """Solve ``L Lᵀ x = b`` in place for each column of ``b`` ``(n, c)`` given the banded factor ``L`` (half-width
+    ``p``; ``p = 3``, the scalar penalty's, is unrolled)."""
     n = L.shape[0]
     m = b.shape[1]
-    for i in range(n):
+    if p != 3 or n < 4:
+        for i in range(n):
+            r = 1.0 / L[i, 0]
+            for a in range(m):
+                s = b[i, a]
+                for k in range(max(0, i - p), i):
+                    s -= L[i, i - k] * b[k, a]
+                b[i, a] = s * r
+        for i in range(n - 1, -1, -1):
+            r = 1.0 / L[i, 0]
+            for a in range(m):
+                s = b[i, a]
+                for k in range(i + 1, min(n, i + p + 1)):
+                    s -= L[k, k - i] * b[k, a]
+                b[i, a] = s * r
+        return
+    for i in range(3):
+        r = 1.0 / L[i, 0]
         for a in range(m):
             s = b[i, a]
-            for k in range(max(0, i - p), i):
+            for k in range(0, i):
                 s -= L[i, i - k] * b[k, a]
-            b[i, a] = s / L[i, 0]
-    for i in range(n - 1, -1, -1):
+            b[i, a] = s * r
+    for i in range(3, n):
+        r = 1.0 / L[i, 0]
+        l1, l2, l3 = L[i, 1], L[i, 2], L[i, 3]
+        for a in range(m):
+            b[i, a] = (b[i, a] - l1 * b[i - 1, a] - l2 * b[i - 2, a] - l3 * b[i - 3, a]) * r
+    for i in range(n - 1, n - 4, -1):
+        r = 1.0 / L[i, 0]
         for a in range(m):
             s = b[i, a]
-            for k in range(i + 1, min(n, i + p + 1)):
+            for k in range(i + 1, n):
                 s -= L[k, k - i] * b[k, a]
-            b[i, a] = s / L[i, 0]
+            b[i, a] = s * r
+    for i in range(n - 4, -1, -1):
+        r = 1.0 / L[i, 0]
+        u1, u2, u3 = L[i + 1, 1], L[i + 2, 2], L[i + 3, 3]
+        for a in range(m):
+            b[i, a] = (b[i, a] - u1 * b[i + 1, a] - u2 * b[i + 2, a] - u3 * b[i + 3, a]) * r
 
 
 @_jit
@@ -420,7 +501,7 @@ def relative_steps(q, v):
 
 
 @_jit
-def score_fits(d, v, w, t, lam_j, lam_v, band, rhs, Z, rss, tr):
+def score_fits(d, v, w, jc, vc, lam_j, lam_v, band, rhs, Z, rss, tr):
     """One fit of the linear (position) problem at one strength, for scoring it: assembles and factors
     (:func:`assemble_iso`, :func:`cholesky_band`), solves for the step, and writes each frame's weighted squared
     residual after the step ``rss`` ``(n, c)`` for each of ``c`` problems sharing one matrix (``d`` ``(n, 3 c)``, ``v``
@@ -429,7 +510,7 @@ def score_fits(d, v, w, t, lam_j, lam_v, band, rhs, Z, rss, tr):
     work arrays. Returns the first bad pivot row, or -1."""
     n = d.shape[0]
     m = d.shape[1]
-    assemble_iso(d, v, w, t, lam_j, lam_v, band, rhs)
+    assemble_iso(d, v, w, jc, vc, lam_j, lam_v, band, rhs)
     bad = cholesky_band(band, 3)
     if bad >= 0:
         return bad

@@ -83,11 +83,26 @@ class Problem:
     tol: float
     unit: tuple[float, float] = (1.0, 1.0)  # the information is w0 times this (robust.information)
     start: np.ndarray | None = None  # (n,) weights every IRLS pass starts from (default: valid)
+    coef: tuple[np.ndarray, np.ndarray] | None = None  # penalty_coefficients of t (computed when None)
+
+    def coefficients(self) -> tuple[np.ndarray, np.ndarray]:
+        """The penalty's coefficients at ``t`` (:func:`posekit.smooth._kernels.penalty_coefficients`)."""
+        return self.coef if self.coef is not None else coefficients(self.t)
 
     def part(self, sl: slice) -> Problem:
         """The same problem on the frames ``sl`` (a block of a long trajectory)."""
         return replace(self, rot=self.rot.part(sl), pos=self.pos.part(sl), t=self.t[sl], valid=self.valid[sl],
-                       start=None if self.start is None else self.start[sl])
+                       start=None if self.start is None else self.start[sl], coef=None)
+
+
+def coefficients(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(jc (n, 7), vc (n-1,))``: the penalty's coefficients at times ``t`` ``(n,)``
+    (:func:`posekit.smooth._kernels.penalty_coefficients`)."""
+    n = len(t)
+    jc = np.empty((n, 7))
+    vc = np.empty(max(n - 1, 0))
+    K.penalty_coefficients(t, jc, vc)
+    return jc, vc
 
 
 @dataclass(frozen=True)
@@ -182,8 +197,8 @@ def _gn_step(
     return rhs, band, d
 
 
-def _iso_step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, lam: tuple[np.ndarray, np.ndarray]
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _iso_step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, lam: tuple[np.ndarray, np.ndarray],
+              coef: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The solution step of the linear problem ``ch`` (positions, or a developed rotation path: identity Jacobians)
     from ``est`` (:func:`posekit.smooth._kernels.assemble_iso`): ``(eps (n, 3), L band (n, 4), d (n, 3))``."""
     n = est.shape[0]
@@ -191,7 +206,8 @@ def _iso_step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, lam: t
     rhs = np.empty((n, 3))
     v = np.ascontiguousarray(np.diff(est, axis=0))
     d = np.ascontiguousarray(ch.data - est)
-    K.assemble_iso(d, v, w, t, lam[0], lam[1], band, rhs)
+    jc, vc = coef if coef is not None else coefficients(t)
+    K.assemble_iso(d, v, w, jc, vc, lam[0], lam[1], band, rhs)
     bad = K.cholesky_band(band, 3)
     if bad >= 0:
         raise _singular(bad, t, 1)
@@ -200,13 +216,13 @@ def _iso_step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, lam: t
 
 
 def _step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, tau: Strength, dtbar: float,
-          lam: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+          lam: tuple[np.ndarray, np.ndarray] | None, coef: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The Gauss-Newton correction ``(n, 3)`` of ``ch`` at ``est``: for positions the scalar system (exact, the three
     axes decouple), for rotations the exact one with the full Jacobian blocks (the isotropic Hessian misses how the
     steps between frames turn with the path, a coupling the strong jerk weight makes large: iterated, it diverges),
     and for a constant pose (``lam`` ``None``) the weighted mean."""
     if lam is not None and ch.kind == "pos":
-        return _iso_step(ch, est, w, t, lam)[0]
+        return _iso_step(ch, est, w, t, lam, coef)[0]
     return _gn_step(ch, est, w, t, tau, dtbar)[0].reshape(-1, 3)
 
 
@@ -283,10 +299,11 @@ def irls(pb: Problem, taus: tuple[Strength, Strength], st: State, max_iter: int,
     it = 0
     huber_it = 0
     sq_r, sq_p = np.sqrt(rot.w0), np.sqrt(pos.w0)
+    coef = pb.coefficients()
     for it in range(max_iter):  # noqa: B007 - `it` counts the iterations reported
-        eps_r = _step(rot, X, u * rot.w0, t, taus[0], pb.dtbar, lam[0])
+        eps_r = _step(rot, X, u * rot.w0, t, taus[0], pb.dtbar, lam[0], coef)
         X = _update(rot, X, eps_r)
-        eps_p = _step(pos, x, u * pos.w0, t, taus[1], pb.dtbar, lam[1])
+        eps_p = _step(pos, x, u * pos.w0, t, taus[1], pb.dtbar, lam[1], coef)
         x = _update(pos, x, eps_p)
         step = max(float(np.abs(eps_r).max(initial=0.0)), float(np.abs(eps_p).max(initial=0.0)) / pb.pos_scale)
         if phase == "fixed":
@@ -384,9 +401,10 @@ def _problem(g: Globals, q: np.ndarray, p: np.ndarray, base_w: np.ndarray, sl: s
              tol: float) -> Problem:
     """The spline problem of the frames ``sl`` (quaternions ``q`` unwrapped float64, positions ``p`` float64, frame
     weights ``base_w``, all ``(n, ...)`` of the whole trajectory) with the shared quantities ``g``."""
+    t = np.ascontiguousarray(g.t[sl])
     return Problem(Channel("rot", np.ascontiguousarray(q[sl]), g.wr[sl], g.wbar[0]),
-                   Channel("pos", np.ascontiguousarray(p[sl]), g.wp[sl], g.wbar[1]), g.t[sl], base_w[sl] > 0,
-                   g.dtbar, g.floors, g.pos_scale, loss, tol, g.unit)
+                   Channel("pos", np.ascontiguousarray(p[sl]), g.wp[sl], g.wbar[1]), t, base_w[sl] > 0,
+                   g.dtbar, g.floors, g.pos_scale, loss, tol, g.unit, coef=coefficients(t))
 
 
 def _window_sum(a: np.ndarray, half: int) -> np.ndarray:
@@ -422,7 +440,7 @@ def _developed(ch: Channel, est: np.ndarray) -> tuple[Channel, np.ndarray]:
 
 
 def _scores(chs: list[Channel], ests: list[np.ndarray], w: np.ndarray, t: np.ndarray, dtbar: float,
-            taus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            taus: np.ndarray, coef: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per-frame weighted squared residuals ``(len(chs), len(taus), n)`` and smoother-trace contributions
     ``(len(taus), n)`` of the fits at each strength of ``taus``, for channels that share their information ``w``
     ``(n,)`` and mean information (one factorisation serves them all), from the pilot paths ``ests``: positions
@@ -443,9 +461,10 @@ def _scores(chs: list[Channel], ests: list[np.ndarray], w: np.ndarray, t: np.nda
     rhs = np.empty_like(d)
     Z = np.empty((n, 4))
     r = np.empty((n, len(chs)))
+    jc, vc = coef if coef is not None else coefficients(t)
     for g, tau in enumerate(taus):
         lam_j, lam_v = lams(float(tau), n, chs[0].wbar, dtbar)
-        bad = K.score_fits(d, v, w, t, lam_j, lam_v, band, rhs, Z, r, tr[g])
+        bad = K.score_fits(d, v, w, jc, vc, lam_j, lam_v, band, rhs, Z, r, tr[g])
         if bad >= 0:
             raise _singular(bad, t, 1)
         rss[:, g] = r.T
@@ -570,7 +589,7 @@ def _posterior(pb: Problem, st: State, taus: tuple[Strength, Strength]) -> np.nd
     if np.ndim(taus[1]) == 0 and math.isinf(float(taus[1])):
         zp = np.full(n, 1.0 / float(w.sum()))
     else:
-        _, Lp, _ = _iso_step(pb.pos, st.x, w, pb.t, lams(taus[1], n, pb.pos.wbar, pb.dtbar))
+        _, Lp, _ = _iso_step(pb.pos, st.x, w, pb.t, lams(taus[1], n, pb.pos.wbar, pb.dtbar), pb.coefficients())
         Zp = np.zeros_like(Lp)
         K.selinv_band(Lp, 3, Zp)
         zp = Zp[:, 0]
@@ -634,12 +653,12 @@ def _fit_block(pb: Problem, taus: tuple[float, float] | None, taus_grid: np.ndar
         ws = [pilot.u * ch.w0 for ch in chs]
         exacts = [EXACT * f / FLOOR_STEP for f in pb.floors]
         if np.array_equal(ws[0], ws[1]) and chs[0].wbar == chs[1].wbar:  # no covariance: one factorisation
-            rss, tr = _scores(chs, ests, ws[0], pb.t, pb.dtbar, taus_grid)
+            rss, tr = _scores(chs, ests, ws[0], pb.t, pb.dtbar, taus_grid, pb.coefficients())
             scored = [(rss[0], tr), (rss[1], tr)]
         else:
             scored = []
             for k in range(2):
-                rss, tr = _scores([chs[k]], [ests[k]], ws[k], pb.t, pb.dtbar, taus_grid)
+                rss, tr = _scores([chs[k]], [ests[k]], ws[k], pb.t, pb.dtbar, taus_grid, pb.coefficients())
                 scored.append((rss[0], tr))
         per: list[Strength] = []
         for k in range(2):
