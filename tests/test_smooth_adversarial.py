@@ -135,9 +135,9 @@ def test_covariances_from_1e_minus_300_to_1e300_work(method: str, c: float) -> N
     traj, _ = _turning(60, 12)
     ref = smooth(traj.replace(covariance=np.broadcast_to(np.eye(6), (60, 6, 6)).copy()), method=method)
     res = smooth(traj.replace(covariance=np.broadcast_to(c * np.eye(6), (60, 6, 6)).copy()), method=method)
-    np.testing.assert_allclose(res.quats, ref.quats, atol=1e-12)
-    # positions to 1e-10 m: the information's unit rescales by a factor in [0.5, 2] (not a power of 2), and IRLS
-    # carries that last-bit rounding through its reweighting
+    # to 1e-10 (radians, metres): the information's unit rescales by a factor in [0.5, 2] (not a power of 2), and
+    # IRLS carries that last-bit rounding through its reweighting
+    np.testing.assert_allclose(res.quats, ref.quats, atol=1e-10)
     np.testing.assert_allclose(res.positions, ref.positions, atol=1e-10)
     assert res.noise_rotation == pytest.approx(ref.noise_rotation, rel=1e-9)
     assert res.covariance_scale is not None and ref.covariance_scale is not None
