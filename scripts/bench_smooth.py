@@ -10,14 +10,22 @@ over size ratio: 1.0 is linear; below 1 the fixed cost of choosing the strength 
 accuracy gain (raw RMSE / smoothed RMSE against the truth), so that the timings are of real work. numba runs on
 one thread.
 
-Target: 100,000 poses in under 10 s on one core, growing linearly. Prints a markdown table; ``main()`` returns it.
-Run: ``python scripts/bench_smooth.py``.
+Target: 100,000 poses in under 10 s on one core, growing linearly. Then (issue 15) `posekit smooth IN.tum -o OUT.tum`
+on 10,000 to 1,000,000 poses, reading and writing included, in a fresh interpreter on one core: wall time, peak
+resident memory above the baseline (targets: 1,000,000 poses under 20 s, at most 600 bytes per pose), and the
+four-segment recording's errors against the best strength per segment. Prints markdown tables; ``main()`` returns
+them. Run: ``python scripts/bench_smooth.py``.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -27,6 +35,21 @@ from posekit.smooth import smooth
 from posekit.trajectory import Trajectory
 
 SIZES = (1_000, 10_000, 100_000)
+LONG_SIZES = (10_000, 100_000, 1_000_000)  # issue 15: `posekit smooth IN.tum -o OUT.tum`, reading and writing included
+LONG_TARGET_S, LONG_TARGET_BYTES = 20.0, 600.0  # 1,000,000 poses under 20 s on one core, at most 600 B per pose
+
+# one `posekit smooth` in a fresh interpreter on one core: its wall time and its peak resident memory
+_CLI = """
+import resource, sys, time
+t0 = time.perf_counter()
+from posekit.cli import main
+try:
+    main(["smooth", sys.argv[1], "-o", sys.argv[2], "--quiet"])
+except SystemExit as e:
+    if e.code:
+        raise
+print(time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+"""
 
 
 def _median_time(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
@@ -88,6 +111,43 @@ def four_segments(seed: int = 0, seconds: float = 50.0, rate: float = 30.0
     return truth, Trajectory(t, Pose(q, p)), seg
 
 
+def at_speed(n: int, speed: float, seed: int = 0) -> tuple[Trajectory, Trajectory]:
+    """(truth, noisy) of ``n`` poses at 30 Hz moving at ``speed`` (0: a camera that stands still; 1: turns of about
+    0.3 rad/s and 0.2 m/s; 5: five times that), 1° RMS rotation and 5 mm RMS position noise."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 30.0
+    rv = np.column_stack([speed * 0.4 * np.sin(0.7 * t), speed * 0.3 * np.sin(1.1 * t + 1), speed * 0.2 * t])
+    pos = np.column_stack([speed * 0.1 * t, speed * 0.2 * np.sin(0.5 * t), np.zeros(n)])
+    truth = Trajectory(t, Pose(Q.from_rotvec(rv), pos))
+    q = Q.multiply(Q.from_rotvec(rng.normal(0, np.deg2rad(1.0) / np.sqrt(3), (n, 3))), truth.quats)
+    p = pos + rng.normal(0, 0.005 / np.sqrt(3), (n, 3))
+    return truth, Trajectory(t, Pose(q, p))
+
+
+def sweep(lengths: tuple[int, ...] = (10, 1_000, 100_000, 2_000_000),
+          speeds: tuple[float, ...] = (0.0, 0.2, 1.0, 5.0)) -> str:
+    """Issue 15's sweep of lengths and speeds: the default `smooth` against its input, RMSE against the truth (a
+    result worse than its input is marked), and whether it warned."""
+    import warnings
+
+    head = ["poses", "speed", "rotation RMSE raw -> smoothed (°)", "position RMSE raw -> smoothed (mm)",
+            "strength rot / pos (median, s)", "warnings", "no worse than the input"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(" --- " for _ in head) + "|"]
+    for n in lengths:
+        for speed in speeds:
+            truth, noisy = at_speed(n, speed, seed=n % 1000 + int(10 * speed))
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                res = smooth(noisy, covariance=False)
+            raw_r, raw_p = _rms(noisy, truth)
+            sm_r, sm_p = _rms(res.trajectory, truth)
+            ok = "yes" if sm_r < raw_r and sm_p < raw_p else "NO"
+            lines.append(f"| {n:,} | {speed:g} | {raw_r:.3f} -> {sm_r:.3f} | {raw_p * 1e3:.2f} -> {sm_p * 1e3:.2f} | "
+                         f"{res.strength:.3g} / {res.strength_position:.3g} | {len(caught)} | {ok} |")
+            del truth, noisy, res
+    return "\n".join(lines)
+
+
 def segment_rmse(result: object, truth: Trajectory, seg: np.ndarray) -> np.ndarray:
     """``(segments, 2)``: RMS rotation error (degrees) and position error (mm) of ``result`` (a trajectory or a
     SmoothResult) against ``truth`` over each segment of ``seg``."""
@@ -101,6 +161,81 @@ def _rms(a: Trajectory, b: Trajectory) -> tuple[float, float]:
     r = np.rad2deg(Q.angle_between(a.quats, b.quats))
     p = np.linalg.norm(a.positions - b.positions, axis=1)
     return float(np.sqrt(np.mean(r * r))), float(np.sqrt(np.mean(p * p)))
+
+
+def _cli_run(src: Path, dst: Path) -> tuple[float, float]:
+    """Wall seconds (interpreter start excluded, imports included) and peak resident bytes of one `posekit smooth`."""
+    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    out = subprocess.run([sys.executable, "-c", _CLI, str(src), str(dst)], capture_output=True, text=True, env=env,
+                         check=True)
+    wall, peak = out.stdout.split()[-2:]
+    return float(wall), float(peak)
+
+
+def long_recordings(sizes: tuple[int, ...] = LONG_SIZES) -> str:
+    """Issue 15's memory and time targets: `posekit smooth IN.tum -o OUT.tum` (reading and writing included) on
+    noisy recordings of ``sizes`` poses, each in a fresh interpreter on one core. The memory per pose is the peak
+    resident memory above that of the same command on a 10-pose file (the interpreter, posekit, numba and its
+    compiled kernels: the baseline), over the poses; growth is the time per pose against the previous size."""
+    from posekit.io import read_trajectory, write_trajectory
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        _, tiny = make_noisy(10, seed=5)
+        write_trajectory(d / "tiny.tum", tiny)
+        _cli_run(d / "tiny.tum", d / "tiny_out.tum")  # compile and cache the kernels
+        base = min(_cli_run(d / "tiny.tum", d / "tiny_out.tum")[1] for _ in range(2))
+        prev = None
+        for n in sizes:
+            truth, noisy = make_noisy(n, seed=2)
+            write_trajectory(d / "in.tum", noisy)
+            wall, peak = _cli_run(d / "in.tum", d / "out.tum")
+            out = read_trajectory(d / "out.tum")
+            raw_r, _ = _rms(noisy, truth)
+            sm_r, sm_p = _rms(out, truth)
+            per = (peak - base) / n
+            growth = "-" if prev is None else f"{(wall / n) / (prev[1] / prev[0]):.2f}"
+            prev = (n, wall)
+            target = ""
+            if n == 1_000_000:
+                target = (f"{'yes' if wall < LONG_TARGET_S else 'NO'} (< {LONG_TARGET_S:.0f} s) / "
+                          f"{'yes' if per <= LONG_TARGET_BYTES else 'NO'} (<= {LONG_TARGET_BYTES:.0f} B)")
+            rows.append([f"{n:,}", f"{wall:.2f} s", f"{wall / n * 1e6:.1f} µs", growth, f"{peak / 2**20:.0f} MiB",
+                         f"{per:.0f} B", f"{raw_r:.2f}° -> {sm_r:.3f}°", f"{sm_p * 1000:.2f} mm", target])
+            del truth, noisy, out
+    head = ["poses", "posekit smooth (read, smooth, write)", "per pose", "growth (time per pose vs previous)",
+            "peak resident", "above baseline per pose", "rotation RMSE raw -> smoothed", "position RMSE", "target met"]
+    lines = [f"`posekit smooth IN.tum -o OUT.tum`, one core, fresh interpreter; baseline (10 poses) "
+             f"{base / 2**20:.0f} MiB.", "", "| " + " | ".join(head) + " |",
+             "|" + "|".join(" --- " for _ in head) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def segments_table() -> str:
+    """The four-segment recording (static / pan / shake / static, 50 s each): each segment's error with the
+    automatic strength, against the best single strength for that segment (found with ground truth, 25 strengths)."""
+    truth, noisy, seg = four_segments(seed=0)
+    res = smooth(noisy)
+    auto = segment_rmse(res, truth, seg)
+    taus = np.exp(np.linspace(np.log(0.02), np.log(2.0), 25))
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fixed = np.array([segment_rmse(smooth(noisy, strength=float(t)), truth, seg) for t in taus])
+    best = fixed.min(axis=0)
+    names = ["static", "pan 8°/s", "shake 1.5-2.3 Hz", "static"]
+    head = ["segment", "rotation auto / best (°)", "ratio", "position auto / best (mm)", "ratio",
+            "median strength rot / pos (s)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(" --- " for _ in head) + "|"]
+    spf = res.strength_per_frame
+    for k, name in enumerate(names):
+        lines.append(f"| {name} | {auto[k, 0]:.3f} / {best[k, 0]:.3f} | {auto[k, 0] / best[k, 0]:.2f} | "
+                     f"{auto[k, 1]:.2f} / {best[k, 1]:.2f} | {auto[k, 1] / best[k, 1]:.2f} | "
+                     f"{np.median(spf[seg == k, 0]):.3g} / {np.median(spf[seg == k, 1]):.3g} |")
+    return "\n".join(lines)
 
 
 def main(repeat: int = 3) -> str:
@@ -131,6 +266,9 @@ def main(repeat: int = 3) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(" --- " for _ in head) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     table = "\n".join(lines)
+    table += "\n\n### Long recordings (issue 15)\n\n" + long_recordings()
+    table += "\n\n### A recording whose motion changes (issue 15)\n\n" + segments_table()
+    table += "\n\n### Lengths and speeds (issue 15)\n\n" + sweep()
     print(table)
     return table
 

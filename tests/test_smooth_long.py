@@ -20,7 +20,7 @@ from posekit.smooth.robust import difference_noise
 from posekit.trajectory import Trajectory
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
-from bench_smooth import four_segments, make_noisy, segment_rmse  # noqa: E402
+from bench_smooth import at_speed, four_segments, make_noisy, segment_rmse  # noqa: E402
 
 
 def _rmse_deg(a: np.ndarray, b: np.ndarray) -> float:
@@ -46,14 +46,8 @@ def test_the_700k_frame_collapse_is_gone() -> None:
 def test_no_length_or_speed_gives_a_result_worse_than_its_input(n: int, speed: float) -> None:
     """A sweep of lengths and speeds (static to fast; 40,000 frames is two blocks): the smoothed path is never
     further from the truth than the data, and nothing warns."""
-    rng = np.random.default_rng(n + int(10 * speed))
-    t = np.arange(n) / 30.0
-    rv = np.column_stack([speed * 0.4 * np.sin(0.7 * t), speed * 0.3 * np.sin(1.1 * t + 1), speed * 0.2 * t])
-    truth = Q.from_rotvec(rv)
-    pos = np.column_stack([speed * 0.1 * t, speed * 0.2 * np.sin(0.5 * t), np.zeros(n)])
-    q = Q.multiply(Q.from_rotvec(rng.normal(0, math.radians(1) / math.sqrt(3), (n, 3))), truth)
-    p = pos + rng.normal(0, 0.005 / math.sqrt(3), (n, 3))
-    traj = Trajectory(t, Pose(q, p))
+    truth_traj, traj = at_speed(n, speed, seed=n + int(10 * speed))
+    truth, q, pos, p = truth_traj.quats, traj.quats, truth_traj.positions, traj.positions
     with warnings.catch_warnings():
         warnings.simplefilter("error", SmoothWarning)
         res = smooth(traj)

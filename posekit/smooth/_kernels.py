@@ -527,3 +527,21 @@ def score_fits(d, v, w, jc, vc, lam_j, lam_v, band, rhs, Z, rss, tr):
         tr[i] = 3.0 * w[i] * Z[i, 0]
     return -1
 
+
+
+@_jit
+def window_sums(a, half, out):
+    """``out[r, i] = Σ a[r, j]`` over ``j = i - half .. i + half`` (cut short at the ends), for ``a`` ``(R, n)``: a
+    running sum along each row."""
+    R, n = a.shape
+    for r in range(R):
+        s = 0.0
+        for j in range(min(half + 1, n)):
+            s += a[r, j]
+        out[r, 0] = s
+        for i in range(1, n):
+            if i + half < n:
+                s += a[r, i + half]
+            if i - half - 1 >= 0:
+                s -= a[r, i - half - 1]
+            out[r, i] = s

@@ -409,11 +409,10 @@ def _problem(g: Globals, q: np.ndarray, p: np.ndarray, base_w: np.ndarray, sl: s
 
 def _window_sum(a: np.ndarray, half: int) -> np.ndarray:
     """Sums of ``a`` ``(..., n)`` over the frames ``i - half .. i + half`` (cut short at the ends)."""
-    n = a.shape[-1]
-    c = np.zeros(a.shape[:-1] + (n + 1,))
-    np.cumsum(a, axis=-1, out=c[..., 1:])
-    idx = np.arange(n)
-    return c[..., np.minimum(idx + half + 1, n)] - c[..., np.maximum(idx - half, 0)]
+    flat = np.ascontiguousarray(a, dtype=np.float64).reshape(-1, a.shape[-1])
+    out = np.empty_like(flat)
+    K.window_sums(flat, half, out)
+    return out.reshape(a.shape)
 
 
 def grid(duration: float, dtbar: float) -> np.ndarray:
