@@ -55,20 +55,29 @@ timestamps (or resampling at ``fps``). Three methods:
     spline (position).
 
 ``strength=None`` (spline) chooses ``τ`` for every frame, separately for rotation and position, by local
-generalised cross-validation (Craven & Wahba 1979; :func:`posekit.smooth.spline.local_strength`): a pilot fit (IRLS at
-4 frame spacings) gives the robust weights; one fit at each of 21 strengths (geometric, 0.3 to 50 frame spacings)
-gives every frame's squared residual ``r_i`` and its share ``h_i`` of the smoother matrix's trace (from the selected
-inverse of the banded system, Takahashi's recurrence; rotations scored on the pilot path developed into R³); around
-each frame, over ±100 frames, ``GCV(τ) = (Σr/m) / (1 − Σh/m)²`` (``m`` the observations) is minimised (refined by a
-parabola in ``log τ``), and ``log τ`` is blended over ±100 frames twice (a triangular window). The strength so
-follows the motion: long where the camera is still, short where it shakes. Every decision is applied only where it
-was scored: the constant-pose verdict (``inf``) is judged on all frames, and only for trajectories fitted in one
-block. The strength of every frame is :attr:`SmoothResult.strength_per_frame` (and the trajectory's ``extras``
-``strength_rotation_s`` / ``strength_position_s``, ``"strength_per_frame_s"`` in ``--json``, a panel in ``--plot``);
-``strength`` / ``strength_position`` are their medians. Trajectories longer than 32,768 frames are fitted in blocks
-of that many frames with 1,024 frames of context on either side, so the memory the fit needs is that of one block.
-For ``window`` / ``squad`` a criterion of the same form uses the kernel's self-weight (window) or three parameters
-per key (squad) as the trace, over a grid of strengths, one strength for the whole path.
+generalised cross-validation (Craven & Wahba 1979; :func:`posekit.smooth.spline.local_strength`):
+
+1. a pilot fit, robust IRLS at 4 frame spacings, with the rotations *developed* into R³ (``θ_k = Σ_{j<k}
+   log(X_{j+1} ⊗ X_j*)``, the steps the penalty sees; to first order the developed data are the path plus each
+   frame's own residual), so that it is a linear problem solved like the positions';
+2. one fit at each of 21 strengths (geometric, 0.3 to 50 frame spacings) gives every frame's squared residual
+   ``r_i`` and its share ``h_i`` of the smoother matrix's trace (from the selected inverse of the banded system,
+   Takahashi's recurrence); without a covariance one factorisation serves both channels;
+3. around each frame, over ±100 frames, ``GCV(τ) = (Σr/m) / (1 − Σh/m)²`` (``m`` the observations) is minimised
+   (refined by a parabola in ``log τ``), and ``log τ`` is blended over ±100 frames twice (a triangular window);
+4. the robust weights at those strengths come from IRLS on the developed path, and the fit at those weights is the
+   exact one on SO(3) (Gauss-Newton with the full Jacobians; frames more than 90° from every prediction take the
+   exact IRLS throughout).
+
+The strength so follows the motion: long where the camera is still, short where it shakes. Every decision is
+applied only where it was scored: the constant-pose verdict (``inf``) is judged on all frames, and only for
+trajectories fitted in one block. The strength of every frame is :attr:`SmoothResult.strength_per_frame` (and the
+trajectory's ``extras`` ``strength_rotation_s`` / ``strength_position_s``, ``"strength_per_frame_s"`` in ``--json``,
+a panel in ``--plot``); ``strength`` / ``strength_position`` are their medians. Trajectories longer than 32,768
+frames are fitted in blocks of that many frames with 1,024 frames of context on either side, so the memory the fit
+needs is that of one block; each block takes its own robust scale. For ``window`` / ``squad`` a criterion of the
+same form uses the kernel's self-weight (window) or three parameters per key (squad) as the trace, over a grid of
+strengths, one strength for the whole path (scored on the first 6,000 frames).
 
 A result whose noise about the path is more than 4 times the data's own noise level (from frame-to-frame
 differences, :func:`posekit.smooth.robust.difference_noise`) warns (:class:`SmoothWarning`) and says so in

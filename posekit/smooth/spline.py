@@ -476,7 +476,8 @@ def _choose(rss: np.ndarray, tr: np.ndarray, w: np.ndarray, taus: np.ndarray, ex
     :func:`local_strength`)."""
     n = rss.shape[1]
     m = np.maximum(_window_sum(3.0 * (w > 0), half), 1.0)
-    R, T = _window_sum(rss, half), _window_sum(tr, half)
+    # running sums of non-negative terms: clamp the last-bit rounding that can leave a sum of zeros at -1e-30
+    R, T = np.maximum(_window_sum(rss, half), 0.0), np.maximum(_window_sum(tr, half), 0.0)
     score = (R / m) / np.maximum(1.0 - T / m, 1e-9) ** 2
     j = np.argmin(score, axis=0)
     cols = np.arange(n)
