@@ -48,7 +48,14 @@ try:
 except SystemExit as e:
     if e.code:
         raise
-print(time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+try:  # the peak of this program's own memory (ru_maxrss also counts the parent's at fork, before exec)
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            peak = int(line.split()[1]) * 1024
+except OSError:
+    pass
+print(time.perf_counter() - t0, peak)
 """
 
 
@@ -176,7 +183,9 @@ def long_recordings(sizes: tuple[int, ...] = LONG_SIZES) -> str:
     """Issue 15's memory and time targets: `posekit smooth IN.tum -o OUT.tum` (reading and writing included) on
     noisy recordings of ``sizes`` poses, each in a fresh interpreter on one core. The memory per pose is the peak
     resident memory above that of the same command on a 10-pose file (the interpreter, posekit, numba and its
-    compiled kernels: the baseline), over the poses; growth is the time per pose against the previous size."""
+    compiled kernels: the baseline), over the poses; growth is the time per pose against the previous size, and the
+    memory added per pose added since the previous size (a block's working memory, fixed, is reached by 35,000
+    poses)."""
     from posekit.io import read_trajectory, write_trajectory
 
     rows = []
@@ -186,7 +195,7 @@ def long_recordings(sizes: tuple[int, ...] = LONG_SIZES) -> str:
         write_trajectory(d / "tiny.tum", tiny)
         _cli_run(d / "tiny.tum", d / "tiny_out.tum")  # compile and cache the kernels
         base = min(_cli_run(d / "tiny.tum", d / "tiny_out.tum")[1] for _ in range(2))
-        prev = None
+        prev: tuple[int, float, float] | None = None
         for n in sizes:
             truth, noisy = make_noisy(n, seed=2)
             write_trajectory(d / "in.tum", noisy)
@@ -196,16 +205,18 @@ def long_recordings(sizes: tuple[int, ...] = LONG_SIZES) -> str:
             sm_r, sm_p = _rms(out, truth)
             per = (peak - base) / n
             growth = "-" if prev is None else f"{(wall / n) / (prev[1] / prev[0]):.2f}"
-            prev = (n, wall)
+            marginal = "-" if prev is None else f"{(peak - prev[2]) / (n - prev[0]):.0f} B"
+            prev = (n, wall, peak)
             target = ""
             if n == 1_000_000:
                 target = (f"{'yes' if wall < LONG_TARGET_S else 'NO'} (< {LONG_TARGET_S:.0f} s) / "
                           f"{'yes' if per <= LONG_TARGET_BYTES else 'NO'} (<= {LONG_TARGET_BYTES:.0f} B)")
             rows.append([f"{n:,}", f"{wall:.2f} s", f"{wall / n * 1e6:.1f} µs", growth, f"{peak / 2**20:.0f} MiB",
-                         f"{per:.0f} B", f"{raw_r:.2f}° -> {sm_r:.3f}°", f"{sm_p * 1000:.2f} mm", target])
+                         f"{per:.0f} B", marginal, f"{raw_r:.2f}° -> {sm_r:.3f}°", f"{sm_p * 1000:.2f} mm", target])
             del truth, noisy, out
     head = ["poses", "posekit smooth (read, smooth, write)", "per pose", "growth (time per pose vs previous)",
-            "peak resident", "above baseline per pose", "rotation RMSE raw -> smoothed", "position RMSE", "target met"]
+            "peak resident", "above baseline per pose", "growth per added pose", "rotation RMSE raw -> smoothed",
+            "position RMSE", "target met"]
     lines = [f"`posekit smooth IN.tum -o OUT.tum`, one core, fresh interpreter; baseline (10 poses) "
              f"{base / 2**20:.0f} MiB.", "", "| " + " | ".join(head) + " |",
              "|" + "|".join(" --- " for _ in head) + "|"]
