@@ -97,6 +97,30 @@ def test_smooth_methods_fps_plot_and_summary(noisy_files, tmp_path: Path, capsys
     assert (tmp_path / "r.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_smooth_reports_the_strength_per_frame_in_json_the_output_and_the_plot(noisy_files, tmp_path: Path,
+                                                                             capsys) -> None:
+    """Issue 15: --json carries a strength per input frame, a posekit JSON output carries them as columns with the
+    posterior covariance (TUM has no room for either: the posterior is not computed for it), --plot draws them."""
+    noisy_path, _, _ = noisy_files
+    code, out, err = run_main(["smooth", str(noisy_path), "-o", str(tmp_path / "s.json"), "--json", "--plot",
+                               str(tmp_path / "s.png")], capsys)
+    assert code == 0, err
+    d = json.loads(out)
+    rot, pos = d["strength_per_frame_s"]["rotation"], d["strength_per_frame_s"]["position"]
+    assert len(rot) == len(pos) == 300 and all(v > 0 for v in rot + pos)
+    assert d["strength_range_s"]["rotation"] == [min(rot), max(rot)]
+    assert d["strength_s"] == pytest.approx(float(np.median(rot)))
+    saved = read_trajectory(tmp_path / "s.json")
+    np.testing.assert_allclose(saved.extras["strength_rotation_s"], rot, rtol=1e-15)
+    np.testing.assert_allclose(saved.extras["strength_position_s"], pos, rtol=1e-15)
+    assert saved.covariance is not None and saved.covariance.shape == (300, 6, 6)
+    assert (tmp_path / "s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    code, _, err = run_main(["smooth", str(noisy_path), "-o", str(tmp_path / "s.tum"), "--quiet"], capsys)
+    assert code == 0, err
+    tum = read_trajectory(tmp_path / "s.tum")
+    np.testing.assert_allclose(tum.positions, saved.positions, atol=1e-9)  # the same path, without the posterior
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

@@ -147,3 +147,29 @@ def test_a_result_whose_noise_disagrees_with_the_data_warns_and_reports_it() -> 
         warnings.simplefilter("error", SmoothWarning)
         ok = smooth(traj)
     assert ok.warnings == () and ok.noise_ratio is not None and 0.5 < ok.noise_ratio[0] < 2.0
+
+
+def test_covariance_false_gives_the_same_path_without_the_posterior() -> None:
+    truth, noisy = make_noisy(800, seed=6)
+    full = smooth(noisy)
+    lean = smooth(noisy, covariance=False)
+    assert full.trajectory.covariance is not None and full.trajectory.covariance.shape == (800, 6, 6)
+    assert lean.trajectory.covariance is None
+    np.testing.assert_array_equal(lean.quats, full.quats)
+    np.testing.assert_array_equal(lean.positions, full.positions)
+    np.testing.assert_array_equal(lean.strength_per_frame, full.strength_per_frame)
+
+
+def test_the_strength_panel_checks_its_shapes(tmp_path: Path) -> None:
+    from posekit.errors import PosekitError
+    from posekit.plot import plot_trajectories
+
+    _, noisy = make_noisy(50, seed=7)
+    with pytest.raises(PosekitError, match=r"strengths: expected times \(N,\) and strengths \(N, 2\), got \(50,\) and "
+                                           r"\(50,\)"):
+        plot_trajectories(noisy, tmp_path / "p.png", strengths=(noisy.timestamps, np.ones(50)))
+    assert not (tmp_path / "p.png").exists()
+    res = smooth(noisy)
+    out = plot_trajectories({"raw": noisy, "smoothed": res.trajectory}, tmp_path / "p.png",
+                            strengths=(noisy.timestamps, res.strength_per_frame))
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
