@@ -23,8 +23,23 @@ from posekit.io import _common as C
 from posekit.pose import Pose
 from posekit.trajectory import Trajectory
 
-
 # ============================================================================================ posekit.io lazy names
+
+def _spy_mkdtemp(monkeypatch) -> dict:
+    """Record the keyword arguments of every ``tempfile.mkdtemp`` call (which still makes the folder)."""
+    import tempfile
+
+    seen: dict = {}
+    real = tempfile.mkdtemp
+
+    def spy(*args, **kwargs):
+        seen.update(kwargs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(tempfile, "mkdtemp", spy)
+    return seen
+
+
 def test_lazy_attributes_resolve_to_the_modules_functions_and_are_cached():
     import posekit.io as io
 
@@ -628,16 +643,7 @@ def test_write_colmap_model_contents_and_errors(tmp_path, monkeypatch):
     (tmp_path / "f").write_text("x")
     assert _message(lambda: CM.write_colmap(tmp_path / "f", _traj([0.0]))) == \
         f"{tmp_path / 'f'}: exists and is not a folder (a COLMAP model is a folder)"
-    import tempfile
-
-    seen = {}
-    real = tempfile.mkdtemp
-
-    def spy(*args, **kwargs):
-        seen.update(kwargs)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(tempfile, "mkdtemp", spy)
+    seen = _spy_mkdtemp(monkeypatch)
     CM.write_colmap(m, _traj([0.0]))
     assert seen == {"prefix": ".m.", "dir": tmp_path}
 
@@ -1040,16 +1046,7 @@ def test_write_bag_errors_limits_and_cleanup(tmp_path, monkeypatch):
     ros.write_bag("folder", tr)
     assert sorted(p.name for p in out.iterdir()) == ["folder", "rel.mcap"]
     assert ros.read_bag(out / "folder").extras["stamp_ns"].tolist() == [10**9, 2 * 10**9]
-    import tempfile
-
-    seen = {}
-    real = tempfile.mkdtemp
-
-    def spy(*args, **kwargs):
-        seen.update(kwargs)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(tempfile, "mkdtemp", spy)
+    seen = _spy_mkdtemp(monkeypatch)
     ros.write_bag(out / "s.bag", tr)
     assert seen == {"prefix": ".s.bag.", "suffix": ".tmp", "dir": out}
 

@@ -274,17 +274,7 @@ def assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
         _add_stencil(band, rhs, k, Gv, 2, rho, lam_v[k])
     Gs = np.empty((4, 3, 3))
     for k in range(1, n - 2):
-        hm = t[k] - t[k - 1]
-        h0 = t[k + 1] - t[k]
-        hp = t[k + 2] - t[k + 1]
-        hb0 = 0.5 * (hm + h0)
-        hb1 = 0.5 * (h0 + hp)
-        hc = 0.5 * (hb0 + hb1)
-        sq = math.sqrt(hc)
-        cm = sq / (hb0 * hc)
-        cp = sq / (hb1 * hc)
-        c0 = -(cm + cp)
-        em, e0, ep = cm / hm, c0 / h0, cp / hp
+        _, _, _, _, em, e0, ep = _jerk_coefficients(t, k)
         for a in range(3):
             rho[a] = em * v[k - 1, a] + e0 * v[k, a] + ep * v[k + 1, a]
             cost += lam_j[k] * rho[a] * rho[a]
@@ -359,6 +349,25 @@ def running_median(x, half, stride, out):
 
 # ------------------------------------------------------------------------------------- scalar (position) system
 @_jit
+def _jerk_coefficients(t, k):
+    """The jerk residual ``κ_k``'s weights on the frames ``k-1 .. k+2`` and on the steps ``v_{k-1}, v_k, v_{k+1}``:
+    ``κ_k = e_m v_{k-1} + e_0 v_k + e_p v_{k+1}`` with ``e_m = c_m / h_{k-1}``, ``e_0 = c_0 / h_k``,
+    ``e_p = c_p / h_{k+1}`` (see :func:`assemble`), and ``g = (−e_m, e_m − e_0, e_0 − e_p, e_p)``."""
+    hm = t[k] - t[k - 1]
+    h0 = t[k + 1] - t[k]
+    hp = t[k + 2] - t[k + 1]
+    hb0 = 0.5 * (hm + h0)
+    hb1 = 0.5 * (h0 + hp)
+    hc = 0.5 * (hb0 + hb1)
+    sq = math.sqrt(hc)
+    cm = sq / (hb0 * hc)
+    cp = sq / (hb1 * hc)
+    c0 = -(cm + cp)
+    em, e0, ep = cm / hm, c0 / h0, cp / hp
+    return -em, em - e0, e0 - ep, ep, em, e0, ep
+
+
+@_jit
 def penalty_coefficients(t, jc, vc):
     """The penalty's difference coefficients at times ``t`` ``(n,)``, which every fit at those times shares:
     ``vc[k] = 1 / h_k`` ``(n-1,)`` for the velocity residual and, for the jerk residual ``κ_k`` ``(1 <= k <= n-3)``,
@@ -369,23 +378,9 @@ def penalty_coefficients(t, jc, vc):
         vc[k] = 1.0 / (t[k + 1] - t[k])
     jc[:, :] = 0.0
     for k in range(1, n - 2):
-        hm = t[k] - t[k - 1]
-        h0 = t[k + 1] - t[k]
-        hp = t[k + 2] - t[k + 1]
-        hb0 = 0.5 * (hm + h0)
-        hb1 = 0.5 * (h0 + hp)
-        hc = 0.5 * (hb0 + hb1)
-        sq = math.sqrt(hc)
-        cm = sq / (hb0 * hc)
-        cp = sq / (hb1 * hc)
-        c0 = -(cm + cp)
-        jc[k, 0] = -cm / hm
-        jc[k, 1] = cm / hm - c0 / h0
-        jc[k, 2] = c0 / h0 - cp / hp
-        jc[k, 3] = cp / hp
-        jc[k, 4] = cm / hm
-        jc[k, 5] = c0 / h0
-        jc[k, 6] = cp / hp
+        c = _jerk_coefficients(t, k)
+        for q in range(7):
+            jc[k, q] = c[q]
 
 
 @_jit
