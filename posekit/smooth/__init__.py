@@ -191,9 +191,10 @@ def smooth(
             so strongly that a marginal block's shape misleads).
         method: ``"spline"`` (default), ``"window"`` or ``"squad"`` (see the module docstring).
         strength: time constant ``τ`` in seconds (a number, or a pair ``(rotation, position)``), or ``None`` to
-            choose it from the data by generalised cross-validation. Larger is smoother. Values above 50 median
-            frame spacings are capped there (the banded system's conditioning); ``SmoothResult.strength`` reports
-            the value used.
+            choose it from the data (spline: for every frame, by local generalised cross-validation; see the module
+            docstring). Larger is smoother. Values above 50 median frame spacings are capped there (the banded
+            system's conditioning); ``SmoothResult.strength`` reports the value used (the median when it varies)
+            and ``SmoothResult.strength_per_frame`` every frame's.
         weights: optional ``(N,)`` non-negative per-frame weights multiplying the information (0 ignores a
             frame, whose pose is then filled in by the curve). Only their ratios matter.
         loss: robust loss against outlier frames (:class:`posekit.choices.SmoothLoss`), ``None`` for the method's

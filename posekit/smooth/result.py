@@ -33,8 +33,9 @@ class SmoothResult(TrajectoryView):
             ones when ``fps`` is given), quaternions sign-continuous, ``names`` and ``extras`` kept when the
             timestamps are kept, and (method ``"spline"``) a posterior covariance ``(N, 6, 6)``
             (block-diagonal: rotation, position), scaled by the estimated noise.
-        strength: rotation time constant ``τ`` in seconds (chosen, or as given after the cap); ``inf`` when a
-            constant orientation fitted best (a camera that does not turn).
+        strength: rotation time constant ``τ`` in seconds (as given after the cap, or chosen: then the median of
+            the per-frame strengths, see ``strength_per_frame``); ``inf`` when a constant orientation fitted best
+            (a camera that does not turn).
         strength_position: position time constant in seconds (chosen separately; ``inf``: a constant position).
         outliers: ``(K,)`` int indices of the input frames judged outliers (ascending).
         weights: ``(N_in,)`` final robust weights per input frame in ``[0, 1]`` (0 for ``weights == 0``).
