@@ -319,11 +319,35 @@ def diag_blocks(Z, out):
 
 
 @_jit
+def _median7(p0, p1, p2, p3, p4, p5, p6):
+    """The median of seven numbers by Devillard's 13-exchange network (``opt_med7``)."""
+    p0, p5 = min(p0, p5), max(p0, p5)
+    p0, p3 = min(p0, p3), max(p0, p3)
+    p1, p6 = min(p1, p6), max(p1, p6)
+    p2, p4 = min(p2, p4), max(p2, p4)
+    p0, p1 = min(p0, p1), max(p0, p1)
+    p3, p5 = min(p3, p5), max(p3, p5)
+    p2, p6 = min(p2, p6), max(p2, p6)
+    p2, p3 = min(p2, p3), max(p2, p3)
+    p3, p6 = min(p3, p6), max(p3, p6)
+    p4, p5 = min(p4, p5), max(p4, p5)
+    p1, p4 = min(p1, p4), max(p1, p4)
+    p1, p3 = min(p1, p3), max(p1, p3)
+    p3, p4 = min(p3, p4), max(p3, p4)
+    return p3
+
+
+@_jit
 def running_median(x, half, stride, out):
     """``out[i] = median(x[i-half : i+half+1])`` (window shifted inside at the ends), evaluated every ``stride``
     frames and held in between."""
     n = x.shape[0]
     w = min(2 * half + 1, n)
+    if w == 7 and stride == 1:  # the ±3 contrast window: a median-of-7 network (13 compare-exchanges)
+        for i in range(n):
+            a = min(max(i - 3, 0), n - 7)
+            out[i] = _median7(x[a], x[a + 1], x[a + 2], x[a + 3], x[a + 4], x[a + 5], x[a + 6])
+        return
     buf = np.empty(w)
     for i0 in range(0, n, stride):
         i = min(i0 + stride // 2, n - 1)
