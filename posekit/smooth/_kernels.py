@@ -520,16 +520,62 @@ def relative_steps(q, v):
 
 
 @_jit
-def score_fits(d, v, w, jc, vc, lam_j, lam_v, band, rhs, Z, rss, tr):
-    """One fit of the linear (position) problem at one strength, for scoring it: assembles and factors
-    (:func:`assemble_iso`, :func:`cholesky_band`), solves for the step, and writes each frame's weighted squared
-    residual after the step ``rss`` ``(n, c)`` for each of ``c`` problems sharing one matrix (``d`` ``(n, 3 c)``, ``v``
-    ``(n-1, 3 c)``: three columns each) and its share of the smoother's trace ``tr`` ``(n,)`` (``3 w_i (M⁻¹)_ii``, the
-    same for each problem, from the selected inverse ``Z``). ``band``, ``rhs`` ``(n, 3 c)`` and ``Z`` ``(n, 4)`` are
-    work arrays. Returns the first bad pivot row, or -1."""
+def score_setup(d, v, jc, vc, Pv, Pj, gv, gj):
+    """The strength-free parts of :func:`assemble_iso`'s system, for scoring many strengths: the velocity and jerk
+    penalty matrices ``Pv``, ``Pj`` ``(n, 4)`` (lower band) and their gradients ``gv``, ``gj`` ``(n, c)`` at the
+    steps ``v`` ``(n-1, c)``, so that strength ``(λ_j, λ_v)`` has the matrix ``diag(w) + λ_v Pv + λ_j Pj`` and the
+    right-hand side ``w d + λ_v gv − λ_j gj``."""
     n = d.shape[0]
     m = d.shape[1]
-    assemble_iso(d, v, w, jc, vc, lam_j, lam_v, band, rhs)
+    Pv[:, :] = 0.0
+    Pj[:, :] = 0.0
+    gv[:, :] = 0.0
+    gj[:, :] = 0.0
+    for k in range(n - 1):
+        c = vc[k]
+        Pv[k, 0] += c
+        Pv[k + 1, 0] += c
+        Pv[k + 1, 1] -= c
+        for a in range(m):
+            gv[k, a] += c * v[k, a]
+            gv[k + 1, a] -= c * v[k, a]
+    for k in range(1, n - 2):
+        g0, g1, g2, g3 = jc[k, 0], jc[k, 1], jc[k, 2], jc[k, 3]
+        em, e0, ep = jc[k, 4], jc[k, 5], jc[k, 6]
+        Pj[k - 1, 0] += g0 * g0
+        Pj[k, 0] += g1 * g1
+        Pj[k, 1] += g1 * g0
+        Pj[k + 1, 0] += g2 * g2
+        Pj[k + 1, 1] += g2 * g1
+        Pj[k + 1, 2] += g2 * g0
+        Pj[k + 2, 0] += g3 * g3
+        Pj[k + 2, 1] += g3 * g2
+        Pj[k + 2, 2] += g3 * g1
+        Pj[k + 2, 3] += g3 * g0
+        for a in range(m):
+            rho = em * v[k - 1, a] + e0 * v[k, a] + ep * v[k + 1, a]
+            gj[k - 1, a] += g0 * rho
+            gj[k, a] += g1 * rho
+            gj[k + 1, a] += g2 * rho
+            gj[k + 2, a] += g3 * rho
+
+
+@_jit
+def score_fits(d, w, Pv, Pj, gv, gj, lam_j, lam_v, band, rhs, Z, rss, tr):
+    """One fit of the linear (position) problem at one strength (jerk weight ``lam_j``, velocity weight ``lam_v``,
+    the same for every residual), for scoring it, from :func:`score_setup`'s parts: factors and solves for the step,
+    and writes each frame's weighted squared residual after the step ``rss`` ``(n, c)`` for each of ``c`` problems
+    sharing one matrix (``d`` ``(n, 3 c)``: three columns each) and its share of the smoother's trace ``tr`` ``(n,)``
+    (``3 w_i (M⁻¹)_ii``, the same for each problem, from the selected inverse ``Z``). ``band``, ``rhs``
+    ``(n, 3 c)`` and ``Z`` ``(n, 4)`` are work arrays. Returns the first bad pivot row, or -1."""
+    n = d.shape[0]
+    m = d.shape[1]
+    for i in range(n):
+        for q in range(4):
+            band[i, q] = lam_v * Pv[i, q] + lam_j * Pj[i, q]
+        band[i, 0] += w[i]
+        for a in range(m):
+            rhs[i, a] = w[i] * d[i, a] + lam_v * gv[i, a] - lam_j * gj[i, a]
     bad = cholesky_band(band, 3)
     if bad >= 0:
         return bad
@@ -545,7 +591,6 @@ def score_fits(d, v, w, jc, vc, lam_j, lam_v, band, rhs, Z, rss, tr):
             rss[i, g] = w[i] * s
         tr[i] = 3.0 * w[i] * Z[i, 0]
     return -1
-
 
 
 @_jit

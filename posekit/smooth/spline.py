@@ -461,9 +461,12 @@ def _scores(chs: list[Channel], ests: list[np.ndarray], w: np.ndarray, t: np.nda
     Z = np.empty((n, 4))
     r = np.empty((n, len(chs)))
     jc, vc = coef if coef is not None else coefficients(t)
+    Pv, Pj = np.empty((n, 4)), np.empty((n, 4))
+    gv, gj = np.empty_like(d), np.empty_like(d)
+    K.score_setup(d, v, jc, vc, Pv, Pj, gv, gj)
     for g, tau in enumerate(taus):
-        lam_j, lam_v = lams(float(tau), n, chs[0].wbar, dtbar)
-        bad = K.score_fits(d, v, w, jc, vc, lam_j, lam_v, band, rhs, Z, r, tr[g])
+        lam_j, lam_v = lams(float(tau), 4, chs[0].wbar, dtbar)  # one value each (the strength is the same for all)
+        bad = K.score_fits(d, w, Pv, Pj, gv, gj, float(lam_j[1]), float(lam_v[0]), band, rhs, Z, r, tr[g])
         if bad >= 0:
             raise _singular(bad, t, 1)
         rss[:, g] = r.T
