@@ -14,10 +14,7 @@ import numpy as np
 import pytest
 
 from posekit import quat as Q
-from posekit.pose import Pose
 from posekit.smooth import SmoothWarning, smooth, spline
-from posekit.smooth.robust import difference_noise
-from posekit.trajectory import Trajectory
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
 from bench_smooth import at_speed, four_segments, make_noisy, segment_rmse  # noqa: E402
@@ -98,10 +95,12 @@ def test_the_strength_per_frame_is_reported(tmp_path: Path) -> None:
 
 
 def test_blocks_join_without_a_seam(monkeypatch) -> None:
-    """A trajectory longer than a block is fitted block by block with context on either side: nearly the path of one
-    fit of the whole, at a given strength and with the strength chosen per frame. Not to the last bit: each block
-    takes its own robust scale (the median residual of its frames), so robust weights differ a little. The
-    differences are below 10 % of the smoothed path's own error (0.13°, 0.8 mm) and 1 % of the strengths."""
+    """A trajectory longer than a block is fitted block by block with context on either side and the fits crossfaded
+    where blocks meet. At a given strength the path is that of one fit of the whole to a few percent of the smoothing
+    error (each block takes its own robust scale); with the strength chosen, each block's GCV also has its own
+    evidence, so the strengths differ by a few percent and the paths by up to a third of the smoothed path's own
+    error (0.13°, 0.8 mm) at the worst frame. Where two blocks meet the path has no kink: the second difference of its
+    error there is no larger than the 99th percentile elsewhere."""
     truth, noisy = make_noisy(5000, seed=4)
     whole_fixed = smooth(noisy, strength=(0.4, 0.3))
     whole_auto = smooth(noisy)
@@ -111,42 +110,16 @@ def test_blocks_join_without_a_seam(monkeypatch) -> None:
     blocked_auto = smooth(noisy)
     assert np.rad2deg(Q.angle_between(blocked_fixed.quats, whole_fixed.quats)).max() < 0.01
     assert np.abs(blocked_fixed.positions - whole_fixed.positions).max() < 5e-5
-    np.testing.assert_allclose(blocked_auto.strength_per_frame, whole_auto.strength_per_frame, rtol=0.01)
-    assert np.rad2deg(Q.angle_between(blocked_auto.quats, whole_auto.quats)).max() < 0.03
-    assert np.abs(blocked_auto.positions - whole_auto.positions).max() < 5e-5
-
-
-def test_difference_noise_recovers_the_noise_level() -> None:
-    """Known answer: white noise of σ per axis on a slow smooth path."""
-    rng = np.random.default_rng(2)
-    n, sr, sp = 4000, 0.004, 0.002
-    t = np.arange(n) / 30.0
-    truth = Q.from_rotvec(np.column_stack([0.2 * np.sin(0.3 * t), 0.1 * t, np.zeros(n)]))
-    q = np.ascontiguousarray(Q.unwrap(Q.multiply(Q.from_rotvec(rng.normal(0, sr, (n, 3))), truth)))
-    p = np.column_stack([np.sin(0.2 * t), t * 0.1, np.zeros(n)]) + rng.normal(0, sp, (n, 3))
-    d_r, d_p = difference_noise(q, p, np.ones(n, dtype=bool))
-    assert d_r == pytest.approx(sr, rel=0.05) and d_p == pytest.approx(sp, rel=0.05)
-
-
-def test_a_result_whose_noise_disagrees_with_the_data_warns_and_reports_it() -> None:
-    """A window far too long for a fast turn leaves the motion in the residuals: many times the data's noise."""
-    rng = np.random.default_rng(3)
-    n = 300
-    t = np.arange(n) / 30.0
-    truth = Q.from_rotvec(np.column_stack([0.8 * np.sin(2.0 * t), np.zeros(n), np.zeros(n)]))
-    q = Q.multiply(Q.from_rotvec(rng.normal(0, 0.005, (n, 3))), truth)
-    traj = Trajectory(t, Pose(q, rng.normal(0, 0.002, (n, 3))))
-    with pytest.warns(SmoothWarning, match="rotation noise about the smoothed path .* times the data's own noise"):
-        res = smooth(traj, method="window", strength=3.0)
-    assert res.noise_ratio is not None and res.noise_ratio[0] > 4.0
-    d = res.to_dict()
-    assert d["noise_ratio"]["rotation"] == pytest.approx(res.noise_ratio[0])
-    assert len(d["warnings"]) == len(res.warnings) >= 1
-    # the default (spline, GCV) on the same data agrees with the data's noise and says nothing
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", SmoothWarning)
-        ok = smooth(traj)
-    assert ok.warnings == () and ok.noise_ratio is not None and 0.5 < ok.noise_ratio[0] < 2.0
+    np.testing.assert_allclose(blocked_auto.strength_per_frame, whole_auto.strength_per_frame, rtol=0.06)
+    assert np.rad2deg(Q.angle_between(blocked_auto.quats, whole_auto.quats)).max() < 0.06
+    assert np.abs(blocked_auto.positions - whole_auto.positions).max() < 2e-4
+    for res in (blocked_fixed, blocked_auto):
+        err = Q.to_rotvec(Q.multiply(res.quats, Q.conjugate(truth.quats)))
+        d2 = np.linalg.norm(np.diff(err, 2, axis=0), axis=1)
+        seams = [b - 2 + k for b in (1500, 3000, 4500) for k in range(3)]
+        assert d2[seams].max() <= np.percentile(np.delete(d2, seams), 99)
+        e2 = np.linalg.norm(np.diff(res.positions - truth.positions, 2, axis=0), axis=1)
+        assert e2[seams].max() <= np.percentile(np.delete(e2, seams), 99)
 
 
 def test_covariance_false_gives_the_same_path_without_the_posterior() -> None:

@@ -57,14 +57,16 @@ timestamps (or resampling at ``fps``). Three methods:
 ``strength=None`` (spline) chooses ``τ`` for every frame, separately for rotation and position, by local
 generalised cross-validation (Craven & Wahba 1979; :func:`posekit.smooth.spline.local_strength`):
 
-1. a pilot fit, robust IRLS at 4 frame spacings, with the rotations *developed* into R³ (``θ_k = Σ_{j<k}
+1. a pilot fit, robust IRLS at 1.5 frame spacings, with the rotations *developed* into R³ (``θ_k = Σ_{j<k}
    log(X_{j+1} ⊗ X_j*)``, the steps the penalty sees; to first order the developed data are the path plus each
    frame's own residual), so that it is a linear problem solved like the positions';
 2. one fit at each of 21 strengths (geometric, 0.3 to 50 frame spacings) gives every frame's squared residual
    ``r_i`` and its share ``h_i`` of the smoother matrix's trace (from the selected inverse of the banded system,
    Takahashi's recurrence); without a covariance one factorisation serves both channels;
 3. around each frame, over ±100 frames, ``GCV(τ) = (Σr/m) / (1 − Σh/m)²`` (``m`` the observations) is minimised
-   (refined by a parabola in ``log τ``), and ``log τ`` is blended over ±100 frames twice (a triangular window);
+   (refined by a parabola in ``log τ``). A window's minimum is noisy (a few hundred observations), so it replaces
+   the choice of GCV over the whole block only as far as it scores better there than that choice (from 0.5 % better
+   in part, fully from 1 %); ``log τ`` is then blended over ±100 frames twice (a triangular window);
 4. the robust weights at those strengths come from IRLS on the developed path, and the fit at those weights is the
    exact one on SO(3) (Gauss-Newton with the full Jacobians; frames more than 90° from every prediction take the
    exact IRLS throughout).
@@ -75,7 +77,8 @@ trajectories fitted in one block. The strength of every frame is :attr:`SmoothRe
 trajectory's ``extras`` ``strength_rotation_s`` / ``strength_position_s``, ``"strength_per_frame_s"`` in ``--json``,
 a panel in ``--plot``); ``strength`` / ``strength_position`` are their medians. Trajectories longer than 32,768
 frames are fitted in blocks of that many frames with 1,024 frames of context on either side, so the memory the fit
-needs is that of one block; each block takes its own robust scale. For ``window`` / ``squad`` a criterion of the
+needs is that of one block; each block takes its own robust scale and GCV, and two blocks' fits are crossfaded over
+the 256 frames either side of where they meet. For ``window`` / ``squad`` a criterion of the
 same form uses the kernel's self-weight (window) or three parameters per key (squad) as the trace, over a grid of
 strengths, one strength for the whole path (scored on the first 6,000 frames).
 

@@ -44,8 +44,10 @@ PILOT_ITERS = 4  # Huber iterations of the pilot fit the strengths are scored fr
 PILOT = 1.5  # the pilot fit's strength, frame spacings
 GRID = 21  # strengths scored, geometric from 0.3 frame spacings to TAU_CAP (or 10 times the duration)
 LOCAL_HALF = 100  # local GCV sums over ±100 frames around each frame (and blends the choice over as many)
+LOCAL_GAIN = 0.005  # a window's own strength counts as far as it beats the whole block's by this share of GCV
 BLOCK = 32768  # longer trajectories are smoothed in blocks of this many frames ...
 MARGIN = 1024  # ... each fitted with this many frames of context on either side (memory stays bounded)
+SEAM = 256  # two blocks' fits are crossfaded over this many frames either side of where they meet
 _NO_BLOCKS = np.zeros((1, 3, 3))  # the Jacobian blocks the isotropic kernel does not read (positions)
 
 
@@ -473,31 +475,57 @@ def _scores(chs: list[Channel], ests: list[np.ndarray], w: np.ndarray, t: np.nda
     return rss, tr
 
 
+def _argmin_log(score: np.ndarray, lg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per column of ``score`` ``(G, n)`` over the grid ``lg`` ``(G,)`` (log strengths, evenly spaced): the grid
+    index of the minimum ``(n,)`` and the minimum refined by a parabola through it and its neighbours (``log τ``)."""
+    n = score.shape[1]
+    j = np.argmin(score, axis=0)
+    cols = np.arange(n)
+    jj = np.clip(j, 1, len(lg) - 2)
+    a, b, c = score[jj - 1, cols], score[jj, cols], score[jj + 1, cols]
+    curv = a - 2.0 * b + c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        off = np.where(curv > 0, 0.5 * (a - c) / curv, 0.0)
+    inner = (j > 0) & (j < len(lg) - 1)
+    return j, np.where(inner, lg[jj] + np.clip(off, -1.0, 1.0) * (lg[1] - lg[0]), lg[j])
+
+
 def _choose(rss: np.ndarray, tr: np.ndarray, w: np.ndarray, taus: np.ndarray, exact: float,
             half: int = LOCAL_HALF) -> np.ndarray:
     """The per-frame strength ``(n,)`` from the scores of :func:`_scores` of one channel (see
     :func:`local_strength`)."""
     n = rss.shape[1]
+    lg = np.log(taus)
+    # the whole stretch's own choice: GCV over all its frames
+    m_all = max(3.0 * float((w > 0).sum()), 1.0)
+    R_all, T_all = rss.sum(axis=1), tr.sum(axis=1)
+    whole = (R_all / m_all) / np.maximum(1.0 - T_all / m_all, 1e-9) ** 2
+    _, log_all = _argmin_log(whole[:, None], lg)
     m = np.maximum(_window_sum(3.0 * (w > 0), half), 1.0)
     # running sums of non-negative terms: clamp the last-bit rounding that can leave a sum of zeros at -1e-30
     R, T = np.maximum(_window_sum(rss, half), 0.0), np.maximum(_window_sum(tr, half), 0.0)
     score = (R / m) / np.maximum(1.0 - T / m, 1e-9) ** 2
-    j = np.argmin(score, axis=0)
+    j, log_tau = _argmin_log(score, lg)
     cols = np.arange(n)
-    lg = np.log(taus)
-    jj = np.clip(j, 1, len(taus) - 2)
-    a, b, c = score[jj - 1, cols], score[jj, cols], score[jj + 1, cols]
-    curv = a - 2.0 * b + c
-    with np.errstate(divide="ignore", invalid="ignore"):
-        off = np.where(curv > 0, 0.5 * (a - c) / curv, 0.0)
-    inner = (j > 0) & (j < len(taus) - 1)
-    log_tau = np.where(inner, lg[jj] + np.clip(off, -1.0, 1.0) * (lg[1] - lg[0]), lg[j])
+    # a window's own minimum is noisy (a few hundred observations): it replaces the whole stretch's choice only as far
+    # as it scores clearly better there than that choice does (by LOCAL_GAIN and more, fully from twice that)
+    at_all = _interp_rows(score, lg, float(log_all[0]))
+    gain = 1.0 - score[j, cols] / np.maximum(at_all, 1e-300)
+    trust = np.clip((gain - LOCAL_GAIN) / LOCAL_GAIN, 0.0, 1.0)
+    log_tau = log_all[0] + trust * (log_tau - log_all[0])
     implied = np.sqrt(R[j, cols] / np.maximum(m - T[j, cols], 1.0))
     log_tau = np.where(implied < exact, lg[0], log_tau)
     ones = _window_sum(np.ones(n), half)
     for _ in range(2):
         log_tau = _window_sum(log_tau, half) / ones
     return np.exp(log_tau)
+
+
+def _interp_rows(score: np.ndarray, lg: np.ndarray, x: float) -> np.ndarray:
+    """``score`` ``(G, n)`` interpolated linearly in ``lg`` at ``x`` for every column ``(n,)``."""
+    k = int(np.clip(np.searchsorted(lg, x) - 1, 0, len(lg) - 2))
+    f = (x - lg[k]) / (lg[k + 1] - lg[k])
+    return (1.0 - f) * score[k] + f * score[k + 1]
 
 
 def local_strength(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float, taus: np.ndarray,
@@ -509,9 +537,12 @@ def local_strength(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, d
     residual ``r_i`` and its share of the smoother's trace ``h_i`` (the diagonal of the hat matrix, from the selected
     inverse). Around each frame ``i``, over the frames ``j`` within ``±half``: ``GCV_i(τ) = (Σ r_j / m_i) /
     (1 − Σ h_j / m_i)²`` (``m_i`` three observations per frame that counts), minimised over the grid and refined by a
-    parabola in ``log τ``. Where the noise the best fit implies, ``sqrt(Σ r / (m − Σ h))``, is below ``exact`` the
-    data are taken as exact and the weakest strength is used. The choice is then blended: ``log τ`` averaged twice
-    over ``±half`` frames (a triangular window), so the strength follows the motion smoothly.
+    parabola in ``log τ``. That window's choice replaces the choice of GCV over all the frames only as far as it
+    scores better than it there: not below a gain of ``LOCAL_GAIN``, fully from twice that (a window of a few
+    hundred observations has a noisy minimum; on a recording whose motion does not change, the whole recording's
+    choice is the better estimate). Where the noise the best fit implies, ``sqrt(Σ r / (m − Σ h))``, is below
+    ``exact`` the data are taken as exact and the weakest strength is used. The choice is then blended: ``log τ``
+    averaged twice over ``±half`` frames (a triangular window), so the strength follows the motion smoothly.
     """
     rss, tr = _scores([ch], [est], w, t, dtbar, taus)
     return _choose(rss[0], tr, w, taus, exact, half)
@@ -692,9 +723,10 @@ def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np
 
     Up to ``BLOCK`` frames are fitted at once. Longer trajectories are fitted block by block, each block of
     ``BLOCK`` frames with ``MARGIN`` frames of context on either side (its own data, weights and strengths there),
-    keeping the block's own frames: the fit's influence decays as ``exp(−t / 2τ)`` (the slowest pole of ``H``), at
-    most ``TAU_CAP`` frames, so after a margin of ``MARGIN`` frames it is ``e⁻⁴⁰`` and the blocks join without a
-    seam, and the memory the fit needs stays that of one block."""
+    keeping the block's own frames, and crossfading two blocks' fits over ``SEAM`` frames either side of where they
+    meet (:func:`_crossfade`). The fit's influence decays as ``exp(−t / 2τ)`` (the slowest pole of ``H``, ``τ`` at most
+    ``TAU_CAP`` frames), so ``MARGIN`` frames from its block's edge a fit is that of the whole trajectory but for
+    the block's own robust scale and strengths; the memory the fit needs stays that of one block."""
     n = len(traj)
     if n < 3:
         return smooth_short(traj, taus, base_w, out_times)
@@ -715,6 +747,7 @@ def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np
     cov = np.empty((n, 6, 6)) if covariance else None
     iterations = 0
     converged = True
+    tail: tuple | None = None  # the previous block's fit over the next seam's crossfade
     for b0 in range(0, n, BLOCK):
         b1 = min(b0 + BLOCK, n)
         lo, hi = max(b0 - MARGIN, 0), min(b1 + MARGIN, n)
@@ -727,6 +760,18 @@ def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np
         tau_r[b0:b1], tau_p[b0:b1] = fit.tau_r[keep], fit.tau_p[keep]
         if cov is not None and fit.cov is not None:
             cov[b0:b1] = fit.cov[keep]
+        if tail is not None:  # crossfade the two blocks' fits over ±SEAM frames around b0
+            zone = slice(b0 - SEAM, min(b0 + SEAM, n))
+            mine = slice(zone.start - lo, zone.stop - lo)
+            here = (fit.st.X[mine], fit.st.x[mine], fit.tau_r[mine], fit.tau_p[mine],
+                    None if fit.cov is None else fit.cov[mine])
+            _crossfade(tail, here, X, x, tau_r, tau_p, cov, zone)
+        tail = None
+        if b1 < n:
+            zone = slice(b1 - SEAM, min(b1 + SEAM, n))
+            mine = slice(zone.start - lo, zone.stop - lo)
+            tail = (fit.st.X[mine].copy(), fit.st.x[mine].copy(), fit.tau_r[mine].copy(), fit.tau_p[mine].copy(),
+                    None if fit.cov is None else fit.cov[mine].copy())
         iterations += fit.st.iterations
         converged = converged and fit.st.converged
         del fit, pb
@@ -741,6 +786,26 @@ def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np
         noise(sig_r, sig_p, g.wr, g.wp, valid, g.unit if traj.covariance is not None else None), iterations,
         converged, np.column_stack([tau_r, tau_p]),
     )
+
+
+def _crossfade(before: tuple, after: tuple, X: np.ndarray, x: np.ndarray, tau_r: np.ndarray, tau_p: np.ndarray,
+               cov: np.ndarray | None, zone: slice) -> None:
+    """Blend two blocks' fits over the frames ``zone`` (``before``: the earlier block's, ``after``: the later one's;
+    each ``(X, x, tau_r, tau_p, cov)`` over the zone) into the outputs: weights rising smoothly from 0 to 1
+    (``3s² − 2s³``) from the earlier fit to the later, SLERP for the rotations, linear for positions and covariances,
+    geometric for the strengths. Two fits of the same frames differ by a small share of their own error (each block
+    has its own robust scale and strengths); the blend leaves no step where one block's frames end."""
+    m = zone.stop - zone.start
+    s = (np.arange(m) + 0.5) / m
+    wgt = s * s * (3.0 - 2.0 * s)
+    qa, qb = before[0][:m], after[0][:m]
+    rel = Q.canonical(Q.multiply(Q.conjugate(qa), qb))
+    X[zone] = Q.multiply(qa, Q.power(rel, wgt))
+    x[zone] = (1.0 - wgt)[:, None] * before[1][:m] + wgt[:, None] * after[1][:m]
+    tau_r[zone] = np.exp((1.0 - wgt) * np.log(before[2][:m]) + wgt * np.log(after[2][:m]))
+    tau_p[zone] = np.exp((1.0 - wgt) * np.log(before[3][:m]) + wgt * np.log(after[3][:m]))
+    if cov is not None and before[4] is not None and after[4] is not None:
+        cov[zone] = (1.0 - wgt)[:, None, None] * before[4][:m] + wgt[:, None, None] * after[4][:m]
 
 
 def _typical(tau: np.ndarray) -> float:
