@@ -653,12 +653,15 @@ def _input_format(path: str, options: Mapping[str, Any]) -> str:
 
 
 def _smooth(task: Task, options: Mapping[str, Any], to: str | None) -> dict[str, Any]:
+    from .io.registry import get_format
     from .smooth import smooth
 
     traj = _read(task.input, options)
     kwargs = {k: options[k] for k in ("method", "strength", "loss", "fps") if options.get(k) is not None}
-    res = smooth(traj, **kwargs)
-    _write(task, res.trajectory, to, _input_format(task.input, options), options.get("topic"))
+    fmt_in = _input_format(task.input, options)
+    # the posterior covariance only where the output keeps it (288 bytes per pose, and its time)
+    res = smooth(traj, covariance=get_format(to or fmt_in).has_covariance, **kwargs)
+    _write(task, res.trajectory, to, fmt_in, options.get("topic"))
     d = res.to_dict()
     d.pop("method", None)  # the run's option, not a figure
     d.pop("strength_per_frame_s", None)  # a column per frame, not a figure of the sequence
