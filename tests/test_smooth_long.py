@@ -14,7 +14,10 @@ import numpy as np
 import pytest
 
 from posekit import quat as Q
+from posekit.pose import Pose
 from posekit.smooth import SmoothWarning, smooth, spline
+from posekit.smooth.robust import difference_noise
+from posekit.trajectory import Trajectory
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
 from bench_smooth import at_speed, four_segments, make_noisy, segment_rmse  # noqa: E402
@@ -122,6 +125,39 @@ def test_blocks_join_without_a_seam(monkeypatch) -> None:
         assert e2[seams].max() <= np.percentile(np.delete(e2, seams), 99)
 
 
+def test_difference_noise_recovers_the_noise_level() -> None:
+    """Known answer: white noise of σ per axis on a slow smooth path."""
+    rng = np.random.default_rng(2)
+    n, sr, sp = 4000, 0.004, 0.002
+    t = np.arange(n) / 30.0
+    truth = Q.from_rotvec(np.column_stack([0.2 * np.sin(0.3 * t), 0.1 * t, np.zeros(n)]))
+    q = np.ascontiguousarray(Q.unwrap(Q.multiply(Q.from_rotvec(rng.normal(0, sr, (n, 3))), truth)))
+    p = np.column_stack([np.sin(0.2 * t), t * 0.1, np.zeros(n)]) + rng.normal(0, sp, (n, 3))
+    d_r, d_p = difference_noise(q, p, np.ones(n, dtype=bool))
+    assert d_r == pytest.approx(sr, rel=0.05) and d_p == pytest.approx(sp, rel=0.05)
+
+
+def test_a_result_whose_noise_disagrees_with_the_data_warns_and_reports_it() -> None:
+    """A window far too long for a fast turn leaves the motion in the residuals: many times the data's noise."""
+    rng = np.random.default_rng(3)
+    n = 300
+    t = np.arange(n) / 30.0
+    truth = Q.from_rotvec(np.column_stack([0.8 * np.sin(2.0 * t), np.zeros(n), np.zeros(n)]))
+    q = Q.multiply(Q.from_rotvec(rng.normal(0, 0.005, (n, 3))), truth)
+    traj = Trajectory(t, Pose(q, rng.normal(0, 0.002, (n, 3))))
+    with pytest.warns(SmoothWarning, match="rotation noise about the smoothed path .* times the data's own noise"):
+        res = smooth(traj, method="window", strength=3.0)
+    assert res.noise_ratio is not None and res.noise_ratio[0] > 4.0
+    d = res.to_dict()
+    assert d["noise_ratio"]["rotation"] == pytest.approx(res.noise_ratio[0])
+    assert len(d["warnings"]) == len(res.warnings) >= 1
+    # the default (spline, GCV) on the same data agrees with the data's noise and says nothing
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SmoothWarning)
+        ok = smooth(traj)
+    assert ok.warnings == () and ok.noise_ratio is not None and 0.5 < ok.noise_ratio[0] < 2.0
+
+
 def test_covariance_false_gives_the_same_path_without_the_posterior() -> None:
     truth, noisy = make_noisy(800, seed=6)
     full = smooth(noisy)
@@ -146,3 +182,22 @@ def test_the_strength_panel_checks_its_shapes(tmp_path: Path) -> None:
     out = plot_trajectories({"raw": noisy, "smoothed": res.trajectory}, tmp_path / "p.png",
                             strengths=(noisy.timestamps, res.strength_per_frame))
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("method", ["window", "squad"])
+def test_window_and_squad_score_their_strength_over_the_whole_trajectory(method: str) -> None:
+    """Still for the first 8,000 frames, turning at 0.5 rad/s after: the strength must suit the whole recording,
+    so the moving part comes out better than its input (scored on the first 6,000 frames only, as before, the
+    still start chose a strength that flattens the turns)."""
+    rng = np.random.default_rng(8)
+    n = 16_000
+    t = np.arange(n) / 30.0
+    moving = t > 8000 / 30.0
+    ang = np.where(moving, 0.5 * np.sin(0.8 * (t - t[8000])), 0.0)
+    truth = Q.from_rotvec(np.column_stack([ang, 0.5 * ang, np.zeros(n)]))
+    q = Q.multiply(Q.from_rotvec(rng.normal(0, math.radians(1) / math.sqrt(3), (n, 3))), truth)
+    p = rng.normal(0, 0.005 / math.sqrt(3), (n, 3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SmoothWarning)
+        res = smooth(Trajectory(t, Pose(q, p)), method=method)
+    assert _rmse_deg(res.quats[moving], truth[moving]) < 0.5 * _rmse_deg(q[moving], truth[moving])

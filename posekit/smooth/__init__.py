@@ -80,7 +80,7 @@ frames are fitted in blocks of that many frames with 1,024 frames of context on 
 needs is that of one block; each block takes its own robust scale and GCV, and two blocks' fits are crossfaded over
 the 256 frames either side of where they meet. For ``window`` / ``squad`` a criterion of the
 same form uses the kernel's self-weight (window) or three parameters per key (squad) as the trace, over a grid of
-strengths, one strength for the whole path (scored on the first 6,000 frames).
+strengths, one strength for the whole path (scored at up to 6,000 frames spread evenly over all of it).
 
 A result whose noise about the path is more than 4 times the data's own noise level (from frame-to-frame
 differences, :func:`posekit.smooth.robust.difference_noise`) warns (:class:`SmoothWarning`) and says so in

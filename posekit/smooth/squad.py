@@ -66,9 +66,10 @@ def _squad_curve(data: LocalData, at: np.ndarray, tau_r: float, tau_p: float,
     return out_q, PositionCurve(tm, pa, kind="natural", extrapolate=True)(at)
 
 
-def _squad_trace(tau: float, frames: float, times: np.ndarray, dtbar: float) -> float:
-    # about three parameters per key, keys every τ over the frames' span
-    return 3.0 * (float(times[-1] - times[0]) / tau + 1.0)
+def _squad_trace(tau: float, frames: float, times: np.ndarray, dtbar: float, share: float = 1.0) -> float:
+    # about three parameters per key, keys every τ over the frames' span; scoring a ``share`` of the frames spread over
+    # it, that share of those parameters' trace
+    return 3.0 * (float(times[-1] - times[0]) / tau + 1.0) * share
 
 
 def min_strength(t: np.ndarray) -> float:

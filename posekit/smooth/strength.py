@@ -18,7 +18,7 @@ from .robust import robust_weights, scale
 
 __all__ = ["gcv", "local_gcv", "GCV_FRAMES"]
 
-GCV_FRAMES = 6000  # the window and SQUAD methods score their strength on (at most) the first this many frames
+GCV_FRAMES = 6000  # the window and SQUAD methods score their strength at (at most) this many frames, spread evenly
 
 
 def gcv(rss: float, tr: float, m: float) -> float:

@@ -63,12 +63,13 @@ Curve = Callable[[LocalData, np.ndarray, float, float, bool], tuple[np.ndarray, 
 
 @dataclass(frozen=True)
 class LocalMethod:
-    """A local method: its ``curve`` and, for GCV, the trace of its smoother ``trace(tau, frames, times, dtbar)``
-    (strength ``tau`` s, the number of frames that count, their times ``(N,)``, the median spacing s), and the
-    smallest strength it supports on frames at ``times`` (``min_strength(times)``, s; 0: any)."""
+    """A local method: its ``curve`` and, for GCV, the trace of its smoother ``trace(tau, frames, times, dtbar,
+    share)`` (strength ``tau`` s, the number of frames that count, their times ``(N,)``, the median spacing s, the
+    share of all frames they are), and the smallest strength it supports on frames at ``times``
+    (``min_strength(times)``, s; 0: any)."""
 
     curve: Curve
-    trace: Callable[[float, float, np.ndarray, float], float]
+    trace: Callable[[float, float, np.ndarray, float, float], float]
     min_strength: Callable[[np.ndarray], float] = lambda times: 0.0
 
 
@@ -163,8 +164,9 @@ def _window_curve(data: LocalData, at: np.ndarray, tau_r: float, tau_p: float,
     return qa, pa
 
 
-def _window_trace(tau: float, frames: float, times: np.ndarray, dtbar: float) -> float:
-    # each frame's self-weight in its own Gaussian average, 1 / (√(2π) τ / Δt), three axes per frame
+def _window_trace(tau: float, frames: float, times: np.ndarray, dtbar: float, share: float = 1.0) -> float:
+    # each frame's self-weight in its own Gaussian average, 1 / (√(2π) τ / Δt), three axes per frame (whatever share
+    # of the frames is scored)
     own = 1.0 / (math.sqrt(2 * math.pi) * tau / dtbar)
     return 3.0 * own * frames
 
@@ -188,9 +190,11 @@ def smooth_local(traj: Trajectory, method: LocalMethod, taus: tuple[float, float
                      float(np.median(np.diff(tv))) if len(tv) > 1 else float(t[-1] - t[0]) / (n - 1))
     q, p = data.q, data.p
     if taus is None:
-        # GCV over a grid, scored at the frames of (at most) the first GCV_FRAMES frames; each grid point is
-        # fitted once, without robust weights, and scored for rotation and position
-        sl = slice(0, min(n, GCV_FRAMES))
+        # GCV over a grid, scored at (at most) GCV_FRAMES frames spread evenly over the whole trajectory (so the
+        # choice rests on all of it, not on its start); each grid point is fitted once, without robust weights, and
+        # scored for rotation and position
+        sl = np.unique(np.linspace(0, n - 1, min(n, GCV_FRAMES)).round().astype(np.int64))
+        share = len(sl) / n  # the scored frames' share of all (a SQUAD key's parameters are shared by all its frames)
         dtbar = data.dtbar
         # the grid starts at the median spacing, or at the method's smallest strength when that is larger (SQUAD on
         # bursts of frames far apart: keys every median spacing would number millions)
@@ -200,7 +204,7 @@ def smooth_local(traj: Trajectory, method: LocalMethod, taus: tuple[float, float
         for i, g in enumerate(grid):
             qa, pa = method.curve(data, t[sl], float(g), float(g), False)
             def trace(frames: float, tau: float = float(g)) -> float:
-                return method.trace(tau, frames, t[sl], dtbar)
+                return method.trace(tau, frames, t[sl], dtbar, share)
 
             for kind in range(2):
                 scores[kind, i] = local_gcv(kind, qa, pa, q[sl], p[sl], wr[sl], wp[sl], valid[sl], trace)
