@@ -201,3 +201,20 @@ def test_window_and_squad_score_their_strength_over_the_whole_trajectory(method:
         warnings.simplefilter("ignore", SmoothWarning)
         res = smooth(Trajectory(t, Pose(q, p)), method=method)
     assert _rmse_deg(res.quats[moving], truth[moving]) < 0.5 * _rmse_deg(q[moving], truth[moving])
+
+
+def test_local_strength_is_long_where_still_and_short_where_it_shakes() -> None:
+    """The per-frame choice on one channel: still for 2,000 frames, then a 2 Hz shake of 1 cm (against 2.9 mm of
+    noise per axis)."""
+    rng = np.random.default_rng(9)
+    n = 4000
+    t = np.arange(n) / 30.0
+    truth = np.zeros((n, 3))
+    truth[2000:, 1] = 0.01 * np.sin(2 * np.pi * 2.0 * t[2000:])
+    data = truth + rng.normal(0, 0.005 / math.sqrt(3), (n, 3))
+    ch = spline.Channel("pos", data, np.ones(n), 1.0)
+    dt = 1 / 30.0
+    tau = spline.local_strength(ch, data.copy(), np.ones(n), t, dt, spline.grid(float(t[-1]), dt), 0.0)
+    assert tau.shape == (n,) and np.all(tau > 0)
+    assert np.median(tau[200:1800]) > 10 * np.median(tau[2200:3800])
+    assert np.median(tau[2200:3800]) < 0.1  # seconds: the shake's period is 0.5 s

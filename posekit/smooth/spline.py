@@ -61,9 +61,6 @@ class Channel:
     w0: np.ndarray  # (n,) scalar information without robust weights
     wbar: float  # mean scalar information over valid frames (of the whole trajectory)
 
-    def part(self, sl: slice) -> Channel:
-        return replace(self, data=self.data[sl], w0=self.w0[sl])
-
 
 Strength = float | np.ndarray  # seconds: one for every frame, or (n,) per frame; inf: one constant pose
 
@@ -90,11 +87,6 @@ class Problem:
     def coefficients(self) -> tuple[np.ndarray, np.ndarray]:
         """The penalty's coefficients at ``t`` (:func:`posekit.smooth._kernels.penalty_coefficients`)."""
         return self.coef if self.coef is not None else coefficients(self.t)
-
-    def part(self, sl: slice) -> Problem:
-        """The same problem on the frames ``sl`` (a block of a long trajectory)."""
-        return replace(self, rot=self.rot.part(sl), pos=self.pos.part(sl), t=self.t[sl], valid=self.valid[sl],
-                       start=None if self.start is None else self.start[sl], coef=None)
 
 
 def coefficients(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
