@@ -190,8 +190,8 @@ def test_check_time_resolution_messages_and_bounds():
     C.check_time_resolution(np.array([5.0]), "TUM")
     C.check_time_resolution(np.array([1.0, 2.0]), "TUM")
     C.check_time_resolution(np.array([1.0, 1.0 + 3e-9]), "TUM")
-    # (the times are printed with repr, which numpy 2 spells np.float64(1.0): either spelling is taken here)
-    f = r"(?:np\.float64\()?%s\)?"
+    # plain floats (numpy 2's repr of a numpy scalar, np.float64(1.0), must not leak into the message)
+    f = "%s"
     msg = _message(lambda: C.check_time_resolution(np.array([0.0, 1.0, 1.0]), "TUM", ["a", "b", "c"]))
     assert re.fullmatch(r"trajectory: frames 1 \('b'\) and 2 \('c'\) are 0 ns apart \(t = " + f % "1\\.0" + " and "
                         + f % "1\\.0" + r" s\); a TUM file keeps timestamps to 1 ns and could not tell them apart when "
@@ -632,7 +632,12 @@ def test_write_colmap_model_contents_and_errors(tmp_path, monkeypatch):
     assert _message(lambda: CM.write_colmap(m, _traj([0.0, 1.0], names=["a", "a"]))) == \
         "trajectory.names: COLMAP needs unique image names"
     assert _message(lambda: CM.write_colmap(m, _traj([0.0, 5.0], names=["a\nb", "c"]))) == \
-        "trajectory.names: a COLMAP image name cannot start or end with whitespace or hold a newline"
+        "trajectory.names: a COLMAP image name cannot start or end with whitespace or hold a line break (frame 0: " \
+        "'a\\nb')"
+    # also where no sidecar is needed (times 0 and 1 in name order): the name would have split its images.txt line
+    assert _message(lambda: CM.write_colmap(m, _traj([0.0, 1.0], names=["a\nb", "c"]))).startswith(
+        "trajectory.names: a COLMAP image name cannot start or end with whitespace or hold a line break")
+    assert _message(lambda: CM.write_colmap(m, _traj([0.0, 1.0], names=["a", "c\r"]))).endswith("(frame 1: 'c\\r')")
     msg = _message(lambda: CM.write_colmap(m, _traj([1.0, 1.0 + 4e-10])))
     assert msg.startswith("trajectory: frames 0 and 1 are 0.4 ns apart")
     assert "; a COLMAP (image names from the timestamps) file keeps" in msg
@@ -1020,8 +1025,8 @@ def test_write_bag_errors_limits_and_cleanup(tmp_path, monkeypatch):
     late = Trajectory.from_arrays([2.0**31 + 5], q[:1], np.zeros((1, 3)))
     assert ros.read_bag(ros.write_bag(tmp_path / "late.bag", late)).extras["stamp_ns"].tolist() == \
         [(2**31 + 5) * 10**9]
-    # (the times are printed with repr, which numpy 2 spells np.float64(...): either spelling is taken here)
-    v = r"(?:np\.float64\()?%s\)?"
+    # plain floats, not numpy 2's np.float64(...)
+    v = "%s"
     assert re.fullmatch(r"trajectory: timestamps must lie in \[0, 2147483648\) s to be ROS stamps, got "
                         + v % "2147483653\\.0" + " \\.\\. " + v % "2147483653\\.0",
                         _message(lambda: ros.write_bag(tmp_path / "late.mcap", late)))
@@ -1063,10 +1068,9 @@ def test_registry_option_and_stream_errors(tmp_path):
         "format 'tum' takes no option 'topic' when reading (options: duplicates, sort)"
     tr = tum.read(f)
     msg = _message(lambda: tum.write(tmp_path / "u.txt", tr, binary=True, b=1))
-    assert msg.startswith("format 'tum' takes no option 'b', 'binary' when writ") and msg.endswith(" (options: none)")
+    assert msg == "format 'tum' takes no option 'b', 'binary' when writing (options: none)"
     msg = _message(lambda: tum.parse("1 0 0 0 0 0 0 1\n", times="x"))
-    assert msg.startswith("format 'tum' takes no option 'times' when read") and " from a stream" in msg
-    assert msg.endswith(" (options: duplicates, sort)")
+    assert msg == "format 'tum' takes no option 'times' when reading from a stream (options: duplicates, sort)"
     assert _message(lambda: tum.parse("")).startswith("<stdin>: no poses found")
     assert _message(lambda: colmap.parse("x", "in")) == \
         "in: format 'colmap' is not a text format and cannot be read from a stream"
@@ -1132,3 +1136,15 @@ def test_detect_format_by_suffix_folder_and_content(tmp_path):
     b = tmp_path / "b.dat"
     b.write_bytes(b"# \xff\xfe\n1 0 0 0 0 0 0 1\n")  # undecodable bytes are replaced, not an error
     assert R.detect_format(b) == "tum"
+
+
+def test_a_stamp_past_the_int64_nanoseconds_is_read_as_float_seconds(tmp_path):
+    """9999999999.5 s (year 2286) has no int64 nanosecond count: the reader keeps float seconds instead of
+    failing (it raised a bare OverflowError)."""
+    f = tmp_path / "late.tum"
+    f.write_text("9999999999.5 0 0 0 0 0 0 1\n9999999999.75 0 0 0 0 0 0 1\n")
+    tr = read_tum(f)
+    assert tr.timestamps.tolist() == [9999999999.5, 9999999999.75]
+    assert "stamp_ns" not in tr.extras
+    assert C.ns_from_decimal_text(["9223372035.999999999"]) is not None  # the last whole second that fits
+    assert C.ns_from_decimal_text(["9223372036.0"]) is None

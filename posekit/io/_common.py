@@ -273,7 +273,7 @@ def check_time_resolution(
 
         raise PosekitError(
             f"trajectory: frames {frame(i - 1)} and {frame(i)} are {(t[i] - t[i - 1]) * 1e9:.3g} ns apart "
-            f"(t = {t[i - 1]!r} and {t[i]!r} s); a {fmt} file keeps timestamps to 1 ns and could not tell them "
+            f"(t = {float(t[i - 1])!r} and {float(t[i])!r} s); a {fmt} file keeps timestamps to 1 ns and could not tell them "
             f"apart when read back ({bad.size} such pair(s)). Drop or merge one of them, or write posekit JSON "
             "(lossless)"
         )
@@ -285,6 +285,7 @@ def check_time_resolution(
 # nanoseconds (bags, and TUM text with nine decimals) keep them in extras[STAMP_NS] (int64), and writers that can
 # print nanoseconds use them, so bag -> TUM -> bag keeps every stamp to the nanosecond.
 STAMP_NS = _STAMP_NS
+_NS_SECONDS_MAX = (2**63 - 1) // 10**9  # 9223372036 s: the last whole second int64 nanoseconds hold
 EXACT_BELOW = _EXACT_BELOW = 2.0**22  # seconds: below this a float64 second count is exact to well under 1 ns
 
 
@@ -316,6 +317,8 @@ def ns_from_decimal_text(tokens: list[str]) -> np.ndarray | None:
         neg = whole.startswith("-")
         digits = whole[1:] if neg or whole.startswith("+") else whole
         if not digits.isdigit() or (dot and not (frac.isdigit() and len(frac) <= 9)) or len(digits) > 10:
+            return None
+        if int(digits) >= _NS_SECONDS_MAX:  # int64 nanoseconds end in the year 2262: keep float seconds
             return None
         value = int(digits) * 10**9 + (int(frac.ljust(9, "0")) if frac else 0)
         out[i] = -value if neg else value

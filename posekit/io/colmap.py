@@ -240,13 +240,17 @@ def _names_for(trajectory: Trajectory) -> list[str]:
 def _sidecar_text(timestamps: np.ndarray, names: list[str]) -> str | None:
     """The ``posekit_timestamps.txt`` text, or None when the reader gets the same order, and the same timestamps
     to the nanosecond the names print (``"%020.9f.png"``), from the names alone."""
+    # a name with a line break would split its images.txt line (the reader would take the first part and lose the
+    # rest) and its sidecar line: refused whether or not a sidecar is needed
+    bad = next((i for i, n in enumerate(names) if n != n.strip() or "\n" in n or "\r" in n), None)
+    if bad is not None:
+        raise PosekitError(
+            f"trajectory.names: a COLMAP image name cannot start or end with whitespace or hold a line break "
+            f"(frame {bad}: {names[bad]!r})"
+        )
     in_name_order = all(a < b for a, b in zip(names, names[1:], strict=False))
     if in_name_order and np.all(np.abs(timestamps_from_names(names) - timestamps) <= _NAME_TIME_TOL):
         return None
-    if any(n != n.strip() or "\n" in n for n in names):
-        raise PosekitError(
-            "trajectory.names: a COLMAP image name cannot start or end with whitespace or hold a newline"
-        )
     lines = ["# posekit: image timestamps in seconds (COLMAP has none); TIMESTAMP IMAGE_NAME"]
     lines += [f"{float(v)!r} {n}" for v, n in zip(timestamps.tolist(), names, strict=True)]
     return "\n".join(lines) + "\n"

@@ -113,7 +113,7 @@ class Format:
 
     def read(self, path: str | os.PathLike[str], **options: Any) -> Trajectory:
         """Read ``path`` with this format's reader (options checked against :attr:`read_options`)."""
-        self._check_options(options, COMMON_READ_OPTIONS + self.read_options, "read")
+        self._check_options(options, COMMON_READ_OPTIONS + self.read_options, "reading")
         reader = self._fn("reader")
         assert reader is not None
         return reader(path, **options)  # type: ignore[no-any-return]
@@ -123,7 +123,7 @@ class Format:
         writer = self._fn("writer")
         if writer is None:
             raise PosekitError(f"{path}: format {self.name!r} cannot be written (read-only)")
-        self._check_options(options, self.write_options, "write")
+        self._check_options(options, self.write_options, "writing")
         writer(path, trajectory, **options)
 
     def parse(self, text: str, path: object = "<stdin>", **options: Any) -> Trajectory:
@@ -131,7 +131,7 @@ class Format:
         parser = self._fn("parser")
         if parser is None:
             raise PosekitError(f"{path}: format {self.name!r} is not a text format and cannot be read from a stream")
-        self._check_options(options, COMMON_READ_OPTIONS, "read from a stream")
+        self._check_options(options, COMMON_READ_OPTIONS, "reading from a stream")
         return parser(text, path, **options)  # type: ignore[no-any-return]
 
     def format(self, trajectory: Trajectory) -> str:
@@ -146,8 +146,8 @@ class Format:
         if unknown:
             takes = ", ".join(allowed) if allowed else "none"
             raise PosekitError(
-                f"format {self.name!r} takes no option {', '.join(repr(u) for u in unknown)} when {what}ing "
-                f"(options: {takes})".replace("reading from a streaming", "reading from a stream")
+                f"format {self.name!r} takes no option {', '.join(repr(u) for u in unknown)} when {what} "
+                f"(options: {takes})"
             )
 
 

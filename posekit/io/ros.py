@@ -1174,7 +1174,7 @@ def write_bag(
     limit = 2**32 if kind == "ros1" else 2**31
     if ns.min() < 0 or ns.max() >= limit * 10**9:
         raise PosekitError(f"trajectory: timestamps must lie in [0, {limit}) s to be ROS stamps, got "
-                           f"{traj.timestamps.min()!r} .. {traj.timestamps.max()!r}")
+                           f"{float(traj.timestamps.min())!r} .. {float(traj.timestamps.max())!r}")
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder))
     except OSError as exc:
