@@ -274,8 +274,8 @@ def check_time_resolution(
         raise PosekitError(
             f"trajectory: frames {frame(i - 1)} and {frame(i)} are {(t[i] - t[i - 1]) * 1e9:.3g} ns apart "
             f"(t = {float(t[i - 1])!r} and {float(t[i])!r} s); a {fmt} file keeps timestamps to 1 ns and could not "
-            f"tell them apart when read back ({bad.size} such pair(s)). Drop or merge one of them, or write posekit JSON "
-            "(lossless)"
+            f"tell them apart when read back ({bad.size} such pair(s)). Drop or merge one of them, or write posekit "
+            "JSON (lossless)"
         )
 
 
