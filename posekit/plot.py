@@ -160,7 +160,7 @@ def plot_trajectories(
     # the time axis counts seconds from the earliest first stamp (1.3e9-s Unix times would print as an offset);
     # trajectories without times (KITTI without a times file) are drawn against their frame index
     timed = all(t.has_times for t in data.values())
-    t0 = min(float(t.timestamps[0]) for t in data.values() if len(t)) if timed else 0.0
+    t0 = t0_of(data)
     xlabel = "t [s]" if timed else "frame"
     for k, (label, traj) in enumerate(data.items()):
         c = colors[k]
