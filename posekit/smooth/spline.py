@@ -48,7 +48,6 @@ LOCAL_GAIN = 0.005  # a window's own strength counts as far as it beats the whol
 BLOCK = 32768  # longer trajectories are smoothed in blocks of this many frames ...
 MARGIN = 1024  # ... each fitted with this many frames of context on either side (memory stays bounded)
 SEAM = 256  # two blocks' fits are crossfaded over this many frames either side of where they meet
-_NO_BLOCKS = np.zeros((1, 3, 3))  # the Jacobian blocks the isotropic kernel does not read (positions)
 
 
 @dataclass(frozen=True)
@@ -422,14 +421,20 @@ def _developed(ch: Channel, est: np.ndarray) -> tuple[Channel, np.ndarray]:
     ``θ_i + log(R_i ⊗ X_i*)``. The penalty on the developed curve is the rotation penalty at ``est`` (the same steps
     between frames); the two differ to first order only by how the Jacobians turn along the path, which moves the
     residuals and traces that choose the strength, not the choice (the fit itself is then exact)."""
-    n = len(est)
-    steps = np.empty((n - 1, 3))
-    K.relative_steps(est, steps)
-    theta = np.zeros((n, 3))
-    np.cumsum(steps, axis=0, out=theta[1:])
-    d = np.empty((n, 3))
+    theta = _develop(est)
+    d = np.empty_like(theta)
     K.data_residuals(est, ch.data, d)
     return replace(ch, kind="pos", data=theta + d), theta
+
+
+def _develop(X: np.ndarray) -> np.ndarray:
+    """The path ``X`` ``(n, 4)`` developed into R³: ``θ_0 = 0``, ``θ_k = Σ_{j<k} log(X_{j+1} ⊗ X_j*)`` ``(n, 3)``."""
+    n = len(X)
+    steps = np.empty((max(n - 1, 0), 3))
+    K.relative_steps(X, steps)
+    theta = np.zeros((n, 3))
+    np.cumsum(steps, axis=0, out=theta[1:])
+    return theta
 
 
 def _scores(chs: list[Channel], ests: list[np.ndarray], w: np.ndarray, t: np.ndarray, dtbar: float,
@@ -645,11 +650,7 @@ def _pilot(pb: Problem, X0: np.ndarray, max_iter: int) -> tuple[Problem, State, 
     in it and the pilot path back on the group ``(n, 4)``: each start frame moved by its residual,
     ``exp(θ̂_k − θ_k) ⊗ X0_k``."""
     n = len(pb.t)
-    steps = np.empty((n - 1, 3))
-    K.relative_steps(X0, steps)
-    y = np.zeros((n, 3))
-    np.cumsum(steps, axis=0, out=y[1:])
-    del steps
+    y = _develop(X0)
     keep = pb.valid if pb.start is None else pb.start > 0
     lin = replace(pb, rot=replace(pb.rot, kind="pos", data=y), valid=keep, start=None)
     st = State(y.copy(), np.ascontiguousarray(pb.pos.data).copy(), keep.astype(np.float64), np.zeros(n))
