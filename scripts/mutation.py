@@ -20,9 +20,12 @@ a survivor without a note is listed as "not explained").
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import math
 import os
 import platform
+import random
 import shutil
 import subprocess
 import sys
@@ -48,9 +51,10 @@ CORE: dict[str, tuple[list[str], list[str]]] = {
     "io": (["posekit/io/*.py"], ["tests/test_io.py", "tests/test_io_contract.py", "tests/test_io_colmap.py",
                                   "tests/test_io_registry.py", "tests/test_io_ros.py", "tests/test_realdata.py",
                                   "tests/test_cli_ros.py", "tests/test_adversarial.py",
-                                  "tests/test_io_mutation.py"]),
+                                  "tests/test_io_mutation.py", "tests/test_io_mutation_text.py",
+                                  "tests/test_io_mutation_ros.py"]),
     "smooth": (["posekit/smooth/*.py"], ["tests/test_smooth.py", "tests/test_smooth_adversarial.py",
-                                         "tests/test_fuzz_smooth.py"]),
+                                         "tests/test_fuzz_smooth.py", "tests/test_smooth_long.py"]),
     "trajectory": (["posekit/trajectory.py"], ["tests/test_trajectory.py", "tests/test_trajectory_interp.py",
                                                 "tests/test_evaluate.py", "tests/test_io.py",
                                                 "tests/test_adversarial.py"]),
@@ -58,6 +62,12 @@ CORE: dict[str, tuple[list[str], list[str]]] = {
                                    "tests/test_trajectory_interp.py", "tests/test_adversarial.py"]),
     "sync": (["posekit/sync.py"], ["tests/test_sync.py", "tests/test_evaluate.py", "tests/test_trajectory_interp.py",
                                    "tests/test_io.py", "tests/test_average.py", "tests/test_adversarial.py"]),
+}
+
+# module -> extra pytest arguments for every run: tests too slow to run once per mutant (the 700,000-frame case
+# takes 10-50 s; the shorter tests of the same file reach the same functions)
+PYTEST_EXTRA: dict[str, list[str]] = {
+    "smooth": ["--deselect", "tests/test_smooth_long.py::test_the_700k_frame_collapse_is_gone"],
 }
 
 KILLED, SURVIVED, TIMEOUT, NO_TESTS = "killed", "survived", "timeout", "no tests"
@@ -86,35 +96,106 @@ print(json.dumps(out))
 """
 
 
-def _setup_cfg(files: list[str], tests: list[str]) -> str:
+def _setup_cfg(files: list[str], tests: list[str], extra: list[str]) -> str:
     lines = ["[mutmut]", "source_paths = posekit/", "only_mutate ="]
     lines += [f"    {f}" for f in files]
     lines += ["also_copy =", "    synthetic_data/", "    scripts/"]
     lines += ["pytest_add_cli_args_test_selection ="] + [f"    {t}" for t in tests]
-    lines += ["pytest_add_cli_args =", "    -p", "    no:cacheprovider", "    -q"]
+    lines += ["pytest_add_cli_args =", "    -p", "    no:cacheprovider", "    -q"] + [f"    {a}" for a in extra]
     return "\n".join(lines) + "\n"
 
 
-def prepare(module: str, work: Path) -> None:
-    """A fresh copy of the package, tests and data in ``work`` with the module's mutmut configuration."""
-    if work.exists():
+def prepare(module: str, work: Path, update: bool = False) -> None:
+    """A fresh copy of the package, tests and data in ``work`` with the module's mutmut configuration.
+
+    ``update``: keep the earlier run's ``mutants/`` and refresh only the copied files, so that mutmut reruns just
+    the mutants of functions whose source changed and the verdicts that changed tests may change (mutmut 3's
+    incremental run); a changed test selection or pytest configuration makes mutmut rerun everything."""
+    if work.exists() and not update:
         shutil.rmtree(work)
-    work.mkdir(parents=True)
+    work.mkdir(parents=True, exist_ok=True)
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".hypothesis")
     for name in ("posekit", "tests", "synthetic_data", "scripts"):
+        if update and (work / name).exists():
+            shutil.rmtree(work / name)
         shutil.copytree(ROOT / name, work / name, ignore=ignore, symlinks=True)
     shutil.copy2(ROOT / "pyproject.toml", work / "pyproject.toml")
     files, tests = CORE[module]
-    (work / "setup.cfg").write_text(_setup_cfg(files, tests), encoding="utf-8")
+    if update:
+        # mutmut copies the package into mutants/ once and leaves existing files there; the modules it does not
+        # mutate are refreshed here, so that the mutants run against today's rest of posekit
+        mutated = {p for f in files for p in work.glob(f)}
+        for src in (work / "posekit").rglob("*.py"):
+            dst = work / "mutants" / src.relative_to(work)
+            if src not in mutated and dst.exists():
+                shutil.copy2(src, dst)
+    (work / "setup.cfg").write_text(_setup_cfg(files, tests, PYTEST_EXTRA.get(module, [])), encoding="utf-8")
+    if update:
+        _keep_verdicts_for_added_test_files(work / "mutants" / "mutmut-stats.json", tests)
 
 
-def run_module(module: str, max_children: int, python: str, rerun: bool = True) -> dict:
-    """Run mutmut on one module (``rerun=False``: only collect the results of the last run) and collect them."""
+def _selection_hash(tests: list[str]) -> str:
+    """mutmut's fingerprint of a test selection (``Config.config_fingerprint()["test_selection"]``)."""
+    return hashlib.sha256(repr(tuple(tests)).encode()).hexdigest()[:12]
+
+
+def _keep_verdicts_for_added_test_files(stats_path: Path, tests: list[str]) -> None:
+    """When the selection only gained test files, tell mutmut the selection is unchanged.
+
+    mutmut resets every verdict when the test selection changes. A file added to it can only kill more mutants,
+    and mutmut already handles that case: the file's tests are new tests, their coverage is collected and the
+    survivors of the functions they reach are rerun. So if the earlier selection is the new one less some added
+    files, its fingerprint is replaced by the new one's."""
+    if not stats_path.exists():
+        return
+    stats = json.loads(stats_path.read_text(encoding="utf-8"))
+    fingerprint = stats.get("config_fingerprint", {})
+    earlier = [t for t in tests if t in stats.get("test_file_hashes", {})]
+    if fingerprint.get("test_selection") == _selection_hash(tests) or earlier == tests:
+        return
+    if fingerprint.get("test_selection") != _selection_hash(earlier):
+        return  # not only added files: let mutmut rerun everything
+    print(f"mutation: test files added since the last run ({', '.join(sorted(set(tests) - set(earlier)))}); "
+          "keeping the earlier verdicts, rerunning the survivors they reach", file=sys.stderr, flush=True)
+    fingerprint["test_selection"] = _selection_hash(tests)
+    stats_path.write_text(json.dumps(stats), encoding="utf-8")
+
+
+def _codes(work: Path) -> dict[str, int | None]:
+    """Every mutant of the run in ``work`` and its exit code (``None``: not run yet)."""
+    codes: dict[str, int | None] = {}
+    for meta in sorted((work / "mutants").rglob("*.meta")):
+        codes.update(json.loads(meta.read_text(encoding="utf-8")).get("exit_code_by_key", {}))
+    return codes
+
+
+def _draw_sample(work: Path, python: str, env: dict, log: Path, size: int, seed: int) -> list[str]:
+    """A seeded random sample of ``size`` of the module's mutants (written to ``sample.json``), and those of them
+    not run yet. Without an earlier run mutmut first has to make the mutants and its coverage stats: a run filtered
+    for a name that matches no mutant does that and then stops (it reports that nothing matched)."""
+    if not (work / "mutants").is_dir():
+        with open(log, "w", encoding="utf-8") as fh:
+            subprocess.run([python, "-m", "mutmut", "run", "posekit.no_such_function__mutmut_0"], cwd=work, env=env,
+                           stdout=fh, stderr=subprocess.STDOUT, text=True)
+    codes = _codes(work)
+    if not codes:
+        raise SystemExit(f"mutmut made no mutants in {work}:\n" + log.read_text(encoding="utf-8")[-3000:])
+    chosen = sorted(random.Random(seed).sample(sorted(codes), min(size, len(codes))))
+    (work / "sample.json").write_text(json.dumps({"seed": seed, "of": len(codes), "names": chosen}),
+                                      encoding="utf-8")
+    return [name for name in chosen if codes[name] is None]
+
+
+def run_module(module: str, max_children: int, python: str, rerun: bool = True, update: bool = False,
+               sample: int = 0, seed: int = 0) -> dict:
+    """Run mutmut on one module (``rerun=False``: only collect the results of the last run; ``update``: rerun
+    incrementally over the last run, see ``prepare``; ``sample``: run only a seeded random sample of that many
+    mutants, keeping the verdicts the last run already has for them) and collect them."""
     work = ROOT / "build" / "mutation" / module
-    if not rerun and not (work / "mutants").is_dir():
+    if (update or not rerun) and not (work / "mutants").is_dir():
         raise SystemExit(f"mutation: no earlier run of {module} in {work}")
     if rerun:
-        prepare(module, work)
+        prepare(module, work, update=update or (sample > 0 and (work / "mutants").is_dir()))
     # CI=1: hypothesis runs derandomised (tests/conftest.py), so a mutant is killed or not the same way every run;
     # NUMBA_BOUNDSCHECK=1: a mutant that makes a compiled kernel index past an array (a slice cut short, say) raises
     # IndexError instead of reading whatever lies next to it in memory
@@ -123,15 +204,24 @@ def run_module(module: str, max_children: int, python: str, rerun: bool = True) 
     log = work / "mutmut-run.log"
     returncode = 0
     if rerun:
+        wall_file = work / "wall_s.txt"
+        wall_before = float(wall_file.read_text(encoding="utf-8")) if (update or sample) and wall_file.exists() else 0.0
         t0 = time.perf_counter()
-        with open(log, "w", encoding="utf-8") as fh:
-            returncode = subprocess.run([python, "-m", "mutmut", "run", "--max-children", str(max_children)],
-                                        cwd=work, env=env, stdout=fh, stderr=subprocess.STDOUT, text=True).returncode
-        (work / "wall_s.txt").write_text(f"{time.perf_counter() - t0:.1f}\n", encoding="utf-8")
+        if not sample:
+            (work / "sample.json").unlink(missing_ok=True)
+        names = _draw_sample(work, python, env, log, sample, seed) if sample else []
+        if names or not sample:
+            with open(log, "a" if sample else "w", encoding="utf-8") as fh:
+                returncode = subprocess.run([python, "-m", "mutmut", "run", "--max-children", str(max_children),
+                                             *names], cwd=work, env=env, stdout=fh, stderr=subprocess.STDOUT,
+                                            text=True).returncode
+        wall_file.write_text(f"{wall_before + time.perf_counter() - t0:.1f}\n", encoding="utf-8")
     wall = float((work / "wall_s.txt").read_text(encoding="utf-8"))
-    codes: dict[str, int | None] = {}
-    for meta in sorted((work / "mutants").rglob("*.meta")):
-        codes.update(json.loads(meta.read_text(encoding="utf-8")).get("exit_code_by_key", {}))
+    codes = _codes(work)
+    drawn = None
+    if (work / "sample.json").exists():
+        drawn = json.loads((work / "sample.json").read_text(encoding="utf-8"))
+        codes = {name: codes.get(name) for name in drawn["names"]}
     if returncode != 0 and not codes:
         raise SystemExit(f"mutmut failed for {module} (exit {returncode}):\n"
                          + log.read_text(encoding="utf-8")[-3000:])
@@ -143,7 +233,8 @@ def run_module(module: str, max_children: int, python: str, rerun: bool = True) 
     statuses = [_status(c) for c in codes.values()]
     counts = {k: statuses.count(k) for k in (KILLED, TIMEOUT, SURVIVED, NO_TESTS)}
     counts["other"] = len(statuses) - sum(counts.values())
-    return {"module": module, "counts": counts, "survivors": survivors, "wall_s": wall}
+    return {"module": module, "counts": counts, "survivors": survivors, "wall_s": wall,
+            "sample": None if drawn is None else (len(drawn["names"]), drawn["of"], drawn["seed"])}
 
 
 def score(counts: dict[str, int]) -> float:
@@ -175,20 +266,38 @@ def report(results: list[dict], notes: dict[str, str], argv: list[str]) -> str:
     ]
     total = {KILLED: 0, TIMEOUT: 0, SURVIVED: 0, NO_TESTS: 0, "other": 0}
     explained_all = 0
-    for r in results:
+    full = [r for r in results if not r.get("sample")]
+    sampled = [r for r in results if r.get("sample")]
+    for r in full + sampled:
         c = r["counts"]
-        for k in total:
-            total[k] += c[k]
+        if not r.get("sample"):
+            for k in total:
+                total[k] += c[k]
+            explained_all += sum(name in notes for name in r["survivors"])
         explained = sum(name in notes for name in r["survivors"])
-        explained_all += explained
-        lines.append(f"| {r['module']} | {sum(c.values())} | {c[KILLED]} | {c[TIMEOUT]} | {c[SURVIVED]} | "
+        label = f"{r['module']} (sample)" if r.get("sample") else r["module"]
+        lines.append(f"| {label} | {sum(c.values())} | {c[KILLED]} | {c[TIMEOUT]} | {c[SURVIVED]} | "
                      f"{c[NO_TESTS]} | {c['other']} | {100 * score(c):.1f} % | {explained} of {len(r['survivors'])} | "
                      f"{r['wall_s'] / 60:.0f} min |")
-    if len(results) > 1:
-        n_surv = sum(len(r["survivors"]) for r in results)
-        lines.append(f"| all | {sum(total.values())} | {total[KILLED]} | {total[TIMEOUT]} | {total[SURVIVED]} | "
-                     f"{total[NO_TESTS]} | {total['other']} | {100 * score(total):.1f} % | {explained_all} of {n_surv} "
-                     "| |")
+    if len(full) > 1:
+        n_surv = sum(len(r["survivors"]) for r in full)
+        lines.append(f"| all{' run in full' if sampled else ''} | {sum(total.values())} | {total[KILLED]} | "
+                     f"{total[TIMEOUT]} | {total[SURVIVED]} | {total[NO_TESTS]} | {total['other']} | "
+                     f"{100 * score(total):.1f} % | {explained_all} of {n_surv} | |")
+    for r in sampled:
+        size, of, seed = r["sample"]
+        c = r["counts"]
+        done = c[KILLED] + c[TIMEOUT] + c[SURVIVED] + c[NO_TESTS]
+        p = score(c)
+        half = 1.96 * math.sqrt(p * (1 - p) / done * (1 - done / of)) if done else float("nan")
+        line = (f"{r['module']} (sample): a seeded random sample of {size} of its {of} mutants (`--sample {size} "
+                f"--seed {seed}`), so its score estimates the whole module's to ±{100 * half:.1f} points (95 %)")
+        if full:
+            # the module's share of all mutants, at the sample's rate
+            killed = total[KILLED] + total[TIMEOUT] + p * of
+            line += (f"; with it counted at that rate for all {of} mutants, all modules: "
+                     f"{100 * killed / (sum(total.values()) - total['other'] + of):.1f} %")
+        lines += ["", line + "."]
     missing = [m for m in CORE if m not in {r["module"] for r in results}]
     if missing:
         cmd = f"python scripts/mutation.py {' '.join(missing)}"
@@ -210,6 +319,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-children", type=int, default=max(1, (os.cpu_count() or 2) - 1))
     ap.add_argument("--report", default=str(ROOT / "MUTATION.md"))
     ap.add_argument("--no-run", action="store_true", help="report the last run (after adding notes)")
+    ap.add_argument("--sample", type=int, default=0,
+                    help="run only a seeded random sample of this many mutants per module (0: all of them)")
+    ap.add_argument("--seed", type=int, default=0, help="the sample's seed")
+    ap.add_argument("--update", action="store_true",
+                    help="rerun over the last run: only the mutants that changed source or tests may change")
     args = ap.parse_args(argv)
     modules = args.modules or list(CORE)
     unknown = [m for m in modules if m not in CORE]
@@ -219,7 +333,8 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     for m in modules:
         print(f"mutation: {m} ...", file=sys.stderr, flush=True)
-        results.append(run_module(m, args.max_children, sys.executable, rerun=not args.no_run))
+        results.append(run_module(m, args.max_children, sys.executable, rerun=not args.no_run,
+                                  update=args.update, sample=args.sample, seed=args.seed))
         c = results[-1]["counts"]
         print(f"mutation: {m}: {c} score {100 * score(c):.1f} %", file=sys.stderr, flush=True)
     shown = [*args.modules] if args.modules else []
