@@ -94,6 +94,23 @@ def test_describe_asks_a_plug_in_reader_for_the_first_and_sorted_and_sums_its_re
     assert info.repeated_stamps == 5 and info.unordered_stamps == 5 and info.frames == 2
 
 
+def test_describe_passes_on_the_readers_other_warnings(tmp_path, monkeypatch):
+    def read_warning(path, **options):  # counted: the stamps report; passed on: anything else
+        report = StampReport(str(path), Duplicates.FIRST, 1, f"{path}:2", 0)
+        warnings.warn(DuplicateTimestampsWarning(report), stacklevel=2)
+        warnings.warn(f"{path}: 2 of 3 messages have no covariance; read without covariance", UserWarning,
+                      stacklevel=2)
+        return Trajectory(np.array([0.0, 1.0]), Pose(np.tile([1.0, 0, 0, 0], (2, 1)), np.zeros((2, 3))))
+
+    monkeypatch.setitem(R.FORMATS, "warns", R.Format(name="warns", description="warns", reader=read_warning))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        info = describe(tmp_path / "x.warns", "warns")
+    assert info.repeated_stamps == 1
+    assert [(w.category, str(w.message)) for w in caught] == [
+        (UserWarning, f"{tmp_path / 'x.warns'}: 2 of 3 messages have no covariance; read without covariance")]
+
+
 # ============================================================================================ _common
 def test_data_line_arrays_skips_indented_comments_and_blank_lines_with_spaces():
     numbers, texts = C.data_line_arrays("1 2\n  # indented comment\n \n\t\n3 4\n")

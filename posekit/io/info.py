@@ -53,7 +53,8 @@ class TrajectoryInfo:
 
 
 def describe(path: str | os.PathLike[str], format: str | None = None, **options: Any) -> TrajectoryInfo:  # noqa: A002
-    """Read ``path`` (sorting, keeping the first of repeated stamps, counting both) and give its figures.
+    """Read ``path`` (sorting, keeping the first of repeated stamps, counting both) and give its figures. The
+    repeated and unordered stamps are counted, not warned about; any other warning of the reader is passed on.
 
     ``options`` are the reader's (``topic=`` for a bag, ``times=`` for KITTI).
     """
@@ -77,6 +78,8 @@ def describe(path: str | os.PathLike[str], format: str | None = None, **options:
         if isinstance(w.message, DuplicateTimestampsWarning):
             repeated += w.message.report.dropped
             unordered += w.message.report.sorted_rows
+        else:  # the reader's other warnings (a bag read without covariance, say) still reach the user
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
     n = len(traj)
     duration = float(traj.timestamps[-1] - traj.timestamps[0]) if n else 0.0
     steps = np.linalg.norm(np.diff(traj.positions, axis=0), axis=1) if n > 1 else np.zeros(0)
