@@ -64,9 +64,16 @@ def test_four_segments_each_within_1_3x_of_its_best_strength() -> None:
     res = smooth(noisy)
     auto = segment_rmse(res, truth, seg)
     taus = np.exp(np.linspace(math.log(0.02), math.log(2.0), 25))
+    # the still middles: static frames at least 400 frames (13 s) from any motion
+    idx = np.arange(len(seg))
+    middle = ((seg == 0) & (idx < 1100)) | ((seg == 3) & (idx >= 4900))
+    fits = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SmoothWarning)  # the strong strengths remove the shake: they say so
-        fixed = np.array([segment_rmse(smooth(noisy, strength=float(tau)), truth, seg) for tau in taus])
+        for tau in taus:
+            fit = smooth(noisy, strength=float(tau), covariance=False)
+            fits.append((segment_rmse(fit, truth, seg), segment_rmse(fit, truth, np.where(middle, 0, 1))[0]))
+    fixed = np.array([f[0] for f in fits])
     best = fixed.min(axis=0)  # (4 segments, rotation / position)
     assert np.all(auto <= 1.3 * best), (auto, best)
     # the best single strength for the whole recording, per channel (ground truth, all segments pooled)
@@ -78,6 +85,48 @@ def test_four_segments_each_within_1_3x_of_its_best_strength() -> None:
     # 2.9 mm of noise per axis); the rotation shake (1.5° against 0.6° per axis) is best partly smoothed away
     spf = res.strength_per_frame
     assert np.median(spf[seg == 0, 1]) > 10 * np.median(spf[seg == 2, 1])
+    # where the camera stands still the strength goes past the jerk term's cap of 50 frame spacings (the velocity
+    # term's alone grows), and the still middles come out better than any one strength up to that cap gives there;
+    # the pan, whose velocity a growing velocity weight would lag, stays within the cap
+    dt = 1 / 30.0
+    assert np.all(spf[middle] > spline.TAU_CAP * dt)
+    assert np.all(spf[seg == 1] <= spline.TAU_CAP * dt * (1 + 1e-9))
+    at_most_cap = np.array([f[1] for f, tau in zip(fits, taus, strict=True) if tau <= spline.TAU_CAP * dt])
+    auto_middle = segment_rmse(res, truth, np.where(middle, 0, 1))[0]
+    assert np.all(auto_middle < 0.85 * at_most_cap.min(axis=0)), (auto_middle, at_most_cap.min(axis=0))
+
+
+def test_a_long_still_camera_is_smoothed_past_the_jerk_cap() -> None:
+    """40,000 frames of a camera that does not move, fitted in blocks (so not judged static as a whole): the strength
+    goes past the jerk cap to its maximum, and the error falls below that of the fit at the cap."""
+    truth, noisy = at_speed(40_000, 0.0, seed=4)
+    dt = 1 / 30.0
+    res = smooth(noisy, covariance=False)
+    cap = smooth(noisy, strength=spline.TAU_CAP * dt, covariance=False)
+    assert np.median(res.strength_per_frame, axis=0) == pytest.approx(spline.TAU_MAX * dt)
+    err = [_rmse_deg(r.trajectory.quats, truth.quats) for r in (res, cap)]
+    assert err[0] < 0.8 * err[1]
+    pos = [np.sqrt(np.mean(np.sum((r.trajectory.positions - truth.positions) ** 2, axis=1))) for r in (res, cap)]
+    assert pos[0] < 0.8 * pos[1]
+
+
+def test_past_the_jerk_cap_only_the_velocity_weight_grows() -> None:
+    """lams' weights against its formula written out: up to c = 50 spacings λ_j = τ⁶ w̄/Δt, λ_v = (τ/10)² w̄/Δt; past
+    it λ_j = c⁶ w̄/Δt and λ_v = (τ/10)² w̄/Δt; per frame, the velocity weight grows only on steps between two frames
+    past c, by (min(τ)² − c²)/10² w̄/Δt over the trajectory's smallest capped strength."""
+    dt, wbar = 0.04, 2.5
+    c = 50 * dt
+    for tau in (0.5, c, 3 * c):
+        lam_j, lam_v = spline.lams(tau, 6, wbar, dt)
+        np.testing.assert_allclose(lam_j[:5], min(tau, c) ** 6 * wbar / dt, rtol=1e-14)
+        assert lam_j[5] == 0.0
+        np.testing.assert_allclose(lam_v, (tau / 10) ** 2 * wbar / dt, rtol=1e-14)
+    tau = np.array([0.5, 1.0, 4 * c, 5 * c, 2 * c, 0.8])
+    lam_j, lam_v = spline.lams(tau, 6, wbar, dt)
+    capped = np.minimum(tau, c)
+    np.testing.assert_allclose(lam_j[:5], (capped[:-1] * capped[1:]) ** 3 * wbar / dt, rtol=1e-14)
+    extra = np.array([0.0, 0.0, (4 * c) ** 2 - c**2, (2 * c) ** 2 - c**2, 0.0])
+    np.testing.assert_allclose(lam_v, (0.5**2 + extra) / 100 * wbar / dt, rtol=1e-14)
 
 
 def test_the_strength_per_frame_is_reported(tmp_path: Path) -> None:

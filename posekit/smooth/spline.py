@@ -29,14 +29,15 @@ from .robust import OUTLIER_Z, contrast, joint_z, noise, robust_weights, scalar_
 from .strength import gcv
 
 __all__ = ["Channel", "Problem", "State", "terms", "lams", "irls", "local_strength", "grid", "smooth_spline", "TAU_CAP",
-           "HUBER_ITERS"]
+           "TAU_MAX", "HUBER_ITERS"]
 
 VEL_FACTOR = 10.0  # the velocity term's time constant is strength / VEL_FACTOR
 HUBER_ITERS = 15  # cap on the Huber iterations before the Tukey weights are fixed
 FLOOR_STEP = 0.05  # residual scales below this share of the median frame-to-frame motion count as this
 FLOOR_ROT = 1e-6  # rad, absolute floor
 FLOOR_POS = 1e-8  # times the extent of the positions, absolute floor
-TAU_CAP = 50.0  # strengths are capped at this many frame spacings (conditioning)
+TAU_CAP = 50.0  # the jerk term's strength stops at this many frame spacings (conditioning) ...
+TAU_MAX = 1000.0  # ... past it the velocity term's alone grows, up to this many (lams): where the camera stands still
 EXACT = 1e-3  # data whose GCV noise is below this share of the median frame-to-frame motion are exact
 MIN_SPACING = 0.25  # the penalty treats closer frames as this share of the median spacing apart
 GROSS = 0.5 * math.pi  # a frame further than this from every prediction of its neighbours starts rejected
@@ -48,6 +49,7 @@ LOCAL_GAIN = 0.005  # a window's own strength counts as far as it beats the whol
 BLOCK = 32768  # longer trajectories are smoothed in blocks of this many frames ...
 MARGIN = 1024  # ... each fitted with this many frames of context on either side (memory stays bounded)
 SEAM = 256  # two blocks' fits are crossfaded over this many frames either side of where they meet
+STILL_MARGIN = 6.0  # a window is still if a constant's GCV is within 1 + STILL_MARGIN log(m) / m of the curve's
 
 
 @dataclass(frozen=True)
@@ -134,23 +136,32 @@ def terms(ch: Channel, est: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
 def lams(tau: Strength, n: int, wbar: float, dtbar: float) -> tuple[np.ndarray, np.ndarray]:
     """The penalty's weights ``(lam_j (n,), lam_v (n-1,))`` at strength ``tau`` (seconds, one or ``(n,)`` per frame).
 
-    ``λ_j = τ⁶ w̄ / Δt`` and ``λ_v = (τ/10)² w̄ / Δt``: on evenly weighted data the transfer function is then
-    ``H(ω) = 1 / (1 + (ω τ / 10)² + (ω τ)⁶)`` (the jerk penalty's ω⁶ against the data's weight ``w̄ / Δt`` per
-    second). A per-frame strength weights each jerk residual by the geometric mean of the strengths of the frames it
-    joins (entry ``k``: the step from frame ``k`` to ``k + 1``); the velocity term takes the smallest strength for all
-    frames (so that it damps no fast stretch of the path). A jerk weight that varies along the path leaves motion of
-    constant acceleration unbiased (its jerk is zero, whatever the weight), but a varying velocity weight would not:
-    the fit would move velocity from the frames where it is penalised more to those where it is penalised less, and
-    so lag a steady pan.
+    Up to ``c = TAU_CAP`` frame spacings, ``λ_j = τ⁶ w̄ / Δt`` and ``λ_v = (τ/10)² w̄ / Δt``: on evenly weighted data
+    the transfer function is then ``H(ω) = 1 / (1 + (ω τ / 10)² + (ω τ)⁶)`` (the jerk penalty's ω⁶ against the
+    data's weight ``w̄ / Δt`` per second). Past ``c`` the jerk weight stays at ``c⁶`` (a larger one leaves the banded
+    system too ill-conditioned for float64: the relative solve error is 1e-3 at 150 spacings) and the velocity weight
+    alone goes on growing: ``H(ω) = 1 / (1 + (ω τ / 10)² + (ω c)⁶)``, a first-order low-pass whose time constant
+    ``τ / 10`` is the smoothing's length, for a camera that stands still.
+
+    A per-frame strength weights each jerk residual by the geometric mean of the (capped) strengths of the frames it
+    joins (entry ``k``: the step from frame ``k`` to ``k + 1``). The velocity term takes the smallest capped strength
+    for all steps (so that it damps no fast stretch of the path), plus, on a step between two frames whose strengths
+    are past ``c``, ``(τ² − c²) / 10²`` of the smaller. A jerk weight that varies along the path leaves motion of
+    constant acceleration unbiased (its jerk is zero, whatever the weight), but a varying velocity weight does not:
+    the fit moves velocity from the frames where it is penalised more to those where it is penalised less, and so
+    lags a steady pan. So only strengths past ``c`` vary it, and :func:`_choose` gives those only to frames whose
+    whole neighbourhood stands still.
     """
+    cap = TAU_CAP * dtbar
     if np.ndim(tau) == 0:
-        tm = np.full(max(n - 1, 0), float(tau))
-        tv = float(tau)
+        tm = np.full(max(n - 1, 0), min(float(tau), cap))
+        v2 = np.full(max(n - 1, 0), float(tau) ** 2)
     else:
         tau_a = np.asarray(tau, dtype=np.float64)
-        tm = np.sqrt(tau_a[:-1] * tau_a[1:])
-        tv = float(tau_a.min())
-    lam_v = np.full(max(n - 1, 0), (tv / VEL_FACTOR) ** 2 * (wbar / dtbar))
+        tj = np.minimum(tau_a, cap)
+        tm = np.sqrt(tj[:-1] * tj[1:])
+        v2 = float(tj.min()) ** 2 + np.maximum(np.minimum(tau_a[:-1], tau_a[1:]) ** 2 - cap**2, 0.0)
+    lam_v = v2 * (wbar / (dtbar * VEL_FACTOR**2))
     lam_j = np.zeros(n)
     lam_j[: n - 1] = tm**6 * (wbar / dtbar)
     return lam_j, lam_v
@@ -488,9 +499,9 @@ def _argmin_log(score: np.ndarray, lg: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def _choose(rss: np.ndarray, tr: np.ndarray, w: np.ndarray, taus: np.ndarray, exact: float,
-            half: int = LOCAL_HALF) -> np.ndarray:
-    """The per-frame strength ``(n,)`` from the scores of :func:`_scores` of one channel (see
-    :func:`local_strength`)."""
+            y: np.ndarray | None = None, dtbar: float = 1.0, half: int = LOCAL_HALF) -> np.ndarray:
+    """The per-frame strength ``(n,)`` from the scores of :func:`_scores` of one channel, whose data (developed, for
+    rotations) are ``y`` ``(n, 3)`` (``None``: no strength past the grid; see :func:`local_strength`)."""
     n = rss.shape[1]
     lg = np.log(taus)
     # the whole stretch's own choice: GCV over all its frames
@@ -513,9 +524,48 @@ def _choose(rss: np.ndarray, tr: np.ndarray, w: np.ndarray, taus: np.ndarray, ex
     implied = np.sqrt(R[j, cols] / np.maximum(m - T[j, cols], 1.0))
     log_tau = np.where(implied < exact, lg[0], log_tau)
     ones = _window_sum(np.ones(n), half)
+    # where the camera stands still the smoothing may go past the grid (and the jerk cap), by the velocity term alone
+    # (lams), which would lag motion next to where it applies: only frames whose every neighbour within ±2 half has
+    # a still window get it, so that after the blend below it reaches no frame whose own window saw motion
+    past = np.zeros(n)
+    if y is not None and taus[-1] >= TAU_CAP * dtbar * (1.0 - 1e-9):
+        still = _still(y, w, score[j, cols], m, half)
+        if still.any():
+            deep = _window_min(still.astype(np.float64), 2 * half) > 0.0
+            past[deep] = math.log(TAU_MAX / TAU_CAP)
     for _ in range(2):
         log_tau = _window_sum(log_tau, half) / ones
-    return np.exp(log_tau)
+        if past.any():
+            past = _window_sum(past, half) / ones
+    return np.exp(log_tau + past)
+
+
+def _still(y: np.ndarray, w: np.ndarray, curve: np.ndarray, m: np.ndarray, half: int) -> np.ndarray:
+    """Frames ``(n,)`` whose window ``±half`` one constant explains: GCV of the window's weighted mean of ``y``
+    ``(n, 3)`` (3 parameters; weights ``w`` ``(n,)``, ``m`` ``(n,)`` observations) against ``curve`` ``(n,)``, the
+    window's GCV at its chosen strength, the constant winning unless the curve beats it by more than the margin
+    ``1 + STILL_MARGIN log(m) / m``: twice the margin of :func:`_static_wins`, which judges a whole trajectory (the
+    best of a window's strengths beats a constant by up to 4 % by chance on a few hundred observations)."""
+    yc = y - (w @ y) / max(float(w.sum()), 1e-300)  # centred: the window sums below cancel less
+    s0 = _window_sum(w, half)
+    s1 = _window_sum(np.ascontiguousarray((w[:, None] * yc).T), half)
+    s2 = _window_sum(w * np.einsum("ni,ni->n", yc, yc), half)
+    rss = np.maximum(s2 - np.einsum("in,in->n", s1, s1) / np.maximum(s0, 1e-300), 0.0)
+    const = (rss / m) / np.maximum(1.0 - 3.0 / m, 1e-9) ** 2
+    return (s0 > 0) & (const <= curve * (1.0 + STILL_MARGIN * np.log(m) / m))
+
+
+def _window_min(a: np.ndarray, half: int) -> np.ndarray:
+    """Minima of ``a`` ``(n,)`` over the frames ``i - half .. i + half`` (cut short at the ends), in O(n): the
+    van Herk / Gil-Werman running minimum over blocks of ``2 half + 1``."""
+    n, width = len(a), 2 * half + 1
+    blocks = -(-(n + 2 * half) // width)
+    padded = np.full(blocks * width, np.inf)
+    padded[half: half + n] = a
+    rows = padded.reshape(blocks, width)
+    ahead = np.minimum.accumulate(rows, axis=1).ravel()  # from each block's start
+    behind = np.minimum.accumulate(rows[:, ::-1], axis=1)[:, ::-1].ravel()  # to each block's end
+    return np.minimum(behind[:n], ahead[width - 1: width - 1 + n])
 
 
 def _interp_rows(score: np.ndarray, lg: np.ndarray, x: float) -> np.ndarray:
@@ -542,7 +592,8 @@ def local_strength(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, d
     averaged twice over ``±half`` frames (a triangular window), so the strength follows the motion smoothly.
     """
     rss, tr = _scores([ch], [est], w, t, dtbar, taus)
-    return _choose(rss[0], tr, w, taus, exact, half)
+    y = _developed(ch, est)[0].data if ch.kind == "rot" else ch.data
+    return _choose(rss[0], tr, w, taus, exact, y, dtbar, half)
 
 
 def _static_wins(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float, tau: np.ndarray) -> bool:
@@ -689,7 +740,7 @@ def _fit_block(pb: Problem, taus: tuple[float, float] | None, taus_grid: np.ndar
                 scored.append((rss[0], tr))
         per: list[Strength] = []
         for k in range(2):
-            tau = _choose(scored[k][0], scored[k][1], ws[k], taus_grid, exacts[k])
+            tau = _choose(scored[k][0], scored[k][1], ws[k], taus_grid, exacts[k], chs[k].data, pb.dtbar)
             if whole and _static_wins((pb.rot, pb.pos)[k], (X_pilot, pilot.x)[k], ws[k], pb.t, pb.dtbar, tau):
                 per.append(math.inf)
             else:
@@ -717,9 +768,10 @@ def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np
     Up to ``BLOCK`` frames are fitted at once. Longer trajectories are fitted block by block, each block of
     ``BLOCK`` frames with ``MARGIN`` frames of context on either side (its own data, weights and strengths there),
     keeping the block's own frames, and crossfading two blocks' fits over ``SEAM`` frames either side of where they
-    meet (:func:`_crossfade`). The fit's influence decays as ``exp(−t / 2τ)`` (the slowest pole of ``H``, ``τ`` at most
-    ``TAU_CAP`` frames), so ``MARGIN`` frames from its block's edge a fit is that of the whole trajectory but for
-    the block's own robust scale and strengths; the memory the fit needs stays that of one block."""
+    meet (:func:`_crossfade`). The fit's influence decays as ``exp(−t / 2τ)`` for the jerk term (``τ`` at most
+    ``TAU_CAP`` frames) and as ``exp(−t / (τ / 10))`` for the velocity term (``τ`` at most ``TAU_MAX`` frames: 100
+    frames), so ``MARGIN`` frames from its block's edge a fit is that of the whole trajectory but for the block's
+    own robust scale and strengths; the memory the fit needs stays that of one block."""
     n = len(traj)
     if n < 3:
         return smooth_short(traj, taus, base_w, out_times)
@@ -728,7 +780,7 @@ def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np
     p_in = np.ascontiguousarray(traj.positions, dtype=np.float64)
     g = _globals(work, q_in, base_w)
     if taus is not None:
-        cap = TAU_CAP * g.dtbar
+        cap = TAU_MAX * g.dtbar
         taus = (min(taus[0], cap), min(taus[1], cap))
     taus_grid = grid(float(g.t[-1] - g.t[0]), g.dtbar)
     X = np.empty((n, 4))
