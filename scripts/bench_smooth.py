@@ -249,6 +249,54 @@ def segments_table() -> str:
     return "\n".join(lines)
 
 
+def _best_linear_mse(signal: np.ndarray, at: int, frames: np.ndarray, noise_var: float) -> float:
+    """The mean squared error of the best linear estimator of ``signal[:, at]`` from the noisy values at ``frames``
+    (``signal`` ``(samples, n)``: draws of the motion; white noise of variance ``noise_var``), among those that
+    reproduce a constant offset (weights summing to one): with ``M`` the second moments of ``signal[:, frames] −
+    signal[:, at]``, the weights ``a ∝ (M + σ² I)⁻¹ 1`` and the error ``1 / (1ᵀ (M + σ² I)⁻¹ 1)`` (the Wiener
+    estimator for the motion's own statistics)."""
+    d = signal[:, frames] - signal[:, [at]]
+    A = d.T @ d / len(d) + noise_var * np.eye(len(frames))
+    return float(1.0 / np.linalg.solve(A, np.ones(len(frames))).sum())
+
+
+def ends_table(seeds: int = 40, n: int = 600, draws: int = 1500, half: int = 100) -> str:
+    """Issue 15, part 4: the error of the first and last frames against the interior's, position channel.
+
+    - ``smooth()``'s default on ``seeds`` recordings of ``n`` poses (:func:`make_noisy`): RMS over the seeds at the
+      first and last frame and over the first and last 5 and 30 frames, against the RMS over frames 60 .. n-60;
+    - the best linear estimator for the motion's own statistics (:func:`_best_linear_mse`, ``draws`` draws of
+      :func:`make_noisy`'s truth): at the first frame from the frames 0 .. ``half``, in the middle from ``±half``.
+      No linear smoother does better on this motion; its ratio is a floor for any of them (the spline included)."""
+    import warnings
+
+    errs = []
+    for s in range(seeds):
+        truth, noisy = make_noisy(n, seed=100 + s)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = smooth(noisy, covariance=False)
+        errs.append(np.linalg.norm(res.trajectory.positions - truth.positions, axis=1))
+    e = np.array(errs)
+    inner = np.sqrt(np.mean(e[:, 60:-60] ** 2))
+
+    def ratio(cols: slice | int) -> float:
+        return float(np.sqrt(np.mean(e[:, cols] ** 2)) / inner)
+
+    sig = np.concatenate([make_noisy(2 * half + 1, seed=10_000 + k)[0].positions.T for k in range(draws)])
+    noise_var = (0.005 / np.sqrt(3)) ** 2
+    end = _best_linear_mse(sig, 0, np.arange(half + 1), noise_var)
+    mid = _best_linear_mse(sig, half, np.arange(2 * half + 1), noise_var)
+    head = ["estimator", "interior RMSE (mm)", "first / last frame", "first / last 5", "first / last 30"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(" --- " for _ in head) + "|",
+             f"| `smooth()` default, {seeds} seeds of {n} poses | {inner * 1e3:.3f} | {ratio(0):.2f} / {ratio(-1):.2f} "
+             f"| {ratio(slice(0, 5)):.2f} / {ratio(slice(-5, None)):.2f} | "
+             f"{ratio(slice(0, 30)):.2f} / {ratio(slice(-30, None)):.2f} |",
+             f"| best linear estimator for this motion ({draws} draws, ±{half} frames) | "
+             f"{np.sqrt(3 * mid) * 1e3:.3f} | {np.sqrt(end / mid):.2f} | | |"]
+    return "\n".join(lines)
+
+
 def main(repeat: int = 3) -> str:
     warm_truth, warm = make_noisy(200, seed=99)
     smooth(warm)  # compile the numba kernels (cached on disk after the first run)
@@ -280,6 +328,7 @@ def main(repeat: int = 3) -> str:
     table += "\n\n### Long recordings (issue 15)\n\n" + long_recordings()
     table += "\n\n### A recording whose motion changes (issue 15)\n\n" + segments_table()
     table += "\n\n### Lengths and speeds (issue 15)\n\n" + sweep()
+    table += "\n\n### The ends (issue 15)\n\n" + ends_table()
     print(table)
     return table
 
