@@ -169,21 +169,32 @@ def _codes(work: Path) -> dict[str, int | None]:
     return codes
 
 
-def _draw_sample(work: Path, python: str, env: dict, log: Path, size: int, seed: int) -> list[str]:
-    """A seeded random sample of ``size`` of the module's mutants (written to ``sample.json``), and those of them
-    not run yet. Without an earlier run mutmut first has to make the mutants and its coverage stats: a run filtered
-    for a name that matches no mutant does that and then stops (it reports that nothing matched)."""
-    if not (work / "mutants").is_dir():
-        with open(log, "w", encoding="utf-8") as fh:
-            subprocess.run([python, "-m", "mutmut", "run", "posekit.no_such_function__mutmut_0"], cwd=work, env=env,
-                           stdout=fh, stderr=subprocess.STDOUT, text=True)
-    codes = _codes(work)
-    if not codes:
+def _generate(work: Path, python: str, env: dict, log: Path) -> None:
+    """Have mutmut make (or, over an earlier run, remake) the mutants and its coverage stats without running any: a
+    run filtered for a name that matches no mutant does that and then stops (it reports that nothing matched). The
+    mutants of functions whose source changed lose their verdicts then."""
+    with open(log, "a", encoding="utf-8") as fh:
+        subprocess.run([python, "-m", "mutmut", "run", "posekit.no_such_function__mutmut_0"], cwd=work, env=env,
+                       stdout=fh, stderr=subprocess.STDOUT, text=True)
+    if not _codes(work):
         raise SystemExit(f"mutmut made no mutants in {work}:\n" + log.read_text(encoding="utf-8")[-3000:])
+
+
+def _draw_sample(work: Path, size: int, seed: int) -> list[str]:
+    """A seeded random sample of ``size`` of the module's mutants, written to ``sample.json``; the sample drawn
+    before with the same size and seed is kept (less the mutants that are gone), so a rerun over changed source
+    reruns only what changed in it. Mutants of functions added since are not in it."""
+    codes = _codes(work)
+    path = work / "sample.json"
+    if path.exists():
+        old = json.loads(path.read_text(encoding="utf-8"))
+        if old["seed"] == seed and len(old["names"]) == size:
+            old["names"] = [name for name in old["names"] if name in codes]
+            path.write_text(json.dumps(old), encoding="utf-8")
+            return list(old["names"])
     chosen = sorted(random.Random(seed).sample(sorted(codes), min(size, len(codes))))
-    (work / "sample.json").write_text(json.dumps({"seed": seed, "of": len(codes), "names": chosen}),
-                                      encoding="utf-8")
-    return [name for name in chosen if codes[name] is None]
+    path.write_text(json.dumps({"seed": seed, "of": len(codes), "names": chosen}), encoding="utf-8")
+    return chosen
 
 
 def run_module(module: str, max_children: int, python: str, rerun: bool = True, update: bool = False,
@@ -209,7 +220,12 @@ def run_module(module: str, max_children: int, python: str, rerun: bool = True, 
         t0 = time.perf_counter()
         if not sample:
             (work / "sample.json").unlink(missing_ok=True)
-        names = _draw_sample(work, python, env, log, sample, seed) if sample else []
+        names: list[str] = []
+        if sample:
+            log.write_text("", encoding="utf-8")
+            _generate(work, python, env, log)
+            codes_now = _codes(work)
+            names = [name for name in _draw_sample(work, sample, seed) if codes_now.get(name) is None]
         if names or not sample:
             with open(log, "a" if sample else "w", encoding="utf-8") as fh:
                 returncode = subprocess.run([python, "-m", "mutmut", "run", "--max-children", str(max_children),
