@@ -133,6 +133,52 @@ def test_typestore_is_rosbags_own_when_every_digest_matches_or_is_missing():
         assert _fields(built, _TS) == ["header", "child_frame_id", "transform"]
 
 
+def test_typestore_takes_the_bags_definition_of_a_type_rosbags_defines_otherwise():
+    """A bag whose TransformStamped has a field more than rosbags' (another distribution's or a vendor's): the
+    bag's definition replaces rosbags' one, and the types it refers to come from rosbags."""
+    from rosbags.interfaces import MessageDefinitionFormat as F
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    text = ("std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n"
+            "uint32 quality\n")
+    built = ros._typestore_from([_conn(_TS, "0" * 32, F.MSG, text)], store, True)
+    assert _fields(built, _TS) == ["header", "child_frame_id", "transform", "quality"]
+    assert _fields(built, "geometry_msgs/msg/Transform") == ["translation", "rotation"]
+    assert _fields(store, _TS) == ["header", "child_frame_id", "transform"]  # rosbags' own store is untouched
+
+
+def test_a_ros1_bag_with_its_own_pose_stamped_definition_reads(tmp_path):
+    """End to end: a ROS 1 bag written (by rosbags' writer) with a PoseStamped that has one field more than rosbags'
+    own, so its definition and md5 are the bag's: posekit reads the poses from the definition the bag embeds."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    from test_io_ros import _header, _pose
+
+    from posekit.io import read_trajectory
+
+    ps = ros.POSE_STAMPED
+    base = get_typestore(Stores.ROS1_NOETIC)
+    custom = get_typestore(Stores.EMPTY)
+    custom.register({name: fields for name, fields in base.fielddefs.items() if name != ps})
+    custom.register(get_types_from_msg("std_msgs/Header header\ngeometry_msgs/Pose pose\nuint32 quality\n", ps))
+    T = custom.types
+    rng = np.random.default_rng(3)
+    xyz, q = rng.normal(size=(4, 3)), Q.random(4, rng)
+    path = tmp_path / "own.bag"
+    with Writer(path) as w:
+        c = w.add_connection("/pose", ps, typestore=custom)
+        for k in range(4):
+            ns = _T0 + k * 10**9
+            msg = T[ps](header=_header(T, ns, "map", True), pose=_pose(T, xyz[k], Q.to_xyzw(q[k:k + 1])[0]),
+                        quality=7)
+            w.write(c, ns, custom.serialize_ros1(msg, ps))
+    traj = read_trajectory(path)
+    np.testing.assert_array_equal(traj.positions, xyz)
+    np.testing.assert_allclose(Q.angle_between(traj.quats, q), 0.0, atol=1e-7)
+    np.testing.assert_allclose(traj.timestamps, _T0 / 1e9 + np.arange(4.0), rtol=0, atol=1e-6)
+
+
 def _idl(msgtype, body):
     pkg, _, name = msgtype.split("/")
     return f"module {pkg} {{\n  module msg {{\n    struct {name} {{\n{body}    }};\n  }};\n}};\n"

@@ -251,8 +251,8 @@ class _Bag:
 def _typestore_from(connections: Sequence[Any], fallback: Any, ros1: bool) -> Any:
     """The typestore to deserialize the bag's messages: ``fallback`` (rosbags' ROS 1 Noetic or latest ROS 2 types)
     when it knows every message type posekit reads from the bag with the bag's hash (ROS 1 md5, ROS 2 RIHS01; a
-    connection without one is taken on trust), else one built from the definitions the bag embeds (parsing them
-    costs a few hundred ms, so it is done only when needed)."""
+    connection without one is taken on trust), else one built from the definitions the bag embeds, over rosbags'
+    types for what they leave out (parsing them costs a few hundred ms, so it is done only when needed)."""
     from rosbags.interfaces import MessageDefinitionFormat
     from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
@@ -282,7 +282,9 @@ def _typestore_from(connections: Sequence[Any], fallback: Any, ros1: bool) -> An
     if not typs:
         return fallback
     store = get_typestore(Stores.EMPTY)
-    store.register(dict(fallback.fielddefs))
+    # the bag's own definitions win: a type it defines otherwise than rosbags does (another distribution's, a
+    # vendor's extra field) replaces rosbags' one instead of clashing with it
+    store.register({name: fields for name, fields in fallback.fielddefs.items() if name not in typs})
     store.register(typs)
     return store
 
