@@ -70,14 +70,21 @@ def _median_time(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
     return float(np.median(wall)), float(np.median(cpu))
 
 
-def make_noisy(n: int, seed: int = 0) -> tuple[Trajectory, Trajectory]:
-    """(truth, noisy) of ``n`` poses (see the module docstring)."""
-    rng = np.random.default_rng(seed)
+def _motion(n: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """:func:`make_noisy`'s draws: times ``(n,)``, then ``(3 terms, 3 axes)`` the rotation's frequencies (Hz),
+    amplitudes (rad) and phases (shared by the position), and the position's frequencies and amplitudes (m)."""
     t = np.arange(n) / 30.0 + rng.uniform(-0.2, 0.2, n) / 30.0
     t[0] = 0.0
     f, a, ph = rng.uniform(0.005, 0.1, (3, 3)), rng.uniform(0.1, 0.4, (3, 3)), rng.uniform(0, 2 * np.pi, (3, 3))
-    rv = np.sum(a * np.sin(2 * np.pi * f * t[:, None, None] + ph), axis=1)
     fp, ap = rng.uniform(0.005, 0.1, (3, 3)), rng.uniform(0.05, 0.3, (3, 3))
+    return t, f, a, ph, fp, ap
+
+
+def make_noisy(n: int, seed: int = 0) -> tuple[Trajectory, Trajectory]:
+    """(truth, noisy) of ``n`` poses (see the module docstring)."""
+    rng = np.random.default_rng(seed)
+    t, f, a, ph, fp, ap = _motion(n, rng)
+    rv = np.sum(a * np.sin(2 * np.pi * f * t[:, None, None] + ph), axis=1)
     pos = np.sum(ap * np.sin(2 * np.pi * fp * t[:, None, None] + ph), axis=1)
     truth = Trajectory(t, Pose(Q.from_rotvec(rv), pos))
     q = Q.multiply(Q.from_rotvec(rng.normal(0, np.deg2rad(1.0) / np.sqrt(3), (n, 3))), truth.quats)
@@ -260,6 +267,17 @@ def _best_linear_mse(signal: np.ndarray, at: int, frames: np.ndarray, noise_var:
     return float(1.0 / np.linalg.solve(A, np.ones(len(frames))).sum())
 
 
+def _spectrum_mse(C: np.ndarray, at: int, frames: np.ndarray, noise_var: float) -> float:
+    """As :func:`_best_linear_mse`, for a motion whose covariance ``C`` ``(n, n)`` is known exactly: the weights
+    ``a`` minimise ``aᵀ (C + σ² I) a − 2 aᵀ c + C_at,at`` subject to ``Σ a = 1`` (``c`` the covariances with the
+    frame ``at``), solved with a Lagrange multiplier."""
+    A = C[np.ix_(frames, frames)] + noise_var * np.eye(len(frames))
+    c = C[frames, at]
+    K = np.block([[A, np.ones((len(frames), 1))], [np.ones((1, len(frames))), np.zeros((1, 1))]])
+    a = np.linalg.solve(K, np.r_[c, 1.0])[:-1]
+    return float(a @ A @ a - 2 * a @ c + C[at, at])
+
+
 def ends_table(seeds: int = 40, n: int = 600, draws: int = 1500, half: int = 100) -> str:
     """Issue 15, part 4: the error of the first and last frames against the interior's, position channel.
 
@@ -267,7 +285,9 @@ def ends_table(seeds: int = 40, n: int = 600, draws: int = 1500, half: int = 100
       first and last frame and over the first and last 5 and 30 frames, against the RMS over frames 60 .. n-60;
     - the best linear estimator for the motion's own statistics (:func:`_best_linear_mse`, ``draws`` draws of
       :func:`make_noisy`'s truth): at the first frame from the frames 0 .. ``half``, in the middle from ``±half``.
-      No linear smoother does better on this motion; its ratio is a floor for any of them (the spline included)."""
+      No linear smoother does better on this motion on average;
+    - the same for each recording with its spectrum known (:func:`_spectrum_mse`): the best any linear smoother
+      could do on it, even one told the motion's frequencies."""
     import warnings
 
     errs = []
@@ -287,13 +307,30 @@ def ends_table(seeds: int = 40, n: int = 600, draws: int = 1500, half: int = 100
     noise_var = (0.005 / np.sqrt(3)) ** 2
     end = _best_linear_mse(sig, 0, np.arange(half + 1), noise_var)
     mid = _best_linear_mse(sig, half, np.arange(2 * half + 1), noise_var)
+    # the same for each recording's own motion, its frequencies and amplitudes known (the phases random: a sum of
+    # sinusoids, covariance Σ a²/2 cos(2π f Δt) per axis): the best a linear smoother could do knowing the spectrum
+    lag = (np.arange(2 * half + 1) / 30.0)[:, None] - (np.arange(2 * half + 1) / 30.0)[None, :]
+    per_seed = []
+    for s in range(seeds):
+        _, _, _, _, fp, ap = _motion(n, np.random.default_rng(100 + s))
+        e_end = e_mid = 0.0
+        for ax in range(3):
+            C = sum(ap[k, ax] ** 2 / 2 * np.cos(2 * np.pi * fp[k, ax] * lag) for k in range(3))
+            e_end += _spectrum_mse(C, 0, np.arange(half + 1), noise_var)
+            e_mid += _spectrum_mse(C, half, np.arange(2 * half + 1), noise_var)
+        per_seed.append((e_end, e_mid))
+    spec = np.array(per_seed)
+    spec_ratio = np.sqrt(spec[:, 0] / spec[:, 1])
     head = ["estimator", "interior RMSE (mm)", "first / last frame", "first / last 5", "first / last 30"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(" --- " for _ in head) + "|",
              f"| `smooth()` default, {seeds} seeds of {n} poses | {inner * 1e3:.3f} | {ratio(0):.2f} / {ratio(-1):.2f} "
              f"| {ratio(slice(0, 5)):.2f} / {ratio(slice(-5, None)):.2f} | "
              f"{ratio(slice(0, 30)):.2f} / {ratio(slice(-30, None)):.2f} |",
              f"| best linear estimator for this motion ({draws} draws, ±{half} frames) | "
-             f"{np.sqrt(3 * mid) * 1e3:.3f} | {np.sqrt(end / mid):.2f} | | |"]
+             f"{np.sqrt(3 * mid) * 1e3:.3f} | {np.sqrt(end / mid):.2f} | | |",
+             f"| best linear estimator knowing each recording's spectrum ({seeds} seeds; ratio median, range) | "
+             f"{np.sqrt(np.mean(spec[:, 1])) * 1e3:.3f} | {np.median(spec_ratio):.2f} ({spec_ratio.min():.2f}–"
+             f"{spec_ratio.max():.2f}) | | |"]
     return "\n".join(lines)
 
 
