@@ -589,7 +589,10 @@ def local_strength(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, d
     hundred observations has a noisy minimum; on a recording whose motion does not change, the whole recording's
     choice is the better estimate). Where the noise the best fit implies, ``sqrt(Σ r / (m − Σ h))``, is below
     ``exact`` the data are taken as exact and the weakest strength is used. The choice is then blended: ``log τ``
-    averaged twice over ``±half`` frames (a triangular window), so the strength follows the motion smoothly.
+    averaged twice over ``±half`` frames (a triangular window), so the strength follows the motion smoothly. Frames
+    whose every neighbour within ``±2 half`` has a still window (:func:`_still`: one constant explains it as well as
+    the curve) get ``TAU_MAX / TAU_CAP`` times more, blended the same way, when the grid reaches ``TAU_CAP``: past
+    the jerk cap by the velocity term alone (:func:`lams`).
     """
     rss, tr = _scores([ch], [est], w, t, dtbar, taus)
     y = _developed(ch, est)[0].data if ch.kind == "rot" else ch.data
