@@ -270,3 +270,16 @@ def test_colmap_names_from_timestamps_under_2_ns_apart_are_fine_when_they_print_
     t = np.array([1.0, 1.0 + 1.75e-9])  # 1.75 ns apart: the nine decimals still tell them apart
     tr = Trajectory(t, Pose(np.tile([1.0, 0, 0, 0], (2, 1)), np.zeros((2, 3))))
     assert CM._names_for(tr) == ["0000000001.000000000.png", "0000000001.000000002.png"]
+
+
+def test_colmap_refuses_a_carriage_return_inside_a_name(tmp_path):
+    """A carriage return inside a name (not at an end, where stripping would show it) would split the name's
+    images.txt line for readers that take \\r as a line break: refused like \\n."""
+    from posekit.io import colmap as CM
+
+    traj = Trajectory(np.array([0.0, 1.0]), Pose(np.tile([1.0, 0, 0, 0], (2, 1)), np.zeros((2, 3))),
+                      names=["a.png", "b\rc.png"])
+    msg = _message(lambda: CM.write_colmap(tmp_path / "m", traj))
+    assert msg == ("trajectory.names: a COLMAP image name cannot start or end with whitespace or hold a line break "
+                   "(frame 1: 'b\\rc.png')")
+    assert not (tmp_path / "m").exists()
