@@ -250,8 +250,13 @@ def run_module(module: str, max_children: int, python: str, rerun: bool = True, 
     statuses = [_status(c) for c in codes.values()]
     counts = {k: statuses.count(k) for k in (KILLED, TIMEOUT, SURVIVED, NO_TESTS)}
     counts["other"] = len(statuses) - sum(counts.values())
+    if drawn is not None and "first" not in drawn and not any(c is None for c in codes.values()):
+        # the sample's first complete run: the unbiased estimate (later tests may be written against its survivors)
+        drawn["first"] = counts
+        (work / "sample.json").write_text(json.dumps(drawn), encoding="utf-8")
     return {"module": module, "counts": counts, "survivors": survivors, "wall_s": wall,
-            "sample": None if drawn is None else (len(drawn["names"]), drawn["of"], drawn["seed"])}
+            "sample": None if drawn is None else (len(drawn["names"]), drawn["of"], drawn["seed"]),
+            "first": None if drawn is None else drawn.get("first")}
 
 
 def score(counts: dict[str, int]) -> float:
@@ -304,13 +309,24 @@ def report(results: list[dict], notes: dict[str, str], argv: list[str]) -> str:
     for r in sampled:
         size, of, seed = r["sample"]
         c = r["counts"]
-        done = c[KILLED] + c[TIMEOUT] + c[SURVIVED] + c[NO_TESTS]
-        p = score(c)
+        first = r.get("first")
+        # tests written against a sample's survivors make a rerun of the same sample overstate the module's score:
+        # its first complete run is the estimate
+        est = first if first else c
+        done = est[KILLED] + est[TIMEOUT] + est[SURVIVED] + est[NO_TESTS]
+        p = score(est)
         half = 1.96 * math.sqrt(p * (1 - p) / done * (1 - done / of)) if done else float("nan")
         line = (f"{r['module']} (sample): a seeded random sample of {size} of its {of} mutants (`--sample {size} "
-                f"--seed {seed}`), so its score estimates the whole module's to ±{100 * half:.1f} points (95 %)")
+                f"--seed {seed}`)")
+        if first and first != c:
+            line += (f". The table shows its latest run; its first complete run, before tests were written against "
+                     f"its survivors, scored {100 * p:.1f} %, and that is the estimate of the whole module's score "
+                     f"(±{100 * half:.1f} points, 95 %; a rerun of the same sample overstates it, a new `--seed` "
+                     "gives a fresh estimate)")
+        else:
+            line += f", so its score estimates the whole module's to ±{100 * half:.1f} points (95 %)"
         if full:
-            # the module's share of all mutants, at the sample's rate
+            # the module's share of all mutants, at the estimated rate
             killed = total[KILLED] + total[TIMEOUT] + p * of
             line += (f"; with it counted at that rate for all {of} mutants, all modules: "
                      f"{100 * killed / (sum(total.values()) - total['other'] + of):.1f} %")
