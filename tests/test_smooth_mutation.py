@@ -12,6 +12,7 @@ directly where the public API cannot reach the branch.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -19,7 +20,7 @@ import pytest
 from posekit import quat as Q
 from posekit.errors import PosekitError
 from posekit.pose import Pose
-from posekit.smooth import SmoothResult, smooth
+from posekit.smooth import SmoothResult, SmoothWarning, smooth
 from posekit.smooth import robust as R
 from posekit.smooth import spline as S
 from posekit.smooth import squad as SQ
@@ -481,3 +482,32 @@ def test_window_blocks_hold_at_most_window_entries_pairs(monkeypatch) -> None:
 def test_windows_of_no_centres_are_empty() -> None:
     idx, mask = W.windows(np.arange(5) * 0.1, np.zeros(0), 0.2)
     assert idx.shape[0] == 0 and mask.shape[0] == 0
+
+
+def test_squad_positions_are_a_cubic_between_keys_and_the_window_methods_are_not():
+    """SQUAD's positions are a natural cubic spline through its keys (posekit.smooth.squad): between two keys the path
+    is one cubic in time. 601 frames at 30 Hz and a strength of 0.5 s give keys every 15 frames; with the l2 loss every
+    interior key's window is symmetric, so the key times are those frames exactly, and a cubic fits the 16 frames of
+    each interior interval to rounding. The window method's output, a kernel average of noisy data, is no cubic there
+    (the test would not tell the two methods apart otherwise)."""
+    rng = np.random.default_rng(5)
+    t = np.arange(601) / 30.0
+    pos = np.column_stack([0.5 * np.sin(2 * t), 0.3 * np.cos(1.3 * t), 0.1 * t]) + rng.normal(0, 0.003, (601, 3))
+    q = Q.from_rotvec(np.column_stack([0.2 * np.sin(t), 0.1 * t, np.zeros(601)]))
+    noisy = Trajectory(t, Pose(q, pos))
+
+    def worst_cubic_residual(p: np.ndarray) -> float:
+        worst = 0.0
+        for k in range(2, 38):  # interior intervals between keys at frames 15 k and 15 (k + 1)
+            ts, ps = t[15 * k: 15 * k + 16], p[15 * k: 15 * k + 16]
+            V = np.vander(ts - ts.mean(), 4)
+            coef = np.linalg.lstsq(V, ps, rcond=None)[0]
+            worst = max(worst, float(np.abs(V @ coef - ps).max()))
+        return worst
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SmoothWarning)
+        squad = smooth(noisy, method="squad", strength=0.5, loss="l2").trajectory.positions
+        window = smooth(noisy, method="window", strength=0.5, loss="l2").trajectory.positions
+    assert worst_cubic_residual(squad) < 1e-11
+    assert worst_cubic_residual(window) > 1e-5
