@@ -111,7 +111,8 @@ def prepare(module: str, work: Path, update: bool = False) -> None:
 
     ``update``: keep the earlier run's ``mutants/`` and refresh only the copied files, so that mutmut reruns just
     the mutants of functions whose source changed and the verdicts that changed tests may change (mutmut 3's
-    incremental run); a changed test selection or pytest configuration makes mutmut rerun everything."""
+    incremental run). A changed pytest configuration, or a test selection that lost or reordered files, makes mutmut
+    rerun everything; one that only gained files keeps the verdicts (:func:`_keep_verdicts_for_added_test_files`)."""
     if work.exists() and not update:
         shutil.rmtree(work)
     work.mkdir(parents=True, exist_ok=True)
