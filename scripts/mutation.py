@@ -182,21 +182,30 @@ def _generate(work: Path, python: str, env: dict, log: Path) -> None:
         raise SystemExit(f"mutmut made no mutants in {work}:\n" + log.read_text(encoding="utf-8")[-3000:])
 
 
-def _draw_sample(work: Path, size: int, seed: int) -> list[str]:
-    """A seeded random sample of ``size`` of the module's mutants, written to ``sample.json``; the sample drawn
-    before with the same size and seed is kept (less the mutants that are gone), so a rerun over changed source
-    reruns only what changed in it. Mutants of functions added since are not in it."""
+def _draw_sample(work: Path, size: int, seed: int) -> dict:
+    """A seeded random sample of ``size`` of the module's mutants, written to ``sample.json`` and returned
+    (``{"seed", "of", "names", "earlier"}``). The sample drawn before with the same size and seed is kept (less the
+    mutants that are gone), so a rerun over changed source reruns only what changed in it. A new size or seed draws
+    from the mutants that no earlier sample holds, and the earlier samples' mutants move to ``"earlier"``: tests may
+    have been written against their survivors, so their verdicts are counted as they stand (a stratum known in
+    full) and the new sample estimates the rest. Mutants of functions added since are not in it."""
     codes = _codes(work)
     path = work / "sample.json"
+    earlier: list[str] = []
     if path.exists():
         old = json.loads(path.read_text(encoding="utf-8"))
+        old.setdefault("earlier", [])
         if old["seed"] == seed and len(old["names"]) == size:
             old["names"] = [name for name in old["names"] if name in codes]
+            old["earlier"] = [name for name in old["earlier"] if name in codes]
             path.write_text(json.dumps(old), encoding="utf-8")
-            return list(old["names"])
-    chosen = sorted(random.Random(seed).sample(sorted(codes), min(size, len(codes))))
-    path.write_text(json.dumps({"seed": seed, "of": len(codes), "names": chosen}), encoding="utf-8")
-    return chosen
+            return dict(old)
+        earlier = sorted(name for name in {*old["earlier"], *old["names"]} if name in codes)
+    rest = sorted(set(codes) - set(earlier))
+    chosen = sorted(random.Random(seed).sample(rest, min(size, len(rest))))
+    drawn = {"seed": seed, "of": len(codes), "names": chosen, "earlier": earlier}
+    path.write_text(json.dumps(drawn), encoding="utf-8")
+    return drawn
 
 
 def run_module(module: str, max_children: int, python: str, rerun: bool = True, update: bool = False,
@@ -227,7 +236,8 @@ def run_module(module: str, max_children: int, python: str, rerun: bool = True, 
             log.write_text("", encoding="utf-8")
             _generate(work, python, env, log)
             codes_now = _codes(work)
-            names = [name for name in _draw_sample(work, sample, seed) if codes_now.get(name) is None]
+            drawn = _draw_sample(work, sample, seed)
+            names = [name for name in (*drawn["earlier"], *drawn["names"]) if codes_now.get(name) is None]
         if names or not sample:
             with open(log, "a" if sample else "w", encoding="utf-8") as fh:
                 returncode = subprocess.run([python, "-m", "mutmut", "run", "--max-children", str(max_children),
@@ -239,7 +249,8 @@ def run_module(module: str, max_children: int, python: str, rerun: bool = True, 
     drawn = None
     if (work / "sample.json").exists():
         drawn = json.loads((work / "sample.json").read_text(encoding="utf-8"))
-        codes = {name: codes.get(name) for name in drawn["names"]}
+        drawn.setdefault("earlier", [])
+        codes = {name: codes.get(name) for name in (*drawn["earlier"], *drawn["names"])}
     if returncode != 0 and not codes:
         raise SystemExit(f"mutmut failed for {module} (exit {returncode}):\n"
                          + log.read_text(encoding="utf-8")[-3000:])
@@ -248,16 +259,27 @@ def run_module(module: str, max_children: int, python: str, rerun: bool = True, 
                            text=True)
     diffs = json.loads(shown.stdout) if shown.returncode == 0 else {}
     survivors = {n: (_status(codes[n]), diffs.get(n, "(no diff)")) for n in names}
-    statuses = [_status(c) for c in codes.values()]
-    counts = {k: statuses.count(k) for k in (KILLED, TIMEOUT, SURVIVED, NO_TESTS)}
-    counts["other"] = len(statuses) - sum(counts.values())
-    if drawn is not None and "first" not in drawn and not any(c is None for c in codes.values()):
-        # the sample's first complete run: the unbiased estimate (later tests may be written against its survivors)
-        drawn["first"] = counts
-        (work / "sample.json").write_text(json.dumps(drawn), encoding="utf-8")
+    counts = _count([codes[n] for n in codes])
+    earlier_counts = None
+    if drawn is not None:
+        counts = _count([codes[n] for n in drawn["names"]])
+        earlier_counts = _count([codes[n] for n in drawn["earlier"]]) if drawn["earlier"] else None
+        if "first" not in drawn and not any(c is None for c in codes.values()):
+            # the sample's first complete run: the unbiased estimate (later tests may be written against its
+            # survivors)
+            drawn["first"] = counts
+            (work / "sample.json").write_text(json.dumps(drawn), encoding="utf-8")
     return {"module": module, "counts": counts, "survivors": survivors, "wall_s": wall,
             "sample": None if drawn is None else (len(drawn["names"]), drawn["of"], drawn["seed"]),
-            "first": None if drawn is None else drawn.get("first")}
+            "first": None if drawn is None else drawn.get("first"), "earlier": earlier_counts}
+
+
+def _count(codes: list[int | None]) -> dict[str, int]:
+    """The verdicts of mutmut exit codes, counted: killed, timeout, survived, no tests and other."""
+    statuses = [_status(c) for c in codes]
+    counts = {k: statuses.count(k) for k in (KILLED, TIMEOUT, SURVIVED, NO_TESTS)}
+    counts["other"] = len(statuses) - sum(counts.values())
+    return counts
 
 
 def score(counts: dict[str, int]) -> float:
@@ -311,26 +333,38 @@ def report(results: list[dict], notes: dict[str, str], argv: list[str]) -> str:
         size, of, seed = r["sample"]
         c = r["counts"]
         first = r.get("first")
+        earlier = r.get("earlier")
         # tests written against a sample's survivors make a rerun of the same sample overstate the module's score:
         # its first complete run is the estimate
         est = first if first else c
         done = est[KILLED] + est[TIMEOUT] + est[SURVIVED] + est[NO_TESTS]
         p = score(est)
-        half = 1.96 * math.sqrt(p * (1 - p) / done * (1 - done / of)) if done else float("nan")
+        rest = of - (sum(earlier.values()) if earlier else 0)  # the mutants the sample was drawn from
+        half = 1.96 * math.sqrt(p * (1 - p) / done * (1 - done / rest)) if done else float("nan")
         line = (f"{r['module']} (sample): a seeded random sample of {size} of its {of} mutants (`--sample {size} "
                 f"--seed {seed}`)")
+        if earlier:
+            line += (f", drawn from the {rest} that no earlier sample holds. Tests were written against the earlier "
+                     f"samples' survivors, so their {sum(earlier.values())} mutants are a stratum of their own, "
+                     f"counted as they stand now: {earlier[KILLED] + earlier[TIMEOUT]} killed, "
+                     f"{earlier[SURVIVED] + earlier[NO_TESTS]} survived ({100 * score(earlier):.1f} %)")
         if first and first != c:
             line += (f". The table shows its latest run; its first complete run, before tests were written against "
-                     f"its survivors, scored {100 * p:.1f} %, and that is the estimate of the whole module's score "
-                     f"(±{100 * half:.1f} points, 95 %; a rerun of the same sample overstates it, a new `--seed` "
-                     "gives a fresh estimate)")
+                     f"its survivors, scored {100 * p:.1f} %")
         else:
-            line += f", so its score estimates the whole module's to ±{100 * half:.1f} points (95 %)"
+            line += f"; it scored {100 * p:.1f} %"
+        # the module's score: the earlier stratum as counted, the rest at the sample's rate
+        known = (earlier[KILLED] + earlier[TIMEOUT]) if earlier else 0
+        scored_of = of - (earlier["other"] if earlier else 0)
+        module_killed = known + p * rest
+        line += (f", so the whole module's score is estimated at {100 * module_killed / scored_of:.1f} % "
+                 f"(±{100 * half * rest / scored_of:.1f} points, 95 %; a rerun of the same sample overstates it, "
+                 "a new `--seed` gives a fresh estimate)")
         if full:
             # the module's share of all mutants, at the estimated rate
-            killed = total[KILLED] + total[TIMEOUT] + p * of
-            line += (f"; with it counted at that rate for all {of} mutants, all modules: "
-                     f"{100 * killed / (sum(total.values()) - total['other'] + of):.1f} %")
+            killed = total[KILLED] + total[TIMEOUT] + module_killed
+            line += (f"; with it counted so, all modules: "
+                     f"{100 * killed / (sum(total.values()) - total['other'] + scored_of):.1f} %")
         lines += ["", line + "."]
     missing = [m for m in CORE if m not in {r["module"] for r in results}]
     if missing:
