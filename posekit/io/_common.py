@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
@@ -198,8 +199,11 @@ def data_line_arrays(text: str, comment: str = "#") -> tuple[np.ndarray, list[st
     odd = {i for i in maybe if not all_lines[i].strip() or all_lines[i].lstrip().startswith(comment)}
     if not odd:  # every line is data: the common case
         return np.arange(1, len(all_lines) + 1, dtype=np.int64), all_lines
-    number = np.fromiter((i + 1 for i in range(len(all_lines)) if i not in odd), dtype=np.int64)
-    texts = [ln for i, ln in enumerate(all_lines) if i not in odd]
+    drop = sorted(odd)
+    number = np.delete(np.arange(1, len(all_lines) + 1, dtype=np.int64), drop)
+    # the runs of data lines between the dropped ones, joined (list slices: no Python loop over every line)
+    starts, stops = [0, *(i + 1 for i in drop)], [*drop, len(all_lines)]
+    texts = list(itertools.chain.from_iterable(all_lines[a:b] for a, b in zip(starts, stops, strict=True)))
     return number, texts
 
 
