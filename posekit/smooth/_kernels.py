@@ -180,6 +180,23 @@ def rotation_terms(X, Q, v, A, B, d):
 
 
 @_jit
+def row_norms(d, out):
+    """``out[i] = |d[i]|`` of ``d`` ``(n, 3)``: ``numpy.linalg.norm(d, axis=1)``, bit for bit, without its
+    temporaries."""
+    for i in range(d.shape[0]):
+        a, b, c = d[i, 0], d[i, 1], d[i, 2]
+        out[i] = math.sqrt(a * a + b * b + c * c)
+
+
+@_jit
+def distances(p, x, out):
+    """``out[i] = |p[i] − x[i]|`` of ``p``, ``x`` ``(n, 3)``: ``numpy.linalg.norm(p - x, axis=1)``, bit for bit."""
+    for i in range(p.shape[0]):
+        a, b, c = p[i, 0] - x[i, 0], p[i, 1] - x[i, 1], p[i, 2] - x[i, 2]
+        out[i] = math.sqrt(a * a + b * b + c * c)
+
+
+@_jit
 def data_residuals(X, Q, d):
     """``d[i] = log(Q[i] ⊗ X[i]*)`` only."""
     for i in range(X.shape[0]):

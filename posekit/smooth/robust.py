@@ -149,8 +149,12 @@ def joint_z(X: np.ndarray, x: np.ndarray, q: np.ndarray, p: np.ndarray, wr: np.n
     scalar information ``wr``, ``wp`` ``(N,)``, and the global robust scales (rotation, position) without floors."""
     d = np.empty((len(q), 3))
     K.data_residuals(np.ascontiguousarray(X), np.ascontiguousarray(q), d)
-    s_r = np.linalg.norm(d, axis=1) * np.sqrt(wr)
-    s_p = np.linalg.norm(p - x, axis=1) * np.sqrt(wp)
+    s_r = np.empty(len(q))
+    K.row_norms(d, s_r)
+    s_r *= np.sqrt(wr)
+    s_p = np.empty(len(q))
+    K.distances(np.ascontiguousarray(p, dtype=np.float64), np.ascontiguousarray(x, dtype=np.float64), s_p)
+    s_p *= np.sqrt(wp)
     sig_r, loc_r = scale(s_r, valid, 1e-12)
     sig_p, loc_p = scale(s_p, valid, 1e-12)
     return contrast(np.sqrt((s_r / loc_r) ** 2 + (s_p / loc_p) ** 2), valid), sig_r, sig_p

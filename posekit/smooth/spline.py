@@ -320,8 +320,12 @@ def irls(pb: Problem, taus: tuple[Strength, Strength], st: State, max_iter: int,
             K.data_residuals(X, rot.data, d_r)
         else:  # a developed rotation path (the pilot fit)
             d_r = rot.data - X
-        s_r = np.linalg.norm(d_r, axis=1) * sq_r
-        s_p = np.linalg.norm(pos.data - x, axis=1) * sq_p
+        s_r = np.empty(n)
+        K.row_norms(np.ascontiguousarray(d_r), s_r)
+        s_r *= sq_r
+        s_p = np.empty(n)
+        K.distances(pos.data, x, s_p)
+        s_p *= sq_p
         sig_r, loc_r = scale(s_r, valid, pb.floors[0])
         sig_p, loc_p = scale(s_p, valid, pb.floors[1])
         z = contrast(np.sqrt((s_r / loc_r) ** 2 + (s_p / loc_p) ** 2), valid)
