@@ -135,16 +135,18 @@ def test_covariances_from_1e_minus_300_to_1e300_work(method: str, c: float) -> N
     traj, _ = _turning(60, 12)
     ref = smooth(traj.replace(covariance=np.broadcast_to(np.eye(6), (60, 6, 6)).copy()), method=method)
     res = smooth(traj.replace(covariance=np.broadcast_to(c * np.eye(6), (60, 6, 6)).copy()), method=method)
-    # to 1e-10 (radians, metres): the information's unit rescales by a factor in [0.5, 2] (not a power of 2), and
-    # IRLS carries that last-bit rounding through its reweighting
+    # to 1e-10 rad and 1e-8 m: the information's unit rescales by a factor in [0.5, 2] (not a power of 2), IRLS
+    # carries that last-bit rounding through its reweighting, and the turn at a constant rate (no jerk) takes the
+    # rotation strength to the jerk cap, where the normal equations' condition (about 1e12) magnifies it
     np.testing.assert_allclose(res.quats, ref.quats, atol=1e-10)
-    np.testing.assert_allclose(res.positions, ref.positions, atol=1e-10)
+    np.testing.assert_allclose(res.positions, ref.positions, atol=1e-8)
     assert res.noise_rotation == pytest.approx(ref.noise_rotation, rel=1e-9)
     assert res.covariance_scale is not None and ref.covariance_scale is not None
-    np.testing.assert_allclose(np.array(res.covariance_scale) * math.sqrt(c), ref.covariance_scale, rtol=1e-9)
+    np.testing.assert_allclose(np.array(res.covariance_scale) * math.sqrt(c), ref.covariance_scale, rtol=3e-8)
     if method == "spline":
         cov, cov_ref = res.trajectory.covariance, ref.trajectory.covariance
-        np.testing.assert_allclose(cov, cov_ref, rtol=0, atol=1e-6 * np.abs(cov_ref).max())
+        # the selected inverse at the jerk cap: rounding magnified by the condition, to about 1e-4 of the largest
+        np.testing.assert_allclose(cov, cov_ref, rtol=0, atol=3e-4 * np.abs(cov_ref).max())
 
 
 def test_a_covariance_too_small_to_invert_names_the_frame() -> None:

@@ -111,22 +111,24 @@ def test_a_long_still_camera_is_smoothed_past_the_jerk_cap() -> None:
 
 
 def test_past_the_jerk_cap_only_the_velocity_weight_grows() -> None:
-    """lams' weights against its formula written out: up to c = 50 spacings λ_j = τ⁶ w̄/Δt, λ_v = (τ/10)² w̄/Δt; past
-    it λ_j = c⁶ w̄/Δt and λ_v = (τ/10)² w̄/Δt; per frame, the velocity weight grows only on steps between two frames
-    past c, by (min(τ)² − c²)/10² w̄/Δt over the trajectory's smallest capped strength."""
+    """lams' weights against its formula written out: up to c = 50 spacings λ_j = τ⁶ w̄/Δt, λ_v = 1e-4 (τ/10)² w̄/Δt;
+    past it λ_j = c⁶ w̄/Δt and λ_v = (1e-4 c² + τ² − c²)/10² w̄/Δt; per frame, the velocity weight grows only on
+    steps between two frames past c, by (min(τ)² − c²)/10² w̄/Δt over the trace of the trajectory's smallest capped
+    strength."""
     dt, wbar = 0.04, 2.5
     c = 50 * dt
     for tau in (0.5, c, 3 * c):
         lam_j, lam_v = spline.lams(tau, 6, wbar, dt)
         np.testing.assert_allclose(lam_j[:5], min(tau, c) ** 6 * wbar / dt, rtol=1e-14)
         assert lam_j[5] == 0.0
-        np.testing.assert_allclose(lam_v, (tau / 10) ** 2 * wbar / dt, rtol=1e-14)
+        v2 = 1e-4 * min(tau, c) ** 2 + max(tau**2 - c**2, 0.0)
+        np.testing.assert_allclose(lam_v, v2 / 10**2 * wbar / dt, rtol=1e-14)
     tau = np.array([0.5, 1.0, 4 * c, 5 * c, 2 * c, 0.8])
     lam_j, lam_v = spline.lams(tau, 6, wbar, dt)
     capped = np.minimum(tau, c)
     np.testing.assert_allclose(lam_j[:5], (capped[:-1] * capped[1:]) ** 3 * wbar / dt, rtol=1e-14)
     extra = np.array([0.0, 0.0, (4 * c) ** 2 - c**2, (2 * c) ** 2 - c**2, 0.0])
-    np.testing.assert_allclose(lam_v, (0.5**2 + extra) / 100 * wbar / dt, rtol=1e-14)
+    np.testing.assert_allclose(lam_v, (1e-4 * 0.5**2 + extra) / 100 * wbar / dt, rtol=1e-14)
 
 
 def test_the_strength_per_frame_is_reported(tmp_path: Path) -> None:

@@ -29,16 +29,19 @@ timestamps (or resampling at ``fps``). Three methods:
     :mod:`posekit.smooth._kernels`).
 
     The strength ``τ`` (seconds) is the time constant of the smoother: on evenly weighted data its transfer
-    function is ``H(ω) = 1 / (1 + (ω τ / 10)² + (ω τ)⁶)``: motion slower than ``1/τ`` rad/s passes, faster
-    wiggles are removed. ``λ_j = τ⁶ w̄ / Δt`` and ``λ_v = (τ/10)² w̄ / Δt`` (``w̄`` the mean frame information,
-    ``Δt`` the median frame spacing). The small velocity term makes the infinitely stiff limit the weighted mean
-    pose instead of a quadratic in time, so a static camera converges to the average of its poses; on moving
-    paths it changes the result by ``O((ωτ/10)²)``. Strengths are capped at 50 frame spacings
-    (conditioning). The strength may vary along the path: a per-frame ``τ_k`` weights each jerk residual by the
-    strengths of the frames it joins, which leaves motion of constant acceleration unbiased whatever the variation;
-    the velocity term takes the smallest ``τ`` (a varying velocity weight would lag a steady pan). When a constant
-    pose explains the whole trajectory best (GCV with a BIC-like margin), the strength is ``inf`` and the output is
-    the robust weighted mean (a static camera, or a static position).
+    function is ``H(ω) = 1 / (1 + (ω τ)⁶)``: motion slower than ``1/τ`` rad/s passes, faster wiggles are removed.
+    ``λ_j = τ⁶ w̄ / Δt`` (``w̄`` the mean frame information, ``Δt`` the median frame spacing); up to the jerk cap of
+    50 frame spacings (conditioning) the velocity term is a trace, ``λ_v = 10⁻⁴ (τ/10)² w̄ / Δt``, that keeps the
+    system positive definite where fewer than three frames carry weight. So motion of constant velocity or
+    acceleration is unbiased up to the last frame: a full velocity term (``(τ/10)²``, before 2026-12-20) pulled the
+    ends towards standing still, by about ``V τ / 50`` at speed ``V`` (0.7 m at either end of a 20 m/s drive smoothed
+    at 1.67 s). A camera that stands still is judged so (below) and converges to the average of its poses. The
+    strength may vary along the path: a per-frame ``τ_k`` weights each jerk residual by the strengths of the frames
+    it joins, which leaves motion of constant acceleration unbiased whatever the variation; the velocity term takes
+    the smallest ``τ`` (a varying velocity weight would lag a steady pan), and grows past the cap only where the
+    camera stands still (below). When a constant pose explains the whole trajectory best (GCV with a BIC-like
+    margin), the strength is ``inf`` and the output is the robust weighted mean (a static camera, or a static
+    position).
 
 ``"window"``
     A robust, time-windowed average of the neighbouring poses of each frame: Gaussian weights in time of standard

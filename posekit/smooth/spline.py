@@ -31,6 +31,8 @@ from .strength import gcv
 __all__ = ["Channel", "Problem", "State", "terms", "lams", "irls", "local_strength", "grid", "smooth_spline", "TAU_CAP",
            "TAU_MAX", "HUBER_ITERS"]
 
+VEL_MOVING = 1e-4  # up to the jerk cap, the velocity weight is this share of (τ/10)² (lams): a trace, which keeps
+# the system positive definite where fewer than three frames carry weight; a full one biases the ends of fast motion
 VEL_FACTOR = 10.0  # the velocity term's time constant is strength / VEL_FACTOR
 HUBER_ITERS = 15  # cap on the Huber iterations before the Tukey weights are fixed
 FLOOR_STEP = 0.05  # residual scales below this share of the median frame-to-frame motion count as this
@@ -136,31 +138,39 @@ def terms(ch: Channel, est: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
 def lams(tau: Strength, n: int, wbar: float, dtbar: float) -> tuple[np.ndarray, np.ndarray]:
     """The penalty's weights ``(lam_j (n,), lam_v (n-1,))`` at strength ``tau`` (seconds, one or ``(n,)`` per frame).
 
-    Up to ``c = TAU_CAP`` frame spacings, ``λ_j = τ⁶ w̄ / Δt`` and ``λ_v = (τ/10)² w̄ / Δt``: on evenly weighted data
-    the transfer function is then ``H(ω) = 1 / (1 + (ω τ / 10)² + (ω τ)⁶)`` (the jerk penalty's ω⁶ against the
-    data's weight ``w̄ / Δt`` per second). Past ``c`` the jerk weight stays at ``c⁶`` (a larger one leaves the banded
-    system too ill-conditioned for float64: the relative solve error is 1e-3 at 150 spacings) and the velocity weight
-    alone goes on growing: ``H(ω) = 1 / (1 + (ω τ / 10)² + (ω c)⁶)``, a first-order low-pass whose time constant
-    ``τ / 10`` is the smoothing's length, for a camera that stands still.
+    Up to ``c = TAU_CAP`` frame spacings, ``λ_j = τ⁶ w̄ / Δt`` and ``λ_v = ε (τ/10)² w̄ / Δt`` with
+    ``ε = VEL_MOVING = 1e-4``: on evenly weighted data the transfer function is then
+    ``H(ω) = 1 / (1 + ε (ω τ / 10)² + (ω τ)⁶)`` (the jerk penalty's ω⁶ against the data's weight ``w̄ / Δt`` per
+    second). The velocity term is only a trace there: it keeps the system positive definite where fewer than three
+    frames carry weight (the jerk penalty alone leaves any quadratic in time free). A full one, ``ε = 1``, pulls the
+    velocity at the ends of the path towards zero: a boundary layer of about ``V τ / 50`` on motion at speed ``V``
+    (0.7 m at the ends of a 20 m/s drive smoothed at 1.67 s), where the jerk penalty leaves motion of constant
+    velocity, or acceleration, unbiased up to the last frame.
+
+    Past ``c`` the jerk weight stays at ``c⁶`` (a larger one leaves the banded system too ill-conditioned for
+    float64: the relative solve error is 1e-3 at 150 spacings) and the velocity weight grows by ``(τ² − c²) / 10²``
+    ``w̄ / Δt``: ``H(ω) ≈ 1 / (1 + (ω τ / 10)² + (ω c)⁶)``, a first-order low-pass whose time constant ``τ / 10`` is
+    the smoothing's length, for a camera that stands still (its velocity is zero, so the pull to zero biases
+    nothing).
 
     A per-frame strength weights each jerk residual by the geometric mean of the (capped) strengths of the frames it
-    joins (entry ``k``: the step from frame ``k`` to ``k + 1``). The velocity term takes the smallest capped strength
-    for all steps (so that it damps no fast stretch of the path), plus, on a step between two frames whose strengths
-    are past ``c``, ``(τ² − c²) / 10²`` of the smaller. A jerk weight that varies along the path leaves motion of
-    constant acceleration unbiased (its jerk is zero, whatever the weight), but a varying velocity weight does not:
-    the fit moves velocity from the frames where it is penalised more to those where it is penalised less, and so
-    lags a steady pan. So only strengths past ``c`` vary it, and :func:`_choose` gives those only to frames whose
-    whole neighbourhood stands still.
+    joins (entry ``k``: the step from frame ``k`` to ``k + 1``). The velocity term's trace takes the smallest capped
+    strength for all steps, plus, on a step between two frames whose strengths are past ``c``, ``(τ² − c²) / 10²``
+    of the smaller. A jerk weight that varies along the path leaves motion of constant acceleration unbiased (its
+    jerk is zero, whatever the weight), but a varying velocity weight does not: the fit moves velocity from the
+    frames where it is penalised more to those where it is penalised less, and so lags a steady pan. So only
+    strengths past ``c`` vary it, and :func:`_choose` gives those only to frames whose whole neighbourhood stands
+    still.
     """
     cap = TAU_CAP * dtbar
     if np.ndim(tau) == 0:
         tm = np.full(max(n - 1, 0), min(float(tau), cap))
-        v2 = np.full(max(n - 1, 0), float(tau) ** 2)
+        v2 = np.full(max(n - 1, 0), VEL_MOVING * min(float(tau), cap) ** 2 + max(float(tau) ** 2 - cap**2, 0.0))
     else:
         tau_a = np.asarray(tau, dtype=np.float64)
         tj = np.minimum(tau_a, cap)
         tm = np.sqrt(tj[:-1] * tj[1:])
-        v2 = float(tj.min()) ** 2 + np.maximum(np.minimum(tau_a[:-1], tau_a[1:]) ** 2 - cap**2, 0.0)
+        v2 = VEL_MOVING * float(tj.min()) ** 2 + np.maximum(np.minimum(tau_a[:-1], tau_a[1:]) ** 2 - cap**2, 0.0)
     lam_v = v2 * (wbar / (dtbar * VEL_FACTOR**2))
     lam_j = np.zeros(n)
     lam_j[: n - 1] = tm**6 * (wbar / dtbar)
