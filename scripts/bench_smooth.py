@@ -34,6 +34,7 @@ from posekit.pose import Pose
 from posekit.smooth import smooth
 from posekit.trajectory import Trajectory
 
+ROOT = Path(__file__).resolve().parents[1]
 SIZES = (1_000, 10_000, 100_000)
 LONG_SIZES = (10_000, 100_000, 1_000_000)  # issue 15: `posekit smooth IN.tum -o OUT.tum`, reading and writing included
 LONG_TARGET_S, LONG_TARGET_BYTES = 20.0, 600.0  # 1,000,000 poses under 20 s on one core, at most 600 B per pose
@@ -287,21 +288,10 @@ def ends_table(seeds: int = 40, n: int = 600, draws: int = 1500, half: int = 100
       :func:`make_noisy`'s truth): at the first frame from the frames 0 .. ``half``, in the middle from ``±half``.
       No linear smoother does better on this motion on average;
     - the same for each recording with its spectrum known (:func:`_spectrum_mse`): the best any linear smoother
-      could do on it, even one told the motion's frequencies."""
-    import warnings
-
-    errs = []
-    for s in range(seeds):
-        truth, noisy = make_noisy(n, seed=100 + s)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            res = smooth(noisy, covariance=False)
-        errs.append(np.linalg.norm(res.trajectory.positions - truth.positions, axis=1))
-    e = np.array(errs)
-    inner = np.sqrt(np.mean(e[:, 60:-60] ** 2))
-
-    def ratio(cols: slice | int) -> float:
-        return float(np.sqrt(np.mean(e[:, cols] ** 2)) / inner)
+      could do on it, even one told the motion's frequencies;
+    - ``smooth()``'s default on a real motion (:func:`_mocap_pieces`: freiburg1_xyz's motion capture) and on a
+      steady drive (:func:`_drive`: 20 m/s), with the same noise."""
+    e = _ends_errors([make_noisy(n, seed=100 + s) for s in range(seeds)])
 
     sig = np.concatenate([make_noisy(2 * half + 1, seed=10_000 + k)[0].positions.T for k in range(draws)])
     noise_var = (0.005 / np.sqrt(3)) ** 2
@@ -322,16 +312,71 @@ def ends_table(seeds: int = 40, n: int = 600, draws: int = 1500, half: int = 100
     spec = np.array(per_seed)
     spec_ratio = np.sqrt(spec[:, 0] / spec[:, 1])
     head = ["estimator", "interior RMSE (mm)", "first / last frame", "first / last 5", "first / last 30"]
+
+    def row(label: str, e: np.ndarray) -> str:
+        inner = np.sqrt(np.mean(e[:, 60:-60] ** 2))
+
+        def ratio(cols: slice | int) -> float:
+            return float(np.sqrt(np.mean(e[:, cols] ** 2)) / inner)
+
+        return (f"| {label} | {inner * 1e3:.3f} | {ratio(0):.2f} / {ratio(-1):.2f} | "
+                f"{ratio(slice(0, 5)):.2f} / {ratio(slice(-5, None)):.2f} | "
+                f"{ratio(slice(0, 30)):.2f} / {ratio(slice(-30, None)):.2f} |")
+
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(" --- " for _ in head) + "|",
-             f"| `smooth()` default, {seeds} seeds of {n} poses | {inner * 1e3:.3f} | {ratio(0):.2f} / {ratio(-1):.2f} "
-             f"| {ratio(slice(0, 5)):.2f} / {ratio(slice(-5, None)):.2f} | "
-             f"{ratio(slice(0, 30)):.2f} / {ratio(slice(-30, None)):.2f} |",
+             row(f"`smooth()` default, {seeds} seeds of {n} poses", e),
              f"| best linear estimator for this motion ({draws} draws, ±{half} frames) | "
              f"{np.sqrt(3 * mid) * 1e3:.3f} | {np.sqrt(end / mid):.2f} | | |",
              f"| best linear estimator knowing each recording's spectrum ({seeds} seeds; ratio median, range) | "
              f"{np.sqrt(np.mean(spec[:, 1])) * 1e3:.3f} | {np.median(spec_ratio):.2f} ({spec_ratio.min():.2f}–"
-             f"{spec_ratio.max():.2f}) | | |"]
+             f"{spec_ratio.max():.2f}) | | |",
+             row(f"`smooth()` default, real motion: {seeds} pieces of {n} poses of freiburg1_xyz's motion capture, "
+                 "the same noise", _ends_errors(_mocap_pieces(seeds, n))),
+             row(f"`smooth()` default, a steady drive at 20 m/s turning at 0.3 rad/s, {seeds} seeds of {n} poses",
+                 _ends_errors([_drive(n, 200 + s) for s in range(seeds)]))]
     return "\n".join(lines)
+
+
+def _ends_errors(pairs: list[tuple[Trajectory, Trajectory]]) -> np.ndarray:
+    """Position errors ``(len(pairs), n)`` of ``smooth()``'s default on each (truth, noisy) pair."""
+    import warnings
+
+    errs = []
+    for truth, noisy in pairs:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = smooth(noisy, covariance=False)
+        errs.append(np.linalg.norm(res.trajectory.positions - truth.positions, axis=1))
+    return np.array(errs)
+
+
+def _mocap_pieces(count: int, n: int) -> list[tuple[Trajectory, Trajectory]]:
+    """(truth, noisy) pieces of ``n`` poses of the TUM RGB-D ``freiburg1_xyz`` motion capture (a real hand-held
+    motion, 100 Hz; ``tests/data``), cycling through the file, with 1° RMS rotation and 5 mm RMS position noise."""
+    from posekit.io import read_trajectory
+
+    gt = read_trajectory(ROOT / "tests" / "data" / "freiburg1_xyz-groundtruth.txt")
+    starts = list(range(0, len(gt) - n, n))
+    out = []
+    for k in range(count):
+        rng = np.random.default_rng(300 + k)
+        a = starts[k % len(starts)]
+        truth = Trajectory(gt.timestamps[a : a + n], Pose(gt.quats[a : a + n], gt.positions[a : a + n]))
+        q = Q.multiply(Q.from_rotvec(rng.normal(0, np.deg2rad(1.0) / np.sqrt(3), (n, 3))), truth.quats)
+        p = truth.positions + rng.normal(0, 0.005 / np.sqrt(3), (n, 3))
+        out.append((truth, Trajectory(truth.timestamps, Pose(q, p))))
+    return out
+
+
+def _drive(n: int, seed: int, speed: float = 20.0, rate: float = 0.3) -> tuple[Trajectory, Trajectory]:
+    """(truth, noisy): ``n`` poses at 30 Hz of a camera moving at ``speed`` m/s along x and turning at ``rate``
+    rad/s about z, with 1° RMS rotation and 5 mm RMS position noise."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 30.0
+    truth = Trajectory(t, Pose(Q.from_rotvec(np.outer(rate * t, [0.0, 0.0, 1.0])), np.outer(speed * t, [1.0, 0, 0])))
+    q = Q.multiply(Q.from_rotvec(rng.normal(0, np.deg2rad(1.0) / np.sqrt(3), (n, 3))), truth.quats)
+    p = truth.positions + rng.normal(0, 0.005 / np.sqrt(3), (n, 3))
+    return truth, Trajectory(t, Pose(q, p))
 
 
 def main(repeat: int = 3) -> str:
