@@ -427,9 +427,10 @@ def test_window_resampled_across_a_gap_keeps_a_line_exact() -> None:
     assert np.all(Q.angle_between(res.quats, np.broadcast_to(q0, res.quats.shape)) < 1e-9)
 
 
-def test_a_window_without_rotation_information_takes_the_nearest_frame() -> None:
-    """A window whose frames carry no rotation information is empty: it takes the pose of the frame nearest its
-    centre, while a window with information averages."""
+def test_a_window_without_rotation_information_takes_the_nearest_frame_with_some() -> None:
+    """A window whose frames carry no rotation information is empty for rotation: it takes the rotation of the
+    frame nearest its centre among those that carry rotation information (weight 0 ignores a frame), while its
+    positions, which have information, are still the window's average; a window with information averages."""
     rng = np.random.default_rng(12)
     t = np.arange(10) * 0.1
     q = Q.from_rotvec(rng.normal(0, 0.3, (10, 3)))
@@ -437,10 +438,27 @@ def test_a_window_without_rotation_information_takes_the_nearest_frame() -> None
     wr = np.where(np.arange(10) < 5, 1.0, 0.0)
     data = _local_data(t, Q.unwrap(q), p, wr, np.ones(10), loss="l2")
     quats, pos, tm = W._window_means(data, np.array([0.2, 0.72]), 0.15, 0.15, "tri", True)
-    assert Q.angle_between(quats[1], data.q[7]) < 1e-12
-    np.testing.assert_allclose(pos[1], p[7], rtol=1e-12)
-    assert tm[1] == pytest.approx(0.7, abs=1e-12)
+    assert Q.angle_between(quats[1], data.q[4]) < 1e-12  # frame 4 (0.4 s): the nearest with rotation information
+    tri = 1.0 - np.abs(t[6:9] - 0.72) / 0.15  # the triangle's weights on frames 6, 7, 8
+    np.testing.assert_allclose(pos[1], tri @ p[6:9] / tri.sum(), rtol=1e-12)
+    assert tm[1] == pytest.approx(0.4, abs=1e-12)
     np.testing.assert_allclose(tm[0], 0.2, rtol=1e-12)  # a symmetric triangle about a frame
+
+
+def test_a_frame_of_weight_0_alone_in_a_gap_is_filled_in_not_kept() -> None:
+    """Weight 0 ignores a frame: alone in a long gap, the window and SQUAD methods fill it in from the frames with
+    data nearest to it (here all at the origin, unrotated), as the spline does, instead of keeping its own pose."""
+    t = np.array([0.0, 0.1, 0.2, 5.0, 10.0, 10.1, 10.2])
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (7, 1))
+    q[3] = Q.from_rotvec([0.0, 0.0, 1.0])
+    p = np.zeros((7, 3))
+    p[3] = 100.0
+    w = np.ones(7)
+    w[3] = 0.0
+    for method in ("window", "squad", "spline"):
+        out = smooth(Trajectory(t, Pose(q, p)), weights=w, method=method, strength=0.05).trajectory
+        assert np.abs(out.positions[3]).max() < 1e-9, method
+        assert Q.angle(out.quats[3]) < 1e-9, method
 
 
 def test_window_method_reports_the_given_strengths_and_zero_weight_frames() -> None:

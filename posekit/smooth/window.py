@@ -115,12 +115,22 @@ def _window_means(data: LocalData, centres: np.ndarray, tau: float, half: float,
     k = np.exp(-0.5 * u * u) if kernel == "gauss" else np.maximum(0.0, 1.0 - np.abs(u))
     k = np.where(mask, k, 0.0)
     kr, kp = k * data.wr[idx], k * data.wp[idx]
-    ok = (kr.sum(axis=1) > 0) & (kp.sum(axis=1) > 0)
-    if not ok.all():  # an empty window (a long gap): use the frame nearest to its centre
-        j = nearest(t, centres[~ok])
-        idx[~ok] = j[:, None]
-        kr[~ok], kp[~ok] = 0.0, 0.0
-        kr[~ok, 0], kp[~ok, 0] = 1.0, 1.0
+    empty_r, empty_p = ~(kr.sum(axis=1) > 0), ~(kp.sum(axis=1) > 0)
+    if empty_r.any() or empty_p.any():
+        # a window without data for a channel (a long gap, or frames of weight 0 only): that channel takes the frame
+        # nearest to the window's centre among the frames with data for it, in a column of its own (weight 0 in the
+        # other windows and for the other channel), so the other channel keeps its own average
+        cols = [idx]
+        for empty, w in ((empty_r, data.wr), (empty_p, data.wp)):
+            have = np.flatnonzero(w > 0)
+            if not have.size:  # no frame carries this channel: the nearest frame of all
+                have = np.arange(len(t))
+            col = np.zeros(len(centres), dtype=idx.dtype)
+            col[empty] = have[nearest(t[have], centres[empty])]
+            cols.append(col[:, None])
+        idx = np.concatenate(cols, axis=1)
+        kr = np.concatenate([kr, empty_r[:, None].astype(np.float64), np.zeros((len(centres), 1))], axis=1)
+        kp = np.concatenate([kp, np.zeros((len(centres), 1)), empty_p[:, None].astype(np.float64)], axis=1)
     qw = q[idx]
     quats = average_rotations(qw, kr, method="markley", axis=1)
     rw = np.ones_like(kr)
