@@ -15,6 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from test_smooth_mutation import FPS, _noisy_turn, _rz
 
 from posekit import quat as Q
 from posekit.errors import PosekitError
@@ -22,22 +23,6 @@ from posekit.pose import Pose
 from posekit.smooth import smooth
 from posekit.smooth import spline as S
 from posekit.trajectory import Trajectory
-
-FPS = 30.0
-
-
-def _rz(angles: np.ndarray) -> np.ndarray:
-    """Unit quaternions of rotations by ``angles`` (rad) about z."""
-    return Q.from_rotvec(np.outer(angles, [0.0, 0.0, 1.0]))
-
-
-def _noisy_turn(n: int, seed: int, rot_noise: float = 0.01, pos_noise: float = 0.005) -> Trajectory:
-    """``n`` frames at 30 Hz turning at 0.5 rad/s about z and moving along x at 0.3 units/s, with Gaussian noise."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) / FPS
-    q = Q.multiply(Q.from_rotvec(rng.normal(0, rot_noise, (n, 3))), _rz(0.5 * t))
-    p = np.outer(t, [0.3, 0.0, 0.0]) + rng.normal(0, pos_noise, (n, 3))
-    return Trajectory(t, Pose(q, p))
 
 
 def _slow_wave(n: int, seed: int, rot_noise: float, pos_noise: float, t0: float = 0.0) -> Trajectory:
