@@ -57,7 +57,7 @@ CORE: dict[str, tuple[list[str], list[str]]] = {
                                          "tests/test_fuzz_smooth.py", "tests/test_smooth_long.py",
                                          "tests/test_smooth_mutation.py", "tests/test_smooth_mutation_a.py",
                                          "tests/test_smooth_mutation_b.py", "tests/test_smooth_mutation_c.py",
-                                         "tests/test_smooth_ends.py"]),
+                                         "tests/test_smooth_mutation_d.py", "tests/test_smooth_ends.py"]),
     "trajectory": (["posekit/trajectory.py"], ["tests/test_trajectory.py", "tests/test_trajectory_interp.py",
                                                 "tests/test_evaluate.py", "tests/test_io.py",
                                                 "tests/test_adversarial.py"]),
