@@ -128,20 +128,27 @@ def test_irls_counts_a_weight_change_of_exactly_1e3_as_not_settled() -> None:
     """Exact data of a still camera, fitted from the data itself: every step is 0. Frame 5 carries no data but
     starts at weight 1e-3, so the first update (to 0) changes a weight by exactly 1e-3, which is not below 1e-3:
     IRLS (l2) converges at the second iteration, whose weights do not change."""
+    pb, st, base_w = still_with_a_start_weight_of_1e3("l2")
+    out = S.irls(pb, (0.1, 0.1), st, 50)
+    assert out.converged
+    assert out.iterations == 2
+    np.testing.assert_array_equal(out.u, base_w)
+
+
+def still_with_a_start_weight_of_1e3(loss: str) -> tuple[S.Problem, S.State, np.ndarray]:
+    """The IRLS problem of 20 frames of exact data of a still camera (every step 0), frame 5 without data but
+    starting at weight 1e-3: ``(problem, state, base weights)``."""
     n = 20
     t = np.arange(n) / FPS
     traj = Trajectory(t, Pose(np.tile(Q.from_rotvec(np.array([0.1, 0.2, 0.3])), (n, 1)),
                               np.tile([1.0, 2.0, 3.0], (n, 1))))
     base_w = np.ones(n)
     base_w[5] = 0.0
-    pb, st = _spline_problem(traj, "l2", base_w)
+    pb, st = _spline_problem(traj, loss, base_w)
     start = base_w.copy()
     start[5] = 1e-3
     assert abs(start[5] - 0.0) == 1e-3
-    out = S.irls(replace(pb, start=start), (0.1, 0.1), st, 50)
-    assert out.converged
-    assert out.iterations == 2
-    np.testing.assert_array_equal(out.u, base_w)
+    return replace(pb, start=start), st, base_w
 
 
 # ---------------------------------------------------------------------------------------------- pilot

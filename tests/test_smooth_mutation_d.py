@@ -4,11 +4,9 @@ less than one. Expected values are derived by hand or from the truth of the synt
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 from test_smooth_mutation import FPS, _local_data, _rz
-from test_smooth_mutation_a import _spline_problem
+from test_smooth_mutation_a import still_with_a_start_weight_of_1e3
 
 from posekit import quat as Q
 from posekit.pose import Pose
@@ -38,16 +36,8 @@ def test_the_huber_phase_counts_a_weight_change_of_exactly_1e3_as_not_settled() 
     """Exact data of a still camera: every step is 0. Frame 5 carries no data but starts at weight 1e-3, so the
     first update (to 0) changes a weight by exactly 1e-3, which is not below 1e-3: the Huber phase settles at the
     second iteration (then the Tukey weights are fixed), and the fixed phase converges at the third."""
-    n = 20
-    t = np.arange(n) / FPS
-    traj = Trajectory(t, Pose(np.tile(Q.from_rotvec(np.array([0.1, 0.2, 0.3])), (n, 1)),
-                              np.tile([1.0, 2.0, 3.0], (n, 1))))
-    base_w = np.ones(n)
-    base_w[5] = 0.0
-    pb, st = _spline_problem(traj, "tukey", base_w)
-    start = base_w.copy()
-    start[5] = 1e-3
-    out = S.irls(replace(pb, start=start), (0.1, 0.1), st, 50)
+    pb, st, base_w = still_with_a_start_weight_of_1e3("tukey")
+    out = S.irls(pb, (0.1, 0.1), st, 50)
     assert out.converged
     assert out.iterations == 3
     np.testing.assert_array_equal(out.u, base_w)
