@@ -169,17 +169,19 @@ def _singular_message(k: int, t: np.ndarray) -> str:
             f"or timestamps too close together for the strength (closest spacing 0.1 s)")
 
 
-def test_a_frame_without_weight_at_zero_strength_makes_the_rotation_step_singular() -> None:
-    """At strength 0 the penalty vanishes, so a frame of weight 0 leaves its rows of the normal equations zero."""
+@pytest.mark.parametrize("frame", [4, 0])
+def test_a_frame_without_weight_at_zero_strength_makes_the_rotation_step_singular(frame: int) -> None:
+    """At strength 0 the penalty vanishes, so a frame of weight 0 leaves its rows of the normal equations zero (frame
+    0: the very first pivot, row 0, fails) and the error names that frame."""
     n = 10
     t = np.arange(n) * 0.1
     q = _rz(0.1 * np.arange(n))
     ch = S.Channel("rot", q, np.ones(n), 1.0)
     w = np.ones(n)
-    w[4] = 0.0
+    w[frame] = 0.0
     with pytest.raises(PosekitError) as e:
         S._gn_step(ch, q.copy(), w, t, 0.0, 0.1)
-    assert str(e.value) == _singular_message(4, t)
+    assert str(e.value) == _singular_message(frame, t)
 
 
 def test_a_first_frame_without_weight_at_zero_strength_makes_the_position_step_singular() -> None:

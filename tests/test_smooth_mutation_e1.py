@@ -15,10 +15,9 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from test_smooth_mutation import FPS, _rz, _singular_message
+from test_smooth_mutation import FPS, _rz
 from test_smooth_mutation_a import _spline_problem
 
-from posekit.errors import PosekitError
 from posekit.pose import Pose
 from posekit.smooth import spline as S
 from posekit.trajectory import Trajectory
@@ -75,20 +74,6 @@ def test_one_frame_with_data_takes_the_mean_spacing_of_all_frames() -> None:
 
 
 # ---------------------------------------------------------------------------------------------- _gn_step
-def test_a_first_frame_without_weight_at_zero_strength_makes_the_rotation_step_singular() -> None:
-    """At strength 0 the penalty vanishes, so frame 0 of weight 0 leaves the first row of the rotation's normal
-    equations zero: the very first pivot (row 0) fails and the error names frame 0."""
-    n = 10
-    t = np.arange(n) * 0.1
-    q = _rz(0.1 * np.arange(n))
-    ch = S.Channel("rot", q, np.ones(n), 1.0)
-    w = np.ones(n)
-    w[0] = 0.0
-    with pytest.raises(PosekitError) as e:
-        S._gn_step(ch, q.copy(), w, t, 0.0, 0.1)
-    assert str(e.value) == _singular_message(0, t)
-
-
 # ---------------------------------------------------------------------------------------------- _fit_block
 def test_position_strengths_under_l2_do_not_depend_on_the_rotation_mean_information() -> None:
     """Under plain least squares the robust weights stay 1, so the positions' scores, chosen strengths and fit
