@@ -290,7 +290,7 @@ def ends_table(seeds: int = 40, n: int = 600, draws: int = 1500, half: int = 100
     - the same for each recording with its spectrum known (:func:`_spectrum_mse`): the best any linear smoother
       could do on it, even one told the motion's frequencies;
     - ``smooth()``'s default on a real motion (:func:`_mocap_pieces`: freiburg1_xyz's motion capture) and on a
-      steady drive (:func:`_drive`: 20 m/s), with the same noise."""
+      steady drive (:func:`drive`: 20 m/s), with the same noise."""
     e = _ends_errors([make_noisy(n, seed=100 + s) for s in range(seeds)])
 
     sig = np.concatenate([make_noisy(2 * half + 1, seed=10_000 + k)[0].positions.T for k in range(draws)])
@@ -333,7 +333,7 @@ def ends_table(seeds: int = 40, n: int = 600, draws: int = 1500, half: int = 100
              row(f"`smooth()` default, real motion: {seeds} pieces of {n} poses of freiburg1_xyz's motion capture, "
                  "the same noise", _ends_errors(_mocap_pieces(seeds, n))),
              row(f"`smooth()` default, a steady drive at 20 m/s turning at 0.3 rad/s, {seeds} seeds of {n} poses",
-                 _ends_errors([_drive(n, 200 + s) for s in range(seeds)]))]
+                 _ends_errors([drive(n, 200 + s) for s in range(seeds)]))]
     return "\n".join(lines)
 
 
@@ -368,12 +368,14 @@ def _mocap_pieces(count: int, n: int) -> list[tuple[Trajectory, Trajectory]]:
     return out
 
 
-def _drive(n: int, seed: int, speed: float = 20.0, rate: float = 0.3) -> tuple[Trajectory, Trajectory]:
-    """(truth, noisy): ``n`` poses at 30 Hz of a camera moving at ``speed`` m/s along x and turning at ``rate``
-    rad/s about z, with 1° RMS rotation and 5 mm RMS position noise."""
+def drive(n: int, seed: int, speed: float = 20.0, rate: float = 0.3, t0: float = 0.0
+          ) -> tuple[Trajectory, Trajectory]:
+    """(truth, noisy): ``n`` poses at 30 Hz from ``t0`` (s) of a camera moving at ``speed`` m/s along x and turning at
+    ``rate`` rad/s about z (both constant), with 1° RMS rotation and 5 mm RMS position noise."""
     rng = np.random.default_rng(seed)
-    t = np.arange(n) / 30.0
-    truth = Trajectory(t, Pose(Q.from_rotvec(np.outer(rate * t, [0.0, 0.0, 1.0])), np.outer(speed * t, [1.0, 0, 0])))
+    t = t0 + np.arange(n) / 30.0
+    truth = Trajectory(t, Pose(Q.from_rotvec(np.outer(rate * (t - t[0]), [0.0, 0.0, 1.0])),
+                               np.outer(speed * (t - t[0]), [1.0, 0.0, 0.0])))
     q = Q.multiply(Q.from_rotvec(rng.normal(0, np.deg2rad(1.0) / np.sqrt(3), (n, 3))), truth.quats)
     p = truth.positions + rng.normal(0, 0.005 / np.sqrt(3), (n, 3))
     return truth, Trajectory(t, Pose(q, p))

@@ -6,6 +6,8 @@ A velocity penalty of full weight pulled the ends of the path towards standing s
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,24 +17,15 @@ from posekit.pose import Pose
 from posekit.smooth import smooth, spline
 from posekit.trajectory import Trajectory
 
-
-def _drive(n: int, seed: int, speed: float = 20.0, rate: float = 1.0) -> tuple[Trajectory, Trajectory]:
-    """(truth, noisy): ``n`` frames at 30 Hz of a camera moving at ``speed`` m/s along x and turning at ``rate``
-    rad/s about z (both constant), with 1° RMS rotation and 5 mm RMS position noise."""
-    rng = np.random.default_rng(seed)
-    t = 1000.0 + np.arange(n) / 30.0
-    truth = Trajectory(t, Pose(Q.from_rotvec(np.outer(rate * (t - t[0]), [0.0, 0.0, 1.0])),
-                               np.outer(speed * (t - t[0]), [1.0, 0.0, 0.0])))
-    q = Q.multiply(Q.from_rotvec(rng.normal(0, math.radians(1.0) / math.sqrt(3), (n, 3))), truth.quats)
-    p = truth.positions + rng.normal(0, 0.005 / math.sqrt(3), (n, 3))
-    return truth, Trajectory(t, Pose(q, p))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+from bench_smooth import drive  # noqa: E402
 
 
 @pytest.mark.parametrize("strength", [None, 0.5, 50 / 30])
 def test_the_ends_of_a_fast_steady_drive_are_not_pulled_towards_standing_still(strength: float | None) -> None:
     pos, rot = [], []
     for seed in range(6):
-        truth, noisy = _drive(900, seed)
+        truth, noisy = drive(900, seed, rate=1.0, t0=1000.0)
         out = smooth(noisy, strength=strength, covariance=False).trajectory
         pos.append(np.linalg.norm(out.positions - truth.positions, axis=1))
         rot.append(Q.angle_between(out.quats, truth.quats))
