@@ -100,24 +100,27 @@ def make_noisy(n: int, seed: int = 0) -> tuple[Trajectory, Trajectory]:
 def four_segments(seed: int = 0, seconds: float = 50.0, rate: float = 30.0
                   ) -> tuple[Trajectory, Trajectory, np.ndarray]:
     """(truth, noisy, segment index ``(N,)``) of a recording whose motion changes (issue 15): ``seconds`` each of
-    static, an 8°/s pan about z (moving 0.1 m/s along x), a shake (a chirp from 1.5 to 2.3 Hz, 1.5° / 1.0° about x / y
-    and 1 cm along y), static again; 1° RMS rotation noise, 5 mm RMS position noise, 1 % outliers of 15°."""
+    static, an 8°/s pan about z (moving 0.1 m/s along x), a shake (a chirp from 1.5 to 2.3 Hz, 1.5° / 1.0° about the
+    camera's x / y, composed after the pan's end orientation, and 1 cm along y; it starts and stops abruptly), static
+    again; 1° RMS rotation noise, 5 mm RMS position noise, 1 % outliers of 15°. (Until 2026-12-21 the shake's
+    rotation vector was added to the pan's, 400° about z by then, which shrank the rotation shake to about a tenth.)"""
     rng = np.random.default_rng(seed)
     n = int(round(4 * seconds * rate))
     t = np.arange(n) / rate
     seg = np.minimum((t // seconds).astype(int), 3)
-    ang = np.zeros((n, 3))
+    pan = np.zeros((n, 3))
+    shake = np.zeros((n, 3))
     pos = np.zeros((n, 3))
     tp = np.clip(t - seconds, 0.0, seconds)
-    ang[:, 2] = np.deg2rad(8.0) * tp
+    pan[:, 2] = np.deg2rad(8.0) * tp
     pos[:, 0] = 0.1 * tp
     ts = np.clip(t - 2 * seconds, 0.0, seconds)
     inside = seg == 2
     phase = 2 * np.pi * (1.5 * ts + 0.4 * ts**2 / seconds)
-    ang[:, 0] += np.where(inside, np.deg2rad(1.5) * np.sin(phase), 0.0)
-    ang[:, 1] += np.where(inside, np.deg2rad(1.0) * np.cos(1.3 * phase), 0.0)
+    shake[:, 0] = np.where(inside, np.deg2rad(1.5) * np.sin(phase), 0.0)
+    shake[:, 1] = np.where(inside, np.deg2rad(1.0) * np.cos(1.3 * phase), 0.0)
     pos[:, 1] += np.where(inside, 0.01 * np.sin(phase + 1.0), 0.0)
-    truth = Trajectory(t, Pose(Q.from_rotvec(ang), pos))
+    truth = Trajectory(t, Pose(Q.multiply(Q.from_rotvec(pan), Q.from_rotvec(shake)), pos))
     q = Q.multiply(Q.from_rotvec(rng.normal(0, np.deg2rad(1.0) / np.sqrt(3), (n, 3))), truth.quats)
     idx = rng.choice(n, max(1, n // 100), replace=False)
     ax = rng.normal(size=(len(idx), 3))

@@ -190,12 +190,12 @@ def test_static_camera_converges_to_the_average() -> None:
     assert np.abs(res.trajectory.positions - mean_p).max() < 1e-3 * 0.005
     assert np.abs(res.trajectory.positions - noisy.positions.mean(axis=0)).max() < 0.05 * 0.005
     assert math.isinf(res.strength) and math.isinf(res.strength_position)
-    # a fixed, very strong strength is capped at 1000 frame spacings and comes close too; past 50 spacings only the
-    # velocity term grows, and it brings the path closer to the mean than the jerk term's cap of 50 spacings does
+    # a fixed, very strong strength is capped at 3000 frame spacings and comes close too; past 150 spacings only the
+    # velocity term grows, and it brings the path closer to the mean than the jerk term's cap of 150 spacings does
     dt = np.median(np.diff(noisy.timestamps))
-    strong = smooth(noisy, strength=100.0)
-    assert strong.strength == pytest.approx(1000 * dt)
-    at_cap = smooth(noisy, strength=50 * dt)
+    strong = smooth(noisy, strength=1000.0)
+    assert strong.strength == pytest.approx(3000 * dt)
+    at_cap = smooth(noisy, strength=150 * dt)
     off_strong = np.rad2deg(Q.angle_between(strong.trajectory.quats, mean_q)).mean()
     assert off_strong < 0.1 * spread
     assert off_strong < 0.5 * np.rad2deg(Q.angle_between(at_cap.trajectory.quats, mean_q)).mean()

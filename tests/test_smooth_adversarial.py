@@ -135,18 +135,20 @@ def test_covariances_from_1e_minus_300_to_1e300_work(method: str, c: float) -> N
     traj, _ = _turning(60, 12)
     ref = smooth(traj.replace(covariance=np.broadcast_to(np.eye(6), (60, 6, 6)).copy()), method=method)
     res = smooth(traj.replace(covariance=np.broadcast_to(c * np.eye(6), (60, 6, 6)).copy()), method=method)
-    # to 1e-10 rad and 1e-8 m: the information's unit rescales by a factor in [0.5, 2] (not a power of 2), IRLS
-    # carries that last-bit rounding through its reweighting, and the turn at a constant rate (no jerk) takes the
-    # rotation strength to the jerk cap, where the normal equations' condition (about 1e12) magnifies it
-    np.testing.assert_allclose(res.quats, ref.quats, atol=1e-10)
-    np.testing.assert_allclose(res.positions, ref.positions, atol=1e-8)
-    assert res.noise_rotation == pytest.approx(ref.noise_rotation, rel=1e-9)
+    # to 1e-6 (ten times the IRLS tolerance of 1e-7 rad): the information's unit rescales by a factor in [0.5, 2]
+    # (not a power of 2), and the turn at a constant rate (no jerk) takes the rotation strength to the jerk cap of
+    # 150 frame spacings, where the rotation steps' condition (about 1e15) magnifies that last-bit rounding until
+    # IRLS stops at different iterates, each within its tolerance (1.5e-7 measured; 3e-11 at a cap of 50)
+    np.testing.assert_allclose(res.quats, ref.quats, atol=1e-6)
+    np.testing.assert_allclose(res.positions, ref.positions, atol=1e-6)
+    assert res.noise_rotation == pytest.approx(ref.noise_rotation, rel=2e-5)  # the same iterates, to 1.5e-7 rad
     assert res.covariance_scale is not None and ref.covariance_scale is not None
-    np.testing.assert_allclose(np.array(res.covariance_scale) * math.sqrt(c), ref.covariance_scale, rtol=3e-8)
+    np.testing.assert_allclose(np.array(res.covariance_scale) * math.sqrt(c), ref.covariance_scale, rtol=2e-5)
     if method == "spline":
         cov, cov_ref = res.trajectory.covariance, ref.trajectory.covariance
-        # the selected inverse at the jerk cap: rounding magnified by the condition, to about 1e-4 of the largest
-        np.testing.assert_allclose(cov, cov_ref, rtol=0, atol=3e-4 * np.abs(cov_ref).max())
+        # the posterior at those iterates (factored by QR at the cap): 5e-5 of the largest entry measured (by Cholesky,
+        # 1e-2 at this strength)
+        np.testing.assert_allclose(cov, cov_ref, rtol=0, atol=2e-4 * np.abs(cov_ref).max())
 
 
 def test_a_covariance_too_small_to_invert_names_the_frame() -> None:

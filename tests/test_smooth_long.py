@@ -41,10 +41,10 @@ def test_the_700k_frame_collapse_is_gone() -> None:
     assert _rmse_deg(res.quats, truth.quats) < 0.14
 
 
-@pytest.mark.parametrize("n", [10, 40, 300, 3000, 40_000])
+@pytest.mark.parametrize("n", [10, 40, 300, 3000, 60_000])
 @pytest.mark.parametrize("speed", [0.0, 0.2, 1.0, 5.0])
 def test_no_length_or_speed_gives_a_result_worse_than_its_input(n: int, speed: float) -> None:
-    """A sweep of lengths and speeds (static to fast; 40,000 frames is two blocks): the smoothed path is never
+    """A sweep of lengths and speeds (static to fast; 60,000 frames is two blocks): the smoothed path is never
     further from the truth than the data, and nothing warns."""
     truth_traj, traj = at_speed(n, speed, seed=n + int(10 * speed))
     truth, q, pos, p = truth_traj.quats, traj.quats, truth_traj.positions, traj.positions
@@ -58,12 +58,13 @@ def test_no_length_or_speed_gives_a_result_worse_than_its_input(n: int, speed: f
 
 def test_four_segments_each_within_1_3x_of_its_best_strength() -> None:
     """Static / 8°/s pan / 1.5-2.3 Hz shake / static, 50 s each: each segment's error (rotation and position) is
-    within 1.3x of the best single strength for that segment, found with ground truth over 25 strengths, and no
-    worse than the best one strength for the whole recording (what a global choice could reach at best)."""
+    within 1.3x of the best single strength for that segment, found with ground truth over 31 strengths from 0.02 s
+    to the largest a strength is given (3000 frame spacings, 100 s), and no worse than the best one strength for the
+    whole recording (what a global choice could reach at best)."""
     truth, noisy, seg = four_segments(seed=0)
     res = smooth(noisy)
     auto = segment_rmse(res, truth, seg)
-    taus = np.exp(np.linspace(math.log(0.02), math.log(2.0), 25))
+    taus = np.exp(np.linspace(math.log(0.02), math.log(spline.TAU_MAX / 30.0), 31))
     # the still middles: static frames at least 400 frames (13 s) from any motion
     idx = np.arange(len(seg))
     middle = ((seg == 0) & (idx < 1100)) | ((seg == 3) & (idx >= 4900))
@@ -81,11 +82,11 @@ def test_four_segments_each_within_1_3x_of_its_best_strength() -> None:
     for k in range(2):
         one = fixed[int(np.argmin(whole[:, k])), :, k]
         assert np.all(auto[:, k] <= one + 1e-12), (k, auto[:, k], one)
-    # the position strength follows the motion: long where the camera is still, short in the shake (1 cm against
-    # 2.9 mm of noise per axis); the rotation shake (1.5° against 0.6° per axis) is best partly smoothed away
+    # the strength follows the motion: long where the camera is still, short in the shake (1.5° against 0.6° of
+    # noise per axis, 1 cm against 2.9 mm)
     spf = res.strength_per_frame
-    assert np.median(spf[seg == 0, 1]) > 10 * np.median(spf[seg == 2, 1])
-    # where the camera stands still the strength goes past the jerk term's cap of 50 frame spacings (the velocity
+    assert np.all(np.median(spf[seg == 0], axis=0) > 100 * np.median(spf[seg == 2], axis=0))
+    # where the camera stands still the strength goes past the jerk term's cap of 150 frame spacings (the velocity
     # term's alone grows), and the still middles come out better than any one strength up to that cap gives there;
     # the pan, whose velocity a growing velocity weight would lag, stays within the cap
     dt = 1 / 30.0
@@ -97,9 +98,10 @@ def test_four_segments_each_within_1_3x_of_its_best_strength() -> None:
 
 
 def test_a_long_still_camera_is_smoothed_past_the_jerk_cap() -> None:
-    """40,000 frames of a camera that does not move, fitted in blocks (so not judged static as a whole): the strength
+    """60,000 frames of a camera that does not move, fitted in blocks (so not judged static as a whole): the strength
     goes past the jerk cap to its maximum, and the error falls below that of the fit at the cap."""
-    truth, noisy = at_speed(40_000, 0.0, seed=4)
+    assert spline.BLOCK < 60_000
+    truth, noisy = at_speed(60_000, 0.0, seed=4)
     dt = 1 / 30.0
     res = smooth(noisy, covariance=False)
     cap = smooth(noisy, strength=spline.TAU_CAP * dt, covariance=False)
@@ -111,12 +113,13 @@ def test_a_long_still_camera_is_smoothed_past_the_jerk_cap() -> None:
 
 
 def test_past_the_jerk_cap_only_the_velocity_weight_grows() -> None:
-    """lams' weights against its formula written out: up to c = 50 spacings λ_j = τ⁶ w̄/Δt, λ_v = 1e-4 (τ/10)² w̄/Δt;
-    past it λ_j = c⁶ w̄/Δt and λ_v = (1e-4 c² + τ² − c²)/10² w̄/Δt; per frame, the velocity weight grows only on
+    """lams' weights against its formula written out: up to c = 150 spacings λ_j = τ⁶ w̄/Δt, λ_v = 1e-4 (τ/10)² w̄/Δt;
+    past it λ_j = c⁶ w̄/Δt and λ_v = (1e-4 c² + τ² − c²)/10² w̄/Δt; per frame, a jerk residual takes the smallest
+    capped strength of the four frames it joins, and the velocity weight grows only on
     steps between two frames past c, by (min(τ)² − c²)/10² w̄/Δt over the trace of the trajectory's smallest capped
     strength."""
     dt, wbar = 0.04, 2.5
-    c = 50 * dt
+    c = 150 * dt
     for tau in (0.5, c, 3 * c):
         lam_j, lam_v = spline.lams(tau, 6, wbar, dt)
         np.testing.assert_allclose(lam_j[:5], min(tau, c) ** 6 * wbar / dt, rtol=1e-14)
@@ -126,7 +129,9 @@ def test_past_the_jerk_cap_only_the_velocity_weight_grows() -> None:
     tau = np.array([0.5, 1.0, 4 * c, 5 * c, 2 * c, 0.8])
     lam_j, lam_v = spline.lams(tau, 6, wbar, dt)
     capped = np.minimum(tau, c)
-    np.testing.assert_allclose(lam_j[:5], (capped[:-1] * capped[1:]) ** 3 * wbar / dt, rtol=1e-14)
+    # each jerk residual κ_k (frames k-1 .. k+2) at the smallest capped strength of its frames
+    joined = [min(capped[max(k - 1, 0): k + 3]) for k in range(5)]
+    np.testing.assert_allclose(lam_j[:5], np.array(joined) ** 6 * wbar / dt, rtol=1e-14)
     extra = np.array([0.0, 0.0, (4 * c) ** 2 - c**2, (2 * c) ** 2 - c**2, 0.0])
     np.testing.assert_allclose(lam_v, (1e-4 * 0.5**2 + extra) / 100 * wbar / dt, rtol=1e-14)
 

@@ -220,11 +220,12 @@ def test_three_frames_are_smoothed() -> None:
 def test_the_chosen_strengths_do_not_depend_on_where_time_starts() -> None:
     """The penalty and the grid of strengths see only the spacings and the duration: shifting every timestamp so
     that the recording is centred on t = 0 chooses the same strengths (longer than 2 frame spacings here), but for the
-    rounding of the shifted times, which moves the flat GCV minimum by parts in 10⁵ (as a shift of 1e-9 s does)."""
+    rounding of the shifted times, which moves the flat GCV minimum by parts in 10³ at most (1.6e-3 measured with the
+    jerk cap at 150 spacings; parts in 10⁵ with it at 50)."""
     a = smooth(_slow_wave(300, 27, 0.02, 0.02))
     b = smooth(_slow_wave(300, 27, 0.02, 0.02, t0=-5.0))
     assert np.all(a.strength_per_frame > 2.0 / FPS)
-    np.testing.assert_allclose(b.strength_per_frame, a.strength_per_frame, rtol=1e-3)
+    np.testing.assert_allclose(b.strength_per_frame, a.strength_per_frame, rtol=5e-3)
 
 
 def test_the_noise_reported_is_that_of_the_frames_with_data() -> None:

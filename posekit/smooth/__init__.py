@@ -31,17 +31,22 @@ timestamps (or resampling at ``fps``). Three methods:
     The strength ``τ`` (seconds) is the time constant of the smoother: on evenly weighted data its transfer
     function is ``H(ω) = 1 / (1 + (ω τ)⁶)``: motion slower than ``1/τ`` rad/s passes, faster wiggles are removed.
     ``λ_j = τ⁶ w̄ / Δt`` (``w̄`` the mean frame information, ``Δt`` the median frame spacing); up to the jerk cap of
-    50 frame spacings (conditioning) the velocity term is a trace, ``λ_v = 10⁻⁴ (τ/10)² w̄ / Δt``, that keeps the
-    system positive definite where fewer than three frames carry weight. So motion of constant velocity or
+    150 frame spacings the velocity term is a trace, ``λ_v = 10⁻⁴ (τ/10)² w̄ / Δt``, that keeps the system positive
+    definite where fewer than three frames carry weight. So motion of constant velocity or
     acceleration is unbiased up to the last frame: a full velocity term (``(τ/10)²``, before 2026-12-20) pulled the
     ends towards standing still, by about ``V τ / 50`` at speed ``V`` (0.7 m at either end of a 20 m/s drive smoothed
     at 1.67 s). A camera that stands still is judged so (below) and converges to the average of its poses. The
-    strength may vary along the path: a per-frame ``τ_k`` weights each jerk residual by the strengths of the frames
-    it joins, which leaves motion of constant acceleration unbiased whatever the variation; the velocity term takes
-    the smallest ``τ`` (a varying velocity weight would lag a steady pan), and grows past the cap only where the
-    camera stands still (below). When a constant pose explains the whole trajectory best (GCV with a BIC-like
+    strength may vary along the path: a per-frame ``τ_k`` weights each jerk residual by the smallest strength of the
+    four frames it joins, which leaves motion of constant acceleration unbiased whatever the variation; the velocity
+    term takes the smallest ``τ`` (a varying velocity weight would lag a steady pan), and grows past the cap only where
+    the camera stands still (below). When a constant pose explains the whole trajectory best (GCV with a BIC-like
     margin), the strength is ``inf`` and the output is the robust weighted mean (a static camera, or a static
-    position).
+    position). The cap is one of conditioning: the banded Cholesky factor of the assembled normal matrix loses the
+    square of its condition, which grows as ``τ⁶`` (a solve's relative error is 4e-6 at 50 spacings, 3e-3 to 6e-3 at
+    150; the selected inverse's up to 1e-2). Past 50 spacings every solve that must be right in one go (the fits
+    each strength is scored by, their traces, the posterior covariance) is therefore factored by Givens QR of the
+    least-squares rows, which loses only the square root (1e-9 for a solve, 1e-6 for the selected inverse at 150);
+    the Gauss-Newton steps of IRLS keep Cholesky, as each step corrects the last one's error.
 
 ``"window"``
     A robust, time-windowed average of the neighbouring poses of each frame: Gaussian weights in time of standard
@@ -63,14 +68,23 @@ generalised cross-validation (Craven & Wahba 1979; :func:`posekit.smooth.spline.
 1. a pilot fit, robust IRLS at 1.5 frame spacings, with the rotations *developed* into R³ (``θ_k = Σ_{j<k}
    log(X_{j+1} ⊗ X_j*)``, the steps the penalty sees; to first order the developed data are the path plus each
    frame's own residual), so that it is a linear problem solved like the positions';
-2. one fit at each of 21 strengths (geometric, 0.3 to 50 frame spacings) gives every frame's squared residual
+2. one fit at each of 25 strengths (geometric, 0.3 to 150 frame spacings) gives every frame's squared residual
    ``r_i`` and its share ``h_i`` of the smoother matrix's trace (from the selected inverse of the banded system,
    Takahashi's recurrence); without a covariance one factorisation serves both channels;
 3. around each frame, over ±100 frames, ``GCV(τ) = (Σr/m) / (1 − Σh/m)²`` (``m`` the observations) is minimised
    (refined by a parabola in ``log τ``). A window's minimum is noisy (a few hundred observations), so it replaces
    the choice of GCV over the whole block only as far as it scores better there than that choice (from 0.5 % better
-   in part, fully from 1 %); ``log τ`` is then blended over ±100 frames twice (a triangular window);
-4. the robust weights at those strengths come from IRLS on the developed path, and the fit at those weights is the
+   in part, fully from 1 %). Frames whose every neighbour within ±200 frames has a window that one constant explains
+   as well as the curve get 3,000 frame spacings (the velocity term alone grows past the jerk cap); ``log τ`` is
+   then blended over ±100 frames twice (a triangular window). The rotations are scored on the data developed along
+   the pilot path (developing the raw data would add the commutators of the noise steps, a random walk of 0.2° per
+   1,000 frames at 1° of noise, which made still stretches look as if they moved);
+4. where the blended strength climbs or falls by more than 8 times within ±200 frames (a ramp: a shake that stops,
+   a pan that starts), the ramp becomes a step from its smallest strength to its largest at the frame where GCV over
+   the ramp's region is lowest (every frame tried; one fit each over the region and 600 frames of context), if that
+   beats the ramp by more than the search's own chance gain: the frames next to a change get their own strength
+   rather than a blend of both sides;
+5. the robust weights at those strengths come from IRLS on the developed path, and the fit at those weights is the
    exact one on SO(3) (Gauss-Newton with the full Jacobians; frames more than 90° from every prediction take the
    exact IRLS throughout).
 
@@ -78,8 +92,8 @@ The strength so follows the motion: long where the camera is still, short where 
 applied only where it was scored: the constant-pose verdict (``inf``) is judged on all frames, and only for
 trajectories fitted in one block. The strength of every frame is :attr:`SmoothResult.strength_per_frame` (and the
 trajectory's ``extras`` ``strength_rotation_s`` / ``strength_position_s``, ``"strength_per_frame_s"`` in ``--json``,
-a panel in ``--plot``); ``strength`` / ``strength_position`` are their medians. Trajectories longer than 32,768
-frames are fitted in blocks of that many frames with 1,024 frames of context on either side, so the memory the fit
+a panel in ``--plot``); ``strength`` / ``strength_position`` are their medians. Trajectories longer than 49,152
+frames are fitted in blocks of that many frames with 3,072 frames of context on either side, so the memory the fit
 needs is that of one block; each block takes its own robust scale and GCV, and two blocks' fits are crossfaded over
 the 256 frames either side of where they meet. For ``window`` / ``squad`` a criterion of the
 same form uses the kernel's self-weight (window) or three parameters per key (squad) as the trace, over a grid of

@@ -28,6 +28,8 @@ def cholesky_band(band, p):
 
     Row by row; each pivot's reciprocal is kept, so a row's entries are multiplied by it rather than divided (one
     division per row instead of one per entry, off the chain of dependent operations)."""
+    if p == P:
+        return _cholesky_wide(band)
     n = band.shape[0]
     inv = np.empty(n)
     last = n if p != 3 else min(n, 3)  # p = 3 (the scalar penalty): the rows from the fourth on are unrolled
@@ -64,8 +66,58 @@ def cholesky_band(band, p):
 
 
 @_jit
+def _cholesky_wide(band):
+    """:func:`cholesky_band` for the rotation system's half-width ``P``, a constant here: from row ``P`` on, each row
+    is worked in a local copy with every loop bound fixed (3.5 times faster), the same operations in the same order
+    as the general loop, so the same bits."""
+    p = P
+    n = band.shape[0]
+    inv = np.empty(n)
+    for i in range(min(p, n)):
+        for j in range(0, i):
+            s = band[i, i - j]
+            for k in range(max(0, j - p), j):
+                s -= band[i, i - k] * band[j, j - k]
+            band[i, i - j] = s * inv[j]
+        s = band[i, 0]
+        for k in range(0, i):
+            x = band[i, i - k]
+            s -= x * x
+        if not (s > 0.0):
+            return i
+        d = math.sqrt(s)
+        band[i, 0] = d
+        inv[i] = 1.0 / d
+    row = np.empty(p + 1)
+    for i in range(p, n):
+        for q in range(p + 1):
+            row[q] = band[i, q]
+        for jj in range(p, 0, -1):  # column j = i - jj; its entries k = j - q, q = p - jj .. 1
+            j = i - jj
+            s = row[jj]
+            for q in range(p - jj, 0, -1):
+                s -= row[jj + q] * band[j, q]
+            row[jj] = s * inv[j]
+        s = row[0]
+        for q in range(p, 0, -1):
+            x = row[q]
+            s -= x * x
+        if not (s > 0.0):
+            return i
+        d = math.sqrt(s)
+        row[0] = d
+        inv[i] = 1.0 / d
+        for q in range(p + 1):
+            band[i, q] = row[q]
+    return -1
+
+
+@_jit
 def solve_band(L, p, b):
     """Solve ``L Lᵀ x = b`` in place (``b`` is ``(n,)``) given the banded Cholesky factor ``L``."""
+    if p == P:
+        _solve_wide(L, b)
+        return
     n = L.shape[0]
     for i in range(n):
         s = b[i]
@@ -76,6 +128,34 @@ def solve_band(L, p, b):
         s = b[i]
         for k in range(i + 1, min(n, i + p + 1)):
             s -= L[k, k - i] * b[k]
+        b[i] = s / L[i, 0]
+
+
+@_jit
+def _solve_wide(L, b):
+    """:func:`solve_band` for the half-width ``P``, a constant here (the loops from row ``P`` on have fixed bounds),
+    the same operations in the same order."""
+    p = P
+    n = L.shape[0]
+    for i in range(min(p, n)):
+        s = b[i]
+        for k in range(0, i):
+            s -= L[i, i - k] * b[k]
+        b[i] = s / L[i, 0]
+    for i in range(p, n):
+        s = b[i]
+        for q in range(p, 0, -1):
+            s -= L[i, q] * b[i - q]
+        b[i] = s / L[i, 0]
+    for i in range(n - 1, max(n - 1 - p, -1), -1):
+        s = b[i]
+        for k in range(i + 1, n):
+            s -= L[k, k - i] * b[k]
+        b[i] = s / L[i, 0]
+    for i in range(n - 1 - p, -1, -1):
+        s = b[i]
+        for q in range(1, p + 1):
+            s -= L[i + q, q] * b[i + q]
         b[i] = s / L[i, 0]
 
 
@@ -302,6 +382,90 @@ def assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
                 Gs[3, a, b] = ep * A[k + 1, a, b]
         _add_stencil(band, rhs, k - 1, Gs, 4, rho, lam_j[k])
     return cost
+
+
+@_jit
+def _fold_row(Rb, row, c0, p):
+    """Givens rotations that fold ``row`` (entries on the columns ``c0 .. c0 + p``; a work array of ``N + p + 1``)
+    into the upper band ``Rb`` (``Rb[j, k] = R[j, j + k]``, half-width ``p``), so that ``RᵀR`` gains
+    ``rowᵀ row``. Rows must come in an order that keeps every earlier row's last column at most ``p`` past the
+    first column of any later one (true of the penalty's rows frame by frame), so nothing leaves the band."""
+    for j in range(c0, c0 + p + 1):
+        b = row[j]
+        if b == 0.0:
+            continue
+        a = Rb[j, 0]
+        r = math.sqrt(a * a + b * b)  # no overflow: entries are at most sqrt(λ_j) ~ 1e7 times the data's
+        c, s = a / r, b / r
+        Rb[j, 0] = r
+        row[j] = 0.0
+        for k in range(1, p + 1):
+            x, y = Rb[j, k], row[j + k]
+            Rb[j, k] = c * x + s * y
+            row[j + k] = c * y - s * x
+
+
+@_jit
+def _band_from_r(Rb, p, L):
+    """``L`` ``(N, p+1)`` (lower band, as :func:`cholesky_band` leaves it) from the upper band ``Rb``; returns -1 or
+    the first row whose pivot is zero."""
+    N = L.shape[0]
+    for j in range(N):
+        if not (Rb[j, 0] > 0.0):
+            return j
+    L[:, :] = 0.0
+    for j in range(N):
+        for k in range(p + 1):
+            if j + k < N:
+                L[j + k, k] = Rb[j, k]
+    return -1
+
+
+@_jit
+def qr_rotation(A, B, w, t, lam_j, lam_v, L):
+    """The factor ``L`` ``(3n, P+1)`` of the Gauss-Newton matrix :func:`assemble` builds (scalar information
+    ``w`` ``(n,)``: every frame's is ``w_i I``; Jacobian blocks ``A``, ``B`` ``(n-1, 3, 3)``; times ``t``; weights
+    ``lam_j``, ``lam_v``), ``M = L Lᵀ``, by Givens rotations of its least-squares rows (see :func:`qr_iso`): the
+    selected inverse of a strong strength's system is then good to about the square root of its condition.
+    Returns -1 or the first row whose pivot is zero."""
+    n = w.shape[0]
+    N = 3 * n
+    p = P
+    Rb = np.zeros((N + p + 1, p + 1))
+    row = np.zeros(N + 2 * p + 2)
+    Gs = np.empty((4, 3, 3))
+    for i in range(n):
+        if w[i] > 0.0:
+            sw = math.sqrt(w[i])
+            for a in range(3):
+                row[3 * i + a] = sw
+                _fold_row(Rb, row, 3 * i + a, p)
+        if i >= 1:
+            k = i - 1
+            if lam_v[k] > 0.0:
+                sc = math.sqrt(lam_v[k]) / math.sqrt(t[k + 1] - t[k])
+                for a in range(3):
+                    for b in range(3):
+                        row[3 * k + b] = -B[k, a, b] * sc
+                        row[3 * k + 3 + b] = A[k, a, b] * sc
+                    _fold_row(Rb, row, 3 * k, p)
+        if 2 <= i <= n - 2:
+            k = i - 1
+            if lam_j[k] > 0.0:
+                _, _, _, _, em, e0, ep = _jerk_coefficients(t, k)
+                sl = math.sqrt(lam_j[k])
+                for a in range(3):
+                    for b in range(3):
+                        Gs[0, a, b] = -em * B[k - 1, a, b]
+                        Gs[1, a, b] = em * A[k - 1, a, b] - e0 * B[k, a, b]
+                        Gs[2, a, b] = e0 * A[k, a, b] - ep * B[k + 1, a, b]
+                        Gs[3, a, b] = ep * A[k + 1, a, b]
+                for a in range(3):
+                    for x in range(4):
+                        for b in range(3):
+                            row[3 * (k - 1 + x) + b] = sl * Gs[x, a, b]
+                    _fold_row(Rb, row, 3 * (k - 1), p)
+    return _band_from_r(Rb, p, L)
 
 
 @_jit
@@ -711,22 +875,170 @@ def score_setup(d, v, jc, vc, Pv, Pj, gv, gj):
 
 
 @_jit
-def score_fits(d, w, Pv, Pj, gv, gj, lam_j, lam_v, band, rhs, Z, rss, tr):
-    """One fit of the linear (position) problem at one strength (jerk weight ``lam_j``, velocity weight ``lam_v``,
-    the same for every residual), for scoring it, from :func:`score_setup`'s parts: factors and solves for the step,
-    and writes each frame's weighted squared residual after the step ``rss`` ``(n, c)`` for each of ``c`` problems
-    sharing one matrix (``d`` ``(n, 3 c)``: three columns each) and its share of the smoother's trace ``tr`` ``(n,)``
-    (``3 w_i (M⁻¹)_ii``, the same for each problem, from the selected inverse ``Z``). ``band``, ``rhs``
-    ``(n, 3 c)`` and ``Z`` ``(n, 4)`` are work arrays. Returns the first bad pivot row, or -1."""
+def _fold4(Rb, j, x0, x1, x2, x3):
+    """:func:`_fold_row` for half-width 3 with the row's entries ``x0 .. x3`` (columns ``j .. j+3``) held in
+    registers: the row's support moves one column right with each rotation and never leaves the band."""
+    for _ in range(4):
+        if x0 != 0.0:
+            a = Rb[j, 0]
+            r = math.sqrt(a * a + x0 * x0)  # no overflow: entries are at most sqrt(λ_j) ~ 1e7 times the data's
+            c, s = a / r, x0 / r
+            y1, y2, y3 = Rb[j, 1], Rb[j, 2], Rb[j, 3]
+            Rb[j, 0] = r
+            Rb[j, 1] = c * y1 + s * x1
+            Rb[j, 2] = c * y2 + s * x2
+            Rb[j, 3] = c * y3 + s * x3
+            x1, x2, x3 = c * x1 - s * y1, c * x2 - s * y2, c * x3 - s * y3
+        x0, x1, x2, x3 = x1, x2, x3, 0.0
+        j += 1
+
+
+@_jit
+def qr_iso(w, jc, vc, lam_j, lam_v, L):
+    """The factor ``L`` ``(n, 4)`` (lower band, half-width 3; as :func:`cholesky_band` leaves it) of the matrix
+    :func:`assemble_iso` assembles, ``M = L Lᵀ``, computed as the triangular factor of the least-squares rows whose
+    normal matrix ``M`` is (``√w_i`` on frame ``i``; ``√(λ_v vc)`` times the step ``ν_k``; ``√λ_j`` times the jerk
+    residual ``κ_k``) by Givens rotations, without forming ``M``: a backward-stable factor, so its error grows with the
+    square root of ``M``'s condition rather than the condition (at 150 frame spacings of jerk strength the selected
+    inverse is then good to about 1e-6 instead of 1e-2). The rows come frame by frame (seven rotations per frame);
+    about twice the work of :func:`cholesky_band` and the assembly. Returns -1 or the first row whose pivot is zero
+    (the matrix is singular)."""
+    n = w.shape[0]
+    Rb = np.zeros((n + 4, 4))
+    for i in range(n):
+        if w[i] > 0.0:
+            _fold4(Rb, i, math.sqrt(w[i]), 0.0, 0.0, 0.0)
+        if i >= 1:
+            k = i - 1
+            c = lam_v[k] * vc[k]
+            if c > 0.0:
+                sc = math.sqrt(c)
+                _fold4(Rb, k, sc, -sc, 0.0, 0.0)
+        if 2 <= i <= n - 2:
+            k = i - 1
+            if lam_j[k] > 0.0:
+                sl = math.sqrt(lam_j[k])
+                _fold4(Rb, k - 1, sl * jc[k, 0], sl * jc[k, 1], sl * jc[k, 2], sl * jc[k, 3])
+    return _band_from_r(Rb, 3, L)
+
+
+@_jit
+def _score_fused(d, w, Pv, Pj, gv, gj, lam_j, lam_v, band, rhs, Z, rss, tr):
+    """:func:`score_fits` by Cholesky in two sweeps over the frames instead of five (assembly, factor and forward
+    substitution row by row; back substitution, selected inverse and residuals back up), with the same operations in
+    the same order as :func:`cholesky_band`, :func:`solve_band3` and :func:`selinv_band`, so the same bits; for
+    ``n >= 8`` (the unrolled rows need three rows on either side)."""
     n = d.shape[0]
     m = d.shape[1]
+    inv = np.empty(n)
     for i in range(n):
         for q in range(4):
             band[i, q] = lam_v * Pv[i, q] + lam_j * Pj[i, q]
         band[i, 0] += w[i]
         for a in range(m):
             rhs[i, a] = w[i] * d[i, a] + lam_v * gv[i, a] - lam_j * gj[i, a]
-    bad = cholesky_band(band, 3)
+        if i < 3:
+            for j in range(0, i):
+                s = band[i, i - j]
+                for k in range(max(0, j - 3), j):
+                    s -= band[i, i - k] * band[j, j - k]
+                band[i, i - j] = s * inv[j]
+            s = band[i, 0]
+            for k in range(0, i):
+                x = band[i, i - k]
+                s -= x * x
+        else:
+            a3 = band[i, 3] * inv[i - 3]
+            a2 = (band[i, 2] - a3 * band[i - 2, 1]) * inv[i - 2]
+            a1 = (band[i, 1] - a3 * band[i - 1, 2] - a2 * band[i - 1, 1]) * inv[i - 1]
+            band[i, 3] = a3
+            band[i, 2] = a2
+            band[i, 1] = a1
+            s = band[i, 0] - a1 * a1 - a2 * a2 - a3 * a3
+        if not (s > 0.0):
+            return i
+        dg = math.sqrt(s)
+        band[i, 0] = dg
+        inv[i] = 1.0 / dg
+        r = 1.0 / band[i, 0]
+        if i < 3:
+            for a in range(m):
+                s = rhs[i, a]
+                for k in range(0, i):
+                    s -= band[i, i - k] * rhs[k, a]
+                rhs[i, a] = s * r
+        else:
+            l1, l2, l3 = band[i, 1], band[i, 2], band[i, 3]
+            for a in range(m):
+                rhs[i, a] = (rhs[i, a] - l1 * rhs[i - 1, a] - l2 * rhs[i - 2, a] - l3 * rhs[i - 3, a]) * r
+    Z[:, :] = 0.0
+    L = band
+    for i in range(n - 1, -1, -1):
+        r = 1.0 / L[i, 0]
+        if i > n - 4:
+            for a in range(m):
+                s = rhs[i, a]
+                for k in range(i + 1, n):
+                    s -= L[k, k - i] * rhs[k, a]
+                rhs[i, a] = s * r
+            kmax = n - 1
+            lii = L[i, 0]
+            for j in range(kmax, i - 1, -1):
+                s = 0.0
+                for k in range(i + 1, kmax + 1):
+                    zkj = Z[k, k - j] if k >= j else Z[j, j - k]
+                    s += L[k, k - i] * zkj
+                if j == i:
+                    Z[i, 0] = (1.0 / lii - s) / lii
+                else:
+                    Z[j, j - i] = -s / lii
+        else:
+            u1, u2, u3 = L[i + 1, 1], L[i + 2, 2], L[i + 3, 3]
+            for a in range(m):
+                rhs[i, a] = (rhs[i, a] - u1 * rhs[i + 1, a] - u2 * rhs[i + 2, a] - u3 * rhs[i + 3, a]) * r
+            l1, l2, l3 = u1, u2, u3
+            z11, z22, z33 = Z[i + 1, 0], Z[i + 2, 0], Z[i + 3, 0]
+            z21, z32, z31 = Z[i + 2, 1], Z[i + 3, 1], Z[i + 3, 2]
+            a1 = -r * (l1 * z11 + l2 * z21 + l3 * z31)
+            a2 = -r * (l1 * z21 + l2 * z22 + l3 * z32)
+            a3 = -r * (l1 * z31 + l2 * z32 + l3 * z33)
+            Z[i + 1, 1] = a1
+            Z[i + 2, 2] = a2
+            Z[i + 3, 3] = a3
+            Z[i, 0] = r * (r - (l1 * a1 + l2 * a2 + l3 * a3))
+        for g in range(m // 3):
+            s = 0.0
+            for c in range(3 * g, 3 * g + 3):
+                e = d[i, c] - rhs[i, c]
+                s += e * e
+            rss[i, g] = w[i] * s
+        tr[i] = 3.0 * w[i] * Z[i, 0]
+    return -1
+
+
+@_jit
+def score_fits(d, w, jc, vc, Pv, Pj, gv, gj, lam_j, lam_v, stable, band, rhs, Z, rss, tr):
+    """One fit of the linear (position) problem at one strength (jerk weight ``lam_j``, velocity weight ``lam_v``,
+    the same for every residual), for scoring it, from :func:`score_setup`'s parts: factors and solves for the step,
+    and writes each frame's weighted squared residual after the step ``rss`` ``(n, c)`` for each of ``c`` problems
+    sharing one matrix (``d`` ``(n, 3 c)``: three columns each) and its share of the smoother's trace ``tr`` ``(n,)``
+    (``3 w_i (M⁻¹)_ii``, the same for each problem, from the selected inverse ``Z``). ``stable``: factor by
+    :func:`qr_iso` from the times' coefficients ``jc``, ``vc`` (strong strengths), else by :func:`cholesky_band`.
+    ``band``, ``rhs`` ``(n, 3 c)`` and ``Z`` ``(n, 4)`` are work arrays. Returns the first bad pivot row, or -1."""
+    n = d.shape[0]
+    m = d.shape[1]
+    if not stable and n >= 8:
+        return _score_fused(d, w, Pv, Pj, gv, gj, lam_j, lam_v, band, rhs, Z, rss, tr)
+    for i in range(n):
+        for q in range(4):
+            band[i, q] = lam_v * Pv[i, q] + lam_j * Pj[i, q]
+        band[i, 0] += w[i]
+        for a in range(m):
+            rhs[i, a] = w[i] * d[i, a] + lam_v * gv[i, a] - lam_j * gj[i, a]
+    if stable:
+        bad = qr_iso(w, jc, vc, np.full(n, lam_j), np.full(max(n - 1, 0), lam_v), band)
+    else:
+        bad = cholesky_band(band, 3)
     if bad >= 0:
         return bad
     solve_band3(band, 3, rhs)

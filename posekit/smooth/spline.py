@@ -38,19 +38,24 @@ HUBER_ITERS = 15  # cap on the Huber iterations before the Tukey weights are fix
 FLOOR_STEP = 0.05  # residual scales below this share of the median frame-to-frame motion count as this
 FLOOR_ROT = 1e-6  # rad, absolute floor
 FLOOR_POS = 1e-8  # times the extent of the positions, absolute floor
-TAU_CAP = 50.0  # the jerk term's strength stops at this many frame spacings (conditioning) ...
-TAU_MAX = 1000.0  # ... past it the velocity term's alone grows, up to this many (lams): where the camera stands still
+TAU_CAP = 150.0  # the jerk term's strength stops at this many frame spacings (conditioning) ...
+TAU_MAX = 3000.0  # ... past it the velocity term's alone grows, up to this many (lams): where the camera stands still
+STABLE_PAST = 50.0  # past this many frame spacings of jerk strength the scalar system is factored by Givens QR
 EXACT = 1e-3  # data whose GCV noise is below this share of the median frame-to-frame motion are exact
 MIN_SPACING = 0.25  # the penalty treats closer frames as this share of the median spacing apart
 GROSS = 0.5 * math.pi  # a frame further than this from every prediction of its neighbours starts rejected
 PILOT_ITERS = 4  # Huber iterations of the pilot fit the strengths are scored from (then its Tukey weights, one step)
 PILOT = 1.5  # the pilot fit's strength, frame spacings
-GRID = 21  # strengths scored, geometric from 0.3 frame spacings to TAU_CAP (or 10 times the duration)
+GRID = 25  # strengths scored, geometric from 0.3 frame spacings to TAU_CAP (or 10 times the duration)
 LOCAL_HALF = 100  # local GCV sums over ±100 frames around each frame (and blends the choice over as many)
 LOCAL_GAIN = 0.005  # a window's own strength counts as far as it beats the whole block's by this share of GCV
-BLOCK = 32768  # longer trajectories are smoothed in blocks of this many frames ...
-MARGIN = 1024  # ... each fitted with this many frames of context on either side (memory stays bounded)
+BLOCK = 49152  # longer trajectories are smoothed in blocks of this many frames ...
+MARGIN = 3072  # ... each fitted with this many frames of context on either side (memory stays bounded)
 SEAM = 256  # two blocks' fits are crossfaded over this many frames either side of where they meet
+RAMP = 8.0  # a per-frame strength changing by this factor within ±2 LOCAL_HALF frames is a ramp (_sharpen) ...
+STEP_STRIDE = 8  # ... whose step is searched every this many frames, then frame by frame around the best ...
+STEP_MARGIN = 600  # ... each candidate fitted with this many frames of context either side of the ramp's region
+STEP_GAIN = 2.0  # a step must beat the ramp's GCV by this many times log(candidates) / observations
 STILL_MARGIN = 6.0  # a window is still if a constant's GCV is within 1 + STILL_MARGIN log(m) / m of the curve's
 
 
@@ -148,19 +153,22 @@ def lams(tau: Strength, n: int, wbar: float, dtbar: float) -> tuple[np.ndarray, 
     velocity, or acceleration, unbiased up to the last frame.
 
     Past ``c`` the jerk weight stays at ``c⁶`` (a larger one leaves the banded system too ill-conditioned for
-    float64: the relative solve error is 1e-3 at 150 spacings) and the velocity weight grows by ``(τ² − c²) / 10²``
-    ``w̄ / Δt``: ``H(ω) ≈ 1 / (1 + (ω τ / 10)² + (ω c)⁶)``, a first-order low-pass whose time constant ``τ / 10`` is
+    float64 even with the systems factored by Givens QR past ``STABLE_PAST``, :func:`_stable`: the Gauss-Newton
+    steps of IRLS keep Cholesky, whose relative error is 3e-3 to 6e-3 at 150 spacings, and the convergence their
+    own correction reaches slows as that error grows) and the velocity weight grows by ``(τ² − c²) / 10²`` ``w̄ /
+    Δt``: ``H(ω) ≈ 1 / (1 + (ω τ / 10)² + (ω c)⁶)``, a first-order low-pass whose time constant ``τ / 10`` is
     the smoothing's length, for a camera that stands still (its velocity is zero, so the pull to zero biases
     nothing).
 
-    A per-frame strength weights each jerk residual by the geometric mean of the (capped) strengths of the frames it
-    joins (entry ``k``: the step from frame ``k`` to ``k + 1``). The velocity term's trace takes the smallest capped
-    strength for all steps, plus, on a step between two frames whose strengths are past ``c``, ``(τ² − c²) / 10²``
-    of the smaller. A jerk weight that varies along the path leaves motion of constant acceleration unbiased (its
-    jerk is zero, whatever the weight), but a varying velocity weight does not: the fit moves velocity from the
-    frames where it is penalised more to those where it is penalised less, and so lags a steady pan. So only
-    strengths past ``c`` vary it, and :func:`_choose` gives those only to frames whose whole neighbourhood stands
-    still.
+    A per-frame strength weights each jerk residual by the smallest (capped) strength of the four frames it joins
+    (entry ``k``: frames ``k − 1 .. k + 2``), so that where the strength steps from short to long (a shake that
+    stops) no residual ties the short side's last frame to the long side at the long strength. The velocity term's
+    trace takes the smallest capped strength for all steps, plus, on a step between two frames whose strengths are
+    past ``c``, ``(τ² − c²) / 10²`` of the smaller. A jerk weight that varies along the path leaves motion of
+    constant acceleration unbiased (its jerk is zero, whatever the weight), but a varying velocity weight does not:
+    the fit moves velocity from the frames where it is penalised more to those where it is penalised less, and so
+    lags a steady pan. So only strengths past ``c`` vary it, and :func:`_choose` gives those only to frames whose
+    whole neighbourhood stands still.
     """
     cap = TAU_CAP * dtbar
     if np.ndim(tau) == 0:
@@ -169,12 +177,19 @@ def lams(tau: Strength, n: int, wbar: float, dtbar: float) -> tuple[np.ndarray, 
     else:
         tau_a = np.asarray(tau, dtype=np.float64)
         tj = np.minimum(tau_a, cap)
-        tm = np.sqrt(tj[:-1] * tj[1:])
+        tm = _joined(tj)
         v2 = VEL_MOVING * float(tj.min()) ** 2 + np.maximum(np.minimum(tau_a[:-1], tau_a[1:]) ** 2 - cap**2, 0.0)
     lam_v = v2 * (wbar / (dtbar * VEL_FACTOR**2))
     lam_j = np.zeros(n)
     lam_j[: n - 1] = tm**6 * (wbar / dtbar)
     return lam_j, lam_v
+
+
+def _joined(tj: np.ndarray) -> np.ndarray:
+    """``(n-1,)``: entry ``k`` the smallest of ``tj`` ``(n,)`` over the frames ``k-1 .. k+2`` (cut short at the
+    ends) that the jerk residual ``κ_k`` joins."""
+    pad = np.concatenate([tj[:1], tj, tj[-1:], tj[-1:]])
+    return np.minimum(np.minimum(pad[:-3], pad[1:-2]), np.minimum(pad[2:-1], pad[3:]))[: len(tj) - 1]
 
 
 def _singular(bad: int, t: np.ndarray, per: int) -> PosekitError:
@@ -188,10 +203,11 @@ def _singular(bad: int, t: np.ndarray, per: int) -> PosekitError:
 
 
 def _gn_step(
-    ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, tau: Strength, dtbar: float
+    ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, tau: Strength, dtbar: float, stable: bool = False
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One exact Gauss-Newton step (the full 3x3 Jacobian blocks) with frame information ``w`` ``(n,)``: returns
-    ``(eps (3n,), L band (3n, P+1), d (n, 3))``.
+    ``(eps (3n,), L band (3n, P+1), d (n, 3))``. ``stable``: the factor by Givens QR
+    (:func:`posekit.smooth._kernels.qr_rotation`; see :func:`_stable`), else by Cholesky.
 
     ``tau = inf`` fits one constant pose (the weighted mean): ``L`` is then the Cholesky factor of ``Σ wᵢ I``
     repeated on every frame's diagonal block (so the selected inverse gives ``(Σ wᵢ)⁻¹ I`` everywhere).
@@ -204,7 +220,7 @@ def _gn_step(
     band = np.zeros((3 * n, K.P + 1))
     rhs = np.zeros(3 * n)
     K.assemble(v, A, B, d, np.ascontiguousarray(w[:, None, None] * np.eye(3)), t, lam_j, lam_v, band, rhs)
-    bad = K.cholesky_band(band, K.P)
+    bad = K.qr_rotation(A, B, w, t, lam_j, lam_v, band) if stable else K.cholesky_band(band, K.P)
     if bad >= 0:
         raise _singular(bad, t, 3)
     K.solve_band(band, K.P, rhs)
@@ -212,9 +228,13 @@ def _gn_step(
 
 
 def _iso_step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, lam: tuple[np.ndarray, np.ndarray],
-              coef: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+              coef: tuple[np.ndarray, np.ndarray] | None = None, stable: bool = False
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The solution step of the linear problem ``ch`` (positions, or a developed rotation path: identity Jacobians)
-    from ``est`` (:func:`posekit.smooth._kernels.assemble_iso`): ``(eps (n, 3), L band (n, 4), d (n, 3))``."""
+    from ``est`` (:func:`posekit.smooth._kernels.assemble_iso`): ``(eps (n, 3), L band (n, 4), d (n, 3))``.
+    ``stable``: the factor by Givens QR (:func:`posekit.smooth._kernels.qr_iso`), for strong strengths
+    (:func:`_stable`) where a one-shot solve or the selected inverse must be accurate; else by Cholesky (IRLS: each
+    Gauss-Newton step corrects the last one's error)."""
     n = est.shape[0]
     band = np.empty((n, 4))
     rhs = np.empty((n, 3))
@@ -222,11 +242,20 @@ def _iso_step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, lam: t
     d = np.ascontiguousarray(ch.data - est)
     jc, vc = coef if coef is not None else coefficients(t)
     K.assemble_iso(d, v, w, jc, vc, lam[0], lam[1], band, rhs)
-    bad = K.cholesky_band(band, 3)
+    bad = K.qr_iso(w, jc, vc, lam[0], lam[1], band) if stable else K.cholesky_band(band, 3)
     if bad >= 0:
         raise _singular(bad, t, 1)
     K.solve_band3(band, 3, rhs)
     return rhs, band, d
+
+
+def _stable(tau: Strength, dtbar: float) -> bool:
+    """Whether the scalar system at strength ``tau`` (seconds, one or per frame) is factored by Givens QR: where the
+    jerk term's strength passes ``STABLE_PAST`` frame spacings somewhere. There the banded Cholesky factor of the
+    assembled matrix loses the square of the condition (a solve's relative error is 4e-6 at 50 spacings and 3e-3 to
+    6e-3 at 150, the selected inverse's up to 1e-2); the QR factor of the least-squares rows loses its square root
+    (1e-9 and 1e-6)."""
+    return float(np.max(tau)) > STABLE_PAST * dtbar
 
 
 def _step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, tau: Strength, dtbar: float,
@@ -490,7 +519,8 @@ def _scores(chs: list[Channel], ests: list[np.ndarray], w: np.ndarray, t: np.nda
     K.score_setup(d, v, jc, vc, Pv, Pj, gv, gj)
     for g, tau in enumerate(taus):
         lam_j, lam_v = lams(float(tau), 4, chs[0].wbar, dtbar)  # one value each (the strength is the same for all)
-        bad = K.score_fits(d, w, Pv, Pj, gv, gj, float(lam_j[1]), float(lam_v[0]), band, rhs, Z, r, tr[g])
+        bad = K.score_fits(d, w, jc, vc, Pv, Pj, gv, gj, float(lam_j[1]), float(lam_v[0]),
+                           _stable(float(tau), dtbar), band, rhs, Z, r, tr[g])
         if bad >= 0:
             raise _singular(bad, t, 1)
         rss[:, g] = r.T
@@ -546,12 +576,95 @@ def _choose(rss: np.ndarray, tr: np.ndarray, w: np.ndarray, taus: np.ndarray, ex
         still = _still(y, w, score[j, cols], m, half)
         if still.any():
             deep = _window_min(still.astype(np.float64), 2 * half) > 0.0
-            past[deep] = math.log(TAU_MAX / TAU_CAP)
+            past[deep] = math.log(TAU_MAX * dtbar) - log_tau[deep]
     for _ in range(2):
         log_tau = _window_sum(log_tau, half) / ones
         if past.any():
             past = _window_sum(past, half) / ones
     return np.exp(log_tau + past)
+
+
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The runs ``[a, c)`` of ``True`` in ``mask`` ``(n,)``, in order."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist(), strict=True))
+
+
+def _sharpen(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float, tau: np.ndarray,
+             coef: tuple[np.ndarray, np.ndarray], half: int = LOCAL_HALF) -> np.ndarray:
+    """The per-frame strength ``tau`` ``(n,)`` (seconds) of :func:`_choose` with each of its ramps replaced by a
+    step where the motion changes, if GCV prefers it.
+
+    Windows of ``±half`` frames cannot see where inside them the motion changes, and the blend spreads the change
+    further: where a shake stops and the camera stands still, the strength climbs from the shake's to the still
+    camera's over some 400 frames, and the still frames next to the shake keep most of their noise. A ramp is a
+    stretch where ``log τ`` changes by more than ``log RAMP`` within ``±2 half`` frames; its search region reaches
+    ``2 half`` frames further either side. For every candidate frame ``b`` of the region (every ``STEP_STRIDE``-th,
+    then each frame around the best), the region's strength becomes a step from the region's smallest strength to
+    its largest at ``b`` (the direction of the ramp), and the linear problem ``ch`` (positions, or the rotations
+    developed along the pilot path) is fitted once from ``est`` at information ``w`` ``(n,)`` over the region and
+    ``STEP_MARGIN`` frames of context either side; GCV over the region's frames scores it (residuals and the
+    selected inverse's trace). The best step replaces the ramp when it beats the ramp's own GCV by more than the
+    selection's chance gain, ``STEP_GAIN log(candidates) / m`` (``m`` the region's observations). A constant
+    strength (``inf``) and trajectories too short for a ramp are returned as they are."""
+    n = len(t)
+    span = 2 * half
+    if n <= 2 * span + 4 or not np.all(np.isfinite(tau)):
+        return tau
+    lt = np.log(tau)
+    change = np.zeros(n)
+    change[span:n - span] = lt[2 * span:] - lt[:n - 2 * span]
+    out = lt.copy()
+    stepped = False
+    for a, c in _runs(np.abs(change) > math.log(RAMP)):
+        lo, hi = max(a - span, 0), min(c + span, n)
+        region = _ramp_step(ch, est, w, t, dtbar, out, lo, hi, coef)
+        if region is not None:
+            out[lo:hi] = region
+            tau = tau if stepped else tau.copy()
+            tau[lo:hi] = np.exp(region)
+            stepped = True
+    return tau
+
+
+def _ramp_step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float, lt: np.ndarray, lo: int,
+               hi: int, coef: tuple[np.ndarray, np.ndarray]) -> np.ndarray | None:
+    """The step that replaces the ramp ``lt[lo:hi]`` of the log strengths ``lt`` ``(n,)`` (see :func:`_sharpen`),
+    ``(hi - lo,)``, or ``None`` when it does not beat the ramp by the search's chance gain."""
+    n = len(t)
+    jc, vc = coef
+    rising = bool(lt[hi - 1] > lt[lo])
+    first, last = (lt[lo:hi].min(), lt[lo:hi].max()) if rising else (lt[lo:hi].max(), lt[lo:hi].min())
+    s0, s1 = max(lo - STEP_MARGIN, 0), min(hi + STEP_MARGIN, n)
+    sub = replace(ch, data=ch.data[s0:s1], w0=ch.w0[s0:s1])
+    e_sub, w_sub, t_sub, c_sub = est[s0:s1], w[s0:s1], t[s0:s1], (jc[s0:s1], vc[s0:s1 - 1])
+    r0, r1 = lo - s0, hi - s0
+    w_reg = w_sub[r0:r1]
+    m = max(3.0 * float((w_reg > 0).sum()), 4.0)
+    frames = np.arange(lo, hi)
+
+    def score(region: np.ndarray) -> float:
+        prof = np.exp(np.concatenate([lt[s0:lo], region, lt[hi:s1]]))
+        eps, L, d = _iso_step(sub, e_sub, w_sub, t_sub, lams(prof, s1 - s0, ch.wbar, dtbar), c_sub,
+                              stable=_stable(prof, dtbar))
+        Z = np.zeros_like(L)
+        K.selinv_band(L, 3, Z)
+        e = (d - eps)[r0:r1]
+        return gcv(float(w_reg @ np.einsum("ni,ni->n", e, e)), float(3.0 * (w_reg @ Z[r0:r1, 0])), m)
+
+    def step(b: int) -> np.ndarray:
+        return np.where(frames < b, first, last)
+
+    coarse = list(range(lo, hi + 1, STEP_STRIDE))
+    b0 = coarse[int(np.argmin([score(step(b)) for b in coarse]))]
+    fine = list(range(max(b0 - STEP_STRIDE + 1, lo), min(b0 + STEP_STRIDE, hi + 1)))
+    scores = [score(step(b)) for b in fine]
+    k = int(np.argmin(scores))
+    if scores[k] < score(lt[lo:hi]) * (1.0 - STEP_GAIN * math.log(len(coarse) + len(fine)) / m):
+        return step(fine[k])
+    return None
 
 
 def _still(y: np.ndarray, w: np.ndarray, curve: np.ndarray, m: np.ndarray, half: int) -> np.ndarray:
@@ -602,15 +715,19 @@ def local_strength(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, d
     scores better than it there: not below a gain of ``LOCAL_GAIN``, fully from twice that (a window of a few
     hundred observations has a noisy minimum; on a recording whose motion does not change, the whole recording's
     choice is the better estimate). Where the noise the best fit implies, ``sqrt(Σ r / (m − Σ h))``, is below
-    ``exact`` the data are taken as exact and the weakest strength is used. The choice is then blended: ``log τ``
-    averaged twice over ``±half`` frames (a triangular window), so the strength follows the motion smoothly. Frames
-    whose every neighbour within ``±2 half`` has a still window (:func:`_still`: one constant explains it as well as
-    the curve) get ``TAU_MAX / TAU_CAP`` times more, blended the same way, when the grid reaches ``TAU_CAP``: past
-    the jerk cap by the velocity term alone (:func:`lams`).
+    ``exact`` the data are taken as exact and the weakest strength is used. Frames whose every neighbour within
+    ``±2 half`` has a still window (:func:`_still`: one constant explains it as well as the curve) get ``TAU_MAX``
+    frame spacings when the grid reaches ``TAU_CAP``: past the jerk cap by the velocity term alone (:func:`lams`).
+    The choice is then blended: ``log τ`` averaged twice over ``±half`` frames (a triangular window), so the
+    strength follows the motion smoothly, and where it climbs or falls steeply (a ramp) the ramp becomes a step
+    where the motion changes, if GCV prefers it (:func:`_sharpen`). Rotations are scored on the data developed
+    along ``est`` (:func:`_developed`).
     """
+    if ch.kind == "rot":
+        ch, est = _developed(ch, est)
     rss, tr = _scores([ch], [est], w, t, dtbar, taus)
-    y = _developed(ch, est)[0].data if ch.kind == "rot" else ch.data
-    return _choose(rss[0], tr, w, taus, exact, y, dtbar, half)
+    coef = coefficients(t)
+    return _sharpen(ch, est, w, t, dtbar, _choose(rss[0], tr, w, taus, exact, ch.data, dtbar, half), coef, half)
 
 
 def _static_wins(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float, tau: np.ndarray) -> bool:
@@ -622,7 +739,7 @@ def _static_wins(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtb
     static = _static_terms(ch, est, w)
     if ch.kind == "rot":
         ch, est = _developed(ch, est)
-    eps, L, d = _iso_step(ch, est, w, t, lams(tau, len(t), ch.wbar, dtbar))
+    eps, L, d = _iso_step(ch, est, w, t, lams(tau, len(t), ch.wbar, dtbar), stable=_stable(tau, dtbar))
     Z = np.zeros_like(L)
     K.selinv_band(L, 3, Z)
     e = d - eps
@@ -671,11 +788,12 @@ def _gross(q: np.ndarray, t: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray,
 def _posterior(pb: Problem, st: State, taus: tuple[Strength, Strength]) -> np.ndarray:
     """Posterior covariance ``(n, 6, 6)`` (rotation block, position block) at the final weights: the diagonal
     blocks of the inverse normal equations (exact Jacobians; for positions the scalar system, whose inverse is the
-    same on each axis) times the squared robust noise scale."""
+    same on each axis) times the squared robust noise scale; past ``STABLE_PAST`` spacings factored by Givens QR
+    (:func:`_stable`)."""
     n = len(pb.t)
     cov = np.zeros((n, 6, 6))
     w = st.u * pb.rot.w0
-    _, L, _ = _gn_step(pb.rot, st.X, w, pb.t, taus[0], pb.dtbar)
+    _, L, _ = _gn_step(pb.rot, st.X, w, pb.t, taus[0], pb.dtbar, stable=_stable(taus[0], pb.dtbar))
     Z = np.zeros_like(L)
     K.selinv_band(L, K.P, Z)
     del L
@@ -688,7 +806,8 @@ def _posterior(pb: Problem, st: State, taus: tuple[Strength, Strength]) -> np.nd
     if np.ndim(taus[1]) == 0 and math.isinf(float(taus[1])):
         zp = np.full(n, 1.0 / float(w.sum()))
     else:
-        _, Lp, _ = _iso_step(pb.pos, st.x, w, pb.t, lams(taus[1], n, pb.pos.wbar, pb.dtbar), pb.coefficients())
+        _, Lp, _ = _iso_step(pb.pos, st.x, w, pb.t, lams(taus[1], n, pb.pos.wbar, pb.dtbar), pb.coefficients(),
+                             stable=_stable(taus[1], pb.dtbar))
         Zp = np.zeros_like(Lp)
         K.selinv_band(Lp, 3, Zp)
         zp = Zp[:, 0]
@@ -744,7 +863,11 @@ def _fit_block(pb: Problem, taus: tuple[float, float] | None, taus_grid: np.ndar
         chosen: tuple[Strength, Strength] = taus
     else:
         lin, pilot, X_pilot = _pilot(pb, st.X, max_iter)
-        chs, ests = [lin.rot, pb.pos], [pilot.X, pilot.x]
+        # the strengths are scored on the data developed along the pilot path, not along the start path (the raw
+        # data): developing noisy steps adds their commutators, a random walk (0.2° over 1,000 frames at 1° of
+        # noise) that a constant cannot follow, so still stretches would look as if they moved
+        rot_dev, theta = _developed(pb.rot, X_pilot)
+        chs, ests = [rot_dev, pb.pos], [theta, pilot.x]
         ws = [pilot.u * ch.w0 for ch in chs]
         exacts = [EXACT * f / FLOOR_STEP for f in pb.floors]
         if np.array_equal(ws[0], ws[1]) and chs[0].wbar == chs[1].wbar:  # no covariance: one factorisation
@@ -758,6 +881,7 @@ def _fit_block(pb: Problem, taus: tuple[float, float] | None, taus_grid: np.ndar
         per: list[Strength] = []
         for k in range(2):
             tau = _choose(scored[k][0], scored[k][1], ws[k], taus_grid, exacts[k], chs[k].data, pb.dtbar)
+            tau = _sharpen(chs[k], ests[k], ws[k], pb.t, pb.dtbar, tau, pb.coefficients())
             if whole and _static_wins((pb.rot, pb.pos)[k], (X_pilot, pilot.x)[k], ws[k], pb.t, pb.dtbar, tau):
                 per.append(math.inf)
             else:
@@ -786,9 +910,9 @@ def smooth_spline(traj: Trajectory, taus: tuple[float, float] | None, base_w: np
     ``BLOCK`` frames with ``MARGIN`` frames of context on either side (its own data, weights and strengths there),
     keeping the block's own frames, and crossfading two blocks' fits over ``SEAM`` frames either side of where they
     meet (:func:`_crossfade`). The fit's influence decays as ``exp(−t / 2τ)`` for the jerk term (``τ`` at most
-    ``TAU_CAP`` frames) and as ``exp(−t / (τ / 10))`` for the velocity term (``τ`` at most ``TAU_MAX`` frames: 100
-    frames), so ``MARGIN`` frames from its block's edge a fit is that of the whole trajectory but for the block's
-    own robust scale and strengths; the memory the fit needs stays that of one block."""
+    ``TAU_CAP`` frames: 300) and as ``exp(−t / (τ / 10))`` for the velocity term (``τ`` at most ``TAU_MAX``
+    frames: 300), so ``MARGIN`` frames from its block's edge (e^-10 of either) a fit is that of the whole trajectory
+    but for the block's own robust scale and strengths; the memory the fit needs stays that of one block."""
     n = len(traj)
     if n < 3:
         return smooth_short(traj, taus, base_w, out_times)
