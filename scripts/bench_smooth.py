@@ -235,29 +235,46 @@ def long_recordings(sizes: tuple[int, ...] = LONG_SIZES) -> str:
     return "\n".join(lines)
 
 
-def segments_table() -> str:
+def segments_table(seeds: tuple[int, ...] = (0, 1, 2, 3)) -> str:
     """The four-segment recording (static / pan / shake / static, 50 s each): each segment's error with the
-    automatic strength, against the best single strength for that segment (found with ground truth, 25 strengths)."""
-    truth, noisy, seg = four_segments(seed=0)
-    res = smooth(noisy)
-    auto = segment_rmse(res, truth, seg)
-    taus = np.exp(np.linspace(np.log(0.02), np.log(2.0), 25))
+    automatic strength, against the best single strength for that segment and the best single strength for the whole
+    recording (both found with ground truth over 31 strengths from 0.02 s to the largest a strength is given),
+    for each seed of ``seeds`` (the first in full, the others' ratios)."""
     import warnings
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        fixed = np.array([segment_rmse(smooth(noisy, strength=float(t)), truth, seg) for t in taus])
-    best = fixed.min(axis=0)
+    from posekit.smooth import spline
+
+    taus = np.exp(np.linspace(np.log(0.02), np.log(spline.TAU_MAX / 30.0), 31))
     names = ["static", "pan 8°/s", "shake 1.5-2.3 Hz", "static"]
-    head = ["segment", "rotation auto / best (°)", "ratio", "position auto / best (mm)", "ratio",
-            "median strength rot / pos (s)"]
+    head = ["segment", "rotation auto / best / best for all (°)", "ratio", "position auto / best / best for all (mm)",
+            "ratio", "median strength rot / pos (s)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(" --- " for _ in head) + "|"]
-    spf = res.strength_per_frame
-    for k, name in enumerate(names):
-        lines.append(f"| {name} | {auto[k, 0]:.3f} / {best[k, 0]:.3f} | {auto[k, 0] / best[k, 0]:.2f} | "
-                     f"{auto[k, 1]:.2f} / {best[k, 1]:.2f} | {auto[k, 1] / best[k, 1]:.2f} | "
-                     f"{np.median(spf[seg == k, 0]):.3g} / {np.median(spf[seg == k, 1]):.3g} |")
-    return "\n".join(lines)
+    more = ["", "Other seeds, auto / best per segment (rotation, position):", "",
+            "| seed | " + " | ".join(names) + " | worse than the best for all |",
+            "|" + "|".join(" --- " for _ in range(len(names) + 2)) + "|"]
+    for sd in seeds:
+        truth, noisy, seg = four_segments(seed=sd)
+        res = smooth(noisy)
+        auto = segment_rmse(res, truth, seg)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            fixed = np.array([segment_rmse(smooth(noisy, strength=float(t), covariance=False), truth, seg)
+                              for t in taus])
+        best = fixed.min(axis=0)
+        whole = np.sqrt(np.mean(fixed**2, axis=1))  # (strengths, 2): RMS over the equal segments
+        one = np.stack([fixed[int(np.argmin(whole[:, k])), :, k] for k in range(2)], axis=1)  # (4, 2)
+        worse = int(np.sum(auto > one + 1e-12))
+        if sd == seeds[0]:
+            spf = res.strength_per_frame
+            for k, name in enumerate(names):
+                rot = f"{auto[k, 0]:.3f} / {best[k, 0]:.3f} / {one[k, 0]:.3f} | {auto[k, 0] / best[k, 0]:.2f}"
+                pos = f"{auto[k, 1]:.2f} / {best[k, 1]:.2f} / {one[k, 1]:.2f} | {auto[k, 1] / best[k, 1]:.2f}"
+                lines.append(f"| {name} | {rot} | {pos} | "
+                             f"{np.median(spf[seg == k, 0]):.3g} / {np.median(spf[seg == k, 1]):.3g} |")
+        else:
+            cells = [f"{auto[k, 0] / best[k, 0]:.2f} / {auto[k, 1] / best[k, 1]:.2f}" for k in range(4)]
+            more.append(f"| {sd} | " + " | ".join(cells) + f" | {worse} of 8 |")
+    return "\n".join(lines + (more if len(seeds) > 1 else []))
 
 
 def _best_linear_mse(signal: np.ndarray, at: int, frames: np.ndarray, noise_var: float) -> float:
