@@ -97,6 +97,21 @@ def test_four_segments_each_within_1_3x_of_its_best_strength() -> None:
     assert np.all(auto_middle < 0.85 * at_most_cap.min(axis=0)), (auto_middle, at_most_cap.min(axis=0))
 
 
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_every_segment_is_within_1_3x_of_its_best_strength_on_more_seeds(seed: int) -> None:
+    """The four segments of other draws: each segment within 1.3x of its best single strength (31 strengths up to
+    the largest a strength is given). The still segment after the shake is the hard one: one frame left at the
+    shake's strength there adds its full noise (1°) to an error of 0.03°, so the change must be placed to the frame."""
+    truth, noisy, seg = four_segments(seed=seed)
+    auto = segment_rmse(smooth(noisy, covariance=False), truth, seg)
+    taus = np.exp(np.linspace(math.log(0.02), math.log(spline.TAU_MAX / 30.0), 31))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SmoothWarning)
+        best = np.min([segment_rmse(smooth(noisy, strength=float(tau), covariance=False), truth, seg)
+                       for tau in taus], axis=0)
+    assert np.all(auto <= 1.3 * best), (auto / best)
+
+
 def test_a_long_still_camera_is_smoothed_past_the_jerk_cap() -> None:
     """60,000 frames of a camera that does not move, fitted in blocks (so not judged static as a whole): the strength
     goes past the jerk cap to its maximum, and the error falls below that of the fit at the cap."""

@@ -55,6 +55,7 @@ SEAM = 256  # two blocks' fits are crossfaded over this many frames either side 
 RAMP = 8.0  # a per-frame strength changing by this factor within ±2 LOCAL_HALF frames is a ramp (_sharpen) ...
 STEP_STRIDE = 8  # ... whose step is searched every this many frames, then frame by frame around the best ...
 STEP_MARGIN = 600  # ... each candidate fitted with this many frames of context either side of the ramp's region
+STEP_SHIFT = 3  # ... and moved this many frames into the ramp's short side (GCV places it to ±3 frames)
 STEP_GAIN = 2.0  # a step must beat the ramp's GCV by this many times log(candidates) / observations
 STILL_MARGIN = 6.0  # a window is still if a constant's GCV is within 1 + STILL_MARGIN log(m) / m of the curve's
 
@@ -607,7 +608,11 @@ def _sharpen(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: 
     developed along the pilot path) is fitted once from ``est`` at information ``w`` ``(n,)`` over the region and
     ``STEP_MARGIN`` frames of context either side; GCV over the region's frames scores it (residuals and the
     selected inverse's trace). The best step replaces the ramp when it beats the ramp's own GCV by more than the
-    selection's chance gain, ``STEP_GAIN log(candidates) / m`` (``m`` the region's observations). A constant
+    selection's chance gain, ``STEP_GAIN log(candidates) / m`` (``m`` the region's observations), moved
+    ``STEP_SHIFT`` frames into the short side: GCV places a change to about ±3 frames (4498 to 4504 for a shake that
+    stops at frame 4500, four seeds and both channels), and a still frame left at the shake's strength keeps all its noise, tens
+    of times the error of its smoothed neighbours, while a shake frame given the still camera's strength loses
+    only its own motion, about the error its segment has anyway. A constant
     strength (``inf``) and trajectories too short for a ramp are returned as they are."""
     n = len(t)
     span = 2 * half
@@ -663,7 +668,7 @@ def _ramp_step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar
     scores = [score(step(b)) for b in fine]
     k = int(np.argmin(scores))
     if scores[k] < score(lt[lo:hi]) * (1.0 - STEP_GAIN * math.log(len(coarse) + len(fine)) / m):
-        return step(fine[k])
+        return step(min(max(fine[k] + (-STEP_SHIFT if rising else STEP_SHIFT), lo), hi))
     return None
 
 
