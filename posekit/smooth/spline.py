@@ -610,9 +610,9 @@ def _sharpen(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: 
     selected inverse's trace). The best step replaces the ramp when it beats the ramp's own GCV by more than the
     selection's chance gain, ``STEP_GAIN log(candidates) / m`` (``m`` the region's observations), moved
     ``STEP_SHIFT`` frames into the short side: GCV places a change to about ±3 frames (4498 to 4504 for a shake that
-    stops at frame 4500, four seeds and both channels), and a still frame left at the shake's strength keeps all its noise, tens
-    of times the error of its smoothed neighbours, while a shake frame given the still camera's strength loses
-    only its own motion, about the error its segment has anyway. A constant
+    stops at frame 4500, four seeds and both channels), and a still frame left at the shake's strength keeps all its
+    noise, tens of times the error of its smoothed neighbours, while a shake frame given the still camera's strength
+    loses only its own motion, about the error its segment has anyway. A constant
     strength (``inf``) and trajectories too short for a ramp are returned as they are."""
     n = len(t)
     span = 2 * half
