@@ -59,7 +59,7 @@ CORE: dict[str, tuple[list[str], list[str]]] = {
                                          "tests/test_smooth_mutation_b.py", "tests/test_smooth_mutation_c.py",
                                          "tests/test_smooth_mutation_d.py", "tests/test_smooth_mutation_e1.py",
                                          "tests/test_smooth_mutation_e2.py", "tests/test_smooth_mutation_e3.py",
-                                         "tests/test_smooth_ends.py"]),
+                                         "tests/test_smooth_ends.py", "tests/test_smooth_stable.py"]),
     "trajectory": (["posekit/trajectory.py"], ["tests/test_trajectory.py", "tests/test_trajectory_interp.py",
                                                 "tests/test_evaluate.py", "tests/test_io.py",
                                                 "tests/test_adversarial.py"]),

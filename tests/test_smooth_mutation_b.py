@@ -169,7 +169,7 @@ def test_choose_on_frames_that_score_alike_takes_the_vertex_of_the_gcv_parabola(
 def test_local_strength_of_rotations_about_one_axis_is_that_of_their_angles_as_positions(still: bool) -> None:
     """Developed from the identity, rotations about z are their angles on the z axis: the per-frame strengths of
     the rotation channel equal those of a position channel holding the angles, on a turn (strengths within the
-    grid) and on a still camera (past the grid's end by the velocity term, TAU_MAX / TAU_CAP at most), both judged
+    grid) and on a still camera (past the grid's end by the velocity term, up to TAU_MAX), both judged
     from the data, not from the pilot path."""
     rng = np.random.default_rng(2)
     n = 150

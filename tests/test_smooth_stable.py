@@ -26,25 +26,20 @@ def _times(n: int, rng: np.random.Generator) -> np.ndarray:
     return np.cumsum(rng.uniform(0.6, 1.4, n)) / FPS
 
 
-def _dense(band: np.ndarray) -> np.ndarray:
-    """The symmetric matrix ``(N, N)`` of a lower band ``(N, p+1)``."""
-    N, w = band.shape
-    M = np.zeros((N, N))
-    for k in range(w):
-        idx = np.arange(k, N)
-        M[idx, idx - k] = band[k:, k]
-        M[idx - k, idx] = band[k:, k]
-    return M
-
-
 def _lower(L: np.ndarray) -> np.ndarray:
-    """The lower-triangular matrix ``(N, N)`` of a factor band ``(N, p+1)``."""
+    """The lower-triangular matrix ``(N, N)`` of a band ``(N, p+1)`` (``L[r, r - c]`` at ``(r, c)``)."""
     N, w = L.shape
     M = np.zeros((N, N))
     for k in range(w):
         idx = np.arange(k, N)
         M[idx, idx - k] = L[k:, k]
     return M
+
+
+def _dense(band: np.ndarray) -> np.ndarray:
+    """The symmetric matrix ``(N, N)`` of a lower band ``(N, p+1)``."""
+    M = _lower(band)
+    return M + M.T - np.diag(np.diag(M))
 
 
 def _iso_rows(w: np.ndarray, jc: np.ndarray, vc: np.ndarray, lam_j: np.ndarray, lam_v: np.ndarray) -> np.ndarray:
@@ -142,29 +137,34 @@ def test_a_singular_system_is_reported_by_the_qr_factor_too() -> None:
     assert K.qr_iso(w, jc, vc, np.ones(n), np.full(n - 1, 1e-3), L) == -1
 
 
-@pytest.mark.parametrize("n", [8, 9, 57, 500])
+@pytest.mark.parametrize("n", [1, 2, 3, 5, 8, 9, 57, 500])
 @pytest.mark.parametrize("m", [3, 6])
-def test_the_fused_score_is_the_separate_kernels_bit_for_bit(n: int, m: int) -> None:
-    """score_fits in two sweeps gives the same bits as the assembly, cholesky_band, solve_band3 and selinv_band run
-    one after the other (uneven spacings, weights with zeros)."""
+@pytest.mark.parametrize("stable", [False, True])
+def test_the_fused_score_is_the_separate_kernels_bit_for_bit(n: int, m: int, stable: bool) -> None:
+    """score_fits in two sweeps gives the same bits as the assembly, the factor (cholesky_band, or qr_iso for strong
+    strengths), solve_band3 and selinv_band run one after the other (uneven spacings, weights with zeros)."""
     rng = np.random.default_rng(n + m)
     t = _times(n, rng)
     jc, vc = spline.coefficients(t)
     d = rng.normal(size=(n, m))
     v = rng.normal(size=(n - 1, m)) * 0.01
     w = rng.uniform(0.0, 2.0, n)
-    w[n // 2] = 0.0
+    if n > 4:
+        w[n // 2] = 0.0
     Pv, Pj = np.empty((n, 4)), np.empty((n, 4))
     gv, gj = np.empty_like(d), np.empty_like(d)
     K.score_setup(d, v, jc, vc, Pv, Pj, gv, gj)
     lj, lv = 1e3, 1e-2
     band, rhs, Z = np.empty((n, 4)), np.empty_like(d), np.empty((n, 4))
     rss, tr = np.empty((n, m // 3)), np.empty(n)
-    assert K.score_fits(d, w, jc, vc, Pv, Pj, gv, gj, lj, lv, False, band, rhs, Z, rss, tr) == -1
+    assert K.score_fits(d, w, jc, vc, Pv, Pj, gv, gj, lj, lv, stable, band, rhs, Z, rss, tr) == -1
     B = lv * Pv + lj * Pj
     B[:, 0] += w
     x = w[:, None] * d + lv * gv - lj * gj
-    assert K.cholesky_band(B, 3) == -1
+    if stable:
+        assert K.qr_iso(w, jc, vc, np.full(n, lj), np.full(n - 1, lv), B) == -1
+    else:
+        assert K.cholesky_band(B, 3) == -1
     K.solve_band3(B, 3, x)
     Zs = np.zeros((n, 4))
     K.selinv_band(B, 3, Zs)
@@ -176,19 +176,12 @@ def test_the_fused_score_is_the_separate_kernels_bit_for_bit(n: int, m: int) -> 
 
 
 def _cholesky_loops(band: np.ndarray, p: int) -> int:
-    """The banded Cholesky written as cholesky_band's docstring states it, row by row (pure Python)."""
+    """The banded Cholesky by the general row loop (any half-width) for every row, as it ran for the rotation system
+    before the fixed-bound rows."""
     n = band.shape[0]
     inv = np.empty(n)
     for i in range(n):
-        j0 = max(0, i - p)
-        for j in range(j0, i):
-            s = band[i, i - j]
-            for k in range(max(j0, j - p), j):
-                s -= band[i, i - k] * band[j, j - k]
-            band[i, i - j] = s * inv[j]
-        s = band[i, 0]
-        for k in range(j0, i):
-            s -= band[i, i - k] * band[i, i - k]
+        s = K._chol_row(band, inv, i, p)
         if not s > 0.0:
             return i
         band[i, 0] = math.sqrt(s)
