@@ -585,8 +585,6 @@ def _choose(rss: np.ndarray, tr: np.ndarray, w: np.ndarray, taus: np.ndarray, ex
     return np.exp(log_tau + past)
 
 
-
-
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """The runs ``[a, c)`` of ``True`` in ``mask`` ``(n,)``, in order."""
     edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
