@@ -279,3 +279,24 @@ def test_a_steady_motion_has_no_ramp_to_sharpen(monkeypatch) -> None:
     again = smooth(noisy, covariance=False)
     assert calls == [1, 1]
     assert np.array_equal(again.strength_per_frame, res.strength_per_frame)
+
+
+def test_a_strength_that_drifts_along_a_steady_motion_is_left_alone(monkeypatch) -> None:
+    """Real odometry (tests/data: the TF chain of tf_example.bag, 517 poses at 10 Hz, with noise added): the position
+    strength climbs from 0.2 s to 1.9 s along steady driving, a ramp without a plateau at its end, so no step is
+    taken. Taken anyway (the plateau test off), the step made the positions worse against the bag's own chain."""
+    from posekit.evaluate import evaluate
+    from posekit.io import read_trajectory, ros
+
+    data = Path(__file__).resolve().parent / "data"
+    truth = ros.read_bag(data / "tf_example.bag", "/tf:odom.base_link")
+    est = read_trajectory(data / "tf_example-odom.base_link-perturbed.tum")
+    res = smooth(est)
+    monkeypatch.setattr(spline, "_ramp_step", lambda *a, **k: None)
+    assert np.array_equal(smooth(est).strength_per_frame, res.strength_per_frame)
+    monkeypatch.undo()
+    monkeypatch.setattr(spline, "PLATEAU", math.inf)
+    forced = smooth(est)
+    assert not np.array_equal(forced.strength_per_frame, res.strength_per_frame)
+    ape = [float(np.sqrt(np.mean(evaluate(r.trajectory, truth, align="se3").ape.trans_m ** 2))) for r in (res, forced)]
+    assert ape[0] < 0.9 * ape[1], ape

@@ -79,8 +79,9 @@ generalised cross-validation (Craven & Wahba 1979; :func:`posekit.smooth.spline.
    then blended over ±100 frames twice (a triangular window). The rotations are scored on the data developed along
    the pilot path (developing the raw data would add the commutators of the noise steps, a random walk of 0.2° per
    1,000 frames at 1° of noise, which made still stretches look as if they moved);
-4. where the blended strength climbs or falls by more than 8 times within ±200 frames (a ramp: a shake that stops,
-   a pan that starts), the ramp becomes a step from its smallest strength to its largest at the frame where GCV over
+4. where the blended strength climbs or falls by more than 8 times within ±200 frames between two plateaus (a
+   ramp: a shake that stops, a pan that starts; not a strength that drifts along a steady motion), the ramp becomes a
+   step from its smallest strength to its largest at the frame where GCV over
    the ramp's region is lowest (every frame tried; one fit each over the region and 600 frames of context), if that
    beats the ramp by more than the search's own chance gain: the frames next to a change get their own strength
    rather than a blend of both sides;

@@ -55,6 +55,7 @@ SEAM = 256  # two blocks' fits are crossfaded over this many frames either side 
 RAMP = 8.0  # a per-frame strength changing by this factor within ±2 LOCAL_HALF frames is a ramp (_sharpen) ...
 STEP_STRIDE = 8  # ... whose step is searched every this many frames, then frame by frame around the best ...
 STEP_MARGIN = 600  # ... each candidate fitted with this many frames of context either side of the ramp's region
+PLATEAU = 0.5  # ... between plateaus: log τ varies by at most this share of log RAMP on either side ...
 STEP_SHIFT = 3  # ... and moved this many frames into the ramp's short side (GCV places it to ±3 frames)
 STEP_GAIN = 2.0  # a step must beat the ramp's GCV by this many times log(candidates) / observations
 STILL_MARGIN = 6.0  # a window is still if a constant's GCV is within 1 + STILL_MARGIN log(m) / m of the curve's
@@ -597,21 +598,24 @@ def _sharpen(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: 
     step where the motion changes, if GCV prefers it.
 
     Windows of ``±half`` frames cannot see where inside them the motion changes, and the blend spreads the change
-    further: where a shake stops and the camera stands still, the strength climbs from the shake's to the still
-    camera's over some 400 frames, and the still frames next to the shake keep most of their noise. A ramp is a
-    stretch where ``log τ`` changes by more than ``log RAMP`` within ``±2 half`` frames; its search region reaches
-    ``2 half`` frames further either side. For every candidate frame ``b`` of the region (every ``STEP_STRIDE``-th,
-    then each frame around the best), the region's strength becomes a step from the region's smallest strength to
-    its largest at ``b`` (the direction of the ramp), and the linear problem ``ch`` (positions, or the rotations
-    developed along the pilot path) is fitted once from ``est`` at information ``w`` ``(n,)`` over the region and
-    ``STEP_MARGIN`` frames of context either side; GCV over the region's frames scores it (residuals and the
-    selected inverse's trace). The best step replaces the ramp when it beats the ramp's own GCV by more than the
-    selection's chance gain, ``STEP_GAIN log(candidates) / m`` (``m`` the region's observations), moved
-    ``STEP_SHIFT`` frames into the short side: GCV places a change to about ±3 frames (4498 to 4504 for a shake that
-    stops at frame 4500, four seeds and both channels), and a still frame left at the shake's strength keeps all its
-    noise, tens of times the error of its smoothed neighbours, while a shake frame given the still camera's strength
-    loses only its own motion, about the error its segment has anyway. A constant
-    strength (``inf``) and trajectories too short for a ramp are returned as they are."""
+    further: where a shake stops and the camera stands still, the strength climbs from the shake's to the still camera's
+    over some 400 frames, and the still frames next to the shake keep most of their noise. A ramp is a stretch where
+    ``log τ`` changes by more than ``log RAMP`` within ``±2 half`` frames; its search region reaches ``2 half`` frames
+    further either side, and must lie inside the recording with a plateau at either end (``log τ`` varying by at most
+    ``PLATEAU log RAMP`` over those ``2 half`` frames): a step between two regimes of motion, not a strength that drifts
+    along a steady one (on the odometry of tests/data/tf_example, whose chosen position strength climbs from 0.3 s to
+    3 s over 350 frames of steady driving, a step made the positions 15 % worse). For every candidate frame ``b`` of the
+    region (every ``STEP_STRIDE``-th, then each frame around the best), the region's strength becomes a step at ``b``
+    from the strength at its start to that at its end (where the ramp had blended towards the other side; the region's
+    own variation beyond either end's value stays), and the problem ``ch`` (positions, or the rotations developed along
+    the pilot path) is fitted once from ``est`` at information ``w`` ``(n,)`` over the region and ``STEP_MARGIN`` frames
+    of context either side; GCV over the region's frames scores it (residuals and the selected inverse's trace). The
+    best step replaces the ramp when it beats the ramp's own GCV by more than the selection's chance gain, ``STEP_GAIN
+    log(candidates) / m`` (``m`` the region's observations), moved ``STEP_SHIFT`` frames into the short side: GCV places
+    a change to about ±3 frames (4498 to 4504 for a shake that stops at frame 4500, four seeds and both channels), and a
+    still frame left at the shake's strength keeps all its noise, tens of times the error of its smoothed neighbours,
+    while a shake frame given the still camera's strength loses only its own motion, about the error its segment has
+    anyway. A constant strength (``inf``) and trajectories too short for a ramp are returned as they are."""
     n = len(t)
     span = 2 * half
     if n <= 2 * span + 4 or not np.all(np.isfinite(tau)):
@@ -622,7 +626,9 @@ def _sharpen(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: 
     out = lt.copy()
     stepped = False
     for a, c in _runs(np.abs(change) > math.log(RAMP)):
-        lo, hi = max(a - span, 0), min(c + span, n)
+        lo, hi = a - span, c + span
+        if lo < 0 or hi > n or max(np.ptp(lt[lo:a]), np.ptp(lt[c:hi])) > PLATEAU * math.log(RAMP):
+            continue
         region = _ramp_step(ch, est, w, t, dtbar, out, lo, hi, coef)
         if region is not None:
             out[lo:hi] = region
@@ -639,7 +645,8 @@ def _ramp_step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar
     n = len(t)
     jc, vc = coef
     rising = bool(lt[hi - 1] > lt[lo])
-    first, last = (lt[lo:hi].min(), lt[lo:hi].max()) if rising else (lt[lo:hi].max(), lt[lo:hi].min())
+    first, last = float(lt[lo]), float(lt[hi - 1])
+    ramp = lt[lo:hi]
     s0, s1 = max(lo - STEP_MARGIN, 0), min(hi + STEP_MARGIN, n)
     sub = replace(ch, data=ch.data[s0:s1], w0=ch.w0[s0:s1])
     e_sub, w_sub, t_sub, c_sub = est[s0:s1], w[s0:s1], t[s0:s1], (jc[s0:s1], vc[s0:s1 - 1])
@@ -658,7 +665,12 @@ def _ramp_step(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar
         return gcv(float(w_reg @ np.einsum("ni,ni->n", e, e)), float(3.0 * (w_reg @ Z[r0:r1, 0])), m)
 
     def step(b: int) -> np.ndarray:
-        return np.where(frames < b, first, last)
+        # each side takes its end's strength where the ramp had blended towards the other side; beyond that
+        # (the region's own variation past either end's value) the ramp's strengths stay
+        side = frames < b
+        if rising:
+            return np.where(side, np.minimum(ramp, first), np.maximum(ramp, last))
+        return np.where(side, np.maximum(ramp, first), np.minimum(ramp, last))
 
     coarse = list(range(lo, hi + 1, STEP_STRIDE))
     b0 = coarse[int(np.argmin([score(step(b)) for b in coarse]))]
