@@ -740,12 +740,13 @@ def local_strength(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, d
     """
     if ch.kind == "rot":
         ch, est = _developed(ch, est)
-    rss, tr = _scores([ch], [est], w, t, dtbar, taus)
     coef = coefficients(t)
+    rss, tr = _scores([ch], [est], w, t, dtbar, taus, coef)
     return _sharpen(ch, est, w, t, dtbar, _choose(rss[0], tr, w, taus, exact, ch.data, dtbar, half), coef, half)
 
 
-def _static_wins(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float, tau: np.ndarray) -> bool:
+def _static_wins(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtbar: float, tau: np.ndarray,
+                 coef: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
     """Whether one constant pose explains all the frames of ``ch`` better than the curve at the per-frame strengths
     ``tau``: GCV of the constant (3 parameters) against GCV of the curve (scored as in :func:`_scores`), the constant
     winning unless the curve beats it by more than a BIC-like margin ``1 + 3 log(m) / m``. Judged on the whole
@@ -754,7 +755,7 @@ def _static_wins(ch: Channel, est: np.ndarray, w: np.ndarray, t: np.ndarray, dtb
     static = _static_terms(ch, est, w)
     if ch.kind == "rot":
         ch, est = _developed(ch, est)
-    eps, L, d = _iso_step(ch, est, w, t, lams(tau, len(t), ch.wbar, dtbar), stable=_stable(tau, dtbar))
+    eps, L, d = _iso_step(ch, est, w, t, lams(tau, len(t), ch.wbar, dtbar), coef, stable=_stable(tau, dtbar))
     Z = np.zeros_like(L)
     K.selinv_band(L, 3, Z)
     e = d - eps
@@ -897,7 +898,8 @@ def _fit_block(pb: Problem, taus: tuple[float, float] | None, taus_grid: np.ndar
         for k in range(2):
             tau = _choose(scored[k][0], scored[k][1], ws[k], taus_grid, exacts[k], chs[k].data, pb.dtbar)
             tau = _sharpen(chs[k], ests[k], ws[k], pb.t, pb.dtbar, tau, pb.coefficients())
-            if whole and _static_wins((pb.rot, pb.pos)[k], (X_pilot, pilot.x)[k], ws[k], pb.t, pb.dtbar, tau):
+            if whole and _static_wins((pb.rot, pb.pos)[k], (X_pilot, pilot.x)[k], ws[k], pb.t, pb.dtbar, tau,
+                                      pb.coefficients()):
                 per.append(math.inf)
             else:
                 per.append(tau)
