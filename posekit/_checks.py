@@ -21,6 +21,7 @@ __all__ = [
     "as_timestamps",
     "as_weights",
     "check_finite",
+    "check_iter_args",
     "first_non_increasing",
     "float_dtype",
     "where",
@@ -150,3 +151,12 @@ def as_weights(w: Any, shape: tuple[int, ...], name: str = "weights") -> np.ndar
         first = int(np.flatnonzero((arr < 0).ravel())[0])
         raise PosekitError(f"{name}: must be non-negative; negative weight{where(shape, first)}")
     return arr
+
+
+def check_iter_args(tol: Any, max_iter: Any) -> tuple[float, int]:
+    """An iterative method's ``tol`` (a number >= 0) and ``max_iter`` (an integer >= 1), as ``(float, int)``."""
+    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating, np.integer)) or not tol >= 0:
+        raise PosekitError(f"tol: expected a non-negative number, got {tol!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise PosekitError(f"max_iter: expected a positive integer, got {max_iter!r}")
+    return float(tol), int(max_iter)

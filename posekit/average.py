@@ -22,7 +22,10 @@ import numpy as np
 from . import _average_kernels as AK
 from . import quat as Q
 from ._batch import safe_norm
-from ._checks import as_float_array, as_quat, as_weights
+from ._checks import as_float_array, as_quat, as_weights, check_iter_args
+from ._linalg import HUGE as _HUGE
+from ._linalg import TINY as _TINY
+from ._linalg import project_so3 as _project_so3
 from .choices import DEFAULT_ROBUST_LOSS, AverageMethod, RobustLoss, choose, names
 from .errors import ConvergenceError, PosekitError
 from .pose import Pose
@@ -33,21 +36,12 @@ METHODS = names(AverageMethod)
 LOSSES = names(RobustLoss)
 DEFAULT_LOSS = DEFAULT_ROBUST_LOSS.value  # a coherent outlier cluster pulls Huber (and the L1 median), not Cauchy
 _LOSS_CODE = {"huber": AK.HUBER, "cauchy": AK.CAUCHY}
-_TINY, _HUGE = 1e-300, 1e300
 _START_RTOL = 1e-6  # the L1 median that starts method="robust" is located to 1e-6 of the mean residual angle
 _SCALE_FLOOR = 1e-9  # radians: the default robust scale never goes below this
 _SUBSAMPLE = 10_000  # members used to start method="robust" (and to set its default scale) on large groups
 
 
 # ---------------------------------------------------------------------------------------------- plumbing
-def _check_iter_args(tol: Any, max_iter: Any) -> tuple[float, int]:
-    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating, np.integer)) or not tol >= 0:
-        raise PosekitError(f"tol: expected a non-negative number, got {tol!r}")
-    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
-        raise PosekitError(f"max_iter: expected a positive integer, got {max_iter!r}")
-    return float(tol), int(max_iter)
-
-
 def _group_axis(shape: tuple[int, ...], axis: Any, core: int, name: str) -> int:
     """Normalise ``axis`` over the leading (non-core) dimensions of an array of ``shape``."""
     nb = len(shape) - core
@@ -226,16 +220,6 @@ class _Grouped:
         return out
 
 
-def _project_so3(M: np.ndarray) -> np.ndarray:
-    """Nearest rotation (Frobenius) to each ``(..., 3, 3)`` matrix: ``U diag(1, 1, det(UVᵀ)) Vᵀ``."""
-    U, _, Vt = np.linalg.svd(M)
-    d = np.sign(np.linalg.det(U @ Vt))
-    d = np.where(d == 0, 1.0, d)
-    U = U.copy()
-    U[..., :, 2] *= d[..., None]
-    return U @ Vt
-
-
 # ---------------------------------------------------------------------------------------------- rotations
 def average_rotations(
     quats: Any,
@@ -311,7 +295,7 @@ def average_rotations(
     """
     choose(AverageMethod, method, "method")
     choose(RobustLoss, loss, "loss")
-    tol, max_iter = _check_iter_args(tol, max_iter)
+    tol, max_iter = check_iter_args(tol, max_iter)
     grp = _Grouped(quats, weights, axis)
     gshape = grp.gshape
     if scale is not None:
@@ -407,7 +391,7 @@ def average_poses(
         raise PosekitError(f"average_poses: unexpected keyword(s) {', '.join(sorted(kw))}")
     res = average_rotations(poses.quat, weights, method, axis, return_spread, **rot_kw)
     rot, spr = res if return_spread else (res, None)
-    tol, max_iter = _check_iter_args(rot_kw.get("tol", 1e-12), rot_kw.get("max_iter", 100))
+    tol, max_iter = check_iter_args(rot_kw.get("tol", 1e-12), rot_kw.get("max_iter", 100))
     loss = rot_kw.get("loss", DEFAULT_LOSS)
 
     t = poses.translation

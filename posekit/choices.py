@@ -34,6 +34,7 @@ __all__ = [
     "SmoothLoss",
     "AverageMethod",
     "RobustLoss",
+    "GraphLoss",
     "InterpMethod",
     "AlignMethod",
     "DeltaUnit",
@@ -79,6 +80,14 @@ class RobustLoss(StrEnum):
 
     HUBER = "huber"
     CAUCHY = "cauchy"
+
+
+class GraphLoss(StrEnum):
+    """Robust losses of :func:`posekit.graph.rotation_graph`'s refinement."""
+
+    GEMAN_MCCLURE = "geman-mcclure"
+    CAUCHY = "cauchy"
+    HUBER = "huber"
 
 
 class InterpMethod(StrEnum):

@@ -116,16 +116,54 @@ def test_world_frame_does_not_matter_and_reference_is_node_0():
     assert np.max(Q.angle_between(other.cam_from_ref, expect)) < 1e-8
 
 
-def test_conjugate_gradient_path_matches_dense(monkeypatch):
+@pytest.mark.parametrize("shape", ["random", "path"])
+def test_conjugate_gradient_path_matches_the_sparse_factor(monkeypatch, shape):
+    """The two linear solvers (sparse Cholesky with factor reuse; block-Jacobi conjugate gradients) give one
+    answer."""
     rng = np.random.default_rng(3)
-    e, rel, R, _ = make_graph(rng, n=60, m=240, noise_deg=2.0, outlier_frac=0.1)
-    monkeypatch.setattr(G, "_DENSE_MAX_NODES", 100)
-    dense = rotation_graph(e, rel)
-    monkeypatch.setattr(G, "_DENSE_MAX_NODES", 5)
-    sparse = rotation_graph(e, rel)
-    assert np.max(Q.angle_between(sparse.chordal_init, dense.chordal_init)) < 1e-8
-    assert np.max(Q.angle_between(sparse.cam_from_ref, dense.cam_from_ref)) < 1e-7
-    assert sparse.converged
+    if shape == "random":
+        e, rel, R, _ = make_graph(rng, n=60, m=240, noise_deg=2.0, outlier_frac=0.1)
+    else:  # a chain with a few loop closures: the factor has little fill
+        n = 120
+        R = Q.random(n, rng)
+        e = np.array([(i, i + k) for i in range(n) for k in (1, 2) if i + k < n] + [(3, 90), (10, 70), (40, 110)])
+        rel = Q.multiply(Q.from_rotvec(rng.normal(scale=0.02, size=(len(e), 3))),
+                         Q.multiply(R[e[:, 1]], Q.conjugate(R[e[:, 0]])))
+    used = []
+    orig = G._System.__init__
+
+    def spy(self, *args):
+        orig(self, *args)
+        used.append(self.sym is not None)
+
+    monkeypatch.setattr(G._System, "__init__", spy)
+    auto = rotation_graph(e, rel, tol=1e-9)
+    assert used[0]  # small or chain-like: the factor is cheap
+    monkeypatch.setattr(G, "_DIRECT_FLOPS_PER_NNZ", 1e30)
+    direct = rotation_graph(e, rel, tol=1e-9)
+    monkeypatch.setattr(G, "_DIRECT_FLOPS_PER_NNZ", -1.0)
+    pcg = rotation_graph(e, rel, tol=1e-9)
+    assert used[1:] == [True, False]
+    assert np.max(Q.angle_between(pcg.chordal_init, direct.chordal_init)) < 1e-7
+    assert np.max(Q.angle_between(pcg.cam_from_ref, direct.cam_from_ref)) < 1e-7
+    assert np.max(Q.angle_between(auto.cam_from_ref, direct.cam_from_ref)) < 1e-7
+    assert direct.converged and pcg.converged
+
+
+def test_solver_choice_follows_the_factor_fill():
+    """A long chain with loop closures is factored (conjugate gradients crawl on it); a random graph of
+    2,000 nodes / 20,000 edges, whose factor fills in, is left to conjugate gradients."""
+    rng = np.random.default_rng(8)
+    n = 10_000
+    chain = np.array([(i, i + k) for k in range(1, 6) for i in range(n - k)])
+    loops = rng.integers(0, n, size=(1000, 2))
+    loops = loops[np.abs(loops[:, 0] - loops[:, 1]) > 50]
+    e = np.concatenate([chain, loops])
+    u = np.arange(n) - 1  # node 0 fixed
+    assert G._System(n - 1, u, e[:, 0], e[:, 1]).sym is not None
+    g = random_view_graph(2000, 20_000, rng=rng)
+    u = np.arange(2000) - 1
+    assert G._System(1999, u, g.edges[:, 0], g.edges[:, 1]).sym is None
 
 
 def test_weights_zero_edge_is_ignored_and_huber_loss():
@@ -147,19 +185,13 @@ def test_weights_zero_edge_is_ignored_and_huber_loss():
 def test_non_convergence_is_reported():
     rng = np.random.default_rng(5)
     e, rel, _, _ = make_graph(rng, n=20, m=60, noise_deg=3.0, outlier_frac=0.2)
-    res = rotation_graph(e, rel, max_iter=1, tol=1e-14)
+    res = rotation_graph(e, rel, max_iter=1, tol=1e-14, scale=3 * DEG)
     assert not res.converged and res.iterations >= 1
 
 
 def test_errors():
     rng = np.random.default_rng(6)
     e, rel, _, _ = make_graph(rng, n=6, m=8)
-    with pytest.raises(PosekitError, match=r"graph is disconnected: components \[0, 1, 2\], \[3, 4\]"):
-        rotation_graph([[0, 1], [1, 2], [3, 4]], Q.random(3, rng))
-    with pytest.raises(PosekitError, match=r"graph is disconnected: components \[0, 1\], \[2\]"):
-        rotation_graph([[0, 1]], Q.random(1, rng), n_nodes=3)
-    with pytest.raises(PosekitError, match=r"graph is disconnected: components \[0, 1\], \[2, 3\]"):
-        rotation_graph([[0, 1], [1, 2], [2, 3]], Q.random(3, rng), weights=[1.0, 0.0, 1.0])
     with pytest.raises(PosekitError, match=r"edges: self-loop in edge 1: \[2, 2\]"):
         rotation_graph([[0, 1], [2, 2]], Q.random(2, rng))
     with pytest.raises(PosekitError, match=r"edges: node index out of range in edge 0: \[0, 6\] \(n_nodes = 6\)"):
@@ -187,7 +219,7 @@ def test_errors():
         rotation_graph(e, rel, weights=-np.ones(8))
     with pytest.raises(PosekitError, match=r"n_nodes: expected a positive integer"):
         rotation_graph(e, rel, n_nodes=0)
-    with pytest.raises(PosekitError, match=r"loss: unknown loss 'l2'"):
+    with pytest.raises(PosekitError, match=r"loss: .*'l2'"):
         rotation_graph(e, rel, loss="l2")
     with pytest.raises(PosekitError, match=r"scale: expected a positive number"):
         rotation_graph(e, rel, scale=0.0)

@@ -28,6 +28,7 @@ _COMMANDS: dict[str, tuple[str, str, str]] = {
     "info": ("posekit.cli.info", "info", "What trajectory files hold: frames, rate, stamps, bag topics."),
     "demo": ("posekit.cli.smoothing", "demo", "Run the whole pipeline on the default synthetic scene."),
     "regress": ("posekit.cli.regress", "regress", "Check a pose estimator on a suite of synthetic scenes."),
+    "graph": ("posekit.cli.graph", "graph", "Rotation averaging: absolute camera rotations from a view graph."),
 }
 
 
