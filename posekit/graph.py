@@ -114,7 +114,11 @@ _SIGMA_FLOOR = 1e-9  # radians
 # radians: the stages that only fit the scale stop once the RMS node step is below this (the inliers' re-solve
 # goes to tol)
 _STAGE_TOL = 1e-5
-_PCG_RTOL = 1e-8  # relative to the right-hand side, which shrinks with the step: an inexact step is fine
+# conjugate gradients stop at this residual relative to the right-hand side. An IRLS step's right-hand side is the
+# gradient, which vanishes at the solution, so an inexact step still converges to the exact fixed point (the
+# robust stages also check every step against the cost); the chordal start is solved to _PCG_RTOL_START.
+_PCG_RTOL = 1e-4
+_PCG_RTOL_START = 1e-10
 _MIN_REL_WEIGHT = 1e-12  # edge weights below this fraction of the largest count as zero
 _PHI_FLOOR = 1e-12  # IRLS weights are kept above this fraction of the largest (a robust weight never disconnects)
 # A graph of more nodes than this with too few edges to connect them is refused from the counts alone
@@ -124,7 +128,10 @@ _LIST_COMPONENTS_MAX = 1_000_000
 # a random graph of 2,000 nodes and 20,000 edges, where conjugate gradients converge in a few dozen steps) ...
 _DIRECT_FLOPS_PER_NNZ = 5000.0
 _DIRECT_MAX_NNZ_PER_NNZ = 40  # ... and its fill below this many times those blocks (the analysis stops beyond)
-_REUSE_MAX_ITER = 8  # conjugate-gradient steps preconditioned by an earlier factor before a new one is made
+# conjugate-gradient steps preconditioned by an earlier factor before a new one is made: at least this many, up to
+# half the solves that a factorisation costs (measured), at most the cap
+_REUSE_MAX_ITER = 8
+_REUSE_MAX_ITER_CAP = 40
 
 
 # ---------------------------------------------------------------------------------------------- components
@@ -303,37 +310,45 @@ class _System:
         self.fac: Any = None
         self.factorisations = 0
         self.pcg_iterations = 0
+        self.reuse_max = _REUSE_MAX_ITER
         if n_free > 0:
             size = n_free + self.src.size
             sym = _sparse.analyse(n_free, self.src, self.dst, max_nnz_blocks=_DIRECT_MAX_NNZ_PER_NNZ * size + 10_000)
             if sym is not None and sym.flops <= _DIRECT_FLOPS_PER_NNZ * size:
                 self.sym = sym
 
-    def solve(self, diag: np.ndarray, off: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    def solve(self, diag: np.ndarray, off: np.ndarray, rhs: np.ndarray, rtol: float = _PCG_RTOL) -> np.ndarray:
         """``H x = rhs``: ``diag`` (n, bs, bs), ``off`` (E_free, bs, bs) the blocks ``H[src, dst]``, ``rhs``
         (n, bs, k)."""
         from . import _sparse
 
         if self.sym is None:
             pinv = np.linalg.inv(diag)
-            x, it, _ = GK.block_pcg(diag, self.src, self.dst, off, rhs, pinv, _PCG_RTOL, 20 * self.n + 100)
+            x, it, _ = GK.block_pcg(diag, self.src, self.dst, off, rhs, pinv, rtol, 20 * self.n + 100)
             self.pcg_iterations += it
             return x
         if self.fac is not None and self.fac.bs == diag.shape[1]:
-            x = self._pcg_factor(diag, off, rhs)
+            x = self._pcg_factor(diag, off, rhs, rtol)
             if x is not None:
                 return x
+        t0 = time.perf_counter()
         fac = _sparse.factor(self.sym, diag, off, self.src, self.dst)
         if fac is None:  # not positive definite in floating point: conjugate gradients say how far it gets
             pinv = np.linalg.inv(diag)
-            return GK.block_pcg(diag, self.src, self.dst, off, rhs, pinv, _PCG_RTOL, 20 * self.n + 100)[0]
+            return GK.block_pcg(diag, self.src, self.dst, off, rhs, pinv, rtol, 20 * self.n + 100)[0]
+        t1 = time.perf_counter()
         self.factorisations += 1
         self.fac = fac
-        return fac.solve(rhs)
+        x = fac.solve(rhs)
+        # a reused factor may take as many conjugate-gradient steps as a new factor costs solves
+        ratio = (t1 - t0) / max(time.perf_counter() - t1, 1e-9)
+        self.reuse_max = int(min(_REUSE_MAX_ITER_CAP, max(_REUSE_MAX_ITER, 0.5 * ratio)))
+        return x
 
-    def _pcg_factor(self, diag: np.ndarray, off: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
-        """Conjugate gradients preconditioned by the last factor; None when that takes over
-        ``_REUSE_MAX_ITER`` iterations (the weights moved too far: time for a new factor)."""
+    def _pcg_factor(self, diag: np.ndarray, off: np.ndarray, rhs: np.ndarray, rtol: float) -> np.ndarray | None:
+        """Conjugate gradients preconditioned by the last factor; None when that takes over ``reuse_max``
+        iterations (the weights moved too far: time for a new factor)."""
+        cap = self.reuse_max
         fac = self.fac
         x = fac.solve(rhs)
         r = rhs.copy()
@@ -345,11 +360,11 @@ class _System:
         z = fac.solve(r)
         p = z.copy()
         rz = np.einsum("iak,iak->k", r, z)
-        for it in range(_REUSE_MAX_ITER + 1):
-            if (np.sqrt(np.einsum("iak,iak->k", r, r)) <= _PCG_RTOL * bn).all():
+        for it in range(cap + 1):
+            if (np.sqrt(np.einsum("iak,iak->k", r, r)) <= rtol * bn).all():
                 self.pcg_iterations += it
                 return x
-            if it == _REUSE_MAX_ITER:
+            if it == cap:
                 break
             GK._matvec(diag, self.src, self.dst, off, p, ax)
             pap = np.einsum("iak,iak->k", p, ax)
@@ -362,7 +377,7 @@ class _System:
             rz_new = np.einsum("iak,iak->k", r, z)
             p = z + (rz_new / np.where(rz != 0, rz, 1.0)) * p
             rz = rz_new
-        self.pcg_iterations += _REUSE_MAX_ITER
+        self.pcg_iterations += cap
         return None
 
     def diag_inverse(self, diag: np.ndarray, off: np.ndarray) -> np.ndarray:
@@ -505,7 +520,7 @@ def _chordal(solver: _Solver, Qm: np.ndarray, R_fixed: np.ndarray) -> np.ndarray
     fi = (a >= 0) & (b < 0)  # X_i free, X_j fixed: rhs_i += w Qᵀ X_j
     np.add.at(rhs, a[fi], np.swapaxes(wQ[fi], 1, 2) @ R_fixed[ej[fi]])
     off = -np.ascontiguousarray(np.swapaxes(wQ[solver.sys.both], 1, 2))  # H[i, j] = −w Qᵀ
-    X = solver.sys.solve(diag, off, rhs)
+    X = solver.sys.solve(diag, off, rhs, _PCG_RTOL_START)
     out = R_fixed.copy()
     free = u >= 0
     out[free] = project_so3(X[u[free]])

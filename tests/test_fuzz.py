@@ -41,7 +41,7 @@ from posekit import quat as Q
 from posekit.average import METHODS, average_poses, average_rotations
 from posekit.errors import PosekitError
 from posekit.evaluate import evaluate
-from posekit.graph import rotation_graph
+from posekit.graph import GraphWarning, rotation_graph
 from posekit.interp import RotationSpline, Slerp, Squad, nlerp, slerp
 from posekit.io import format_trajectory, parse_trajectory
 from posekit.io.posekit_json import from_json_dict, to_json_dict
@@ -299,9 +299,14 @@ def test_fuzz_rotation_graph(n, data):
     edges = data.draw(st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)), min_size=m, max_size=m))
     rel = np.array([data.draw(scaled_quats()) for _ in range(m)])
     weights = data.draw(st.none() | st.lists(st.floats(0, 1e300), min_size=m, max_size=m))
-    out = outcome(lambda: rotation_graph(edges, rel, weights=weights), None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GraphWarning)  # a disconnected draw: its largest component is solved
+        out = outcome(lambda: rotation_graph(edges, rel, weights=weights), None)
     if out is not None:
-        assert all_finite(out.cam_from_ref) and all_finite(out.residuals_rad)
+        # solved nodes (and the edges between them) are finite; the others are NaN, never a made-up rotation
+        assert all_finite(out.cam_from_ref[out.solved]) and np.isnan(out.cam_from_ref[~out.solved]).all()
+        both = out.solved[np.asarray(edges)[:, 0]] & out.solved[np.asarray(edges)[:, 1]]
+        assert all_finite(out.residuals_rad[both]) and np.isnan(out.residuals_rad[~both]).all()
 
 
 @fuzz_settings(20)

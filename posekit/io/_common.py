@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import tempfile
@@ -31,15 +32,39 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def _umask() -> int:
+    """The process's umask (Linux: from /proc, without changing it; else set-and-restore)."""
+    with contextlib.suppress(OSError, ValueError):
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes | Iterable[bytes]) -> Path:
     """Binary twin of :func:`atomic_write_text`; ``data`` may also be an iterable of byte chunks, written one after
-    the other (a long file need not be in memory at once)."""
+    the other (a long file need not be in memory at once).
+
+    The new file gets the mode a plain ``open()`` would give (``0o666 & ~umask``); a replaced file keeps its mode;
+    a symlink is followed (the link stays, its target is replaced). The temporary file is ``.NAME.*.tmp`` beside
+    the target (:mod:`posekit.batch` clears one that a killed run left)."""
     target = Path(path)
+    if target.is_symlink():
+        target = target.resolve()
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise PosekitError(f"{target}: output folder {folder} does not exist")
     if target.is_dir():
         raise PosekitError(f"{target}: is a folder, expected a file path")
+    try:
+        mode = os.stat(target).st_mode & 0o7777
+    except FileNotFoundError:
+        mode = 0o666 & ~_umask()
+    except OSError as exc:
+        raise PosekitError(f"{target}: cannot write ({exc.strerror or exc})") from None
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
     except OSError as exc:
@@ -51,13 +76,14 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes | Iterable[byte
             else:
                 for chunk in data:
                     fh.write(chunk)
+            os.fchmod(fh.fileno(), mode)
         os.replace(tmp, target)
     except OSError as exc:
-        if os.path.exists(tmp):
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise PosekitError(f"{target}: cannot write ({exc.strerror or exc})") from None
     except BaseException:
-        if os.path.exists(tmp):
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
     return target

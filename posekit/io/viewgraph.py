@@ -19,13 +19,11 @@ Readers and the writer raise :class:`~posekit.errors.PosekitError` naming the fi
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import json
 import os
 import sqlite3
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,7 +33,7 @@ import numpy as np
 
 from .. import quat as Q
 from ..errors import PosekitError
-from ._common import check_rotation_matrices, data_line_arrays, parse_numeric_texts, read_text
+from ._common import atomic_write_bytes, check_rotation_matrices, data_line_arrays, parse_numeric_texts, read_text
 
 __all__ = [
     "ViewGraphData",
@@ -535,56 +533,6 @@ def write_rotations(
         for nm, i, row, s in zip(names, id_list, rows, solved_list, strict=True):
             w.writerow([nm, i, *([repr(v) for v in row] if s else ["", "", "", ""])])
         text = buf.getvalue()
-    return _atomic_write(target, text.encode("utf-8"))
+    return atomic_write_bytes(target, text.encode("utf-8"))
 
 
-def _umask() -> int:
-    """The process's umask (Linux: from /proc, without changing it; else set-and-restore)."""
-    with contextlib.suppress(OSError, ValueError):
-        with open("/proc/self/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def _atomic_write(target: Path, data: bytes) -> Path:
-    """Write through a temporary file in the same folder and ``os.replace``; the new file gets the mode a plain
-    ``open()`` would (``0o666 & ~umask``), a replaced file keeps its mode; a symlink is followed (the link stays).
-
-    (:func:`posekit.io._common.atomic_write_bytes` leaves ``mkstemp``'s 0o600, hence this twin; the temporary
-    name ``.NAME.*.tmp`` is the same, so :mod:`posekit.batch` clears one a killed run left.)
-    """
-    if target.is_symlink():
-        target = target.resolve()
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
-        raise PosekitError(f"{target}: output folder {folder} does not exist")
-    if target.is_dir():
-        raise PosekitError(f"{target}: is a folder, expected a file path")
-    try:
-        mode = os.stat(target).st_mode & 0o7777
-    except FileNotFoundError:
-        mode = 0o666 & ~_umask()
-    except OSError as exc:
-        raise PosekitError(f"{target}: cannot write ({exc.strerror or exc})") from None
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
-    except OSError as exc:
-        raise PosekitError(f"{target}: cannot write in {folder} ({exc.strerror or exc})") from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            os.fchmod(fh.fileno(), mode)
-        os.replace(tmp, target)
-    except OSError as exc:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise PosekitError(f"{target}: cannot write ({exc.strerror or exc})") from None
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    return target
