@@ -13,8 +13,9 @@ Method
   elimination, aggressive element absorption, approximate external degrees ``|Le \\ Lme|``, rows denser than
   ``max(16, 10 sqrt n)`` ordered last), after Amestoy, Davis & Duff, "An approximate minimum degree ordering
   algorithm", SIAM J. Matrix Anal. Appl. 17(4), 1996 (the structure of SuiteSparse's ``amd_2``). The pattern of
-  each new element is the exact column structure of its pivots in ``L``, so the number of entries of ``L`` is
-  summed as the ordering goes and the ordering stops as soon as that sum exceeds the caller's budget.
+  each new element is the exact column structure of its pivots in ``L`` (each pivot is ordered first among the
+  variables eliminated with it, SuiteSparse puts it last), so the number of entries of ``L`` is summed exactly
+  as the ordering goes, and the ordering stops as soon as that sum exceeds the caller's budget.
 * Symbolic factorisation: elimination tree (Liu's algorithm with path compression), its postorder, and the row
   structures of ``L`` as the tree paths from each entry of ``H`` (George & Liu, "Computer Solution of Large Sparse
   Positive Definite Systems", 1981; Liu, "The role of elimination trees in sparse factorization", SIAM J. Matrix
@@ -22,7 +23,8 @@ Method
   of the graph is mapped once to its slot in that storage.
 * Numeric factorisation: left-looking block Cholesky ``H[p][:, p] = L Lᵀ`` (``L`` block lower triangular with
   lower triangular diagonal blocks). A pivot that is not ``> 64 eps`` times the matching diagonal entry of ``H`` is
-  reported as "not positive definite" (a condition number beyond about ``1e14``), so no NaN is ever produced.
+  reported as "not positive definite", so no NaN is ever produced; a pivot that small needs a condition number
+  of ``H`` above ``1 / (64 eps) ≈ 7e13``.
 * Selected inversion: the blocks of ``Z = H⁻¹`` on the pattern of ``L`` by the Takahashi recurrences
   ``Z[i, j] = -Σ_k Z[i, k] L̂[k, j]`` and ``Z[j, j] = D_j⁻¹ - Σ_k L̂[k, j]ᵀ Z[k, j]`` (``k`` over the structure of
   column ``j``, ``L̂ = L diag(L_jj)⁻¹``, ``D_j = L_jj L_jjᵀ``), which only read ``Z`` on that pattern (Takahashi,
@@ -45,13 +47,12 @@ import numpy as np
 from ._batch import jit as _jit
 from .errors import PosekitError
 
-_small = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")  # helpers, compiled once
+_small = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")  # helpers called by the kernels
 # the numeric kernels: "contract" allows fused multiply-adds, "reassoc" reordered sums; no NaN/Inf assumptions
 _vjit = nb.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}, error_model="numpy")
 
 _RTOL = 64.0 * np.finfo(np.float64).eps  # a pivot at or below this fraction of H's diagonal entry: not PD
 _EMPTY = -1
-_CHUNK = 8  # supernode columns summed per pass over a run's rows (few memory streams, fewer updates)
 
 
 # ------------------------------------------------------------------------------------------------ graph and ordering
@@ -480,12 +481,11 @@ def _amd(n, ptr, adj, max_lnz):
 def _symbolic(n, ptr, adj, perm0, max_nnz):
     """Elimination tree, postorder and pattern of ``L`` for the order ``perm0``.
 
-    Returns ``(perm, colptr, rowidx, runptr, runs, flops)``: the postordered elimination order; ``L``'s block
-    columns (``rowidx[colptr[j]:colptr[j+1]]`` ascending, the diagonal ``j`` first); the strict rows of ``L`` as
-    runs of supernode columns, ``runs[r] = (k0, k1, a)`` for ``r`` in ``runptr[i]:runptr[i+1]``: ``L[i, k] != 0``
-    for ``k0 <= k <= k1``, columns of one supernode (column ``k0 + d`` holds the rows of column ``k0`` from its
-    ``d``-th on), row ``i`` being the ``a``-th of column ``k0``; and the scalar flop count ``Σ_j c_j²`` (``c_j``
-    entries in column ``j``). ``colptr`` alone, of size 1, when the number of entries exceeds ``max_nnz``.
+    Returns ``(perm, colptr, rowidx, rowptr, rowcol, rowpos, flops)``: the postordered elimination order; ``L``'s
+    block columns (``rowidx[colptr[j]:colptr[j+1]]`` ascending, the diagonal ``j`` first); the strict rows of ``L``
+    (``rowcol[rowptr[i]:rowptr[i+1]]`` the columns ``k < i`` with ``L[i, k] != 0`` and ``rowpos`` the slots of those
+    entries); and the scalar flop count ``Σ_j c_j²`` (``c_j`` entries in column ``j``). ``colptr`` alone, of size 1,
+    when the number of entries exceeds ``max_nnz``.
     """
     pinv = np.empty(n, np.int64)
     for k in range(n):
@@ -560,14 +560,7 @@ def _symbolic(n, ptr, adj, perm0, max_nnz):
     nnz = n + rowptr[n]
     if nnz > max_nnz:
         e = np.empty(0, np.int64)
-        return perm, _filled(1, 0), e, e, np.empty((0, 3), np.int64), 0.0
-    # supernodes: column j + 1 continues j's when it is j's parent with one entry less (then the same rows below)
-    sfirst = np.empty(n, np.int64)
-    for j in range(n):
-        sfirst[j] = sfirst[j - 1] if j > 0 and par[j - 1] == j and colcnt[j - 1] == colcnt[j] + 1 else j
-    slast = np.empty(n, np.int64)
-    for j in range(n - 1, -1, -1):
-        slast[j] = slast[j + 1] if j < n - 1 and sfirst[j + 1] == sfirst[j] else j
+        return perm, _filled(1, 0), e, e, e, e, 0.0
     colptr = np.empty(n + 1, np.int64)
     colptr[0] = 0
     flops = 0.0
@@ -579,16 +572,14 @@ def _symbolic(n, ptr, adj, perm0, max_nnz):
     for j in range(n):
         rowidx[colptr[j]] = j
         nextp[j] = colptr[j] + 1
-    runs = np.empty((rowptr[n], 3), np.int64)
-    runptr = np.empty(n + 1, np.int64)
-    smark = _filled(n, -1)
+    rowcol = np.empty(rowptr[n], np.int64)
+    rowpos = np.empty(rowptr[n], np.int64)
     for i in range(n):
         mark[i] = -1
-    nrun = 0
     for i in range(n):
-        runptr[i] = nrun
         mark[i] = i
         node = perm[i]
+        rp = rowptr[i]
         for p in range(ptr[node], ptr[node + 1]):
             k = pinv[adj[p]]
             if k < i:
@@ -597,20 +588,11 @@ def _symbolic(n, ptr, adj, perm0, max_nnz):
                     q = nextp[k]
                     nextp[k] = q + 1
                     rowidx[q] = i
-                    k0 = sfirst[k]
-                    if smark[k0] != i:
-                        smark[k0] = i
-                        runs[nrun, 0] = k0
-                        runs[nrun, 1] = min(slast[k0], i - 1)
-                        runs[nrun, 2] = q - colptr[k] + (k - k0)
-                        nrun += 1
+                    rowcol[rp] = k
+                    rowpos[rp] = q
+                    rp += 1
                     k = par[k]
-    runptr[n] = nrun
-    out = np.empty((nrun, 3), np.int64)
-    for r in range(nrun):
-        for c in range(3):
-            out[r, c] = runs[r, c]
-    return perm, colptr, rowidx, runptr, out, flops
+    return perm, colptr, rowidx, rowptr, rowcol, rowpos, flops
 
 
 @_jit
@@ -677,7 +659,7 @@ def _chol_inv_block(a, ref, bs, rtol, linv):
 
 
 @_vjit
-def _factor(colptr, rowidx, runptr, runs, perm, diag, off, slot, trans, rtol, lx, linv):
+def _factor(colptr, rowidx, rowptr, rowcol, rowpos, perm, diag, off, slot, trans, rtol, lx, linv):
     """Left-looking block Cholesky into ``lx (nnz, bs, bs)`` and ``linv (n, bs, bs)`` (the diagonal blocks'
     inverses); returns 0, or ``j + 1`` for the first column ``j`` whose pivot block is not positive definite."""
     n = colptr.size - 1
@@ -704,61 +686,32 @@ def _factor(colptr, rowidx, runptr, runs, perm, diag, off, slot, trans, rtol, lx
                     lx[s, r, c] += off[e, r, c]
     posmap = np.empty(n, np.int64)
     tmp = np.empty((bs, bs))
-    ljk = np.empty((n, bs, bs))  # L[j, k] for the columns k of one run
     for j in range(n):
         c0 = colptr[j]
         c1 = colptr[j + 1]
         for t in range(c0, c1):
             posmap[rowidx[t]] = t
-        for rr in range(runptr[j], runptr[j + 1]):  # col j -= Σ_k L[:, k] L[j, k]ᵀ over the run's columns k
-            k0 = runs[rr, 0]
-            nk = runs[rr, 1] - k0 + 1
-            a = runs[rr, 2]
-            base = colptr[k0]  # row index x of column k0 is at colptr[k0 + d] + x - d in column k0 + d
-            nrow = colptr[k0 + 1] - base
-            for d in range(nk):
-                p = colptr[k0 + d] + a - d
-                for r in range(bs):
-                    for c in range(bs):
-                        ljk[d, r, c] = lx[p, r, c]
-            for d0 in range(0, nk, _CHUNK):  # a few columns at a time: a few sequential streams, one update per row
-                d1 = min(nk, d0 + _CHUNK)
-                if bs == 3:
-                    for x in range(a, nrow):
-                        s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
-                        for d in range(d0, d1):
-                            q = colptr[k0 + d] + x - d
-                            b0, b1, b2 = ljk[d, 0, 0], ljk[d, 0, 1], ljk[d, 0, 2]
-                            e0, e1, e2 = ljk[d, 1, 0], ljk[d, 1, 1], ljk[d, 1, 2]
-                            f0, f1, f2 = ljk[d, 2, 0], ljk[d, 2, 1], ljk[d, 2, 2]
-                            u0, u1, u2 = lx[q, 0, 0], lx[q, 0, 1], lx[q, 0, 2]
-                            s00 += u0 * b0 + u1 * b1 + u2 * b2
-                            s01 += u0 * e0 + u1 * e1 + u2 * e2
-                            s02 += u0 * f0 + u1 * f1 + u2 * f2
-                            u0, u1, u2 = lx[q, 1, 0], lx[q, 1, 1], lx[q, 1, 2]
-                            s10 += u0 * b0 + u1 * b1 + u2 * b2
-                            s11 += u0 * e0 + u1 * e1 + u2 * e2
-                            s12 += u0 * f0 + u1 * f1 + u2 * f2
-                            u0, u1, u2 = lx[q, 2, 0], lx[q, 2, 1], lx[q, 2, 2]
-                            s20 += u0 * b0 + u1 * b1 + u2 * b2
-                            s21 += u0 * e0 + u1 * e1 + u2 * e2
-                            s22 += u0 * f0 + u1 * f1 + u2 * f2
-                        t = posmap[rowidx[base + x]]
-                        lx[t, 0, 0] -= s00
-                        lx[t, 0, 1] -= s01
-                        lx[t, 0, 2] -= s02
-                        lx[t, 1, 0] -= s10
-                        lx[t, 1, 1] -= s11
-                        lx[t, 1, 2] -= s12
-                        lx[t, 2, 0] -= s20
-                        lx[t, 2, 1] -= s21
-                        lx[t, 2, 2] -= s22
-                else:
-                    for x in range(a, nrow):
-                        s = 0.0
-                        for d in range(d0, d1):
-                            s += lx[colptr[k0 + d] + x - d, 0, 0] * ljk[d, 0, 0]
-                        lx[posmap[rowidx[base + x]], 0, 0] -= s
+        for rp in range(rowptr[j], rowptr[j + 1]):  # columns k < j with L[j, k] != 0: col j -= L[:, k] L[j, k]ᵀ
+            k = rowcol[rp]
+            p = rowpos[rp]
+            q1 = colptr[k + 1]
+            if bs == 3:
+                a00, a01, a02 = lx[p, 0, 0], lx[p, 0, 1], lx[p, 0, 2]
+                a10, a11, a12 = lx[p, 1, 0], lx[p, 1, 1], lx[p, 1, 2]
+                a20, a21, a22 = lx[p, 2, 0], lx[p, 2, 1], lx[p, 2, 2]
+                for q in range(p, q1):
+                    t = posmap[rowidx[q]]
+                    for r in range(3):
+                        b0 = lx[q, r, 0]
+                        b1 = lx[q, r, 1]
+                        b2 = lx[q, r, 2]
+                        lx[t, r, 0] -= b0 * a00 + b1 * a01 + b2 * a02
+                        lx[t, r, 1] -= b0 * a10 + b1 * a11 + b2 * a12
+                        lx[t, r, 2] -= b0 * a20 + b1 * a21 + b2 * a22
+            else:
+                a = lx[p, 0, 0]
+                for q in range(p, q1):
+                    lx[posmap[rowidx[q]], 0, 0] -= lx[q, 0, 0] * a
         if not _chol_inv_block(lx[c0], diag[perm[j]], bs, rtol, linv[j]):
             return j + 1
         li = linv[j]
@@ -836,7 +789,7 @@ def _solve(colptr, rowidx, perm, lx, linv, b):
 
 
 @_vjit
-def _selinv(colptr, rowidx, runptr, runs, perm, lx, linv):
+def _selinv(colptr, rowidx, rowptr, rowcol, rowpos, perm, lx, linv):
     """Diagonal blocks ``(n, bs, bs)`` of ``H⁻¹`` in the original order (Takahashi recurrences on ``L``'s pattern)."""
     n = colptr.size - 1
     bs = lx.shape[1]
@@ -859,8 +812,6 @@ def _selinv(colptr, rowidx, runptr, runs, perm, lx, linv):
     out = np.empty((n, bs, bs))
     posmap = np.empty(n, np.int64)
     zjj = np.empty((bs, bs))
-    hjk = np.empty((n, bs, bs))  # L̂[j, k] for the columns k of one run
-    acc = np.empty((n, bs, bs))  # Σ_i Z[i, j]ᵀ L̂[i, k] for them
     for j in range(n - 1, -1, -1):
         c0 = colptr[j]
         c1 = colptr[j + 1]
@@ -885,51 +836,58 @@ def _selinv(colptr, rowidx, runptr, runs, perm, lx, linv):
                 out[perm[j], r, c] = v
         for t in range(c0, c1):
             posmap[rowidx[t]] = t
-        for rr in range(runptr[j], runptr[j + 1]):  # push column j into the run's columns k (L[j, k] != 0)
-            k0 = runs[rr, 0]
-            nk = runs[rr, 1] - k0 + 1
-            a = runs[rr, 2]
-            base = colptr[k0]
-            nrow = colptr[k0 + 1] - base
-            for d in range(nk):
-                p = colptr[k0 + d] + a - d
-                for r in range(bs):
-                    for c in range(bs):
-                        hjk[d, r, c] = lh[p, r, c]
-                        acc[d, r, c] = 0.0
-            for d0 in range(0, nk, _CHUNK):
-                d1 = min(nk, d0 + _CHUNK)
-                for x in range(a, nrow):  # row i >= j: Z[i, k] -= Z[i, j] L̂[j, k]; i > j: acc += Z[i, j]ᵀ L̂[i, k]
-                    t = posmap[rowidx[base + x]]
-                    if bs == 3:
-                        z00, z01, z02 = z[t, 0, 0], z[t, 0, 1], z[t, 0, 2]
-                        z10, z11, z12 = z[t, 1, 0], z[t, 1, 1], z[t, 1, 2]
-                        z20, z21, z22 = z[t, 2, 0], z[t, 2, 1], z[t, 2, 2]
-                        for d in range(d0, d1):
-                            q = colptr[k0 + d] + x - d
-                            for c in range(3):
-                                h0, h1, h2 = hjk[d, 0, c], hjk[d, 1, c], hjk[d, 2, c]
-                                z[q, 0, c] -= z00 * h0 + z01 * h1 + z02 * h2
-                                z[q, 1, c] -= z10 * h0 + z11 * h1 + z12 * h2
-                                z[q, 2, c] -= z20 * h0 + z21 * h1 + z22 * h2
-                            if x != a:
-                                for c in range(3):
-                                    h0, h1, h2 = lh[q, 0, c], lh[q, 1, c], lh[q, 2, c]
-                                    acc[d, 0, c] += z00 * h0 + z10 * h1 + z20 * h2
-                                    acc[d, 1, c] += z01 * h0 + z11 * h1 + z21 * h2
-                                    acc[d, 2, c] += z02 * h0 + z12 * h1 + z22 * h2
-                    else:
-                        zt = z[t, 0, 0]
-                        for d in range(d0, d1):
-                            q = colptr[k0 + d] + x - d
-                            z[q, 0, 0] -= zt * hjk[d, 0, 0]
-                            if x != a:
-                                acc[d, 0, 0] += zt * lh[q, 0, 0]
-            for d in range(nk):
-                p = colptr[k0 + d] + a - d
-                for r in range(bs):
-                    for c in range(bs):
-                        z[p, r, c] -= acc[d, r, c]
+        for rp in range(rowptr[j], rowptr[j + 1]):  # push column j into each column k below with L[j, k] != 0
+            k = rowcol[rp]
+            p = rowpos[rp]
+            q1 = colptr[k + 1]
+            if bs == 3:
+                a00, a01, a02 = lh[p, 0, 0], lh[p, 0, 1], lh[p, 0, 2]
+                a10, a11, a12 = lh[p, 1, 0], lh[p, 1, 1], lh[p, 1, 2]
+                a20, a21, a22 = lh[p, 2, 0], lh[p, 2, 1], lh[p, 2, 2]
+                s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0  # Σ_i Z[i, j]ᵀ L̂[i, k], i > j
+                for q in range(p, q1):
+                    t = posmap[rowidx[q]]
+                    for r in range(3):  # Z[i, k] -= Z[i, j] L̂[j, k]
+                        b0 = z[t, r, 0]
+                        b1 = z[t, r, 1]
+                        b2 = z[t, r, 2]
+                        z[q, r, 0] -= b0 * a00 + b1 * a10 + b2 * a20
+                        z[q, r, 1] -= b0 * a01 + b1 * a11 + b2 * a21
+                        z[q, r, 2] -= b0 * a02 + b1 * a12 + b2 * a22
+                    if q != p:
+                        c00, c01, c02 = lh[q, 0, 0], lh[q, 0, 1], lh[q, 0, 2]
+                        c10, c11, c12 = lh[q, 1, 0], lh[q, 1, 1], lh[q, 1, 2]
+                        c20, c21, c22 = lh[q, 2, 0], lh[q, 2, 1], lh[q, 2, 2]
+                        b0, b1, b2 = z[t, 0, 0], z[t, 1, 0], z[t, 2, 0]
+                        s00 += b0 * c00 + b1 * c10 + b2 * c20
+                        s01 += b0 * c01 + b1 * c11 + b2 * c21
+                        s02 += b0 * c02 + b1 * c12 + b2 * c22
+                        b0, b1, b2 = z[t, 0, 1], z[t, 1, 1], z[t, 2, 1]
+                        s10 += b0 * c00 + b1 * c10 + b2 * c20
+                        s11 += b0 * c01 + b1 * c11 + b2 * c21
+                        s12 += b0 * c02 + b1 * c12 + b2 * c22
+                        b0, b1, b2 = z[t, 0, 2], z[t, 1, 2], z[t, 2, 2]
+                        s20 += b0 * c00 + b1 * c10 + b2 * c20
+                        s21 += b0 * c01 + b1 * c11 + b2 * c21
+                        s22 += b0 * c02 + b1 * c12 + b2 * c22
+                z[p, 0, 0] -= s00  # Z[j, k] -= Σ_i Z[i, j]ᵀ L̂[i, k]
+                z[p, 0, 1] -= s01
+                z[p, 0, 2] -= s02
+                z[p, 1, 0] -= s10
+                z[p, 1, 1] -= s11
+                z[p, 1, 2] -= s12
+                z[p, 2, 0] -= s20
+                z[p, 2, 1] -= s21
+                z[p, 2, 2] -= s22
+            else:
+                a = lh[p, 0, 0]
+                zp = 0.0
+                for q in range(p, q1):
+                    zt = z[posmap[rowidx[q]], 0, 0]
+                    z[q, 0, 0] -= zt * a
+                    if q != p:
+                        zp += zt * lh[q, 0, 0]
+                z[p, 0, 0] -= zp
     return out
 
 
@@ -970,8 +928,9 @@ class SymbolicCholesky:
         perm: np.ndarray,
         colptr: np.ndarray,
         rowidx: np.ndarray,
-        runptr: np.ndarray,
-        runs: np.ndarray,
+        rowptr: np.ndarray,
+        rowcol: np.ndarray,
+        rowpos: np.ndarray,
         flops: float,
         src: np.ndarray,
         dst: np.ndarray,
@@ -984,8 +943,9 @@ class SymbolicCholesky:
         self.flops = float(flops)
         self._colptr = colptr
         self._rowidx = rowidx
-        self._runptr = runptr
-        self._runs = runs
+        self._rowptr = rowptr
+        self._rowcol = rowcol
+        self._rowpos = rowpos
         self._src = src
         self._dst = dst
         self._slot = slot
@@ -1018,11 +978,11 @@ def analyse(n: int, src: np.ndarray, dst: np.ndarray, max_nnz_blocks: int | None
     perm0, _ = _amd(n, ptr, adj, budget - n)
     if perm0.size != n:
         return None
-    perm, colptr, rowidx, runptr, runs, flops = _symbolic(n, ptr, adj, perm0, budget)
+    perm, colptr, rowidx, rowptr, rowcol, rowpos, flops = _symbolic(n, ptr, adj, perm0, budget)
     if colptr.size != n + 1:
         return None
     slot, trans = _edge_slots(perm, colptr, rowidx, s, d)
-    return SymbolicCholesky(n, perm, colptr, rowidx, runptr, runs, flops, s, d, slot, trans)
+    return SymbolicCholesky(n, perm, colptr, rowidx, rowptr, rowcol, rowpos, flops, s, d, slot, trans)
 
 
 class NumericCholesky:
@@ -1053,7 +1013,7 @@ class NumericCholesky:
         """The diagonal blocks ``(n, bs, bs)`` of ``H⁻¹`` in the original node order (selected inversion by the
         Takahashi recurrences on ``L``'s pattern, about the cost of one factorisation)."""
         sym = self.sym
-        return _selinv(sym._colptr, sym._rowidx, sym._runptr, sym._runs, sym.perm, self._lx, self._linv)
+        return _selinv(sym._colptr, sym._rowidx, sym._rowptr, sym._rowcol, sym._rowpos, sym.perm, self._lx, self._linv)
 
 
 def factor(
@@ -1087,8 +1047,9 @@ def factor(
     bad = _factor(
         sym._colptr,
         sym._rowidx,
-        sym._runptr,
-        sym._runs,
+        sym._rowptr,
+        sym._rowcol,
+        sym._rowpos,
         sym.perm,
         d,
         o,

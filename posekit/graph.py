@@ -106,6 +106,7 @@ class RotationGraphResult:
 _L1_ITERS = 20  # L1 stage: IRLS steps at most (it is a start; the robust stages finish the job)
 _L1_TOL = 1e-4  # ... and it stops once the RMS node step is below this, radians
 _L1_DELTA = 1e-4  # ... with residuals floored here (radians) in the weights 1/|d|
+_L1_RTOL = 0.3  # ... and rough steps: a linear solve stops at this residual (it starts the robust stages)
 _SCALE_PER_SIGMA = 2.0  # the robust scale s in units of the fitted inlier noise σ
 _INLIER_PER_SIGMA = math.sqrt(11.344866730144373)  # √χ²₃(0.99): 99 % of Gaussian inliers fall within
 _SCALE_STAGES = 4  # robust stages at most, each re-fitting σ from the last one's residuals
@@ -117,7 +118,7 @@ _STAGE_TOL = 1e-5
 # conjugate gradients stop at this residual relative to the right-hand side. An IRLS step's right-hand side is the
 # gradient, which vanishes at the solution, so an inexact step still converges to the exact fixed point (the
 # robust stages also check every step against the cost); the chordal start is solved to _PCG_RTOL_START.
-_PCG_RTOL = 1e-4
+_PCG_RTOL = 1e-2
 _PCG_RTOL_START = 1e-10
 _MIN_REL_WEIGHT = 1e-12  # edge weights below this fraction of the largest count as zero
 _PHI_FLOOR = 1e-12  # IRLS weights are kept above this fraction of the largest (a robust weight never disconnects)
@@ -317,11 +318,12 @@ class _System:
             if sym is not None and sym.flops <= _DIRECT_FLOPS_PER_NNZ * size:
                 self.sym = sym
 
-    def solve(self, diag: np.ndarray, off: np.ndarray, rhs: np.ndarray, rtol: float = _PCG_RTOL) -> np.ndarray:
+    def solve(self, diag: np.ndarray, off: np.ndarray, rhs: np.ndarray, rtol: float | None = None) -> np.ndarray:
         """``H x = rhs``: ``diag`` (n, bs, bs), ``off`` (E_free, bs, bs) the blocks ``H[src, dst]``, ``rhs``
         (n, bs, k)."""
         from . import _sparse
 
+        rtol = _PCG_RTOL if rtol is None else rtol
         if self.sym is None:
             pinv = np.linalg.inv(diag)
             x, it, _ = GK.block_pcg(diag, self.src, self.dst, off, rhs, pinv, rtol, 20 * self.n + 100)
@@ -446,7 +448,7 @@ class _Solver:
             self.shape_w = np.einsum("eba,ebc,ecd->ead", Rj, self.shape, Rj)
             self.rm = np.sqrt(np.maximum(np.einsum("ea,eab,eb->e", self.d, self.shape_w, self.d), 0.0))
 
-    def direction(self, phi: np.ndarray) -> np.ndarray | None:
+    def direction(self, phi: np.ndarray, rtol: float | None = None) -> np.ndarray | None:
         """The IRLS step ``x`` (n_free, 3) for per-edge weights ``phi`` (E,), or None when nothing is free."""
         n = self.n_free
         if n == 0:
@@ -458,23 +460,23 @@ class _Solver:
             diag = np.zeros(n)
             rhs = np.zeros((n, 3))
             GK.assemble_scalar(n, self.u, self.ei, self.ej, phi, self.d, diag, rhs)
-            x = self.sys.solve(diag[:, None, None], -phi[both][:, None, None], rhs[:, None, :])
+            x = self.sys.solve(diag[:, None, None], -phi[both][:, None, None], rhs[:, None, :], rtol)
             return np.ascontiguousarray(x[:, 0, :])
         W = phi[:, None, None] * self.shape_w
         diag3 = np.zeros((n, 3, 3))
         rhs = np.zeros((n, 3))
         GK.assemble_block(n, self.u, self.ei, self.ej, W, self.d, diag3, rhs)
-        return np.ascontiguousarray(self.sys.solve(diag3, -W[both], rhs[:, :, None])[:, :, 0])
+        return np.ascontiguousarray(self.sys.solve(diag3, -W[both], rhs[:, :, None], rtol)[:, :, 0])
 
     def irls(self, weight: Callable[[np.ndarray], np.ndarray], stage: str, max_iter: int, tol: float,
-             cost: Callable[[np.ndarray], np.ndarray] | None = None) -> bool:
+             cost: Callable[[np.ndarray], np.ndarray] | None = None, rtol: float | None = None) -> bool:
         """IRLS steps until the root mean square of the node steps is at most ``tol`` radians.
         With ``cost`` (ρ per edge), each step is also tried at 2x, 4x, ... its length while that lowers
         ``Σ wₑ ρ(rₑ)`` (IRLS's quadratic majoriser overestimates the curvature of a redescending loss, and its
         plain steps crawl)."""
         self.residuals()
         for it in range(1, max_iter + 1):
-            x = self.direction(self.w * weight(self.rm))
+            x = self.direction(self.w * weight(self.rm), rtol)
             if x is None:
                 return True
             self.iterations += 1
@@ -673,7 +675,7 @@ def rotation_graph(
     init = q.copy()
 
     # 3. L1
-    solver.irls(lambda r: 1.0 / np.maximum(r, _L1_DELTA), "l1", _L1_ITERS, max(tol_f, _L1_TOL))
+    solver.irls(lambda r: 1.0 / np.maximum(r, _L1_DELTA), "l1", _L1_ITERS, max(tol_f, _L1_TOL), rtol=_L1_RTOL)
 
     # 4. robust stages
     livs = ws > 0

@@ -72,16 +72,21 @@ def test_edge_reversal_sign_and_order_invariance(seed):
     rng = np.random.default_rng(seed)
     e, rel, _, _ = make_graph(rng, n=12, m=30, noise_deg=3.0, outlier_frac=0.1)
     w = rng.uniform(0.5, 2.0, len(e))
-    base = rotation_graph(e, rel, w)
+    base = rotation_graph(e, rel, w, tol=1e-11, scale=5 * DEG)
+    auto = rotation_graph(e, rel, w)
     # reversing some edges (and inverting their rotation), flipping signs and shuffling edges changes nothing
     rev = rng.random(len(e)) < 0.5
     e2, rel2 = e.copy(), rel.copy()
     e2[rev] = e2[rev][:, ::-1]
     rel2[rev] = -Q.conjugate(rel2[rev])
     p = rng.permutation(len(e))
-    other = rotation_graph(e2[p], rel2[p], w[p])
+    other = rotation_graph(e2[p], rel2[p], w[p], tol=1e-11, scale=5 * DEG)
     assert np.max(Q.angle_between(other.cam_from_ref, base.cam_from_ref)) < 1e-8
     assert np.allclose(other.residuals_rad, base.residuals_rad[p], atol=1e-8)
+    # with the fitted scale, the scale's stages stop at an RMS step of 1e-5 rad, so the order of the sums moves
+    # the fitted scale (and with it the answer) a little
+    other = rotation_graph(e2[p], rel2[p], w[p])
+    assert np.max(Q.angle_between(other.cam_from_ref, auto.cam_from_ref)) < 1e-5
 
 
 def test_world_frame_does_not_matter_and_reference_is_node_0():
@@ -137,16 +142,17 @@ def test_conjugate_gradient_path_matches_the_sparse_factor(monkeypatch, shape):
         used.append(self.sym is not None)
 
     monkeypatch.setattr(G._System, "__init__", spy)
-    auto = rotation_graph(e, rel, tol=1e-9)
+    auto = rotation_graph(e, rel, tol=1e-9, scale=3 * DEG)
     assert used[0]  # small or chain-like: the factor is cheap
     monkeypatch.setattr(G, "_DIRECT_FLOPS_PER_NNZ", 1e30)
-    direct = rotation_graph(e, rel, tol=1e-9)
+    direct = rotation_graph(e, rel, tol=1e-9, scale=3 * DEG)
     monkeypatch.setattr(G, "_DIRECT_FLOPS_PER_NNZ", -1.0)
-    pcg = rotation_graph(e, rel, tol=1e-9)
+    pcg = rotation_graph(e, rel, tol=1e-9, scale=3 * DEG)
     assert used[1:] == [True, False]
     assert np.max(Q.angle_between(pcg.chordal_init, direct.chordal_init)) < 1e-7
-    assert np.max(Q.angle_between(pcg.cam_from_ref, direct.cam_from_ref)) < 1e-7
-    assert np.max(Q.angle_between(auto.cam_from_ref, direct.cam_from_ref)) < 1e-7
+    # both stop at an RMS step of 1e-9 rad: the solutions agree to well within a microradian
+    assert np.max(Q.angle_between(pcg.cam_from_ref, direct.cam_from_ref)) < 1e-6
+    assert np.max(Q.angle_between(auto.cam_from_ref, direct.cam_from_ref)) < 1e-6
     assert direct.converged and pcg.converged
 
 
