@@ -113,8 +113,9 @@ _SCALE_STAGES = 4  # robust stages at most, each re-fitting σ from the last one
 _SCALE_SETTLED = 0.05  # ... until σ moves by less than this fraction
 _SIGMA_FLOOR = 1e-9  # radians
 # radians: the stages that only fit the scale stop once the RMS node step is below this (the inliers' re-solve
-# goes to tol)
-_STAGE_TOL = 1e-5
+# goes to tol); the first one, from the L1 stage's wider scale, sooner
+_STAGE_TOL = 1e-4
+_FIRST_STAGE_TOL = 1e-3
 # conjugate gradients stop at this residual relative to the right-hand side. An IRLS step's right-hand side is the
 # gradient, which vanishes at the solution, so an inexact step still converges to the exact fixed point (the
 # robust stages also check every step against the cost); the chordal start is solved to _PCG_RTOL_START.
@@ -131,7 +132,7 @@ _DIRECT_FLOPS_PER_NNZ = 5000.0
 _DIRECT_MAX_NNZ_PER_NNZ = 40  # ... and its fill below this many times those blocks (the analysis stops beyond)
 # conjugate-gradient steps preconditioned by an earlier factor before a new one is made: at least this many, up to
 # half the solves that a factorisation costs (measured), at most the cap
-_REUSE_MAX_ITER = 8
+_REUSE_MAX_ITER = 2
 _REUSE_MAX_ITER_CAP = 40
 
 
@@ -687,9 +688,10 @@ def rotation_graph(
                                 cost=partial(_robust_cost, loss=lo, s=s))
     else:
         sigma = _fit_sigma(solver.rm[livs])
-        for _ in range(_SCALE_STAGES):
+        for stage in range(_SCALE_STAGES):
             s = _SCALE_PER_SIGMA * sigma
-            solver.irls(partial(_robust_weight, loss=lo, s=s), "robust", max_iter, max(tol_f, _STAGE_TOL),
+            stage_tol = max(tol_f, _FIRST_STAGE_TOL if stage == 0 else _STAGE_TOL)
+            solver.irls(partial(_robust_weight, loss=lo, s=s), "robust", max_iter, stage_tol,
                         cost=partial(_robust_cost, loss=lo, s=s))
             new = _fit_sigma(solver.rm[livs], sigma)
             settled = abs(new - sigma) <= _SCALE_SETTLED * sigma
