@@ -334,17 +334,16 @@ class _System:
             x = self._pcg_factor(diag, off, rhs, rtol)
             if x is not None:
                 return x
-        t0 = time.perf_counter()
         fac = _sparse.factor(self.sym, diag, off, self.src, self.dst)
         if fac is None:  # not positive definite in floating point: conjugate gradients say how far it gets
             pinv = np.linalg.inv(diag)
             return GK.block_pcg(diag, self.src, self.dst, off, rhs, pinv, rtol, 20 * self.n + 100)[0]
-        t1 = time.perf_counter()
         self.factorisations += 1
         self.fac = fac
         x = fac.solve(rhs)
-        # a reused factor may take as many conjugate-gradient steps as a new factor costs solves
-        ratio = (t1 - t0) / max(time.perf_counter() - t1, 1e-9)
+        # a reused factor may take about half as many conjugate-gradient steps as a new factor costs solves (from
+        # the analysis' counts, not from timings: the result must not depend on the machine's load)
+        ratio = self.sym.flops / (20.0 * self.sym.nnz_blocks)
         self.reuse_max = int(min(_REUSE_MAX_ITER_CAP, max(_REUSE_MAX_ITER, 0.5 * ratio)))
         return x
 

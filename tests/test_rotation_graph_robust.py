@@ -89,6 +89,9 @@ def test_madrid_metropolis_matches_colmap_in_the_same_run():
     assert within_5(ours) >= 0.95 * within_5(colmap)
     assert 0.35 < within_5(colmap) < 0.45  # COLMAP's own figure on this graph: 40.4 %
     assert res.solved.all() and res.converged
+    # the same bits on a second call: no choice inside depends on timings or on the machine's load
+    again = rotation_graph(vg.edges, vg.relative_quats)
+    assert np.array_equal(again.cam_from_ref, res.cam_from_ref) and again.iterations == res.iterations
 
 
 # ---------------------------------------------------------------------------------------------- what graphs carry
