@@ -20,16 +20,7 @@ import math
 import numpy as np
 
 from ._batch import jit
-
-
-@jit
-def _qmul(aw, ax, ay, az, bw, bx, by, bz):
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
+from ._interp_kernels import _qmul  # the Hamilton product of two 4-tuples
 
 
 @jit
@@ -37,8 +28,8 @@ def edge_residuals(q, ei, ej, qe, d, r):
     """``d[e] = log(q_j* ⊗ Q_e ⊗ q_i)`` (E, 3) and ``r[e] = |d[e]|`` (E,), radians in ``[0, π]``."""
     for k in range(ei.shape[0]):
         i, j = ei[k], ej[k]
-        tw, tx, ty, tz = _qmul(qe[k, 0], qe[k, 1], qe[k, 2], qe[k, 3], q[i, 0], q[i, 1], q[i, 2], q[i, 3])
-        w, x, y, z = _qmul(q[j, 0], -q[j, 1], -q[j, 2], -q[j, 3], tw, tx, ty, tz)
+        tw, tx, ty, tz = _qmul((qe[k, 0], qe[k, 1], qe[k, 2], qe[k, 3]), (q[i, 0], q[i, 1], q[i, 2], q[i, 3]))
+        w, x, y, z = _qmul((q[j, 0], -q[j, 1], -q[j, 2], -q[j, 3]), (tw, tx, ty, tz))
         if w < 0.0:
             w, x, y, z = -w, -x, -y, -z
         vn = math.sqrt(x * x + y * y + z * z)
@@ -66,7 +57,7 @@ def apply_step(q, u, x):
         cnt += 1
         h = 0.5 * th
         s = math.sin(h) / th if th > 1e-150 else 0.5
-        w, a, b, c = _qmul(q[i, 0], q[i, 1], q[i, 2], q[i, 3], math.cos(h), s * vx, s * vy, s * vz)
+        w, a, b, c = _qmul((q[i, 0], q[i, 1], q[i, 2], q[i, 3]), (math.cos(h), s * vx, s * vy, s * vz))
         nrm = math.sqrt(w * w + a * a + b * b + c * c)
         q[i, 0], q[i, 1], q[i, 2], q[i, 3] = w / nrm, a / nrm, b / nrm, c / nrm
     return big, math.sqrt(tot / max(cnt, 1))
@@ -285,10 +276,10 @@ def relocate_nodes(q, u, ei, ej, qe, w, ptr, inc, cos_half_thr):
                 continue
             if ei[e] == i:
                 j = ej[e]
-                a, b, c, d = _qmul(qe[e, 0], -qe[e, 1], -qe[e, 2], -qe[e, 3], q[j, 0], q[j, 1], q[j, 2], q[j, 3])
+                a, b, c, d = _qmul((qe[e, 0], -qe[e, 1], -qe[e, 2], -qe[e, 3]), (q[j, 0], q[j, 1], q[j, 2], q[j, 3]))
             else:
                 j = ei[e]
-                a, b, c, d = _qmul(qe[e, 0], qe[e, 1], qe[e, 2], qe[e, 3], q[j, 0], q[j, 1], q[j, 2], q[j, 3])
+                a, b, c, d = _qmul((qe[e, 0], qe[e, 1], qe[e, 2], qe[e, 3]), (q[j, 0], q[j, 1], q[j, 2], q[j, 3]))
             cand[k, 0], cand[k, 1], cand[k, 2], cand[k, 3] = a, b, c, d
             cw[k] = w[e]
             k += 1
