@@ -115,6 +115,7 @@ _SIGMA_FLOOR = 1e-9  # radians
 # radians: the stages that only fit the scale stop once the RMS node step is below this (the inliers' re-solve
 # goes to tol); the first one, from the L1 stage's wider scale, sooner
 _STAGE_TOL = 1e-4
+_MAX_STRETCH = 64.0  # a robust step is tried at 2x, 4x, ... up to this many times its length while the cost falls
 _FIRST_STAGE_TOL = 1e-3
 # conjugate gradients stop at this residual relative to the right-hand side. An IRLS step's right-hand side is the
 # gradient, which vanishes at the solution, so an inexact step still converges to the exact fixed point (the
@@ -486,7 +487,7 @@ class _Solver:
             if cost is not None:
                 f = float(np.sum(self.w * cost(self.rm)))
                 omega = 1.0
-                while omega < 64.0:
+                while omega < _MAX_STRETCH:
                     keep = self.q.copy()
                     self.q[:] = base
                     GK.apply_step(self.q, self.u, (2.0 * omega) * x)
