@@ -22,6 +22,11 @@ __all__ = [
     "as_weights",
     "check_finite",
     "check_iter_args",
+    "as_shape",
+    "as_rng",
+    "as_real",
+    "as_flag",
+    "as_count",
     "first_non_increasing",
     "float_dtype",
     "where",
@@ -160,3 +165,58 @@ def check_iter_args(tol: Any, max_iter: Any) -> tuple[float, int]:
     if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
         raise PosekitError(f"max_iter: expected a positive integer, got {max_iter!r}")
     return float(tol), int(max_iter)
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def as_shape(shape: Any, name: str = "shape") -> tuple[int, ...]:
+    """A batch shape: a non-negative integer (Python's or numpy's) or a tuple / list of them, as a tuple."""
+    if _is_int(shape):
+        dims: list[Any] = [shape]
+    elif isinstance(shape, (tuple, list)):
+        dims = list(shape)
+    else:
+        raise PosekitError(f"{name}: expected a non-negative integer or a tuple of them, got {shape!r}")
+    if not all(_is_int(d) and d >= 0 for d in dims):
+        raise PosekitError(f"{name}: expected a non-negative integer or a tuple of them, got {shape!r}")
+    return tuple(int(d) for d in dims)
+
+
+def as_rng(rng: Any, name: str = "rng") -> np.random.Generator:
+    """A ``numpy.random.Generator`` from a Generator (used as is), a non-negative integer seed (Python's or
+    numpy's), a ``SeedSequence`` / ``BitGenerator``, or None (fresh entropy)."""
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if rng is None or isinstance(rng, (np.random.SeedSequence, np.random.BitGenerator)) or (_is_int(rng) and rng >= 0):
+        return np.random.default_rng(int(rng) if _is_int(rng) else rng)
+    raise PosekitError(f"{name}: expected a numpy.random.Generator, a non-negative integer seed or None, got {rng!r}")
+
+
+def as_real(x: Any, name: str, *, positive: bool = False, non_negative: bool = False) -> float:
+    """A finite real number (Python's or numpy's, or a 0-d real array) as a float; optionally > 0 or >= 0."""
+    ok = isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+    if not ok and isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in "iuf":
+        ok = True
+    v = float(x) if ok else float("nan")
+    if not ok or not np.isfinite(v) or (positive and not v > 0) or (non_negative and not v >= 0):
+        what = "a positive" if positive else "a non-negative" if non_negative else "a"
+        raise PosekitError(f"{name}: expected {what} finite real number, got {x!r}")
+    return v
+
+
+def as_flag(x: Any, name: str) -> bool:
+    """A yes/no argument: anything with one truth value (``True``, ``0``, ``np.bool_``); an array of several
+    elements is an error (numpy's truth value of it is ambiguous)."""
+    try:
+        return bool(x)
+    except (TypeError, ValueError):
+        raise PosekitError(f"{name}: expected True or False, got {type(x).__name__} {x!r}") from None
+
+
+def as_count(x: Any, name: str, minimum: int = 1) -> int:
+    """An integer (Python's or numpy's, not a bool) of at least ``minimum``."""
+    if not _is_int(x) or x < minimum:
+        raise PosekitError(f"{name}: expected an integer >= {minimum}, got {x!r}")
+    return int(x)

@@ -22,13 +22,14 @@ import numpy as np
 from . import _average_kernels as AK
 from . import quat as Q
 from ._batch import safe_norm
-from ._checks import as_float_array, as_quat, as_weights, check_iter_args
+from ._checks import as_flag, as_float_array, as_quat, as_weights, check_iter_args
 from ._linalg import HUGE as _HUGE
 from ._linalg import TINY as _TINY
 from ._linalg import project_so3 as _project_so3
 from .choices import DEFAULT_ROBUST_LOSS, AverageMethod, RobustLoss, choose, names
 from .errors import ConvergenceError, PosekitError
 from .pose import Pose
+from .quaternion import Quaternion, _wrap
 
 __all__ = ["average_rotations", "average_poses", "METHODS", "LOSSES", "DEFAULT_LOSS"]
 
@@ -283,7 +284,8 @@ def average_rotations(
 
     Returns:
         Unit quaternions of ``quats.shape`` without ``axis``, canonical (``w ≥ 0``); with ``return_spread`` a
-        tuple ``(mean, spread)``. float32 input gives float32 output (computed in float64).
+        tuple ``(mean, spread)``. float32 input gives float32 output (computed in float64). The mean is a
+        :class:`~posekit.quaternion.Quaternion` when ``quats`` is one, an array otherwise.
 
     Raises:
         PosekitError: no members along ``axis``, bad ``axis``, weights of the wrong shape, negative,
@@ -296,12 +298,14 @@ def average_rotations(
     choose(AverageMethod, method, "method")
     choose(RobustLoss, loss, "loss")
     tol, max_iter = check_iter_args(tol, max_iter)
+    return_spread = as_flag(return_spread, "return_spread")
     grp = _Grouped(quats, weights, axis)
     gshape = grp.gshape
     if scale is not None:
         scale_arr = _scale_array(scale, gshape, "scale")
     mean = _rotation_mean(grp, method, loss, None if scale is None else scale_arr, tol, max_iter)
-    out = Q.canonical(mean).reshape(gshape + (4,)).astype(grp.dtype, copy=False)
+    arr = Q.canonical(mean).reshape(gshape + (4,)).astype(grp.dtype, copy=False)
+    out: Any = _wrap(np.ascontiguousarray(arr)) if isinstance(quats, Quaternion) else arr
     if return_spread:
         return out, grp.spread(mean).reshape(gshape)
     return out

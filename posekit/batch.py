@@ -80,14 +80,18 @@ __all__ = [
 ]
 
 COMMANDS = ("smooth", "interpolate", "convert", "eval", "estimate")
-_READ = ("format", "duplicates", "sort", "topic", "kitti_times")
+_READ = ("format", "duplicates", "sort", "topic", "kitti_times", "fps_in")
 # the options each built-in command takes (keys of run(options=...)); see the command functions below
+# (camera: a posekit.io.colmap.ColmapCamera for COLMAP outputs)
+# (bag outputs: bag_mode "add" | "replace-topic" | "overwrite" | "new" (default: an existing bag is refused),
+# overwrite=True for "overwrite", frame_id, child_frame_id; smooth's covariance="ignore" drops the input's)
+_BAG = ("bag_mode", "overwrite", "frame_id", "child_frame_id")
 OPTIONS: dict[str, tuple[str, ...]] = {
-    "smooth": _READ + ("method", "strength", "loss", "fps"),
-    "interpolate": _READ + ("fps", "times", "method", "extrapolate"),
-    "convert": _READ + ("out_topic",),
+    "smooth": _READ + ("method", "strength", "loss", "fps", "camera", "covariance", "out_topic") + _BAG,
+    "interpolate": _READ + ("fps", "times", "method", "extrapolate", "camera", "out_topic") + _BAG,
+    "convert": _READ + ("out_topic", "camera") + _BAG,
     "eval": _READ + ("ref_format", "est_topic", "ref_topic", "align", "max_dt", "offset", "delta", "delta_unit"),
-    "estimate": ("method",),
+    "estimate": ("method", "camera", "out_topic") + _BAG,
 }
 # environment variables that limit the thread pools of numba, OpenMP / OpenBLAS / MKL in a worker
 THREAD_ENV = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -131,6 +135,8 @@ class SequenceResult:
         traceback: the traceback of an unexpected (non-PosekitError) exception, else None.
         repairs: one ``{"source", "policy", "dropped", "first_repeat", "sorted"}`` per input whose stamps the
             duplicate policy repaired (:class:`posekit.sync.StampReport`), with ``"message"``, its warning line.
+        warnings: the messages of the other warnings the sequence raised where it ran in a worker process or on
+            Dask (in this process they are warned again, as Python warnings).
         seconds: wall time of the sequence where it ran (not part of the summary, which must not depend on
             where or how fast it ran).
     """
@@ -145,6 +151,7 @@ class SequenceResult:
     traceback: str | None = None
     repairs: tuple[dict[str, Any], ...] = ()
     seconds: float = 0.0
+    warnings: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -619,8 +626,10 @@ def plan(
 
 
 # ---------------------------------------------------------------------------------------------- the commands
-def _read(path: str, options: Mapping[str, Any], fmt_key: str = "format", topic_key: str | None = None) -> Any:
-    """Read a trajectory with the run's reading options (``--topic`` applies to the bags among the inputs)."""
+def _read(path: str, options: Mapping[str, Any], fmt_key: str = "format", topic_key: str | None = None,
+          needs_times: str | None = None) -> Any:
+    """Read a trajectory with the run's reading options (``--topic`` applies to the bags among the inputs).
+    ``needs_times``: what needs times (the command), for refusing a KITTI file without them."""
     from .io.registry import detect_format, get_format, read_trajectory
 
     f = get_format(detect_format(path, options.get(fmt_key)))
@@ -630,10 +639,21 @@ def _read(path: str, options: Mapping[str, Any], fmt_key: str = "format", topic_
         opts["topic"] = topic
     if options.get("kitti_times") is not None and "times" in f.read_options:
         opts["times"] = options["kitti_times"]
-    return read_trajectory(path, format=f.name, **opts)
+    if options.get("fps_in") is not None and "fps" in f.read_options:
+        opts["fps"] = options["fps_in"]
+    traj = read_trajectory(path, format=f.name, **opts)
+    if needs_times is not None and not traj.has_times:
+        flag = "--kitti-times" if needs_times == "interpolate" else "--times"
+        raise PosekitError(f"{path}: KITTI poses without times (their frame numbers are not seconds); "
+                           f"{needs_times} needs times: give kitti_times= ({flag} FILE, KITTI's times.txt) or "
+                           "fps_in= (--fps-in RATE: frame i at i / RATE seconds)")
+    return traj
 
 
-def _write(task: Task, trajectory: Any, to: str | None, fmt_in: str | None, topic: str | None = None) -> None:
+def _write(task: Task, trajectory: Any, to: str | None, fmt_in: str | None, topic: str | None = None,
+           camera: Any = None, bag: Mapping[str, Any] | None = None, source: Any = None) -> None:
+    """Write a sequence's output; a COLMAP output takes ``camera`` (the run's), else the input's cameras (a COLMAP
+    model's, a scene's), else fails naming ``--camera`` (:func:`posekit.io.colmap.output_camera`)."""
     from .io.registry import detect_format, get_format, write_trajectory
 
     assert task.output is not None
@@ -643,7 +663,40 @@ def _write(task: Task, trajectory: Any, to: str | None, fmt_in: str | None, topi
     opts: dict[str, Any] = {}
     if topic is not None and "topic" in get_format(fmt).write_options:
         opts["topic"] = topic
+    if "camera" in get_format(fmt).write_options:
+        from .io.colmap import ColmapCamera, output_camera
+
+        sources: list[Any] = []
+        if camera is None and Path(task.input).is_dir() and (Path(task.input) / "scene.json").is_file():
+            from .synth.scene import read_scene
+
+            c = read_scene(task.input).camera
+            sources.append(ColmapCamera.from_opencv(c.K, c.dist, c.width, c.height))
+        elif camera is None and detect_format(task.input, None) == "colmap":
+            sources.append(task.input)
+        trajectory, opts["camera"] = output_camera(trajectory, camera, sources, where=out)
+    if "bag_mode" in get_format(fmt).write_options:
+        opts.update(_bag_write(trajectory, bag or {}, source))
     write_trajectory(out, trajectory, format=fmt, **opts)
+
+
+def _bag_write(trajectory: Any, options: Mapping[str, Any], source: Any) -> dict[str, Any]:
+    """The bag writer's options for a sequence (:func:`posekit.io.ros.write_bag`): the run's ``bag_mode`` (default
+    ``"new"``: an existing bag is refused; ``overwrite=True``: ``"overwrite"``), ``frame_id``, ``child_frame_id``,
+    else the message type and frames of the input's bag topic (``source``, the trajectory read)."""
+    from .io.ros import CHILD_MSGTYPES, bag_source, output_msgtype
+
+    src = bag_source(source) if source is not None else None
+    msgtype = output_msgtype(trajectory, source=src)
+    out: dict[str, Any] = {"bag_mode": options.get("bag_mode") or ("overwrite" if options.get("overwrite") else "new"),
+                           "msgtype": msgtype}
+    frame = options.get("frame_id") or (src.frame_id if src is not None else None)
+    if frame is not None:
+        out["frame_id"] = frame
+    child = options.get("child_frame_id") or (src.child_frame_id if src is not None else None)
+    if child is not None and (msgtype in CHILD_MSGTYPES or options.get("child_frame_id")):
+        out["child_frame_id"] = child
+    return out
 
 
 def _input_format(path: str, options: Mapping[str, Any]) -> str:
@@ -656,12 +709,15 @@ def _smooth(task: Task, options: Mapping[str, Any], to: str | None) -> dict[str,
     from .io.registry import get_format
     from .smooth import smooth
 
-    traj = _read(task.input, options)
+    traj = _read(task.input, options, needs_times="smooth")
+    if options.get("covariance") == "ignore":
+        traj = traj.replace(covariance=None)
     kwargs = {k: options[k] for k in ("method", "strength", "loss", "fps") if options.get(k) is not None}
     fmt_in = _input_format(task.input, options)
     # the posterior covariance only where the output keeps it (288 bytes per pose, and its time)
     res = smooth(traj, covariance=get_format(to or fmt_in).has_covariance, **kwargs)
-    _write(task, res.trajectory, to, fmt_in, options.get("topic"))
+    _write(task, res.trajectory, to, fmt_in, options.get("out_topic") or options.get("topic"), options.get("camera"),
+           options, traj)
     d = res.to_dict()
     d.pop("method", None)  # the run's option, not a figure
     d.pop("strength_per_frame_s", None)  # a column per frame, not a figure of the sequence
@@ -693,20 +749,26 @@ def _query_times(path: str, options: Mapping[str, Any]) -> Any:
 
 
 def _interpolate(task: Task, options: Mapping[str, Any], to: str | None) -> dict[str, Any]:
-    traj = _read(task.input, options)
+    traj = _read(task.input, options, needs_times="interpolate")
     method = options.get("method") or "squad"
     if options.get("fps") is not None:
         res = traj.resample(options["fps"], method=method)
     else:
         kwargs = {"extrapolate": True} if options.get("extrapolate") else {}
         res = traj.interpolate(_query_times(options["times"], options), method=method, **kwargs)
-    _write(task, res, to, _input_format(task.input, options), options.get("topic"))
+    _write(task, res, to, _input_format(task.input, options), options.get("out_topic") or options.get("topic"),
+           options.get("camera"), options, traj)
     return {"frames_in": len(traj), "frames_out": len(res)}
 
 
 def _convert(task: Task, options: Mapping[str, Any], to: str | None) -> dict[str, Any]:
-    traj = _read(task.input, options)
-    _write(task, traj, to, _input_format(task.input, options), options.get("out_topic") or options.get("topic"))
+    from .io.registry import get_format
+
+    fmt_in = _input_format(task.input, options)
+    holds_times = get_format(to or fmt_in).has_times  # KITTI to KITTI needs no times
+    traj = _read(task.input, options, needs_times=f"a {to or fmt_in} output holds times" if holds_times else None)
+    _write(task, traj, to, fmt_in, options.get("out_topic") or options.get("topic"), options.get("camera"),
+           options, traj)
     return {"frames": len(traj)}
 
 
@@ -717,6 +779,14 @@ def _eval(task: Task, options: Mapping[str, Any], to: str | None) -> dict[str, A
         raise PosekitError(f"{task.name}: no reference (pass --ref)")
     est = _read(task.input, options, "format", "est_topic")
     ref = _read(task.ref, options, "ref_format", "ref_topic")
+    if not (est.has_times and ref.has_times):  # KITTI without times: frame by frame, both or neither
+        if est.has_times or ref.has_times:
+            _read(task.ref if est.has_times else task.input, options, needs_times="matching it with a timed "
+                  "trajectory")
+        if len(est) != len(ref) or options.get("offset"):
+            raise PosekitError(f"{task.input} and {task.ref}: KITTI poses without times are matched frame by frame "
+                               f"and need the same number of poses and no offset= (--offset); they have {len(est)} "
+                               f"and {len(ref)}")
     delta = options.get("delta", 1)
     unit = options.get("delta_unit") or "frames"
     if unit == "frames":
@@ -741,7 +811,7 @@ def _estimate(task: Task, options: Mapping[str, Any], to: str | None) -> dict[st
     res = from_scene(task.input, method=options.get("method") or "charuco", progress=False)
     if res.trajectory is None:
         raise PosekitError(f"{task.input}: no frame could be estimated ({len(res.frames)} tried)")
-    _write(task, res.trajectory, to, None)
+    _write(task, res.trajectory, to, None, options.get("out_topic"), camera=options.get("camera"), bag=options)
     d = res.to_dict(frames=False)
     return _flatten({k: d[k] for k in ("n_frames", "n_estimated", "n_failed", "rms_reprojection_px")})
 
@@ -861,6 +931,7 @@ def _run_one(
     if resume and _up_to_date(task, options):
         return SequenceResult(status="skipped", seconds=time.perf_counter() - t0, **base)
     repairs: list[dict[str, Any]] = []
+    other: list[str] = []  # a worker's warnings travel back with its result (the parent prints them)
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", DuplicateTimestampsWarning)
@@ -875,6 +946,8 @@ def _run_one(
             if isinstance(w.message, DuplicateTimestampsWarning):
                 r = w.message.report
                 repairs.append(dict(source=r.source, message=str(w.message), **r.to_dict()))
+            elif _SINGLE_THREAD:
+                other.append(str(w.message))
             else:
                 warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         if isinstance(command, str) and "duplicates_dropped" in FIGURES[command]:
@@ -885,7 +958,7 @@ def _run_one(
         return SequenceResult(status="failed", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc(),
                               seconds=time.perf_counter() - t0, **base)
     return SequenceResult(status="ok", figures=figures, repairs=tuple(repairs), seconds=time.perf_counter() - t0,
-                          **base)
+                          warnings=tuple(other), **base)
 
 
 def _init_worker() -> None:
@@ -971,7 +1044,8 @@ def run(
         ref: ``eval``: the reference file, or a folder of references paired by relative path or stem.
         resume: skip a sequence whose output exists and is newer than its inputs (status ``"skipped"``).
         options: the command's options (:data:`OPTIONS`: e.g. ``{"method": "spline", "strength": 0.5}`` for
-            ``smooth``; reading options ``format``, ``duplicates``, ``sort``, ``topic``, ``kitti_times``), or the
+            ``smooth``; reading options ``format``, ``duplicates``, ``sort``, ``topic``, ``kitti_times``, ``fps_in``;
+            ``camera``: a :class:`posekit.io.colmap.ColmapCamera` for COLMAP outputs), or the
             function's keyword arguments.
         progress: called in this process as each sequence finishes, ``progress(result, done, total)``.
 

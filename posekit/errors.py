@@ -14,3 +14,8 @@ class PosekitError(ValueError):
 
 class ConvergenceError(PosekitError):
     """An iterative method stopped at its iteration cap before reaching its tolerance."""
+
+
+class OperandError(PosekitError, TypeError):
+    """An operator met an operand it does not take (``Quaternion * ndarray``, say): a PosekitError, and a
+    TypeError as Python's own "unsupported operand" errors are; the message says what to write instead."""

@@ -41,8 +41,9 @@ from . import _batch as B
 from . import _interp_kernels as IK
 from . import _kernels as K
 from . import quat as Q
-from ._checks import as_float_array, as_quat, as_timestamps, check_finite, float_dtype, where
+from ._checks import as_count, as_flag, as_float_array, as_quat, as_timestamps, check_finite, float_dtype, where
 from .errors import ConvergenceError, PosekitError
+from .quaternion import Quaternion, _wrap
 
 __all__ = ["slerp", "nlerp", "Slerp", "Squad", "RotationSpline", "PositionCurve"]
 
@@ -53,7 +54,12 @@ def _rows(arr: np.ndarray, batch: tuple[int, ...], core: tuple[int, ...], dtype:
     return B.flatten(arr, batch, core, dtype).reshape((-1,) + core)
 
 
-def _pairwise(kernel: Any, q0: Any, q1: Any, t: Any) -> np.ndarray:
+def _as_given(result: np.ndarray, *inputs: Any) -> Any:
+    """``result`` as a :class:`~posekit.quaternion.Quaternion` when any of ``inputs`` is one, else the array."""
+    return _wrap(result) if any(isinstance(x, Quaternion) for x in inputs) else result
+
+
+def _pairwise(kernel: Any, q0: Any, q1: Any, t: Any) -> Any:
     a = as_quat(q0, "q0")
     b = as_quat(q1, "q1")
     tt = as_float_array(t, "t")
@@ -79,10 +85,10 @@ def _pairwise(kernel: Any, q0: Any, q1: Any, t: Any) -> np.ndarray:
             if not tiny < n2 < huge:
                 B.raise_bad_quat(np.broadcast_to(a if name == "q0" else b, batch + (4,)), batch, bad, name, True)
         raise PosekitError(f"t: contains NaN or infinity{where(batch, bad)}")
-    return out.reshape(batch + (4,))
+    return _as_given(out.reshape(batch + (4,)), q0, q1)
 
 
-def slerp(q0: Any, q1: Any, t: Any) -> np.ndarray:
+def slerp(q0: Any, q1: Any, t: Any) -> Any:
     """Spherical linear interpolation ``q0 ⊗ (q0* ⊗ q1)^t`` along the shorter arc (Shoemake, SIGGRAPH 1985).
 
     Args:
@@ -98,17 +104,19 @@ def slerp(q0: Any, q1: Any, t: Any) -> np.ndarray:
         without dividing by a vanishing ``sin φ``. Exact at the ends: ``t = 0`` returns ``q0`` and ``t = 1``
         returns ``±q1`` (the sign nearer to ``q0``). The rotation angle grows linearly in ``t``: constant angular
         speed. Invariant to the sign of either input up to the sign of the output. float32 inputs give float32
-        (computed in float64) unless ``t`` is a float64 array.
+        (computed in float64) unless ``t`` is a float64 array. A :class:`~posekit.quaternion.Quaternion` when
+        ``q0`` or ``q1`` is one (as ``q0.slerp(q1, t)``), an array otherwise.
     """
     return _pairwise(IK.slerp_pairs, q0, q1, t)
 
 
-def nlerp(q0: Any, q1: Any, t: Any) -> np.ndarray:
+def nlerp(q0: Any, q1: Any, t: Any) -> Any:
     """Normalised linear interpolation ``((1 − t) q0 + t q1) / |(1 − t) q0 + t q1|`` along the shorter arc.
 
     Same arguments, sign rule (``q1`` flipped when ``q0 · q1 < 0``) and exact end values as :func:`slerp`; the
     path is the same great arc but the angular speed is not constant (it is fastest mid-way; the deviation from
-    slerp is O(φ³)). Cheaper than slerp; ``t`` outside ``[0, 1]`` stays on the great circle.
+    slerp is O(φ³)). Cheaper than slerp; ``t`` outside ``[0, 1]`` stays on the great circle. A
+    :class:`~posekit.quaternion.Quaternion` when ``q0`` or ``q1`` is one, an array otherwise.
     """
     return _pairwise(IK.nlerp_pairs, q0, q1, t)
 
@@ -154,20 +162,22 @@ class _KeyCurve:
             n = t.shape[0]
             raise PosekitError(f"quats: expected shape ({n}, 4) to match the {n} times, got {q.shape}")
         self._dtype = float_dtype(q)  # float32 keys give float32 values (computed in float64)
+        self._as_quaternion = isinstance(quats, Quaternion)  # Quaternion keys give Quaternion values (derivative=0)
         q = B.unary(K.normalize, q.astype(np.float64, copy=False), "quats", (4,))
         self.times: np.ndarray = t
         self.quats: np.ndarray = np.ascontiguousarray(Q.unwrap(q))
-        self.extrapolate = bool(extrapolate)
+        self.extrapolate = as_flag(extrapolate, "extrapolate")
         # per-segment geometry shared by all curves: L_k = log(q_k* q_k+1) (half the rotation vector)
         rel = Q.multiply(Q.conjugate(self.quats[:-1]), self.quats[1:])
         self._log = np.ascontiguousarray(Q.log(rel)[:, 1:])
         self._dt = np.diff(t)
         self._grid = _grid(t)
 
-    def __call__(self, query_times: Any, derivative: int = 0) -> np.ndarray:
+    def __call__(self, query_times: Any, derivative: int = 0) -> Any:
         """Evaluate at ``query_times`` (any shape, seconds).
 
-        ``derivative=0``: unit quaternions ``(..., 4)``; ``1``: body-frame angular velocity ``ω`` (rad/s),
+        ``derivative=0``: unit quaternions ``(..., 4)`` (a :class:`~posekit.quaternion.Quaternion` when the keys
+        were given as one); ``1``: body-frame angular velocity ``ω`` (rad/s),
         ``dq/dt = ½ q ⊗ [0, ω]``; ``2``: body-frame angular acceleration ``dω/dt`` (rad/s²); both ``(..., 3)``.
         """
         d = _check_derivative(derivative, tuple(range(self._max_derivative + 1)))
@@ -184,7 +194,10 @@ class _KeyCurve:
                 "rotation)"
             )
         res = out.reshape(shape + out.shape[1:])
-        return res if self._dtype == np.float64 else res.astype(self._dtype)
+        res = res if self._dtype == np.float64 else res.astype(self._dtype)
+        if d == 0 and self._as_quaternion:
+            return _wrap(np.ascontiguousarray(res))
+        return res
 
     def _evaluate(self, x: np.ndarray, out: np.ndarray, derivative: int) -> int:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -309,6 +322,7 @@ class RotationSpline(_KeyCurve):
     """
 
     def __init__(self, times: Any, quats: Any, extrapolate: bool = False, max_iter: int = 50):
+        max_iter = as_count(max_iter, "max_iter", minimum=0)
         super().__init__(times, quats, extrapolate)
         r = np.ascontiguousarray(2.0 * self._log)
         omega = np.empty((len(self), 3))
@@ -355,7 +369,7 @@ class PositionCurve:
     KINDS = ("linear", "hermite", "natural")
 
     def __init__(self, times: Any, points: Any, kind: str = "hermite", extrapolate: bool = False):
-        if kind not in self.KINDS:
+        if not isinstance(kind, str) or kind not in self.KINDS:
             raise PosekitError(f"kind: expected one of {list(self.KINDS)}, got {kind!r}")
         t = as_timestamps(times, "times", min_len=2)
         p = as_float_array(points, "points").astype(np.float64, copy=False)
@@ -365,7 +379,7 @@ class PositionCurve:
         self.times = t
         self.points = np.ascontiguousarray(p)
         self.kind = kind
-        self.extrapolate = bool(extrapolate)
+        self.extrapolate = as_flag(extrapolate, "extrapolate")
         self._grid = _grid(t)
         dt = np.diff(t)
         chord = np.diff(p, axis=0) / dt[:, None]

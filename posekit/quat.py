@@ -25,7 +25,19 @@ import numpy as np
 
 from . import _kernels as K
 from ._batch import broadcast_batch, check_output, check_result, flatten, limits, safe_norm, unary
-from ._checks import as_float_array, as_matrices, as_quat, as_vectors, check_finite, float_dtype, where
+from ._checks import (
+    as_flag,
+    as_float_array,
+    as_matrices,
+    as_quat,
+    as_real,
+    as_rng,
+    as_shape,
+    as_vectors,
+    check_finite,
+    float_dtype,
+    where,
+)
 from .errors import PosekitError
 
 __all__ = [
@@ -65,9 +77,14 @@ class GimbalLockWarning(UserWarning):
 
 # ---------------------------------------------------------------------------------------------- algebra
 def identity(shape: int | tuple[int, ...] = (), dtype: Any = np.float64) -> np.ndarray:
-    """Identity quaternions ``[1, 0, 0, 0]`` of shape ``shape + (4,)``."""
-    shape = (shape,) if isinstance(shape, int) else tuple(shape)
-    out = np.zeros(shape + (4,), dtype=dtype)
+    """Identity quaternions ``[1, 0, 0, 0]`` of shape ``shape + (4,)``; ``shape`` a non-negative integer (Python's
+    or numpy's) or a tuple of them."""
+    shape = as_shape(shape)
+    try:
+        dt = np.dtype(dtype)
+    except TypeError:
+        raise PosekitError(f"dtype: expected a numpy dtype, got {dtype!r}") from None
+    out = np.zeros(shape + (4,), dtype=dt)
     out[..., 0] = 1
     return out
 
@@ -330,6 +347,7 @@ def from_matrix(R: Any, orthonormal_tol: float = 1e-3) -> np.ndarray:
     rotation (polar decomposition); one further off, or with ``det ≤ 0`` (a reflection), raises.
     """
     m = as_matrices(R, "R", (3, 3), finite=False)
+    orthonormal_tol = as_real(orthonormal_tol, "orthonormal_tol", non_negative=True)
     dtype = float_dtype(m)
     batch = m.shape[:-2]
     flat = flatten(m, batch, (3, 3), dtype)
@@ -388,7 +406,7 @@ def from_axis_angle(axis: Any, angle: Any, degrees: bool = False) -> np.ndarray:
         raise PosekitError(f"axis: zero-length axis{where(m.shape, first)}")
     u = ax / m[..., None]
     u = u / np.sqrt(np.einsum("...i,...i->...", u, u))[..., None]
-    if degrees:
+    if as_flag(degrees, "degrees"):
         ang = np.deg2rad(ang)
     dtype = float_dtype(ax, ang)
     return from_rotvec((u * np.asarray(ang)[..., None]).astype(dtype, copy=False))
@@ -401,7 +419,7 @@ def to_axis_angle(q: Any, degrees: bool = False) -> tuple[np.ndarray, np.ndarray
     safe = np.where(ang > 0, ang, 1.0)
     axis = rv / safe[..., None]
     axis[ang == 0] = np.array([1.0, 0.0, 0.0], dtype=rv.dtype)
-    if degrees:
+    if as_flag(degrees, "degrees"):
         ang = np.rad2deg(ang)
     return axis, ang
 
@@ -438,7 +456,7 @@ def from_euler(seq: str, angles: Any, degrees: bool = False) -> np.ndarray:
     axes, extrinsic = _parse_seq(seq)
     ang = as_vectors(angles, "angles")
     ang = ang.astype(float_dtype(ang), copy=False)
-    if degrees:
+    if as_flag(degrees, "degrees"):
         ang = np.deg2rad(ang)
     elem = []
     for k in range(3):
@@ -462,6 +480,7 @@ def to_euler(q: Any, seq: str, degrees: bool = False) -> np.ndarray:
     is the rotation ``q`` in every case. Method: Bernardes & Viollet, PLoS ONE 2022.
     """
     axes, extrinsic = _parse_seq(seq)
+    degrees = as_flag(degrees, "degrees")
     qn = normalize(q)
     if not extrinsic:  # intrinsic ABC == extrinsic cba with reversed angles
         axes = axes[::-1]
@@ -508,10 +527,12 @@ def to_euler(q: Any, seq: str, degrees: bool = False) -> np.ndarray:
 def random(shape: int | tuple[int, ...] = (), rng: np.random.Generator | int | None = None) -> np.ndarray:
     """Uniformly distributed random rotations, ``shape + (4,)`` float64 (Shoemake, Graphics Gems III, 1992).
 
-    ``rng`` is a ``numpy.random.Generator`` or a seed. Both signs occur; use :func:`canonical` for ``w ≥ 0``.
+    ``shape`` is a non-negative integer (Python's or numpy's, ``np.int64(3)``) or a tuple of them; ``rng`` a
+    ``numpy.random.Generator``, a non-negative integer seed or None. Both signs occur; use :func:`canonical` for
+    ``w ≥ 0``.
     """
-    shape = (shape,) if isinstance(shape, int) else tuple(shape)
-    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    shape = as_shape(shape)
+    gen = as_rng(rng)
     u1, u2, u3 = gen.random((3,) + shape)
     r1, r2 = np.sqrt(1 - u1), np.sqrt(u1)
     t1, t2 = 2 * np.pi * u2, 2 * np.pi * u3

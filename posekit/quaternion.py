@@ -12,17 +12,26 @@ A :class:`Quaternion` holds a float array of shape ``batch + (4,)`` in posekit's
 ``Quaternion`` is a thin layer of operators over it.
 
 Operands
-    The other operand of ``+``, ``-``, ``*``, ``/`` and ``==`` is a :class:`Quaternion`, or a real number or an
-    array of real numbers (a batch of real quaternions ``[s, 0, 0, 0]``, broadcast against the batch shape).
-    A plain ``(..., 4)`` array is therefore *not* read as quaternions by the operators: wrap it,
-    ``Quaternion(array)``. Methods that take a second quaternion (:meth:`Quaternion.dot`,
+    The other operand of ``+``, ``-``, ``*`` and ``/`` is a :class:`Quaternion` or a real number (Python's or
+    numpy's, or a 0-d array): the real number ``s`` is the quaternion ``[s, 0, 0, 0]``. An array, list or tuple
+    raises :class:`~posekit.errors.OperandError` (a PosekitError and a TypeError) saying what to write, since a
+    ``(3,)`` array may be meant as a vector and a ``(4,)`` one as a quaternion: ``Quaternion(array)`` for
+    ``(..., 4)`` quaternions, ``Quaternion.real(array)`` for a batch of real numbers, ``q.rotate(v)`` or
+    ``q @ v`` for vectors. ``q @ v`` rotates vectors ``(..., 3)`` (as ``to_matrix(q) @ v`` and ``Pose @ points``);
+    ``q @ p`` with a Quaternion raises (the product is ``q * p``). ``q ** t`` takes a real ``t`` or an array of
+    them (a batch of exponents). ``==`` takes a Quaternion, a real number or a ``(..., 4)`` array-like read as
+    quaternions (``q == (1, 0, 0, 0)``) and returns one boolean per quaternion of the batch; any other operand is
+    not equal (False). Methods that take a second quaternion (:meth:`Quaternion.dot`,
     :meth:`Quaternion.angle_to`, :meth:`Quaternion.slerp`) accept a :class:`Quaternion` or a ``(..., 4)`` array.
 
 Batches
     Leading dimensions broadcast as in :mod:`posekit.quat`. ``len``, indexing and slicing act on the batch
     dimensions only; ``q.shape`` is the batch shape. ``np.asarray(q)`` is the ``(..., 4)`` array (a read-only view
     of the data: no copy), so every posekit function and class that takes quaternions (``Pose``, ``Trajectory``,
-    ``average_rotations``, ``slerp``, ``Squad``, ...) takes a ``Quaternion`` too.
+    ``average_rotations``, ``slerp``, ``Squad``, ...) takes a ``Quaternion`` too. ``slerp``, ``nlerp``,
+    ``average_rotations`` and the curves (``Slerp``, ``Squad``, ``RotationSpline``, for ``derivative=0``) return a
+    ``Quaternion`` when given one, arrays otherwise; :mod:`posekit.quat` is the array layer and always returns
+    arrays (the methods here are its functions returning Quaternions).
 
 Validity
     Construction requires finite values (NaN or infinity raises :class:`~posekit.errors.PosekitError`).
@@ -49,8 +58,8 @@ import numpy as np
 
 from . import _kernels as K
 from . import quat as Q
-from ._checks import as_float_array, as_quat, as_vectors, check_finite, float_dtype, where
-from .errors import PosekitError
+from ._checks import as_float_array, as_quat, as_real, as_vectors, check_finite, float_dtype
+from .errors import OperandError, PosekitError
 
 __all__ = ["Quaternion"]
 
@@ -70,30 +79,62 @@ def _read_only(view: np.ndarray) -> np.ndarray:
     return view
 
 
-def _real_operand(value: Any, name: str) -> Any:
-    """A real operand: a Python / numpy real scalar (kept as is, so that float32 batches stay float32) or a float
-    array. None when ``value`` is not a real number or an array of them (the operator then returns NotImplemented)."""
+def _kind(value: Any) -> str:
+    """``ndarray of shape (3,)``, ``tuple of shape (4,)``: how an operand that was refused is named."""
+    return f"{type(value).__name__} of shape {np.shape(value)}"
+
+
+def _operand_message(op: str, value: Any, reflected: bool = False) -> str:
+    """What to write instead of ``Quaternion <op> array`` (``array <op> Quaternion`` when ``reflected``)."""
+    kind = _kind(value)
+    expr = f"{kind} {op} Quaternion" if reflected else f"Quaternion {op} {kind}"
+    if op == "*":
+        return (f"{expr}: multiply by a Quaternion (Quaternion(array) for (..., 4) quaternions "
+                "[w, x, y, z], Quaternion.real(array) for a batch of real numbers), or use q.rotate(v) (or q @ v) "
+                "for vectors")
+    if op == "/":
+        return (f"{expr}: divide by a real number; for a batch of reals write "
+                "q * Quaternion.real(1 / s), for quaternions p * q.inverse() or q.inverse() * p")
+    return (f"{expr}: the other operand must be a Quaternion or a real number; wrap arrays as "
+            "Quaternion(array) for (..., 4) quaternions [w, x, y, z] or Quaternion.real(array) for a batch of reals")
+
+
+def _is_real_like(value: Any) -> bool:
+    """A real number, or an array / list / tuple whose elements are real numbers."""
+    if isinstance(value, numbers.Real):
+        return True
+    if isinstance(value, (Quaternion, str, bytes)) or not isinstance(value, (np.ndarray, list, tuple)):
+        return False
+    try:
+        return np.asarray(value).dtype.kind in "biuf"
+    except (TypeError, ValueError):  # ragged nested lists
+        return False
+
+
+def _real_operand(value: Any, name: str, op: str, arrays: bool = False, reflected: bool = False) -> Any:
+    """A real operand: a Python / numpy real scalar or 0-d real array (kept as a scalar, so that float32 batches stay
+    float32); with ``arrays`` (the exponent of ``**``) also an array of reals, broadcast against the batch.
+
+    None when ``value`` is no number at all (a string, None, an object: the operator then returns NotImplemented
+    and Python raises its TypeError). An array, list or tuple where only a real number is taken raises
+    :class:`~posekit.errors.OperandError` saying what to write instead: a ``(3,)`` array might be meant as a
+    vector, a ``(4,)`` one as a quaternion, so neither is read as a batch of reals."""
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "biuf":
+        value = value[()]
     if isinstance(value, numbers.Real):
         if not math.isfinite(value):
             raise PosekitError(f"{name}: expected a finite real number, got {value!r}")
         return value
     if isinstance(value, (Quaternion, str, bytes)) or not isinstance(value, (np.ndarray, list, tuple)):
         return None
+    if not arrays:
+        raise OperandError(_operand_message(op, value, reflected))
     arr = np.asarray(value)
     if arr.dtype.kind not in "biuf":
-        return None
+        raise OperandError(f"{name}: expected real numbers, got an array of dtype {arr.dtype}")
     arr = as_float_array(arr, name)
     check_finite(arr, name, core_ndim=0)
     return arr
-
-
-def _batch_of(name: str, q: np.ndarray, other: Any) -> tuple[int, ...]:
-    """Broadcast batch shape of quaternions ``q`` and a real operand ``other``."""
-    shape = np.shape(other)
-    try:
-        return np.broadcast_shapes(q.shape[:-1], shape)
-    except ValueError:
-        raise PosekitError(f"{name}: batch shapes {q.shape[:-1]} and {shape} do not broadcast") from None
 
 
 def _broadcast_error(name: str, a: np.ndarray, b: np.ndarray) -> PosekitError:
@@ -151,16 +192,19 @@ class Quaternion:
         the conversions :meth:`from_axis_angle`, :meth:`from_rotvec`, :meth:`from_matrix`, :meth:`from_euler`,
         :meth:`from_xyzw`. Values must be finite.
 
-    Algebra (the other operand: a Quaternion or real numbers, see the module docstring):
-        ``p + q``, ``p - q``, ``-q``; ``s * q``, ``q * s``, ``q / s`` and ``s / q = s q⁻¹`` for reals ``s``;
+    Algebra (the other operand: a Quaternion or a real number, see the module docstring; arrays raise
+    :class:`~posekit.errors.OperandError`):
+        ``p + q``, ``p - q``, ``-q``; ``s * q``, ``q * s``, ``q / s`` and ``s / q = s q⁻¹`` for a real ``s``;
         ``p * q`` the Hamilton product ``[s_p s_q − p·q, s_p q + s_q p + p × q]`` (the rotation "apply q, then p");
         ``q ** t`` real powers ``exp(t log q)``; :meth:`conj`, ``abs(q)`` (the norm), :meth:`normalized`,
         :meth:`inverse`, :meth:`dot`, :meth:`exp`, :meth:`log`; the parts :attr:`scalar` and :attr:`vector`
         (and :attr:`w`, :attr:`x`, :attr:`y`, :attr:`z`); :meth:`is_unit`, :meth:`is_pure`. Dividing by a
         Quaternion is left to you, ``p * q.inverse()`` or ``q.inverse() * p``, since the two differ.
+        ``q @ v`` rotates vectors ``(..., 3)`` (:meth:`rotate`).
 
-    ``p == q`` is exact and elementwise: a boolean array of the broadcast batch shape (tolerant comparisons:
-    :meth:`angle_to`, or :func:`numpy.allclose`). Quaternions are therefore not hashable.
+    ``p == q`` is exact, one boolean per quaternion: an array of the broadcast batch shape (tolerant comparisons:
+    :meth:`angle_to`, or :func:`numpy.allclose`); ``q == (1, 0, 0, 0)`` compares with that quaternion. Quaternions
+    are therefore not hashable.
 
     ``repr`` reads like the algebra, ``1 + 4i + 4j - 4k``: components to 8 significant digits of the largest one
     (so rounding residue such as ``1e-17`` next to ``1`` reads as 0), zero terms left out; a batch prints as
@@ -263,7 +307,7 @@ class Quaternion:
         for one (``np.array(q)``) or for another dtype."""
         if dtype is not None and np.dtype(dtype) != self._q.dtype:
             if copy is False:
-                raise ValueError(f"Quaternion: converting {self._q.dtype} to {np.dtype(dtype)} needs a copy")
+                raise PosekitError(f"Quaternion: converting {self._q.dtype} to {np.dtype(dtype)} needs a copy")
             return self._q.astype(dtype)
         return self._q.copy() if copy else _read_only(self._q.view())
 
@@ -357,7 +401,9 @@ class Quaternion:
     def __neg__(self) -> Quaternion:
         return _wrap(np.negative(self._q))
 
-    def _add(self, other: Any, sign: float, name: str, self_sign: float = 1.0) -> Quaternion | Any:
+    def _add(
+        self, other: Any, sign: float, name: str, self_sign: float = 1.0, reflected: bool = False
+    ) -> Quaternion | Any:
         """``self_sign · self + sign · other``."""
         if isinstance(other, Quaternion):
             a, b = self._q, other._q
@@ -369,13 +415,11 @@ class Quaternion:
             except ValueError:
                 raise _broadcast_error(name, a, b) from None
             return _wrap(out)
-        r = _real_operand(other, name)
+        r = _real_operand(other, name, "+" if sign > 0 and self_sign > 0 else "-", reflected=reflected)
         if r is None:
             return NotImplemented
-        batch = _batch_of(name, self._q, r)
         base = self._q if self_sign > 0 else np.negative(self._q)
-        dtype = np.result_type(base, r)
-        out = np.array(np.broadcast_to(base, batch + (4,)), dtype=dtype, copy=True)
+        out = np.array(base, dtype=np.result_type(base, r), copy=True)
         if sign > 0:
             out[..., 0] += r
         else:
@@ -386,93 +430,113 @@ class Quaternion:
         return self._add(other, 1.0, "q + other")
 
     def __radd__(self, other: Any) -> Quaternion:
-        return self._add(other, 1.0, "other + q")
+        return self._add(other, 1.0, "other + q", reflected=True)
 
     def __sub__(self, other: Any) -> Quaternion:
         return self._add(other, -1.0, "q - other")
 
     def __rsub__(self, other: Any) -> Quaternion:
-        return self._add(other, 1.0, "other - q", self_sign=-1.0)
-
-    def _scale(self, r: Any, name: str) -> Quaternion:
-        a = self._q
-        if isinstance(r, np.ndarray) and r.ndim:
-            try:
-                return _wrap(a * r[..., None])
-            except ValueError:
-                raise PosekitError(f"{name}: batch shapes {a.shape[:-1]} and {r.shape} do not broadcast") from None
-        return _wrap(a * r)
+        return self._add(other, 1.0, "other - q", self_sign=-1.0, reflected=True)
 
     def __mul__(self, other: Any) -> Quaternion:
-        """Hamilton product ``self ⊗ other`` with a Quaternion; scaling with real numbers."""
+        """Hamilton product ``self ⊗ other`` with a Quaternion; scaling with a real number. An array operand
+        raises :class:`~posekit.errors.OperandError` (wrap it: ``Quaternion(array)``, ``Quaternion.real(array)``;
+        vectors: :meth:`rotate`, ``q @ v``)."""
         if isinstance(other, Quaternion):
             return _wrap(_product(self._q, other._q))
-        r = _real_operand(other, "q * s: s")
+        r = _real_operand(other, "q * s: s", "*")
         if r is None:
             return NotImplemented
-        return self._scale(r, "q * s")
+        return _wrap(self._q * r)
 
     def __rmul__(self, other: Any) -> Quaternion:
-        r = _real_operand(other, "s * q: s")
+        r = _real_operand(other, "s * q: s", "*", reflected=True)
         if r is None:
             return NotImplemented
-        return self._scale(r, "s * q")
+        return _wrap(self._q * r)
 
     def __truediv__(self, other: Any) -> Quaternion:
-        """``q / s`` for real ``s`` (non-zero)."""
+        """``q / s`` for a real number ``s`` (non-zero)."""
         if isinstance(other, Quaternion):
-            raise TypeError(
+            raise OperandError(
                 "Quaternion / Quaternion is ambiguous (the product does not commute): write "
                 "p * q.inverse() or q.inverse() * p"
             )
-        r = _real_operand(other, "q / s: s")
+        r = _real_operand(other, "q / s: s", "/")
         if r is None:
             return NotImplemented
-        zero = np.asarray(r) == 0
-        if zero.any():
-            raise PosekitError(f"q / s: s is zero{where(zero.shape, int(np.flatnonzero(zero.ravel())[0]))}")
-        a = self._q
-        if isinstance(r, np.ndarray) and r.ndim:
-            try:
-                return _wrap(a / r[..., None])
-            except ValueError:
-                raise PosekitError(f"q / s: batch shapes {a.shape[:-1]} and {r.shape} do not broadcast") from None
-        return _wrap(a / r)
+        if r == 0:
+            raise PosekitError("q / s: s is zero")
+        return _wrap(self._q / r)
 
     def __rtruediv__(self, other: Any) -> Quaternion:
-        """``s / q = s q⁻¹`` for real ``s`` (reals commute with every quaternion)."""
-        r = _real_operand(other, "s / q: s")
+        """``s / q = s q⁻¹`` for a real number ``s`` (reals commute with every quaternion)."""
+        r = _real_operand(other, "s / q: s", "/", reflected=True)
         if r is None:
             return NotImplemented
-        return self.inverse()._scale(r, "s / q")
+        return _wrap(self.inverse()._q * r)
 
     def __pow__(self, t: Any) -> Quaternion:
         """``q ** t = exp(t log q)`` for real ``t`` (number or array broadcasting against the batch); ``q ≠ 0``.
 
         For a unit quaternion of a rotation by θ, ``q ** t`` rotates about the same axis by ``t θ`` (of the
         sign that ``q`` has). ``q ** 2`` is ``q * q`` up to rounding; a negative real ``q`` has ``log q`` on the
-        ``i`` axis, so ``Quaternion.real(-1) ** 0.5`` is ``i``.
+        ``i`` axis, so ``Quaternion.real(-1) ** 0.5`` is ``i``. The exponent is always real (an array of them is a
+        batch of exponents, never a quaternion); a Quaternion exponent raises :class:`~posekit.errors.OperandError`.
         """
         if isinstance(t, Quaternion):
-            return NotImplemented
-        r = _real_operand(t, "q ** t: t")
+            raise OperandError("Quaternion ** Quaternion: the exponent is a real number (or an array of them); "
+                               "for exp(log(q) p) write (q.log() * p).exp()")
+        r = _real_operand(t, "q ** t: t", "**", arrays=True)
         if r is None:
             return NotImplemented
         return _wrap(Q.power(self._q, r))
 
+    def __matmul__(self, v: Any) -> Any:
+        """``q @ v``: vectors ``v`` ``(..., 3)`` rotated by ``q``, :meth:`rotate` (as ``Pose @ points`` and
+        ``to_matrix(q) @ v``). A Quaternion operand raises :class:`~posekit.errors.OperandError`: the product of
+        quaternions is ``q * p``."""
+        if isinstance(v, Quaternion):
+            raise OperandError("Quaternion @ Quaternion: @ rotates vectors (q @ v = q.rotate(v)); the product of "
+                               "two quaternions is q * p")
+        if not isinstance(v, (np.ndarray, list, tuple)):
+            return NotImplemented
+        arr = np.asarray(v)
+        if arr.dtype.kind not in "biuf" or arr.ndim == 0 or arr.shape[-1] != 3:
+            raise OperandError(f"Quaternion @ {_kind(v)}: q @ v rotates vectors of shape (..., 3)"
+                               + ("" if arr.dtype.kind in "biuf" else f" of real numbers, got dtype {arr.dtype}"))
+        return Q.rotate(self._q, arr)
+
+    def __rmatmul__(self, v: Any) -> Any:
+        if not isinstance(v, (np.ndarray, list, tuple)):
+            return NotImplemented
+        raise OperandError(f"{_kind(v)} @ Quaternion: write q @ v (= q.rotate(v)) to rotate vectors v by q")
+
     # ------------------------------------------------------------------ comparison
     def __eq__(self, other: Any) -> Any:  # type: ignore[override]
-        """Exact elementwise equality: a boolean array of the broadcast batch shape (``np.bool_`` for scalars)."""
+        """Exact elementwise equality over the batch: a boolean array of the broadcast batch shape (``np.bool_``
+        for one quaternion).
+
+        ``other`` is a Quaternion; a real number ``s`` (the real quaternion ``[s, 0, 0, 0]``); or an array-like
+        of shape ``(..., 4)`` of real numbers, read as quaternions ``[w, x, y, z]`` (``q == (1, 0, 0, 0)`` is
+        ``q == Quaternion(1, 0, 0, 0)``). Anything else is not comparable: Python then gives False for ``==``
+        (and True for ``!=``), never an array over the components.
+        """
         if isinstance(other, Quaternion):
-            try:
-                return np.all(self._q == other._q, axis=-1)
-            except ValueError:
-                raise _broadcast_error("q == other", self._q, other._q) from None
-        r = _real_operand(other, "q == s: s")
-        if r is None:
+            b = other._q
+        elif not _is_real_like(other):
             return NotImplemented
-        _batch_of("q == s", self._q, r)
-        return (self._q[..., 0] == r) & ~np.any(self._q[..., 1:] != 0, axis=-1)
+        elif np.ndim(other) == 0:  # a real number (NaN is equal to nothing)
+            r = other[()] if isinstance(other, np.ndarray) else other
+            return (self._q[..., 0] == r) & ~np.any(self._q[..., 1:] != 0, axis=-1)
+        else:
+            b = np.asarray(other)
+            if b.shape[-1] != 4:
+                return NotImplemented
+        try:
+            return np.all(self._q == b, axis=-1)
+        except ValueError:
+            raise _broadcast_error("q == other", self._q, b) from None
 
     def __ne__(self, other: Any) -> Any:  # type: ignore[override]
         eq = self.__eq__(other)
@@ -516,7 +580,7 @@ class Quaternion:
 
     def is_unit(self, tol: float | None = None) -> Any:
         """``| |q| − 1 | ≤ tol`` elementwise (default 1e-12, or 1e-6 for float32), shape ``batch``."""
-        t = _default_tol(self._q.dtype) if tol is None else float(tol)
+        t = _default_tol(self._q.dtype) if tol is None else as_real(tol, "tol", non_negative=True)
         return np.abs(Q.norm(self._q) - 1) <= t
 
     def is_pure(self, tol: float | None = None) -> Any:
@@ -525,7 +589,7 @@ class Quaternion:
         Relative to the norm, so that rounding residue such as the real part of ``q p q⁻¹`` (about 1e-16
         of ``|p|``) does not count; ``tol=0`` asks for an exactly zero real part.
         """
-        t = _default_tol(self._q.dtype) if tol is None else float(tol)
+        t = _default_tol(self._q.dtype) if tol is None else as_real(tol, "tol", non_negative=True)
         return np.abs(self._q[..., 0]) <= t * Q.norm(self._q)
 
     # ------------------------------------------------------------------ rotations (with q / |q|)
@@ -605,7 +669,7 @@ class Quaternion:
         """
         from .interp import slerp
 
-        return _wrap(slerp(self._q, other, t))
+        return _wrap(slerp(self._q, np.asarray(other) if isinstance(other, Quaternion) else other, t))
 
     # ------------------------------------------------------------------ printing
     def __repr__(self) -> str:

@@ -62,8 +62,12 @@ def test_top_level_help_is_light():
 # ---------------------------------------------------------------------------------------------- end to end
 def test_convert_eval_plot_end_to_end(tmp_path):
     est, ref = make_pair(tmp_path)
+    (tmp_path / "cam.yaml").write_text("%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: "
+                                       "!!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 500., 0., "
+                                       "319.5, 0., 500., 239.5, 0., 0., 1. ]\n")  # a COLMAP output needs a camera
     for target in ("est.csv", "est.kitti", "est.json", "model"):
-        r = run_posekit("convert", "est.tum", target, *(["--to", "colmap"] if target == "model" else []), cwd=tmp_path)
+        extra = ["--to", "colmap", "--camera", "cam.yaml"] if target == "model" else []
+        r = run_posekit("convert", "est.tum", target, *extra, cwd=tmp_path)
         assert r.returncode == 0, r.stderr
     back = run_posekit("convert", "model", "back.tum", "-q", cwd=tmp_path)
     assert back.returncode == 0 and back.stderr == ""

@@ -134,7 +134,8 @@ def test_smooth_reports_the_strength_per_frame_in_json_the_output_and_the_plot(n
 def test_smooth_bad_options_exit_2(noisy_files, tmp_path: Path, capsys, args: list[str], message: str) -> None:
     noisy_path, _, _ = noisy_files
     out = tmp_path / "o.tum"
-    argv = ["smooth", str(noisy_path), "-o", str(out)] + [str(out) if a == "OUT" else a for a in args]
+    default_out = [] if "-o" in args else ["-o", str(out)]  # -o given twice is an error of its own
+    argv = ["smooth", str(noisy_path), *default_out] + [str(out) if a == "OUT" else a for a in args]
     code, stdout, err = run_main(argv, capsys)
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and re.search(message, err), err
@@ -180,7 +181,7 @@ def test_smooth_reads_stdin_and_writes_stdout(noisy_files, tmp_path: Path) -> No
 
 
 # ---------------------------------------------------------------------------------------------- average
-def test_average_matches_frames_by_time_and_beats_each_input(tmp_path: Path, capsys) -> None:
+def test_average_resamples_at_the_reference_times_and_beats_each_input(tmp_path: Path, capsys) -> None:
     truth = _truth(200, seed=5)
     paths = []
     for k in range(3):
@@ -190,11 +191,12 @@ def test_average_matches_frames_by_time_and_beats_each_input(tmp_path: Path, cap
             shifted = shifted[np.arange(200) % 10 != 0]  # this one misses every tenth frame
         paths.append(tmp_path / f"est{k}.tum")
         write_trajectory(paths[-1], shifted)
-    code, out, err = run_main(["average", *map(str, paths), "-o", str(tmp_path / "mean.tum"), "--tolerance",
-                               "0.005", "--method", "robust", "--json"], capsys)
+    code, out, err = run_main(["average", *map(str, paths), "-o", str(tmp_path / "mean.tum"),
+                               "--method", "robust", "--json"], capsys)
     assert code == 0, err
     d = json.loads(out)
-    assert d["frames"] == 200 and d["frames_in_all"] == 180 and d["members"] == [200, 200, 180]
+    # at the first input's times: the second starts 2 ms later, the third 2 ms later still and misses its frame 0
+    assert d["frames"] == 200 and d["frames_in_all"] == 198 and d["members"] == [200, 199, 198]
     assert d["method"] == "robust" and d["loss"] == "cauchy"
     mean = read_trajectory(tmp_path / "mean.tum")
     np.testing.assert_allclose(mean.timestamps, truth.timestamps, atol=2e-3)
@@ -202,14 +204,14 @@ def test_average_matches_frames_by_time_and_beats_each_input(tmp_path: Path, cap
     for p in paths[:2]:
         assert err_mean < 0.75 * _rms_deg(read_trajectory(p), truth)
     # only the frames every input has
-    code, out, err = run_main(["average", *map(str, paths), "-o", str(tmp_path / "all.tum"), "--tolerance",
-                               "0.005", "--require-all", "--json"], capsys)
+    code, out, err = run_main(["average", *map(str, paths), "-o", str(tmp_path / "all.tum"),
+                               "--require-all", "--json"], capsys)
     assert code == 0, err
-    assert json.loads(out)["frames"] == 180
-    # a tolerance below the clock offsets matches nothing across inputs
-    code, out, err = run_main(["average", *map(str, paths), "-o", str(tmp_path / "none.tum"), "--tolerance",
+    assert json.loads(out)["frames"] == 198
+    # a gap limit below the frame interval interpolates nothing: the clocks 2 ms apart never meet
+    code, out, err = run_main(["average", *map(str, paths), "-o", str(tmp_path / "none.tum"), "--max-gap",
                                "0.001", "--require-all"], capsys)
-    assert code == 2 and "no frame is in all 3 inputs" in err
+    assert code == 2 and "no common time has a pose from all 3 used inputs" in err
     assert not (tmp_path / "none.tum").exists()
 
 
@@ -218,9 +220,9 @@ def test_average_bad_input_exit_2(tmp_path: Path, capsys) -> None:
     write_trajectory(tmp_path / "a.tum", truth)
     code, _, err = run_main(["average", str(tmp_path / "a.tum"), "-o", str(tmp_path / "a.tum")], capsys)
     assert code == 2 and "output is the same file as the input" in err
-    code, _, err = run_main(["average", str(tmp_path / "a.tum"), "-o", str(tmp_path / "b.tum"), "--tolerance", "-1"],
+    code, _, err = run_main(["average", str(tmp_path / "a.tum"), "-o", str(tmp_path / "b.tum"), "--max-gap", "-1"],
                             capsys)
-    assert code == 2 and "--tolerance: expected a positive number of seconds, got -1.0" in err
+    assert code == 2 and "--max-gap: expected a positive number of seconds, got -1.0" in err
     code, _, err = run_main(["average", str(tmp_path / "a.tum"), "-o", str(tmp_path / "b.tum"), "--method", "mode"],
                             capsys)
     assert code == 2 and "mode" in err
@@ -247,7 +249,7 @@ def test_average_loss_option_reaches_the_estimator(tmp_path: Path, capsys) -> No
     off = {}
     for loss in ("cauchy", "huber"):
         code, out, err = run_main(["average", *map(str, paths), "-o", str(tmp_path / f"{loss}.tum"), "--method",
-                                   "robust", "--loss", loss, "--json"], capsys)
+                                   "robust", "--loss", loss, "--keep-outliers", "--json"], capsys)
         assert code == 0, err
         assert json.loads(out)["loss"] == loss
         off[loss] = _rms_deg(read_trajectory(tmp_path / f"{loss}.tum"), good)

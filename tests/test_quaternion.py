@@ -349,7 +349,8 @@ def test_equality_is_exact_and_elementwise():
     assert (q == q[0]).shape == (3, 4)  # broadcasting
     assert isinstance(Quaternion(1, 0, 0, 0) == 1, np.bool_) and Quaternion(1, 0, 0, 0) == 1.0
     assert not (Quaternion(1, 1e-300, 0, 0) == 1)
-    np.testing.assert_array_equal(Quaternion.real([1.0, 2.0]) == np.array([1.0, 3.0]), [True, False])
+    np.testing.assert_array_equal(Quaternion.real([1.0, 2.0]) == Quaternion.real([1.0, 3.0]), [True, False])
+    assert (Quaternion.real([1.0, 2.0]) == np.array([1.0, 3.0])) is False  # no (..., 4) quaternions: not equal
     assert (Quaternion(1, 0, 0, 0) == "1") is False  # not comparable: Python falls back to identity
     with pytest.raises(PosekitError, match="do not broadcast"):
         _ = q == Quaternion.random(5, 0)
@@ -397,18 +398,18 @@ def test_operators_agree_with_posekit_quat(shape):
         g = np.asarray(got)
         assert g.shape == np.shape(want), name
         np.testing.assert_array_equal(g, want, err_msg=name)
-    # reals as quaternions [s, 0, 0, 0]
-    s = rng.normal(size=shape)
-    sq = np.zeros(tuple(shape) + (4,))
-    sq[..., 0] = s
+    # a real number as the quaternion [s, 0, 0, 0]; a batch of reals is wrapped, Quaternion.real(array)
+    s = float(rng.normal())
+    sq = np.array([s, 0.0, 0.0, 0.0])
     np.testing.assert_array_equal(arr(p + s), a + sq)
     np.testing.assert_array_equal(arr(s + p), a + sq)
     np.testing.assert_array_equal(arr(p - s), a - sq)
     np.testing.assert_array_equal(arr(s - p), sq - a)
-    np.testing.assert_array_equal(arr(p * s), a * np.asarray(s)[..., None])
-    np.testing.assert_array_equal(arr(s * p), a * np.asarray(s)[..., None])
+    np.testing.assert_array_equal(arr(p * s), a * s)
+    np.testing.assert_array_equal(arr(s * p), a * s)
     np.testing.assert_allclose(arr(3.0 / p), 3.0 * Q.inverse(a), rtol=1e-15)
-    np.testing.assert_allclose(arr(p * Quaternion.real(s)), arr(p * s), rtol=1e-15, atol=0)
+    sb = rng.normal(size=shape)
+    np.testing.assert_allclose(arr(p * Quaternion.real(sb)), a * np.asarray(sb)[..., None], rtol=1e-15, atol=0)
 
 
 def test_broadcasting_and_real_arrays():
@@ -424,35 +425,40 @@ def test_broadcasting_and_real_arrays():
     ):
         np.testing.assert_array_equal(np.asarray(got), want)
     assert (p * q).shape == (3, 5)
-    w = rng.random(5)
-    np.testing.assert_array_equal(arr(q * w), b * w[:, None])
-    np.testing.assert_array_equal(arr(w * q), b * w[:, None])  # ndarray on the left defers to Quaternion
-    assert isinstance(w * q, Quaternion) and isinstance(np.float64(2.0) * q, Quaternion)
-    np.testing.assert_array_equal(arr(q / w), b / w[:, None])
-    np.testing.assert_array_equal(arr(q + [1, 2, 3, 4, 5]), b + np.column_stack([np.arange(1, 6), np.zeros((5, 3))]))
+    w = rng.random(5)  # a batch of reals is wrapped: Quaternion.real(w)
+    np.testing.assert_array_equal(arr(q * Quaternion.real(w)), b * w[:, None])
+    np.testing.assert_array_equal(arr(Quaternion.real(w) * q), b * w[:, None])
+    assert isinstance(np.float64(2.0) * q, Quaternion) and isinstance(np.array(2.0) * q, Quaternion)
+    np.testing.assert_array_equal(arr(q + Quaternion.real([1, 2, 3, 4, 5])),
+                                  b + np.column_stack([np.arange(1, 6), np.zeros((5, 3))]))
     np.testing.assert_array_equal(arr(Quaternion.identity() * q), b)
-    # a (4,) array is four reals for the operators: wrap it to mean a quaternion
-    assert (Quaternion(1, 0, 0, 0) * np.array([1.0, 2, 3, 4])).shape == (4,)
+    # an array is no operand (a (4,) array might mean a quaternion, a (3,) one a vector): wrap it
+    with pytest.raises(PosekitError, match=r"^Quaternion \* ndarray of shape \(4,\): multiply by a Quaternion"):
+        Quaternion(1, 0, 0, 0) * np.array([1.0, 2, 3, 4])
+    with pytest.raises(PosekitError, match=r"^ndarray of shape \(5,\) \* Quaternion: "):
+        w * q  # ndarray on the left defers to Quaternion
     pr = Quaternion(np.ones(4, np.float32)) * Quaternion(np.ones((2, 4)))  # mixed dtypes: the general path
     np.testing.assert_array_equal(arr(pr), Q.multiply(np.ones(4, np.float32), np.ones((2, 4))))
 
 
 def test_operator_validation():
     q = Quaternion.random(4, rng=14)
-    with pytest.raises(PosekitError, match=r"q / s: s is zero at index 2"):
+    with pytest.raises(PosekitError, match=r"^Quaternion / ndarray of shape \(4,\): divide by a real number"):
         q / np.array([1.0, 2.0, 0.0, 3.0])
+    with pytest.raises(PosekitError, match=r"q / s: s is zero"):
+        q / np.float64(0)
     with pytest.raises(PosekitError, match=r"q / s: s is zero"):
         q / 0
     with pytest.raises(TypeError, match="ambiguous"):
         q / q
     with pytest.raises(PosekitError, match=r"q \* s: s: expected a finite real number"):
         q * np.nan
-    with pytest.raises(PosekitError, match=r"q \+ other: contains NaN or infinity at index 1"):
-        q + [0.0, np.inf, 0.0, 0.0]
-    with pytest.raises(PosekitError, match=r"q \* s: batch shapes \(4,\) and \(3,\) do not broadcast"):
+    with pytest.raises(PosekitError, match=r"q \+ other: expected a finite real number, got inf"):
+        q + np.inf
+    with pytest.raises(PosekitError, match=r"^Quaternion \* ndarray of shape \(3,\): .* q.rotate\(v\)"):
         q * np.ones(3)
-    with pytest.raises(PosekitError, match=r"q \+ other: batch shapes \(4,\) and \(3,\) do not broadcast"):
-        q + np.ones(3)
+    with pytest.raises(PosekitError, match=r"^Quaternion \+ list of shape \(4,\): "):
+        q + [0.0, np.inf, 0.0, 0.0]
     with pytest.raises(PosekitError, match=r"q \+ other: batch shapes \(4,\) and \(3,\) do not broadcast"):
         q + Quaternion.random(3, 0)
     with pytest.raises(PosekitError, match=r"a and b: leading shapes .* do not broadcast"):

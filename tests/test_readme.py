@@ -15,6 +15,7 @@ from __future__ import annotations
 import ast
 import builtins
 import io
+import json
 import math
 import re
 import shlex
@@ -41,6 +42,8 @@ def test_readme_documents_the_two_commands():
 @pytest.fixture
 def in_tmp(tmp_path, monkeypatch):
     (tmp_path / "synthetic_data").symlink_to(ROOT / "synthetic_data")
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "tests" / "data").symlink_to(ROOT / "tests" / "data")  # the real files the README reads
     monkeypatch.chdir(tmp_path)
     return tmp_path
 
@@ -203,6 +206,8 @@ def test_readme_cli_tour_runs(in_tmp):
         assert done.returncode == 0, f"{line}\n{done.stderr[-2000:]}"
     assert (in_tmp / "paths.png").stat().st_size > 10_000
     assert (in_tmp / "demo_out" / "smoothed.json").exists()
+    images = json.loads((in_tmp / "madrid.json").read_text())["images"]
+    assert len(images) == 394 and all(im["solved"] for im in images)
 
 
 def test_readme_real_data_commands_run(tmp_path):
@@ -220,3 +225,45 @@ def test_readme_real_data_commands_run(tmp_path):
                               cwd=tmp_path, timeout=300)
         assert done.returncode == 0, f"{line}\n{done.stderr[-2000:]}"
     assert (tmp_path / "odom_smooth.mcap").stat().st_size > 1000
+
+
+def _within_rounding(value: float, written: str) -> bool:
+    """``value`` rounds to ``written`` (half a unit of its last digit, and a hair for the float)."""
+    decimals = len(written.split(".")[1]) if "." in written else 0
+    return abs(value - float(written)) <= 0.5 * 10.0**-decimals + 1e-12
+
+
+def test_readme_real_data_smoothing_figures_are_todays(tmp_path):
+    """The fr1_xyz smoothing figures of the Real data prose come from today's code: the README's own smooth and
+    eval commands are run and their JSON compared with the four millimetre figures within rounding."""
+    section = re.search(r"## Real data\n(.*?)\n## ", README, re.S)
+    assert section, "the README has no Real data section"
+    prose = " ".join(section.group(1).split())
+    m = re.search(r"cuts the frame-to-frame RPE from ([\d.]+) mm to ([\d.]+) mm while APE goes from ([\d.]+) mm to "
+                  r"([\d.]+) mm", prose)
+    assert m, "the Real data section no longer states the smoothing figures"
+    rpe_raw, rpe_smooth, ape_raw, ape_smooth = m.groups()
+    lines = [ln for b in re.findall(r"```bash\n(.*?)```", section.group(1), re.S) for ln in b.splitlines()]
+    smooth = next(ln for ln in lines if ln.startswith("posekit smooth tests/data/freiburg1_xyz-rgbdslam.txt"))
+    ev = next(ln for ln in lines if ln.startswith("posekit eval slam_smooth.tum") and "--json" in ln)
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "tests" / "data").symlink_to(ROOT / "tests" / "data")
+
+    def run(line: str) -> str:
+        argv = shlex.split(line, comments=True)
+        done = subprocess.run([sys.executable, "-m", "posekit", *argv[1:]], capture_output=True, text=True,
+                              cwd=tmp_path, timeout=300)
+        assert done.returncode == 0, f"{line}\n{done.stderr[-2000:]}"
+        return done.stdout
+
+    import json
+
+    run(smooth)
+    after = json.loads(run(ev))
+    before = json.loads(run(ev.replace("slam_smooth.tum", "tests/data/freiburg1_xyz-rgbdslam.txt")))
+    got = {"RPE raw": (before["rpe"]["trans_m"]["rmse"] * 1e3, rpe_raw),
+           "RPE smoothed": (after["rpe"]["trans_m"]["rmse"] * 1e3, rpe_smooth),
+           "APE raw": (before["ape"]["trans_m"]["rmse"] * 1e3, ape_raw),
+           "APE smoothed": (after["ape"]["trans_m"]["rmse"] * 1e3, ape_smooth)}
+    wrong = {k: v for k, v in got.items() if not _within_rounding(*v)}
+    assert not wrong, f"README figures (measured mm, written) that today's code does not give: {wrong}"

@@ -563,12 +563,14 @@ def test_bad_trajectory_and_covariance_raise() -> None:
     traj = _small()
     cov = np.broadcast_to(np.eye(6) * 1e-4, (30, 6, 6)).copy()
     cov[7, 4, 4] = -1.0
-    with pytest.raises(PosekitError, match="covariance: the position block of frame 7 is not positive definite"):
+    with pytest.raises(PosekitError, match="covariance: the position block of frame 7 is not positive semi-definite"):
         smooth(traj.replace(covariance=cov))
     cov[7] = np.eye(6) * 1e-4
-    cov[3, :3, :3] = 0.0
-    with pytest.raises(PosekitError, match="covariance: the rotation block of frame 3 is not positive definite"):
+    cov[3, :3, :3] = np.diag([1e-4, 1e-4, -1e-6])
+    with pytest.raises(PosekitError, match="covariance: the rotation block of frame 3 is not positive semi-definite"):
         smooth(traj.replace(covariance=cov))
+    cov[3, :3, :3] = 0.0  # a zero block is "not observed" (issue 27), no longer an error
+    assert np.isfinite(smooth(traj.replace(covariance=cov)).trajectory.quats).all()
 
 
 # ---------------------------------------------------------------------------------------------- other methods, losses

@@ -2,14 +2,19 @@
 
 Sub-commands are loaded lazily (``posekit --help`` imports no numba, OpenCV, torch or matplotlib). Each lives
 in a module of this package and is registered in ``_COMMANDS`` as ``name -> "module:function"``. User errors
-(:class:`posekit.errors.PosekitError`) print one line ``posekit <cmd>: error: ...`` and exit with status 2;
-unexpected errors keep their traceback.
+(:class:`posekit.errors.PosekitError`) print one line ``posekit <cmd>: error: ...`` in the command line's words
+(the Python arguments an API message names become the command's options: ``topic=`` -> ``--topic``) and exit
+with status 2; unexpected errors keep their traceback. Warnings print as one line ``posekit: warning: ...``
+(no source file or line). An option that takes one value, given twice, is an error (``--topic given twice``),
+for every command.
 """
 
 from __future__ import annotations
 
 import importlib
 import sys
+import warnings
+from collections.abc import Sequence
 from typing import Any
 
 import click
@@ -43,6 +48,14 @@ class _LazyGroup(click.Group):
         module, attr, _ = entry
         return getattr(importlib.import_module(module), attr)
 
+    def resolve_command(
+        self, ctx: click.Context, args: list[str]
+    ) -> tuple[str | None, click.Command | None, list[str]]:
+        name, cmd, rest = super().resolve_command(ctx, args)
+        if cmd is not None:
+            _refuse_repeats(cmd, rest)
+        return name, cmd, rest
+
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         rows = [(name, help_) for name, (_, _, help_) in _COMMANDS.items()]
         with formatter.section("Commands"):
@@ -59,8 +72,76 @@ def cli() -> None:
     """
 
 
+def _refuse_repeats(cmd: click.Command, args: Sequence[str]) -> None:
+    """A PosekitError when an option of ``cmd`` that takes one value (not a flag, not ``multiple``) appears twice
+    in ``args`` (click would keep the last one silently)."""
+    from posekit.errors import PosekitError
+
+    by_name: dict[str, click.Option] = {}
+    for param in cmd.params:
+        if isinstance(param, click.Option):
+            for o in (*param.opts, *param.secondary_opts):
+                by_name[o] = param
+    seen: set[str] = set()
+    i = 0
+    while i < len(args):
+        a = args[i]
+        if a == "--":
+            break
+        p: click.Option | None = None
+        attached = False
+        if a.startswith("--"):
+            p, attached = by_name.get(a.split("=", 1)[0]), "=" in a
+        elif a.startswith("-") and len(a) > 1:
+            p = by_name.get(a[:2])
+            attached = len(a) > 2
+            if p is not None and p.is_flag and attached:  # a cluster of short flags (-qv)
+                p = None
+        if p is not None and not p.is_flag and not p.count:
+            if not p.multiple and p.name is not None:
+                if p.name in seen:
+                    raise PosekitError(f"{'/'.join(p.opts)} given twice (it takes one value)")
+                seen.add(p.name)
+            if not attached:
+                i += max(p.nargs, 1)
+        i += 1
+
+
+def _show_warning(message: Any, category: Any, filename: str, lineno: int, file: Any = None,
+                  line: str | None = None) -> None:
+    """``warnings.showwarning`` of the command line: one line ``posekit: warning: MESSAGE`` on stderr."""
+    from posekit.cli._common import cli_message
+
+    text = " ".join(str(message).split())
+    if not getattr(category, "__module__", "").startswith("posekit"):
+        text = f"{category.__name__}: {text}"
+    click.echo(f"posekit: warning: {cli_message(text, _current_command())}", err=True)
+
+
+def _current_command() -> click.Command | None:
+    ctx = click.get_current_context(silent=True)
+    return ctx.command if ctx is not None else None
+
+
+def _command(argv: Sequence[str] | None) -> click.Command | None:
+    args = list(sys.argv[1:] if argv is None else argv)
+    entry = _COMMANDS.get(args[0]) if args else None
+    if entry is None:
+        return None
+    try:
+        return getattr(importlib.import_module(entry[0]), entry[1])  # type: ignore[no-any-return]
+    except Exception:  # noqa: BLE001 - only for the wording of a message
+        return None
+
+
 def main(argv: list[str] | None = None) -> Any:
     """Entry point of the ``posekit`` console script."""
+    with warnings.catch_warnings():  # the CLI's warning lines, only while it runs (in-process callers keep theirs)
+        warnings.showwarning = _show_warning
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> Any:
     from posekit.errors import PosekitError
 
     try:
@@ -74,8 +155,11 @@ def main(argv: list[str] | None = None) -> Any:
         exc.show()
         sys.exit(2)
     except PosekitError as exc:
+        from posekit.cli._common import cli_message
+
         ctx_name = " ".join(sys.argv[1:2]) if argv is None else " ".join(argv[:1])
-        click.echo(f"posekit {ctx_name}: error: {exc}".replace("posekit : ", "posekit: "), err=True)
+        text = cli_message(str(exc), _command(argv))
+        click.echo(f"posekit {ctx_name}: error: {text}".replace("posekit : ", "posekit: "), err=True)
         sys.exit(2)
     except BrokenPipeError:
         sys.exit(0)

@@ -17,7 +17,7 @@ import click
 
 from posekit.errors import PosekitError
 
-from ._common import _meta, check_not_input, print_json
+from ._common import _meta, check_not_input, check_times_options, cli_message, print_json, read_camera
 
 __all__ = ["batch_options", "wants_batch", "run_batch", "BATCH_HELP"]
 
@@ -29,7 +29,8 @@ BATCH_HELP = (
     "FILE.csv|.json writes one row per sequence plus mean and median rows, and --json prints it."
 )
 # the reading options stored in the click context (posekit.cli._common.read_options) -> posekit.batch options
-_READ_KEYS = ("duplicates", "sort", "topic", "kitti_times", "est_topic", "ref_topic", "out_topic")
+_READ_KEYS = ("duplicates", "sort", "topic", "kitti_times", "fps_in", "est_topic", "ref_topic", "out_topic",
+              "bag_mode", "overwrite", "frame_id", "child_frame_id")
 
 
 def batch_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -102,6 +103,9 @@ def run_batch(
     for key in _READ_KEYS:
         if meta.get(key) is not None and key in batch.OPTIONS[command]:
             opts[key] = meta[key]
+    check_times_options(meta)
+    if meta.get("camera_file") is not None and "camera" in batch.OPTIONS[command]:
+        opts["camera"] = read_camera(meta["camera_file"])  # read once here; the workers get the camera
     if single_output:
         name = Path(inputs[0]).name or inputs[0]
         if output is not None:
@@ -126,8 +130,10 @@ def run_batch(
     def progress(r: batch.SequenceResult, done: int, total: int) -> None:
         for rep in r.repairs:
             say(f"posekit: warning: {rep['message']}")
+        for text in getattr(r, "warnings", ()):  # a worker's warnings, one line each
+            say(f"posekit: warning: {cli_message(' '.join(text.split()))}")
         if r.status == "failed":
-            err = r.error or ""
+            err = cli_message(r.error or "")
             named = r.input in err or r.name in err
             say(f"posekit {command}: failed: {err if named else f'{r.name}: {err}'}")
         if bar is not None:

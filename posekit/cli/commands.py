@@ -18,7 +18,11 @@ from posekit.errors import PosekitError
 from ._batch import BATCH_HELP, batch_options, run_batch, uses_batch_options, wants_batch
 from ._common import (
     FORMAT_CHOICES,
+    _meta,
     _store,
+    bag_write_options,
+    camera_option,
+    check_bag_output,
     check_not_input,
     formats_help,
     json_option,
@@ -28,6 +32,7 @@ from ._common import (
     quiet_option,
     read_input,
     read_options,
+    times_hint,
     write_output,
 )
 
@@ -99,6 +104,8 @@ def synth(spec: str, out_dir: str, frames: int | None, size: tuple[int, int] | N
 @click.option("--method", type=click.Choice(names(EstimateMethod)), default="charuco", show_default=True,
               help="ChArUco board detection + PnP, or feature matching between frames.")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from the extension).")
+@camera_option
+@bag_write_options(out_topic=True)
 @batch_options
 @json_option
 @quiet_option
@@ -113,6 +120,9 @@ def estimate(scenes: tuple[str, ...], out: str, method: str, to_fmt: str | None,
       posekit estimate scenes/ -o estimates/ --jobs 2 --summary estimate.csv
 
     {batch} Each scene folder (holding scene.json) is one sequence: SCENE... are scenes, or folders of scenes.
+
+    An existing bag OUT is refused unless --bag-mode add or replace-topic (one topic written into it, every
+    other copied unchanged) or --overwrite (the whole bag replaced).
 
     Use a .json output to keep per-frame covariance and diagnostics. With --json, prints the estimate's
     figures as one JSON object on stdout (EstimateResult.to_dict(): method, n_frames, n_estimated, n_failed,
@@ -130,6 +140,7 @@ def estimate(scenes: tuple[str, ...], out: str, method: str, to_fmt: str | None,
         raise PosekitError(f"{scene_dir}: no such scene folder")
     _stdout_clash(out, as_json)
     check_not_input(out, [scene_dir, Path(scene_dir) / "scene.json"])
+    check_bag_output(out, to_fmt)  # an existing bag OUT: refused before the work, unless --bag-mode / --overwrite
     from posekit.estimate import from_scene
 
     result = from_scene(scene_dir, method=method, progress=progress_hook(f"estimate ({method})", quiet))
@@ -174,6 +185,8 @@ def _read_times(path: str) -> Any:
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Input format (default: detect; - is TUM).")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from the extension).")
 @click.option("--extrapolate", is_flag=True, help="Allow --times outside the input's time range.")
+@camera_option
+@bag_write_options(out_topic=True)
 @read_options(times_flag="--kitti-times")
 @batch_options
 @json_option
@@ -190,6 +203,12 @@ def interpolate(
       posekit interpolate est.tum -o est_100hz.tum --fps 100 --method squad
       posekit interpolate est.tum -o at_gt.tum --times groundtruth.tum --method slerp
       posekit interpolate 'runs/*.tum' -o resampled/ --fps 100 --summary interp.json
+      posekit interpolate run.bag --topic /odom -o run.bag --out-topic /odom_100hz --bag-mode add --fps 100
+
+    An existing bag OUT is refused unless --bag-mode add (the topic written beside the bag's others) or
+    replace-topic (that one topic replaced; every other topic is copied unchanged), or --overwrite (the whole
+    bag replaced). A topic read from a bag is written back with its message type and frame ids (--frame-id,
+    --child-frame-id to change them).
 
     {batch} --json (batch only) prints the summary.
     """
@@ -231,7 +250,10 @@ def interpolate(
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Input format (default: detect; - is TUM).")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from OUT's extension).")
 @click.option("--out-topic", type=str, default=None, expose_value=False, callback=_store,
-              help="Topic of a bag OUT (default: --topic, else /posekit/pose).")
+              help="Topic of a bag OUT (default: --topic, else /posekit/pose). A bag written back keeps the input "
+                   "topic's message type and frames.")
+@camera_option
+@bag_write_options()
 @read_options()
 @batch_options
 @json_option
@@ -245,14 +267,23 @@ def convert(paths: tuple[str, ...], out_opt: str | None, from_fmt: str | None, t
     Formats (by extension or content unless --from / --to; .txt is told apart by content):
     {formats}
     \b
-    KITTI files take their times from --times FILE, <stem>.times.txt or times.txt beside them; a COLMAP model
-    gets posekit_timestamps.txt when the image names do not carry the times.
+    KITTI files take their times from --times FILE, <stem>.times.txt or times.txt beside them, or --fps-in
+    RATE; without times a KITTI file converts to KITTI only. A COLMAP model gets posekit_timestamps.txt when
+    the image names do not carry the times, and takes its camera from the input (a COLMAP model's cameras,
+    a scene's camera) or --camera FILE; the images keep the input's names (frame_000000.png, ... with
+    --camera when the poses have none).
     \b
     Example:
       posekit convert data.csv traj.tum
       posekit convert traj.tum sparse/0 --to colmap
       cat traj.tum | posekit convert - - --to euroc
       posekit convert kitti_poses/ -o tum_poses/ --to tum --jobs 2
+      posekit convert odom.json run.bag --out-topic /odom_fixed --bag-mode add
+
+    An existing bag OUT is refused unless --bag-mode add (the topic written beside the bag's others) or
+    replace-topic (that one topic replaced; every other topic is copied unchanged), or --overwrite (the whole
+    bag replaced). A topic read from a bag is written back with its message type and frame ids (--frame-id,
+    --child-frame-id to change them).
 
     {batch} In a batch, give the output folder with -o (IN OUT stays the single form).
     """
@@ -276,10 +307,19 @@ def convert(paths: tuple[str, ...], out_opt: str | None, from_fmt: str | None, t
     (inp,) = inputs
     check_not_input(out, [inp])
     note_output(out, to_fmt)
-    traj = read_input(inp, from_fmt)
+    traj = read_input(inp, from_fmt, needs_times=_holds_times(out, to_fmt))
     write_output(out, traj, to_fmt, inputs=[inp])
     if not quiet and out != "-":
         click.echo(f"wrote {out} ({len(traj)} poses)", err=True)
+
+
+def _holds_times(out: str, to_fmt: str | None) -> str | bool:
+    """What needs times when writing ``out``: a format that stores them (KITTI does not: KITTI to KITTI needs
+    none)."""
+    from posekit.io import detect_format, get_format
+
+    f = get_format(to_fmt or "tum") if out == "-" else get_format(detect_format(out, to_fmt, for_writing=True))
+    return f"a {f.name} output holds times" if f.has_times else False
 
 
 convert.help = (convert.help or "").replace("{formats}", formats_help().replace("\n", "\n    "))
@@ -323,13 +363,23 @@ def eval_cmd(
 ) -> None:
     """APE / RPE of an estimated trajectory against a reference, as evo computes them.
 
+    The order is EST first (the estimate), then REF (the reference, e.g. the ground truth): the reverse of
+    evo's `evo_ape tum REF EST`. Swapped, the figures look plausible and are wrong (with --align sim3 the
+    reference is scaled onto the estimate). REF may be left out when --est-topic and --ref-topic name both
+    in the one bag EST.
+
     APE: E_i = Q_i^-1 P_i after alignment; RPE: E_ij = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j) over consecutive pairs
-    delta apart. Rotation errors in degrees, translation in metres.
+    delta apart. Rotation errors in degrees, translation in metres. Frames are matched by time (within
+    --max-dt); the output says how many estimate poses found a reference pose. Two KITTI files without times
+    are matched frame by frame (the same number of poses, as evo's kitti mode); one KITTI file without times
+    against a timed trajectory needs --times FILE or --fps-in RATE.
 
     \b
     Example:
       posekit eval est.tum groundtruth.tum --align se3 --json
       posekit eval est.tum groundtruth.tum --align sim3 --plot errors.png
+      posekit eval est.kitti gt.kitti --times times.txt --align se3
+      posekit eval run.bag --est-topic /odom --ref-topic /groundtruth
       posekit eval smoothed/ --ref groundtruth/ --recursive --align se3 --summary eval.csv
 
     {batch} Estimates are paired with the references of --ref DIR by relative path, else by stem; a name
@@ -338,15 +388,22 @@ def eval_cmd(
     \b
     --json prints one object:
       {"pairs": N, "ape": {"rot_deg": S, "trans_m": S}, "rpe": {"rot_deg": S, "trans_m": S},
-       "align": ..., "scale": s, "max_dt": ..., "rpe_pairs": K, "delta": ..., "delta_unit": ...}
+       "align": ..., "scale": s, "max_dt": ..., "rpe_pairs": K, "delta": ..., "delta_unit": ...,
+       "estimate": EST, "reference": REF, "estimate_topic", "reference_topic" (null outside bags),
+       "estimate_poses", "reference_poses", "estimate_matched", "estimate_unmatched",
+       "matched_by": "time" | "frame index"}
       with S = {"rmse", "mean", "median", "max"}.
     """
     from posekit.evaluate import evaluate
 
+    meta = _meta()
     if ref_opt is None and len(paths) == 2 and not wants_batch(paths[:1], recursive):
         est, ref = paths
+    elif ref_opt is None and len(paths) == 1 and meta.get("est_topic") and meta.get("ref_topic"):
+        est = ref = paths[0]  # both topics of the one bag
     elif ref_opt is None and len(paths) == 1 and not wants_batch(paths, recursive):
-        raise click.UsageError("Missing argument 'REF'.")
+        raise PosekitError("give REF (the reference) after EST, or --est-topic and --ref-topic to read both "
+                           f"from the one bag {paths[0]}")
     elif ref_opt is None:
         raise PosekitError("eval: several estimates (or a folder, a glob, --recursive) need --ref FILE|DIR")
     if ref_opt is not None or uses_batch_options(jobs, scheduler, resume, summary_path):
@@ -361,14 +418,15 @@ def eval_cmd(
         run_batch("eval", paths if ref_opt is not None else paths[:1], None,
                   options=opts, recursive=recursive, jobs=jobs,
                   scheduler=scheduler, summary_path=summary_path, as_json=as_json, quiet=quiet,
-                  ref=ref_opt if ref_opt is not None else paths[1], single_output=ref_opt is None)
+                  ref=ref_opt if ref_opt is not None else ref, single_output=ref_opt is None)
         return
     if est == "-" and ref == "-":
         raise PosekitError("eval: EST and REF cannot both be read from stdin")
     if plot_path is not None:
         check_not_input(plot_path, [est, ref])
-    t_est = read_input(est, est_format, role="est")
-    t_ref = read_input(ref, ref_format, role="ref")
+    t_est = read_input(est, est_format, role="est", needs_times=False)
+    t_ref = read_input(ref, ref_format, role="ref", needs_times=False)
+    by_index = _frame_index_pairing(est, t_est, ref, t_ref, offset)
     if delta_unit == "frames" and delta != int(delta):
         raise PosekitError(f"--delta: expected a whole number of frames, got {delta}")
     result = evaluate(t_est, t_ref, align=align, max_dt=max_dt,
@@ -378,10 +436,37 @@ def eval_cmd(
 
         plot_errors(result, plot_path)
     d = result.to_dict()
+    matched = len(set(result.ape.association.est_index.tolist()))
+    d.update(estimate=est, reference=ref, estimate_topic=meta.get("est_topic") or meta.get("topic"),
+             reference_topic=meta.get("ref_topic") or meta.get("topic"), estimate_poses=len(t_est),
+             reference_poses=len(t_ref), estimate_matched=matched, estimate_unmatched=len(t_est) - matched,
+             matched_by="frame index" if by_index else "time")
     if as_json:
         print_json(d)
     else:
         click.echo(_table(d))
+        within = "frame by frame (no times)" if by_index else f"within --max-dt {max_dt:g} s"
+        click.echo(f"{matched} of {len(t_est)} estimate poses matched a reference pose {within}; "
+                   f"{len(t_est) - matched} without one (reference {ref}: {len(t_ref)} poses)")
+
+
+def _frame_index_pairing(est: str, t_est: Any, ref: str, t_ref: Any, offset: float) -> bool:
+    """True when both are KITTI poses without times (matched frame by frame, as evo's kitti mode: the same
+    number of poses, no --offset); a KITTI file without times against a timed trajectory is refused."""
+    from ._common import no_times_error
+
+    if t_est.has_times and t_ref.has_times:
+        return False
+    if t_est.has_times or t_ref.has_times:
+        path = ref if t_est.has_times else est
+        raise no_times_error(path, "matching it with the timed " + ("estimate" if t_est.has_times else "reference")
+                             + " needs times")
+    if len(t_est) != len(t_ref):
+        raise PosekitError(f"eval: without times EST and REF are matched frame by frame and need the same number "
+                           f"of poses; {est} has {len(t_est)}, {ref} {len(t_ref)}; {times_hint()}")
+    if offset != 0:
+        raise PosekitError(f"--offset: {est} and {ref} have no times to offset; {times_hint()}")
+    return True
 
 
 for _cmd in (estimate, interpolate, convert, eval_cmd):
@@ -416,6 +501,7 @@ def plot(trajs: tuple[str, ...], out: str, labels: tuple[str, ...], axes_every: 
     if axes_every is not None and axes_every < 1:
         raise PosekitError(f"--axes-every: expected a whole number ≥ 1, got {axes_every}")
     check_not_input(out, list(trajs))
-    data = {name: read_input(t, from_fmt) for name, t in zip(names, trajs, strict=True)}
+    # without times (KITTI) the plots run over the frame index, which plot_trajectories says on its axes
+    data = {name: read_input(t, from_fmt, needs_times=False) for name, t in zip(names, trajs, strict=True)}
     kwargs: dict[str, Any] = {} if axes_every is None else {"axes_every": axes_every}
     plot_trajectories(data, out, **kwargs)

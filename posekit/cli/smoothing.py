@@ -13,12 +13,23 @@ from typing import Any
 
 import click
 
-from posekit.choices import SMOOTH_LOSSES, AverageMethod, RobustLoss, SmoothLoss, SmoothMethod, names
+from posekit.choices import (
+    SMOOTH_LOSSES,
+    AlignMethod,
+    AverageMethod,
+    InterpMethod,
+    RobustLoss,
+    SmoothLoss,
+    SmoothMethod,
+    names,
+)
 from posekit.errors import PosekitError
 
 from ._batch import BATCH_HELP, batch_options, run_batch, uses_batch_options, wants_batch
 from ._common import (
     FORMAT_CHOICES,
+    bag_write_options,
+    camera_option,
     check_not_input,
     json_option,
     note_output,
@@ -61,14 +72,21 @@ def _positive(value: float | None, name: str, what: str) -> None:
               help="Also save a PNG overlaying raw and smoothed, with the strength per frame.")
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Input format (default: detect; - is TUM).")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from OUT's extension).")
+@click.option("--covariance", "covariance_use", type=click.Choice(("use", "ignore")), default="use",
+              show_default=True,
+              help="The input's per-frame covariances: weight the frames by them (zero rows and columns, as 2D "
+                   "localisers such as AMCL write for z, roll and pitch, mean those axes were not observed), or "
+                   "smooth as if there were none.")
+@camera_option
+@bag_write_options(out_topic=True)
 @read_options()
 @batch_options
 @json_option
 @quiet_option
 def smooth(
     inputs: tuple[str, ...], out: str, method: str, strength: float | None, fps: float | None, loss: str | None,
-    plot_path: str | None, from_fmt: str | None, to_fmt: str | None, recursive: bool, jobs: int | None,
-    scheduler: str | None, resume: bool, summary_path: str | None, as_json: bool, quiet: bool,
+    plot_path: str | None, from_fmt: str | None, to_fmt: str | None, covariance_use: str, recursive: bool,
+    jobs: int | None, scheduler: str | None, resume: bool, summary_path: str | None, as_json: bool, quiet: bool,
 ) -> None:
     """Smooth a jittery trajectory into a camera path (robust to outlier frames, self-tuning).
 
@@ -82,6 +100,17 @@ def smooth(
       posekit eval smooth.tum groundtruth.tum
       posekit smooth runs/ -o smoothed/ --recursive --jobs 4 --summary smooth.csv
       posekit smooth 'runs/*/est.tum' -o smoothed/ --scheduler tcp://10.0.0.5:8786 --resume
+      posekit smooth run.bag --topic /amcl_pose -o run.bag --out-topic /amcl_smooth --bag-mode add
+
+    Covariances (--covariance use): a frame weighs 1 / (mean variance of its observed axes) in rotation and in
+    position; a zero row and column (a 2D localiser's z, roll and pitch) is an axis the sensor did not observe:
+    it adds no weight, and keeps a zero row and column in the smoothed poses' covariance. A covariance that is
+    not symmetric or has a negative eigenvalue (beyond rounding) is an error naming the frame.
+
+    An existing bag OUT is refused unless --bag-mode add (the topic written beside the bag's others) or
+    replace-topic (that one topic replaced; every other topic is copied unchanged), or --overwrite (the whole
+    bag replaced). A topic read from a bag is written back with its message type and frame ids (e.g.
+    PoseWithCovarianceStamped in map; --frame-id, --child-frame-id to change them).
 
     {batch}
 
@@ -103,7 +132,8 @@ def smooth(
     if batch or uses_batch_options(jobs, scheduler, resume, summary_path):
         if plot_path is not None:
             raise PosekitError("--plot: plots one input; leave it out of a batch")
-        opts = {"format": from_fmt, "method": method, "strength": strength, "loss": loss, "fps": fps}
+        opts = {"format": from_fmt, "method": method, "strength": strength, "loss": loss, "fps": fps,
+                "covariance": None if covariance_use == "use" else covariance_use}
         run_batch("smooth", inputs, out, options=opts, to=to_fmt,
                   recursive=recursive, jobs=jobs, scheduler=scheduler, resume=resume, summary_path=summary_path,
                   as_json=as_json, quiet=quiet, single_output=not batch)
@@ -116,6 +146,8 @@ def smooth(
             raise PosekitError(f"--plot: {plot_path} is the same file as the output")
     note_output(out, to_fmt)
     traj = read_input(inp, from_fmt)
+    if covariance_use == "ignore":
+        traj = traj.replace(covariance=None)
     result = smooth_api(traj, method=method, strength=strength, loss=loss, fps=fps,
                         covariance=_keeps_covariance(out, to_fmt))
     write_output(out, result.trajectory, to_fmt, inputs=[inp])
@@ -168,59 +200,117 @@ smooth.help = (smooth.help or "").replace("{batch}", BATCH_HELP)
 @click.option("--loss", type=click.Choice(names(RobustLoss)), default=None,
               help="Robust loss of --method robust (default: cauchy, which a coherent cluster of outliers does not "
                    "pull; huber is pulled by about the noise).")
-@click.option("--tolerance", type=float, default=0.01, show_default=True,
-              help="Frames of different inputs within this many seconds are the same frame.")
-@click.option("--require-all", is_flag=True, help="Keep only the frames that every input has.")
+@click.option("--times", "times_file", type=str, default=None, metavar="FILE",
+              help="Common times: one number (seconds) per line, or a trajectory file whose timestamps to use. "
+                   "Default: the timestamps of the first IN (the reference).")
+@click.option("--align", type=click.Choice(names(AlignMethod)), default="none", show_default=True,
+              help="Align each input onto the reference (the first IN) first: Umeyama on the camera centres at the "
+                   "common times, rigid (se3) or with scale (sim3), as posekit eval --align.")
+@click.option("--interpolation", type=click.Choice(names(InterpMethod)), default="squad", show_default=True,
+              help="How the inputs are resampled at the common times (as posekit interpolate --method).")
+@click.option("--max-gap", type=float, default=None, metavar="S",
+              help="Do not interpolate an input across a gap of more than S seconds between two of its frames "
+                   "(default: 5 times its median frame interval).")
+@click.option("--outlier-factor", type=float, default=5.0, show_default=True, metavar="K",
+              help="An input whose median residual to the robust consensus is more than K times the median of "
+                   "the inputs' residuals is an outlier (needs 3 or more inputs).")
+@click.option("--keep-outliers", is_flag=True, help="Keep outlier inputs in the average (they are still reported).")
+@click.option("--require-all", is_flag=True, help="Keep only the times at which every used input has a pose.")
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Format of the inputs (default: detect).")
 @click.option("--to", "to_fmt", type=_FMT, default=None, help="Output format (default: from OUT's extension).")
-@read_options()
+@camera_option
+@bag_write_options(out_topic=True)
+@read_options(times_flag="--kitti-times")
 @json_option
 @quiet_option
 def average(
-    inputs: tuple[str, ...], out: str, method: str, loss: str | None, tolerance: float, require_all: bool,
+    inputs: tuple[str, ...], out: str, method: str, loss: str | None, times_file: str | None, align: str,
+    interpolation: str, max_gap: float | None, outlier_factor: float, keep_outliers: bool, require_all: bool,
     from_fmt: str | None, to_fmt: str | None, as_json: bool, quiet: bool,
 ) -> None:
-    """Average several estimates of one trajectory frame by frame (matched by timestamp).
+    """Average several estimates of one trajectory at common times (resampled, aligned, outliers left out).
 
-    Frames of the inputs whose timestamps lie within --tolerance seconds of each other are averaged with
-    posekit.average.average_poses (world_from_cam: orientations and camera centres); the averaged frame gets
-    the mean of their timestamps. Frames that only some inputs have are averaged over those (or dropped with
-    --require-all).
+    The common times are the first input's timestamps (the reference) or --times. Every input is interpolated
+    there (--interpolation, as Trajectory.interpolate: SQUAD orientations and C1 centres by default), exact at
+    its own frame times; an input has no pose outside its time span (no extrapolation) or inside a gap longer
+    than --max-gap, and does not count there. Inputs at different rates are therefore never joined by nearest
+    stamp. With --align se3|sim3 each input is first aligned onto the reference (Umeyama on the camera centres
+    at the common times both have). Each time's poses (world_from_cam: orientations and camera centres) are then
+    averaged with posekit.average.average_poses (--method, --loss).
+
+    Outliers: the consensus at each time is the geodesic L1 median of the inputs' orientations and the
+    geometric median of their centres; an input's residual is the median, over the times at which two or more
+    inputs have a pose, of its angle and distance to it. With 3 or more inputs, one whose rotation or position
+    residual is more than --outlier-factor times the median of the inputs' is an outlier: left out with a
+    warning (kept with --keep-outliers). An input left in that disagrees by more than 5 degrees or a fifth of
+    the reference's size is warned about too (other frames or scales: try --align).
+
+    Every output frame says how many inputs it averaged: extras "inputs_averaged" in posekit JSON (.json), a
+    column of EuRoC CSV (.csv); TUM and KITTI have no room for it.
 
     \b
     Example:
-      posekit average est_charuco.tum est_features.tum est_colmap.txt -o mean.tum --method robust
-      posekit average a.tum b.tum -o mean.tum --tolerance 0.005 --require-all --json
-      posekit average a.tum b.tum c.tum -o mean.tum --method robust --loss huber
+      posekit average groundtruth.tum slam.tum -o mean.json --align se3
+      posekit average est_charuco.tum est_features.tum est_colmap.txt -o mean.csv --method robust --json
+      posekit average a.tum b.tum c.tum -o mean.tum --times times.txt --require-all --keep-outliers
 
     \b
-    --json prints one object: {"method", "loss" (robust only, else null), "inputs": [paths], "frames",
-    "frames_in_all", "members": [count per input], "output"}.
+    --json prints one object: {"method", "loss" (robust only, else null), "align", "interpolation", "times"
+    ("reference" or the --times file), "reference", "inputs": [paths], "frames", "frames_in_all" (frames
+    averaged from every used input), "members": [output frames per input], "inputs_averaged": {"min", "max",
+    "changes"} (how often the count changes from one frame to the next), "outlier_factor", "left_out": [paths],
+    "per_input": [{"input", "frames" (common times it has a pose at), "used", "outlier",
+    "residual_rotation_deg": {"median", "rmse"}, "residual_position": {"median", "rmse"}, "alignment":
+    {"rotation", "translation", "scale"}}], "warnings", "output"}.
     """
-    from posekit.sync import average_trajectories
+    import warnings
+
+    from posekit.sync import AverageWarning, average_at_times
+
+    from .commands import _read_times
 
     _stdout_clash(out, as_json)
-    _positive(tolerance, "--tolerance", "a positive number of seconds")
+    if max_gap is not None and not max_gap == math.inf:
+        _positive(max_gap, "--max-gap", "a positive number of seconds")
+    if not (math.isfinite(outlier_factor) and outlier_factor > 1):
+        raise PosekitError(f"--outlier-factor: expected a number above 1, got {outlier_factor}")
     if loss is not None and method != "robust":
         raise PosekitError(f"average: --loss applies to --method robust, not --method {method}")
-    if sum(p == "-" for p in inputs) > 1:
-        raise PosekitError("average: only one IN can be read from stdin")
-    check_not_input(out, list(inputs))
+    if sum(p == "-" for p in inputs) + (times_file == "-") > 1:
+        raise PosekitError("average: only one IN (or --times) can be read from stdin")
+    check_not_input(out, list(inputs) + ([times_file] if times_file else []))
     note_output(out, to_fmt)
     trajs = [read_input(p, from_fmt) for p in inputs]
     for p, tr in zip(inputs, trajs, strict=True):
         if len(tr) == 0:
             raise PosekitError(f"{p}: has no frames")
-    avg = average_trajectories(trajs, method=method, loss=loss, tolerance=tolerance, require_all=require_all)
+    times = None if times_file is None else _read_times(times_file)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", AverageWarning)
+        avg = average_at_times(trajs, times, method=method, loss=loss, align=align, interpolation=interpolation,
+                               max_gap=max_gap, outlier_factor=outlier_factor, keep_outliers=keep_outliers,
+                               require_all=require_all, names=list(inputs))
+    for w in caught:
+        if isinstance(w.message, AverageWarning):
+            click.echo(f"posekit: warning: {w.message}", err=True)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     result = avg.trajectory
     write_output(out, result, to_fmt, inputs=list(inputs))
     if as_json:
-        print_json({
-            "method": avg.method, "loss": avg.loss, "inputs": list(inputs), "frames": len(result),
-            "frames_in_all": avg.frames_in_all, "members": avg.members, "output": out,
-        })
+        d = avg.to_dict()
+        for row in d["per_input"]:
+            row["input"] = inputs[row["index"]]
+        d.update(times="reference" if times_file is None else times_file, reference=inputs[0], inputs=list(inputs),
+                 left_out=[inputs[k] for k in avg.left_out], output=out)
+        print_json(d)
     elif not quiet and out != "-":
-        click.echo(f"wrote {out} ({len(result)} frames averaged from {len(trajs)} inputs, {method})", err=True)
+        used = len(trajs) - len(avg.left_out)
+        count = result.extras["inputs_averaged"]
+        where = "the reference's times" if times_file is None else f"the times of {times_file}"
+        gone = f"; left out: {', '.join(inputs[k] for k in avg.left_out)}" if avg.left_out else ""
+        click.echo(f"wrote {out} ({len(result)} frames at {where}, averaged from {used} of {len(trajs)} inputs "
+                   f"({int(count.min())}..{int(count.max())} per frame), {method}{gone})", err=True)
 
 
 # ---------------------------------------------------------------------------------------------- demo

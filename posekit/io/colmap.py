@@ -18,8 +18,11 @@ posekit inverts it to ``world_from_cam`` here, at the edge. Only images with a p
   is off 1 by more than the tolerance is an error naming the file and the line; for a binary model the error
   names the image. Within the tolerance quaternions are normalised.
 
-Writing creates a model with one ``SIMPLE_PINHOLE`` camera (640 x 480, focal length 500 px, principal point at
-the centre: COLMAP has no camera-less images) and one image per pose, no 3D points. Image names are
+Writing creates a model with the camera(s) given as ``camera=`` (a :class:`ColmapCamera` for every image, or one
+per image name: :func:`read_cameras` gives a model's) and one image per pose, no 3D points. COLMAP has no
+camera-less images: without ``camera=`` the API writes a placeholder ``SIMPLE_PINHOLE`` camera (640 x 480, focal
+length 500 px, principal point at the centre), which the command line never does (it takes the camera from the
+input or ``--camera FILE``, else refuses). Image names are
 ``Trajectory.names`` when present, else the timestamp itself (``"%020.9f.png"``, zero-padded so that name order
 is time order, which the reader turns back into the same timestamps), or the index (``"%06d.png"``) when a
 timestamp is negative. The model is text (``cameras.txt``, ``images.txt``, ...) unless ``binary=True`` or the
@@ -32,7 +35,10 @@ import os
 import re
 import shutil
 import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -51,7 +57,8 @@ from ._common import (
 )
 from .registry import _COLMAP_FILES
 
-__all__ = ["read_colmap", "write_colmap", "model_folder", "timestamps_from_names", "TIMES_FILE"]
+__all__ = ["read_colmap", "write_colmap", "model_folder", "timestamps_from_names", "TIMES_FILE", "ColmapCamera",
+           "read_cameras", "output_camera", "FRAME_NAME"]
 
 MODEL_FILES = _COLMAP_FILES  # a .txt / .bin file of one of these names is a model file
 TIMES_FILE = "posekit_timestamps.txt"
@@ -66,6 +73,123 @@ def model_folder(path: str | os.PathLike[str]) -> tuple[Path, bool | None]:
     if p.suffix.lower() in (".txt", ".bin") and p.stem in MODEL_FILES:
         return p.parent, p.suffix.lower() == ".bin"
     return p, None
+
+
+@dataclass(frozen=True)
+class ColmapCamera:
+    """A COLMAP camera: ``model`` (COLMAP's name: ``PINHOLE``, ``OPENCV``, ``FULL_OPENCV``, ``SIMPLE_RADIAL``,
+    ...), image ``width`` x ``height`` (pixels) and ``params`` in COLMAP's order for that model, in COLMAP's pixel
+    convention (the top-left pixel's centre at (0.5, 0.5))."""
+
+    model: str
+    width: int
+    height: int
+    params: tuple[float, ...]
+
+    @classmethod
+    def from_opencv(cls, K: Any, dist: Any, width: int, height: int) -> ColmapCamera:
+        """From OpenCV intrinsics: ``K`` (3, 3) ``[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`` (pixel centres at
+        integers), ``dist`` OpenCV's ``[k1, k2, p1, p2, k3]`` (4 or 5 numbers), the image size in pixels.
+
+        The principal point moves by +0.5 px into COLMAP's convention. The model is ``PINHOLE`` (fx, fy, cx, cy)
+        without distortion, ``OPENCV`` (+ k1, k2, p1, p2) when k3 is 0, else ``FULL_OPENCV`` (k4..k6 = 0).
+        """
+        K = np.asarray(K, dtype=np.float64)
+        d = np.zeros(5)
+        dv = np.asarray(dist, dtype=np.float64).ravel()
+        if K.shape != (3, 3) or dv.size not in (4, 5) or not (np.isfinite(K).all() and np.isfinite(dv).all()):
+            raise PosekitError(f"camera: expected K (3, 3) and 4 or 5 distortion coefficients, got K {K.shape} "
+                               f"and {dv.size} coefficients")
+        d[: dv.size] = dv
+        for name, v in (("width", width), ("height", height)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise PosekitError(f"camera: {name}: expected a positive whole number of pixels, got {v!r}")
+        fx, fy, cx, cy = float(K[0, 0]), float(K[1, 1]), float(K[0, 2]) + 0.5, float(K[1, 2]) + 0.5
+        if not (d != 0).any():
+            return cls("PINHOLE", int(width), int(height), (fx, fy, cx, cy))
+        if d[4] == 0:
+            return cls("OPENCV", int(width), int(height), (fx, fy, cx, cy, *map(float, d[:4])))
+        return cls("FULL_OPENCV", int(width), int(height), (fx, fy, cx, cy, *map(float, d), 0.0, 0.0, 0.0))
+
+
+def read_cameras(path: str | os.PathLike[str]) -> tuple[dict[int, ColmapCamera], dict[str, int]]:
+    """The cameras of a COLMAP model (folder, or a file in it): ``({camera_id: ColmapCamera}, {image name:
+    camera_id})``."""
+    import pycolmap
+
+    folder, _ = model_folder(path)
+    try:
+        rec = pycolmap.Reconstruction(str(folder))
+    except Exception as exc:  # noqa: BLE001 - pycolmap raises ValueError/RuntimeError with its own message
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise PosekitError(f"{folder}: not a readable COLMAP model ({msg[:300]})") from None
+    cams = {int(i): ColmapCamera(c.model.name, int(c.width), int(c.height), tuple(float(v) for v in c.params))
+            for i, c in rec.cameras.items()}
+    return cams, {im.name: int(im.camera_id) for im in rec.images.values()}
+
+
+def _camera_per_image(camera: ColmapCamera | Mapping[str, ColmapCamera], names: list[str]) -> list[ColmapCamera]:
+    if isinstance(camera, ColmapCamera):
+        return [camera] * len(names)
+    if not isinstance(camera, Mapping):
+        raise PosekitError(f"camera: expected a ColmapCamera or a mapping image name -> ColmapCamera, got "
+                           f"{type(camera).__name__}")
+    missing = [n for n in names if n not in camera]
+    if missing:
+        raise PosekitError(f"camera: no camera for image {missing[0]!r} ({len(missing)} of {len(names)} images "
+                           "have none)")
+    out = [camera[n] for n in names]
+    bad = next((c for c in out if not isinstance(c, ColmapCamera)), None)
+    if bad is not None:
+        raise PosekitError(f"camera: expected ColmapCamera values, got {type(bad).__name__}")
+    return out
+
+
+FRAME_NAME = "frame_{:06d}.png"  # the image names of a COLMAP output whose poses have none, with an explicit camera
+
+
+def output_camera(
+    trajectory: Trajectory,
+    camera: ColmapCamera | None = None,
+    sources: Any = (),
+    where: object = "output",
+) -> tuple[Trajectory, ColmapCamera | dict[str, ColmapCamera]]:
+    """The camera and image names for writing ``trajectory`` as a COLMAP model, taken from what was given, never
+    made up (the command line's rule; ``--camera`` is ``camera``, the command's inputs are ``sources``).
+
+    * ``camera`` (an explicit one): every image's; images without names get ``frame_000000.png``, ... .
+    * else the sources, in order: a :class:`ColmapCamera` (a scene's camera), or the path of a COLMAP model,
+      whose cameras go to the images of the same name (a model with one camera: to every image). The images
+      keep their names (``Trajectory.names``); poses without names (resampled, say) are refused.
+    * else :class:`PosekitError` naming ``--camera``.
+
+    Returns ``(trajectory with names, camera=)`` for :func:`write_colmap`.
+    """
+    hint = ("give --camera FILE (an OpenCV FileStorage file with camera_matrix, distortion_coefficients, "
+            "image_width and image_height, or a scene.json)")
+    if camera is not None:
+        if trajectory.names is None:
+            trajectory = trajectory.replace(names=[FRAME_NAME.format(i) for i in range(len(trajectory))])
+        return trajectory, camera
+    sources = list(sources)
+    if sources and trajectory.names is None:
+        raise PosekitError(f"{where}: the poses have no image names (new frames, resampled say), and COLMAP "
+                           f"images need them; {hint}: the images are then named frame_000000.png, ...")
+    for src in sources:
+        if isinstance(src, ColmapCamera):
+            cam: ColmapCamera | dict[str, ColmapCamera] = src
+        else:
+            cams, by_name = read_cameras(src)
+            names = trajectory.names or []
+            if names and all(n in by_name for n in names):
+                cam = {n: cams[by_name[n]] for n in names}
+            elif len(cams) == 1:
+                cam = next(iter(cams.values()))
+            else:
+                raise PosekitError(f"{where}: the images are not those of {src}, which has {len(cams)} cameras; "
+                                   f"{hint}")
+        return trajectory, cam
+    raise PosekitError(f"{where}: a COLMAP model needs the camera, and the input has none; {hint}")
 
 
 def timestamps_from_names(names: list[str]) -> np.ndarray:
@@ -256,8 +380,14 @@ def _sidecar_text(timestamps: np.ndarray, names: list[str]) -> str | None:
     return "\n".join(lines) + "\n"
 
 
-def write_colmap(path: str | os.PathLike[str], trajectory: Trajectory, binary: bool | None = None) -> None:
-    """Write a COLMAP model (one SIMPLE_PINHOLE camera, one image per pose); see the module docstring."""
+def write_colmap(
+    path: str | os.PathLike[str],
+    trajectory: Trajectory,
+    binary: bool | None = None,
+    camera: ColmapCamera | Mapping[str, ColmapCamera] | None = None,
+) -> None:
+    """Write a COLMAP model (one image per pose, with ``camera``: one :class:`ColmapCamera` for all, or one per
+    image name; ``None``: the placeholder camera); see the module docstring."""
     import pycolmap
 
     folder, is_bin = model_folder(path)
@@ -270,13 +400,31 @@ def write_colmap(path: str | os.PathLike[str], trajectory: Trajectory, binary: b
     names = _names_for(trajectory)
     sidecar = _sidecar_text(trajectory.timestamps, names)
     rec = pycolmap.Reconstruction()
-    cam = pycolmap.Camera.create_from_model_id(1, pycolmap.CameraModelId.SIMPLE_PINHOLE, 500.0, 640, 480)
-    rec.add_camera_with_trivial_rig(cam)
+    per_image = [1] * len(names)
+    if camera is None:
+        cam = pycolmap.Camera.create_from_model_id(1, pycolmap.CameraModelId.SIMPLE_PINHOLE, 500.0, 640, 480)
+        rec.add_camera_with_trivial_rig(cam)
+    else:
+        ids: dict[ColmapCamera, int] = {}
+        for k, c in enumerate(_camera_per_image(camera, names)):
+            if c not in ids:
+                ids[c] = len(ids) + 1
+                try:
+                    cam = pycolmap.Camera(model=c.model, width=c.width, height=c.height, params=list(c.params),
+                                          camera_id=ids[c])
+                except Exception as exc:  # noqa: BLE001 - pycolmap's own message (an unknown model, say)
+                    raise PosekitError(f"camera: {c.model} {c.width}x{c.height} {list(c.params)}: not a COLMAP "
+                                       f"camera ({str(exc).splitlines()[0][:200] if str(exc) else exc})") from None
+                if not cam.verify_params():
+                    raise PosekitError(f"camera: {c.model} takes {len(cam.params_info.split(','))} parameters "
+                                       f"({cam.params_info}), got {len(c.params)}")
+                rec.add_camera_with_trivial_rig(cam)
+            per_image[k] = ids[c]
     cfw = trajectory.cam_from_world
     xyzw = Q.to_xyzw(Q.canonical(cfw.quat))
     trans = cfw.translation
     for k, name in enumerate(names):
-        image = pycolmap.Image(name=name, camera_id=1, image_id=k + 1)
+        image = pycolmap.Image(name=name, camera_id=per_image[k], image_id=k + 1)
         rigid = pycolmap.Rigid3d(pycolmap.Rotation3d(xyzw[k]), trans[k])
         rec.add_image_with_trivial_frame(image, rigid)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=parent))

@@ -5,6 +5,8 @@ in integer nanoseconds (seconds in posekit: ``t = ns · 1e-9``; written back as 
 trip keeps the time to 1 ns). Lines starting with ``#`` are comments. Rows with more than 8 columns (the
 ground-truth ``state_groundtruth_estimate0/data.csv`` adds velocity and IMU biases) are accepted when every
 row has the same count; the extra columns go to ``extras`` under the names of the header (or ``col<k>``).
+Of a trajectory's extras, those named in :data:`COUNT_COLUMNS` (``inputs_averaged``, the inputs each frame of
+``posekit average`` averaged) are written as further integer columns, named in the header, and read back as int64.
 """
 
 from __future__ import annotations
@@ -30,7 +32,10 @@ from ._common import (
     stamped_trajectory,
 )
 
-__all__ = ["read_euroc", "write_euroc", "parse_euroc", "format_euroc"]
+__all__ = ["read_euroc", "write_euroc", "parse_euroc", "format_euroc", "COUNT_COLUMNS"]
+
+# per-frame integer extras written as columns after the eight (and read back as int64)
+COUNT_COLUMNS = ("inputs_averaged",)
 
 HEADER = "#timestamp [ns], p_x [m], p_y [m], p_z [m], q_w [], q_x [], q_y [], q_z []"
 _FIELDS = "timestamp [ns], p_x, p_y, p_z, q_w, q_x, q_y, q_z"
@@ -90,7 +95,10 @@ def parse_euroc(text: str, path: object = "<string>", duplicates: str = "first",
         if names is None or len(names) != n_cols:
             names = [f"col{k}" for k in range(n_cols)]
         for k in range(8, n_cols):
-            extras[names[k] or f"col{k}"] = arr[:, k - 1].copy()
+            col = arr[:, k - 1].copy()
+            name = names[k] or f"col{k}"
+            integral = np.all(col == np.round(col)) and np.all(np.abs(col) < 2.0**53)
+            extras[name] = col.astype(np.int64) if name in COUNT_COLUMNS and integral else col
     if np.abs(ns).max() >= 2**22 * 10**9:  # Unix-time stamps: float64 seconds lose the nanoseconds; keep them
         extras[STAMP_NS] = ns
     return stamped_trajectory(t, q, arr[:, 0:3], path, where, duplicates, sort, extras=extras)
@@ -120,10 +128,13 @@ def format_euroc(trajectory: Trajectory) -> str:
         ns = whole.astype(np.int64) * 1_000_000_000 + np.round((t - whole) * 1e9).astype(np.int64)
     check_time_resolution(t, "EuRoC", trajectory.names, written=lambda i: ns[i])
     ns_str = ns.astype(str)
-    body = format_rows(np.column_stack([trajectory.positions, Q.canonical(trajectory.quats)]),
-                       ["%.9f"] * 3 + ["%.12f"] * 4, sep=",")
+    counts = [c for c in COUNT_COLUMNS if c in trajectory.extras and np.asarray(trajectory.extras[c]).ndim == 1]
+    body = format_rows(np.column_stack([trajectory.positions, Q.canonical(trajectory.quats)]
+                                       + [np.asarray(trajectory.extras[c], dtype=np.float64) for c in counts]),
+                       ["%.9f"] * 3 + ["%.12f"] * 4 + ["%d"] * len(counts), sep=",")
     rows = body.splitlines()
-    return HEADER + "\n" + "".join(f"{a},{b}\n" for a, b in zip(ns_str.tolist(), rows, strict=True))
+    header = HEADER + "".join(f", {c} []" for c in counts)
+    return header + "\n" + "".join(f"{a},{b}\n" for a, b in zip(ns_str.tolist(), rows, strict=True))
 
 
 def write_euroc(path: str | os.PathLike[str], trajectory: Trajectory) -> None:

@@ -22,7 +22,8 @@ class TrajectoryInfo:
 
     Attributes:
         path, format, topic: where it came from (``topic`` None outside bags).
-        frames: poses after the duplicate policy ``first``; duration_s: last minus first stamp, seconds;
+        frames: poses after the duplicate policy ``first``; duration_s: last minus first stamp, seconds (None
+        when the file holds no times: a KITTI file's frame index is not a time);
         rate_hz: mean frame rate ``(frames − 1) / duration`` (None for one frame or no times);
         path_length_m: summed distance between consecutive camera centres;
         total_rotation_deg: summed angle between consecutive orientations;
@@ -56,7 +57,7 @@ def describe(path: str | os.PathLike[str], format: str | None = None, **options:
     """Read ``path`` (sorting, keeping the first of repeated stamps, counting both) and give its figures. The
     repeated and unordered stamps are counted, not warned about; any other warning of the reader is passed on.
 
-    ``options`` are the reader's (``topic=`` for a bag, ``times=`` for KITTI).
+    ``options`` are the reader's (``topic=`` for a bag, ``times=`` or ``fps=`` for KITTI).
     """
     fmt = get_format(detect_format(path, format))
     topics: list[dict[str, Any]] = []
@@ -85,7 +86,7 @@ def describe(path: str | os.PathLike[str], format: str | None = None, **options:
     steps = np.linalg.norm(np.diff(traj.positions, axis=0), axis=1) if n > 1 else np.zeros(0)
     turns = Q.angle_between(traj.quats[1:], traj.quats[:-1]) if n > 1 else np.zeros(0)
     return TrajectoryInfo(
-        path=str(path), format=fmt.name, frames=n, duration_s=duration,
+        path=str(path), format=fmt.name, frames=n, duration_s=duration if traj.has_times else None,
         rate_hz=(n - 1) / duration if n > 1 and duration > 0 and traj.has_times else None,
         path_length_m=float(steps.sum()), total_rotation_deg=float(np.degrees(turns.sum())),
         repeated_stamps=repeated, unordered_stamps=unordered, has_times=traj.has_times,

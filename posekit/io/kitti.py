@@ -6,7 +6,12 @@ KITTI files carry no timestamps. The reader takes them, in this order, from
 2. ``<stem>.times.txt`` beside the file (the sidecar :func:`write_kitti` writes, e.g. ``00.times.txt`` for
    ``00.txt``),
 3. ``times.txt`` beside the file (KITTI's own convention: one time in seconds per line in the sequence folder),
-4. else the frame index ``0, 1, 2, ...``.
+4. else the frame index ``0, 1, 2, ...``, marked ``Trajectory.has_times = False``: the poses have no times, and
+   the time-based commands (smooth, interpolate, average, eval against a timed reference, info's duration and
+   rate) refuse such a trajectory, naming ``--times FILE`` and ``--fps-in RATE``.
+
+``fps=RATE`` (the CLI's ``--fps-in``) gives frame ``i`` the time ``i / RATE`` seconds instead of looking for a
+times file (an explicit ``times=`` and ``fps=`` together are an error).
 
 A times file must hold exactly one number per pose, else it is an error naming both files.
 
@@ -94,10 +99,21 @@ def read_kitti(
     times: str | os.PathLike[str] | None = None,
     duplicates: str = "first",
     sort: bool = False,
+    fps: float | None = None,
 ) -> Trajectory:
-    """Read a KITTI pose file; timestamps from ``times``, a sidecar, ``times.txt`` or the index (module doc).
+    """Read a KITTI pose file; timestamps from ``times``, a sidecar, ``times.txt`` or the index (module doc), or
+    ``i / fps`` seconds when ``fps`` (frames per second, > 0) is given.
     ``duplicates`` / ``sort``: the duplicate policy for the times (errors name the times file's line)."""
     p = Path(path)
+    if fps is not None:
+        if times is not None:
+            raise PosekitError(f"{p}: times= and fps=: give the times of a KITTI file one way, not both")
+        if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or \
+                not (np.isfinite(fps) and fps > 0):
+            raise PosekitError(f"fps: expected a positive frame rate (frames per second), got {fps!r}")
+        text = read_text(p)
+        n = len(data_lines(text))
+        return parse_kitti(text, p, np.arange(n, dtype=np.float64) / float(fps), duplicates, sort)
     text = read_text(p)
     candidates = [Path(times)] if times is not None else [sidecar_times_path(p), p.with_name("times.txt")]
     tpath = next((c for c in candidates if c.is_file() and c.resolve() != p.resolve()), None)

@@ -333,7 +333,7 @@ register_format(Format(
     name="kitti", description="KITTI odometry: row-major 3x4 [R | c] per line (12 numbers), world_from_cam",
     suffixes=(".kitti",), reader="posekit.io.kitti:read_kitti", writer="posekit.io.kitti:write_kitti",
     parser="posekit.io.kitti:parse_kitti", formatter="posekit.io.kitti:format_kitti",
-    read_options=("times",), write_options=("times",), has_times=False,
+    read_options=("times", "fps"), write_options=("times",), has_times=False,
     sniff=lambda first, head: not head.startswith("{") and "," not in first and _n_values(first) == 12,
 ))
 register_format(Format(
@@ -345,7 +345,7 @@ register_format(Format(
 register_format(Format(
     name="colmap", description="COLMAP sparse model folder (text or binary), cam_from_world",
     reader="posekit.io.colmap:read_colmap", writer="posekit.io.colmap:write_colmap",
-    write_options=("binary",), claims=_colmap_claims, folder=True,
+    write_options=("binary", "camera"), claims=_colmap_claims, folder=True,
 ))
 register_format(Format(
     name="json", description="posekit JSON: lossless, with covariance, names and extras, world_from_cam",
@@ -363,6 +363,7 @@ def _ros2_folder(p: Path) -> bool:
 register_format(Format(
     name="rosbag", description="ROS 1 .bag, ROS 2 bag folder or .mcap (posekit.io.ros): pose topics and TF chains",
     suffixes=(".bag", ".mcap"), reader="posekit.io.ros:read_bag", writer="posekit.io.ros:write_bag",
-    read_options=("topic",), write_options=("topic", "frame_id"), has_covariance=True,
+    read_options=("topic",), write_options=("topic", "frame_id", "child_frame_id", "msgtype", "bag_mode"),
+    has_covariance=True,
     claims=lambda p, for_writing: p.is_dir() and _ros2_folder(p), folder=True, sniff=_ros2_folder,
 ))

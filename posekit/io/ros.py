@@ -23,6 +23,12 @@ resolves only about 0.24 µs). Rows come in the bag's message order; the duplica
 (:func:`posekit.sync.apply_stamp_policy`, ``duplicates=`` and ``sort=``) applies to them, with rows named
 ``"FILE:TOPIC[i]"`` (``i`` = the 0-based index of the message on that topic, in bag order).
 
+**Where a trajectory came from** is recorded in its extras, one string per frame (a read-only broadcast when
+every message shares it): ``ros_msgtype`` (the ROS 2 style type; ``tf2_msgs/msg/TFMessage`` for a TF chain),
+``ros_frame_id`` (``header.frame_id``; a chain's PARENT) and, for the types that have one, ``ros_child_frame_id``
+(Odometry and TransformStamped ``child_frame_id``; a chain's CHILD). :func:`bag_source` reads them back;
+:func:`write_bag` writes a trajectory back with them (JSON files keep them too).
+
 **Quaternions** are ROS's ``x, y, z, w``, converted to posekit's ``[w, x, y, z]`` here; a quaternion whose norm is
 off 1 by more than :data:`posekit.io.QUAT_NORM_TOL` (an all-zero one, say) is an error naming the message.
 
@@ -34,7 +40,9 @@ in the header frame, the same perturbations as :class:`~posekit.Trajectory`'s ``
 ``P = [[0, I₃], [I₃, 0]]`` (and back: ``P`` is its own inverse). A message whose covariance is all zeros, or whose
 first element is −1 (ROS's two ways of saying "unknown"), has no covariance; when every message of the topic has
 none, the trajectory has none; when only some do, the trajectory has none and a :class:`UserWarning` says how many
-messages lacked one. A NaN or infinite covariance is an error naming the message.
+messages lacked one. A NaN or infinite covariance is an error naming the message. A positive *semi*-definite
+covariance is read as it is: a 2D localiser (AMCL) leaves the rows and columns of z, roll and pitch at zero, which
+:func:`posekit.smooth.smooth` reads as "not observed" (:func:`posekit.smooth.robust.information`).
 
 **TF chains** are named as evo names them, ``TOPIC:PARENT.CHILD`` (``/tf:odom.base_link``; the frames split at the
 first ``.``; frame ids lose a leading ``/``, as tf2 strips it). The chain's transforms come from the TF topic
@@ -62,14 +70,18 @@ folder's uncompressed MCAP storage) and ROS 1 bags their records are also found 
 avoids rosbags' per-message iteration; anything that walk does not expect is left to rosbags. Other types go
 through rosbags' deserializer message by message.
 
-:func:`write_bag` writes ``geometry_msgs/msg/PoseStamped``, or ``PoseWithCovarianceStamped`` when the trajectory
-has covariance: ``.mcap`` → one ROS 2 MCAP file; ``.bag`` → ROS 1; a path without suffix (or an existing empty
-folder) → a ROS 2 bag folder (sqlite3 ``.db3`` + ``metadata.yaml``). The write is atomic.
+:func:`write_bag` writes the message type the trajectory was read as, in its frames (else
+``geometry_msgs/msg/PoseStamped``, or ``PoseWithCovarianceStamped`` when the trajectory has covariance, in
+``world``): ``.mcap`` → one ROS 2 MCAP file; ``.bag`` → ROS 1; a path without suffix (or an existing empty folder)
+→ a ROS 2 bag folder (sqlite3 ``.db3`` + ``metadata.yaml``). Into an existing bag (``bag_mode="add"`` or
+``"replace-topic"``) it writes one topic and copies every other connection and message unchanged, into a new bag
+of the same kind renamed into place. Every write is atomic.
 """
 
 from __future__ import annotations
 
 import contextlib
+import heapq
 import os
 import shutil
 import struct
@@ -91,14 +103,24 @@ from ._common import check_unit_quats
 
 __all__ = [
     "TopicInfo",
+    "BagSource",
     "is_bag",
     "list_pose_topics",
+    "bag_topics",
+    "bag_source",
+    "output_msgtype",
     "read_bag",
     "write_bag",
     "ros_to_posekit_covariance",
     "posekit_to_ros_covariance",
     "POSE_MSGTYPES",
     "TF_MSGTYPE",
+    "WRITE_MSGTYPES",
+    "CHILD_MSGTYPES",
+    "BAG_MODES",
+    "SOURCE_MSGTYPE",
+    "SOURCE_FRAME_ID",
+    "SOURCE_CHILD_FRAME_ID",
 ]
 
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
@@ -109,9 +131,19 @@ TF_MSGTYPE = "tf2_msgs/msg/TFMessage"
 #: The message types read as one pose per message.
 POSE_MSGTYPES = (POSE_STAMPED, POSE_COV_STAMPED, TRANSFORM_STAMPED, ODOMETRY)
 TF_STATIC_TOPIC = "/tf_static"
+#: The message types :func:`write_bag` writes (``TFMessage``: one transform per message).
+WRITE_MSGTYPES = POSE_MSGTYPES + (TF_MSGTYPE,)
+#: The ``bag_mode`` values of :func:`write_bag`.
+BAG_MODES = ("new", "overwrite", "add", "replace-topic")
+#: The ``extras`` entries :func:`read_bag` records where a trajectory came from (one string per frame).
+SOURCE_MSGTYPE, SOURCE_FRAME_ID, SOURCE_CHILD_FRAME_ID = "ros_msgtype", "ros_frame_id", "ros_child_frame_id"
+#: The message types with a ``child_frame_id``.
+CHILD_MSGTYPES = (ODOMETRY, TRANSFORM_STAMPED, TF_MSGTYPE)
+_CHILD_TYPES = CHILD_MSGTYPES
 
 # posekit [δθ, δc] index k takes ROS (x, y, z, rot_x, rot_y, rot_z) index _PERM[k]
 _PERM = np.array([3, 4, 5, 0, 1, 2])
+Strings = str | np.ndarray  # per-row strings: one string for every row, or (N,) strings
 
 
 @dataclass(frozen=True)
@@ -132,6 +164,60 @@ class TopicInfo:
     def describe(self) -> str:
         """``"/a (geometry_msgs/msg/PoseStamped, 100 msgs)"``."""
         return f"{self.name} ({self.msgtype}, {self.count} msgs)"
+
+
+@dataclass(frozen=True)
+class BagSource:
+    """Where a trajectory read from a bag came from (:func:`bag_source`): the message type (ROS 2 style name;
+    ``tf2_msgs/msg/TFMessage`` for a TF chain), the ``header.frame_id`` and the ``child_frame_id`` (Odometry,
+    TransformStamped, a TF chain's child; None for the types without one). Each is None where the frames
+    disagree."""
+
+    msgtype: str | None
+    frame_id: str | None
+    child_frame_id: str | None
+
+
+def bag_source(trajectory: Any) -> BagSource | None:
+    """What :func:`read_bag` recorded in ``trajectory.extras`` (``ros_msgtype``, ``ros_frame_id``,
+    ``ros_child_frame_id``, one string per frame): each field the value every frame shares (None where they differ
+    or the entry is missing); None when the trajectory records no bag source at all."""
+    extras = getattr(trajectory, "extras", None) or {}
+    if SOURCE_MSGTYPE not in extras and SOURCE_FRAME_ID not in extras:
+        return None
+
+    def shared(key: str) -> str | None:
+        v = extras.get(key)
+        if v is None:
+            return None
+        a = np.asarray(v)
+        if a.ndim != 1 or len(a) == 0 or a.dtype.kind != "U" or not bool((a == a[0]).all()):
+            return None
+        return str(a[0])
+
+    return BagSource(shared(SOURCE_MSGTYPE), shared(SOURCE_FRAME_ID), shared(SOURCE_CHILD_FRAME_ID))
+
+
+def _ros2_type_name(msgtype: str) -> str:
+    """``geometry_msgs/PoseStamped`` (ROS 1 style) → ``geometry_msgs/msg/PoseStamped``; others unchanged."""
+    parts = msgtype.split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else msgtype
+
+
+def output_msgtype(trajectory: Any, msgtype: str | None = None, source: BagSource | None = None) -> str:
+    """The message type :func:`write_bag` writes ``trajectory`` as: ``msgtype`` when given (one of
+    :data:`WRITE_MSGTYPES`; a ROS 1 style name ``geometry_msgs/PoseStamped`` is accepted), else the type the
+    trajectory was read from (``source``, default :func:`bag_source`; a TF chain's is ``TransformStamped``, the
+    parent → child transform of each stamp: a topic of its own is not a TF tree), else
+    ``PoseWithCovarianceStamped`` when it has a covariance and ``PoseStamped`` when not."""
+    if msgtype is not None:
+        if not isinstance(msgtype, str) or _ros2_type_name(msgtype) not in WRITE_MSGTYPES:
+            raise PosekitError(f"msgtype: expected one of {', '.join(WRITE_MSGTYPES)}, got {msgtype!r}")
+        return _ros2_type_name(msgtype)
+    src = source if source is not None else bag_source(trajectory)
+    if src is not None and src.msgtype in WRITE_MSGTYPES:
+        return TRANSFORM_STAMPED if src.msgtype == TF_MSGTYPE else str(src.msgtype)
+    return POSE_COV_STAMPED if getattr(trajectory, "covariance", None) is not None else POSE_STAMPED
 
 
 # ============================================================================================ conversions
@@ -334,12 +420,25 @@ def list_pose_topics(path: str | os.PathLike[str]) -> list[TopicInfo]:
     return out
 
 
+def bag_topics(path: str | os.PathLike[str]) -> dict[str, tuple[str, int]]:
+    """Every topic of a bag, whatever its type: topic → ``(message type, message count)``."""
+    with _open(path) as bag:
+        return {t: (typ, n) for t, (typ, n, _) in sorted(bag.topics().items())}
+
+
 def _tf_topics(bag: _Bag) -> list[str]:
     return sorted(t for t, (typ, _, _) in bag.topics().items() if typ == TF_MSGTYPE and t != TF_STATIC_TOPIC)
 
 
+_LIST_MAX = 12  # topics named in a message; the rest are counted ("... and 37 more")
+
+
 def _topic_list_text(topics: Sequence[TopicInfo]) -> str:
-    return ", ".join(t.describe() for t in topics) if topics else "none"
+    if not topics:
+        return "none"
+    text = ", ".join(t.describe() for t in topics[:_LIST_MAX])
+    return text + (f", ... and {len(topics) - _LIST_MAX} more (posekit info lists them all)"
+                   if len(topics) > _LIST_MAX else "")
 
 
 # ============================================================================================ reading
@@ -447,8 +546,10 @@ def _finish(
     duplicates: Any,
     sort: bool,
     where: Callable[[int], str] | None = None,
+    source: tuple[str, Strings, Strings | None] | None = None,
 ) -> Trajectory:
-    """Checks, conversions and the duplicate policy for rows read in bag order."""
+    """Checks, conversions and the duplicate policy for rows read in bag order; ``source`` = (message type, the
+    rows' frame ids, their child frame ids or None) goes to the extras (module docstring)."""
     from ..sync import apply_stamp_policy
 
     where = where or (lambda i: f"{path}:{topic}[{i}]")
@@ -487,17 +588,66 @@ def _finish(
         k = np.searchsorted(ts, traj.timestamps, side="right") - 1
     else:
         k = np.searchsorted(ts, traj.timestamps, side="left")
-    return traj.replace(extras={"stamp_ns": ns[order[k]]})
+    rows = order[k]
+    extras: dict[str, np.ndarray] = {"stamp_ns": ns[rows]}
+    if source is not None:
+        msgtype, frames, children = source
+        extras[SOURCE_MSGTYPE] = _pick(msgtype, rows)
+        extras[SOURCE_FRAME_ID] = _pick(frames, rows)
+        if children is not None:
+            extras[SOURCE_CHILD_FRAME_ID] = _pick(children, rows)
+    return traj.replace(extras=extras)
+
+
+
+def _strings(values: Sequence[str]) -> Strings:
+    """One string when all ``values`` are the same (or there are none), else an ``(N,)`` array."""
+    if len(values) == 0:
+        return ""
+    first = values[0]
+    return first if all(v == first for v in values) else np.array(values)
+
+
+def _pick(values: Strings, rows: np.ndarray) -> np.ndarray:
+    """The ``rows`` of ``values``; a string shared by every row is a read-only broadcast (no memory per row)."""
+    if isinstance(values, str):
+        return np.broadcast_to(np.array(values), (len(rows),))
+    out = np.asarray(values)[rows]
+    return np.broadcast_to(out[:1], (len(rows),)) if len(out) and bool((out == out[0]).all()) else out
+
+
+def _strings_at(buf: np.ndarray, begin: np.ndarray, lengths: np.ndarray) -> Strings:
+    """The UTF-8 strings ``buf[begin[i] : begin[i] + lengths[i]]`` (:func:`_strings`'s form)."""
+    n = len(begin)
+    if n == 0:
+        return ""
+    if bool((lengths == lengths[0]).all()):
+        size = int(lengths[0])
+        if size <= 0:
+            return ""
+        rows = _gather(buf, begin, size)
+        if bool((rows == rows[0]).all()):
+            return bytes(rows[0]).decode("utf-8", errors="replace")
+    return _strings([bytes(buf[b:b + m]).decode("utf-8", errors="replace")
+                     for b, m in zip(begin.tolist(), np.maximum(lengths, 0).tolist(), strict=True)])
+
+
+def _frame_ids_at(buf: np.ndarray, starts: np.ndarray, cdr: bool) -> Strings:
+    """The ``header.frame_id`` of PoseStamped payloads starting at ``starts`` (a layout the bulk decoders accepted):
+    a ``uint32`` length at byte 12 (CDR: counting the NUL) and the bytes from byte 16."""
+    slen = _gather(buf, starts + 12, 4).copy().view("<u4")[:, 0].astype(np.int64)
+    return _strings_at(buf, starts + 16, slen - 1 if cdr else slen)
 
 
 # -------------------------------------------------------------------------------------------- direct topics
 def _read_direct(bag: _Bag, path: Path, topic: str, msgtype: str, conns: list[Any], duplicates: Any,
                  sort: bool) -> Trajectory:
     if msgtype == POSE_STAMPED and (bag.mcap_files or bag.ros1):
-        fast = _bag1_pose_stamped(bag.path, topic) if bag.ros1 else _mcap_pose_stamped(bag.mcap_files, topic)
-        if fast is not None:
-            ns, xyz, q_xyzw = fast
-            return _finish(path, topic, ns, q_xyzw, xyz, None, duplicates, sort)
+        walked = (_bag1_pose_stamped(bag.path, topic, True) if bag.ros1 else
+                  _mcap_pose_stamped(bag.mcap_files, topic, True))
+        if walked is not None:
+            ns, xyz, q_xyzw, frames = walked
+            return _finish(path, topic, ns, q_xyzw, xyz, None, duplicates, sort, source=(msgtype, frames, None))
     with _guard(path, topic):
         raws = [bytes(raw) for _, _, raw in bag.messages(conns)]
     if not raws:
@@ -507,15 +657,23 @@ def _read_direct(bag: _Bag, path: Path, topic: str, msgtype: str, conns: list[An
         fast = decode_pose_stamped_ros1(raws) if bag.ros1 else decode_pose_stamped_cdr(raws)
     if fast is not None:
         ns, xyz, q_xyzw = fast
-        return _finish(path, topic, ns, q_xyzw, xyz, None, duplicates, sort)
+        joined = _joined(raws)
+        assert joined is not None
+        frames = _frame_ids_at(joined[0], joined[1], cdr=not bag.ros1)
+        return _finish(path, topic, ns, q_xyzw, xyz, None, duplicates, sort, source=(msgtype, frames, None))
     n = len(raws)
     ns = np.empty(n, dtype=np.int64)
     xyz = np.empty((n, 3))
     q_xyzw = np.empty((n, 4))
     cov = np.empty((n, 36)) if msgtype in (POSE_COV_STAMPED, ODOMETRY) else None
+    frame_ids: list[str] = []
+    child_ids: list[str] | None = [] if msgtype in _CHILD_TYPES else None
     for i, raw in enumerate(raws):
         with _guard(path, f"{topic}[{i}]", f"message {i} cannot be decoded as {msgtype}"):
             msg = bag.deserialize(raw, msgtype)
+        frame_ids.append(str(msg.header.frame_id))
+        if child_ids is not None:
+            child_ids.append(str(msg.child_frame_id))
         st = msg.header.stamp
         ns[i] = int(st.sec) * 10**9 + int(st.nanosec)
         if msgtype == TRANSFORM_STAMPED:
@@ -527,7 +685,8 @@ def _read_direct(bag: _Bag, path: Path, topic: str, msgtype: str, conns: list[An
         q_xyzw[i] = (rot.x, rot.y, rot.z, rot.w)
         if cov is not None:
             cov[i] = np.asarray(msg.pose.covariance, dtype=np.float64).reshape(36)
-    return _finish(path, topic, ns, q_xyzw, xyz, cov, duplicates, sort)
+    source = (msgtype, _strings(frame_ids), None if child_ids is None else _strings(child_ids))
+    return _finish(path, topic, ns, q_xyzw, xyz, cov, duplicates, sort, source=source)
 
 
 def _gather(buf: np.ndarray, offsets: np.ndarray, size: int) -> np.ndarray:
@@ -703,11 +862,12 @@ def _mcap_scan(buf: bytes, start: int, end: int, chunks: list[bytes], schemas: d
         rows.append(np.array(scalars, dtype=np.int64).reshape(-1, 5))
 
 
-def _mcap_pose_stamped(files: Sequence[Path], topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _mcap_pose_stamped(files: Sequence[Path], topic: str, with_frames: bool = False) -> tuple[Any, ...] | None:
     """The PoseStamped messages of ``topic`` in MCAP ``files``, read by walking the records directly and decoding
     the payloads in bulk (rosbags' per-message iteration is most of the time otherwise). Messages come in rosbags'
     order: by log time, ties in file, chunk and record order. None (the caller reads through rosbags, which
-    reports what is wrong) when the files hold anything this walk does not expect."""
+    reports what is wrong) when the files hold anything this walk does not expect. ``(ns, xyz, q_xyzw)``, and
+    with ``with_frames`` the frame ids fourth (:func:`_frame_ids_at`)."""
     try:
         parts: list[bytes] = []
         rows: list[np.ndarray] = []
@@ -732,7 +892,9 @@ def _mcap_pose_stamped(files: Sequence[Path], topic: str) -> tuple[np.ndarray, n
         sizes = np.array([len(b) for b in parts], dtype=np.int64)
         base = np.r_[0, np.cumsum(sizes)[:-1]]
         buf = np.frombuffer(b"".join(parts), dtype=np.uint8)
-        return _decode_cdr_at(buf, base[arr[:, 2]] + arr[:, 3], arr[:, 4])
+        offsets = base[arr[:, 2]] + arr[:, 3]
+        got = _decode_cdr_at(buf, offsets, arr[:, 4])
+        return (*got, _frame_ids_at(buf, offsets, cdr=True)) if got is not None and with_frames else got
     except Exception:  # noqa: BLE001 - anything unexpected: the rosbags path reads (or reports) it
         return None
 
@@ -825,10 +987,10 @@ def _bag1_scan(buf: bytes, start: int, end: int, parts: list[bytes], conns: dict
         rows.append(np.array(scalars, dtype=np.int64).reshape(-1, 5))
 
 
-def _bag1_pose_stamped(path: Path, topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _bag1_pose_stamped(path: Path, topic: str, with_frames: bool = False) -> tuple[Any, ...] | None:
     """The PoseStamped messages of ``topic`` in a ROS 1 bag, by walking its records directly (like
-    :func:`_mcap_pose_stamped`): rosbags' order (receive time, ties in file order), None when anything is
-    unexpected. The type was checked by the caller through rosbags' connection list."""
+    :func:`_mcap_pose_stamped`, ``with_frames`` too): rosbags' order (receive time, ties in file order), None when
+    anything is unexpected. The type was checked by the caller through rosbags' connection list."""
     try:
         data = path.read_bytes()
         if not data.startswith(_BAG1_MAGIC):
@@ -846,7 +1008,9 @@ def _bag1_pose_stamped(path: Path, topic: str) -> tuple[np.ndarray, np.ndarray, 
         sizes = np.array([len(b) for b in parts], dtype=np.int64)
         base = np.r_[0, np.cumsum(sizes)[:-1]]
         buf = np.frombuffer(b"".join(parts), dtype=np.uint8)
-        return _decode_ros1_at(buf, base[arr[:, 2]] + arr[:, 3], arr[:, 4])
+        offsets = base[arr[:, 2]] + arr[:, 3]
+        got = _decode_ros1_at(buf, offsets, arr[:, 4])
+        return (*got, _frame_ids_at(buf, offsets, cdr=False)) if got is not None and with_frames else got
     except Exception:  # noqa: BLE001 - anything unexpected: the rosbags path reads (or reports) it
         return None
 
@@ -1055,7 +1219,8 @@ def _read_tf(bag: _Bag, path: Path, tf_topic: str, parent: str, child: str, dupl
     tree = _TfTree.load(bag, path, tf_topic)
     ns, poses, where = tree.chain(parent, child)
     name = f"{tf_topic}:{parent}.{child}"
-    return _finish(path, name, ns, Q.to_xyzw(poses.quat), poses.translation, None, duplicates, sort, where)
+    return _finish(path, name, ns, Q.to_xyzw(poses.quat), poses.translation, None, duplicates, sort, where,
+                   source=(TF_MSGTYPE, parent, child))
 
 
 # ============================================================================================ writing
@@ -1110,14 +1275,16 @@ def encode_pose_stamped_ros1(ns: np.ndarray, xyz: np.ndarray, q_xyzw: np.ndarray
     return [flat[i * size:(i + 1) * size] for i in range(n)]
 
 
-def _bag_kind(target: Path) -> str:
+def _bag_kind(target: Path, replace: bool = False) -> str:
+    """The kind of a new bag at ``target``: ``"ros1"``, ``"mcap"`` or ``"folder"``; ``replace``: an existing ROS 2
+    bag folder may be replaced."""
     ext = target.suffix.lower()
     if ext == ".mcap":
         return "mcap"
     if ext == ".bag":
         return "ros1"
     if target.is_dir():
-        if any(target.iterdir()):
+        if any(target.iterdir()) and not (replace and is_bag(target)):
             raise PosekitError(f"{target}: folder exists and is not empty; a ROS 2 bag is written to a new or "
                                "empty folder")
         return "folder"
@@ -1130,31 +1297,102 @@ def _bag_kind(target: Path) -> str:
                        "without suffix for a ROS 2 bag folder)")
 
 
+def _exists(target: Path) -> bool:
+    """Whether ``target`` holds something (an empty folder holds nothing)."""
+    if target.is_dir():
+        return any(target.iterdir())
+    return target.exists() or target.is_symlink()
+
+
+def _into_kind(target: Path, bag_mode: str) -> str | None:
+    """The kind of the existing bag a topic is written into (``add`` / ``replace-topic``), None when the bag is
+    written new (nothing there, or ``overwrite``); refuses an existing path for ``new``."""
+    if not _exists(target):
+        return None
+    if bag_mode == "new":
+        raise PosekitError(
+            f"{target}: exists; bag_mode='add' (--bag-mode add) writes the topic beside the bag's others, "
+            "'replace-topic' replaces that one topic and keeps the others, 'overwrite' (--overwrite) replaces the "
+            "whole bag"
+        )
+    if bag_mode == "overwrite":
+        return None
+    if not is_bag(target):
+        raise PosekitError(f"{target}: exists and is not a ROS bag, so no topic can be written into it "
+                           f"(bag_mode={bag_mode!r})")
+    if target.is_dir():
+        return "folder"
+    return "ros1" if target.suffix.lower() == ".bag" else "mcap"
+
+
+def _frame_values(traj: Trajectory, given: str | None, key: str, default: str | None) -> Strings | None:
+    """The frame id of each message: ``given``, else the trajectory's own (``extras[key]``, as :func:`read_bag`
+    records it), else ``default``."""
+    if given is not None:
+        return given
+    v = traj.extras.get(key)
+    if v is not None and v.ndim == 1 and v.dtype.kind == "U" and len(v) == len(traj):
+        return str(v[0]) if bool((v == v[0]).all()) else np.asarray(v)
+    return default
+
+
+@dataclass(frozen=True)
+class _Out:
+    """The topic :func:`write_bag` writes: name, message type, frame ids, child frame ids (None: the type has
+    none)."""
+
+    topic: str
+    msgtype: str
+    frames: Strings
+    children: Strings | None
+
+
 def write_bag(
     path: str | os.PathLike[str],
     trajectory: Any,
     topic: str = "/posekit/pose",
-    frame_id: str = "world",
+    frame_id: str | None = None,
+    *,
+    child_frame_id: str | None = None,
+    msgtype: str | None = None,
+    bag_mode: str = "overwrite",
 ) -> Path:
-    """Write a trajectory as one topic of a new ROS bag, atomically.
+    """Write a trajectory as one topic of a ROS bag, atomically: a new bag, or one topic added to (or replaced in)
+    an existing bag whose other topics are copied unchanged.
 
     Args:
         path: ``.mcap`` → a ROS 2 MCAP file (rosbag2 version 9, uncompressed); ``.bag`` → a ROS 1 bag; a path
             without suffix, or an existing empty folder → a ROS 2 bag folder (sqlite3 ``.db3`` + ``metadata.yaml``).
-            An existing file is replaced whole; an existing non-empty folder is refused.
+            An existing bag written into (``bag_mode`` add / replace-topic) keeps its kind and storage.
         trajectory: a :class:`~posekit.Trajectory` (or what stands for one); ``world_from_cam`` becomes the pose of
             the body in ``frame_id``.
         topic: the topic name (a leading ``/`` is added when missing).
-        frame_id: ``header.frame_id`` of every message.
+        frame_id: ``header.frame_id`` of every message; default: the trajectory's own (``extras["ros_frame_id"]``,
+            recorded by :func:`read_bag`, per message), else ``"world"``.
+        child_frame_id: ``child_frame_id`` of Odometry, TransformStamped and TF messages; default: the
+            trajectory's own (``extras["ros_child_frame_id"]``). The other types have none: giving one is an error.
+        msgtype: the message type (:data:`WRITE_MSGTYPES`); default :func:`output_msgtype`: the type the
+            trajectory was read as, else ``PoseWithCovarianceStamped`` with a covariance and ``PoseStamped``
+            without.
+        bag_mode: what to do with an existing ``path``: ``"overwrite"`` (default) replaces it whole (an existing
+            non-bag folder is refused); ``"new"`` refuses it; ``"add"`` writes ``topic`` into the bag beside its
+            other topics (refused when the bag has ``topic`` already); ``"replace-topic"`` writes ``topic`` in place
+            of the bag's messages on it. Every other connection is copied with its type, definition, hash, QoS
+            (ROS 2) or caller id and latching (ROS 1), and every message with its raw bytes and log time; the
+            bag's compression (ROS 1 chunks; ROS 2 file or message mode) and ROS 2 ``custom_data`` are kept.
+            Nothing there yet: a new bag, whatever the mode but ``"new"``.
 
-    Messages are ``geometry_msgs/msg/PoseStamped``, or ``PoseWithCovarianceStamped`` with the covariance converted
-    back to ROS's order (:func:`posekit_to_ros_covariance`) when the trajectory has one. Stamps are
+    Messages: ``PoseStamped``; ``PoseWithCovarianceStamped`` with the covariance converted back to ROS's order
+    (:func:`posekit_to_ros_covariance`; all zeros, ROS's "unknown", without one); ``Odometry`` likewise with a zero
+    twist of zero covariance (a trajectory holds no velocities); ``TransformStamped``; ``TFMessage`` with one
+    transform per message (a TF chain written back). A type without covariance drops the trajectory's. Stamps are
     ``extras["stamp_ns"]`` when present and within 1 µs of the timestamps, else each timestamp's nearest
-    nanosecond; the bag's receive time of each message is its stamp. Quaternions are written ``x, y, z, w`` with
+    nanosecond; the bag's log time of each message is its stamp. Quaternions are written ``x, y, z, w`` with
     ``w ≥ 0``.
 
-    The bag is written under a temporary name in the target's folder and renamed into place; a failure leaves
-    nothing behind and leaves an existing file untouched.
+    The bag is written under a temporary name in the target's folder and renamed into place (a folder: the old one
+    moved aside first, and back if the rename fails); a failure leaves nothing behind and leaves an existing bag
+    untouched. A bag rewritten keeps the old file's permission bits.
 
     Returns:
         The path written.
@@ -1164,11 +1402,28 @@ def write_bag(
     if not isinstance(topic, str) or not topic.strip("/") or any(c.isspace() for c in topic):
         raise PosekitError(f"topic: expected a ROS topic name such as '/camera/pose', got {topic!r}")
     topic = "/" + topic.lstrip("/")
-    if not isinstance(frame_id, str):
-        raise PosekitError(f"frame_id: expected a string, got {type(frame_id).__name__}")
+    for name, value in (("frame_id", frame_id), ("child_frame_id", child_frame_id)):
+        if value is not None and not isinstance(value, str):
+            raise PosekitError(f"{name}: expected a string, got {type(value).__name__}")
+    if bag_mode not in BAG_MODES:
+        raise PosekitError(f"bag_mode: expected one of {', '.join(map(repr, BAG_MODES))}, got {bag_mode!r}")
     if len(traj) == 0:
         raise PosekitError("trajectory: has no frames to write")
-    kind = _bag_kind(target)
+    mtype = output_msgtype(traj, msgtype)
+    frames = _frame_values(traj, frame_id, SOURCE_FRAME_ID, "world")
+    assert frames is not None
+    children = None
+    if mtype in _CHILD_TYPES:
+        children = _frame_values(traj, child_frame_id, SOURCE_CHILD_FRAME_ID, None)
+        if children is None:
+            raise PosekitError(f"child_frame_id: {mtype} messages name a child frame; give one "
+                               "(child_frame_id=, --child-frame-id)")
+    elif child_frame_id is not None:
+        raise PosekitError(f"child_frame_id: {mtype} messages have no child frame (Odometry, TransformStamped and "
+                           "TF messages have one)")
+    out = _Out(topic, mtype, frames, children)
+    into = _into_kind(target, bag_mode)
+    kind = into or _bag_kind(target, replace=bag_mode == "overwrite")
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise PosekitError(f"{target}: output folder {folder} does not exist")
@@ -1183,72 +1438,256 @@ def write_bag(
         raise PosekitError(f"{target}: cannot write in {folder} ({exc.strerror or exc})") from None
     try:
         with _guard(target, topic, "cannot be written"):
+            stem = target.stem if kind == "mcap" else target.name
             if kind == "ros1":
-                inner = tmp / target.name
-                _write_ros1(inner, traj, ns, topic, frame_id)
-                os.replace(inner, target)
-            else:
-                stem = target.stem if kind == "mcap" else target.name
-                bagdir = tmp / stem
-                _write_ros2(bagdir, traj, ns, topic, frame_id, mcap=kind == "mcap")
-                if kind == "mcap":
-                    os.replace(bagdir / f"{stem}.mcap", target)
+                new = tmp / target.name
+                if into is None:
+                    _write_ros1(new, traj, ns, out)
                 else:
-                    if target.is_dir():
-                        target.rmdir()  # empty: checked above
-                    os.replace(bagdir, target)
+                    _rewrite_ros1(target, new, traj, ns, out, bag_mode)
+            else:
+                bagdir = tmp / stem
+                if into is None:
+                    _write_ros2(bagdir, traj, ns, out, kind == "mcap")
+                else:
+                    _rewrite_ros2(target, bagdir, traj, ns, out, bag_mode)
+                new = bagdir / f"{stem}.mcap" if kind == "mcap" else bagdir
+            if into is not None:
+                _copy_modes(target, new)
+            _place(new, target, tmp)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return target
 
 
-def _messages(traj: Trajectory, ns: np.ndarray, frame_id: str, ros1: bool, typestore: Any) -> tuple[str, list[bytes]]:
+def _copy_modes(old: Path, new: Path) -> None:
+    """Give the bag ``new`` the permission bits of the bag ``old`` it replaces (a folder: its own, its
+    ``metadata.yaml``'s, and its storage files' those of the old storage)."""
+    with contextlib.suppress(OSError):
+        shutil.copymode(old, new)
+        if old.is_dir() and new.is_dir():
+            with contextlib.suppress(OSError):
+                shutil.copymode(old / "metadata.yaml", new / "metadata.yaml")
+            stored = [f for f in old.iterdir() if f.suffix.lower() in (".db3", ".mcap", ".zstd")]
+            if stored:
+                for f in new.iterdir():
+                    if f.name != "metadata.yaml":
+                        shutil.copymode(stored[0], f)
+
+
+def _place(new: Path, target: Path, tmp: Path) -> None:
+    """Rename ``new`` (inside ``tmp``) to ``target``: a file atomically; a folder by moving the old one into ``tmp``
+    first (back again when the second rename fails)."""
+    if not new.is_dir() or not (target.exists() or target.is_symlink()):
+        os.replace(new, target)
+        return
+    old = tmp / ".replaced"
+    os.replace(target, old)
+    try:
+        os.replace(new, target)
+    except BaseException:
+        os.replace(old, target)
+        raise
+
+
+def _typestore(ros1: bool) -> Any:
+    """rosbags' ROS 1 Noetic (with ``tf2_msgs/msg/TFMessage``, which it lacks) or latest ROS 2 types."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    if not ros1:
+        return get_typestore(Stores.LATEST)
+    store = get_typestore(Stores.ROS1_NOETIC)
+    if TF_MSGTYPE not in store.types:
+        store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TF_MSGTYPE))
+    return store
+
+
+def _messages(traj: Trajectory, ns: np.ndarray, out: _Out, ros1: bool, typestore: Any) -> list[bytes]:
+    """The serialized messages of ``out`` (see :func:`write_bag`), one per frame."""
     q_xyzw = Q.to_xyzw(Q.canonical(traj.quats))
     xyz = traj.positions
-    if traj.covariance is None:
+    if out.msgtype == POSE_STAMPED and isinstance(out.frames, str):
         enc = encode_pose_stamped_ros1 if ros1 else encode_pose_stamped_cdr
-        return POSE_STAMPED, enc(ns, xyz, q_xyzw, frame_id)
+        return enc(ns, xyz, q_xyzw, out.frames)
     T = typestore.types
-    cov_ros = posekit_to_ros_covariance(traj.covariance).reshape(-1, 36)
-    out = []
+    cov_ros = None if traj.covariance is None else posekit_to_ros_covariance(traj.covariance).reshape(-1, 36)
+    serialize = typestore.serialize_ros1 if ros1 else typestore.serialize_cdr
+
+    def at(v: Strings | None, i: int) -> str:
+        return "" if v is None else v if isinstance(v, str) else str(v[i])
+
+    result = []
     for i in range(len(traj)):
         sec, nsec = divmod(int(ns[i]), 10**9)
         stamp = T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec)
-        header = T["std_msgs/msg/Header"](seq=i, stamp=stamp, frame_id=frame_id) if ros1 else \
-            T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
-        pose = T["geometry_msgs/msg/Pose"](
-            position=T["geometry_msgs/msg/Point"](x=float(xyz[i, 0]), y=float(xyz[i, 1]), z=float(xyz[i, 2])),
-            orientation=T["geometry_msgs/msg/Quaternion"](x=float(q_xyzw[i, 0]), y=float(q_xyzw[i, 1]),
-                                                         z=float(q_xyzw[i, 2]), w=float(q_xyzw[i, 3])),
-        )
-        msg = T[POSE_COV_STAMPED](
-            header=header, pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov_ros[i].copy())
-        )
-        out.append(typestore.serialize_ros1(msg, POSE_COV_STAMPED) if ros1 else
-                   typestore.serialize_cdr(msg, POSE_COV_STAMPED))
-    return POSE_COV_STAMPED, out
+        frame = at(out.frames, i)
+        header = T["std_msgs/msg/Header"](seq=i, stamp=stamp, frame_id=frame) if ros1 else \
+            T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame)
+        rot = T["geometry_msgs/msg/Quaternion"](x=float(q_xyzw[i, 0]), y=float(q_xyzw[i, 1]), z=float(q_xyzw[i, 2]),
+                                               w=float(q_xyzw[i, 3]))
+        x, y, z = (float(v) for v in xyz[i])
+        msg: Any
+        if out.msgtype in (TRANSFORM_STAMPED, TF_MSGTYPE):
+            tf = T[TRANSFORM_STAMPED](header=header, child_frame_id=at(out.children, i),
+                                      transform=T["geometry_msgs/msg/Transform"](
+                                          translation=T["geometry_msgs/msg/Vector3"](x=x, y=y, z=z), rotation=rot))
+            msg = tf if out.msgtype == TRANSFORM_STAMPED else T[TF_MSGTYPE](transforms=[tf])
+        else:
+            pose = T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=x, y=y, z=z), orientation=rot)
+            if out.msgtype == POSE_STAMPED:
+                msg = T[POSE_STAMPED](header=header, pose=pose)
+            else:
+                pwc = T["geometry_msgs/msg/PoseWithCovariance"](
+                    pose=pose, covariance=np.zeros(36) if cov_ros is None else cov_ros[i].copy())
+                if out.msgtype == POSE_COV_STAMPED:
+                    msg = T[POSE_COV_STAMPED](header=header, pose=pwc)
+                else:
+                    still = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+                    twist = T["geometry_msgs/msg/TwistWithCovariance"](
+                        twist=T["geometry_msgs/msg/Twist"](linear=still, angular=still), covariance=np.zeros(36))
+                    msg = T[ODOMETRY](header=header, child_frame_id=at(out.children, i), pose=pwc, twist=twist)
+        result.append(serialize(msg, out.msgtype))
+    return result
 
 
-def _write_ros1(target: Path, traj: Trajectory, ns: np.ndarray, topic: str, frame_id: str) -> None:
+def _write_ros1(target: Path, traj: Trajectory, ns: np.ndarray, out: _Out) -> None:
     from rosbags.rosbag1 import Writer
-    from rosbags.typesys import Stores, get_typestore
 
-    store = get_typestore(Stores.ROS1_NOETIC)
-    msgtype, raws = _messages(traj, ns, frame_id, True, store)
+    store = _typestore(True)
+    raws = _messages(traj, ns, out, True, store)
     with Writer(target) as writer:
-        conn = writer.add_connection(topic, msgtype, typestore=store)
+        conn = writer.add_connection(out.topic, out.msgtype, typestore=store)
         for t, raw in zip(ns.tolist(), raws, strict=True):
             writer.write(conn, t, raw)
 
 
-def _write_ros2(bagdir: Path, traj: Trajectory, ns: np.ndarray, topic: str, frame_id: str, mcap: bool) -> None:
+def _write_ros2(bagdir: Path, traj: Trajectory, ns: np.ndarray, out: _Out, mcap: bool) -> None:
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
 
-    store = get_typestore(Stores.LATEST)
-    msgtype, raws = _messages(traj, ns, frame_id, False, store)
+    store = _typestore(False)
+    raws = _messages(traj, ns, out, False, store)
     plugin = StoragePlugin.MCAP if mcap else StoragePlugin.SQLITE3
     with Writer(bagdir, version=9, storage_plugin=plugin) as writer:
-        conn = writer.add_connection(topic, msgtype, typestore=store)
+        conn = writer.add_connection(out.topic, out.msgtype, typestore=store)
         for t, raw in zip(ns.tolist(), raws, strict=True):
             writer.write(conn, t, raw)
+
+
+# -------------------------------------------------------------------------------------------- writing into a bag
+@contextlib.contextmanager
+def _opened(reader_type: Any, src: Path) -> Iterator[Any]:
+    """rosbags' reader of the bag a topic is written into; a bag it cannot open is one PosekitError line."""
+    with _guard(src, None, "cannot be read as a ROS bag, so no topic can be written into it"):
+        reader = reader_type(src)
+        reader.open()
+    try:
+        yield reader
+    finally:
+        with contextlib.suppress(Exception):
+            reader.close()
+
+
+def _kept(src: Path, connections: Sequence[Any], topic: str, bag_mode: str) -> list[Any]:
+    """The connections of an existing bag that are copied: all but ``topic``'s (refused for ``add`` when it has
+    any)."""
+    mine = [c for c in connections if _match(c.topic, topic)]
+    if mine and bag_mode == "add":
+        typ = mine[0].msgtype
+        count = sum(int(c.msgcount) for c in mine)
+        raise PosekitError(f"{src}: already has the topic {mine[0].topic} ({typ}, {count} msgs); "
+                           "bag_mode='replace-topic' (--bag-mode replace-topic) replaces it, or write another topic")
+    return [c for c in connections if not _match(c.topic, topic)]
+
+
+def _copy_messages(src: Path, writer: Any, reader: Any, kept: Sequence[Any], conns: dict[int, Any], new_conn: Any,
+                   ns: np.ndarray, raws: Sequence[bytes]) -> None:
+    """Write the ``kept`` connections' messages (raw bytes and log times as read) and the new ones, merged in log
+    time order (a tie: the bag's messages first), and check every message of the bag got across."""
+    old = ((int(t), 0, conns[c.id], raw) for c, t, raw in reader.messages(connections=list(kept))) if kept \
+        else iter(())
+    new = ((int(t), 1, new_conn, raw) for t, raw in zip(ns.tolist(), raws, strict=True))
+    copied = 0
+    for t, mine, conn, raw in heapq.merge(old, new, key=lambda r: (r[0], r[1])):
+        writer.write(conn, t, raw)
+        copied += 1 - mine
+    expected = sum(int(c.msgcount) for c in kept)
+    if copied != expected:
+        raise PosekitError(f"{src}: {copied} of the bag's {expected} messages on its other topics were read; the bag "
+                           "is left as it was")
+
+
+def _rewrite_ros1(src: Path, dst: Path, traj: Trajectory, ns: np.ndarray, out: _Out, bag_mode: str) -> None:
+    from rosbags.rosbag1 import Reader, Writer
+    from rosbags.rosbag1.reader import decompressors
+
+    store = _typestore(True)
+    raws = _messages(traj, ns, out, True, store)
+    with _opened(Reader, src) as reader:
+        kept = _kept(src, reader.connections, out.topic, bag_mode)
+        writer = Writer(dst)
+        used = {name for name, fn in decompressors.items() for ch in reader.chunks.values()
+                if ch.decompressor is fn and name != "none"}
+        if used:
+            writer.set_compression(Writer.CompressionFormat[sorted(used)[0].upper()])
+        with writer:
+            made: dict[tuple[Any, ...], Any] = {}
+            conns: dict[int, Any] = {}
+            for c in kept:
+                key = (c.topic, c.msgtype, c.msgdef.data, c.digest, c.ext.callerid, c.ext.latching)
+                if key not in made:
+                    made[key] = writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, md5sum=c.digest,
+                                                      callerid=c.ext.callerid, latching=c.ext.latching)
+                conns[c.id] = made[key]
+            new_conn = writer.add_connection(out.topic, out.msgtype, typestore=store)
+            _copy_messages(src, writer, reader, kept, conns, new_conn, ns, raws)
+
+
+def _ros2_definition(src: Path, c: Any, store: Any) -> tuple[str, str]:
+    """``(msgdef, rihs01)`` of a ROS 2 connection to copy: the bag's own, else rosbags' for a type it knows."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    msgdef, digest = str(c.msgdef.data or ""), str(c.digest or "")
+    if msgdef and digest:
+        return msgdef, digest
+    if c.msgtype in store.types:
+        gen, _ = store.generate_msgdef(c.msgtype, ros_version=2)
+        return msgdef or gen, digest or store.hash_rihs01(c.msgtype)
+    if msgdef and not msgdef.startswith("=" * 80 + "\nIDL: "):
+        with contextlib.suppress(Exception):
+            own = get_typestore(Stores.LATEST)
+            own.register(get_types_from_msg(msgdef, c.msgtype))
+            return msgdef, own.hash_rihs01(c.msgtype)
+    raise PosekitError(f"{src}: the topic {c.topic} ({c.msgtype}) carries no definition of its type that the copy "
+                       "could keep; the bag is left as it was")
+
+
+def _rewrite_ros2(src: Path, bagdir: Path, traj: Trajectory, ns: np.ndarray, out: _Out, bag_mode: str) -> None:
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
+
+    store = _typestore(False)
+    raws = _messages(traj, ns, out, False, store)
+    with _opened(Reader, src) as reader:
+        kept = _kept(src, reader.connections, out.topic, bag_mode)
+        storage: Any = reader.storage
+        parts = list(getattr(storage, "storages", None) or [storage])
+        mcap = all(type(x).__name__ == "McapReader" for x in parts)
+        writer = Writer(bagdir, version=9, storage_plugin=StoragePlugin.MCAP if mcap else StoragePlugin.SQLITE3)
+        mode = (reader.compression_mode or "").lower()
+        if mode in ("file", "message"):
+            writer.set_compression(CompressionMode[mode.upper()], CompressionFormat.ZSTD)
+        for key, value in (getattr(storage.metadata, "custom", None) or {}).items():
+            writer.set_custom_data(str(key), str(value))
+        with writer:
+            made: dict[tuple[Any, ...], Any] = {}
+            conns: dict[int, Any] = {}
+            for c in kept:
+                msgdef, digest = _ros2_definition(src, c, store)
+                key = (c.topic, c.msgtype, c.ext.serialization_format, repr(c.ext.offered_qos_profiles))
+                if key not in made:
+                    made[key] = writer.add_connection(
+                        c.topic, c.msgtype, msgdef=msgdef, rihs01=digest,
+                        serialization_format=c.ext.serialization_format,
+                        offered_qos_profiles=c.ext.offered_qos_profiles)
+                conns[c.id] = made[key]
+            new_conn = writer.add_connection(out.topic, out.msgtype, typestore=store)
+            _copy_messages(src, writer, reader, kept, conns, new_conn, ns, raws)

@@ -137,7 +137,7 @@ from ..choices import SmoothLoss, SmoothMethod, names, smooth_loss
 from ..errors import PosekitError
 from ..trajectory import Trajectory, as_trajectory
 from .result import MethodOutput, Roughness, SmoothResult, SmoothWarning, roughness
-from .robust import difference_noise
+from .robust import difference_noise, unobserved_axes
 from .spline import smooth_spline
 from .squad import SQUAD, check_keys
 from .window import WINDOW, smooth_local
@@ -209,7 +209,13 @@ def smooth(
             (see :mod:`posekit.trajectory`) weights each frame by ``3 / tr(Σ)`` of its rotation block and of its
             position block (the inverse mean variance per axis): frames with larger uncertainty pull less. The
             blocks' shapes and the rotation-position cross terms are not used (PnP covariances couple the two
-            so strongly that a marginal block's shape misleads).
+            so strongly that a marginal block's shape misleads). A positive semi-definite block (zero rows and
+            columns, as a 2D localiser such as AMCL writes for z, roll and pitch) means those axes were not
+            observed: the weight is ``r / tr(Σ)`` over the block's ``r`` observed directions (no weight from the
+            others; they are not read as exact), and the axes no frame observed keep zero rows and columns in the
+            output covariance. A covariance that is not symmetric or has a negative eigenvalue beyond rounding
+            raises :class:`~posekit.errors.PosekitError` naming the frame
+            (:func:`posekit.smooth.robust.information`).
         method: ``"spline"`` (default), ``"window"`` or ``"squad"`` (see the module docstring).
         strength: time constant ``τ`` in seconds (a number, or a pair ``(rotation, position)``), or ``None`` to
             choose it from the data (spline: for every frame, by local generalised cross-validation; see the module
@@ -275,6 +281,14 @@ def smooth(
     per_frame = res.strengths if res.strengths is not None else np.column_stack(
         [np.full(n, float(res.strength)), np.full(n, float(res.strength_position))])
     out = res.trajectory
+    if out.covariance is not None and trajectory.covariance is not None:
+        # the axes no input frame observed (a 2D localiser's z, roll, pitch) stay unobserved: zero rows and columns
+        blind = unobserved_axes(trajectory.covariance, base_w > 0)
+        if blind.any():
+            cov_out = out.covariance.copy()
+            cov_out[:, blind, :] = 0.0
+            cov_out[:, :, blind] = 0.0
+            out = out.replace(covariance=cov_out)
     if out_times is None:
         out = out.replace(extras={**out.extras, "strength_rotation_s": per_frame[:, 0],
                                   "strength_position_s": per_frame[:, 1]})

@@ -19,8 +19,9 @@ from . import _kernels as K
 from .result import Noise
 
 __all__ = [
-    "information", "scalar_information", "mahalanobis", "scale", "contrast", "robust_weights", "joint_z",
-    "noise", "difference_noise", "weighted_median", "robust_point_mean", "avg_weights", "OUTLIER_Z",
+    "information", "scalar_information", "check_covariance", "unobserved_axes", "mahalanobis", "scale", "contrast",
+    "robust_weights", "joint_z", "noise", "difference_noise", "weighted_median", "robust_point_mean", "avg_weights",
+    "OUTLIER_Z",
 ]
 
 CHI3_MEDIAN = 1.5382  # median of a chi distribution with 3 degrees of freedom
@@ -44,10 +45,48 @@ def _unit(info: np.ndarray, valid: np.ndarray) -> float:
     return 4.0 ** round(math.log(mean, 4))
 
 
+PSD_RTOL = 1e-12  # eigenvalues within this share of a block's largest are rounding: zero, an unobserved direction
+SYM_RTOL = 1e-8  # a covariance whose C - Cᵀ exceeds this share of its largest entry is not symmetric
+
+
+def check_covariance(cov: np.ndarray) -> None:
+    """Refuse a covariance ``(N, 6, 6)`` that is not symmetric (beyond :data:`SYM_RTOL` of its largest entry),
+    naming the first such frame. (Non-finite values are refused where the trajectory is made.)"""
+    with np.errstate(over="ignore", invalid="ignore"):
+        top = np.abs(cov).max(axis=(1, 2))
+        asym = np.abs(cov - np.swapaxes(cov, 1, 2)).max(axis=(1, 2))
+    bad = np.flatnonzero(~(asym <= SYM_RTOL * top))
+    if bad.size:
+        i = int(bad[0])
+        raise PosekitError(f"trajectory.covariance: frame {i} is not symmetric (largest |C - Cᵀ| {asym[i]:.3g}, "
+                           f"entries up to {top[i]:.3g})")
+
+
+def unobserved_axes(cov: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """``(6,)`` booleans: the axes of ``[δθ, δc]`` whose variance is zero (to :data:`PSD_RTOL` of the largest in
+    its block) in every ``valid`` frame of the covariance ``(N, 6, 6)``: axes the sensor does not observe (a 2D
+    localiser's z, roll and pitch)."""
+    d = np.diagonal(cov, axis1=1, axis2=2)[valid]
+    if len(d) == 0:
+        return np.zeros(6, dtype=bool)
+    top = np.concatenate([np.repeat(np.abs(d[:, :3]).max(axis=1, keepdims=True), 3, axis=1),
+                          np.repeat(np.abs(d[:, 3:]).max(axis=1, keepdims=True), 3, axis=1)], axis=1)
+    return np.asarray((np.abs(d) <= PSD_RTOL * top).all(axis=0))
+
+
 def information(trajectory: Trajectory, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
     """Per-frame information matrices ``(N, 3, 3)`` for rotation and position (times ``weights`` ``(N,)``):
-    ``weights · I``, or with a covariance ``weights · 3 / tr(Σ_block) · I`` (after checking each block is positive
-    definite; a block that is not raises :class:`~posekit.errors.PosekitError` naming the frame).
+    ``weights · I``, or with a covariance ``weights · r / tr(Σ_block) · I``, the inverse mean variance of the
+    block's ``r`` observed directions (its eigenvalues above :data:`PSD_RTOL` of the largest; ``r = 3`` for a
+    positive definite block).
+
+    A positive *semi*-definite block is read as "not observed" along its null directions (a 2D localiser's zero
+    rows and columns for z, roll and pitch): they add nothing to the frame's weight, where a zero variance read as
+    "exact" would pin the frame. The information stays isotropic per block (the shape of a block is not used), so
+    an unobserved axis cannot get zero information of its own; a frame whose block is all zero gets none in that
+    channel. Refused with :class:`~posekit.errors.PosekitError` naming the frame: a covariance that is not
+    symmetric (:func:`check_covariance`), a block with a negative eigenvalue beyond rounding (not positive
+    semi-definite), one too small to invert; and a channel with no observed direction in any frame.
 
     Each is divided by its unit (:func:`_unit`, a power of 4, 1 for weights without a covariance), returned third
     as ``(rotation, position)``: the information is the matrices times the unit."""
@@ -58,24 +97,32 @@ def information(trajectory: Trajectory, weights: np.ndarray) -> tuple[np.ndarray
         eye = np.broadcast_to(np.eye(3), (n, 3, 3))
         wr = weights[:, None, None] * eye
         return np.ascontiguousarray(wr), np.ascontiguousarray(wr), (1.0, 1.0)
+    check_covariance(cov)
     out = []
     units = []
     for part, sl in (("rotation", slice(0, 3)), ("position", slice(3, 6))):
         block = cov[:, sl, sl]
         block = 0.5 * (block + np.swapaxes(block, 1, 2))
         ev = np.linalg.eigvalsh(block)
-        bad = np.flatnonzero(~(ev[:, 0] > 0))
+        tol = PSD_RTOL * np.abs(ev).max(axis=1)
+        bad = np.flatnonzero(~(ev[:, 0] >= -tol))
         if bad.size:
             i = int(bad[0])
             raise PosekitError(
-                f"trajectory.covariance: the {part} block of frame {i} is not positive definite "
-                f"(smallest eigenvalue {ev[i, 0]:.3g})"
+                f"trajectory.covariance: the {part} block of frame {i} is not positive semi-definite "
+                f"(smallest eigenvalue {ev[i, 0]:.3g}, largest {ev[i, -1]:.3g})"
             )
-        # isotropic: the frame's information is 1 / (mean variance per axis). The shapes of the marginal blocks of
-        # a PnP covariance are unreliable (rotation and position errors there are correlated at |ρ| ≈ 0.99, so a
-        # marginal block is nearly singular); the per-frame magnitudes are what tells good frames from bad.
-        with np.errstate(over="ignore", divide="ignore"):
-            info = 3.0 / np.trace(block, axis1=1, axis2=2)
+        rank = (ev > tol[:, None]).sum(axis=1)
+        if not (rank[valid] > 0).any():
+            raise PosekitError(
+                f"trajectory.covariance: the {part} block is zero in every frame (no {part} observed), so there is "
+                f"nothing to weigh the {part} by; smooth without the covariance (posekit smooth --covariance ignore)"
+            )
+        # isotropic: the frame's information is 1 / (mean variance per observed axis). The shapes of the marginal
+        # blocks of a PnP covariance are unreliable (rotation and position errors there are correlated at |ρ| ≈ 0.99,
+        # so a marginal block is nearly singular); the per-frame magnitudes are what tells good frames from bad.
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            info = np.where(rank > 0, rank / np.trace(block, axis1=1, axis2=2), 0.0)
         if not np.all(np.isfinite(info)):  # a variance below about 1e-308 per axis
             i = int(np.flatnonzero(~np.isfinite(info))[0])
             raise PosekitError(
