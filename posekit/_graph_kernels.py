@@ -17,16 +17,21 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 
 from ._batch import jit
 from ._interp_kernels import _qmul  # the Hamilton product of two 4-tuples
 
 
-@jit
+# the one loop over the edges with no scatter runs on numba's threads (one in batch workers, which set it so)
+_pjit = nb.njit(cache=True, nogil=True, parallel=True, fastmath=False, error_model="numpy")
+
+
+@_pjit
 def edge_residuals(q, ei, ej, qe, d, r):
     """``d[e] = log(q_j* ⊗ Q_e ⊗ q_i)`` (E, 3) and ``r[e] = |d[e]|`` (E,), radians in ``[0, π]``."""
-    for k in range(ei.shape[0]):
+    for k in nb.prange(ei.shape[0]):
         i, j = ei[k], ej[k]
         tw, tx, ty, tz = _qmul((qe[k, 0], qe[k, 1], qe[k, 2], qe[k, 3]), (q[i, 0], q[i, 1], q[i, 2], q[i, 3]))
         w, x, y, z = _qmul((q[j, 0], -q[j, 1], -q[j, 2], -q[j, 3]), (tw, tx, ty, tz))
@@ -102,29 +107,43 @@ def assemble_block(n_free, u, ei, ej, W, d, diag, rhs):
                     diag[b, r, c] += W[k, r, c]
 
 
-@jit
-def _matvec(diag, src, dst, off, x, y):
-    """``y = H x`` for the block system (``x``, ``y`` (n, bs, k))."""
+@_pjit
+def matvec(diag, rowptr, col, eidx, tr, off, x, y):
+    """``y = H x`` for the block system (``x``, ``y`` (n, bs, k)) row by row on numba's threads: row ``i`` holds
+    the blocks ``off[eidx[t]]`` (transposed where ``tr[t]``) at columns ``col[t]``, ``t`` in
+    ``rowptr[i]:rowptr[i + 1]`` (:func:`rows_of_edges`)."""
     n, bs = diag.shape[0], diag.shape[1]
     nk = x.shape[2]
-    for i in range(n):
+    for i in nb.prange(n):
         for r in range(bs):
             for c in range(nk):
                 s = 0.0
-                for t in range(bs):
-                    s += diag[i, r, t] * x[i, t, c]
+                for m in range(bs):
+                    s += diag[i, r, m] * x[i, m, c]
+                for t in range(rowptr[i], rowptr[i + 1]):
+                    j = col[t]
+                    e = eidx[t]
+                    if tr[t]:
+                        for m in range(bs):
+                            s += off[e, m, r] * x[j, m, c]
+                    else:
+                        for m in range(bs):
+                            s += off[e, r, m] * x[j, m, c]
                 y[i, r, c] = s
-    for e in range(src.shape[0]):
-        a, b = src[e], dst[e]
-        for r in range(bs):
-            for c in range(nk):
-                s_ab = 0.0
-                s_ba = 0.0
-                for t in range(bs):
-                    s_ab += off[e, r, t] * x[b, t, c]
-                    s_ba += off[e, t, r] * x[a, t, c]
-                y[a, r, c] += s_ab
-                y[b, r, c] += s_ba
+
+
+def rows_of_edges(n: int, src: np.ndarray, dst: np.ndarray):
+    """The row lists of :func:`matvec` for ``H[src[e], dst[e]] = off[e]`` and ``H[dst[e], src[e]] = off[e]ᵀ``:
+    ``(rowptr (n + 1,), col, eidx, tr)``, each row's entries in edge order."""
+    m = src.size
+    rows = np.concatenate([src, dst])
+    order = np.argsort(rows, kind="stable")
+    col = np.concatenate([dst, src])[order]
+    eidx = np.concatenate([np.arange(m), np.arange(m)])[order]
+    tr = np.concatenate([np.zeros(m, dtype=np.bool_), np.ones(m, dtype=np.bool_)])[order]
+    rowptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=rowptr[1:])
+    return rowptr, np.ascontiguousarray(col), np.ascontiguousarray(eidx), np.ascontiguousarray(tr)
 
 
 @jit
@@ -140,7 +159,7 @@ def _precondition(pinv, r, z):
 
 
 @jit
-def block_pcg(diag, src, dst, off, b, pinv, rtol, max_iter):
+def block_pcg(diag, rowptr, col, eidx, tr, off, b, pinv, rtol, max_iter):
     """Conjugate gradients on ``H x = b`` (``b`` (n, bs, k), the ``k`` columns solved side by side) with the
     block-Jacobi preconditioner ``pinv`` (n, bs, bs) (the inverses of the diagonal blocks). Stops when every
     column's residual is at most ``rtol`` times its right-hand side. Returns ``(x, iterations, ok)``; ``ok`` is
@@ -183,7 +202,7 @@ def block_pcg(diag, src, dst, off, b, pinv, rtol, max_iter):
             return x, it, True
         if it == max_iter:
             break
-        _matvec(diag, src, dst, off, p, ap)
+        matvec(diag, rowptr, col, eidx, tr, off, p, ap)
         for c in range(nk):
             if not active[c]:
                 continue

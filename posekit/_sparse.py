@@ -789,6 +789,40 @@ def _solve(colptr, rowidx, perm, lx, linv, b):
 
 
 @_vjit
+def _solve_scalar(colptr, rowidx, perm, lx, linv, b):
+    """:func:`_solve` for block size 1 (``b (n, 1, m)``): the same operations, with the column loop innermost."""
+    n = colptr.size - 1
+    nr = b.shape[2]
+    y = np.empty((n, nr))
+    for j in range(n):
+        for c in range(nr):
+            y[j, c] = b[perm[j], 0, c]
+    for j in range(n):
+        li = linv[j, 0, 0]
+        for c in range(nr):
+            y[j, c] *= li
+        for t in range(colptr[j] + 1, colptr[j + 1]):
+            i = rowidx[t]
+            a = lx[t, 0, 0]
+            for c in range(nr):
+                y[i, c] -= a * y[j, c]
+    for j in range(n - 1, -1, -1):
+        for t in range(colptr[j] + 1, colptr[j + 1]):
+            i = rowidx[t]
+            a = lx[t, 0, 0]
+            for c in range(nr):
+                y[j, c] -= a * y[i, c]
+        li = linv[j, 0, 0]
+        for c in range(nr):
+            y[j, c] *= li
+    x = np.empty((n, 1, nr))
+    for j in range(n):
+        for c in range(nr):
+            x[perm[j], 0, c] = y[j, c]
+    return x
+
+
+@_vjit
 def _selinv(colptr, rowidx, rowptr, rowcol, rowpos, perm, lx, linv):
     """Diagonal blocks ``(n, bs, bs)`` of ``H⁻¹`` in the original order (Takahashi recurrences on ``L``'s pattern)."""
     n = colptr.size - 1
@@ -1006,7 +1040,8 @@ class NumericCholesky:
             raise PosekitError("b: contains NaN or infinity")
         b3 = np.ascontiguousarray(arr if arr.ndim == 3 else arr[:, :, None])
         sym = self.sym
-        x = _solve(sym._colptr, sym._rowidx, sym.perm, self._lx, self._linv, b3)
+        kernel = _solve_scalar if bs == 1 else _solve
+        x = kernel(sym._colptr, sym._rowidx, sym.perm, self._lx, self._linv, b3)
         return x.reshape(arr.shape)
 
     def diag_inverse(self) -> np.ndarray:

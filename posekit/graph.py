@@ -134,6 +134,7 @@ _DIRECT_MAX_NNZ_PER_NNZ = 40  # ... and its fill below this many times those blo
 # conjugate-gradient steps preconditioned by an earlier factor before a new one is made: at least this many, up to
 # half the solves that a factorisation costs (measured), at most the cap
 _REUSE_MAX_ITER = 2
+_FLOPS_PER_SOLVE_DIV = 20.0
 _REUSE_MAX_ITER_CAP = 40
 
 
@@ -309,6 +310,7 @@ class _System:
         self.both = both
         self.src = np.ascontiguousarray(a[both])
         self.dst = np.ascontiguousarray(b[both])
+        self.rows = GK.rows_of_edges(n_free, self.src, self.dst)
         self.sym: Any = None
         self.fac: Any = None
         self.factorisations = 0
@@ -328,7 +330,7 @@ class _System:
         rtol = _PCG_RTOL if rtol is None else rtol
         if self.sym is None:
             pinv = np.linalg.inv(diag)
-            x, it, _ = GK.block_pcg(diag, self.src, self.dst, off, rhs, pinv, rtol, 20 * self.n + 100)
+            x, it, _ = GK.block_pcg(diag, *self.rows, off, rhs, pinv, rtol, 20 * self.n + 100)
             self.pcg_iterations += it
             return x
         if self.fac is not None and self.fac.bs == diag.shape[1]:
@@ -338,13 +340,13 @@ class _System:
         fac = _sparse.factor(self.sym, diag, off, self.src, self.dst)
         if fac is None:  # not positive definite in floating point: conjugate gradients say how far it gets
             pinv = np.linalg.inv(diag)
-            return GK.block_pcg(diag, self.src, self.dst, off, rhs, pinv, rtol, 20 * self.n + 100)[0]
+            return GK.block_pcg(diag, *self.rows, off, rhs, pinv, rtol, 20 * self.n + 100)[0]
         self.factorisations += 1
         self.fac = fac
         x = fac.solve(rhs)
         # a reused factor may take about half as many conjugate-gradient steps as a new factor costs solves (from
         # the analysis' counts, not from timings: the result must not depend on the machine's load)
-        ratio = self.sym.flops / (20.0 * self.sym.nnz_blocks)
+        ratio = self.sym.flops / (_FLOPS_PER_SOLVE_DIV * self.sym.nnz_blocks)
         self.reuse_max = int(min(_REUSE_MAX_ITER_CAP, max(_REUSE_MAX_ITER, 0.5 * ratio)))
         return x
 
@@ -356,7 +358,7 @@ class _System:
         x = fac.solve(rhs)
         r = rhs.copy()
         ax = np.empty_like(rhs)
-        GK._matvec(diag, self.src, self.dst, off, x, ax)
+        GK.matvec(diag, *self.rows, off, x, ax)
         r -= ax
         bn = np.sqrt(np.einsum("iak,iak->k", rhs, rhs))
         bn = np.where(bn > 0, bn, 1.0)
@@ -369,7 +371,7 @@ class _System:
                 return x
             if it == cap:
                 break
-            GK._matvec(diag, self.src, self.dst, off, p, ax)
+            GK.matvec(diag, *self.rows, off, p, ax)
             pap = np.einsum("iak,iak->k", p, ax)
             if not (pap > 0).all():
                 return None
@@ -488,14 +490,14 @@ class _Solver:
                 f = float(np.sum(self.w * cost(self.rm)))
                 omega = 1.0
                 while omega < _MAX_STRETCH:
-                    keep = self.q.copy()
+                    keep = (self.q.copy(), self.d.copy(), self.r.copy(), self.rm.copy(), self.shape_w)
                     self.q[:] = base
                     GK.apply_step(self.q, self.u, (2.0 * omega) * x)
                     self.residuals()
                     f2 = float(np.sum(self.w * cost(self.rm)))
-                    if not f2 < f:
-                        self.q[:] = keep
-                        self.residuals()
+                    if not f2 < f:  # back to the last step that lowered the cost, and its residuals
+                        self.q[:] = keep[0]
+                        self.d, self.r, self.rm, self.shape_w = keep[1], keep[2], keep[3], keep[4]
                         break
                     f = f2
                     omega *= 2.0

@@ -142,12 +142,12 @@ def test_conjugate_gradient_path_matches_the_sparse_factor(monkeypatch, shape):
         used.append(self.sym is not None)
 
     monkeypatch.setattr(G._System, "__init__", spy)
-    auto = rotation_graph(e, rel, tol=1e-9, scale=3 * DEG)
+    auto = rotation_graph(e, rel, tol=1e-9, scale=3 * DEG, max_iter=400)
     assert used[0]  # small or chain-like: the factor is cheap
     monkeypatch.setattr(G, "_DIRECT_FLOPS_PER_NNZ", 1e30)
-    direct = rotation_graph(e, rel, tol=1e-9, scale=3 * DEG)
+    direct = rotation_graph(e, rel, tol=1e-9, scale=3 * DEG, max_iter=400)
     monkeypatch.setattr(G, "_DIRECT_FLOPS_PER_NNZ", -1.0)
-    pcg = rotation_graph(e, rel, tol=1e-9, scale=3 * DEG)
+    pcg = rotation_graph(e, rel, tol=1e-9, scale=3 * DEG, max_iter=400)
     assert used[1:] == [True, False]
     assert np.max(Q.angle_between(pcg.chordal_init, direct.chordal_init)) < 1e-7
     # both stop at an RMS step of 1e-9 rad: the solutions agree to well within a microradian

@@ -360,3 +360,26 @@ def test_bad_arguments():
     for b, match in ((np.ones((4, 1)), r"b: expected shape \(4, 3\)"), (np.full((4, 3), np.nan), "b: contains NaN")):
         with pytest.raises(PosekitError, match=match):
             num.solve(b)
+
+
+def test_scalar_solve_kernel_matches_the_block_kernel_with_several_right_hand_sides():
+    """Block size 1 has its own triangular solves (column loop innermost); they give the generic kernel's
+    numbers and the dense answer."""
+    rng = np.random.default_rng(77)
+    n = 300
+    chain = [(i, i + k) for k in (1, 2, 3) for i in range(n - k)]
+    chords = [tuple(p) for p in rng.integers(0, n, size=(40, 2)) if p[0] != p[1]]
+    e = np.array(chain + chords)
+    w = rng.uniform(0.5, 2.0, len(e))
+    diag = (np.bincount(e[:, 0], w, n) + np.bincount(e[:, 1], w, n) + 0.1)[:, None, None]
+    off = -w[:, None, None]
+    sym = sp.analyse(n, e[:, 0], e[:, 1])
+    fac = sp.factor(sym, diag, off, e[:, 0], e[:, 1])
+    b = rng.normal(size=(n, 1, 3))
+    x = fac.solve(b)
+    generic = sp._solve(sym._colptr, sym._rowidx, sym.perm, fac._lx, fac._linv, b)
+    np.testing.assert_allclose(x, generic, rtol=1e-13, atol=1e-13)
+    H = np.diag(diag[:, 0, 0])
+    np.add.at(H, (e[:, 0], e[:, 1]), -w)
+    np.add.at(H, (e[:, 1], e[:, 0]), -w)
+    np.testing.assert_allclose(x[:, 0, :], np.linalg.solve(H, b[:, 0, :]), rtol=1e-10, atol=1e-12)
