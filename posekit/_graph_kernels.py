@@ -23,7 +23,6 @@ import numpy as np
 from ._batch import jit
 from ._interp_kernels import _qmul  # the Hamilton product of two 4-tuples
 
-
 # the one loop over the edges with no scatter runs on numba's threads (one in batch workers, which set it so)
 _pjit = nb.njit(cache=True, nogil=True, parallel=True, fastmath=False, error_model="numpy")
 
