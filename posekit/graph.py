@@ -310,7 +310,7 @@ class _System:
         self.both = both
         self.src = np.ascontiguousarray(a[both])
         self.dst = np.ascontiguousarray(b[both])
-        self.rows = GK.rows_of_edges(n_free, self.src, self.dst)
+        self.rowptr, self.col, self.eidx, self.tr = GK.rows_of_edges(n_free, self.src, self.dst)
         self.sym: Any = None
         self.fac: Any = None
         self.factorisations = 0
@@ -329,18 +329,16 @@ class _System:
 
         rtol = _PCG_RTOL if rtol is None else rtol
         if self.sym is None:
-            pinv = np.linalg.inv(diag)
-            x, it, _ = GK.block_pcg(diag, *self.rows, off, rhs, pinv, rtol, 20 * self.n + 100)
+            x, it = self._jacobi_pcg(diag, off, rhs, rtol)
             self.pcg_iterations += it
             return x
         if self.fac is not None and self.fac.bs == diag.shape[1]:
-            x = self._pcg_factor(diag, off, rhs, rtol)
-            if x is not None:
-                return x
+            reused = self._pcg_factor(diag, off, rhs, rtol)
+            if reused is not None:
+                return reused
         fac = _sparse.factor(self.sym, diag, off, self.src, self.dst)
         if fac is None:  # not positive definite in floating point: conjugate gradients say how far it gets
-            pinv = np.linalg.inv(diag)
-            return GK.block_pcg(diag, *self.rows, off, rhs, pinv, rtol, 20 * self.n + 100)[0]
+            return self._jacobi_pcg(diag, off, rhs, rtol)[0]
         self.factorisations += 1
         self.fac = fac
         x = fac.solve(rhs)
@@ -350,6 +348,15 @@ class _System:
         self.reuse_max = int(min(_REUSE_MAX_ITER_CAP, max(_REUSE_MAX_ITER, 0.5 * ratio)))
         return x
 
+    def _matvec(self, diag: np.ndarray, off: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+        GK.matvec(diag, self.rowptr, self.col, self.eidx, self.tr, off, x, y)
+
+    def _jacobi_pcg(self, diag: np.ndarray, off: np.ndarray, rhs: np.ndarray, rtol: float) -> tuple[np.ndarray, int]:
+        pinv = np.linalg.inv(diag)
+        x, it, _ = GK.block_pcg(diag, self.rowptr, self.col, self.eidx, self.tr, off, rhs, pinv, rtol,
+                                20 * self.n + 100)
+        return x, int(it)
+
     def _pcg_factor(self, diag: np.ndarray, off: np.ndarray, rhs: np.ndarray, rtol: float) -> np.ndarray | None:
         """Conjugate gradients preconditioned by the last factor; None when that takes over ``reuse_max``
         iterations (the weights moved too far: time for a new factor)."""
@@ -358,7 +365,7 @@ class _System:
         x = fac.solve(rhs)
         r = rhs.copy()
         ax = np.empty_like(rhs)
-        GK.matvec(diag, *self.rows, off, x, ax)
+        self._matvec(diag, off, x, ax)
         r -= ax
         bn = np.sqrt(np.einsum("iak,iak->k", rhs, rhs))
         bn = np.where(bn > 0, bn, 1.0)
@@ -371,7 +378,7 @@ class _System:
                 return x
             if it == cap:
                 break
-            GK.matvec(diag, *self.rows, off, p, ax)
+            self._matvec(diag, off, p, ax)
             pap = np.einsum("iak,iak->k", p, ax)
             if not (pap > 0).all():
                 return None
