@@ -186,8 +186,8 @@ def robust_weights(z: np.ndarray, loss: str) -> np.ndarray:
     with np.errstate(over="ignore"):  # z of 1e200 and more: the square is inf and the weight is exactly 0
         if loss == "cauchy":
             return 1.0 / (1.0 + (z / CAUCHY_C) ** 2)
-        u = 1.0 - (z / TUKEY_C) ** 2
-    return np.where(u > 0, u * u, 0.0)
+        u = np.maximum(1.0 - (z / TUKEY_C) ** 2, 0.0)  # 0 beyond the cut (no square of a huge negative)
+    return u * u
 
 
 def joint_z(X: np.ndarray, x: np.ndarray, q: np.ndarray, p: np.ndarray, wr: np.ndarray, wp: np.ndarray,
