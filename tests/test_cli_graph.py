@@ -129,7 +129,7 @@ def test_graph_csv_output_and_human_summary(tmp_path, capsys):
 
 
 def test_graph_colmap_database(tmp_path, capsys):
-    pycolmap = pytest.importorskip("pycolmap")
+    import pycolmap  # a dependency: a missing one fails the test
     rng = np.random.default_rng(2)
     R = {k: Q.to_matrix(Q.random(rng=rng)) for k in range(1, 5)}
     db_path = tmp_path / "database.db"

@@ -254,7 +254,7 @@ def _geometry(pycolmap, config: str, n_inliers: int, pose=None):
 def make_colmap_db(path: Path, R: dict[int, np.ndarray]) -> dict[str, int]:
     """A database.db with 5 images (ids 1..5, R[id] their cam_from_world rotations) and two-view geometries:
     returns the expected edges' inlier counts by "id1-id2" (id1 < id2, COLMAP's order)."""
-    pycolmap = pytest.importorskip("pycolmap")
+    import pycolmap  # a dependency: a missing one fails the test
     db = pycolmap.Database.open(str(path))
     try:
         cam = pycolmap.Camera.create_from_model_name(1, "SIMPLE_PINHOLE", 500.0, 640, 480)
@@ -304,7 +304,7 @@ def test_colmap_database_directions_weights_and_skips(tmp_path):
 
 
 def test_colmap_database_errors(tmp_path):
-    pycolmap = pytest.importorskip("pycolmap")
+    import pycolmap  # a dependency: a missing one fails the test
     missing = tmp_path / "missing.db"
     with pytest.raises(PosekitError, match=r"missing.db: no such file"):
         read_colmap_database(missing)
