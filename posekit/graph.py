@@ -92,9 +92,7 @@ class RotationGraphResult:
     @property
     def outlier_mask(self) -> np.ndarray:
         """``(E,)`` bool: edges between solved nodes that the classification rejected."""
-        assert self.solved is not None
-        both = self.solved_edges
-        return both & ~self.inlier_mask
+        return self.solved_edges & ~self.inlier_mask
 
     @property
     def solved_edges(self) -> np.ndarray:

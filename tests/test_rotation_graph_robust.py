@@ -176,6 +176,10 @@ def test_a_disconnected_graph_solves_its_largest_component_and_says_so():
     assert res.solved[8:58].all() and not res.solved[:8].any() and not res.solved[58]
     assert np.isnan(res.cam_from_ref[~res.solved]).all()
     assert np.median(GG.gauge_errors_deg(res.cam_from_ref[8:58], a.truth_mats)) < 1.0
+    # edges of the small component have no residual: neither inliers nor outliers
+    assert not res.solved_edges[:20].any() and res.solved_edges[20:].all()
+    assert not res.outlier_mask[:20].any() and not res.inlier_mask[:20].any()
+    assert (res.outlier_mask[20:] == ~res.inlier_mask[20:]).all()
 
 
 # ---------------------------------------------------------------------------------------------- covariance
