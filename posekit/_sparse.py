@@ -51,6 +51,7 @@ _small = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")  #
 # the numeric kernels: "contract" allows fused multiply-adds, "reassoc" reordered sums; no NaN/Inf assumptions
 _vjit = nb.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}, error_model="numpy")
 
+_DENSE_TAIL_MIN = 32  # a trailing dense block of at least this many columns is factored by the dense kernel
 _RTOL = 64.0 * np.finfo(np.float64).eps  # a pivot at or below this fraction of H's diagonal entry: not PD
 _EMPTY = -1
 
@@ -659,11 +660,14 @@ def _chol_inv_block(a, ref, bs, rtol, linv):
 
 
 @_vjit
-def _factor(colptr, rowidx, rowptr, rowcol, rowpos, perm, diag, off, slot, trans, rtol, lx, linv):
+def _factor(colptr, rowidx, rowptr, rowcol, rowpos, perm, diag, off, slot, trans, rtol, lx, linv, j0):
     """Left-looking block Cholesky into ``lx (nnz, bs, bs)`` and ``linv (n, bs, bs)`` (the diagonal blocks'
-    inverses); returns 0, or ``j + 1`` for the first column ``j`` whose pivot block is not positive definite."""
+    inverses); returns 0, or ``j + 1`` for the first column ``j`` whose pivot block is not positive definite.
+    For block size 1 the full trailing columns ``j0..n-1`` are factored by :func:`_dense_tail`."""
     n = colptr.size - 1
     bs = diag.shape[1]
+    if bs != 1:
+        j0 = n
     for t in range(lx.shape[0]):
         for r in range(bs):
             for c in range(bs):
@@ -686,7 +690,7 @@ def _factor(colptr, rowidx, rowptr, rowcol, rowpos, perm, diag, off, slot, trans
                     lx[s, r, c] += off[e, r, c]
     posmap = np.empty(n, np.int64)
     tmp = np.empty((bs, bs))
-    for j in range(n):
+    for j in range(j0):
         c0 = colptr[j]
         c1 = colptr[j + 1]
         for t in range(c0, c1):
@@ -725,6 +729,64 @@ def _factor(colptr, rowidx, rowptr, rowcol, rowpos, perm, diag, off, slot, trans
             for r in range(bs):
                 for c in range(bs):
                     lx[t, r, c] = tmp[r, c]
+    if j0 < n:
+        return _dense_tail(colptr, rowidx, perm, diag, rtol, lx, linv, j0)
+    return 0
+
+
+@_vjit
+def _dense_tail(colptr, rowidx, perm, diag, rtol, lx, linv, j0):
+    """Block size 1: the trailing columns ``j0..n-1`` (full patterns, rows stored in order) as one dense block
+    ``D`` (row ``c`` of ``D`` holds column ``j0 + c`` from its diagonal down, contiguous): the updates of the
+    sparse columns ``k < j0``, then a right-looking dense Cholesky, written back into ``lx`` / ``linv``. The
+    same operations as the left-looking loop, in another order."""
+    n = colptr.size - 1
+    m = n - j0
+    D = np.zeros((m, m))
+    for c in range(m):
+        t0 = colptr[j0 + c]
+        for r in range(c, m):
+            D[c, r] = lx[t0 + r - c, 0, 0]
+    rows = np.empty(m, np.int64)
+    vals = np.empty(m)
+    for k in range(j0):
+        c1 = colptr[k + 1]
+        lo = colptr[k] + 1
+        hi = c1
+        while lo < hi:  # first entry of column k in the tail (rows sorted)
+            mid = (lo + hi) // 2
+            if rowidx[mid] < j0:
+                lo = mid + 1
+            else:
+                hi = mid
+        cnt = c1 - lo
+        for a in range(cnt):
+            rows[a] = rowidx[lo + a] - j0
+            vals[a] = lx[lo + a, 0, 0]
+        for a in range(cnt):
+            ra = rows[a]
+            va = vals[a]
+            for b in range(a, cnt):
+                D[ra, rows[b]] -= va * vals[b]
+    for c in range(m):
+        piv = D[c, c]
+        if not (piv > rtol * diag[perm[j0 + c], 0, 0]):
+            return j0 + c + 1
+        d = math.sqrt(piv)
+        D[c, c] = d
+        inv = 1.0 / d
+        for r in range(c + 1, m):
+            D[c, r] *= inv
+        for c2 in range(c + 1, m):
+            f = D[c, c2]
+            if f != 0.0:
+                for r in range(c2, m):
+                    D[c2, r] -= f * D[c, r]
+    for c in range(m):
+        t0 = colptr[j0 + c]
+        for r in range(c, m):
+            lx[t0 + r - c, 0, 0] = D[c, r]
+        linv[j0 + c, 0, 0] = 1.0 / D[c, c]
     return 0
 
 
@@ -984,6 +1046,11 @@ class SymbolicCholesky:
         self._dst = dst
         self._slot = slot
         self._trans = trans
+        # the trailing columns whose patterns are full (rows j..n-1): the last supernode, factored densely
+        counts = np.diff(colptr)
+        full = counts == n - np.arange(n)
+        tail = int(np.argmin(full[::-1])) if not full.all() else n
+        self._dense_start = n - tail if tail >= _DENSE_TAIL_MIN else n
 
     def __repr__(self) -> str:
         return f"SymbolicCholesky(n={self.n}, nnz_blocks={self.nnz_blocks}, flops={self.flops:.3g})"
@@ -1093,6 +1160,7 @@ def factor(
         _RTOL,
         lx,
         linv,
+        sym._dense_start,
     )
     if bad:
         return None

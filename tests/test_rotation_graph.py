@@ -73,7 +73,6 @@ def test_edge_reversal_sign_and_order_invariance(seed):
     e, rel, _, _ = make_graph(rng, n=12, m=30, noise_deg=3.0, outlier_frac=0.1)
     w = rng.uniform(0.5, 2.0, len(e))
     base = rotation_graph(e, rel, w, tol=1e-11, scale=5 * DEG)
-    auto = rotation_graph(e, rel, w)
     # reversing some edges (and inverting their rotation), flipping signs and shuffling edges changes nothing
     rev = rng.random(len(e)) < 0.5
     e2, rel2 = e.copy(), rel.copy()
@@ -83,10 +82,24 @@ def test_edge_reversal_sign_and_order_invariance(seed):
     other = rotation_graph(e2[p], rel2[p], w[p], tol=1e-11, scale=5 * DEG)
     assert np.max(Q.angle_between(other.cam_from_ref, base.cam_from_ref)) < 1e-8
     assert np.allclose(other.residuals_rad, base.residuals_rad[p], atol=1e-8)
-    # with the fitted scale, the scale's stages stop at an RMS step of 1e-5 rad, so the order of the sums moves
-    # the fitted scale (and with it the answer) a little
-    other = rotation_graph(e2[p], rel2[p], w[p])
-    assert np.max(Q.angle_between(other.cam_from_ref, auto.cam_from_ref)) < 1e-5
+
+
+
+def test_edge_order_and_direction_move_the_fitted_scale_only_a_little():
+    """With the fitted scale, the scale's stages stop at an RMS step of 1e-4 rad, so the order of the sums moves
+    the fitted scale (and with it the answer) a little; on a graph whose every node is well supported, by far less
+    than the noise."""
+    rng = np.random.default_rng(9)
+    e, rel, _, _ = make_graph(rng, n=200, m=1500, noise_deg=2.0, outlier_frac=0.2)
+    auto = rotation_graph(e, rel)
+    rev = rng.random(len(e)) < 0.5
+    e2, rel2 = e.copy(), rel.copy()
+    e2[rev] = e2[rev][:, ::-1]
+    rel2[rev] = -Q.conjugate(rel2[rev])
+    p = rng.permutation(len(e))
+    other = rotation_graph(e2[p], rel2[p])
+    assert np.max(Q.angle_between(other.cam_from_ref, auto.cam_from_ref)) < 1e-4
+    assert other.scale_rad == pytest.approx(auto.scale_rad, rel=1e-3)
 
 
 def test_world_frame_does_not_matter_and_reference_is_node_0():

@@ -383,3 +383,34 @@ def test_scalar_solve_kernel_matches_the_block_kernel_with_several_right_hand_si
     np.add.at(H, (e[:, 0], e[:, 1]), -w)
     np.add.at(H, (e[:, 1], e[:, 0]), -w)
     np.testing.assert_allclose(x[:, 0, :], np.linalg.solve(H, b[:, 0, :]), rtol=1e-10, atol=1e-12)
+
+
+def test_dense_trailing_block_gives_the_left_looking_factor(monkeypatch):
+    """Block size 1: the full trailing columns (the last supernode) are factored by a dense kernel; its factor,
+    solves and selected inverse equal the left-looking loop's and the dense answers, and a matrix that is not
+    positive definite in the tail is still refused."""
+    rng = np.random.default_rng(78)
+    n = 200
+    e = rng.integers(0, n, size=(1500, 2))
+    e = e[e[:, 0] != e[:, 1]]
+    w = rng.uniform(0.5, 2.0, len(e))
+    diag = (np.bincount(e[:, 0], w, n) + np.bincount(e[:, 1], w, n) + 0.05)[:, None, None]
+    off = -w[:, None, None]
+    sym = sp.analyse(n, e[:, 0], e[:, 1])
+    assert n - sym._dense_start >= 32  # this graph has a dense tail
+    fac = sp.factor(sym, diag, off, e[:, 0], e[:, 1])
+    monkeypatch.setattr(sp, "_DENSE_TAIL_MIN", 10**9)
+    sym_plain = sp.analyse(n, e[:, 0], e[:, 1])
+    assert sym_plain._dense_start == n
+    plain = sp.factor(sym_plain, diag, off, e[:, 0], e[:, 1])
+    np.testing.assert_allclose(fac._lx, plain._lx, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(fac._linv, plain._linv, rtol=1e-10, atol=1e-12)
+    H = np.diag(diag[:, 0, 0])
+    np.add.at(H, (e[:, 0], e[:, 1]), -w)
+    np.add.at(H, (e[:, 1], e[:, 0]), -w)
+    b = rng.normal(size=(n, 1, 2))
+    np.testing.assert_allclose(fac.solve(b)[:, 0, :], np.linalg.solve(H, b[:, 0, :]), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(fac.diag_inverse()[:, 0, 0], np.diag(np.linalg.inv(H)), rtol=1e-9)
+    # a Laplacian without its diagonal shift is singular: the last pivot (in the dense tail) fails
+    singular = (np.bincount(e[:, 0], w, n) + np.bincount(e[:, 1], w, n))[:, None, None]
+    assert sp.factor(sym, singular, off, e[:, 0], e[:, 1]) is None
