@@ -851,15 +851,16 @@ def _solve(colptr, rowidx, perm, lx, linv, b):
 
 
 @_vjit
-def _solve_scalar(colptr, rowidx, perm, lx, linv, b):
-    """:func:`_solve` for block size 1 (``b (n, 1, m)``): the same operations, with the column loop innermost."""
+def _solve_scalar(colptr, rowidx, perm, lx, linv, b, j0):
+    """:func:`_solve` for block size 1 (``b (n, 1, m)``) with the column loop innermost; the full trailing columns
+    ``j0..n-1`` (rows ``j..n-1`` stored in order) with direct indices."""
     n = colptr.size - 1
     nr = b.shape[2]
     y = np.empty((n, nr))
     for j in range(n):
         for c in range(nr):
             y[j, c] = b[perm[j], 0, c]
-    for j in range(n):
+    for j in range(j0):
         li = linv[j, 0, 0]
         for c in range(nr):
             y[j, c] *= li
@@ -868,7 +869,25 @@ def _solve_scalar(colptr, rowidx, perm, lx, linv, b):
             a = lx[t, 0, 0]
             for c in range(nr):
                 y[i, c] -= a * y[j, c]
-    for j in range(n - 1, -1, -1):
+    for j in range(j0, n):
+        li = linv[j, 0, 0]
+        for c in range(nr):
+            y[j, c] *= li
+        t0 = colptr[j] - j
+        for i in range(j + 1, n):
+            a = lx[t0 + i, 0, 0]
+            for c in range(nr):
+                y[i, c] -= a * y[j, c]
+    for j in range(n - 1, j0 - 1, -1):
+        t0 = colptr[j] - j
+        for i in range(j + 1, n):
+            a = lx[t0 + i, 0, 0]
+            for c in range(nr):
+                y[j, c] -= a * y[i, c]
+        li = linv[j, 0, 0]
+        for c in range(nr):
+            y[j, c] *= li
+    for j in range(min(j0, n) - 1, -1, -1):
         for t in range(colptr[j] + 1, colptr[j + 1]):
             i = rowidx[t]
             a = lx[t, 0, 0]
@@ -1107,8 +1126,10 @@ class NumericCholesky:
             raise PosekitError("b: contains NaN or infinity")
         b3 = np.ascontiguousarray(arr if arr.ndim == 3 else arr[:, :, None])
         sym = self.sym
-        kernel = _solve_scalar if bs == 1 else _solve
-        x = kernel(sym._colptr, sym._rowidx, sym.perm, self._lx, self._linv, b3)
+        if bs == 1:
+            x = _solve_scalar(sym._colptr, sym._rowidx, sym.perm, self._lx, self._linv, b3, sym._dense_start)
+        else:
+            x = _solve(sym._colptr, sym._rowidx, sym.perm, self._lx, self._linv, b3)
         return x.reshape(arr.shape)
 
     def diag_inverse(self) -> np.ndarray:
