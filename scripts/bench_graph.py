@@ -240,13 +240,15 @@ def run_posekit_child(case: Case) -> tuple[np.ndarray, float, dict[str, Any]]:
 
 
 def _warm_up(solvers: list[str]) -> None:
-    """One untimed tiny run of each solver (imports, any JIT compilation, COLMAP's first-call setup)."""
-    g = GG.random_graph(30, 120, 1.0, rng=0)
-    case = _synthetic("warm", "warm", g)
-    if "posekit" in solvers:
-        run_posekit(case)
-    if "colmap" in solvers:
-        run_colmap(case)
+    """Untimed small runs of each solver (imports, numba's compilation or cache loading, COLMAP's first-call setup):
+    a random graph and a short path with loop closures, so that every kernel a timed shape uses (the conjugate
+    gradients, the sparse factor and its dense tail) has run once."""
+    for name, g in (("warm", GG.random_graph(30, 120, 1.0, rng=0)), ("warm_path", GG.path_graph(600, 5, 60, rng=0))):
+        case = _synthetic(name, name, g)
+        if "posekit" in solvers:
+            run_posekit(case)
+        if "colmap" in solvers:
+            run_colmap(case)
 
 
 # ------------------------------------------------------------------------------------------------ metrics
