@@ -24,7 +24,10 @@ Method
 * Numeric factorisation: left-looking block Cholesky ``H[p][:, p] = L Lᵀ`` (``L`` block lower triangular with
   lower triangular diagonal blocks). A pivot that is not ``> 64 eps`` times the matching diagonal entry of ``H`` is
   reported as "not positive definite", so no NaN is ever produced; a pivot that small needs a condition number
-  of ``H`` above ``1 / (64 eps) ≈ 7e13``.
+  of ``H`` above ``1 / (64 eps) ≈ 7e13``. For block size 1 the full trailing columns (the last supernode, the
+  dense separator that minimum degree leaves at the end; at least 32 columns) are gathered into one dense block,
+  updated by the sparse columns and factored right-looking with contiguous rows (:func:`_dense_tail`), and the
+  triangular solves walk them with direct indices: the same operations in another order.
 * Selected inversion: the blocks of ``Z = H⁻¹`` on the pattern of ``L`` by the Takahashi recurrences
   ``Z[i, j] = -Σ_k Z[i, k] L̂[k, j]`` and ``Z[j, j] = D_j⁻¹ - Σ_k L̂[k, j]ᵀ Z[k, j]`` (``k`` over the structure of
   column ``j``, ``L̂ = L diag(L_jj)⁻¹``, ``D_j = L_jj L_jjᵀ``), which only read ``Z`` on that pattern (Takahashi,
