@@ -158,6 +158,16 @@ def _precondition(pinv, r, z):
 
 
 @jit
+def _col_dot(a, b, c):
+    """``Σ_i,r a[i, r, c] b[i, r, c]``: column ``c`` of two ``(n, bs, k)`` blocks of vectors."""
+    s = 0.0
+    for i in range(a.shape[0]):
+        for r in range(a.shape[1]):
+            s += a[i, r, c] * b[i, r, c]
+    return s
+
+
+@jit
 def block_pcg(diag, rowptr, col, eidx, tr, off, b, pinv, rtol, max_iter):
     """Conjugate gradients on ``H x = b`` (``b`` (n, bs, k), the ``k`` columns solved side by side) with the
     block-Jacobi preconditioner ``pinv`` (n, bs, bs) (the inverses of the diagonal blocks). Stops when every
@@ -175,25 +185,15 @@ def block_pcg(diag, rowptr, col, eidx, tr, off, b, pinv, rtol, max_iter):
     bn = np.zeros(nk)
     active = np.ones(nk, dtype=np.bool_)
     for c in range(nk):
-        s = 0.0
-        t = 0.0
-        for i in range(n):
-            for a in range(bs):
-                s += r[i, a, c] * z[i, a, c]
-                t += b[i, a, c] * b[i, a, c]
-        rz[c] = s
-        bn[c] = math.sqrt(t)
+        rz[c] = _col_dot(r, z, c)
+        bn[c] = math.sqrt(_col_dot(b, b, c))
         if bn[c] == 0.0:
             active[c] = False
     for it in range(max_iter + 1):
         done = True
         for c in range(nk):
             if active[c]:
-                t = 0.0
-                for i in range(n):
-                    for a in range(bs):
-                        t += r[i, a, c] * r[i, a, c]
-                if math.sqrt(t) <= rtol * bn[c]:
+                if math.sqrt(_col_dot(r, r, c)) <= rtol * bn[c]:
                     active[c] = False
                 else:
                     done = False
@@ -205,10 +205,7 @@ def block_pcg(diag, rowptr, col, eidx, tr, off, b, pinv, rtol, max_iter):
         for c in range(nk):
             if not active[c]:
                 continue
-            pap = 0.0
-            for i in range(n):
-                for a in range(bs):
-                    pap += p[i, a, c] * ap[i, a, c]
+            pap = _col_dot(p, ap, c)
             if not pap > 0.0:
                 return x, it, False
             alpha = rz[c] / pap
@@ -220,10 +217,7 @@ def block_pcg(diag, rowptr, col, eidx, tr, off, b, pinv, rtol, max_iter):
         for c in range(nk):
             if not active[c]:
                 continue
-            s = 0.0
-            for i in range(n):
-                for a in range(bs):
-                    s += r[i, a, c] * z[i, a, c]
+            s = _col_dot(r, z, c)
             beta = s / rz[c]
             rz[c] = s
             for i in range(n):

@@ -115,6 +115,20 @@ def _flip(i):
 
 
 @_small
+def _unlink(i, last, nxt, head, degree):
+    """Take variable ``i`` out of its degree list (doubly linked: ``last``, ``nxt``; ``head[d]`` the first of
+    degree ``d``)."""
+    ilast = last[i]
+    inext = nxt[i]
+    if inext != _EMPTY:
+        last[inext] = ilast
+    if ilast != _EMPTY:
+        nxt[ilast] = inext
+    else:
+        head[degree[i]] = inext
+
+
+@_small
 def _clear_flag(wflg, wbig, w):
     if wflg < 2 or wflg >= wbig:
         for x in range(w.size):
@@ -217,14 +231,7 @@ def _amd(n, ptr, adj, max_lnz):
                     nv[i] = -nvi
                     pme2 += 1
                     iw[pme2] = i
-                    ilast = last[i]
-                    inext = nxt[i]
-                    if inext != _EMPTY:
-                        last[inext] = ilast
-                    if ilast != _EMPTY:
-                        nxt[ilast] = inext
-                    else:
-                        head[degree[i]] = inext
+                    _unlink(i, last, nxt, head, degree)
         else:  # at the end of iw, from the elements of me and its variables
             p = pe[me]
             pme1 = pfree
@@ -283,14 +290,7 @@ def _amd(n, ptr, adj, max_lnz):
                         nv[i] = -nvi
                         iw[pfree] = i
                         pfree += 1
-                        ilast = last[i]
-                        inext = nxt[i]
-                        if inext != _EMPTY:
-                            last[inext] = ilast
-                        if ilast != _EMPTY:
-                            nxt[ilast] = inext
-                        else:
-                            head[degree[i]] = inext
+                        _unlink(i, last, nxt, head, degree)
                 if e != me:  # e is absorbed into me
                     pe[e] = _flip(me)
                     w[e] = 0

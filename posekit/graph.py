@@ -113,8 +113,8 @@ _SIGMA_FLOOR = 1e-9  # radians
 # radians: the stages that only fit the scale stop once the RMS node step is below this (the inliers' re-solve
 # goes to tol); the first one, from the L1 stage's wider scale, sooner
 _STAGE_TOL = 1e-4
-_MAX_STRETCH = 64.0  # a robust step is tried at 2x, 4x, ... up to this many times its length while the cost falls
 _FIRST_STAGE_TOL = 1e-3
+_MAX_STRETCH = 64.0  # a robust step is tried at 2x, 4x, ... up to this many times its length while the cost falls
 # conjugate gradients stop at this residual relative to the right-hand side. An IRLS step's right-hand side is the
 # gradient, which vanishes at the solution, so an inexact step still converges to the exact fixed point (the
 # robust stages also check every step against the cost); the chordal start is solved to _PCG_RTOL_START.
@@ -130,7 +130,8 @@ _LIST_COMPONENTS_MAX = 1_000_000
 _DIRECT_FLOPS_PER_NNZ = 5000.0
 _DIRECT_MAX_NNZ_PER_NNZ = 40  # ... and its fill below this many times those blocks (the analysis stops beyond)
 # conjugate-gradient steps preconditioned by an earlier factor before a new one is made: at least this many, up to
-# half the solves that a factorisation costs (measured), at most the cap
+# half the solves that a factorisation costs, at most the cap; a factorisation costs as many solves as its flops
+# over _FLOPS_PER_SOLVE_DIV times its non-zero blocks (from the analysis' counts, never from timings)
 _REUSE_MAX_ITER = 2
 _FLOPS_PER_SOLVE_DIV = 20.0
 _REUSE_MAX_ITER_CAP = 40
@@ -476,6 +477,11 @@ class _Solver:
         GK.assemble_block(n, self.u, self.ei, self.ej, W, self.d, diag3, rhs)
         return np.ascontiguousarray(self.sys.solve(diag3, -W[both], rhs[:, :, None], rtol)[:, :, 0])
 
+    def robust(self, loss: str, s: float, stage: str, max_iter: int, tol: float) -> bool:
+        """:meth:`irls` with the robust loss ``loss`` at scale ``s``, its steps checked against the loss."""
+        return self.irls(partial(_robust_weight, loss=loss, s=s), stage, max_iter, tol,
+                         cost=partial(_robust_cost, loss=loss, s=s))
+
     def irls(self, weight: Callable[[np.ndarray], np.ndarray], stage: str, max_iter: int, tol: float,
              cost: Callable[[np.ndarray], np.ndarray] | None = None, rtol: float | None = None) -> bool:
         """IRLS steps until the root mean square of the node steps is at most ``tol`` radians.
@@ -687,19 +693,16 @@ def rotation_graph(
 
     # 4. robust stages
     livs = ws > 0
-    converged = False
     if scale is not None:
         sigma = float(scale) / _SCALE_PER_SIGMA
         s = float(scale)
-        converged = solver.irls(partial(_robust_weight, loss=lo, s=s), "robust", max_iter, tol_f,
-                                cost=partial(_robust_cost, loss=lo, s=s))
+        solver.robust(lo, s, "robust", max_iter, tol_f)
     else:
         sigma = _fit_sigma(solver.rm[livs])
         for stage in range(_SCALE_STAGES):
             s = _SCALE_PER_SIGMA * sigma
             stage_tol = max(tol_f, _FIRST_STAGE_TOL if stage == 0 else _STAGE_TOL)
-            solver.irls(partial(_robust_weight, loss=lo, s=s), "robust", max_iter, stage_tol,
-                        cost=partial(_robust_cost, loss=lo, s=s))
+            solver.robust(lo, s, "robust", max_iter, stage_tol)
             new = _fit_sigma(solver.rm[livs], sigma)
             settled = abs(new - sigma) <= _SCALE_SETTLED * sigma
             sigma = new
@@ -708,12 +711,11 @@ def rotation_graph(
         s = _SCALE_PER_SIGMA * sigma
     # nodes caught in a wrong basin (a node turned 180° whose flipped edges agree with it): local consensus
     # moves them where most of their edges agree, then the robust stage runs again from there
-    if _relocate(solver, _INLIER_PER_SIGMA * sigma):
-        solver.irls(partial(_robust_weight, loss=lo, s=s), "robust", max_iter, max(tol_f, _STAGE_TOL),
-                    cost=partial(_robust_cost, loss=lo, s=s))
+    thr = _INLIER_PER_SIGMA * sigma
+    if _relocate(solver, thr):
+        solver.robust(lo, s, "robust", max_iter, max(tol_f, _STAGE_TOL))
 
     # 5. classification and re-solve on the inliers
-    thr = _INLIER_PER_SIGMA * sigma
     inl = livs & (solver.rm <= thr)
     supported = _supported(n, es[inl], fixed_nodes, solved)
     unsupported_free = free & ~supported
@@ -734,26 +736,15 @@ def rotation_graph(
         solver.iterations = done
     else:
         solver.w = ws * inl
-    converged = solver.irls(partial(_robust_weight, loss=lo, s=s), "inliers", max_iter, tol_f,
-                            cost=partial(_robust_cost, loss=lo, s=s))
+    converged = solver.robust(lo, s, "inliers", max_iter, tol_f)
     total = solver.iterations
     cov = None
     var_factor = float("nan")
     if covariance:
         cov, var_factor = _covariance(solver, lo, s, thr, n, ref_node, q, solved)
 
-    out = q.copy()
-    if ref_node is not None:
-        out = Q.multiply(out, Q.conjugate(q[ref_node]))
-    out = Q.canonical(Q.normalize(out))
-    if ref_node is not None:
-        out[ref_node] = [1.0, 0.0, 0.0, 0.0]
-    out[~solved] = np.nan
-    init_out = init.copy()
-    if ref_node is not None:
-        init_out = Q.multiply(init_out, Q.conjugate(init[ref_node]))
-    init_out = Q.canonical(Q.normalize(init_out))
-    init_out[~solved] = np.nan
+    out = _in_reference(q, ref_node, solved)
+    init_out = _in_reference(init, ref_node, solved)
     res = np.full(e.shape[0], np.nan)
     solver.residuals()
     res[sel] = solver.r
@@ -777,6 +768,17 @@ def rotation_graph(
         variance_factor=var_factor,
         seconds=time.perf_counter() - t0,
     )
+
+
+def _in_reference(q: np.ndarray, ref_node: int | None, solved: np.ndarray) -> np.ndarray:
+    """``canonical(q_i ⊗ q_ref*)`` (N, 4), the reference node exactly the identity, unsolved rows NaN; without a
+    reference node (known rotations fix the frame) ``q`` itself, canonical."""
+    out = q if ref_node is None else Q.multiply(q, Q.conjugate(q[ref_node]))
+    out = Q.canonical(Q.normalize(out))
+    if ref_node is not None:
+        out[ref_node] = [1.0, 0.0, 0.0, 0.0]
+    out[~solved] = np.nan
+    return out
 
 
 def _relocate(solver: _Solver, thr: float) -> int:
