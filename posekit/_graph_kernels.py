@@ -23,24 +23,47 @@ import numpy as np
 from ._batch import jit
 from ._interp_kernels import _qmul  # the Hamilton product of two 4-tuples
 
-# the one loop over the edges with no scatter runs on numba's threads (one in batch workers, which set it so)
+# the loops with no scatter run on numba's threads where the work is large enough to pay for them (one thread in
+# batch workers, which set it so); below, one thread: on a busy machine a parallel loop over a small graph waits
+# on its threads far longer than it works (measured on a loaded 2-core machine: 8 ms a call on Madrid's 23,000
+# edges, against 0.1 ms on one thread)
 _pjit = nb.njit(cache=True, nogil=True, parallel=True, fastmath=False, error_model="numpy")
+_inline = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
+_PARALLEL_MIN_WORK = 200_000  # edges (residuals) or stored blocks (products) from which the loops go parallel
+
+
+@_inline
+def _edge_residual(k, q, ei, ej, qe, d, r):
+    i, j = ei[k], ej[k]
+    tw, tx, ty, tz = _qmul((qe[k, 0], qe[k, 1], qe[k, 2], qe[k, 3]), (q[i, 0], q[i, 1], q[i, 2], q[i, 3]))
+    w, x, y, z = _qmul((q[j, 0], -q[j, 1], -q[j, 2], -q[j, 3]), (tw, tx, ty, tz))
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    vn = math.sqrt(x * x + y * y + z * z)
+    ang = 2.0 * math.atan2(vn, w)
+    f = ang / vn if vn > 1e-150 else 2.0 / max(w, 1e-300)
+    d[k, 0], d[k, 1], d[k, 2] = f * x, f * y, f * z
+    r[k] = ang
 
 
 @_pjit
+def _edge_residuals_threads(q, ei, ej, qe, d, r):
+    for k in nb.prange(ei.shape[0]):
+        _edge_residual(k, q, ei, ej, qe, d, r)
+
+
+@jit
+def _edge_residuals_serial(q, ei, ej, qe, d, r):
+    for k in range(ei.shape[0]):
+        _edge_residual(k, q, ei, ej, qe, d, r)
+
+
 def edge_residuals(q, ei, ej, qe, d, r):
     """``d[e] = log(q_j* ⊗ Q_e ⊗ q_i)`` (E, 3) and ``r[e] = |d[e]|`` (E,), radians in ``[0, π]``."""
-    for k in nb.prange(ei.shape[0]):
-        i, j = ei[k], ej[k]
-        tw, tx, ty, tz = _qmul((qe[k, 0], qe[k, 1], qe[k, 2], qe[k, 3]), (q[i, 0], q[i, 1], q[i, 2], q[i, 3]))
-        w, x, y, z = _qmul((q[j, 0], -q[j, 1], -q[j, 2], -q[j, 3]), (tw, tx, ty, tz))
-        if w < 0.0:
-            w, x, y, z = -w, -x, -y, -z
-        vn = math.sqrt(x * x + y * y + z * z)
-        ang = 2.0 * math.atan2(vn, w)
-        f = ang / vn if vn > 1e-150 else 2.0 / max(w, 1e-300)
-        d[k, 0], d[k, 1], d[k, 2] = f * x, f * y, f * z
-        r[k] = ang
+    if ei.shape[0] >= _PARALLEL_MIN_WORK:
+        _edge_residuals_threads(q, ei, ej, qe, d, r)
+    else:
+        _edge_residuals_serial(q, ei, ej, qe, d, r)
 
 
 @jit
@@ -106,29 +129,63 @@ def assemble_block(n_free, u, ei, ej, W, d, diag, rhs):
                     diag[b, r, c] += W[k, r, c]
 
 
-@_pjit
-def matvec(diag, rowptr, col, eidx, tr, off, x, y):
-    """``y = H x`` for the block system (``x``, ``y`` (n, bs, k)) row by row on numba's threads: row ``i`` holds
-    the blocks ``off[eidx[t]]`` (transposed where ``tr[t]``) at columns ``col[t]``, ``t`` in
-    ``rowptr[i]:rowptr[i + 1]`` (:func:`rows_of_edges`)."""
-    n, bs = diag.shape[0], diag.shape[1]
+@_inline
+def _matvec_row(i, diag, rowptr, col, eidx, tr, off, x, y):
+    bs = diag.shape[1]
     nk = x.shape[2]
-    for i in nb.prange(n):
-        for r in range(bs):
-            for c in range(nk):
-                s = 0.0
-                for m in range(bs):
-                    s += diag[i, r, m] * x[i, m, c]
-                for t in range(rowptr[i], rowptr[i + 1]):
-                    j = col[t]
-                    e = eidx[t]
-                    if tr[t]:
-                        for m in range(bs):
-                            s += off[e, m, r] * x[j, m, c]
-                    else:
-                        for m in range(bs):
-                            s += off[e, r, m] * x[j, m, c]
-                y[i, r, c] = s
+    if bs == 1 and nk == 3:  # scalar weights, a rotation vector's three axes: one pass over the row
+        d = diag[i, 0, 0]
+        s0, s1, s2 = d * x[i, 0, 0], d * x[i, 0, 1], d * x[i, 0, 2]
+        for t in range(rowptr[i], rowptr[i + 1]):
+            j = col[t]
+            a = off[eidx[t], 0, 0]
+            s0 += a * x[j, 0, 0]
+            s1 += a * x[j, 0, 1]
+            s2 += a * x[j, 0, 2]
+        y[i, 0, 0], y[i, 0, 1], y[i, 0, 2] = s0, s1, s2
+        return
+    for r in range(bs):
+        for c in range(nk):
+            s = 0.0
+            for m in range(bs):
+                s += diag[i, r, m] * x[i, m, c]
+            for t in range(rowptr[i], rowptr[i + 1]):
+                j = col[t]
+                e = eidx[t]
+                if tr[t]:
+                    for m in range(bs):
+                        s += off[e, m, r] * x[j, m, c]
+                else:
+                    for m in range(bs):
+                        s += off[e, r, m] * x[j, m, c]
+            y[i, r, c] = s
+
+
+@_pjit
+def _matvec_threads(diag, rowptr, col, eidx, tr, off, x, y):
+    for i in nb.prange(diag.shape[0]):
+        _matvec_row(i, diag, rowptr, col, eidx, tr, off, x, y)
+
+
+@jit
+def _matvec_serial(diag, rowptr, col, eidx, tr, off, x, y):
+    for i in range(diag.shape[0]):
+        _matvec_row(i, diag, rowptr, col, eidx, tr, off, x, y)
+
+
+def matvec_threads(diag: np.ndarray, col: np.ndarray) -> bool:
+    """Whether :func:`matvec` runs on numba's threads for this system."""
+    return bool(col.shape[0] * diag.shape[1] * diag.shape[1] >= _PARALLEL_MIN_WORK)
+
+
+def matvec(diag, rowptr, col, eidx, tr, off, x, y):
+    """``y = H x`` for the block system (``x``, ``y`` (n, bs, k)) row by row: row ``i`` holds the blocks
+    ``off[eidx[t]]`` (transposed where ``tr[t]``) at columns ``col[t]``, ``t`` in ``rowptr[i]:rowptr[i + 1]``
+    (:func:`rows_of_edges`)."""
+    if matvec_threads(diag, col):
+        _matvec_threads(diag, rowptr, col, eidx, tr, off, x, y)
+    else:
+        _matvec_serial(diag, rowptr, col, eidx, tr, off, x, y)
 
 
 def rows_of_edges(n: int, src: np.ndarray, dst: np.ndarray):
@@ -168,12 +225,12 @@ def _col_dot(a, b, c):
 
 
 @jit
-def block_pcg(diag, rowptr, col, eidx, tr, off, b, pinv, rtol, max_iter):
+def block_pcg(diag, rowptr, col, eidx, tr, off, b, pinv, rtol, max_iter, threads):
     """Conjugate gradients on ``H x = b`` (``b`` (n, bs, k), the ``k`` columns solved side by side) with the
     block-Jacobi preconditioner ``pinv`` (n, bs, bs) (the inverses of the diagonal blocks). Stops when every
     column's residual is at most ``rtol`` times its right-hand side. Returns ``(x, iterations, ok)``; ``ok`` is
     False when a direction of non-positive curvature shows up (H is not positive definite) or ``max_iter`` is
-    reached first."""
+    reached first. ``threads``: the products on numba's threads (see :func:`matvec`)."""
     n, bs, nk = b.shape
     x = np.zeros_like(b)
     r = b.copy()
@@ -201,7 +258,10 @@ def block_pcg(diag, rowptr, col, eidx, tr, off, b, pinv, rtol, max_iter):
             return x, it, True
         if it == max_iter:
             break
-        matvec(diag, rowptr, col, eidx, tr, off, p, ap)
+        if threads:
+            _matvec_threads(diag, rowptr, col, eidx, tr, off, p, ap)
+        else:
+            _matvec_serial(diag, rowptr, col, eidx, tr, off, p, ap)
         for c in range(nk):
             if not active[c]:
                 continue

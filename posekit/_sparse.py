@@ -24,10 +24,12 @@ Method
 * Numeric factorisation: left-looking block Cholesky ``H[p][:, p] = L Lᵀ`` (``L`` block lower triangular with
   lower triangular diagonal blocks). A pivot that is not ``> 64 eps`` times the matching diagonal entry of ``H`` is
   reported as "not positive definite", so no NaN is ever produced; a pivot that small needs a condition number
-  of ``H`` above ``1 / (64 eps) ≈ 7e13``. For block size 1 the full trailing columns (the last supernode, the
-  dense separator that minimum degree leaves at the end; at least 32 columns) are gathered into one dense block,
-  updated by the sparse columns and factored right-looking with contiguous rows (:func:`_dense_tail`), and the
-  triangular solves walk them with direct indices: the same operations in another order.
+  of ``H`` above ``1 / (64 eps) ≈ 7e13``. The trailing columns where minimum degree leaves its dense separators
+  (at least 32; where the loop's flops for the columns before them plus LAPACK's for a dense block of them, at
+  ``_LAPACK_SPEEDUP`` times the speed, are least) are gathered into one dense matrix, updated by the sparse columns
+  (:func:`_tail_gather`), factored by LAPACK through numpy on one BLAS thread and written back on ``L``'s pattern
+  (:func:`_tail_scatter`): the same factor, the off-pattern entries exact zeros. The triangular solves walk the
+  full trailing columns with direct indices, three right-hand sides with their values in registers.
 * Selected inversion: the blocks of ``Z = H⁻¹`` on the pattern of ``L`` by the Takahashi recurrences
   ``Z[i, j] = -Σ_k Z[i, k] L̂[k, j]`` and ``Z[j, j] = D_j⁻¹ - Σ_k L̂[k, j]ᵀ Z[k, j]`` (``k`` over the structure of
   column ``j``, ``L̂ = L diag(L_jj)⁻¹``, ``D_j = L_jj L_jjᵀ``), which only read ``Z`` on that pattern (Takahashi,
@@ -43,6 +45,7 @@ Internal to posekit (no public API).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -54,7 +57,9 @@ _small = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")  #
 # the numeric kernels: "contract" allows fused multiply-adds, "reassoc" reordered sums; no NaN/Inf assumptions
 _vjit = nb.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}, error_model="numpy")
 
-_DENSE_TAIL_MIN = 32  # a trailing dense block of at least this many columns is factored by the dense kernel
+_DENSE_TAIL_MIN = 32  # a trailing dense block of at least this many columns is factored by LAPACK (numpy)
+_LAPACK_SPEEDUP = 8.0  # LAPACK's dense Cholesky against the left-looking loop, per flop (counted conservatively)
+_TAIL_MAX_ROWS = 5792  # ... in a dense block of at most this many rows (256 MB)
 _RTOL = 64.0 * np.finfo(np.float64).eps  # a pivot at or below this fraction of H's diagonal entry: not PD
 _EMPTY = -1
 
@@ -664,13 +669,11 @@ def _chol_inv_block(a, ref, bs, rtol, linv):
 
 @_vjit
 def _factor(colptr, rowidx, rowptr, rowcol, rowpos, perm, diag, off, slot, trans, rtol, lx, linv, j0):
-    """Left-looking block Cholesky into ``lx (nnz, bs, bs)`` and ``linv (n, bs, bs)`` (the diagonal blocks'
-    inverses); returns 0, or ``j + 1`` for the first column ``j`` whose pivot block is not positive definite.
-    For block size 1 the full trailing columns ``j0..n-1`` are factored by :func:`_dense_tail`."""
+    """Left-looking block Cholesky of the columns ``0..j0-1`` into ``lx (nnz, bs, bs)`` and ``linv (n, bs, bs)``
+    (the diagonal blocks' inverses); returns 0, or ``j + 1`` for the first column ``j`` whose pivot block is not
+    positive definite. The columns ``j0..n-1`` keep the entries of ``H`` (:func:`_tail_gather` takes them on)."""
     n = colptr.size - 1
     bs = diag.shape[1]
-    if bs != 1:
-        j0 = n
     for t in range(lx.shape[0]):
         for r in range(bs):
             for c in range(bs):
@@ -732,26 +735,24 @@ def _factor(colptr, rowidx, rowptr, rowcol, rowpos, perm, diag, off, slot, trans
             for r in range(bs):
                 for c in range(bs):
                     lx[t, r, c] = tmp[r, c]
-    if j0 < n:
-        return _dense_tail(colptr, rowidx, perm, diag, rtol, lx, linv, j0)
     return 0
 
 
 @_vjit
-def _dense_tail(colptr, rowidx, perm, diag, rtol, lx, linv, j0):
-    """Block size 1: the trailing columns ``j0..n-1`` (full patterns, rows stored in order) as one dense block
-    ``D`` (row ``c`` of ``D`` holds column ``j0 + c`` from its diagonal down, contiguous): the updates of the
-    sparse columns ``k < j0``, then a right-looking dense Cholesky, written back into ``lx`` / ``linv``. The
-    same operations as the left-looking loop, in another order."""
+def _tail_gather(colptr, rowidx, lx, j0):
+    """The trailing columns ``j0..n-1`` as one dense matrix ``D ((n - j0) bs, (n - j0) bs)`` (lower triangle
+    filled, the rest 0): their entries of ``H`` (as :func:`_factor` leaves them) minus the updates
+    ``L[:, k] L[:, k]ᵀ`` of every sparse column ``k < j0``. Its Cholesky factor is the trailing block of ``L``."""
     n = colptr.size - 1
+    bs = lx.shape[1]
     m = n - j0
-    D = np.zeros((m, m))
+    D = np.zeros((m * bs, m * bs))
     for c in range(m):
-        t0 = colptr[j0 + c]
-        for r in range(c, m):
-            D[c, r] = lx[t0 + r - c, 0, 0]
-    rows = np.empty(m, np.int64)
-    vals = np.empty(m)
+        for t in range(colptr[j0 + c], colptr[j0 + c + 1]):
+            r = rowidx[t] - j0
+            for a in range(bs):
+                for b in range(bs):
+                    D[r * bs + a, c * bs + b] = lx[t, a, b]
     for k in range(j0):
         c1 = colptr[k + 1]
         lo = colptr[k] + 1
@@ -762,34 +763,61 @@ def _dense_tail(colptr, rowidx, perm, diag, rtol, lx, linv, j0):
                 lo = mid + 1
             else:
                 hi = mid
-        cnt = c1 - lo
-        for a in range(cnt):
-            rows[a] = rowidx[lo + a] - j0
-            vals[a] = lx[lo + a, 0, 0]
-        for a in range(cnt):
-            ra = rows[a]
-            va = vals[a]
-            for b in range(a, cnt):
-                D[ra, rows[b]] -= va * vals[b]
+        if bs == 1:
+            for p in range(lo, c1):  # D[rp, rq] -= L[rp, k] L[rq, k] for rq <= rp
+                rp = rowidx[p] - j0
+                v = lx[p, 0, 0]
+                for q in range(lo, p + 1):
+                    D[rp, rowidx[q] - j0] -= v * lx[q, 0, 0]
+        else:
+            for p in range(lo, c1):  # D[rp, rq] -= L[rp, k] L[rq, k]ᵀ (3 x 3 blocks) for rq <= rp
+                rp = (rowidx[p] - j0) * 3
+                a00, a01, a02 = lx[p, 0, 0], lx[p, 0, 1], lx[p, 0, 2]
+                a10, a11, a12 = lx[p, 1, 0], lx[p, 1, 1], lx[p, 1, 2]
+                a20, a21, a22 = lx[p, 2, 0], lx[p, 2, 1], lx[p, 2, 2]
+                for q in range(lo, p + 1):
+                    rq = (rowidx[q] - j0) * 3
+                    for b in range(3):
+                        b0 = lx[q, b, 0]
+                        b1 = lx[q, b, 1]
+                        b2 = lx[q, b, 2]
+                        D[rp, rq + b] -= a00 * b0 + a01 * b1 + a02 * b2
+                        D[rp + 1, rq + b] -= a10 * b0 + a11 * b1 + a12 * b2
+                        D[rp + 2, rq + b] -= a20 * b0 + a21 * b1 + a22 * b2
+    return D
+
+
+@_vjit
+def _tail_scatter(colptr, rowidx, perm, diag, rtol, Lt, lx, linv, j0):
+    """Writes the dense factor ``Lt`` of :func:`_tail_gather`'s ``D`` back into ``lx`` / ``linv`` on ``L``'s
+    pattern (the entries off the pattern are exact zeros); returns 0, or ``j + 1`` for the first column ``j`` with
+    a pivot ``Lt[c, c]²`` not above ``rtol`` times its diagonal entry of ``H``."""
+    n = colptr.size - 1
+    bs = lx.shape[1]
+    m = n - j0
+    for c in range(m * bs):
+        if not (Lt[c, c] * Lt[c, c] > rtol * diag[perm[j0 + c // bs], c % bs, c % bs]):
+            return j0 + c // bs + 1
     for c in range(m):
-        piv = D[c, c]
-        if not (piv > rtol * diag[perm[j0 + c], 0, 0]):
-            return j0 + c + 1
-        d = math.sqrt(piv)
-        D[c, c] = d
-        inv = 1.0 / d
-        for r in range(c + 1, m):
-            D[c, r] *= inv
-        for c2 in range(c + 1, m):
-            f = D[c, c2]
-            if f != 0.0:
-                for r in range(c2, m):
-                    D[c2, r] -= f * D[c, r]
-    for c in range(m):
-        t0 = colptr[j0 + c]
-        for r in range(c, m):
-            lx[t0 + r - c, 0, 0] = D[c, r]
-        linv[j0 + c, 0, 0] = 1.0 / D[c, c]
+        j = j0 + c
+        for t in range(colptr[j], colptr[j + 1]):
+            r = rowidx[t] - j0
+            for a in range(bs):
+                for b in range(bs):
+                    lx[t, a, b] = Lt[r * bs + a, c * bs + b]
+        t = colptr[j]  # the diagonal block: lower triangular; its inverse
+        for a in range(bs):
+            for b in range(a + 1, bs):
+                lx[t, a, b] = 0.0
+        for b in range(bs):
+            linv[j, b, b] = 1.0 / lx[t, b, b]
+            for a in range(b):
+                linv[j, a, b] = 0.0
+            for a in range(b + 1, bs):
+                acc = 0.0
+                for z in range(b, a):
+                    acc -= lx[t, a, z] * linv[j, z, b]
+                linv[j, a, b] = acc / lx[t, a, a]
     return 0
 
 
@@ -856,9 +884,12 @@ def _solve(colptr, rowidx, perm, lx, linv, b):
 @_vjit
 def _solve_scalar(colptr, rowidx, perm, lx, linv, b, j0):
     """:func:`_solve` for block size 1 (``b (n, 1, m)``) with the column loop innermost; the full trailing columns
-    ``j0..n-1`` (rows ``j..n-1`` stored in order) with direct indices."""
+    ``j0..n-1`` (rows ``j..n-1`` stored in order) with direct indices. Three right-hand sides (a rotation
+    vector's axes) take a path with the values in registers."""
     n = colptr.size - 1
     nr = b.shape[2]
+    if nr == 3:
+        return _solve_scalar3(colptr, rowidx, perm, lx, linv, b, j0)
     y = np.empty((n, nr))
     for j in range(n):
         for c in range(nr):
@@ -903,6 +934,62 @@ def _solve_scalar(colptr, rowidx, perm, lx, linv, b, j0):
     for j in range(n):
         for c in range(nr):
             x[perm[j], 0, c] = y[j, c]
+    return x
+
+
+@_vjit
+def _solve_scalar3(colptr, rowidx, perm, lx, linv, b, j0):
+    """:func:`_solve_scalar` for three right-hand sides: the pivot's values are held in locals (the compiler cannot
+    tell that ``y[i]`` and ``y[j]`` never alias), the back substitution's sums too."""
+    n = colptr.size - 1
+    y = np.empty((n, 3))
+    for j in range(n):
+        pj = perm[j]
+        y[j, 0], y[j, 1], y[j, 2] = b[pj, 0, 0], b[pj, 0, 1], b[pj, 0, 2]
+    for j in range(j0):
+        li = linv[j, 0, 0]
+        v0, v1, v2 = y[j, 0] * li, y[j, 1] * li, y[j, 2] * li
+        y[j, 0], y[j, 1], y[j, 2] = v0, v1, v2
+        for t in range(colptr[j] + 1, colptr[j + 1]):
+            i = rowidx[t]
+            a = lx[t, 0, 0]
+            y[i, 0] -= a * v0
+            y[i, 1] -= a * v1
+            y[i, 2] -= a * v2
+    for j in range(j0, n):
+        li = linv[j, 0, 0]
+        v0, v1, v2 = y[j, 0] * li, y[j, 1] * li, y[j, 2] * li
+        y[j, 0], y[j, 1], y[j, 2] = v0, v1, v2
+        t0 = colptr[j] - j
+        for i in range(j + 1, n):
+            a = lx[t0 + i, 0, 0]
+            y[i, 0] -= a * v0
+            y[i, 1] -= a * v1
+            y[i, 2] -= a * v2
+    for j in range(n - 1, j0 - 1, -1):
+        t0 = colptr[j] - j
+        s0, s1, s2 = y[j, 0], y[j, 1], y[j, 2]
+        for i in range(j + 1, n):
+            a = lx[t0 + i, 0, 0]
+            s0 -= a * y[i, 0]
+            s1 -= a * y[i, 1]
+            s2 -= a * y[i, 2]
+        li = linv[j, 0, 0]
+        y[j, 0], y[j, 1], y[j, 2] = s0 * li, s1 * li, s2 * li
+    for j in range(min(j0, n) - 1, -1, -1):
+        s0, s1, s2 = y[j, 0], y[j, 1], y[j, 2]
+        for t in range(colptr[j] + 1, colptr[j + 1]):
+            i = rowidx[t]
+            a = lx[t, 0, 0]
+            s0 -= a * y[i, 0]
+            s1 -= a * y[i, 1]
+            s2 -= a * y[i, 2]
+        li = linv[j, 0, 0]
+        y[j, 0], y[j, 1], y[j, 2] = s0 * li, s1 * li, s2 * li
+    x = np.empty((n, 1, 3))
+    for j in range(n):
+        pj = perm[j]
+        x[pj, 0, 0], x[pj, 0, 1], x[pj, 0, 2] = y[j, 0], y[j, 1], y[j, 2]
     return x
 
 
@@ -1073,6 +1160,12 @@ class SymbolicCholesky:
         full = counts == n - np.arange(n)
         tail = int(np.argmin(full[::-1])) if not full.all() else n
         self._dense_start = n - tail if tail >= _DENSE_TAIL_MIN else n
+        # the trailing columns factored as one dense block by LAPACK: where the loop's flops for the columns
+        # before it plus the dense block's, at _LAPACK_SPEEDUP times the speed, are least (from the counts alone)
+        m = n - np.arange(n + 1, dtype=np.float64)
+        before = np.concatenate(([0.0], np.cumsum(counts.astype(np.float64) ** 2)))
+        j0 = int(np.argmin(before + m**3 / (3.0 * _LAPACK_SPEEDUP)))
+        self._tail_start = j0 if n - j0 >= _DENSE_TAIL_MIN else n
 
     def __repr__(self) -> str:
         return f"SymbolicCholesky(n={self.n}, nnz_blocks={self.nnz_blocks}, flops={self.flops:.3g})"
@@ -1142,6 +1235,22 @@ class NumericCholesky:
         return _selinv(sym._colptr, sym._rowidx, sym._rowptr, sym._rowcol, sym._rowpos, sym.perm, self._lx, self._linv)
 
 
+_BLAS: Any = None
+
+
+def _one_blas_thread() -> Any:
+    """A context in which numpy's BLAS runs on one thread: the dense blocks here are small (a few hundred to a few
+    thousand rows), and a multi-threaded BLAS on a busy machine (numba's threads, other processes) loses far more
+    to contention than it gains (measured on a loaded 2-core machine: Madrid's whole solve 0.3 s on one thread,
+    0.7-4.9 s on two)."""
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
+
+
 def factor(
     sym: SymbolicCholesky, diag: np.ndarray, off: np.ndarray, src: np.ndarray, dst: np.ndarray
 ) -> NumericCholesky | None:
@@ -1170,6 +1279,7 @@ def factor(
     o = np.ascontiguousarray(o)
     lx = np.empty((sym.nnz_blocks, bs, bs))
     linv = np.empty((n, bs, bs))
+    j0 = max(sym._tail_start, n - _TAIL_MAX_ROWS // bs)
     bad = _factor(
         sym._colptr,
         sym._rowidx,
@@ -1184,8 +1294,17 @@ def factor(
         _RTOL,
         lx,
         linv,
-        sym._dense_start,
+        j0,
     )
     if bad:
         return None
+    if j0 < n:
+        D = _tail_gather(sym._colptr, sym._rowidx, lx, j0)
+        try:
+            with _one_blas_thread():
+                Lt = np.linalg.cholesky(D)
+        except np.linalg.LinAlgError:
+            return None
+        if _tail_scatter(sym._colptr, sym._rowidx, sym.perm, d, _RTOL, Lt, lx, linv, j0):
+            return None
     return NumericCholesky(sym, bs, lx, linv)

@@ -353,42 +353,40 @@ class _System:
     def _jacobi_pcg(self, diag: np.ndarray, off: np.ndarray, rhs: np.ndarray, rtol: float) -> tuple[np.ndarray, int]:
         pinv = np.linalg.inv(diag)
         x, it, _ = GK.block_pcg(diag, self.rowptr, self.col, self.eidx, self.tr, off, rhs, pinv, rtol,
-                                20 * self.n + 100)
+                                20 * self.n + 100, GK.matvec_threads(diag, self.col))
         return x, int(it)
 
     def _pcg_factor(self, diag: np.ndarray, off: np.ndarray, rhs: np.ndarray, rtol: float) -> np.ndarray | None:
-        """Conjugate gradients preconditioned by the last factor; None when that takes over ``reuse_max``
-        iterations (the weights moved too far: time for a new factor)."""
-        cap = self.reuse_max
+        """Conjugate gradients from 0 preconditioned by the last factor (one solve a step); None when that takes
+        over ``reuse_max`` steps (the weights moved too far: time for a new factor)."""
         fac = self.fac
-        x = fac.solve(rhs)
+        bn = np.sqrt(np.einsum("iak,iak->k", rhs, rhs))
+        live = bn > 0  # a zero right-hand side's solution is 0
+        if not live.any():
+            return np.zeros_like(rhs)
+        bn = np.where(live, bn, 1.0)
+        x = np.zeros_like(rhs)
         r = rhs.copy()
         ax = np.empty_like(rhs)
-        self._matvec(diag, off, x, ax)
-        r -= ax
-        bn = np.sqrt(np.einsum("iak,iak->k", rhs, rhs))
-        bn = np.where(bn > 0, bn, 1.0)
         z = fac.solve(r)
         p = z.copy()
         rz = np.einsum("iak,iak->k", r, z)
-        for it in range(cap + 1):
+        for it in range(1, self.reuse_max + 1):
+            self._matvec(diag, off, p, ax)
+            pap = np.einsum("iak,iak->k", p, ax)
+            if not (pap[live] > 0).all():
+                return None
+            alpha = np.where(live, rz / np.where(live, pap, 1.0), 0.0)
+            x += alpha * p
+            r -= alpha * ax
             if (np.sqrt(np.einsum("iak,iak->k", r, r)) <= rtol * bn).all():
                 self.pcg_iterations += it
                 return x
-            if it == cap:
-                break
-            self._matvec(diag, off, p, ax)
-            pap = np.einsum("iak,iak->k", p, ax)
-            if not (pap > 0).all():
-                return None
-            alpha = rz / pap
-            x += alpha * p
-            r -= alpha * ax
             z = fac.solve(r)
             rz_new = np.einsum("iak,iak->k", r, z)
             p = z + (rz_new / np.where(rz != 0, rz, 1.0)) * p
             rz = rz_new
-        self.pcg_iterations += cap
+        self.pcg_iterations += self.reuse_max
         return None
 
     def diag_inverse(self, diag: np.ndarray, off: np.ndarray) -> np.ndarray:

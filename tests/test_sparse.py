@@ -386,9 +386,9 @@ def test_scalar_solve_kernel_matches_the_block_kernel_with_several_right_hand_si
 
 
 def test_dense_trailing_block_gives_the_left_looking_factor(monkeypatch):
-    """Block size 1: the full trailing columns (the last supernode) are factored by a dense kernel; its factor,
-    solves and selected inverse equal the left-looking loop's and the dense answers, and a matrix that is not
-    positive definite in the tail is still refused."""
+    """Block size 1: the trailing columns (the dense separators) are factored by LAPACK; its factor, solves and
+    selected inverse equal the left-looking loop's and the dense answers, and a matrix that is not positive
+    definite in the tail is still refused."""
     rng = np.random.default_rng(78)
     n = 200
     e = rng.integers(0, n, size=(1500, 2))
@@ -398,10 +398,11 @@ def test_dense_trailing_block_gives_the_left_looking_factor(monkeypatch):
     off = -w[:, None, None]
     sym = sp.analyse(n, e[:, 0], e[:, 1])
     assert n - sym._dense_start >= 32  # this graph has a dense tail
+    assert sym._tail_start <= sym._dense_start  # ... factored by LAPACK, from the sparser columns before it on
     fac = sp.factor(sym, diag, off, e[:, 0], e[:, 1])
     monkeypatch.setattr(sp, "_DENSE_TAIL_MIN", 10**9)
     sym_plain = sp.analyse(n, e[:, 0], e[:, 1])
-    assert sym_plain._dense_start == n
+    assert sym_plain._dense_start == n and sym_plain._tail_start == n
     plain = sp.factor(sym_plain, diag, off, e[:, 0], e[:, 1])
     np.testing.assert_allclose(fac._lx, plain._lx, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(fac._linv, plain._linv, rtol=1e-10, atol=1e-12)
@@ -414,3 +415,46 @@ def test_dense_trailing_block_gives_the_left_looking_factor(monkeypatch):
     # a Laplacian without its diagonal shift is singular: the last pivot (in the dense tail) fails
     singular = (np.bincount(e[:, 0], w, n) + np.bincount(e[:, 1], w, n))[:, None, None]
     assert sp.factor(sym, singular, off, e[:, 0], e[:, 1]) is None
+
+
+def test_lapack_tail_with_3x3_blocks_and_three_right_hand_sides(monkeypatch):
+    """Block size 3 (rotation blocks off the diagonal): the factor with a LAPACK tail equals the left-looking
+    loop's; the three-right-hand-side solve of block size 1 equals the general one and dense numpy."""
+    rng = np.random.default_rng(79)
+    n = 120
+    e = rng.integers(0, n, size=(900, 2))
+    e = e[e[:, 0] != e[:, 1]]
+    m = len(e)
+    w = rng.uniform(0.5, 2.0, m)
+    A = rng.normal(size=(m, 3, 3))
+    U = np.linalg.qr(A)[0]  # orthogonal blocks
+    diag3 = (np.bincount(e[:, 0], w, n) + np.bincount(e[:, 1], w, n) + 0.1)[:, None, None] * np.eye(3)
+    off3 = -w[:, None, None] * U
+    sym = sp.analyse(n, e[:, 0], e[:, 1])
+    assert sym._tail_start < n and sym._dense_start < n
+    fac = sp.factor(sym, diag3, off3, e[:, 0], e[:, 1])
+    diag1 = diag3[:, :1, :1]
+    off1 = -w[:, None, None]
+    fac1 = sp.factor(sym, diag1, off1, e[:, 0], e[:, 1])
+    monkeypatch.setattr(sp, "_DENSE_TAIL_MIN", 10**9)
+    plain = sp.factor(sp.analyse(n, e[:, 0], e[:, 1]), diag3, off3, e[:, 0], e[:, 1])
+    np.testing.assert_allclose(fac._lx, plain._lx, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(fac._linv, plain._linv, rtol=1e-10, atol=1e-12)
+    H = np.zeros((3 * n, 3 * n))
+    for i in range(n):
+        H[3 * i:3 * i + 3, 3 * i:3 * i + 3] = diag3[i]
+    for k, (i, j) in enumerate(e):
+        H[3 * i:3 * i + 3, 3 * j:3 * j + 3] += off3[k]
+        H[3 * j:3 * j + 3, 3 * i:3 * i + 3] += off3[k].T
+    b = rng.normal(size=(n, 3, 2))
+    x = fac.solve(b)
+    np.testing.assert_allclose(x.reshape(3 * n, 2), np.linalg.solve(H, b.reshape(3 * n, 2)), rtol=1e-9, atol=1e-12)
+    # block size 1, three right-hand sides (the registers path) against four (the general loop) and numpy
+    b4 = rng.normal(size=(n, 1, 4))
+    x3 = fac1.solve(b4[:, :, :3])
+    x4 = fac1.solve(b4)
+    np.testing.assert_allclose(x3, x4[:, :, :3], rtol=1e-12, atol=1e-14)
+    L = np.diag(diag1[:, 0, 0])
+    np.add.at(L, (e[:, 0], e[:, 1]), -w)
+    np.add.at(L, (e[:, 1], e[:, 0]), -w)
+    np.testing.assert_allclose(x3[:, 0, :], np.linalg.solve(L, b4[:, 0, :3]), rtol=1e-9, atol=1e-12)
