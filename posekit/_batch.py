@@ -9,8 +9,11 @@ from typing import Any
 import numba as nb
 import numpy as np
 
+from . import _numba_cache
 from ._checks import as_quat, float_dtype, where
 from .errors import PosekitError
+
+_numba_cache.install()  # where posekit's kernels are cached (the package, else a user folder): before any is defined
 
 # The one numba decorator of the compiled kernels: cached on disk, no GIL, IEEE semantics (no fastmath), numpy's
 # error model (a division by zero gives inf/NaN, never an exception).

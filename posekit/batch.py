@@ -26,8 +26,12 @@ Three steps, each usable on its own:
     one output, are errors before anything runs.
 
 :func:`run`
-    Runs the tasks: in this process (``jobs=1``), on ``jobs`` local processes (a spawn-context
-    ``ProcessPoolExecutor``; default: every core), or on ``client``, a ``dask.distributed.Client``. Workers get
+    Runs the tasks: in this process (``jobs=1``), on ``jobs`` local processes (a ``ProcessPoolExecutor``), or on
+    ``client``, a ``dask.distributed.Client``. The default ``jobs`` uses every core only when that saves time: a
+    batch whose estimated work is small against the workers' start-up runs in this process
+    (:func:`choose_workers`; :attr:`BatchResult.execution` says which and why). Workers are forked from this
+    process where that is safe (Linux, no other thread running), so they start with its modules and loaded kernels
+    in milliseconds; else they come from a forkserver that has imported posekit, or are spawned. Workers get
     one thread each for numba, BLAS (``OMP`` / ``OPENBLAS`` / ``MKL``) and OpenCV, so that N workers use N cores.
     A sequence that fails is reported (:attr:`SequenceResult.error`) and the others go on; a Dask worker that
     dies takes its tasks with it and the scheduler runs them again elsewhere (outputs are written through a
@@ -39,7 +43,7 @@ Commands: ``"smooth"``, ``"interpolate"``, ``"convert"``, ``"eval"`` (trajectory
 folders), with the options of :data:`OPTIONS`; or any function ``fn(input, output, **options) -> dict | None``
 (``ref=`` added when references are paired) returning the sequence's figures (numbers, strings, booleans;
 nested dicts are flattened with ``_``). With ``jobs > 1`` the function must be importable by name (defined at
-module level), and a script calling :func:`run` must do so under ``if __name__ == "__main__":`` (processes are
+module level), and a script calling :func:`run` must do so under ``if __name__ == "__main__":`` (processes may be
 spawned).
 
 This module imports no numpy, dask or format module at import time; each loads where it is used.
@@ -77,6 +81,8 @@ __all__ = [
     "run",
     "connect",
     "default_jobs",
+    "choose_workers",
+    "estimate_work",
 ]
 
 COMMANDS = ("smooth", "interpolate", "convert", "eval", "estimate")
@@ -184,12 +190,25 @@ class BatchResult:
         sequences: the per-sequence results (input order, whatever order they finished in).
         where: ``"this process"``, ``"N local processes"`` or ``"dask ADDRESS"``.
         seconds: wall time of the run.
+        execution: how the run was executed and why (what ``--json`` prints as ``"execution"``; not part of
+            :meth:`summary`, which does not depend on where the run went)::
+
+                {"mode": "in-process" | "processes" | "dask", "workers": N, "reason": "...",
+                 "start_method": "fork" | "forkserver" | "spawn" | None, "estimated_work_s": float | None,
+                 "worker_startup_s": float | None}
+
+            ``reason`` says why this mode (``jobs`` given, one sequence, a batch too small to gain from worker
+            processes, ...); ``estimated_work_s`` is the estimate of the run's work in one process that the
+            default ``jobs`` decided on (None when not estimated); ``worker_startup_s`` is the measured worker
+            start-up: seconds from starting the pool until the slowest worker began its first sequence (None
+            in this process and on Dask).
     """
 
     command: str
     sequences: tuple[SequenceResult, ...]
     where: str = "this process"
     seconds: float = 0.0
+    execution: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def failed(self) -> list[SequenceResult]:
@@ -961,8 +980,12 @@ def _run_one(
                           warnings=tuple(other), **base)
 
 
-def _init_worker() -> None:
+def _init_worker(builtin: bool = False) -> None:
     _limit_threads()
+    if builtin:  # a built-in command's worker runs posekit's kernels only: numba starts without its scipy probe
+        from . import _numba_cache
+
+        _numba_cache.skip_blas_probe()
 
 
 @contextlib.contextmanager
@@ -1034,8 +1057,9 @@ def run(
             function ``fn(input, output, **options) -> dict | None`` (``ref=`` added with ``ref``) returning
             the sequence's figures.
         inputs: files, glob patterns and folders (:func:`expand_inputs`), or :class:`Task` s already planned.
-        jobs: local worker processes (default: every core, :func:`default_jobs`); 1 runs in this process. Each
-            worker has one thread for numba, BLAS and OpenCV.
+        jobs: local worker processes; 1 runs in this process. Default: every core (:func:`default_jobs`) when the
+            batch's estimated work makes that faster than one process, else this process (:func:`choose_workers`).
+            Each worker has one thread for numba, BLAS and OpenCV.
         client: a ``dask.distributed.Client`` to run on instead (its workers read and write the files; give a
             storage they share with the paths given). Not with ``jobs``.
         output: the output folder, mirroring the inputs' relative paths (:func:`plan`).
@@ -1095,29 +1119,150 @@ def run(
         if progress is not None:
             progress(r, done, total)
 
+    execution: dict[str, Any] = {"mode": "in-process", "workers": 1, "reason": "", "start_method": None,
+                                 "estimated_work_s": None, "worker_startup_s": None}
     if client is not None:
         where = _run_dask(client, command_or_function, tasks, opts, to, resume, finish)
+        execution.update(mode="dask", workers=_dask_workers(client), reason="a Dask client was given (--scheduler)")
     else:
-        n = min(default_jobs() if jobs is None else jobs, total)
+        n, reason, estimate = choose_workers(command_or_function, tasks, jobs)
+        execution.update(reason=reason, estimated_work_s=None if estimate is None else round(estimate, 3))
         if n == 1:
             where = "this process"
             for i, t in enumerate(tasks):
                 finish(i, _run_one(command_or_function, t, opts, to, resume))
         else:
             where = f"{n} local processes"
-            _run_processes(n, command_or_function, tasks, opts, to, resume, finish)
+            method, startup = _run_processes(n, command_or_function, tasks, opts, to, resume, finish)
+            execution.update(mode="processes", workers=n, start_method=method,
+                             worker_startup_s=None if startup is None else round(startup, 4))
     _remove_temporaries(tasks)
-    return BatchResult(cmd_name, tuple(r for r in results if r is not None), where, time.perf_counter() - t0)
+    return BatchResult(cmd_name, tuple(r for r in results if r is not None), where, time.perf_counter() - t0,
+                       execution)
 
 
 def _qualname(fn: Callable[..., Any]) -> str:
     return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
 
 
+# Work in one process per MB of input (all of a sequence's input files), by command: what the default ``jobs``
+# weighs against the start-up of worker processes. Measured on 5,000- to 50,000-pose TUM files (2-core EPYC VM):
+# smooth 0.15-0.3 s/MB, interpolate / eval / convert ~0.03-0.05 s/MB; the lower figures are taken, so that a batch
+# whose work is overestimated is rare. ``estimate`` works on images: a scene is taken as a second at least.
+_WORK_S_PER_MB = {"smooth": 0.15, "interpolate": 0.03, "convert": 0.03, "eval": 0.03, "estimate": 0.0}
+_WORK_S_PER_SEQUENCE = {"smooth": 0.002, "interpolate": 0.001, "convert": 0.001, "eval": 0.001, "estimate": 1.0}
+# Start-up of one worker process, by start method (seconds, measured by scripts/bench_batch.py on the same VM): a
+# forked worker is a copy of this process, modules and compiled kernels included (it loads the kernels it has not
+# run from the disk cache); a spawned one starts Python and imports numpy, numba and posekit itself.
+_STARTUP_S = {"fork": 0.3, "forkserver": 1.5, "spawn": 1.5}
+
+
+def _input_bytes(task: Task) -> int:
+    """The size of a sequence's input files (a folder's files summed), its reference's included."""
+    total = 0
+    for path in (task.input, task.ref):
+        if path is None:
+            continue
+        p = Path(path)
+        try:
+            if p.is_dir():
+                total += sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
+            else:
+                total += p.stat().st_size
+        except OSError:
+            pass
+    return total
+
+
+def estimate_work(command: str, tasks: Sequence[Task]) -> float:
+    """Seconds that the built-in ``command`` is expected to take on ``tasks`` in one process (from the sizes of
+    the inputs; an estimate for choosing the default ``jobs``, not a promise)."""
+    mb = sum(_input_bytes(t) for t in tasks if t.error is None) / 1e6
+    return _WORK_S_PER_MB[command] * mb + _WORK_S_PER_SEQUENCE[command] * len(tasks)
+
+
+def choose_workers(command: str | Callable[..., Any], tasks: Sequence[Task], jobs: int | None) -> tuple[int, str,
+                                                                                                      float | None]:
+    """How many processes :func:`run` uses for ``tasks``: ``(workers, reason, estimated work in seconds or None)``;
+    1 means this process.
+
+    ``jobs`` given: ``min(jobs, len(tasks))``. The default (``jobs=None``) never makes a run slower than one process:
+    every core (:func:`default_jobs`) only when the estimated work (:func:`estimate_work`) saved by splitting it,
+    ``work (1 - 1/N)``, is at least twice the start-up of the N workers; otherwise (a small batch, one sequence, one
+    core) the run stays in this process. A function's work is not estimated: the default runs it on every core.
+    """
+    total = len(tasks)
+    if jobs is not None:
+        n = min(jobs, total)
+        if n == 1:
+            return 1, ("jobs=1" if jobs == 1 else "one sequence"), None
+        return n, f"jobs={jobs}" + (f" (one process per sequence: {total})" if n < jobs else ""), None
+    cores = default_jobs()
+    n = min(cores, total)
+    if total == 1:
+        return 1, "one sequence", None
+    if cores == 1:
+        return 1, "one core", None
+    if not isinstance(command, str):
+        return n, f"a function (its work is not estimated): every core ({cores})", None
+    work = estimate_work(command, tasks)
+    startup = _STARTUP_S[_start_method()]
+    saved = work * (1.0 - 1.0 / n)
+    if saved < 2.0 * startup:
+        return 1, (f"a small batch: about {work:.2g} s of work, of which {n} worker processes would save less than "
+                   f"twice their start-up (about {startup:.2g} s)"), work
+    return n, f"about {work:.2g} s of work: every core ({cores})" + (f", one process per sequence ({n})"
+                                                                     if n < cores else ""), work
+
+
+def _start_method() -> str:
+    """``fork`` where it is safe (Linux, and this process runs its main thread only): a worker is then a copy of
+    this process, its imported modules and loaded kernels included, ready in milliseconds; else ``forkserver``
+    (other POSIX systems, or a process with threads), else ``spawn``."""
+    import multiprocessing
+    import threading
+
+    methods = multiprocessing.get_all_start_methods()
+    if (sys.platform.startswith("linux") and "fork" in methods and threading.active_count() == 1
+            and threading.current_thread() is threading.main_thread()):
+        return "fork"
+    return "forkserver" if "forkserver" in methods else "spawn"
+
+
+# the modules a command's workers import: loaded once here before a fork (or by the forkserver before it forks)
+_PRELOAD = {"smooth": ("posekit.smooth", "posekit.io.registry"), "interpolate": ("posekit.trajectory",
+            "posekit.io.registry"), "convert": ("posekit.io.registry",), "eval": ("posekit.evaluate",
+            "posekit.io.registry"), "estimate": ()}
+
+
+def _preload(command: str | Callable[..., Any]) -> list[str]:
+    """Import the modules the workers of ``command`` need (and start numba's compiler target, with the kernels
+    every command runs) in this process, so that forked workers start with them. Returns the module names."""
+    import importlib
+
+    names = ["posekit.batch", *(_PRELOAD.get(command, ()) if isinstance(command, str) else ())]
+    for name in names:
+        importlib.import_module(name)
+    if isinstance(command, str) and command != "estimate":
+        from .quat import normalize
+
+        normalize([1.0, 0.0, 0.0, 0.0])  # numba's target and the normalising kernel, loaded once for all workers
+    return names
+
+
+def _run_in_worker(command: str | Callable[..., Any], task: Task, options: Mapping[str, Any], to: str | None,
+                   resume: bool) -> tuple[int, float, SequenceResult]:
+    """:func:`_run_one` in a worker process: (the worker's pid, the wall-clock time it began, the result)."""
+    began = time.time()
+    return os.getpid(), began, _run_one(command, task, options, to, resume, True)
+
+
 def _run_processes(
     n: int, command: str | Callable[..., Any], tasks: Sequence[Task], opts: dict[str, Any], to: str | None,
     resume: bool, finish: Callable[[int, SequenceResult], None],
-) -> None:
+) -> tuple[str, float | None]:
+    """Run ``tasks`` on ``n`` worker processes; returns (the start method, the measured worker start-up: seconds
+    from starting the pool until the last worker began its first sequence)."""
     import multiprocessing
     import pickle
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -1128,19 +1273,30 @@ def _run_processes(
         except Exception as exc:  # noqa: BLE001 - any pickling failure means the same thing here
             raise PosekitError(f"command_or_function: {_qualname(command)} cannot be sent to worker processes "
                                f"({exc}); define it at module level, or use jobs=1") from None
-    ctx = multiprocessing.get_context("spawn")
-    # workers start as tasks are submitted, and inherit THREAD_ENV before they load numpy or numba
+    method = _start_method()
+    ctx = multiprocessing.get_context(method)
+    first_start: dict[int, float] = {}
+    # workers inherit THREAD_ENV (spawned ones before they load numpy or numba; the forkserver when it starts)
     with _thread_env():
-        pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_worker)
+        if method == "fork":
+            _preload(command)
+        elif method == "forkserver":
+            ctx.set_forkserver_preload(["posekit.batch", *(_PRELOAD.get(command, ()) if isinstance(command, str)
+                                                           else ())])
+        t_pool = time.time()
+        pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_worker,
+                                   initargs=(isinstance(command, str),))
         try:
-            pending = {pool.submit(_run_one, command, t, opts, to, resume, True): i for i, t in enumerate(tasks)}
+            pending = {pool.submit(_run_in_worker, command, t, opts, to, resume): i for i, t in enumerate(tasks)}
             while pending:
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in finished:
                     i = pending.pop(fut)
                     err = fut.exception()
                     if err is None:
-                        finish(i, fut.result())
+                        pid, began, result = fut.result()
+                        first_start[pid] = min(first_start.get(pid, began), began)
+                        finish(i, result)
                     else:  # the worker process died (BrokenProcessPool) or the result could not travel back
                         t = tasks[i]
                         finish(i, SequenceResult(t.name, t.input, t.output, t.ref, "failed",
@@ -1149,6 +1305,16 @@ def _run_processes(
             pool.shutdown(wait=False, cancel_futures=True)
             raise
         pool.shutdown(wait=True)
+    startup = max(first_start.values()) - t_pool if first_start else None
+    return method, startup
+
+
+def _dask_workers(client: Any) -> int | None:
+    """The number of workers of a Dask client's cluster (None when the scheduler does not say)."""
+    try:
+        return len(client.scheduler_info().get("workers", {}))
+    except Exception:  # noqa: BLE001 - informative only
+        return None
 
 
 def _run_dask(
@@ -1185,14 +1351,19 @@ DASK_HINT = "install the dask extra: pip install 'posekit[dask]'"
 
 
 @contextlib.contextmanager
-def connect(scheduler: str, *, name: str = "scheduler", timeout: float = 10.0) -> Iterator[Any]:
+def connect(scheduler: str, *, name: str = "scheduler", timeout: float = 10.0,
+            command: str | Callable[..., Any] | None = None) -> Iterator[Any]:
     """A ``dask.distributed.Client`` for ``scheduler``, closed on exit.
 
     Args:
         scheduler: the address of a running scheduler (``tcp://host:8786``, ``tls://...``, ...), or ``local:N``
             to start a ``LocalCluster`` of N single-threaded worker processes on 127.0.0.1 for the duration.
+            Where forking is safe (Linux, this process runs its main thread only) the local workers are forked
+            from this process, with posekit and the modules of ``command`` already imported (and numba's compiler
+            target started): they start in a fraction of the time that spawned ones take.
         name: the argument's name in error messages (the CLI's ``--scheduler``).
         timeout: seconds to wait for a running scheduler.
+        command: the command (or function) the cluster will run, whose modules a local cluster's workers get.
 
     Raises:
         PosekitError: dask.distributed is not installed (with the install hint), a malformed address, or no
@@ -1223,7 +1394,12 @@ def connect(scheduler: str, *, name: str = "scheduler", timeout: float = 10.0) -
         # smoothing); a batch run's workers keep glibc's adaptive default
         spawn_env = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
                      if k != "MALLOC_TRIM_THRESHOLD_"}
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": spawn_env}), \
+        config: dict[str, Any] = {"distributed.nanny.pre-spawn-environ": spawn_env}
+        if _start_method() == "fork":  # checked before the cluster starts its event-loop thread
+            with _thread_env():
+                _preload(command if command is not None else "")
+            config["distributed.worker.multiprocessing-method"] = "fork"
+        with dask.config.set(config), \
                 distributed.LocalCluster(n_workers=local_n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                          dashboard_address=None, env=env, silence_logs=logging.ERROR) as cluster, \
                 distributed.Client(cluster) as client:

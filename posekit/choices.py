@@ -12,8 +12,10 @@ enum                        values                                            us
 :class:`AverageMethod`      markley, chordal, geodesic, median, robust        ``average_rotations(method=)``
 :class:`RobustLoss`         huber, cauchy                                     ``average_rotations(loss=)``
 :class:`InterpMethod`       squad, slerp, spline                              ``Trajectory.interpolate``
-:class:`AlignMethod`        none, se3, sim3                                   ``evaluate(align=)``
-:class:`DeltaUnit`          frames, meters, degrees, radians                  ``rpe(delta_unit=)``
+:class:`AlignMethod`        none, se3, sim3                                   ``average(align=)``
+:class:`EvalAlign`          none, se3, sim3, posyaw, scale, origin, so3       ``evaluate(align=)``
+:class:`DeltaUnit`          frames, meters, degrees, radians, seconds         ``rpe(delta_unit=)``
+:class:`PairsFrom`          estimate, reference                               ``rpe(pairs_from=)``
 :class:`EstimateMethod`     charuco, features                                 ``estimate.from_scene(method=)``
 :class:`Duplicates`         first, last, mean, error                          every reader (``duplicates=``)
 ==========================  ================================================  ==============================
@@ -37,7 +39,9 @@ __all__ = [
     "GraphLoss",
     "InterpMethod",
     "AlignMethod",
+    "EvalAlign",
     "DeltaUnit",
+    "PairsFrom",
     "EstimateMethod",
     "Duplicates",
     "SMOOTH_LOSSES",
@@ -113,6 +117,28 @@ class DeltaUnit(StrEnum):
     METERS = "meters"
     DEGREES = "degrees"
     RADIANS = "radians"
+    SECONDS = "seconds"
+
+
+class EvalAlign(StrEnum):
+    """Alignment of an estimate before its errors (:func:`posekit.evaluate.align`): Umeyama ``se3`` / ``sim3``,
+    rpg's 4-DoF ``posyaw`` (yaw about the reference's z, plus translation), ``scale`` only (evo ``-s``), the first
+    pose onto the reference's (``origin``, evo ``--align_origin``), rotation only about the origin (``so3``)."""
+
+    NONE = "none"
+    SE3 = "se3"
+    SIM3 = "sim3"
+    POSYAW = "posyaw"
+    SCALE = "scale"
+    ORIGIN = "origin"
+    SO3 = "so3"
+
+
+class PairsFrom(StrEnum):
+    """Which trajectory's frames choose the RPE pairs (evo ``--pairs_from_reference``)."""
+
+    ESTIMATE = "estimate"
+    REFERENCE = "reference"
 
 
 class EstimateMethod(StrEnum):

@@ -12,7 +12,7 @@ one thread.
 
 Target: 100,000 poses in under 10 s on one core, growing linearly. Then (issue 15) `posekit smooth IN.tum -o OUT.tum`
 on 10,000 to 1,000,000 poses, reading and writing included, in a fresh interpreter on one core: wall time, peak
-resident memory above the baseline (targets: 1,000,000 poses under 20 s, at most 600 bytes per pose), and the
+resident memory above the baseline (targets: 1,000,000 poses under 10 s (issue 30), at most 600 bytes per pose), and the
 four-segment recording's errors against the best strength per segment. Prints markdown tables; ``main()`` returns
 them. Run: ``python scripts/bench_smooth.py``.
 """
@@ -37,7 +37,8 @@ from posekit.trajectory import Trajectory
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = (1_000, 10_000, 100_000)
 LONG_SIZES = (10_000, 100_000, 1_000_000)  # issue 15: `posekit smooth IN.tum -o OUT.tum`, reading and writing included
-LONG_TARGET_S, LONG_TARGET_BYTES = 20.0, 600.0  # 1,000,000 poses under 20 s on one core, at most 600 B per pose
+# 1,000,000 poses under 10 s on one core (issue 30; issue 15 asked 20 s), at most 600 B per pose
+LONG_TARGET_S, LONG_TARGET_BYTES = 10.0, 600.0
 
 # one `posekit smooth` in a fresh interpreter on one core: its wall time and its peak resident memory
 _CLI = """

@@ -326,7 +326,7 @@ def test_validation_errors():
     with pytest.raises(PosekitError, match="delta: expected a whole number of frames"):
         rpe(ref, ref, delta=0)
     with pytest.raises(PosekitError, match="delta_unit: expected one of"):
-        rpe(ref, ref, delta_unit="seconds")
+        rpe(ref, ref, delta_unit="minutes")  # "seconds" is a unit since issue 28
     with pytest.raises(PosekitError, match="delta: an angle between poses is at most 180"):
         rpe(ref, ref, delta=200, delta_unit="degrees")
     with pytest.raises(PosekitError, match="delta: expected a positive"):
@@ -539,7 +539,8 @@ def test_delta_validation_messages():
     turn = Trajectory(np.arange(3.0), Pose(Q.from_axis_angle([0, 0, 1.0], [0.0, 90.0, 180.0], degrees=True),
                                            np.zeros((3, 3))))
     assert rpe(turn, turn, delta=180.0, delta_unit="degrees").pairs.tolist() == [[0, 2]]  # 180° itself is allowed
-    with pytest.raises(PosekitError, match="^delta_unit: expected one of frames, meters, degrees, radians, got 's'$"):
+    with pytest.raises(PosekitError,
+                       match="^delta_unit: expected one of frames, meters, degrees, radians, seconds, got 's'$"):
         rpe(t, t, delta_unit="s")
     with pytest.raises(PosekitError, match="^offset: expected a finite number, got nan$"):
         ape(t, t, offset=float("nan"))

@@ -34,9 +34,12 @@ PRECISION = {
     "colmap": (1e-9, 1e-9, 1e-11),
     "json": (0.0, 0.0, 1e-15),
     "rosbag": (1e-9, 1e-12, 1e-12),
+    "gltf": (1e-6, 1e-6, 1e-6),  # float32 samples, times from 0
 }
 PATHS = {"tum": "traj.tum", "kitti": "traj.kitti", "euroc": "traj.csv", "colmap": "model", "json": "traj.json",
-         "rosbag": "traj.mcap"}
+         "rosbag": "traj.mcap", "gltf": "traj.gltf"}
+# formats that write any trajectory (nerfstudio needs a camera, camera-path a fixed frame rate: test_issue29_formats)
+ANY_TRAJECTORY = [f for f in FORMATS if f not in ("nerfstudio", "camera-path")]
 
 
 def random_trajectory(rng: np.random.Generator, n: int = 20, t0: float = 1.5, extras: bool = False) -> Trajectory:
@@ -62,7 +65,7 @@ def assert_same(a: Trajectory, b: Trajectory, tol: tuple[float, float, float]) -
 
 
 # ---------------------------------------------------------------------------------------------- round trips
-@pytest.mark.parametrize("fmt", FORMATS)
+@pytest.mark.parametrize("fmt", ANY_TRAJECTORY)
 def test_round_trip_every_format_by_extension(tmp_path, fmt):
     rng = np.random.default_rng(1)
     traj = random_trajectory(rng)
@@ -77,7 +80,7 @@ def test_round_trip_every_format_by_extension(tmp_path, fmt):
     assert_same(back, read_trajectory(path2), PRECISION[fmt])
 
 
-@pytest.mark.parametrize("fmt", [f for f in FORMATS if f != "rosbag"])  # a bag's kind (ROS 1/2, MCAP) is its suffix
+@pytest.mark.parametrize("fmt", [f for f in ANY_TRAJECTORY if f != "rosbag"])  # a bag's kind is its suffix
 def test_round_trip_with_explicit_format_and_odd_extension(tmp_path, fmt):
     rng = np.random.default_rng(2)
     traj = random_trajectory(rng, n=7)

@@ -1085,25 +1085,27 @@ def test_registry_option_and_stream_errors(tmp_path):
     with pytest.warns(DuplicateTimestampsWarning):
         assert R.parse_trajectory("2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", sort=True).timestamps.tolist() == [1.0, 2.0]
     assert _message(lambda: R.parse_trajectory("", path="p")) == (
-        "p: no data lines; cannot tell the format (pass a format: tum, kitti, euroc, colmap, json, rosbag)")
+        "p: no data lines; cannot tell the format (pass a format: tum, kitti, euroc, colmap, json, rosbag, "
+        "nerfstudio, camera-path, gltf)")
     assert _message(lambda: R.sniff_text("1 2 3\n")) == (
         "<string>:1: cannot tell the format: 3 values on the first data line (8 = tum, 12 = kitti); pass a format: "
-        "tum, kitti, euroc, colmap, json, rosbag")
+        "tum, kitti, euroc, colmap, json, rosbag, nerfstudio, camera-path, gltf")
     assert R.sniff_text("  \n {\"format\": 1}\n") == "json"
     assert R.parse_trajectory("1 0 0 0 0 0 0 1\n", "tum", path="p").timestamps.tolist() == [1.0]
     ro = R.Format(name="rox", description="d", reader=lambda p, **o: tr)
     assert _message(lambda: ro.write(tmp_path / "r", tr)) == \
         f"{tmp_path / 'r'}: format 'rox' cannot be written (read-only)"
     assert _message(lambda: R.check_format("nope")) == \
-        "format: unknown format 'nope'; known: tum, kitti, euroc, colmap, json, rosbag"
-    assert R.format_names() == ("tum", "kitti", "euroc", "colmap", "json", "rosbag")
+        "format: unknown format 'nope'; known: tum, kitti, euroc, colmap, json, rosbag, nerfstudio, camera-path, gltf"
+    assert R.format_names() == ("tum", "kitti", "euroc", "colmap", "json", "rosbag", "nerfstudio", "camera-path",
+                                "gltf")
 
 
 def test_register_format_errors():
     assert _message(lambda: R.register_format("x")) == "register_format: expected a posekit.io.Format, got str"
-    for name in ("Bad", "a-b"):
+    for name in ("Bad", "a b", "-ab"):
         assert _message(lambda name=name: R.register_format(R.Format(name=name, description="", reader="m:f"))) == \
-            f"register_format: a format name is a lowercase identifier, got {name!r}"
+            f"register_format: a format name is a lowercase identifier (hyphens allowed), got {name!r}"
     for s in ("x", ".X"):
         assert _message(lambda s=s: R.register_format(R.Format(name="zz", description="", reader="m:f",
                                                                suffixes=(s,)))) == \
@@ -1117,7 +1119,7 @@ def test_detect_format_by_suffix_folder_and_content(tmp_path):
     assert R.detect_format(tmp_path / "model", for_writing=True) == "colmap"
     assert _message(lambda: R.detect_format(tmp_path / "a.xyz", for_writing=True)) == (
         f"{tmp_path / 'a.xyz'}: cannot tell the format from the extension '.xyz'; pass one of tum, kitti, euroc, "
-        "colmap, json, rosbag")
+        "colmap, json, rosbag, nerfstudio, camera-path, gltf")
     assert R.detect_format(tmp_path / "missing.txt") == "tum"
     assert _message(lambda: R.detect_format(tmp_path / "missing.xyz")) == f"{tmp_path / 'missing.xyz'}: no such file"
     k = tmp_path / "k.TXT"

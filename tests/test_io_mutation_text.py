@@ -29,7 +29,7 @@ from posekit.sync import Duplicates, DuplicateTimestampsWarning, StampReport
 from posekit.trajectory import Trajectory
 
 _TUM = "timestamp tx ty tz qx qy qz qw"
-_KNOWN = "tum, kitti, euroc, colmap, json, rosbag"
+_KNOWN = "tum, kitti, euroc, colmap, json, rosbag, nerfstudio, camera-path, gltf"
 
 
 # ============================================================================================ describe

@@ -34,6 +34,9 @@ _COMMANDS: dict[str, tuple[str, str, str]] = {
     "demo": ("posekit.cli.smoothing", "demo", "Run the whole pipeline on the default synthetic scene."),
     "regress": ("posekit.cli.regress", "regress", "Check a pose estimator on a suite of synthetic scenes."),
     "graph": ("posekit.cli.graph", "graph", "Rotation averaging: absolute camera rotations from a view graph."),
+    "compare": ("posekit.cli.compare", "compare", "One table (and box / violin plots) of saved eval results."),
+    "path": ("posekit.cli.render", "path", "Design a camera path for rendering from keyframes."),
+    "orbit": ("posekit.cli.render", "orbit", "A camera path circling a point while looking at it."),
 }
 
 

@@ -15,6 +15,7 @@ from typing import Any
 
 import click
 
+from posekit import _numba_cache
 from posekit.errors import PosekitError
 
 from ._common import _meta, check_not_input, check_times_options, cli_message, print_json, read_camera
@@ -28,6 +29,9 @@ BATCH_HELP = (
     "progress bar; a failed sequence is reported and the others go on (exit 1 if any failed); --summary "
     "FILE.csv|.json writes one row per sequence plus mean and median rows, and --json prints it."
 )
+# the commands' processes (and the workers forked from them) start numba without its scipy probe (0.25 s)
+_numba_cache.skip_blas_probe()
+
 # the reading options stored in the click context (posekit.cli._common.read_options) -> posekit.batch options
 _READ_KEYS = ("duplicates", "sort", "topic", "kitti_times", "fps_in", "est_topic", "ref_topic", "out_topic",
               "bag_mode", "overwrite", "frame_id", "child_frame_id")
@@ -118,7 +122,8 @@ def run_batch(
         exclude = [summary_path] if summary_path else []
         tasks = batch.plan(command, inputs, output, to=to, recursive=recursive, ref=ref, exclude=exclude)
     stack = contextlib.ExitStack()
-    client = stack.enter_context(batch.connect(scheduler, name="--scheduler")) if scheduler is not None else None
+    client = (stack.enter_context(batch.connect(scheduler, name="--scheduler", command=command))
+              if scheduler is not None else None)
     bar = None if quiet else _bar(command, len(tasks))
 
     def say(line: str) -> None:
@@ -149,8 +154,8 @@ def run_batch(
                 bar.close()
     if summary_path is not None:
         result.write_summary(summary_path)
-    if as_json:
-        print_json(result.summary())
+    if as_json:  # the summary, and how the run was executed (in this process or not, and why)
+        print_json(dict(result.summary(), execution=dict(result.execution)))
     if not quiet:
         n, ok, failed, skipped = len(result.sequences), len(result.succeeded), len(result.failed), len(result.skipped)
         where = f"; outputs in {output}" if output is not None and not single_output else ""
@@ -164,4 +169,7 @@ def run_batch(
 def _bar(command: str, total: int) -> Any:
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=command, unit="seq", file=sys.stderr, leave=False, dynamic_ncols=True)
+    class _Bar(tqdm):  # type: ignore[type-arg,misc]
+        monitor_interval = 0  # no monitor thread: worker processes can then be forked from this one
+
+    return _Bar(total=total, desc=command, unit="seq", file=sys.stderr, leave=False, dynamic_ncols=True)

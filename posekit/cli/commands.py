@@ -12,7 +12,7 @@ from typing import Any
 
 import click
 
-from posekit.choices import AlignMethod, DeltaUnit, EstimateMethod, InterpMethod, names
+from posekit.choices import DeltaUnit, EstimateMethod, EvalAlign, InterpMethod, PairsFrom, names
 from posekit.errors import PosekitError
 
 from ._batch import BATCH_HELP, batch_options, run_batch, uses_batch_options, wants_batch
@@ -35,6 +35,8 @@ from ._common import (
     times_hint,
     write_output,
 )
+from ._figure import check_figure, figure_kwargs, figure_options, format_of
+from .render import parse_intrinsics, with_camera
 
 _FMT = click.Choice(FORMAT_CHOICES, case_sensitive=False)
 
@@ -252,15 +254,18 @@ def interpolate(
 @click.option("--out-topic", type=str, default=None, expose_value=False, callback=_store,
               help="Topic of a bag OUT (default: --topic, else /posekit/pose). A bag written back keeps the input "
                    "topic's message type and frames.")
+@click.option("--intrinsics", type=str, default=None, metavar="FX,FY,CX,CY,W,H",
+              help="Camera intrinsics (pixels) of a nerfstudio transforms.json OUT (--to nerfstudio); the field of "
+                   "view of a camera-path or glTF OUT. Default: the input's (a transforms.json's).")
 @camera_option
 @bag_write_options()
 @read_options()
 @batch_options
 @json_option
 @quiet_option
-def convert(paths: tuple[str, ...], out_opt: str | None, from_fmt: str | None, to_fmt: str | None, recursive: bool,
-            jobs: int | None, scheduler: str | None, resume: bool, summary_path: str | None, as_json: bool,
-            quiet: bool) -> None:
+def convert(paths: tuple[str, ...], out_opt: str | None, from_fmt: str | None, to_fmt: str | None,
+            intrinsics: str | None, recursive: bool, jobs: int | None, scheduler: str | None, resume: bool,
+            summary_path: str | None, as_json: bool, quiet: bool) -> None:
     """Convert a trajectory between any two formats posekit reads and writes.
 
     \b
@@ -279,6 +284,7 @@ def convert(paths: tuple[str, ...], out_opt: str | None, from_fmt: str | None, t
       cat traj.tum | posekit convert - - --to euroc
       posekit convert kitti_poses/ -o tum_poses/ --to tum --jobs 2
       posekit convert odom.json run.bag --out-topic /odom_fixed --bag-mode add
+      posekit convert traj.tum transforms.json --to nerfstudio --intrinsics 525,525,319.5,239.5,640,480
 
     An existing bag OUT is refused unless --bag-mode add (the topic written beside the bag's others) or
     replace-topic (that one topic replaced; every other topic is copied unchanged), or --overwrite (the whole
@@ -296,7 +302,10 @@ def convert(paths: tuple[str, ...], out_opt: str | None, from_fmt: str | None, t
     else:
         raise PosekitError("convert: several inputs (or a folder, a glob, --recursive) need -o OUTPUT_FOLDER")
     batch = wants_batch(inputs, recursive)
+    intr = parse_intrinsics(intrinsics)
     if batch or uses_batch_options(jobs, scheduler, resume, summary_path):
+        if intr is not None:
+            raise PosekitError("--intrinsics: converts one input; leave it out of a batch")
         opts = {"format": from_fmt}
         run_batch("convert", inputs, out, options=opts, to=to_fmt,
                   recursive=recursive, jobs=jobs, scheduler=scheduler, resume=resume, summary_path=summary_path,
@@ -308,6 +317,8 @@ def convert(paths: tuple[str, ...], out_opt: str | None, from_fmt: str | None, t
     check_not_input(out, [inp])
     note_output(out, to_fmt)
     traj = read_input(inp, from_fmt, needs_times=_holds_times(out, to_fmt))
+    if intr is not None:
+        traj = with_camera(traj, intrinsics=intr)
     write_output(out, traj, to_fmt, inputs=[inp])
     if not quiet and out != "-":
         click.echo(f"wrote {out} ({len(traj)} poses)", err=True)
@@ -334,6 +345,18 @@ def _table(d: dict[str, Any]) -> str:
             s = d[metric][key]
             label = f"{metric.upper()} {label_tail}"
             rows.append(f"{label:16}" + "".join(f"{s[k]:12.6f}" for k in ("rmse", "mean", "median", "max")))
+    if "kitti" in d:
+        k = d["kitti"]
+        rows.append(f"KITTI: {k['trans_pct']:.4f} % translation, {k['rot_deg_per_100m']:.4f} deg/100 m rotation "
+                    f"({k['segments']} segments of " + ", ".join(k["lengths"]) + " m)")
+    if "segments" in d:
+        rows.append(f"relative error over sub-trajectories (path {d['segments']['path_m']:.3f} m), medians:")
+        rows.append(f"{'length [m]':>12}{'pairs':>8}{'trans [m]':>12}{'trans [%]':>12}{'rot [deg]':>12}"
+                    f"{'deg/m':>12}{'yaw [deg]':>12}{'grav [deg]':>12}")
+        for key, row in d["segments"]["lengths"].items():
+            rows.append(f"{key:>12}{row['pairs']:>8}" + "".join(
+                f"{row[c]['median']:12.6f}" for c in ("trans_m", "trans_pct", "rot_deg", "rot_deg_per_m",
+                                                        "yaw_deg", "gravity_deg")))
     return "\n".join(rows)
 
 
@@ -342,23 +365,50 @@ def _table(d: dict[str, Any]) -> str:
 @click.option("--ref", "ref_opt", type=str, default=None,
               help="Batch: the references, a folder (paired with the estimates by relative path, else by stem) "
                    "or one file for all; then every argument is an estimate.")
-@click.option("--align", "align", type=click.Choice(names(AlignMethod)), default="none", show_default=True,
-              help="Umeyama alignment of the estimate onto the reference before the errors.")
+@click.option("--align", "align", type=click.Choice(names(EvalAlign)), default="none", show_default=True,
+              help="Alignment of the estimate onto the reference before the errors: Umeyama se3 / sim3, 4-DoF "
+                   "posyaw (yaw about the reference's z + translation, rpg's), scale only, origin (first poses "
+                   "coincide), so3 (rotation about the origin).")
+@click.option("--align-frames", type=click.IntRange(min=1), default=None,
+              help="Fit the alignment on the first N associated poses only (evo's --n_to_align).")
 @click.option("--max-dt", type=float, default=0.01, show_default=True, help="Timestamp association tolerance, s.")
 @click.option("--offset", type=float, default=0.0, show_default=True, help="Seconds added to the estimate's times.")
 @click.option("--delta", type=float, default=1, show_default=True, help="RPE pair spacing.")
 @click.option("--delta-unit", type=click.Choice(names(DeltaUnit)), default="frames",
-              show_default=True, help="Unit of --delta (path length or accumulated rotation for the last two).")
+              show_default=True, help="Unit of --delta: frames, metres of path, accumulated rotation, or seconds.")
+@click.option("--all-pairs", is_flag=True, help="RPE over every frame as a pair's start, not consecutive pairs.")
+@click.option("--delta-tol", type=float, default=0.1, show_default=True,
+              help="--all-pairs: keep a pair within this fraction of --delta (metres, angles, seconds).")
+@click.option("--pairs-from", type=click.Choice(names(PairsFrom)), default="estimate", show_default=True,
+              help="Which trajectory's poses choose the RPE pairs (evo's --pairs_from_reference).")
+@click.option("--t-start", type=float, default=None, help="Use reference poses from this time on (s, its clock).")
+@click.option("--t-end", type=float, default=None, help="Use reference poses up to this time (s, its clock).")
+@click.option("--kitti", "kitti", is_flag=True,
+              help="Also the KITTI odometry metric: % and deg/100 m over 100..800 m segments (no alignment).")
+@click.option("--segments", "segment_lengths", is_flag=False, flag_value="10,20,30,40,50%", default=None,
+              metavar="[LENGTHS]",
+              help="Also rpg's relative error over sub-trajectories: lengths in metres (5,10) or % of the path "
+                   "(10,20%); alone: 10,20,30,40,50%.")
+@click.option("--save-results", "results_path", type=str, default=None,
+              help="Save everything a later table needs (per-pair errors, alignment, statistics) to FILE.json "
+                   "or FILE.npz, for posekit compare.")
+@click.option("--label", type=str, default=None,
+              help="The run's label in --save-results (posekit compare groups runs by it; default: the file stem).")
 @click.option("--est-format", type=_FMT, default=None, help="Format of EST (default: detect).")
 @click.option("--ref-format", type=_FMT, default=None, help="Format of REF (default: detect).")
-@click.option("--plot", "plot_path", type=str, default=None, help="Also save a PNG of the errors over time.")
+@click.option("--plot", "plot_path", type=str, default=None,
+              help="Also save a figure of the paths (the estimate coloured by its APE) and the errors: .png, .pdf "
+                   "or .svg.")
+@figure_options
 @read_options(roles=("est", "ref"))
 @batch_options
 @json_option
 @quiet_option
 def eval_cmd(
-    paths: tuple[str, ...], ref_opt: str | None, align: str, max_dt: float, offset: float, delta: float,
-    delta_unit: str, est_format: str | None, ref_format: str | None, plot_path: str | None, recursive: bool,
+    paths: tuple[str, ...], ref_opt: str | None, align: str, align_frames: int | None, max_dt: float, offset: float,
+    delta: float, delta_unit: str, all_pairs: bool, delta_tol: float, pairs_from: str, t_start: float | None,
+    t_end: float | None, kitti: bool, segment_lengths: str | None, results_path: str | None, label: str | None,
+    est_format: str | None, ref_format: str | None, plot_path: str | None, recursive: bool,
     jobs: int | None, scheduler: str | None, resume: bool, summary_path: str | None, as_json: bool, quiet: bool,
 ) -> None:
     """APE / RPE of an estimated trajectory against a reference, as evo computes them.
@@ -392,7 +442,18 @@ def eval_cmd(
        "estimate": EST, "reference": REF, "estimate_topic", "reference_topic" (null outside bags),
        "estimate_poses", "reference_poses", "estimate_matched", "estimate_unmatched",
        "matched_by": "time" | "frame index"}
-      with S = {"rmse", "mean", "median", "max"}.
+      with S = {"rmse", "mean", "median", "max"}; with --kitti also
+      "kitti": {"trans_pct", "rot_deg_per_100m", "segments", "lengths": {"100": ROW, ...},
+                "speeds": {"2": ROW, ...}}, ROW = {"trans_pct", "rot_deg_per_100m", "segments"};
+      with --segments "segments": {"path_m", "lengths_m", "lengths": {"L": {"pairs", "trans_m", "trans_pct",
+      "rot_deg", "rot_deg_per_m", "yaw_deg", "gravity_deg"}}} (each all seven statistics); and the options
+      given that are not the defaults (align_frames, all_pairs, delta_tol, pairs_from, t_start, t_end).
+
+    \b
+    For a paper:
+      posekit eval est.kitti gt.kitti --kitti --json
+      posekit eval vio.tum gt.tum --align posyaw --segments --save-results vio.json --label VIO
+      posekit compare vio*.json orb*.json --format latex --plot box.pdf
     """
     from posekit.evaluate import evaluate
 
@@ -409,6 +470,13 @@ def eval_cmd(
     if ref_opt is not None or uses_batch_options(jobs, scheduler, resume, summary_path):
         if plot_path is not None:
             raise PosekitError("--plot: plots one pair; leave it out of a batch")
+        single = {"--kitti": kitti, "--segments": segment_lengths, "--save-results": results_path, "--label": label,
+                  "--align-frames": align_frames, "--all-pairs": all_pairs, "--t-start": t_start, "--t-end": t_end,
+                  "--pairs-from": pairs_from != "estimate", "--delta-tol": delta_tol != 0.1,
+                  f"--align {align}": align in ("posyaw", "scale", "origin", "so3")}
+        for flag, used in single.items():
+            if used is not None and used is not False:
+                raise PosekitError(f"{flag}: evaluates one pair (not in a batch yet); run posekit eval per pair")
         if resume:
             raise PosekitError("--resume: eval writes no outputs to be up to date; leave it out")
         if delta_unit == "frames" and delta != int(delta):
@@ -424,23 +492,44 @@ def eval_cmd(
         raise PosekitError("eval: EST and REF cannot both be read from stdin")
     if plot_path is not None:
         check_not_input(plot_path, [est, ref])
+    check_figure(plot_path, "--plot")
+    if label is not None and results_path is None:
+        raise PosekitError("--label: names the run in --save-results FILE; give --save-results too")
+    if results_path is not None:
+        from posekit.results import check_results_path
+
+        check_results_path(results_path)
+        check_not_input(results_path, [est, ref])
     t_est = read_input(est, est_format, role="est", needs_times=False)
     t_ref = read_input(ref, ref_format, role="ref", needs_times=False)
     by_index = _frame_index_pairing(est, t_est, ref, t_ref, offset)
     if delta_unit == "frames" and delta != int(delta):
         raise PosekitError(f"--delta: expected a whole number of frames, got {delta}")
     result = evaluate(t_est, t_ref, align=align, max_dt=max_dt,
-                      delta=int(delta) if delta_unit == "frames" else delta, delta_unit=delta_unit, offset=offset)
+                      delta=int(delta) if delta_unit == "frames" else delta, delta_unit=delta_unit, offset=offset,
+                      align_frames=align_frames, all_pairs=all_pairs, delta_tol=delta_tol, pairs_from=pairs_from,
+                      t_start=t_start, t_end=t_end, kitti=kitti, segments=segment_lengths)
     if plot_path is not None:
-        from posekit.plot import plot_errors
+        from posekit.plot import plot_evaluation
 
-        plot_errors(result, plot_path)
+        plot_evaluation(result, t_ref, plot_path, labels=(Path(est).name, Path(ref).name),
+                        **figure_kwargs(format_of(ref, ref_format), evaluation=True))
     d = result.to_dict()
     matched = len(set(result.ape.association.est_index.tolist()))
     d.update(estimate=est, reference=ref, estimate_topic=meta.get("est_topic") or meta.get("topic"),
              reference_topic=meta.get("ref_topic") or meta.get("topic"), estimate_poses=len(t_est),
              reference_poses=len(t_ref), estimate_matched=matched, estimate_unmatched=len(t_est) - matched,
              matched_by="frame index" if by_index else "time")
+    if results_path is not None:
+        from posekit.results import results_dict, save_results
+
+        opts = {"align": align, "align_frames": align_frames, "max_dt": max_dt, "offset": offset, "delta": delta,
+                "delta_unit": delta_unit, "all_pairs": all_pairs, "delta_tol": delta_tol, "pairs_from": pairs_from,
+                "t_start": t_start, "t_end": t_end, "kitti": kitti, "segments": segment_lengths,
+                "est_format": est_format, "ref_format": ref_format}
+        keep = ("estimate_topic", "reference_topic", "estimate_poses", "reference_poses", "matched_by")
+        save_results(results_dict(result, t_ref, estimate=est, reference=ref, label=label, options=opts,
+                                  **{k: d[k] for k in keep}), results_path)
     if as_json:
         print_json(d)
     else:
@@ -476,32 +565,66 @@ for _cmd in (estimate, interpolate, convert, eval_cmd):
 # ---------------------------------------------------------------------------------------------- plot
 @click.command("plot")
 @click.argument("trajs", metavar="TRAJ...", nargs=-1, required=True, type=str)
-@click.option("-o", "--output", "out", required=True, help="PNG file to write.")
+@click.option("-o", "--output", "out", required=True, help="Figure to write: .png, .pdf or .svg.")
 @click.option("--labels", multiple=True, help="Legend labels, comma-separated or repeated (default: file names).")
 @click.option("--axes-every", type=int, default=None, help="Draw camera axes every N frames (default: ~20 along).")
 @click.option("--from", "from_fmt", type=_FMT, default=None, help="Format of the inputs (default: detect).")
+@click.option("--ref", "ref_path", type=str, default=None,
+              help="A reference: then the one TRAJ is drawn coloured by its APE against it, with the errors "
+                   "(the figure of eval --plot).")
+@click.option("--ref-format", type=_FMT, default=None, help="Format of --ref (default: detect).")
+@click.option("--align", type=click.Choice(names(EvalAlign)), default="none", show_default=True,
+              help="With --ref: alignment of TRAJ onto it before the errors.")
+@click.option("--max-dt", type=float, default=0.01, show_default=True,
+              help="With --ref: timestamp association tolerance, s.")
+@figure_options
 @read_options()
 def plot(trajs: tuple[str, ...], out: str, labels: tuple[str, ...], axes_every: int | None,
-         from_fmt: str | None) -> None:
-    """Plot trajectories: 3D path with camera axes, roll/pitch/yaw, angle to first frame, angular speed.
+         from_fmt: str | None, ref_path: str | None, ref_format: str | None, align: str, max_dt: float) -> None:
+    """Plot trajectories: the path (3D, or --plot-mode xy|xz|yz) with camera axes, the angle to the first
+    frame, x/y/z, roll/pitch/yaw about the world's up axis (--up), speed and angular speed; as .png, .pdf or
+    .svg by the extension of -o. With --ref REF: the one TRAJ coloured by its APE against REF (dashed), with
+    the errors over --error-axis, as eval --plot draws it.
 
     \b
     Example:
       posekit plot raw.tum smooth.tum groundtruth.tum -o paths.png --labels raw,smoothed,truth
+      posekit plot est.kitti --plot-mode xz -o path.pdf
+      posekit plot est.tum --ref groundtruth.tum --align se3 --error-axis distance -o errors.pdf
     """
-    from posekit.plot import plot_trajectories
+    from posekit.plot import plot_evaluation, plot_trajectories
 
-    names = [s for item in labels for s in item.split(",")] if labels else [Path(t).name for t in trajs]
-    if len(names) != len(trajs):
-        raise PosekitError(f"--labels: {len(names)} labels for {len(trajs)} trajectories")
-    if len(set(names)) != len(names):
-        raise PosekitError(f"--labels: labels must be distinct, got {names}")
-    if sum(t == "-" for t in trajs) > 1:
+    names_ = [s for item in labels for s in item.split(",")] if labels else [Path(t).name for t in trajs]
+    if len(names_) != len(trajs):
+        raise PosekitError(f"--labels: {len(names_)} labels for {len(trajs)} trajectories")
+    if len(set(names_)) != len(names_):
+        raise PosekitError(f"--labels: labels must be distinct, got {names_}")
+    if sum(t == "-" for t in trajs) + (ref_path == "-") > 1:
         raise PosekitError("plot: only one TRAJ can be read from stdin")
     if axes_every is not None and axes_every < 1:
         raise PosekitError(f"--axes-every: expected a whole number ≥ 1, got {axes_every}")
-    check_not_input(out, list(trajs))
-    # without times (KITTI) the plots run over the frame index, which plot_trajectories says on its axes
-    data = {name: read_input(t, from_fmt, needs_times=False) for name, t in zip(names, trajs, strict=True)}
-    kwargs: dict[str, Any] = {} if axes_every is None else {"axes_every": axes_every}
-    plot_trajectories(data, out, **kwargs)
+    check_not_input(out, list(trajs) + ([ref_path] if ref_path else []))
+    check_figure(out, "-o")
+    if ref_path is None:
+        for flag, given in (("--ref-format", ref_format), ("--align", align != "none")):
+            if given:
+                raise PosekitError(f"{flag}: for a figure against a reference; give --ref REF too")
+        kw = figure_kwargs(format_of(trajs[0], from_fmt))
+        # without times (KITTI) the plots run over the frame index, which plot_trajectories says on its axes
+        data = {name: read_input(t, from_fmt, needs_times=False) for name, t in zip(names_, trajs, strict=True)}
+        if axes_every is not None:
+            kw["axes_every"] = axes_every
+        plot_trajectories(data, out, **kw)
+        return
+    if len(trajs) != 1:
+        raise PosekitError(f"--ref: draws one TRAJ against the reference, got {len(trajs)}")
+    if axes_every is not None:
+        raise PosekitError("--axes-every: the figure against a reference draws no camera axes; leave it out")
+    from posekit.evaluate import evaluate
+
+    kw = figure_kwargs(format_of(ref_path, ref_format), evaluation=True)
+    t_est = read_input(trajs[0], from_fmt, needs_times=False)
+    t_ref = read_input(ref_path, ref_format, needs_times=False)
+    _frame_index_pairing(trajs[0], t_est, ref_path, t_ref, 0.0)
+    result = evaluate(t_est, t_ref, align=align, max_dt=max_dt)
+    plot_evaluation(result, t_ref, out, labels=(names_[0], Path(ref_path).name), **kw)

@@ -10,10 +10,30 @@ from ._common import _meta, check_times_options, json_option, print_json, read_o
 
 
 def _line(d: dict[str, Any]) -> str:
+    return _block(d) + "".join("\n" + _tree_text(tree) for tree in d.get("tf_trees") or [])
+
+
+def _tree_text(tree: dict[str, Any]) -> str:
+    """A TF tree drawn parent to children (:meth:`posekit.io.ros.TfTreeInfo.lines`)."""
+    from posekit.io.ros import TfLinkInfo, TfTreeInfo
+
+    info = TfTreeInfo(tree["tf_topic"], tree["frames"], tree["roots"], [TfLinkInfo(**lk) for lk in tree["links"]])
+    n_static = sum(lk["static"] for lk in tree["links"])
+    head = (f"  TF tree of {tree['tf_topic']} and /tf_static: {len(tree['frames'])} frames, "
+            f"{len(tree['links']) - n_static} dynamic and {n_static} static links")
+    return head + "".join("\n    " + line for line in info.lines())
+
+
+def _block(d: dict[str, Any]) -> str:
     head = f"{d['path']}: {d['format']}" + (f" topic {d['topic']}" if d["topic"] else "")
-    if d["frames"] is None:  # a bag of several pose topics: one block per topic
-        return head + "".join("\n  " + _line({**t, "path": "topic", "format": t["type"], "topic": t["name"],
-                                               "topics": []}).replace("\n", "\n  ") for t in d["topics"])
+    if d["frames"] is None:  # a bag of several pose topics: one block per topic, with its count
+        def counted(t: dict[str, Any]) -> str:
+            return f"{t['name']} ({t['count']} {'poses' if ':' in t['name'] else 'msgs'})"
+
+        return head + "".join("\n  " + (_block({**t, "path": "topic", "format": t["type"], "topic": counted(t),
+                                                 "topics": []}).replace("\n", "\n  ") if "error" not in t else
+                                         f"topic: {t['type']} topic {counted(t)}\n    cannot be read: {t['error']}")
+                              for t in d["topics"])
     rate = f"{d['rate_hz']:.3f} Hz" if d["rate_hz"] is not None else "-"
     # a KITTI file without times has frames but no duration or rate: its frame index is not a time
     timing = (f"duration {d['duration_s']:.3f} s, mean rate {rate}" if d["duration_s"] is not None else
@@ -35,7 +55,13 @@ def _ros1_names(d: dict[str, Any]) -> dict[str, Any]:
     the ROS 2 way, ``geometry_msgs/msg/PoseStamped``)."""
     if d["format"] != "rosbag" or not str(d["path"]).lower().endswith(".bag"):
         return d
-    return {**d, "topics": [{**t, "type": str(t["type"]).replace("/msg/", "/", 1)} for t in d["topics"]]}
+    def ros1(t: dict[str, Any]) -> dict[str, Any]:
+        out = {**t, "type": str(t["type"]).replace("/msg/", "/", 1)}
+        if "error" in t:
+            out["error"] = str(t["error"]).replace(str(t["type"]), out["type"])
+        return out
+
+    return {**d, "topics": [ros1(t) for t in d["topics"]]}
 
 
 @click.command("info")
@@ -48,6 +74,8 @@ def info(files: tuple[str, ...], from_fmt: str | None, as_json: bool) -> None:
     repeated and unordered stamps, covariance; for a bag, each pose topic with its type and count (ROS 1
     bags with ROS 1 type names); with --topic, that topic's figures only. A KITTI file without times
     (no --times FILE, no times.txt beside it, no --fps-in RATE) has frames but no duration or rate.
+    A bag without --topic is read once: every pose topic and TF chain with its figures, then each TF
+    tree drawn parent to children, each link static or dynamic with its transforms and rate.
 
     \b
     Example:
@@ -57,7 +85,10 @@ def info(files: tuple[str, ...], from_fmt: str | None, as_json: bool) -> None:
     \b
     --json prints one object per file, one per line: {"path", "format", "topic", "frames", "duration_s"
     (null without times), "rate_hz", "path_length_m", "total_rotation_deg", "repeated_stamps",
-    "unordered_stamps", "has_times", "has_covariance", "topics": [{"name", "type", "count"}]}.
+    "unordered_stamps", "has_times", "has_covariance", "topics": [{"name", "type", "count"}]}; a bag
+    without --topic adds "tf_trees": [{"tf_topic", "frames", "roots", "links": [{"parent", "child",
+    "static", "topic", "count", "rate_hz", "first_s", "last_s"}]}], and each of its topics holds its
+    figures (or "error" when it cannot be read).
     """
     from posekit.io.info import describe
 

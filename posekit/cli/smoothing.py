@@ -39,6 +39,7 @@ from ._common import (
     read_options,
     write_output,
 )
+from .render import parse_intrinsics, parse_size, with_camera
 
 _FMT = click.Choice(FORMAT_CHOICES, case_sensitive=False)
 _SMOOTH_METHODS = names(SmoothMethod)
@@ -77,6 +78,13 @@ def _positive(value: float | None, name: str, what: str) -> None:
               help="The input's per-frame covariances: weight the frames by them (zero rows and columns, as 2D "
                    "localisers such as AMCL write for z, roll and pitch, mean those axes were not observed), or "
                    "smooth as if there were none.")
+@click.option("--intrinsics", type=str, default=None, metavar="FX,FY,CX,CY,W,H",
+              help="Camera of a renderer OUT (transforms.json, camera_path.json, .gltf/.glb), pixels. Default: the "
+                   "input's camera (a transforms.json's), else --fov / --size.")
+@click.option("--fov", "render_fov", type=float, default=None,
+              help="Vertical field of view (degrees) of a camera-path or glTF OUT (default: the input's, else 60).")
+@click.option("--size", "render_size", type=str, default=None, metavar="W,H",
+              help="Image size of a camera-path or glTF OUT (default: the input's, else 1920,1080).")
 @camera_option
 @bag_write_options(out_topic=True)
 @read_options()
@@ -85,7 +93,8 @@ def _positive(value: float | None, name: str, what: str) -> None:
 @quiet_option
 def smooth(
     inputs: tuple[str, ...], out: str, method: str, strength: float | None, fps: float | None, loss: str | None,
-    plot_path: str | None, from_fmt: str | None, to_fmt: str | None, covariance_use: str, recursive: bool,
+    plot_path: str | None, from_fmt: str | None, to_fmt: str | None, covariance_use: str, intrinsics: str | None,
+    render_fov: float | None, render_size: str | None, recursive: bool,
     jobs: int | None, scheduler: str | None, resume: bool, summary_path: str | None, as_json: bool, quiet: bool,
 ) -> None:
     """Smooth a jittery trajectory into a camera path (robust to outlier frames, self-tuning).
@@ -101,6 +110,7 @@ def smooth(
       posekit smooth runs/ -o smoothed/ --recursive --jobs 4 --summary smooth.csv
       posekit smooth 'runs/*/est.tum' -o smoothed/ --scheduler tcp://10.0.0.5:8786 --resume
       posekit smooth run.bag --topic /amcl_pose -o run.bag --out-topic /amcl_smooth --bag-mode add
+      posekit smooth shaky.tum -o camera_path.json --to camera-path --fps 30 --fov 60 --size 1280,720
 
     Covariances (--covariance use): a frame weighs 1 / (mean variance of its observed axes) in rotation and in
     position; a zero row and column (a 2D localiser's z, roll and pitch) is an axis the sensor did not observe:
@@ -128,10 +138,13 @@ def smooth(
     _stdout_clash(out, as_json)
     _positive(strength, "--strength", "a positive number of seconds")
     _positive(fps, "--fps", "a positive frame rate")
+    intr, size = parse_intrinsics(intrinsics), parse_size(render_size)
     batch = wants_batch(inputs, recursive)
     if batch or uses_batch_options(jobs, scheduler, resume, summary_path):
         if plot_path is not None:
             raise PosekitError("--plot: plots one input; leave it out of a batch")
+        if intr is not None or render_fov is not None or size is not None:
+            raise PosekitError("--intrinsics, --fov, --size: apply to one input; leave them out of a batch")
         opts = {"format": from_fmt, "method": method, "strength": strength, "loss": loss, "fps": fps,
                 "covariance": None if covariance_use == "use" else covariance_use}
         run_batch("smooth", inputs, out, options=opts, to=to_fmt,
@@ -150,7 +163,8 @@ def smooth(
         traj = traj.replace(covariance=None)
     result = smooth_api(traj, method=method, strength=strength, loss=loss, fps=fps,
                         covariance=_keeps_covariance(out, to_fmt))
-    write_output(out, result.trajectory, to_fmt, inputs=[inp])
+    write_output(out, with_camera(result.trajectory, intr, render_fov, size, camera_from=traj), to_fmt,
+                 inputs=[inp])
     if plot_path is not None:
         from posekit.plot import plot_trajectories
 

@@ -14,6 +14,11 @@ colmap    sparse model folder, text or binary (:mod:`posekit.io.colmap`)  cam_fr
 json      posekit JSON, lossless (:mod:`posekit.io.posekit_json`)         world_from_cam
 ========  ==============================================================  ==========================
 
+and, for renderers (the OpenGL camera, x right, y up, z back, converted at the edge: :mod:`posekit.io._render`),
+``nerfstudio`` (``transforms.json`` of nerfstudio and instant-ngp, with intrinsics) and ``camera-path``
+(nerfstudio's ``camera_path.json``), both :mod:`posekit.io.nerfstudio`, and ``gltf`` (``.gltf`` / ``.glb``, a
+camera animation, :mod:`posekit.io.gltf`).
+
 The format comes from ``format=``; else the path and the content (:mod:`posekit.io.registry` gives the rules:
 ``.tum`` → tum; ``.kitti`` → kitti; ``.csv`` → euroc; ``.json`` → json; a folder (or, for writing, a path
 without extension), or a ``cameras/images/points3D/rigs/frames`` ``.txt``/``.bin`` file → colmap; ``.txt`` →

@@ -370,3 +370,154 @@ def ns_texts(ns: np.ndarray) -> list[str]:
     sec, nsec = np.divmod(ns, 10**9)
     return [f"{s}.{n:09d}" if s >= 0 else f"-{-(s * 10**9 + n) // 10**9}.{-(s * 10**9 + n) % 10**9:09d}"
             for s, n in zip(sec.tolist(), nsec.tolist(), strict=True)]
+
+
+# ---------------------------------------------------------------------------------------------- compiled text
+# Long text tables are parsed and printed by the numba kernels of posekit.io._text_kernels; a text shorter than
+# these is handled by the Python path above (the same results, and no kernel to compile or load for a small file).
+# The kernels take only plain text (ASCII, "\n" or "\r\n" line ends, decimal numbers, "#" comments): on anything
+# else the readers run the Python path, whose checks and messages are the reference.
+KERNEL_MIN_BYTES = 1 << 20
+KERNEL_MIN_ROWS = 10_000
+
+_FORMAT_CODES = {"%.9f": 0, "%.12f": 1, "%.12g": 2, "%d": 3}
+
+
+def read_bytes(path: str | os.PathLike[str]) -> np.ndarray:
+    """The bytes of a file as a uint8 array followed by one 0 byte (the end mark :func:`parse_table` wants),
+    read straight into the array (no copy, no zero fill); a missing or unreadable file is a PosekitError naming
+    it (as :func:`read_text`)."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            buf = np.empty(size + 1, dtype=np.uint8)
+            view = buf.data
+            got = 0
+            while got < size:
+                n = fh.readinto(view[got:size])
+                if not n:
+                    break
+                got += n
+            rest = fh.read()  # a file that grew while it was read
+            view.release()
+    except FileNotFoundError:
+        raise PosekitError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise PosekitError(f"{p}: is a folder, expected a file") from None
+    except OSError as exc:
+        raise PosekitError(f"{p}: cannot be read as text ({exc})") from None
+    if rest or got < size:
+        return np.frombuffer(buf[:got].tobytes() + rest + b"\0", dtype=np.uint8)
+    buf[size] = 0
+    return buf
+
+
+def text_bytes(text: str) -> np.ndarray:
+    """``text`` as :func:`read_bytes` gives a file (UTF-8, then one 0 byte)."""
+    return np.frombuffer(text.encode("utf-8", errors="surrogateescape") + b"\0", dtype=np.uint8)
+
+
+def parse_table(
+    data: np.ndarray, n_fields: int, sep: str | None = None, first: str = "float", force: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | None:
+    """Parse the data lines of ``data`` (:func:`read_bytes`) with the compiled kernel: ``(line_numbers (K,)
+    int64, values (K, n_fields) float64, ns)``, or None when the text is short (under :data:`KERNEL_MIN_BYTES`,
+    unless ``force``) or not plain (then the caller runs its Python path, which gives the same result or names
+    the bad line).
+
+    ``sep``: one separator character (None: spaces and tabs); ``n_fields``: numbers per line (-1: as many as the
+    first data line has). ``first``: ``"float"``; ``"int"`` (the first column is an integer, e.g. EuRoC
+    nanoseconds: ``ns`` is it as int64, and the values hold it as a float); ``"stamp"`` (``ns`` is
+    :func:`ns_from_decimal_text` of the first column: exact nanoseconds of stamps at Unix-time scale, else None).
+    """
+    if len(data) - 1 < KERNEL_MIN_BYTES and not force:
+        return None
+    from . import _text_kernels as TK
+
+    sep_byte = 0 if sep is None else ord(sep)
+    if n_fields < 0:
+        found = _first_line_fields(data, sep)
+        if found is None:
+            return None
+        n_fields = found
+    kind = {"float": TK.FIRST_FLOAT, "int": TK.FIRST_INT, "stamp": TK.FIRST_STAMP}[first]
+    buf = data
+    if buf.dtype != np.uint8 or buf.ndim != 1 or buf.shape[0] == 0 or buf[-1] != 0:
+        raise ValueError("parse_table: data must end with a 0 byte (read_bytes / text_bytes)")
+    # room for every line that could hold n_fields numbers (untouched rows cost no memory)
+    rows = (len(data) - 1) // (2 * n_fields) + 2
+    vals = np.empty((rows, n_fields), dtype=np.float64)
+    linenos = np.empty(rows, dtype=np.int64)
+    ns = np.empty(rows if kind != TK.FIRST_FLOAT else 0, dtype=np.int64)
+    slow = np.empty((1024, 4), dtype=np.int64)
+    status, n, nslow, ns_ok, big = TK.parse_table(buf, sep_byte, kind, vals, linenos, ns, slow)
+    if status == 2:  # more tokens for Python than room: once more with room for all
+        slow = np.empty((rows * n_fields, 4), dtype=np.int64)
+        status, n, nslow, ns_ok, big = TK.parse_table(buf, sep_byte, kind, vals, linenos, ns, slow)
+    if status != 0:
+        return None
+    vals, linenos = vals[:n], linenos[:n]
+    if nslow:
+        for r, c, a, b in slow[:nslow].tolist():
+            vals[r, c] = float(buf[a:b].tobytes())
+        if not np.isfinite(vals[slow[:nslow, 0], slow[:nslow, 1]]).all():
+            return None  # the Python path names the line
+    ns_out: np.ndarray | None = None
+    if kind == TK.FIRST_INT:
+        ns_out = ns[:n]
+    elif kind == TK.FIRST_STAMP and ns_ok and big:
+        ns_out = ns[:n]
+    return linenos, vals, ns_out
+
+
+def _first_line_fields(data: np.ndarray, sep: str | None) -> int | None:
+    """Fields of the first data line of ``data`` (from its first 64 KiB), or None when there is none there."""
+    head = data[:65536].tobytes().decode("ascii", errors="replace").split("\n")
+    for ln in head[:-1] if len(data) > 65536 else head:
+        s = ln.strip(" \t\r\0")
+        if s and not s.startswith("#"):
+            return len(s.split(sep)) if sep is not None else len(s.split())
+    return None
+
+
+def format_table_chunks(
+    data: np.ndarray, fmts: list[str], sep: str = " ", ns: np.ndarray | None = None, ns_as: str = "int"
+) -> Iterator[bytes]:
+    """The bytes of :func:`format_row_chunks` (``"%.9f"``, ``"%.12f"``, ``"%.12g"``, ``"%d"`` columns) of
+    ``data`` ``(N, K)``, :data:`ROWS_PER_CHUNK` rows a piece, each row led by ``ns[i]`` (integer nanoseconds)
+    when given: ``ns_as="int"`` its decimal digits (EuRoC), ``"seconds"`` the seconds to nine decimals
+    (:func:`ns_texts`, TUM). Printed by the compiled kernel, which rounds exactly as Python's ``%`` (the same
+    bytes); the rare rows it does not cover (non-finite, huge or tiny values) are printed by ``%``."""
+    from . import _text_kernels as TK
+
+    data = np.ascontiguousarray(data, dtype=np.float64)
+    n, k = data.shape
+    codes = np.array([_FORMAT_CODES[f] for f in fmts], dtype=np.int64)
+    lead = TK.LEAD_NONE if ns is None else (TK.LEAD_INT if ns_as == "int" else TK.LEAD_NS_SECONDS)
+    ns_arr = np.zeros(0, dtype=np.int64) if ns is None else np.ascontiguousarray(ns, dtype=np.int64)
+    step = ROWS_PER_CHUNK
+    out = np.empty(min(n, step) * (k + 1) * TK.CELL_BYTES + 1, dtype=np.uint8)
+    row_end = np.empty(min(n, step), dtype=np.int64)
+    row_fmt = sep.join(fmts) + "\n"
+    for a in range(0, n, step):
+        part = data[a : a + step]
+        m = part.shape[0]
+        nbad = TK.format_table(part, codes, ord(sep), ns_arr[a : a + m] if ns is not None else ns_arr, lead, out,
+                               row_end[:m])
+        if not nbad:
+            yield out[: row_end[m - 1]].tobytes()
+            continue
+        pieces, prev = [], 0
+        ends = row_end[:m]
+        bad = np.flatnonzero(np.diff(ends, prepend=0) == 0)
+        for i in bad.tolist():
+            pieces.append(out[prev : ends[i]].tobytes())
+            prev = int(ends[i])
+            text = row_fmt % tuple(part[i].tolist())
+            if ns is not None:
+                v = int(ns_arr[a + i])
+                text = (str(v) if ns_as == "int" else ns_texts(np.array([v], dtype=np.int64))[0]) + sep + text
+            pieces.append(text.encode("ascii"))
+        pieces.append(out[prev : ends[m - 1]].tobytes())
+        yield b"".join(pieces)

@@ -11,17 +11,19 @@ Of a trajectory's extras, those named in :data:`COUNT_COLUMNS` (``inputs_average
 
 from __future__ import annotations
 
+import itertools
 import os
 import re
+from collections.abc import Iterator
 
 import numpy as np
 
 from ..errors import PosekitError
 from ..trajectory import Trajectory
+from . import _common
 from ._common import (
     STAMP_NS,
     at_lines,
-    atomic_write_text,
     check_time_resolution,
     check_unit_quats,
     data_lines,
@@ -57,6 +59,25 @@ def _header_names(text: str) -> list[str] | None:
 def parse_euroc(text: str, path: object = "<string>", duplicates: str = "first", sort: bool = False) -> Trajectory:
     """Parse EuRoC CSV text into a Trajectory; errors name ``path`` and the line. ``duplicates`` / ``sort``: the
     duplicate policy (:func:`posekit.sync.apply_stamp_policy`), applied to the integer nanoseconds."""
+    if len(text) >= _common.KERNEL_MIN_BYTES:
+        fast = _parse_fast(_common.text_bytes(text), path, duplicates, sort)
+        if fast is not None:
+            return fast
+    return _parse_slow(text, path, duplicates, sort)
+
+
+def _parse_fast(data: np.ndarray, path: object, duplicates: str, sort: bool) -> Trajectory | None:
+    """:func:`parse_euroc` by the compiled parser (None: short or not plain text; the Python path decides)."""
+    table = _common.parse_table(data, -1, ",", "int")
+    if table is None or table[1].shape[1] < 8:
+        return None
+    linenos, arr, ns = table
+    assert ns is not None
+    head = data[:65536].tobytes().decode("utf-8", errors="replace")
+    return _trajectory(ns, arr[:, 1:], linenos, head, path, duplicates, sort)
+
+
+def _parse_slow(text: str, path: object, duplicates: str, sort: bool) -> Trajectory:
     lines = data_lines(text)
     if not lines:
         raise PosekitError(f"{path}: no poses found (expected lines of '{_FIELDS}')")
@@ -86,12 +107,21 @@ def parse_euroc(text: str, path: object = "<string>", duplicates: str = "first",
     what = _FIELDS if n_cols == 8 else f"{_FIELDS} and {n_cols - 8} more columns like the first line"
     arr = parse_numeric_rows(rest, path, n_cols - 1, what, sep=",")
     linenos = np.array([n for n, _ in lines])
+    return _trajectory(ns, arr, linenos, text, path, duplicates, sort)
+
+
+def _trajectory(
+    ns: np.ndarray, arr: np.ndarray, linenos: np.ndarray, head: str, path: object, duplicates: str, sort: bool
+) -> Trajectory:
+    """The Trajectory of the integer stamps ``ns`` and the other columns ``arr`` (K, n_cols - 1); ``head``: the
+    text up to the first data line at least (its header names the extra columns)."""
+    n_cols = arr.shape[1] + 1
     where = at_lines(path, linenos)
     t = (ns // 1_000_000_000).astype(np.float64) + (ns % 1_000_000_000).astype(np.float64) * 1e-9
     q = check_unit_quats(arr[:, 3:7], where)
     extras = {}
     if n_cols > 8:
-        names = _header_names(text)
+        names = _header_names(head)
         if names is None or len(names) != n_cols:
             names = [f"col{k}" for k in range(n_cols)]
         for k in range(8, n_cols):
@@ -107,7 +137,10 @@ def parse_euroc(text: str, path: object = "<string>", duplicates: str = "first",
 def read_euroc(path: str | os.PathLike[str], duplicates: str = "first", sort: bool = False) -> Trajectory:
     """Read an EuRoC CSV file (``timestamp [ns], p_xyz, q_wxyz``, world_from_body); ``duplicates`` / ``sort`` as
     in :func:`parse_euroc`."""
-    return parse_euroc(read_text(path), path, duplicates, sort)
+    fast = _parse_fast(_common.read_bytes(path), path, duplicates, sort)
+    if fast is not None:
+        return fast
+    return _parse_slow(read_text(path), path, duplicates, sort)
 
 
 def format_euroc(trajectory: Trajectory) -> str:
@@ -117,6 +150,11 @@ def format_euroc(trajectory: Trajectory) -> str:
     apart (``t · 1e9`` in float64 would be coarser than 1 ns beyond 2^53 ns, 104 days). Timestamps that 1 ns
     cannot keep apart are refused, naming the frames.
     """
+    return b"".join(_euroc_chunks(trajectory)).decode("ascii")
+
+
+def _euroc_chunks(trajectory: Trajectory) -> Iterator[bytes]:
+    """:func:`format_euroc`'s bytes in pieces (the checks done before the first)."""
     from .. import quat as Q
 
     t = trajectory.timestamps
@@ -127,16 +165,20 @@ def format_euroc(trajectory: Trajectory) -> str:
         whole = np.floor(t)
         ns = whole.astype(np.int64) * 1_000_000_000 + np.round((t - whole) * 1e9).astype(np.int64)
     check_time_resolution(t, "EuRoC", trajectory.names, written=lambda i: ns[i])
-    ns_str = ns.astype(str)
     counts = [c for c in COUNT_COLUMNS if c in trajectory.extras and np.asarray(trajectory.extras[c]).ndim == 1]
-    body = format_rows(np.column_stack([trajectory.positions, Q.canonical(trajectory.quats)]
-                                       + [np.asarray(trajectory.extras[c], dtype=np.float64) for c in counts]),
-                       ["%.9f"] * 3 + ["%.12f"] * 4 + ["%d"] * len(counts), sep=",")
-    rows = body.splitlines()
+    data = np.column_stack([trajectory.positions, Q.canonical(trajectory.quats)]
+                           + [np.asarray(trajectory.extras[c], dtype=np.float64) for c in counts])
+    fmts = ["%.9f"] * 3 + ["%.12f"] * 4 + ["%d"] * len(counts)
     header = HEADER + "".join(f", {c} []" for c in counts)
-    return header + "\n" + "".join(f"{a},{b}\n" for a, b in zip(ns_str.tolist(), rows, strict=True))
+    if len(t) >= _common.KERNEL_MIN_ROWS:
+        return itertools.chain([(header + "\n").encode("ascii")],
+                               _common.format_table_chunks(data, fmts, sep=",", ns=ns, ns_as="int"))
+    rows = format_rows(data, fmts, sep=",").splitlines()
+    ns_str = ns.astype(str)
+    return iter([(header + "\n" + "".join(f"{a},{b}\n" for a, b in zip(ns_str.tolist(), rows, strict=True))
+                  ).encode("ascii")])
 
 
 def write_euroc(path: str | os.PathLike[str], trajectory: Trajectory) -> None:
     """Write an EuRoC CSV file atomically (see :func:`format_euroc`)."""
-    atomic_write_text(path, format_euroc(trajectory))
+    _common.atomic_write_bytes(path, _euroc_chunks(trajectory))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -31,8 +31,11 @@ class TrajectoryInfo:
         has_times: whether the file holds times (a KITTI file without times does not);
         has_covariance: whether it holds per-frame covariance;
         topics: for a bag, ``[{"name", "type", "count"}]`` of its pose topics; when no topic was chosen and the
-            bag has several, each entry also holds that topic's figures (the keys above) and the file's own
-            figures are None.
+            bag has several, each entry also holds that topic's figures (the keys above; ``"error"`` instead for
+            a topic that cannot be read, an empty one say) and the file's own figures are None.
+        tf_trees: for a bag read without a topic chosen, one entry per TF topic
+            (:meth:`posekit.io.ros.TfTreeInfo.to_dict`: ``{"tf_topic", "frames", "roots", "links": [{"parent",
+            "child", "static", "topic", "count", "rate_hz", "first_s", "last_s"}]}``); None otherwise.
     """
 
     path: str
@@ -48,9 +51,14 @@ class TrajectoryInfo:
     has_covariance: bool | None
     topic: str | None = None
     topics: list[dict[str, Any]] = field(default_factory=list)
+    tf_trees: list[dict[str, Any]] | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
+        """The attributes as a dict; ``tf_trees`` only for a bag read without a topic chosen."""
+        d = dict(self.__dict__)
+        if d["tf_trees"] is None:
+            del d["tf_trees"]
+        return d
 
 
 def describe(path: str | os.PathLike[str], format: str | None = None, **options: Any) -> TrajectoryInfo:  # noqa: A002
@@ -61,19 +69,48 @@ def describe(path: str | os.PathLike[str], format: str | None = None, **options:
     """
     fmt = get_format(detect_format(path, format))
     topics: list[dict[str, Any]] = []
+    if "topic" in fmt.read_options and options.get("topic") is None:
+        return _describe_bag(path, fmt.name, options)
     if "topic" in fmt.read_options:
         from .ros import list_pose_topics
 
         topics = [{"name": t.name, "type": t.msgtype, "count": t.count} for t in list_pose_topics(path)]
-        if options.get("topic") is None and len(topics) != 1:  # figures per topic
-            for t in topics:
-                d = describe(path, fmt.name, **{**options, "topic": t["name"]}).to_dict()
-                t.update({k: v for k, v in d.items() if k not in ("path", "format", "topic", "topics")})
-            return TrajectoryInfo(str(path), fmt.name, None, None, None, None, None, None, None, None, None,
-                                  topics=topics)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", DuplicateTimestampsWarning)
         traj = fmt.read(path, duplicates="first", sort=True, **options)
+    return _info(str(path), fmt.name, traj, caught, options.get("topic"), topics)
+
+
+def _describe_bag(path: str | os.PathLike[str], fmt: str, options: dict[str, Any]) -> TrajectoryInfo:
+    """A bag without a topic chosen, read in one pass (:func:`posekit.io.ros.scan_bag`): the file's figures are
+    its one pose topic's when it has one, else None with each topic's figures in ``topics``; ``tf_trees`` holds
+    the TF trees. A topic that cannot be read (an empty one) gets ``"error"`` in its entry instead of figures."""
+    from ..errors import PosekitError
+    from .ros import scan_bag
+
+    scan = scan_bag(path, duplicates="first", sort=True)
+    topics: list[dict[str, Any]] = [{"name": t.name, "type": t.msgtype, "count": t.count} for t in scan.topics]
+    trees = [t.to_dict() for t in scan.trees]
+    if len(topics) == 1:  # the file's figures are its one topic's (an unreadable one raises, as read_bag does)
+        name = topics[0]["name"]
+        if name in scan.errors:
+            raise PosekitError(scan.errors[name])
+        info = _info(str(path), fmt, scan.trajectories[name], scan.warnings[name], None, topics)
+        return replace(info, tf_trees=trees)
+    for t in topics:
+        if t["name"] in scan.errors:
+            t["error"] = scan.errors[t["name"]]
+            continue
+        d = _info(str(path), fmt, scan.trajectories[t["name"]], scan.warnings[t["name"]], t["name"], []).to_dict()
+        t.update({k: v for k, v in d.items() if k not in ("path", "format", "topic", "topics", "tf_trees")})
+    return TrajectoryInfo(str(path), fmt, None, None, None, None, None, None, None, None, None, topics=topics,
+                          tf_trees=trees)
+
+
+def _info(path: str, fmt: str, traj: Any, caught: list[warnings.WarningMessage], topic: str | None,
+          topics: list[dict[str, Any]]) -> TrajectoryInfo:
+    """The figures of ``traj``, read with the duplicate policy ``first`` and sorting; ``caught`` are the
+    warnings of that read (repeated and unordered stamps counted, the others passed on)."""
     repeated = unordered = 0
     for w in caught:
         if isinstance(w.message, DuplicateTimestampsWarning):
@@ -86,9 +123,9 @@ def describe(path: str | os.PathLike[str], format: str | None = None, **options:
     steps = np.linalg.norm(np.diff(traj.positions, axis=0), axis=1) if n > 1 else np.zeros(0)
     turns = Q.angle_between(traj.quats[1:], traj.quats[:-1]) if n > 1 else np.zeros(0)
     return TrajectoryInfo(
-        path=str(path), format=fmt.name, frames=n, duration_s=duration if traj.has_times else None,
+        path=path, format=fmt, frames=n, duration_s=duration if traj.has_times else None,
         rate_hz=(n - 1) / duration if n > 1 and duration > 0 and traj.has_times else None,
         path_length_m=float(steps.sum()), total_rotation_deg=float(np.degrees(turns.sum())),
         repeated_stamps=repeated, unordered_stamps=unordered, has_times=traj.has_times,
-        has_covariance=traj.covariance is not None, topic=options.get("topic"), topics=topics,
+        has_covariance=traj.covariance is not None, topic=topic, topics=topics,
     )

@@ -25,7 +25,7 @@ Numbers are written with ``%.12g`` (12 significant digits: rotation entries good
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -34,9 +34,10 @@ from .. import quat as Q
 from ..errors import PosekitError
 from ..pose import Pose
 from ..trajectory import Trajectory
+from . import _common
 from ._common import (
     at_lines,
-    atomic_write_text,
+    atomic_write_bytes,
     check_rotation_matrices,
     check_time_resolution,
     data_lines,
@@ -72,11 +73,29 @@ def parse_kitti(
     the line. ``duplicates`` / ``sort`` apply to the timestamps (:func:`posekit.sync.apply_stamp_policy`);
     ``times_where(i)`` names where time ``i`` came from (the times file's line).
     """
+    table = _common.parse_table(_common.text_bytes(text), 12) if len(text) >= _common.KERNEL_MIN_BYTES else None
+    lineno, arr = (table[0], table[1]) if table is not None else _parse_slow(text, path)
+    return _from_table(lineno, arr, path, timestamps, duplicates, sort, times_where)
+
+
+def _parse_slow(text: str, path: object) -> tuple[np.ndarray, np.ndarray]:
+    """(line numbers, values (K, 12)) of KITTI text by the Python path (errors name the line)."""
     lines = data_lines(text)
     if not lines:
         raise PosekitError(f"{path}: no poses found (expected lines of 12 numbers: {_FIELDS})")
     arr = parse_numeric_rows(lines, path, 12, _FIELDS)
-    lineno = np.array([n for n, _ in lines])
+    return np.array([n for n, _ in lines]), arr
+
+
+def _from_table(
+    lineno: np.ndarray,
+    arr: np.ndarray,
+    path: object,
+    timestamps: np.ndarray | None,
+    duplicates: str,
+    sort: bool,
+    times_where: Callable[[int], str] | None,
+) -> Trajectory:
     m = arr.reshape(-1, 3, 4)
     check_rotation_matrices(m[:, :, :3], path, lineno)
     q = Q.from_matrix(m[:, :, :3])
@@ -89,6 +108,9 @@ def parse_kitti(
 
 
 def _read_times(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    table = _common.parse_table(_common.read_bytes(path), 1)
+    if table is not None:
+        return table[1][:, 0], table[0]
     lines = data_lines(read_text(path))
     arr = parse_numeric_rows(lines, path, 1, "time in seconds")[:, 0]
     return arr, np.array([n for n, _ in lines])
@@ -111,10 +133,16 @@ def read_kitti(
         if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or \
                 not (np.isfinite(fps) and fps > 0):
             raise PosekitError(f"fps: expected a positive frame rate (frames per second), got {fps!r}")
+        table = _common.parse_table(_common.read_bytes(p), 12)
+        if table is not None:
+            t_fps = np.arange(len(table[0]), dtype=np.float64) / float(fps)
+            return _from_table(table[0], table[1], p, t_fps, duplicates, sort, None)
         text = read_text(p)
         n = len(data_lines(text))
-        return parse_kitti(text, p, np.arange(n, dtype=np.float64) / float(fps), duplicates, sort)
-    text = read_text(p)
+        return _from_table(*_parse_slow(text, p), p, np.arange(n, dtype=np.float64) / float(fps), duplicates, sort,
+                           None)
+    table = _common.parse_table(_common.read_bytes(p), 12)
+    text = read_text(p) if table is None else ""
     candidates = [Path(times)] if times is not None else [sidecar_times_path(p), p.with_name("times.txt")]
     tpath = next((c for c in candidates if c.is_file() and c.resolve() != p.resolve()), None)
     if times is not None and tpath is None:
@@ -122,17 +150,29 @@ def read_kitti(
     t, where = None, None
     if tpath is not None:
         t, tlines = _read_times(tpath)
-        n = len(data_lines(text))
+        n = len(data_lines(text)) if table is None else len(table[0])
         if len(t) != n:
             raise PosekitError(f"{p}: {n} poses but {tpath} holds {len(t)} times; expected one time per pose")
         where = at_lines(tpath, tlines)
-    return parse_kitti(text, p, t, duplicates, sort, where)
+    lineno, arr = (table[0], table[1]) if table is not None else _parse_slow(text, p)
+    return _from_table(lineno, arr, p, t, duplicates, sort, where)
 
 
 def format_kitti(trajectory: Trajectory) -> str:
     """KITTI text: one row-major ``[R | c]`` (world_from_cam) per line, ``%.12g``."""
+    return b"".join(_kitti_chunks(trajectory)).decode("ascii")
+
+
+def _kitti_chunks(trajectory: Trajectory) -> Iterator[bytes]:
     m = trajectory.world_from_cam.to_matrix3x4().reshape(len(trajectory), 12)
-    return format_rows(m, ["%.12g"] * 12)
+    return _rows_bytes(m, ["%.12g"] * 12)
+
+
+def _rows_bytes(data: np.ndarray, fmts: list[str]) -> Iterator[bytes]:
+    """The bytes of ``format_rows(data, fmts)``, by the compiled printer for long tables."""
+    if len(data) >= _common.KERNEL_MIN_ROWS:
+        return _common.format_table_chunks(data, fmts)
+    return iter([format_rows(data, fmts).encode("ascii")])
 
 
 def write_kitti(path: str | os.PathLike[str], trajectory: Trajectory, times: bool | None = None) -> None:
@@ -142,8 +182,8 @@ def write_kitti(path: str | os.PathLike[str], trajectory: Trajectory, times: boo
     if times is None:
         is_index = np.array_equal(trajectory.timestamps, np.arange(len(trajectory), dtype=np.float64))
         times = not is_index or side.exists() or p.with_name("times.txt").exists()
-    text = format_kitti(trajectory)
+    chunks = _kitti_chunks(trajectory)
     if times:
         check_time_resolution(trajectory.timestamps, "KITTI times", trajectory.names)
-        atomic_write_text(side, format_rows(trajectory.timestamps[:, None], ["%.9f"]))
-    atomic_write_text(p, text)
+        atomic_write_bytes(side, _rows_bytes(trajectory.timestamps[:, None], ["%.9f"]))
+    atomic_write_bytes(p, chunks)

@@ -88,6 +88,8 @@ class Format:
         folder: True when the format is a folder (COLMAP model, ROS 2 bag).
         has_times: whether the format stores timestamps.
         has_covariance: whether it stores per-frame covariance.
+        camera_frame: the camera frame the file stores (``"opencv"``: x right, y down, z forward, posekit's own;
+            ``"opengl"``: x right, y up, z back, renderers'); its reader and writer convert (posekit.io._render).
     """
 
     name: str
@@ -104,6 +106,7 @@ class Format:
     folder: bool = False
     has_times: bool = True
     has_covariance: bool = False
+    camera_frame: str = "opencv"
     _cache: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     def _fn(self, key: str) -> Callable[..., Any] | None:
@@ -159,8 +162,10 @@ def register_format(fmt: Format, *, replace: bool = False) -> Format:
     if not isinstance(fmt, Format):
         raise PosekitError(f"register_format: expected a posekit.io.Format, got {type(fmt).__name__}")
     name = fmt.name.lower()
-    if name != fmt.name or not name.isidentifier():
-        raise PosekitError(f"register_format: a format name is a lowercase identifier, got {fmt.name!r}")
+    if name != fmt.name or not name[:1].isalpha() or not name.replace("-", "_").isidentifier():
+        raise PosekitError(
+            f"register_format: a format name is a lowercase identifier (hyphens allowed), got {fmt.name!r}"
+        )
     if name in FORMATS and not replace:
         raise PosekitError(f"register_format: format {name!r} is already registered (pass replace=True)")
     for s in fmt.suffixes:
@@ -366,4 +371,31 @@ register_format(Format(
     read_options=("topic",), write_options=("topic", "frame_id", "child_frame_id", "msgtype", "bag_mode"),
     has_covariance=True,
     claims=lambda p, for_writing: p.is_dir() and _ros2_folder(p), folder=True, sniff=_ros2_folder,
+))
+
+
+def _lazy_claims(fn: str, p: Path, for_writing: bool) -> bool:
+    """A renderer format's ``claims`` (posekit.io.nerfstudio), imported only for ``.json`` paths."""
+    if p.suffix.lower() != ".json":
+        return False
+    return bool(getattr(importlib.import_module("posekit.io.nerfstudio"), fn)(p, for_writing))
+
+
+register_format(Format(
+    name="nerfstudio", description="nerfstudio / instant-ngp transforms.json: camera to world, OpenGL, intrinsics",
+    reader="posekit.io.nerfstudio:read_nerfstudio", writer="posekit.io.nerfstudio:write_nerfstudio",
+    read_options=("fps",), write_options=("intrinsics", "applied_transform"),
+    claims=lambda p, for_writing: _lazy_claims("looks_like_nerfstudio", p, for_writing), camera_frame="opengl",
+))
+register_format(Format(
+    name="camera-path", description="nerfstudio camera_path.json (ns-render): camera to world, OpenGL, fov, fps",
+    reader="posekit.io.nerfstudio:read_camera_path", writer="posekit.io.nerfstudio:write_camera_path",
+    read_options=("dataparser_transforms",),
+    write_options=("fov", "size", "fps", "dataparser_transforms", "applied_transform"),
+    claims=lambda p, for_writing: _lazy_claims("looks_like_camera_path", p, for_writing), camera_frame="opengl",
+))
+register_format(Format(
+    name="gltf", description="glTF 2.0 camera animation (.gltf, .glb) for Blender and three.js, OpenGL camera",
+    suffixes=(".gltf", ".glb"), reader="posekit.io.gltf:read_gltf", writer="posekit.io.gltf:write_gltf",
+    write_options=("fov", "size"), camera_frame="opengl",
 ))

@@ -58,6 +58,9 @@ The result is ``PARENT_from_CHILD`` (``world_from_cam`` with world = PARENT).
 ``TFMessage`` topic, one entry per chain ``TOPIC:ANCESTOR.DESCENDANT`` of the TF tree (every frame pair that a
 chain of downward links joins, which includes every (parent, child) pair seen directly), its count being the
 number of poses the chain gives. Other pairs (inverse or sideways chains) can still be read by name.
+:func:`scan_bag` (what ``posekit info BAG`` runs) reads every one of those topics and chains with one opening of
+the bag, each TF message deserialized once, and describes each TF tree (:class:`TfTreeInfo`: frames, roots, and
+each link static or dynamic with its count and rate).
 
 Bad input (a truncated or corrupt bag, a topic of an unsupported type, an empty topic, an unknown topic, a TF chain
 that never connects) raises :class:`~posekit.errors.PosekitError` with one line naming the file (and the topic);
@@ -81,6 +84,7 @@ of the same kind renamed into place. Every write is atomic.
 from __future__ import annotations
 
 import contextlib
+import functools
 import heapq
 import os
 import shutil
@@ -106,6 +110,10 @@ __all__ = [
     "BagSource",
     "is_bag",
     "list_pose_topics",
+    "scan_bag",
+    "BagScan",
+    "TfTreeInfo",
+    "TfLinkInfo",
     "bag_topics",
     "bag_source",
     "output_msgtype",
@@ -418,6 +426,209 @@ def list_pose_topics(path: str | os.PathLike[str]) -> list[TopicInfo]:
                     n = len(tree.sample_stamps(tree.path(parent, child)))
                     out.append(TopicInfo(f"{tf_topic}:{parent}.{child}", TF_MSGTYPE, n))
     return out
+
+
+@dataclass(frozen=True)
+class TfLinkInfo:
+    """One ``parent -> child`` link of a bag's TF tree (:func:`scan_bag`).
+
+    Attributes:
+        parent, child: frame ids (a leading ``/`` dropped, as tf2 does).
+        static: True when the link is on ``/tf_static`` only.
+        topic: the topic its transforms came from (the TF topic, or ``/tf_static``).
+        count: transforms of the link (a static link's last one is the one used).
+        rate_hz: ``(distinct stamps − 1) / (last − first stamp)``, Hz; None for a static link or one stamp.
+        first_s, last_s: first and last stamp, seconds.
+    """
+
+    parent: str
+    child: str
+    static: bool
+    topic: str
+    count: int
+    rate_hz: float | None
+    first_s: float
+    last_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class TfTreeInfo:
+    """The TF tree of one ``TFMessage`` topic with ``/tf_static``: its frames, the frames without a parent
+    (``roots``) and every link, sorted by (parent, child)."""
+
+    tf_topic: str
+    frames: list[str]
+    roots: list[str]
+    links: list[TfLinkInfo]
+
+    def children(self, frame: str) -> list[TfLinkInfo]:
+        """The links from ``frame`` to its children, sorted by child."""
+        return [lk for lk in self.links if lk.parent == frame]
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"tf_topic", "frames", "roots", "links": [{"parent", "child", "static", "topic", "count", "rate_hz",
+        "first_s", "last_s"}]}``."""
+        return {"tf_topic": self.tf_topic, "frames": list(self.frames), "roots": list(self.roots),
+                "links": [lk.to_dict() for lk in self.links]}
+
+    def lines(self) -> list[str]:
+        """The tree drawn parent to children, one frame a line (``├──`` / ``└──``), each link with ``static`` or
+        ``dynamic, N tf, R Hz``. A frame reached twice (a frame with two parents, which tf2 forbids) is drawn
+        once, then named with ``(seen above)``."""
+        out: list[str] = []
+        seen: set[str] = set()
+
+        def label(lk: TfLinkInfo) -> str:
+            if lk.static:
+                return f"{lk.child}  (static)"
+            rate = f", {lk.rate_hz:.1f} Hz" if lk.rate_hz is not None else ""
+            return f"{lk.child}  (dynamic, {lk.count} tf{rate})"
+
+        def walk(frame: str, prefix: str) -> None:
+            kids = self.children(frame)
+            for k, lk in enumerate(kids):
+                last = k == len(kids) - 1
+                if lk.child in seen:
+                    out.append(prefix + ("└── " if last else "├── ") + f"{lk.child}  (seen above)")
+                    continue
+                seen.add(lk.child)
+                out.append(prefix + ("└── " if last else "├── ") + label(lk))
+                walk(lk.child, prefix + ("    " if last else "│   "))
+
+        for root in self.roots:
+            seen.add(root)
+            out.append(root)
+            walk(root, "")
+        for frame in self.frames:  # a cycle has no root: draw what the walk from the roots missed
+            if frame not in seen:
+                seen.add(frame)
+                out.append(f"{frame}  (in a cycle)")
+                walk(frame, "")
+        return out
+
+
+@dataclass
+class BagScan:
+    """What :func:`scan_bag` read: ``topics`` (as :func:`list_pose_topics`), ``trees`` (one per TF topic),
+    ``trajectories`` (topic or chain name → Trajectory, after the duplicate policy), ``errors`` (name → the
+    one-line message of a topic that cannot be read: an empty topic, a chain that never connects in time) and
+    ``warnings`` (name → the warnings its reading raised, recorded, not shown)."""
+
+    path: str
+    topics: list[TopicInfo]
+    trees: list[TfTreeInfo]
+    trajectories: dict[str, Trajectory]
+    errors: dict[str, str]
+    warnings: dict[str, list[warnings.WarningMessage]]
+
+
+def _tree_info(tree: _TfTree) -> TfTreeInfo:
+    links = []
+    for (parent, child), lk in sorted(tree.links.items()):
+        uniq = np.unique(lk.ns)
+        span = float(uniq[-1] - uniq[0]) * 1e-9
+        rate = (len(uniq) - 1) / span if not lk.static and len(uniq) > 1 and span > 0 else None
+        links.append(TfLinkInfo(parent, child, lk.static, TF_STATIC_TOPIC if lk.static else tree.tf_topic,
+                                len(lk.ns), rate, float(_stamp_seconds(uniq[:1])[0]),
+                                float(_stamp_seconds(uniq[-1:])[0])))
+    children = {c for _, c in tree.links}
+    frames = tree.frames()
+    return TfTreeInfo(tree.tf_topic, frames, [f for f in frames if f not in children], links)
+
+
+def scan_bag(path: str | os.PathLike[str], *, duplicates: Any = "first", sort: bool = True) -> BagScan:
+    """Read every pose topic and every TF chain of a bag in one opening, each TF topic's messages (with
+    ``/tf_static``'s) deserialized once: what ``posekit info BAG`` shows.
+
+    Returns a :class:`BagScan`: the pose topics as :func:`list_pose_topics` lists them, the TF trees
+    (:class:`TfTreeInfo`), and each topic's or chain's Trajectory as :func:`read_bag` reads it with
+    ``duplicates`` and ``sort`` (default: the first of repeated stamps, sorted). A topic that cannot be read
+    (empty, a chain that never connects in time) goes to ``errors`` with its one-line message; the warnings of
+    each read (repeated stamps, say) are recorded per topic in ``warnings``. A corrupt bag raises, as
+    :func:`read_bag` does.
+    """
+    p = Path(path)
+    topics: list[TopicInfo] = []
+    trees: list[TfTreeInfo] = []
+    trajs: dict[str, Trajectory] = {}
+    errors: dict[str, str] = {}
+    caught: dict[str, list[warnings.WarningMessage]] = {}
+    counts: dict[str, int] = {}
+
+    def attempt(name: str, fn: Callable[[], Trajectory]) -> None:
+        with warnings.catch_warnings(record=True) as got:
+            warnings.simplefilter("always")
+            try:
+                trajs[name] = fn()
+            except PosekitError as exc:
+                errors[name] = str(exc)
+        caught[name] = list(got)
+
+    with _open(p) as bag:
+        by_topic = bag.topics()
+        for info in _direct_topics(bag):
+            topics.append(info)
+            typ, _, conns = by_topic[info.name]
+            if info.count == 0:
+                errors[info.name] = f"{p}:{info.name}: the topic has no messages ({typ})"
+                continue
+            attempt(info.name, functools.partial(_read_direct, bag, p, info.name, typ, conns, duplicates, sort))
+        with _guard(p):
+            for tf_topic in _tf_topics(bag):
+                tree = _TfTree.load(bag, p, tf_topic)
+                trees.append(_tree_info(tree))
+                groups: dict[bytes, tuple[str, np.ndarray, Trajectory]] = {}
+                for parent, child in tree.descendant_pairs():
+                    name = f"{tf_topic}:{parent}.{child}"
+                    steps = tree.path(parent, child)
+                    attempt(name, functools.partial(_grouped_chain, tree, parent, child, steps, duplicates, sort,
+                                                    groups, caught, counts))
+                    # the poses before the duplicate policy (list_pose_topics' count), known once the chain is read
+                    topics.append(TopicInfo(name, TF_MSGTYPE, counts.pop(name) if name in counts else
+                                            len(tree.sample_stamps(steps))))
+    return BagScan(str(p), topics, trees, trajs, errors, caught)
+
+
+def _grouped_chain(tree: _TfTree, parent: str, child: str, steps: list[tuple[tuple[str, str], bool]],
+                   duplicates: Any, sort: bool, groups: dict[bytes, tuple[str, np.ndarray, Trajectory]],
+                   caught: dict[str, list[warnings.WarningMessage]], counts: dict[str, int]) -> Trajectory:
+    """:func:`_chain_trajectory` for :func:`scan_bag`: chains sampled at the same stamps (every chain that ends in
+    static links below one dynamic link) share what the duplicate policy ``first`` did to those stamps, so only
+    the first of them goes through :func:`_finish`; the others take its rows (and re-warn its warning, naming
+    themselves). Their poses are products of links checked when the tree was loaded. ``counts[name]`` gets the
+    chain's poses before the policy."""
+    from dataclasses import replace
+
+    from ..sync import DuplicateTimestampsWarning
+
+    ns, poses, where = tree.chain(parent, child, steps)
+    name = f"{tree.tf_topic}:{parent}.{child}"
+    counts[name] = len(ns)
+    if str(duplicates) != "first":
+        return _finish(tree.file, name, ns, Q.to_xyzw(poses.quat), poses.translation, None, duplicates, sort, where,
+                       source=(TF_MSGTYPE, parent, child))
+    key = np.ascontiguousarray(ns).tobytes() + bytes([sort])
+    hit = groups.get(key)
+    if hit is None:
+        traj = _finish(tree.file, name, ns, Q.to_xyzw(poses.quat), poses.translation, None, duplicates, sort, where,
+                       source=(TF_MSGTYPE, parent, child))
+        t = _stamp_seconds(ns)
+        order = np.argsort(t, kind="stable")
+        rows = order[np.searchsorted(t[order], traj.timestamps, side="left")]
+        groups[key] = (name, rows, traj)
+        return traj
+    first, rows, base = hit
+    for w in caught.get(first, []):
+        if isinstance(w.message, DuplicateTimestampsWarning):
+            warnings.warn(DuplicateTimestampsWarning(replace(w.message.report, source=f"{tree.file}:{name}")),
+                          stacklevel=2)
+    extras = dict(base.extras)
+    extras[SOURCE_FRAME_ID] = _pick(parent, rows)
+    extras[SOURCE_CHILD_FRAME_ID] = _pick(child, rows)
+    return base.replace(world_from_cam=poses[rows], extras=extras)
 
 
 def bag_topics(path: str | os.PathLike[str]) -> dict[str, tuple[str, int]]:
@@ -1053,6 +1264,8 @@ class _TfTree:
         self.file = path
         self.tf_topic = tf_topic
         self.links = links
+        self._memo: dict[Any, tuple[np.ndarray, np.ndarray]] = {}  # chain(): products of first parts of paths
+        self._steps: dict[Any, Pose] = {}  # _at_stamps(): interpolated dynamic links
         self.adj: dict[str, list[tuple[str, tuple[str, str], bool]]] = {}
         for parent, child in links:
             self.adj.setdefault(parent, []).append((child, (parent, child), False))
@@ -1166,12 +1379,32 @@ class _TfTree:
                 ok &= (ns >= link.ns.min()) & (ns <= link.ns.max())
         return ok
 
-    def chain(self, parent: str, child: str) -> tuple[np.ndarray, Pose, Callable[[int], str]]:
-        """``(stamp_ns, PARENT_from_CHILD poses, where)`` in the sampling link's bag order."""
+    def _at_stamps(self, key: tuple[str, str], sampler: tuple[str, str] | None, ns: np.ndarray) -> Pose:
+        """The dynamic link ``key`` at the stamps ``ns`` (all of the sampling link ``sampler``'s), as tf2 looks
+        it up: SLERP and linear interpolation between its stamps (ordered, the first of repeats kept), the end
+        segments extended; cached per (link, sampler)."""
         from ..interp import slerp
 
+        hit = self._steps.get((key, sampler))
+        if hit is not None:
+            return hit
+        tab = self.links[key].lookup_table()
+        if len(tab.ns) == 1:
+            step = Pose(np.broadcast_to(tab.q[0], (len(ns), 4)), np.broadcast_to(tab.t[0], (len(ns), 3)))
+        else:
+            j = np.clip(np.searchsorted(tab.ns, ns, side="right") - 1, 0, max(len(tab.ns) - 2, 0))
+            span = (tab.ns[j + 1] - tab.ns[j]).astype(np.float64)
+            h = (ns - tab.ns[j]).astype(np.float64) / span
+            step = Pose(slerp(tab.q[j], tab.q[j + 1], h), tab.t[j] + h[:, None] * (tab.t[j + 1] - tab.t[j]))
+        self._steps[(key, sampler)] = step
+        return step
+
+    def chain(self, parent: str, child: str, steps: list[tuple[tuple[str, str], bool]] | None = None
+              ) -> tuple[np.ndarray, Pose, Callable[[int], str]]:
+        """``(stamp_ns, PARENT_from_CHILD poses, where)`` in the sampling link's bag order (``steps``: the path,
+        when the caller has it already)."""
         name = f"{self.tf_topic}:{parent}.{child}"
-        steps = self.path(parent, child)
+        steps = self.path(parent, child) if steps is None else steps
         ns_all, k_sample = self._samples(steps)
         ok = self._in_range(steps, ns_all)
         if not ok.any():
@@ -1182,24 +1415,33 @@ class _TfTree:
             )
         ns = ns_all[ok]
         kept = np.flatnonzero(ok)
-        total = Pose.identity(len(ns))
+        sampler = None if k_sample is None else steps[k_sample][0]
+        # chains that share a parent, a first part of the path, a sampling link and the kept stamps share the
+        # product of that part: posekit info reads every chain of the tree, ~100 for 40 frames
+        memo_tail = (parent, sampler, ok.tobytes())
+        # the product in plain arrays, left to right: (q, t) @ (q_s, t_s) = (q ⊗ q_s, R(q) t_s + t)
+        q_tot: np.ndarray = np.broadcast_to(Q.identity(), (len(ns), 4))
+        t_tot: np.ndarray = np.zeros((len(ns), 3))
         for k, (key, inverted) in enumerate(steps):
+            memo_key = (tuple(steps[:k + 1]), memo_tail)
+            hit = self._memo.get(memo_key)
+            if hit is not None:
+                q_tot, t_tot = hit
+                continue
             link = self.links[key]
             if k == k_sample:
-                step = Pose(link.q[kept], link.t[kept])
-            elif link.static:
-                step = Pose(np.broadcast_to(link.q[-1], (len(ns), 4)), np.broadcast_to(link.t[-1], (len(ns), 3)))
+                q_s, t_s = link.q[kept], link.t[kept]
+            elif link.static:  # one pose, broadcast by the product
+                q_s, t_s = link.q[-1], link.t[-1]
             else:
-                tab = link.lookup_table()
-                j = np.clip(np.searchsorted(tab.ns, ns, side="right") - 1, 0, max(len(tab.ns) - 2, 0))
-                if len(tab.ns) == 1:
-                    step = Pose(np.broadcast_to(tab.q[0], (len(ns), 4)), np.broadcast_to(tab.t[0], (len(ns), 3)))
-                else:
-                    span = (tab.ns[j + 1] - tab.ns[j]).astype(np.float64)
-                    h = (ns - tab.ns[j]).astype(np.float64) / span
-                    step = Pose(slerp(tab.q[j], tab.q[j + 1], h),
-                                tab.t[j] + h[:, None] * (tab.t[j + 1] - tab.t[j]))
-            total = total @ (step.inverse() if inverted else step)
+                step = self._at_stamps(key, sampler, ns_all)
+                q_s, t_s = step.quat[kept], step.translation[kept]
+            if inverted:
+                q_s = Q.conjugate(q_s)
+                t_s = -Q.rotate(q_s, t_s)
+            q_tot, t_tot = Q.multiply(q_tot, q_s), Q.rotate(q_tot, t_s) + t_tot
+            self._memo[memo_key] = (q_tot, t_tot)
+        total = Pose(q_tot, t_tot)
         if k_sample is None:
             where = _tf_where(self.file, TF_STATIC_TOPIC, steps[0][0])
         else:
@@ -1216,10 +1458,14 @@ def _tf_where(path: Path, topic: str, key: tuple[str, str]) -> Callable[[int], s
 
 def _read_tf(bag: _Bag, path: Path, tf_topic: str, parent: str, child: str, duplicates: Any,
              sort: bool) -> Trajectory:
-    tree = _TfTree.load(bag, path, tf_topic)
-    ns, poses, where = tree.chain(parent, child)
-    name = f"{tf_topic}:{parent}.{child}"
-    return _finish(path, name, ns, Q.to_xyzw(poses.quat), poses.translation, None, duplicates, sort, where,
+    return _chain_trajectory(_TfTree.load(bag, path, tf_topic), parent, child, duplicates, sort)
+
+
+def _chain_trajectory(tree: _TfTree, parent: str, child: str, duplicates: Any, sort: bool,
+                      steps: list[tuple[tuple[str, str], bool]] | None = None) -> Trajectory:
+    ns, poses, where = tree.chain(parent, child, steps)
+    name = f"{tree.tf_topic}:{parent}.{child}"
+    return _finish(tree.file, name, ns, Q.to_xyzw(poses.quat), poses.translation, None, duplicates, sort, where,
                    source=(TF_MSGTYPE, parent, child))
 
 
