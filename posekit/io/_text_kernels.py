@@ -11,7 +11,8 @@ Internal to :mod:`posekit.io`. Two kernels:
   message of its own.
 * :func:`format_table` prints rows with the printf formats the writers use (``%.9f``, ``%.12f``, ``%.12g``,
   ``%d``, integer nanoseconds, nanoseconds as ``S.NNNNNNNNN`` seconds), correctly rounded with ties to even on the
-  exact binary value, as Python's ``%`` does (128-bit integer arithmetic), so the bytes are those of ``%``. A row
+  exact binary value, as Python's ``%`` does (Dekker's exact product ``x · 10^n = p + e`` in two doubles; 128-bit
+  integers where 10^n is beyond 1e22), so the bytes are those of ``%``. A row
   with a value it does not cover (non-finite, beyond 2^63, ``%.12g`` of |x| below 1e-16 or from 1e12) is left
   out and flagged; the caller prints that row with ``%``.
 """
@@ -25,9 +26,9 @@ import numpy as np
 
 from .._batch import jit
 
-# The helpers are compiled with the kernel that calls them, not cached on their own: a helper loaded from the
-# cache is linked as object code, which LLVM cannot inline (a call per digit, 20x slower); the cached kernels hold
-# their inlined copies.
+# The helpers are compiled with the kernel that calls them (not cached on their own: the two cached kernels hold
+# their copies), and those that take arrays are inlined by numba itself: measured, the printer ran 3-5x slower with
+# helpers called per value.
 _inner = nb.njit(cache=False, nogil=True, fastmath=False, error_model="numpy")
 # helpers that take arrays are inlined by numba itself (a call would count references on every array, per value)
 _inline = nb.njit(cache=False, nogil=True, fastmath=False, error_model="numpy", inline="always")
@@ -53,7 +54,6 @@ _M32 = np.uint64(0xFFFFFFFF)
 _U0 = np.uint64(0)
 _U1 = np.uint64(1)
 _U32 = np.uint64(32)
-_U64 = np.uint64(64)
 _TWO63 = np.uint64(1) << np.uint64(63)
 _NS_SECONDS_MAX = (2**63 - 1) // 10**9
 _EXACT_BELOW_S = 2**22
@@ -169,17 +169,11 @@ def _round_scaled(a, n):
     return np.int64(qlo)
 
 
-def _split(x: float) -> tuple[float, float]:
-    """Veltkamp's split of a double into two halves of 26 bits (their sum is x exactly)."""
-    c = 134217729.0 * x
-    hi = c - (c - x)
-    return hi, x - hi
-
-
 @_inner
 def _tables():
     """(10^k float64 for k <= 22, their Veltkamp halves hi / lo, 5^k uint64 for k <= 27, 10^k int64 for k <= 18),
-    built in the kernel (arrays it holds are faster to index than module globals, measured)."""
+    built once per kernel call. The printer hands the entries it needs to its helpers as scalars: helpers that
+    took these arrays (or module-global ones) per value measured 3-5x slower."""
     p10 = np.empty(23, dtype=np.float64)
     hi = np.empty(23, dtype=np.float64)
     lo = np.empty(23, dtype=np.float64)
