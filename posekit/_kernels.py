@@ -14,10 +14,14 @@ from __future__ import annotations
 import math
 
 from llvmlite import ir
-from numba import types
+from numba import njit, prange, types
 from numba.extending import intrinsic
 
 from ._batch import jit as _jit
+
+_inline = njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
+# a few large element-wise passes run on numba's threads (one in batch workers, which set it so)
+_pjit = njit(cache=True, nogil=True, parallel=True, fastmath=False, error_model="numpy")
 
 # Cephes atan (S. L. Moshier): rational approximation on |x| <= 0.66 after range reduction, ~1 ulp. The other
 # kernel modules use these constants and atan_poly too.
@@ -307,6 +311,20 @@ def _orthonormality(m00, m01, m02, m10, m11, m12, m20, m21, m22):
     return e, det
 
 
+@_inline
+def _from_matrix_one(i, m, out, tol, exact_tol):
+    """Shepperd on matrix ``i`` into ``out``; returns (bad, inexact) as 0/1 (see :func:`from_matrix`)."""
+    k, j = 9 * i, 4 * i
+    m00, m01, m02 = m[k], m[k + 1], m[k + 2]
+    m10, m11, m12 = m[k + 3], m[k + 4], m[k + 5]
+    m20, m21, m22 = m[k + 6], m[k + 7], m[k + 8]
+    e, det = _orthonormality(m00, m01, m02, m10, m11, m12, m20, m21, m22)
+    ok = (e <= tol) & (det > 0.0)
+    w, x, y, z = _shepperd(m00, m01, m02, m10, m11, m12, m20, m21, m22)
+    out[j], out[j + 1], out[j + 2], out[j + 3] = w, x, y, z
+    return (0 if ok else 1), (1 if e > exact_tol else 0)
+
+
 @_jit
 def from_matrix(m, out, tol, exact_tol):
     """Fast pass: Shepperd on every matrix. Returns (n_bad, n_inexact): bad = non-finite, off orthonormal by
@@ -314,16 +332,22 @@ def from_matrix(m, out, tol, exact_tol):
     nbad = 0
     ninexact = 0
     for i in range(m.shape[0] // 9):
-        k, j = 9 * i, 4 * i
-        m00, m01, m02 = m[k], m[k + 1], m[k + 2]
-        m10, m11, m12 = m[k + 3], m[k + 4], m[k + 5]
-        m20, m21, m22 = m[k + 6], m[k + 7], m[k + 8]
-        e, det = _orthonormality(m00, m01, m02, m10, m11, m12, m20, m21, m22)
-        ok = (e <= tol) & (det > 0.0)
-        nbad += 0 if ok else 1
-        ninexact += 1 if e > exact_tol else 0
-        w, x, y, z = _shepperd(m00, m01, m02, m10, m11, m12, m20, m21, m22)
-        out[j], out[j + 1], out[j + 2], out[j + 3] = w, x, y, z
+        b, x = _from_matrix_one(i, m, out, tol, exact_tol)
+        nbad += b
+        ninexact += x
+    return nbad, ninexact
+
+
+@_pjit
+def from_matrix_threads(m, out, tol, exact_tol):
+    """:func:`from_matrix` on numba's threads (for large batches: the pass is bound by its two square roots and
+    a division per matrix, not by memory)."""
+    nbad = 0
+    ninexact = 0
+    for i in prange(m.shape[0] // 9):
+        b, x = _from_matrix_one(i, m, out, tol, exact_tol)
+        nbad += b
+        ninexact += x
     return nbad, ninexact
 
 

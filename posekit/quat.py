@@ -338,6 +338,9 @@ def to_matrix(q: Any) -> np.ndarray:
     return unary(K.to_matrix, q, "q", (3, 3))
 
 
+_THREADS_MIN = 100_000  # from_matrix: batches of at least this many matrices run on numba's threads
+
+
 def from_matrix(R: Any, orthonormal_tol: float = 1e-3) -> np.ndarray:
     """Unit quaternions ``(..., 4)``, canonical (``w ≥ 0``), of rotation matrices ``(..., 3, 3)``.
 
@@ -353,7 +356,8 @@ def from_matrix(R: Any, orthonormal_tol: float = 1e-3) -> np.ndarray:
     flat = flatten(m, batch, (3, 3), dtype)
     out = np.empty(batch + (4,), dtype=dtype)
     exact = 1e-13 if dtype == np.float64 else 1e-6
-    nbad, ninexact = K.from_matrix(flat, out.reshape(-1), float(orthonormal_tol), exact)
+    kernel = K.from_matrix_threads if flat.size >= 9 * _THREADS_MIN else K.from_matrix
+    nbad, ninexact = kernel(flat, out.reshape(-1), float(orthonormal_tol), exact)
     if nbad:
         mats = flat.reshape(-1, 3, 3).astype(np.float64)
         finite = np.isfinite(mats).all(axis=(1, 2))

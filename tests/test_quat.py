@@ -533,3 +533,27 @@ def test_log_of_a_negative_real_quaternion():
         np.testing.assert_allclose(Q.exp(lg), [-s, 0.0, 0.0, 0.0], atol=1e-15)
     # the vector part's own direction is kept however small it is (here 1e-200 along y)
     np.testing.assert_allclose(Q.log(np.array([-1.0, 0.0, 1e-200, 0.0])), [0.0, 0.0, np.pi, 0.0], atol=1e-15)
+
+
+def test_from_matrix_on_threads_equals_the_serial_pass():
+    """Large batches run on numba's threads: the same quaternions bit for bit and the same counts of bad and
+    inexact matrices as the one-thread pass, and the API picks that path from the batch size on."""
+    from posekit import _kernels as K
+    from posekit import quat as Q
+
+    rng = np.random.default_rng(303)
+    n = Q._THREADS_MIN + 17
+    q = rng.normal(size=(n, 4))
+    R = Q.to_matrix(q / np.linalg.norm(q, axis=1, keepdims=True))
+    R[5] *= 1.0 + 1e-9  # inexact: projected in the second pass
+    R[7] = -R[7]  # a reflection: bad
+    flat = np.ascontiguousarray(R.reshape(-1))
+    a, b = np.empty(4 * n), np.empty(4 * n)
+    assert K.from_matrix(flat, a, 1e-3, 1e-13) == K.from_matrix_threads(flat, b, 1e-3, 1e-13) == (1, 1)
+    np.testing.assert_array_equal(a, b)
+    R[7] = -R[7]
+    out = Q.from_matrix(R)
+    np.testing.assert_allclose(Q.to_matrix(out[:100]), R[:100] / np.cbrt(np.linalg.det(R[:100]))[:, None, None],
+                               atol=1e-12)
+    with pytest.raises(PosekitError, match=r"R: not a rotation matrix"):
+        Q.from_matrix(np.concatenate([R, -R[:1]]))
