@@ -276,3 +276,13 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     smoothed = read_trajectory(tmp_path / "out" / "smoothed.json")
     raw = read_trajectory(tmp_path / "out" / "estimate.json")
     assert raw.covariance is not None and len(smoothed) == len(raw)
+
+
+def test_smooth_refuses_an_unknown_figure_format_before_writing(tmp_path, capsys):
+    """`smooth --plot p.jpg`: exit 2 naming the extension, and no output written."""
+    src = Path(__file__).parent / "data" / "nerf_fixture_truth.tum"
+    out = tmp_path / "s.tum"
+    code, _, err = run_main(["smooth", str(src), "-o", str(out), "--plot", str(tmp_path / "p.jpg")], capsys)
+    assert code == 2
+    assert "--plot" in err and ".jpg" in err
+    assert not out.exists()

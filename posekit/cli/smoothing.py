@@ -154,6 +154,9 @@ def smooth(
     (inp,) = inputs
     check_not_input(out, [inp])
     if plot_path is not None:
+        from ._figure import check_figure
+
+        check_figure(plot_path, "--plot")  # a bad figure extension fails before anything is written
         check_not_input(plot_path, [inp])
         if out != "-" and Path(plot_path).resolve() == Path(out).resolve():
             raise PosekitError(f"--plot: {plot_path} is the same file as the output")
