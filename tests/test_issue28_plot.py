@@ -327,3 +327,16 @@ def test_plot_takes_the_up_axis_of_the_first_file_format(tmp_path, capsys, monke
         code, _, err = run_main(["plot", *args, "-o", str(tmp_path / "p.png")], capsys)
         assert code == 0, err
         assert seen[-1]["up"] == up, args
+
+
+def test_batch_eval_refuses_figure_options(tmp_path, capsys):
+    """A batch eval draws no figure: its options are refused (exit 2), not ignored."""
+    from cli_helpers import run_main
+
+    data = Path(__file__).parent / "data"
+    folder = tmp_path / "est"
+    folder.mkdir()
+    (folder / "a.kitti.txt").write_bytes((data / "drive-odom_a.kitti.txt").read_bytes())
+    code, _, err = run_main(["eval", str(folder), "--ref", str(data / "drive-gt.kitti.txt"), "--plot-mode", "xy"],
+                            capsys)
+    assert code == 2 and "--plot-mode" in err

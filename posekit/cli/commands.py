@@ -470,6 +470,7 @@ def eval_cmd(
     if ref_opt is not None or uses_batch_options(jobs, scheduler, resume, summary_path):
         if plot_path is not None:
             raise PosekitError("--plot: plots one pair; leave it out of a batch")
+        check_figure(None, "--plot")  # the figure's options without a figure: refused, not ignored
         single = {"--kitti": kitti, "--segments": segment_lengths, "--save-results": results_path, "--label": label,
                   "--align-frames": align_frames, "--all-pairs": all_pairs, "--t-start": t_start, "--t-end": t_end,
                   "--pairs-from": pairs_from != "estimate", "--delta-tol": delta_tol != 0.1,
