@@ -156,10 +156,10 @@ def smooth(
     if plot_path is not None:
         from ._figure import check_figure
 
-        check_figure(plot_path, "--plot")  # a bad figure extension fails before anything is written
         check_not_input(plot_path, [inp])
         if out != "-" and Path(plot_path).resolve() == Path(out).resolve():
             raise PosekitError(f"--plot: {plot_path} is the same file as the output")
+        check_figure(plot_path, "--plot")  # a bad figure extension fails before anything is written
     note_output(out, to_fmt)
     traj = read_input(inp, from_fmt)
     if covariance_use == "ignore":
