@@ -928,7 +928,21 @@ def _limit_threads() -> None:
         os.environ[k] = "1"
     if "numba" in sys.modules:
         with contextlib.suppress(Exception):
+            from numba.core import config
+            from numba.np.ufunc import parallel
+
+            if not parallel._is_initialized:
+                # a worker forked from a process that loaded numba before THREAD_ENV was set: numba reads its
+                # settings again now (its next compilation would, and refuse a thread count that changed)
+                config.reload_config()
+            else:  # its thread pool is already sized: keep the environment consistent with it
+                os.environ["NUMBA_NUM_THREADS"] = str(getattr(config, "NUMBA_NUM_THREADS"))  # noqa: B009
             sys.modules["numba"].set_num_threads(1)
+    if "numpy" in sys.modules:  # BLAS already loaded (a forked worker has its parent's thread count): one thread
+        with contextlib.suppress(Exception):
+            from threadpoolctl import threadpool_limits
+
+            threadpool_limits(1)
     if "cv2" in sys.modules:
         sys.modules["cv2"].setNumThreads(1)
 
@@ -1223,8 +1237,10 @@ def _start_method() -> str:
     import threading
 
     methods = multiprocessing.get_all_start_methods()
+    par = sys.modules.get("numba.np.ufunc.parallel")
+    numba_threads = bool(getattr(par, "_is_initialized", False))  # numba's thread pool does not survive a fork
     if (sys.platform.startswith("linux") and "fork" in methods and threading.active_count() == 1
-            and threading.current_thread() is threading.main_thread()):
+            and threading.current_thread() is threading.main_thread() and not numba_threads):
         return "fork"
     return "forkserver" if "forkserver" in methods else "spawn"
 
@@ -1240,7 +1256,7 @@ def _preload(command: str | Callable[..., Any]) -> list[str]:
     every command runs) in this process, so that forked workers start with them. Returns the module names."""
     import importlib
 
-    names = ["posekit.batch", *(_PRELOAD.get(command, ()) if isinstance(command, str) else ())]
+    names = ["posekit.batch", "threadpoolctl", *(_PRELOAD.get(command, ()) if isinstance(command, str) else ())]
     for name in names:
         importlib.import_module(name)
     if isinstance(command, str) and command != "estimate":

@@ -145,3 +145,32 @@ def test_fork_only_where_it_is_safe() -> None:
     finally:
         e.set()
         t.join()
+
+
+WORKER_COMPILES = '''
+import os, sys
+os.environ["NUMBA_NUM_THREADS"] = "2"  # numba loaded here, before the batch sets one thread for its workers
+import numba
+del os.environ["NUMBA_NUM_THREADS"]
+from posekit import batch
+
+def compile_here(path, output):
+    f = numba.njit(lambda x: x + 1)  # compiling in the worker re-reads numba's settings
+    return {"y": f(1), "threads": numba.get_num_threads()}
+
+if __name__ == "__main__":
+    res = batch.run(compile_here, sys.argv[1:], jobs=2)
+    print(res.execution["start_method"], [s.error or s.figures for s in res.sequences])
+'''
+
+
+def test_a_forked_worker_compiles_after_its_parent_loaded_numba(tiny: Path) -> None:
+    """A worker forked from a process whose numba was configured for more threads still compiles (numba would
+    refuse a thread count that changed under it), with one thread."""
+    Path("worker_compiles.py").write_text(WORKER_COMPILES)
+    done = subprocess.run([sys.executable, "worker_compiles.py", "runs/s0.tum", "runs/s1.tum"], capture_output=True,
+                          text=True, timeout=180)
+    assert done.returncode == 0, done.stderr[-2000:]
+    method, _, rest = done.stdout.strip().partition(" ")
+    assert method == ("fork" if sys.platform.startswith("linux") else method)
+    assert rest == str([{"y": 2, "threads": 1}] * 2), rest
