@@ -920,8 +920,12 @@ def _up_to_date(task: Task, options: Mapping[str, Any]) -> bool:
     return True
 
 
+_FORKED = False  # this process is a worker forked from the command's process (set by _init_worker)
+
+
 def _limit_threads() -> None:
-    """One thread for numba, BLAS and OpenCV in this (worker) process."""
+    """One thread for numba, BLAS and OpenCV in this (worker) process. A forked worker leaves OpenCV alone: its
+    parent's thread pool did not come along, and reconfiguring it waits for threads that are not there."""
     global _SINGLE_THREAD
     _SINGLE_THREAD = True
     for k in THREAD_ENV:
@@ -943,7 +947,7 @@ def _limit_threads() -> None:
             from threadpoolctl import threadpool_limits
 
             threadpool_limits(1)
-    if "cv2" in sys.modules:
+    if "cv2" in sys.modules and not _FORKED:
         sys.modules["cv2"].setNumThreads(1)
 
 
@@ -994,7 +998,9 @@ def _run_one(
                           warnings=tuple(other), **base)
 
 
-def _init_worker(builtin: bool = False) -> None:
+def _init_worker(builtin: bool = False, forked: bool = False) -> None:
+    global _FORKED
+    _FORKED = forked
     _limit_threads()
     if builtin:  # a built-in command's worker runs posekit's kernels only: numba starts without its scipy probe
         from . import _numba_cache
@@ -1239,8 +1245,10 @@ def _start_method() -> str:
     methods = multiprocessing.get_all_start_methods()
     par = sys.modules.get("numba.np.ufunc.parallel")
     numba_threads = bool(getattr(par, "_is_initialized", False))  # numba's thread pool does not survive a fork
+    # OpenCV starts a thread pool when it loads; a forked copy of a process that has one can wait on its locks
+    opencv = "cv2" in sys.modules
     if (sys.platform.startswith("linux") and "fork" in methods and threading.active_count() == 1
-            and threading.current_thread() is threading.main_thread() and not numba_threads):
+            and threading.current_thread() is threading.main_thread() and not numba_threads and not opencv):
         return "fork"
     return "forkserver" if "forkserver" in methods else "spawn"
 
@@ -1301,7 +1309,7 @@ def _run_processes(
                                                            else ())])
         t_pool = time.time()
         pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_worker,
-                                   initargs=(isinstance(command, str),))
+                                   initargs=(isinstance(command, str), method == "fork"))
         try:
             pending = {pool.submit(_run_in_worker, command, t, opts, to, resume): i for i, t in enumerate(tasks)}
             while pending:

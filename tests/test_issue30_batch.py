@@ -174,3 +174,16 @@ def test_a_forked_worker_compiles_after_its_parent_loaded_numba(tiny: Path) -> N
     method, _, rest = done.stdout.strip().partition(" ")
     assert method == ("fork" if sys.platform.startswith("linux") else method)
     assert rest == str([{"y": 2, "threads": 1}] * 2), rest
+
+
+def test_a_process_with_opencv_threads_does_not_fork_and_forced_forks_finish(tiny: Path, monkeypatch) -> None:
+    """OpenCV starts a thread pool: a process that loaded it starts its workers from a forkserver, and a worker
+    forked anyway (as the start-method test forces) leaves OpenCV's pool alone instead of waiting on it."""
+    import cv2
+
+    cv2.setNumThreads(2)
+    cv2.GaussianBlur(np.zeros((2000, 2000), np.float32), (31, 31), 5.0)  # the pool runs
+    assert batch._start_method() != "fork"
+    monkeypatch.setattr(batch, "_start_method", lambda: "fork")
+    res = batch.run("smooth", [str(tiny)], jobs=2, output="forked")
+    assert res.execution["start_method"] == "fork" and not res.failed
