@@ -8,11 +8,18 @@ The solvers here are a banded Cholesky factorisation (``O(n P²)``), banded forw
 (``O(n P)``), and the selected inverse inside the band (Takahashi's recurrence, ``O(n P²)``), which gives the
 diagonal blocks of ``M⁻¹`` for the trace of the smoother matrix (GCV) and for the posterior covariance. All run
 in linear time.
+
+A first run compiles every kernel it calls (numba, seconds each), so the entry points choose in Python: a kernel
+calls another only where the callee is small (a callee's machine code is compiled again into each caller's), and up
+to :data:`SMALL` frames an entry point uses numpy or a general kernel the fit compiles anyway wherever that gives
+the same bits (issue 30: a cheap first run).
 """
 
 from __future__ import annotations
 
 import math
+import os
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -20,8 +27,35 @@ import numpy as np
 from .._batch import jit as _jit
 
 _row = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")  # one row of a loop
+# helpers only kernels call: without numba's Python- and C-callable wrappers (most of a small helper's compile time;
+# the machine code is the same). Calling one from Python crashes the interpreter, so they stay private.
+_hjit = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy",  # type: ignore[call-overload]
+                no_cpython_wrapper=True, no_cfunc_wrapper=True)  # (numba's stubs lack these two options)
 
 P = 11  # half-bandwidth: a jerk residual couples four consecutive frames (3 unknowns each, interleaved)
+# Up to this many frames (unless this process has the kernel already: _compiled), the entry points that have a
+# general twin or a numpy equivalent with the same bits use it
+# (cholesky_band at P, score_fits, score_setup, assemble_iso, penalty_coefficients, running_median, window_sums,
+# row_norms, distances): the specialised kernels are faster only on long inputs, and a small file's first run then
+# compiles fewer kernels (numba compiles each on its first call; `posekit smooth` of 300 poses compiled 41 kernels
+# in about 11 s, now 16 in about 4 s). tests/test_smooth_firstrun.py checks every pair bit for bit.
+SMALL = 2000
+
+
+def _compiled(kernel: Any, n: int) -> bool:
+    """Whether an entry point runs its specialised kernel on ``n`` frames: past :data:`SMALL`, where this process has
+    that kernel already, or where the kernel is in the disk cache (an earlier run compiled it: loading it costs
+    milliseconds); the same bits either way. So only a first run, or runs that never met a long input, take the
+    numpy side."""
+    return n > SMALL or bool(kernel.signatures) or _cached(kernel)
+
+
+def _cached(kernel: Any) -> bool:
+    """Whether numba's disk cache holds an index for ``kernel`` (numba's own file, ``<name>-<line>.pyXY.nbi``)."""
+    try:
+        return os.path.exists(kernel._cache._cache_file._index_path)
+    except AttributeError:  # another numba's internals: take the numpy side, the same bits
+        return False
 
 
 # ---------------------------------------------------------------------------------------------- banded algebra
@@ -86,14 +120,23 @@ def _selinv_row3(L, Z, i):
     Z[i, 0] = r * (r - (l1 * a1 + l2 * a2 + l3 * a3))
 
 
-@_jit
-def cholesky_band(band, p):
-    """In-place Cholesky ``M = L Lᵀ`` of a lower band; returns -1 or the first row whose pivot is not > 0.
+def cholesky_band(band: np.ndarray, p: int) -> int:
+    """In-place Cholesky ``M = L Lᵀ`` of a lower band ``band`` ``(n, p + 1)`` (half-width ``p``); returns -1 or the
+    first row whose pivot is not > 0.
 
     Row by row; each pivot's reciprocal is kept, so a row's entries are multiplied by it rather than divided (one
-    division per row instead of one per entry, off the chain of dependent operations)."""
-    if p == P:
-        return _cholesky_wide(band)
+    division per row instead of one per entry, off the chain of dependent operations). Chooses the kernel in Python
+    (:func:`_cholesky_wide` for the rotation system's half-width :data:`P` past :data:`SMALL` frames, else
+    :func:`_cholesky_any`), so that neither kernel's machine code is compiled again inside the other's (a first run's
+    compile time)."""
+    if p == P and _compiled(_cholesky_wide, band.shape[0] // 3):
+        return int(_cholesky_wide(band))
+    return int(_cholesky_any(band, p))  # the same bits as _cholesky_wide (tests/test_smooth_firstrun.py)
+
+
+@_jit
+def _cholesky_any(band, p):
+    """:func:`cholesky_band` for any half-width ``p`` (``p = 3`` unrolled from the fourth row on)."""
     n = band.shape[0]
     inv = np.empty(n)
     last = n if p != 3 else min(n, 3)  # p = 3 (the scalar penalty): the rows from the fourth on are unrolled
@@ -146,12 +189,19 @@ def _cholesky_wide(band):
     return -1
 
 
-@_jit
-def solve_band(L, p, b):
-    """Solve ``L Lᵀ x = b`` in place (``b`` is ``(n,)``) given the banded Cholesky factor ``L``."""
+def solve_band(L: np.ndarray, p: int, b: np.ndarray) -> None:
+    """Solve ``L Lᵀ x = b`` in place (``b`` is ``(n,)``) given the banded Cholesky factor ``L`` ``(n, p + 1)``:
+    :func:`_solve_wide` for the half-width :data:`P`, else :func:`_solve_any` (chosen in Python, as
+    :func:`cholesky_band`)."""
     if p == P:
         _solve_wide(L, b)
-        return
+    else:
+        _solve_any(L, p, b)
+
+
+@_jit
+def _solve_any(L, p, b):
+    """:func:`solve_band` for any half-width ``p``."""
     n = L.shape[0]
     for i in range(n):
         s = b[i]
@@ -210,7 +260,7 @@ def selinv_band(L, p, Z):
 
 
 # ---------------------------------------------------------------------------------------------- SO(3) helpers
-@_jit
+@_hjit
 def _log_rel(a, b, i, j, out):
     """Rotation vector of ``a[i] ⊗ b[j]*`` (shortest: the sign is chosen so that w >= 0), into ``out``."""
     aw, ax, ay, az = a[i, 0], a[i, 1], a[i, 2], a[i, 3]
@@ -231,7 +281,7 @@ def _log_rel(a, b, i, j, out):
     out[2] = f * z
 
 
-@_jit
+@_hjit
 def _jl_inv(vx, vy, vz, sgn, out):
     """``J_l⁻¹(s v)`` for ``s = sgn`` (``J_r⁻¹(v) = J_l⁻¹(-v)``): ``I - ½[sv]× + c [v]×²``."""
     th2 = vx * vx + vy * vy + vz * vz
@@ -268,18 +318,35 @@ def rotation_terms(X, Q, v, A, B, d):
         _log_rel(Q, X, i, i, d[i])
 
 
-@_jit
-def row_norms(d, out):
+def row_norms(d: np.ndarray, out: np.ndarray) -> None:
     """``out[i] = |d[i]|`` of ``d`` ``(n, 3)``: ``numpy.linalg.norm(d, axis=1)``, bit for bit, without its
-    temporaries."""
+    temporaries past :data:`SMALL` rows (:func:`_row_norms`)."""
+    if _compiled(_row_norms, d.shape[0]):
+        _row_norms(d, out)
+    else:
+        out[:] = np.linalg.norm(d, axis=1)
+
+
+def distances(p: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """``out[i] = |p[i] − x[i]|`` of ``p``, ``x`` ``(n, 3)``: ``numpy.linalg.norm(p - x, axis=1)``, bit for bit
+    (compiled past :data:`SMALL` rows: :func:`_distances`)."""
+    if _compiled(_distances, p.shape[0]):
+        _distances(p, x, out)
+    else:
+        out[:] = np.linalg.norm(p - x, axis=1)
+
+
+@_jit
+def _row_norms(d, out):
+    """:func:`row_norms`, compiled."""
     for i in range(d.shape[0]):
         a, b, c = d[i, 0], d[i, 1], d[i, 2]
         out[i] = math.sqrt(a * a + b * b + c * c)
 
 
 @_jit
-def distances(p, x, out):
-    """``out[i] = |p[i] − x[i]|`` of ``p``, ``x`` ``(n, 3)``: ``numpy.linalg.norm(p - x, axis=1)``, bit for bit."""
+def _distances(p, x, out):
+    """:func:`distances`, compiled."""
     for i in range(p.shape[0]):
         a, b, c = p[i, 0] - x[i, 0], p[i, 1] - x[i, 1], p[i, 2] - x[i, 2]
         out[i] = math.sqrt(a * a + b * b + c * c)
@@ -318,10 +385,11 @@ def apply_step(X, eps, scale, out):
 
 
 # ---------------------------------------------------------------------------------------------- normal equations
-@_jit
+@_hjit
 def _add_stencil(band, rhs, first, Gs, m, rho, lam):
     """Add ``lam · Gᵀ G`` and ``−lam · Gᵀ ρ`` of one residual whose Jacobian blocks ``Gs[0..m-1]`` act on frames
-    ``first .. first + m - 1`` (lower band only)."""
+    ``first .. first + m - 1`` (lower band only). Callers pass ``m`` as ``Gs.shape[0]``, not a literal: one
+    compiled signature for both stencils instead of one per literal value."""
     for x in range(m):
         rx = 3 * (first + x)
         for y in range(x + 1):
@@ -377,7 +445,7 @@ def assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
                 Gv[0, a, b] = -B[k, a, b] * ish
                 Gv[1, a, b] = A[k, a, b] * ish
             cost += lam_v[k] * rho[a] * rho[a]
-        _add_stencil(band, rhs, k, Gv, 2, rho, lam_v[k])
+        _add_stencil(band, rhs, k, Gv, Gv.shape[0], rho, lam_v[k])
     Gs = np.empty((4, 3, 3))
     for k in range(1, n - 2):
         _, _, _, _, em, e0, ep = _jerk_coefficients(t, k)
@@ -389,11 +457,11 @@ def assemble(v, A, B, d, W, t, lam_j, lam_v, band, rhs):
                 Gs[1, a, b] = em * A[k - 1, a, b] - e0 * B[k, a, b]
                 Gs[2, a, b] = e0 * A[k, a, b] - ep * B[k + 1, a, b]
                 Gs[3, a, b] = ep * A[k + 1, a, b]
-        _add_stencil(band, rhs, k - 1, Gs, 4, rho, lam_j[k])
+        _add_stencil(band, rhs, k - 1, Gs, Gs.shape[0], rho, lam_j[k])
     return cost
 
 
-@_jit
+@_hjit
 def _fold_row(Rb, row, c0, p):
     """Givens rotations that fold ``row`` (entries on the columns ``c0 .. c0 + p``; a work array of ``N + p + 1``)
     into the upper band ``Rb`` (``Rb[j, k] = R[j, j + k]``, half-width ``p``), so that ``RᵀR`` gains
@@ -414,7 +482,7 @@ def _fold_row(Rb, row, c0, p):
             row[j + k] = c * y - s * x
 
 
-@_jit
+@_hjit
 def _band_from_r(Rb, p, L):
     """``L`` ``(N, p+1)`` (lower band, as :func:`cholesky_band` leaves it) from the upper band ``Rb``; returns -1 or
     the first row whose pivot is zero."""
@@ -508,7 +576,7 @@ def diag_blocks(Z, out):
                 out[i, a, b] = Z[r, r - c] if r >= c else Z[c, c - r]
 
 
-@_jit
+@_hjit
 def _median7(p0, p1, p2, p3, p4, p5, p6):
     """The median of seven numbers by Devillard's 13-exchange network (``opt_med7``)."""
     p0, p5 = min(p0, p5), max(p0, p5)
@@ -527,7 +595,7 @@ def _median7(p0, p1, p2, p3, p4, p5, p6):
     return p3
 
 
-@_jit
+@_hjit
 def _median25(p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11,
               p12, p13, p14, p15, p16, p17, p18, p19, p20, p21, p22, p23, p24):
     """The median of 25 numbers by a selection network of 113 compare-exchanges (89 full),
@@ -649,10 +717,27 @@ def _median25(p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11,
     return p12
 
 
+def running_median(x: np.ndarray, half: int, stride: int, out: np.ndarray) -> None:
+    """``out[i] = median(x[i-half : i+half+1])`` of ``x`` ``(n,)`` (window shifted inside at the ends), evaluated
+    every ``stride`` frames and held in between. Past :data:`SMALL` frames compiled (:func:`_running_median`: median
+    networks for the windows of 7 and 25), else by ``numpy.median`` (the same values: a median is one of the inputs,
+    or the mean of two)."""
+    n = x.shape[0]
+    if _compiled(_running_median, n):
+        _running_median(x, half, stride, out)
+        return
+    if n == 0:
+        return
+    w = min(2 * half + 1, n)
+    centre = np.minimum(np.arange(0, n, stride) + stride // 2, n - 1)
+    start = np.clip(centre - half, 0, n - w)
+    med = np.median(np.lib.stride_tricks.sliding_window_view(x, w)[start], axis=1)
+    out[:] = np.repeat(med, stride)[:n]
+
+
 @_jit
-def running_median(x, half, stride, out):
-    """``out[i] = median(x[i-half : i+half+1])`` (window shifted inside at the ends), evaluated every ``stride``
-    frames and held in between."""
+def _running_median(x, half, stride, out):
+    """:func:`running_median`, compiled."""
     n = x.shape[0]
     w = min(2 * half + 1, n)
     if w == 7 and stride == 1:  # the ±3 contrast window: a median-of-7 network (13 compare-exchanges)
@@ -695,7 +780,7 @@ def running_median(x, half, stride, out):
 
 
 # ------------------------------------------------------------------------------------- scalar (position) system
-@_jit
+@_hjit
 def _jerk_coefficients(t, k):
     """The jerk residual ``κ_k``'s weights on the frames ``k-1 .. k+2`` and on the steps ``v_{k-1}, v_k, v_{k+1}``:
     ``κ_k = e_m v_{k-1} + e_0 v_k + e_p v_{k+1}`` with ``e_m = c_m / h_{k-1}``, ``e_0 = c_0 / h_k``,
@@ -714,12 +799,37 @@ def _jerk_coefficients(t, k):
     return -em, em - e0, e0 - ep, ep, em, e0, ep
 
 
-@_jit
-def penalty_coefficients(t, jc, vc):
+def penalty_coefficients(t: np.ndarray, jc: np.ndarray, vc: np.ndarray) -> None:
     """The penalty's difference coefficients at times ``t`` ``(n,)``, which every fit at those times shares:
     ``vc[k] = 1 / h_k`` ``(n-1,)`` for the velocity residual and, for the jerk residual ``κ_k`` ``(1 <= k <= n-3)``,
     ``jc[k] = (g_0, g_1, g_2, g_3, e_m, e_0, e_p)`` ``(n, 7)``: its weights on the four frames ``k-1 .. k+2`` and on
-    the three steps ``v_{k-1}, v_k, v_{k+1}`` (see :func:`assemble`)."""
+    the three steps ``v_{k-1}, v_k, v_{k+1}`` (see :func:`assemble`). Compiled past :data:`SMALL` frames
+    (:func:`_penalty_coefficients`), else the same operations by numpy."""
+    n = t.shape[0]
+    if _compiled(_penalty_coefficients, n):
+        _penalty_coefficients(t, jc, vc)
+        return
+    h = np.diff(t)
+    vc[:] = 1.0 / h
+    jc[:, :] = 0.0
+    if n < 4:
+        return
+    hm, h0, hp = h[:-2], h[1:-1], h[2:]  # the jerk residuals k = 1 .. n-3 (:func:`_jerk_coefficients`)
+    hb0 = 0.5 * (hm + h0)
+    hb1 = 0.5 * (h0 + hp)
+    hc = 0.5 * (hb0 + hb1)
+    sq = np.sqrt(hc)
+    cm = sq / (hb0 * hc)
+    cp = sq / (hb1 * hc)
+    c0 = -(cm + cp)
+    em, e0, ep = cm / hm, c0 / h0, cp / hp
+    for q, c in enumerate((-em, em - e0, e0 - ep, ep, em, e0, ep)):
+        jc[1:n - 2, q] = c
+
+
+@_jit
+def _penalty_coefficients(t, jc, vc):
+    """:func:`penalty_coefficients`, compiled."""
     n = t.shape[0]
     for k in range(n - 1):
         vc[k] = 1.0 / (t[k + 1] - t[k])
@@ -730,8 +840,23 @@ def penalty_coefficients(t, jc, vc):
             jc[k, q] = c[q]
 
 
-@_jit
-def assemble_iso(d, v, w, jc, vc, lam_j, lam_v, band, rhs):
+def _seq_sum(*terms: np.ndarray) -> float:
+    """``0.0 + t_0 + t_1 + ...`` over the terms' entries in order (C order, one array after the other), one addition
+    at a time as a loop adds them (``numpy.cumsum`` is sequential; ``numpy.sum`` is pairwise)."""
+    return float(np.cumsum(np.concatenate([np.zeros(1), *[t.ravel() for t in terms]]))[-1])
+
+
+def _jerk_parts(jc: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The jerk residuals ``k = 1 .. n-3``: their frame weights ``g0 .. g3`` ``(n-3,)`` and residuals ``ρ`` ``(n-3, c)``
+    at the steps ``v`` ``(n-1, c)`` (``e_m v_{k-1} + e_0 v_k + e_p v_{k+1}``, in that order)."""
+    n = jc.shape[0]
+    g0, g1, g2, g3, em, e0, ep = (jc[1:n - 2, q] for q in range(7))
+    rho = em[:, None] * v[0:n - 3] + e0[:, None] * v[1:n - 2] + ep[:, None] * v[2:n - 1]
+    return g0, g1, g2, g3, rho
+
+
+def assemble_iso(d: np.ndarray, v: np.ndarray, w: np.ndarray, jc: np.ndarray, vc: np.ndarray, lam_j: np.ndarray,
+                 lam_v: np.ndarray, band: np.ndarray, rhs: np.ndarray) -> float:
     """Normal equations ``band · ε = rhs`` of the linear (position) problem, and its cost: the energy of
     :func:`assemble` with identity Jacobian blocks, scalar information ``w`` ``(n,)`` (every frame's information is
     ``w_i I``) and a strength per residual: ``lam_j`` ``(n,)`` (entry ``k`` weights the jerk residual ``κ_k``,
@@ -741,7 +866,51 @@ def assemble_iso(d, v, w, jc, vc, lam_j, lam_v, band, rhs):
     ``(n, 4)``, the same matrix for each axis) with the right-hand sides ``rhs`` ``(n, 3)``, so one Cholesky
     factorisation serves all three. ``d``, ``v`` and ``rhs`` may have any number of columns (problems sharing the
     information and the strengths: ``(n, 6)`` for two channels at once). ``band`` and ``rhs`` are overwritten.
+    Compiled past :data:`SMALL` frames (:func:`_assemble_iso`), else the same operations by numpy: every entry gets its
+    terms in the loops' order (a residual's rows from the highest offset down), the cost is summed one term at a
+    time.
     """
+    n = d.shape[0]
+    if _compiled(_assemble_iso, n):
+        return float(_assemble_iso(d, v, w, jc, vc, lam_j, lam_v, band, rhs))
+    band[:, :] = 0.0
+    band[:, 0] = w
+    rhs[:, :] = w[:, None] * d
+    terms = [w[:, None] * d * d]
+    if n >= 2:
+        c = lam_v * vc
+        cv = c[:, None] * v
+        band[1:, 0] += c
+        band[1:, 1] -= c
+        band[:-1, 0] += c
+        rhs[1:] -= cv
+        rhs[:-1] += cv
+        terms.append(cv * v)
+    if n >= 4:
+        g0, g1, g2, g3, rho = _jerk_parts(jc, v)
+        lam = lam_j[1:n - 2]
+        terms.append(lam[:, None] * rho * rho)
+        lr = lam[:, None] * rho
+        band[3:, 0] += lam * g3 * g3
+        band[3:, 1] += lam * g3 * g2
+        band[3:, 2] += lam * g3 * g1
+        band[3:, 3] += lam * g3 * g0
+        band[2:n - 1, 0] += lam * g2 * g2
+        band[2:n - 1, 1] += lam * g2 * g1
+        band[2:n - 1, 2] += lam * g2 * g0
+        band[1:n - 2, 0] += lam * g1 * g1
+        band[1:n - 2, 1] += lam * g1 * g0
+        band[0:n - 3, 0] += lam * g0 * g0
+        rhs[3:] -= lr * g3[:, None]
+        rhs[2:n - 1] -= lr * g2[:, None]
+        rhs[1:n - 2] -= lr * g1[:, None]
+        rhs[0:n - 3] -= lr * g0[:, None]
+    return _seq_sum(*terms)
+
+
+@_jit
+def _assemble_iso(d, v, w, jc, vc, lam_j, lam_v, band, rhs):
+    """:func:`assemble_iso`, compiled."""
     n = d.shape[0]
     m = d.shape[1]
     cost = 0.0
@@ -787,28 +956,42 @@ def assemble_iso(d, v, w, jc, vc, lam_j, lam_v, band, rhs):
     return cost
 
 
+def solve_band3(L: np.ndarray, p: int, b: np.ndarray) -> None:
+    """Solve ``L Lᵀ x = b`` in place for each column of ``b`` ``(n, c)`` given the banded factor ``L`` ``(n, p + 1)``
+    (half-width ``p``; ``p = 3``, the scalar penalty's, is unrolled: :func:`_solve3_unrolled`, else
+    :func:`_solve3_any`; chosen in Python, so that a run compiles only the one it uses)."""
+    if p != 3 or L.shape[0] < 4:
+        _solve3_any(L, p, b)
+    else:
+        _solve3_unrolled(L, b)
+
+
 @_jit
-def solve_band3(L, p, b):
-    """Solve ``L Lᵀ x = b`` in place for each column of ``b`` ``(n, c)`` given the banded factor ``L`` (half-width
-    ``p``; ``p = 3``, the scalar penalty's, is unrolled)."""
+def _solve3_any(L, p, b):
+    """:func:`solve_band3` for any half-width ``p`` and any ``n``."""
     n = L.shape[0]
     m = b.shape[1]
-    if p != 3 or n < 4:
-        for i in range(n):
-            r = 1.0 / L[i, 0]
-            for a in range(m):
-                s = b[i, a]
-                for k in range(max(0, i - p), i):
-                    s -= L[i, i - k] * b[k, a]
-                b[i, a] = s * r
-        for i in range(n - 1, -1, -1):
-            r = 1.0 / L[i, 0]
-            for a in range(m):
-                s = b[i, a]
-                for k in range(i + 1, min(n, i + p + 1)):
-                    s -= L[k, k - i] * b[k, a]
-                b[i, a] = s * r
-        return
+    for i in range(n):
+        r = 1.0 / L[i, 0]
+        for a in range(m):
+            s = b[i, a]
+            for k in range(max(0, i - p), i):
+                s -= L[i, i - k] * b[k, a]
+            b[i, a] = s * r
+    for i in range(n - 1, -1, -1):
+        r = 1.0 / L[i, 0]
+        for a in range(m):
+            s = b[i, a]
+            for k in range(i + 1, min(n, i + p + 1)):
+                s -= L[k, k - i] * b[k, a]
+            b[i, a] = s * r
+
+
+@_jit
+def _solve3_unrolled(L, b):
+    """:func:`solve_band3` for the half-width 3 and ``n >= 4``."""
+    n = L.shape[0]
+    m = b.shape[1]
     for i in range(3):
         r = 1.0 / L[i, 0]
         for a in range(m):
@@ -842,12 +1025,49 @@ def relative_steps(q, v):
         _log_rel(q, q, k + 1, k, v[k])
 
 
-@_jit
-def score_setup(d, v, jc, vc, Pv, Pj, gv, gj):
+def score_setup(d: np.ndarray, v: np.ndarray, jc: np.ndarray, vc: np.ndarray, Pv: np.ndarray, Pj: np.ndarray,
+                gv: np.ndarray, gj: np.ndarray) -> None:
     """The strength-free parts of :func:`assemble_iso`'s system, for scoring many strengths: the velocity and jerk
     penalty matrices ``Pv``, ``Pj`` ``(n, 4)`` (lower band) and their gradients ``gv``, ``gj`` ``(n, c)`` at the
     steps ``v`` ``(n-1, c)``, so that strength ``(λ_j, λ_v)`` has the matrix ``diag(w) + λ_v Pv + λ_j Pj`` and the
-    right-hand side ``w d + λ_v gv − λ_j gj``."""
+    right-hand side ``w d + λ_v gv − λ_j gj``. Compiled past :data:`SMALL` frames (:func:`_score_setup`), else the
+    same operations by numpy, in the loops' order for every entry (as :func:`assemble_iso`)."""
+    n = d.shape[0]
+    if _compiled(_score_setup, n):
+        _score_setup(d, v, jc, vc, Pv, Pj, gv, gj)
+        return
+    Pv[:, :] = 0.0
+    Pj[:, :] = 0.0
+    gv[:, :] = 0.0
+    gj[:, :] = 0.0
+    if n >= 2:
+        cv = vc[:, None] * v
+        Pv[1:, 0] += vc
+        Pv[1:, 1] -= vc
+        Pv[:-1, 0] += vc
+        gv[1:] -= cv
+        gv[:-1] += cv
+    if n >= 4:
+        g0, g1, g2, g3, rho = _jerk_parts(jc, v)
+        Pj[3:, 0] += g3 * g3
+        Pj[3:, 1] += g3 * g2
+        Pj[3:, 2] += g3 * g1
+        Pj[3:, 3] += g3 * g0
+        Pj[2:n - 1, 0] += g2 * g2
+        Pj[2:n - 1, 1] += g2 * g1
+        Pj[2:n - 1, 2] += g2 * g0
+        Pj[1:n - 2, 0] += g1 * g1
+        Pj[1:n - 2, 1] += g1 * g0
+        Pj[0:n - 3, 0] += g0 * g0
+        gj[3:] += g3[:, None] * rho
+        gj[2:n - 1] += g2[:, None] * rho
+        gj[1:n - 2] += g1[:, None] * rho
+        gj[0:n - 3] += g0[:, None] * rho
+
+
+@_jit
+def _score_setup(d, v, jc, vc, Pv, Pj, gv, gj):
+    """:func:`score_setup`, compiled."""
     n = d.shape[0]
     m = d.shape[1]
     Pv[:, :] = 0.0
@@ -883,7 +1103,7 @@ def score_setup(d, v, jc, vc, Pv, Pj, gv, gj):
             gj[k + 2, a] += g3 * rho
 
 
-@_jit
+@_hjit
 def _fold4(Rb, j, x0, x1, x2, x3):
     """:func:`_fold_row` for half-width 3 with the row's entries ``x0 .. x3`` (columns ``j .. j+3``) held in
     registers: the row's support moves one column right with each rotation and never leaves the band."""
@@ -902,8 +1122,7 @@ def _fold4(Rb, j, x0, x1, x2, x3):
         j += 1
 
 
-@_jit
-def qr_iso(w, jc, vc, lam_j, lam_v, L):
+def qr_iso(w: np.ndarray, jc: np.ndarray, vc: np.ndarray, lam_j: np.ndarray, lam_v: np.ndarray, L: np.ndarray) -> int:
     """The factor ``L`` ``(n, 4)`` (lower band, half-width 3; as :func:`cholesky_band` leaves it) of the matrix
     :func:`assemble_iso` assembles, ``M = L Lᵀ``, computed as the triangular factor of the least-squares rows whose
     normal matrix ``M`` is (``√w_i`` on frame ``i``; ``√(λ_v vc)`` times the step ``ν_k``; ``√λ_j`` times the jerk
@@ -911,9 +1130,25 @@ def qr_iso(w, jc, vc, lam_j, lam_v, L):
     square root of ``M``'s condition rather than the condition (at 150 frame spacings of jerk strength the selected
     inverse is then good to about 1e-6 instead of 1e-2). The rows come frame by frame (seven rotations per frame);
     about twice the work of :func:`cholesky_band` and the assembly. Returns -1 or the first row whose pivot is zero
-    (the matrix is singular)."""
+    (the matrix is singular). The rotations are compiled (:func:`_qr_iso_rows`); the band is copied out by numpy
+    (:func:`_band_from_r`'s moves)."""
     n = w.shape[0]
     Rb = np.zeros((n + 4, 4))
+    _qr_iso_rows(w, jc, vc, lam_j, lam_v, Rb)
+    N = L.shape[0]
+    bad = np.flatnonzero(~(Rb[:N, 0] > 0.0))
+    if bad.size:
+        return int(bad[0])
+    L[:, :] = 0.0
+    for k in range(min(4, N)):
+        L[k:, k] = Rb[:N - k, k]
+    return -1
+
+
+@_jit
+def _qr_iso_rows(w, jc, vc, lam_j, lam_v, Rb):
+    """:func:`qr_iso`'s Givens rotations into the upper band ``Rb`` ``(n + 4, 4)`` (zeros on entry)."""
+    n = w.shape[0]
     for i in range(n):
         if w[i] > 0.0:
             _fold4(Rb, i, math.sqrt(w[i]), 0.0, 0.0, 0.0)
@@ -928,7 +1163,6 @@ def qr_iso(w, jc, vc, lam_j, lam_v, L):
             if lam_j[k] > 0.0:
                 sl = math.sqrt(lam_j[k])
                 _fold4(Rb, k - 1, sl * jc[k, 0], sl * jc[k, 1], sl * jc[k, 2], sl * jc[k, 3])
-    return _band_from_r(Rb, 3, L)
 
 
 @_jit
@@ -991,8 +1225,9 @@ def _score_sweeps(d, w, Pv, Pj, gv, gj, lam_j, lam_v, factored, band, rhs, Z, rs
     return -1
 
 
-@_jit
-def score_fits(d, w, jc, vc, Pv, Pj, gv, gj, lam_j, lam_v, stable, band, rhs, Z, rss, tr):
+def score_fits(d: np.ndarray, w: np.ndarray, jc: np.ndarray, vc: np.ndarray, Pv: np.ndarray, Pj: np.ndarray,
+               gv: np.ndarray, gj: np.ndarray, lam_j: float, lam_v: float, stable: bool, band: np.ndarray,
+               rhs: np.ndarray, Z: np.ndarray, rss: np.ndarray, tr: np.ndarray) -> int:
     """One fit of the linear (position) problem at one strength (jerk weight ``lam_j``, velocity weight ``lam_v``,
     the same for every residual), for scoring it, from :func:`score_setup`'s parts: factors and solves for the step,
     and writes each frame's weighted squared residual after the step ``rss`` ``(n, c)`` for each of ``c`` problems
@@ -1000,19 +1235,72 @@ def score_fits(d, w, jc, vc, Pv, Pj, gv, gj, lam_j, lam_v, stable, band, rhs, Z,
     (``3 w_i (M⁻¹)_ii``, the same for each problem, from the selected inverse ``Z``). ``stable``: factor by
     :func:`qr_iso` from the times' coefficients ``jc``, ``vc`` (strong strengths), else by Cholesky
     (:func:`_score_sweeps`). ``band``, ``rhs`` ``(n, 3 c)`` and ``Z`` ``(n, 4)`` are work arrays. Returns the first
-    bad pivot row, or -1."""
+    bad pivot row, or -1. Python calling the two kernels (not a kernel calling them), so that their machine code is
+    not compiled a second time into a caller's (a first run's compile time). Up to :data:`SMALL` frames the same
+    operations run as numpy and the kernels the fits compile anyway (:func:`_cholesky_any`, :func:`solve_band3`,
+    :func:`selinv_band`): the same bits."""
+    n = d.shape[0]
+    if not _compiled(_score_sweeps, n):
+        return _score_small(d, w, jc, vc, Pv, Pj, gv, gj, float(lam_j), float(lam_v), bool(stable), band, rhs, Z,
+                            rss, tr)
+    if stable:
+        bad = qr_iso(w, jc, vc, np.full(n, float(lam_j)), np.full(max(n - 1, 0), float(lam_v)), band)
+        if bad >= 0:
+            return int(bad)
+    return int(_score_sweeps(d, w, Pv, Pj, gv, gj, float(lam_j), float(lam_v), bool(stable), band, rhs, Z, rss, tr))
+
+
+def _score_small(d: np.ndarray, w: np.ndarray, jc: np.ndarray, vc: np.ndarray, Pv: np.ndarray, Pj: np.ndarray,
+                 gv: np.ndarray, gj: np.ndarray, lam_j: float, lam_v: float, stable: bool, band: np.ndarray,
+                 rhs: np.ndarray, Z: np.ndarray, rss: np.ndarray, tr: np.ndarray) -> int:
+    """:func:`score_fits` one step after the other (:func:`_score_sweeps`'s operations in its order, so its bits)."""
     n = d.shape[0]
     if stable:
         bad = qr_iso(w, jc, vc, np.full(n, lam_j), np.full(max(n - 1, 0), lam_v), band)
-        if bad >= 0:
-            return bad
-    return _score_sweeps(d, w, Pv, Pj, gv, gj, lam_j, lam_v, stable, band, rhs, Z, rss, tr)
+    else:
+        band[:, :] = lam_v * Pv + lam_j * Pj
+        band[:, 0] += w
+        bad = _cholesky_any(band, 3)
+    if bad >= 0:
+        return int(bad)
+    rhs[:, :] = w[:, None] * d + lam_v * gv - lam_j * gj
+    solve_band3(band, 3, rhs)
+    Z[:, :] = 0.0
+    selinv_band(band, 3, Z)
+    e = d - rhs
+    e *= e
+    for g in range(rss.shape[1]):
+        rss[:, g] = w * (e[:, 3 * g] + e[:, 3 * g + 1] + e[:, 3 * g + 2])
+    tr[:] = 3.0 * w * Z[:, 0]
+    return -1
+
+
+def window_sums(a: np.ndarray, half: int, out: np.ndarray) -> None:
+    """``out[r, i] = Σ a[r, j]`` over ``j = i - half .. i + half`` (cut short at the ends), for ``a`` ``(R, n)``: a
+    running sum along each row (from 0.0, adding the frame that enters the window, then subtracting the one that
+    leaves). Compiled past :data:`SMALL` frames (:func:`_window_sums`), else the same additions in the same order by
+    ``numpy.cumsum`` (sequential) over each row's sequence of increments."""
+    R, n = a.shape
+    if _compiled(_window_sums, n):
+        _window_sums(a, half, out)
+        return
+    if n == 0:
+        return
+    m0 = min(half + 1, n)
+    i = np.arange(1, n)
+    enter, leave = i + half < n, i - half - 1 >= 0
+    inc = np.empty((R, n - 1, 2))
+    inc[:, :, 0] = a[:, np.minimum(i + half, n - 1)]
+    inc[:, :, 1] = -a[:, np.maximum(i - half - 1, 0)]  # s - x is s + (-x), bit for bit
+    keep = np.stack([enter, leave], axis=1).reshape(-1)
+    seq = np.concatenate([np.zeros((R, 1)), a[:, :m0], inc.reshape(R, -1)[:, keep]], axis=1)
+    at = m0 + np.concatenate([[0], np.cumsum(enter.astype(np.int64) + leave.astype(np.int64))])
+    out[:, :] = np.cumsum(seq, axis=1)[:, at]
 
 
 @_jit
-def window_sums(a, half, out):
-    """``out[r, i] = Σ a[r, j]`` over ``j = i - half .. i + half`` (cut short at the ends), for ``a`` ``(R, n)``: a
-    running sum along each row."""
+def _window_sums(a, half, out):
+    """:func:`window_sums`, compiled."""
     R, n = a.shape
     for r in range(R):
         s = 0.0

@@ -159,7 +159,9 @@ def angular_velocity(q: np.ndarray, t: np.ndarray) -> np.ndarray:
     """World-frame angular velocity ``log(q_{k+1} ⊗ q_k*) / h_k`` ``(N-1, 3)``, rad/s, of unit quaternions
     ``q`` ``(N, 4)`` (float64, contiguous) at times ``t`` ``(N,)``."""
     v = np.empty((len(t) - 1, 3))
-    K.relative_steps(q, v)
+    # a small trajectory's read-only array is copied: the one signature the smoother's calls compile too (a first
+    # run compiles a kernel once per signature); a long one's is not (the copy would cost more than the compile)
+    K.relative_steps(q if len(q) > K.SMALL else np.require(q, requirements="W"), v)
     v /= np.diff(t)[:, None]
     return v
 

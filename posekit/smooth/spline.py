@@ -780,6 +780,8 @@ def _gross(q: np.ndarray, t: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray,
     if len(vi) < 4:
         return mask, start
     qv, tv = q[vi], t[vi]
+    if _surely_near(qv, tv):
+        return mask, start
 
     def along(a: np.ndarray, b: np.ndarray, s: np.ndarray) -> np.ndarray:
         # a ⊗ (a* ⊗ b)^s along the shorter arc (s outside [0, 1] extrapolates)
@@ -799,6 +801,43 @@ def _gross(q: np.ndarray, t: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray,
     mask[vi[far]] = True
     start[vi[far]] = preds[best[far], np.flatnonzero(far)]
     return mask, start
+
+
+def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation angles ``angle(a* ⊗ b)`` ``(k,)`` in ``[0, π]`` of quaternions ``a``, ``b`` ``(k, 4)`` (any norm), by
+    numpy (``2 atan2(|v|, |w|)``), for :func:`_surely_near`'s bound."""
+    a = a / np.linalg.norm(a, axis=1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=1, keepdims=True)
+    w = np.einsum("ki,ki->k", a, b)
+    v = a[:, :1] * b[:, 1:] - b[:, :1] * a[:, 1:] - np.cross(a[:, 1:], b[:, 1:])
+    return 2.0 * np.arctan2(np.linalg.norm(v, axis=1), np.abs(w))
+
+
+def _surely_near(qv: np.ndarray, tv: np.ndarray) -> bool:
+    """True when :func:`_gross` would find no frame: an upper bound of every frame's distance to one of its
+    predictions is below ``GROSS`` (by 1e-6 rad, far beyond the rounding of either computation). The prediction
+    ``a ⊗ (a* ⊗ b)^s`` is at most ``|s| angle(a, b)`` from ``a`` (the geodesic of SO(3)), so by the triangle
+    inequality at most ``|s| angle(a, b) + angle(a, q_i)`` from frame ``i``. Bounded by numpy, so a path without
+    gross frames (nearly every path) does not compile the quaternion kernels the predictions take (a first run's
+    compile time); any doubt (times not increasing, non-finite factors, a bound near ``GROSS``) returns False and the
+    exact test decides.
+    """
+    m = len(qv)
+    if not (np.all(np.isfinite(qv)) and np.all(np.diff(tv) > 0.0)):
+        return False
+    with np.errstate(all="ignore"):
+        th1 = _angles(qv[:-1], qv[1:])  # neighbours: th1[k] = angle(q_k, q_{k+1})
+        th2 = _angles(qv[:-2], qv[2:])  # second neighbours
+        h = np.diff(tv)
+        bound = np.full((3, m), np.inf)
+        # SLERP between the previous and the next frame: from q_{i-1}, s = (t_i - t_{i-1}) / (t_{i+1} - t_{i-1})
+        bound[0, 1:-1] = np.abs(h[:-1] / (tv[2:] - tv[:-2])) * th2 + th1[:-1]
+        # from the two before: from q_{i-2} along (q_{i-2}, q_{i-1}), s = (t_i - t_{i-2}) / (t_{i-1} - t_{i-2})
+        bound[1, 2:] = np.abs((tv[2:] - tv[:-2]) / h[:-1]) * th1[:-1] + th2
+        # from the two after: from q_{i+2} along (q_{i+2}, q_{i+1}), s = (t_{i+2} - t_i) / (t_{i+2} - t_{i+1})
+        bound[2, :-2] = np.abs((tv[2:] - tv[:-2]) / h[1:]) * th1[1:] + th2
+        best = np.where(np.isnan(bound), np.inf, bound).min(axis=0)
+    return bool(np.all(best <= GROSS - 1e-6))
 
 
 def _posterior(pb: Problem, st: State, taus: tuple[Strength, Strength]) -> np.ndarray:
