@@ -483,11 +483,19 @@ class _Solver:
     def irls(self, weight: Callable[[np.ndarray], np.ndarray], stage: str, max_iter: int, tol: float,
              cost: Callable[[np.ndarray], np.ndarray] | None = None, rtol: float | None = None) -> bool:
         """IRLS steps until the root mean square of the node steps is at most ``tol`` radians.
-        With ``cost`` (ρ per edge), each step is also tried at 2x, 4x, ... its length while that lowers
-        ``Σ wₑ ρ(rₑ)`` (IRLS's quadratic majoriser overestimates the curvature of a redescending loss, and its
-        plain steps crawl)."""
+        With ``cost`` (ρ per edge), every step is checked against ``Σ wₑ ρ(rₑ)``: IRLS's quadratic majoriser
+        overestimates the curvature of a redescending loss, and its plain steps crawl, at a linear rate. So, with
+        scalar weights, each step after the first is the minimum of the cost's quadratic model on the plane of the
+        IRLS step ``x`` and the last step taken ``p``, its curvatures ``[x p]ᵀ H [x p]`` from the gradient's
+        changes along ``x`` and ``p`` (secants; a preconditioned nonlinear conjugate gradient with the IRLS matrix
+        as the preconditioner, Nocedal & Wright, "Numerical Optimization", 2006, ch. 5), taken where it lowers the
+        cost more than ``x`` (else ``x`` is taken). The first step (and every step with information matrices) is
+        tried at 2x, 4x, ... its length while that lowers the cost."""
         self.residuals()
+        prev: np.ndarray | None = None  # the last step taken
+        subspace = cost is not None and self.shape_w is None
         for it in range(1, max_iter + 1):
+            g0 = self._gradient(weight) if subspace else None
             x = self.direction(self.w * weight(self.rm), rtol)
             if x is None:
                 return True
@@ -496,26 +504,88 @@ class _Solver:
             _, rms = GK.apply_step(self.q, self.u, x)
             self.residuals()
             if cost is not None:
-                f = float(np.sum(self.w * cost(self.rm)))
-                omega = 1.0
-                while omega < _MAX_STRETCH:
-                    keep = (self.q.copy(), self.d.copy(), self.r.copy(), self.rm.copy(), self.shape_w)
-                    self.q[:] = base
-                    GK.apply_step(self.q, self.u, (2.0 * omega) * x)
-                    self.residuals()
-                    f2 = float(np.sum(self.w * cost(self.rm)))
-                    if not f2 < f:  # back to the last step that lowered the cost, and its residuals
-                        self.q[:] = keep[0]
-                        self.d, self.r, self.rm, self.shape_w = keep[1], keep[2], keep[3], keep[4]
-                        break
-                    f = f2
-                    omega *= 2.0
-                rms *= omega
+                f = self._cost(cost)
+                if g0 is not None and prev is not None:  # the plane's minimum, else the IRLS step as it is
+                    step = self._subspace_step(base, x, prev, g0, weight, cost, f)
+                    taken = x if step is None else step
+                else:
+                    taken = self._stretch(base, x, cost, f) * x
+                prev = taken
+                rms = float(np.sqrt(np.mean(np.einsum("ij,ij->i", taken, taken))))
             if self.progress is not None:
                 self.progress(stage, it)
             if rms <= tol:
                 return True
         return False
+
+    def _cost(self, cost: Callable[[np.ndarray], np.ndarray]) -> float:
+        return float(np.sum(self.w * cost(self.rm)))
+
+    def _snapshot(self) -> tuple[Any, ...]:
+        return (self.q.copy(), self.d.copy(), self.r.copy(), self.rm.copy(), self.shape_w)
+
+    def _restore(self, keep: tuple[Any, ...]) -> None:
+        self.q[:] = keep[0]
+        self.d, self.r, self.rm, self.shape_w = keep[1], keep[2], keep[3], keep[4]
+
+    def _move(self, base: np.ndarray, step: np.ndarray) -> None:
+        """To ``base ⊕ step``, with its residuals."""
+        self.q[:] = base
+        GK.apply_step(self.q, self.u, step)
+        self.residuals()
+
+    def _stretch(self, base: np.ndarray, x: np.ndarray, cost: Callable[[np.ndarray], np.ndarray], f: float) -> float:
+        """From ``base ⊕ x`` (cost ``f``): ``x`` tried at 2x, 4x, ... while the cost falls; returns the factor
+        kept (the state is at ``base ⊕ ω x``)."""
+        omega = 1.0
+        while omega < _MAX_STRETCH:
+            keep = self._snapshot()
+            self._move(base, (2.0 * omega) * x)
+            f2 = self._cost(cost)
+            if not f2 < f:  # back to the last step that lowered the cost, and its residuals
+                self._restore(keep)
+                break
+            f = f2
+            omega *= 2.0
+        return omega
+
+    def _subspace_step(self, base: np.ndarray, x: np.ndarray, p: np.ndarray, g0: np.ndarray,
+                       weight: Callable[[np.ndarray], np.ndarray], cost: Callable[[np.ndarray], np.ndarray],
+                       f: float) -> np.ndarray | None:
+        """From ``base ⊕ x`` (cost ``f``): the minimum ``a x + b p`` of the quadratic model on the plane of ``x`` and
+        ``p``, with the gradient ``g0`` at ``base`` and the curvatures from the gradient's changes along ``x`` and
+        ``p``. Returns the step with the state there when it lowers the cost below ``f``; else None, the state back
+        at ``base ⊕ x``."""
+        gx = self._gradient(weight)
+        keep = self._snapshot()
+        self._move(base, p)
+        gp = self._gradient(weight)
+        y1, y2 = gx - g0, gp - g0
+        A = np.array([[_dot(x, y1), _dot(x, y2)], [_dot(p, y1), _dot(p, y2)]])
+        A = 0.5 * (A + A.T)
+        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+        if A[0, 0] > 0 and det > 1e-12 * A[0, 0] * A[1, 1]:
+            a = -np.linalg.solve(A, np.array([_dot(x, g0), _dot(p, g0)]))
+            step = a[0] * x + a[1] * p
+            self._move(base, step)
+            if self._cost(cost) < f:
+                return step
+        self._restore(keep)
+        return None
+
+    def _gradient(self, weight: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """``∇ Σ wₑ ρ(rₑ)`` (n_free, 3) at the current residuals (scalar weights): minus the IRLS right-hand side
+        for ``φ = w ψ(r)``."""
+        n = self.n_free
+        diag = np.zeros(n)
+        rhs = np.zeros((n, 3))
+        GK.assemble_scalar(n, self.u, self.ei, self.ej, self.w * weight(self.rm), self.d, diag, rhs)
+        return -rhs
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """``Σ a b`` over two (n, 3) arrays, on this thread (numpy's ``vdot`` calls a threaded BLAS)."""
+    return float(np.einsum("ij,ij->", a, b))
 
 
 def _chordal(solver: _Solver, Qm: np.ndarray, R_fixed: np.ndarray) -> np.ndarray:
