@@ -358,7 +358,8 @@ class _System:
 
     def _pcg_factor(self, diag: np.ndarray, off: np.ndarray, rhs: np.ndarray, rtol: float) -> np.ndarray | None:
         """Conjugate gradients from 0 preconditioned by the last factor (one solve a step); None when that takes
-        over ``reuse_max`` steps (the weights moved too far: time for a new factor)."""
+        over ``reuse_max`` steps, or when the residual's rate of fall after two or more steps says it would (the
+        weights moved too far: time for a new factor, without spending the steps first)."""
         fac = self.fac
         bn = np.sqrt(np.einsum("iak,iak->k", rhs, rhs))
         live = bn > 0  # a zero right-hand side's solution is 0
@@ -379,9 +380,13 @@ class _System:
             alpha = np.where(live, rz / np.where(live, pap, 1.0), 0.0)
             x += alpha * p
             r -= alpha * ax
-            if (np.sqrt(np.einsum("iak,iak->k", r, r)) <= rtol * bn).all():
+            rel = float(np.max(np.sqrt(np.einsum("iak,iak->k", r, r)) / bn))
+            if rel <= rtol:
                 self.pcg_iterations += it
                 return x
+            if it >= 2 and (rel >= 1.0 or it * math.log(rtol) / math.log(rel) > self.reuse_max):
+                self.pcg_iterations += it  # at this rate it would not get there in reuse_max steps: a new factor
+                return None
             z = fac.solve(r)
             rz_new = np.einsum("iak,iak->k", r, z)
             p = z + (rz_new / np.where(rz != 0, rz, 1.0)) * p
