@@ -42,6 +42,7 @@ from ._checks import as_count
 from .errors import PosekitError
 from .interp import PositionCurve, RotationSpline, Squad
 from .io._render import FOV, SIZE, camera_fov_size, check_fov, check_size
+from .io._render import positive_number as _positive
 from .pose import Pose
 from .trajectory import Trajectory, TrajectoryView, as_trajectory
 
@@ -356,14 +357,6 @@ def _check_choice(value: Any, allowed: tuple[str, ...], name: str) -> str:
     return str(value)
 
 
-def _positive(x: Any, name: str) -> float:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise PosekitError(f"{name}: expected a positive number, got {x!r}") from None
-    if isinstance(x, bool) or not (math.isfinite(v) and v > 0):
-        raise PosekitError(f"{name}: expected a positive finite number, got {x!r}")
-    return v
 
 
 def design_path(

@@ -22,13 +22,13 @@ Per-frame camera data (``Trajectory.extras`` keys, first dimension N):
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from .. import quat as Q
+from .._checks import as_real
 from ..errors import PosekitError
 from ..pose import Pose
 
@@ -100,14 +100,14 @@ def pose_from_matrices(mats: np.ndarray, frame: str, where: Any = "matrices") ->
     return Pose(Q.from_matrix(r), m[:, :3, 3])
 
 
-def _positive(x: Any, name: str) -> float:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise PosekitError(f"{name}: expected a positive number, got {x!r}") from None
-    if isinstance(x, bool) or not (math.isfinite(v) and v > 0):
-        raise PosekitError(f"{name}: expected a positive finite number, got {x!r}")
-    return v
+def positive_number(x: Any, name: str) -> float:
+    """A positive finite number (a numeric string too: keyframe files and options may carry one)."""
+    if isinstance(x, str):
+        try:
+            x = float(x)
+        except ValueError:
+            raise PosekitError(f"{name}: expected a positive finite real number, got {x!r}") from None
+    return as_real(x, name, positive=True)
 
 
 def check_size(size: Any, name: str = "size") -> tuple[int, int]:
@@ -124,7 +124,7 @@ def check_size(size: Any, name: str = "size") -> tuple[int, int]:
 
 def check_fov(fov: Any, name: str = "fov") -> float:
     """A vertical field of view in degrees, in (0, 180)."""
-    v = _positive(fov, name)
+    v = positive_number(fov, name)
     if not v < 180:
         raise PosekitError(f"{name}: expected a vertical field of view in degrees between 0 and 180, got {fov!r}")
     return v
