@@ -28,6 +28,16 @@ from ._batch import jit as _jit
 from ._kernels import _MOREBITS, _T3P8, atan_poly
 
 _inl = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
+# The public kernels (called from Python): the one numba decorator of _batch, without the C-callable wrapper
+# (nothing takes their address), which numba would otherwise build, optimise and compile for each of them.
+_kjit = nb.njit(  # type: ignore[call-overload]  # numba's stubs lack the wrapper options
+    cache=True, nogil=True, fastmath=False, error_model="numpy", no_cfunc_wrapper=True)
+# Helpers that only compiled code calls, built without the two wrappers (a Python-callable one and a C-callable
+# one) that numba otherwise generates, optimises and compiles for every function: about two thirds of the compile
+# time of a small helper. Their machine code, and the code of their callers, is the same. Calling one of these from
+# Python crashes the interpreter, so they are private (leading underscore) and only kernels call them.
+_hjit = nb.njit(  # type: ignore[call-overload]  # numba's stubs lack the wrapper options
+    cache=True, nogil=True, fastmath=False, error_model="numpy", no_cpython_wrapper=True, no_cfunc_wrapper=True)
 
 L2, L1, HUBER, CAUCHY = 0, 1, 2, 3
 # A Cauchy Newton step of at most this share of the loss scale is taken without checking the cost (the Hessian
@@ -39,6 +49,11 @@ _TRUST = 0.1
 # Reductions over members: written branch-free on flat arrays so that LLVM vectorises them; "reassoc" lets it
 # reorder the sums (pairs of SIMD lanes), "contract" allows fused multiply-adds. No NaN/Inf assumptions are made.
 _vjit = nb.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}, error_model="numpy")
+_kvjit = nb.njit(  # type: ignore[call-overload]  # numba's stubs lack the wrapper options
+    cache=True, nogil=True, fastmath={"reassoc", "contract"}, error_model="numpy", no_cfunc_wrapper=True)  # as _kjit
+_hvjit = nb.njit(  # type: ignore[call-overload]  # numba's stubs lack the wrapper options
+    cache=True, nogil=True, fastmath={"reassoc", "contract"}, error_model="numpy",
+    no_cpython_wrapper=True, no_cfunc_wrapper=True)  # as _hjit (compiled callers only)
 
 @_jit
 def atan_pos(x):
@@ -104,7 +119,7 @@ def log1p_pos(t):
     return r if t < math.inf else t
 
 
-@_vjit
+@_kvjit
 def moments(qf, w, use_w, G, N, out, tiny, huge):
     """``out[g] = Σ wᵢ qᵢqᵢᵀ/|qᵢ|²`` as its 10 upper entries (ww wx wy wz xx xy xz yy yz zz) and Σ wᵢ in [10].
 
@@ -149,7 +164,7 @@ def moments(qf, w, use_w, G, N, out, tiny, huge):
     return -1
 
 
-@_jit
+@_hjit
 def _residual(mw, mx, my, mz, qw, qx, qy, qz):
     """conj(m) ⊗ q flipped to c ≥ 0: returns (c, vx, vy, vz, s = |v|) (not normalised)."""
     c = mw * qw + mx * qx + my * qy + mz * qz
@@ -161,7 +176,7 @@ def _residual(mw, mx, my, mz, qw, qx, qy, qz):
     return c, vx, vy, vz, math.sqrt(vx * vx + vy * vy + vz * vz)
 
 
-@_vjit
+@_kvjit
 def angles(qf, G, N, mean, out):
     """Geodesic angles ``out[g·N + i] = d(mean[g], q[g, i])`` in radians (flat in, flat out)."""
     for g in range(G):
@@ -173,7 +188,7 @@ def angles(qf, G, N, mean, out):
             out[i] = 2.0 * atan_pos(s / c)
 
 
-@_vjit
+@_kvjit
 def spread(qf, w, use_w, G, N, mean, out):
     """``out[g] = sqrt(Σ wᵢ θᵢ² / Σ wᵢ)``: weighted RMS geodesic deviation from ``mean[g]`` (radians)."""
     for g in range(G):
@@ -191,23 +206,7 @@ def spread(qf, w, use_w, G, N, mean, out):
         out[g] = math.sqrt(acc / ws)
 
 
-@_jit
-def _loss(th, code, k):
-    """(ρ(θ), ρ'(θ), ρ''(θ)) of the loss ``code`` with scale ``k`` (used by the R³ kernels)."""
-    if code == L2:
-        return 0.5 * th * th, th, 1.0
-    if code == L1:
-        return th, 1.0, 0.0
-    if code == HUBER:
-        if th <= k:
-            return 0.5 * th * th, th, 1.0
-        return k * th - 0.5 * k * k, k, 0.0
-    t2 = (th / k) * (th / k)
-    d = 1.0 + t2
-    return 0.5 * k * k * math.log1p(t2), th / d, (1.0 - t2) / (d * d)
-
-
-@_jit
+@_hjit
 def _chol_solve(h00, h01, h02, h11, h12, h22, gx, gy, gz):
     """Solve the SPD 3x3 system H δ = g by Cholesky; ok = False when a pivot is not clearly positive."""
     tr = h00 + h11 + h22
@@ -240,7 +239,7 @@ def _make_rot_pass(code, with_cost=True):
     dispatch and vectorises); ``with_cost=False`` leaves the cost out (returned as 0): for Cauchy its log is a
     third of the pass, and the iteration needs it only to check a step."""
 
-    @_vjit
+    @_hvjit
     def rot_pass(qf, w, use_w, o, N, mw, mx, my, mz, k):
         """One pass over members o..o+N at mean m: cost, gradient (3), Hessian (6), IRLS denominator.
 
@@ -309,20 +308,7 @@ _p_l2, _p_l1, _p_hu, _p_ca = (_make_rot_pass(c) for c in (L2, L1, HUBER, CAUCHY)
 _p_ca_nocost = _make_rot_pass(CAUCHY, with_cost=False)
 
 
-@_jit
-def _rot_pass(qf, w, use_w, o, N, mw, mx, my, mz, code, k, need_cost=True):
-    if code == CAUCHY and not need_cost:
-        return _p_ca_nocost(qf, w, use_w, o, N, mw, mx, my, mz, k)
-    if code == L2:
-        return _p_l2(qf, w, use_w, o, N, mw, mx, my, mz, k)
-    if code == L1:
-        return _p_l1(qf, w, use_w, o, N, mw, mx, my, mz, k)
-    if code == HUBER:
-        return _p_hu(qf, w, use_w, o, N, mw, mx, my, mz, k)
-    return _p_ca(qf, w, use_w, o, N, mw, mx, my, mz, k)
-
-
-@_jit
+@_hjit
 def _right_exp(mw, mx, my, mz, dx, dy, dz):
     """m ⊗ exp(δ) for the rotation vector δ, renormalised."""
     t = math.sqrt(dx * dx + dy * dy + dz * dz)
@@ -340,22 +326,17 @@ def _right_exp(mw, mx, my, mz, dx, dy, dz):
     return rw * n, rx * n, ry * n, rz * n
 
 
-@_jit
-def _nearest(qf, o, N, mw, mx, my, mz):
-    """Index (0..N-1) of the member nearest to m: largest |cos(θ/2)| relative to |q|."""
-    best, kbest = -1.0, 0
+@_hjit
+def _rot_vertex(qf, w, use_w, o, N, aw, ax, ay, az):
+    """The member k nearest to a (largest |cos(θ/2)| relative to |q|, members o..o+N), and whether it is the L1
+    median: at x_k the subgradient condition is |Σ_{i away} wᵢ uᵢ| ≤ Σ_{i at x_k} wᵢ. Returns (ok, x_k)."""
+    best, k = -1.0, 0
     for j in range(N):
         i = o + j
         qw, qx, qy, qz = qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3]
-        c = abs(mw * qw + mx * qx + my * qy + mz * qz) / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        c = abs(aw * qw + ax * qx + ay * qy + az * qz) / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         if c > best:
-            best, kbest = c, j
-    return kbest
-
-
-@_jit
-def _rot_vertex(qf, w, use_w, o, N, k):
-    """Is member k the L1 median? At x_k the subgradient condition is |Σ_{i away} wᵢ uᵢ| ≤ Σ_{i at x_k} wᵢ."""
+            best, k = c, j
     i0 = o + k
     qw, qx, qy, qz = qf[4 * i0], qf[4 * i0 + 1], qf[4 * i0 + 2], qf[4 * i0 + 3]
     n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
@@ -375,7 +356,7 @@ def _rot_vertex(qf, w, use_w, o, N, k):
     return math.sqrt(gx * gx + gy * gy + gz * gz) <= at, mw, mx, my, mz
 
 
-@_jit
+@_kjit
 def distances(t, mean, out):
     """Euclidean distances ``out[g, i] = |t[g, i] − mean[g]|``."""
     for g in range(t.shape[0]):
@@ -386,59 +367,87 @@ def distances(t, mean, out):
             out[g, i] = math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@_jit
-def _vec_pass(t, w, use_w, g, mx, my, mz, code, k):
-    f = 0.0
-    gx = gy = gz = 0.0
-    hs = 0.0
-    h00 = h01 = h02 = h11 = h12 = h22 = 0.0
-    den = 0.0
-    for i in range(t.shape[1]):
-        wi = w[g, i] if use_w else 1.0
-        if wi == 0.0:
-            continue
-        vx, vy, vz = t[g, i, 0] - mx, t[g, i, 1] - my, t[g, i, 2] - mz
-        r = math.sqrt(vx * vx + vy * vy + vz * vz)
-        if r == 0.0:
-            if code != L1:
-                hs += wi
-                den += wi
-            continue
-        phi, d1, d2 = _loss(r, code, k)
-        f += wi * phi
-        inv = 1.0 / r
-        ux, uy, uz = vx * inv, vy * inv, vz * inv
-        gs = wi * d1
-        gx += gs * ux
-        gy += gs * uy
-        gz += gs * uz
-        beta = wi * d1 * inv
-        a = wi * d2 - beta
-        hs += beta
-        h00 += a * ux * ux
-        h01 += a * ux * uy
-        h02 += a * ux * uz
-        h11 += a * uy * uy
-        h12 += a * uy * uz
-        h22 += a * uz * uz
-        den += beta
-    return f, gx, gy, gz, hs + h00, h01, h02, hs + h11, h12, hs + h22, den
+def _make_vec_pass(code):
+    """The R³ member pass specialised for one loss (``code`` a closure constant, as in _make_rot_pass: only its
+    branches are typed)."""
+
+    @_hjit
+    def vec_pass(tf, w, use_w, o, N, mx, my, mz, k):
+        """One pass over the points o..o+N (``tf`` flat ``(·3,)``, ``w`` flat) at m: as the SO(3) pass, in R³, with
+        (ρ(r), ρ'(r), ρ''(r)) of the loss at each distance r."""
+        f = 0.0
+        gx = gy = gz = 0.0
+        hs = 0.0
+        h00 = h01 = h02 = h11 = h12 = h22 = 0.0
+        den = 0.0
+        for j in range(N):
+            i = o + j
+            wi = w[i] if use_w else 1.0
+            if wi == 0.0:
+                continue
+            vx, vy, vz = tf[3 * i] - mx, tf[3 * i + 1] - my, tf[3 * i + 2] - mz
+            r = math.sqrt(vx * vx + vy * vy + vz * vz)
+            if r == 0.0:
+                if code != L1:
+                    hs += wi
+                    den += wi
+                continue
+            if code == L2:
+                phi, d1, d2 = 0.5 * r * r, r, 1.0
+            elif code == L1:
+                phi, d1, d2 = r, 1.0, 0.0
+            elif code == HUBER:
+                if r <= k:
+                    phi, d1, d2 = 0.5 * r * r, r, 1.0
+                else:
+                    phi, d1, d2 = k * r - 0.5 * k * k, k, 0.0
+            else:
+                t2 = (r / k) * (r / k)
+                d = 1.0 + t2
+                phi, d1, d2 = 0.5 * k * k * math.log1p(t2), r / d, (1.0 - t2) / (d * d)
+            f += wi * phi
+            inv = 1.0 / r
+            ux, uy, uz = vx * inv, vy * inv, vz * inv
+            gs = wi * d1
+            gx += gs * ux
+            gy += gs * uy
+            gz += gs * uz
+            beta = wi * d1 * inv
+            a = wi * d2 - beta
+            hs += beta
+            h00 += a * ux * ux
+            h01 += a * ux * uy
+            h02 += a * ux * uz
+            h11 += a * uy * uy
+            h12 += a * uy * uz
+            h22 += a * uz * uz
+            den += beta
+        return f, gx, gy, gz, hs + h00, h01, h02, hs + h11, h12, hs + h22, den
+
+    return vec_pass
 
 
-@_jit
-def _vec_vertex(t, w, use_w, g, mx, my, mz):
-    """Nearest member k to m and whether it is the geometric median: |Σ_{i ≠ x_k} wᵢ uᵢ| ≤ Σ_{i = x_k} wᵢ."""
+_v_l2, _v_l1, _v_hu, _v_ca = (_make_vec_pass(c) for c in (L2, L1, HUBER, CAUCHY))
+
+
+@_hjit
+def _vec_vertex(tf, w, use_w, o, N, mx, my, mz):
+    """Nearest member k to m (points o..o+N of the flat ``tf``) and whether it is the geometric median:
+    |Σ_{i ≠ x_k} wᵢ uᵢ| ≤ Σ_{i = x_k} wᵢ."""
     best, k = np.inf, 0
-    for i in range(t.shape[1]):
-        d = (t[g, i, 0] - mx) ** 2 + (t[g, i, 1] - my) ** 2 + (t[g, i, 2] - mz) ** 2
+    for j in range(N):
+        i = 3 * (o + j)
+        d = (tf[i] - mx) ** 2 + (tf[i + 1] - my) ** 2 + (tf[i + 2] - mz) ** 2
         if d < best:
-            best, k = d, i
-    px, py, pz = t[g, k, 0], t[g, k, 1], t[g, k, 2]
+            best, k = d, j
+    b = 3 * (o + k)
+    px, py, pz = tf[b], tf[b + 1], tf[b + 2]
     gx = gy = gz = 0.0
     at = 0.0
-    for i in range(t.shape[1]):
-        wi = w[g, i] if use_w else 1.0
-        vx, vy, vz = t[g, i, 0] - px, t[g, i, 1] - py, t[g, i, 2] - pz
+    for j in range(N):
+        wi = w[o + j] if use_w else 1.0
+        i = 3 * (o + j)
+        vx, vy, vz = tf[i] - px, tf[i + 1] - py, tf[i + 2] - pz
         r = math.sqrt(vx * vx + vy * vy + vz * vz)
         if r == 0.0:
             at += wi
@@ -449,18 +458,21 @@ def _vec_vertex(t, w, use_w, g, mx, my, mz):
     return math.sqrt(gx * gx + gy * gy + gz * gz) <= at, px, py, pz
 
 
-def _make_iterate(so3):
-    """The safeguarded Newton / IRLS iteration, for rotations (``so3``: members are flat unit quaternions,
-    steps multiply by ``exp``) or for points of R³ (steps add): one algorithm, specialised by the pass, the
-    step and the vertex test it calls (each with the same signature for both). ``so3`` is a closure constant:
-    numba prunes the branches on it before typing (and, unlike closed-over functions, it keeps the cache key
-    stable)."""
+def _make_iterate(code):
+    """The safeguarded Newton / IRLS iteration for the loss ``code``, for rotations (``so3``: members are flat unit
+    quaternions, steps multiply by ``exp``) or for points of R³ (steps add): one algorithm, which calls the pass,
+    the step and the vertex test of its kind (each with the same signature for both). One kernel serves both kinds
+    (``so3`` is an argument), so that a run that averages rotations and positions compiles it once. ``code`` is
+    a closure constant: numba prunes the branches on it before typing, so a kernel types and compiles the pass of
+    its own loss only (and, unlike closed-over functions, it keeps the cache key stable). :func:`rot_iterate`
+    and :func:`vec_iterate` make each kernel on its first use."""
 
-    @_jit
-    def iterate(data, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_iter, out, iters, steps, conv):
+    @_kjit
+    def iterate(data, w, use_w, so3, G, N, start, scale, tol, rel_tol, wsum, max_iter, out, iters, steps, conv):
         """Minimise Σ wᵢ ρ(d(m, xᵢ)) per group g from ``start[g]`` (a unit quaternion, or a point of R³).
 
-        ``data``: the flat ``(G·N·4,)`` quaternions (SO(3)) or the ``(G, N, 3)`` points (R³). A group has
+        ``data``: the flat ``(G·N·4,)`` quaternions (``so3``) or the flat ``(G·N·3,)`` points (R³), ``w`` the flat
+        ``(G·N,)`` weights (a dummy with ``use_w = False``). A group has
         converged when a step is at most ``max(tol[g], rel_tol · f / wsum[g])`` (radians or data units), ``f`` the
         cost at the point the step starts from (for L1, ``f / Σw`` is the mean residual); for the smooth losses
         (L2, Huber, Cauchy) also when two Newton steps in a row converge quadratically, ``d ≤ d_prev / 100``, and
@@ -496,21 +508,40 @@ def _make_iterate(so3):
             while it < max_iter:
                 it += 1
                 need_cost = checked or not lazy
-                if so3:
-                    f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _so3_pass(
-                        data, w, use_w, g, N, mw, mx, my, mz, code, k, need_cost
-                    )
+                # the pass of this loss (the other branches are pruned before typing); for Cauchy with or without
+                # its cost
+                if not so3:  # the R³ pass always has its cost (it is cheap there)
+                    if code == L2:
+                        res = _v_l2(data, w, use_w, g * N, N, mx, my, mz, k)
+                    elif code == L1:
+                        res = _v_l1(data, w, use_w, g * N, N, mx, my, mz, k)
+                    elif code == HUBER:
+                        res = _v_hu(data, w, use_w, g * N, N, mx, my, mz, k)
+                    else:
+                        res = _v_ca(data, w, use_w, g * N, N, mx, my, mz, k)
+                elif code == L2:
+                    res = _p_l2(data, w, use_w, g * N, N, mw, mx, my, mz, k)
+                elif code == L1:
+                    res = _p_l1(data, w, use_w, g * N, N, mw, mx, my, mz, k)
+                elif code == HUBER:
+                    res = _p_hu(data, w, use_w, g * N, N, mw, mx, my, mz, k)
+                elif need_cost:
+                    res = _p_ca(data, w, use_w, g * N, N, mw, mx, my, mz, k)
                 else:
-                    f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = _r3_pass(
-                        data, w, use_w, g, N, mw, mx, my, mz, code, k, need_cost
-                    )
-                tol_g = tol[g] if rel_tol == 0.0 else max(tol[g], rel_tol * f / wsum[g])
+                    res = _p_ca_nocost(data, w, use_w, g * N, N, mw, mx, my, mz, k)
+                f, gx, gy, gz, h00, h01, h02, h11, h12, h22, den = res
+                # max() and min() spelled out (as numba evaluates them): numba compiles these builtins as functions
+                # of their own, at every start
+                tol_g = tol[g]
+                if rel_tol != 0.0:
+                    rel_g = rel_tol * f / wsum[g]
+                    tol_g = rel_g if rel_g > tol_g else tol_g
                 if checked and f > f_prev + 1e-10 * abs(f_prev):
                     # the step raised the cost: undo it and take the IRLS step from the previous point
                     if so3:
-                        mw, mx, my, mz = _so3_step(pw, px, py, pz, fdx, fdy, fdz)
+                        mw, mx, my, mz = _right_exp(pw, px, py, pz, fdx, fdy, fdz)
                     else:
-                        mw, mx, my, mz = _r3_step(pw, px, py, pz, fdx, fdy, fdz)
+                        mw, mx, my, mz = 0.0, px + fdx, py + fdy, pz + fdz
                     step = math.sqrt(fdx * fdx + fdy * fdy + fdz * fdz)
                     checked = was_newton = last_ok = False
                     boost = 1.0
@@ -522,7 +553,7 @@ def _make_iterate(so3):
                     vertex_now = code == L1
                 else:
                     if checked and last_ok:  # a (damped) Newton step lowered the cost
-                        damp = min(1.0, 2.0 * damp)
+                        damp = 2.0 * damp if 2.0 * damp < 1.0 else 1.0
                     if den > 0.0:
                         fdx, fdy, fdz = gx / den, gy / den, gz / den
                     else:
@@ -539,21 +570,22 @@ def _make_iterate(so3):
                     checked = ok or (smooth and boost > 1.0)
                     if lazy and ok and math.sqrt(dx * dx + dy * dy + dz * dz) <= _TRUST * k:
                         checked = False  # a Newton step this short against the loss scale: the quadratic model holds
-                    if checked and not need_cost:  # the cost here is needed after all, to check the step
+                    if code == CAUCHY and checked and not need_cost:  # (only lazy Cauchy leaves the cost out)
+                        # the cost here is needed after all, to check the step
                         if so3:
-                            f = _so3_pass(data, w, use_w, g, N, mw, mx, my, mz, code, k, True)[0]
+                            f = _p_ca(data, w, use_w, g * N, N, mw, mx, my, mz, k)[0]
                         else:
-                            f = _r3_pass(data, w, use_w, g, N, mw, mx, my, mz, code, k, True)[0]
+                            f = _v_ca(data, w, use_w, g * N, N, mx, my, mz, k)[0]
                     pw, px, py, pz = mw, mx, my, mz
                     f_prev = f
                     was_newton = ok and damp == 1.0
                     last_ok = ok
                     if smooth:
-                        boost = 1.0 if ok else min(2.0 * boost, 1024.0)
+                        boost = 1.0 if ok else (1024.0 if 1024.0 < 2.0 * boost else 2.0 * boost)
                     if so3:
-                        mw, mx, my, mz = _so3_step(mw, mx, my, mz, dx, dy, dz)
+                        mw, mx, my, mz = _right_exp(mw, mx, my, mz, dx, dy, dz)
                     else:
-                        mw, mx, my, mz = _r3_step(mw, mx, my, mz, dx, dy, dz)
+                        mw, mx, my, mz = 0.0, mx + dx, my + dy, mz + dz
                     step = math.sqrt(dx * dx + dy * dy + dz * dz)
                     if step <= tol_g:
                         conv[g] = True
@@ -564,11 +596,12 @@ def _make_iterate(so3):
                         break
                     # Newton and Weiszfeld crawl towards a median that sits on a member (L1): test the nearest one
                     vertex_now = code == L1 and it % 5 == 0
-                if vertex_now:
-                    if so3:
-                        ok, vw, vx, vy, vz = _so3_vertex(data, w, use_w, g, N, mw, mx, my, mz)
+                if code == L1 and vertex_now:  # (only L1 tests vertices: the other kernels leave this out)
+                    if so3:  # the member nearest to m, and whether it is the L1 median (its subgradient condition)
+                        ok, vw, vx, vy, vz = _rot_vertex(data, w, use_w, g * N, N, mw, mx, my, mz)
                     else:
-                        ok, vw, vx, vy, vz = _r3_vertex(data, w, use_w, g, N, mw, mx, my, mz)
+                        vw = 0.0
+                        ok, vx, vy, vz = _vec_vertex(data, w, use_w, g * N, N, mx, my, mz)
                     if ok:
                         mw, mx, my, mz = vw, vx, vy, vz
                         step = 0.0
@@ -584,45 +617,31 @@ def _make_iterate(so3):
     return iterate
 
 
-@_inl
-def _so3_pass(qf, w, use_w, g, N, mw, mx, my, mz, code, k, need_cost):
-    return _rot_pass(qf, w, use_w, g * N, N, mw, mx, my, mz, code, k, need_cost)
+_ITERATE: dict[int, object] = {}
 
 
-@_inl
-def _r3_pass(t, w, use_w, g, N, mw, mx, my, mz, code, k, need_cost):
-    return _vec_pass(t, w, use_w, g, mx, my, mz, code, k)  # the R³ pass always has its cost (it is cheap there)
+def _iterate_kernel(code):
+    kernel = _ITERATE.get(code)
+    if kernel is None:
+        kernel = _ITERATE[code] = _make_iterate(code)
+    return kernel
 
 
-@_inl
-def _so3_step(mw, mx, my, mz, dx, dy, dz):
-    """m exp(δ)."""
-    return _right_exp(mw, mx, my, mz, dx, dy, dz)
+def rot_iterate(qf, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_iter, out, iters, steps, conv):
+    """The iteration of :func:`_make_iterate` on rotations (``qf`` the flat ``(G·N·4,)`` quaternions, ``w`` the flat
+    weights) for the loss ``code`` (the kernel of that loss, compiled on its first use)."""
+    _iterate_kernel(int(code))(qf, w, use_w, True, G, N, start, scale, tol, rel_tol, wsum, max_iter, out, iters,
+                               steps, conv)
 
 
-@_inl
-def _r3_step(mw, mx, my, mz, dx, dy, dz):
-    """m + δ (w unused, 0)."""
-    return 0.0, mx + dx, my + dy, mz + dz
+def vec_iterate(t, w, use_w, G, N, start, code, scale, tol, rel_tol, wsum, max_iter, out, iters, steps, conv):
+    """The iteration of :func:`_make_iterate` on points of R³ (``t`` the C-contiguous ``(G, N, 3)`` points, ``w``
+    the ``(G, N)`` weights) for the loss ``code`` (the same kernel as :func:`rot_iterate`'s)."""
+    _iterate_kernel(int(code))(t.reshape(-1), w.reshape(-1), use_w, False, G, N, start, scale, tol, rel_tol, wsum,
+                               max_iter, out, iters, steps, conv)
 
 
-@_inl
-def _so3_vertex(qf, w, use_w, g, N, mw, mx, my, mz):
-    """Whether the member nearest to m is the L1 median (its subgradient condition), and that member."""
-    return _rot_vertex(qf, w, use_w, g * N, N, _nearest(qf, g * N, N, mw, mx, my, mz))
-
-
-@_inl
-def _r3_vertex(t, w, use_w, g, N, mw, mx, my, mz):
-    ok, vx, vy, vz = _vec_vertex(t, w, use_w, g, mx, my, mz)
-    return ok, 0.0, vx, vy, vz
-
-
-rot_iterate = _make_iterate(True)
-vec_iterate = _make_iterate(False)
-
-
-@_jit
+@_kjit
 def hist_lower_median(x, w, use_w, G, N, out):
     """Per row g of the flat ``(G·N,)`` finite values ``x``: the smallest value at which the cumulative weight of
     the values at or below it reaches half the row's total (the lower median for equal weights; a relative

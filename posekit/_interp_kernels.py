@@ -21,10 +21,20 @@ import math
 import numba as nb
 import numpy as np
 
-from ._batch import jit as _jit
+from . import _batch  # noqa: F401  (installs posekit's cache locations before any kernel)
 from ._kernels import _MOREBITS, atan_poly
 
 _inl = nb.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
+# The public kernels (called from Python): the one numba decorator of _batch, without the C-callable wrapper
+# (nothing takes their address), which numba would otherwise build, optimise and compile for each of them.
+_kjit = nb.njit(  # type: ignore[call-overload]  # numba's stubs lack the wrapper options
+    cache=True, nogil=True, fastmath=False, error_model="numpy", no_cfunc_wrapper=True)
+# Helpers that only compiled code calls, built without the two wrappers (a Python-callable one and a C-callable
+# one) that numba otherwise generates, optimises and compiles for every function: about two thirds of the compile
+# time of a small helper. Their machine code, and the code of their callers, is the same. Calling one of these from
+# Python crashes the interpreter, so they are private (leading underscore) and only kernels call them.
+_hjit = nb.njit(  # type: ignore[call-overload]  # numba's stubs lack the wrapper options
+    cache=True, nogil=True, fastmath=False, error_model="numpy", no_cpython_wrapper=True, no_cfunc_wrapper=True)
 
 _QUARTER_PI = math.pi / 4
 _HALF_PI = math.pi / 2
@@ -67,7 +77,7 @@ _SERIES_S = 0.5  # below this s = angle^2 the series are used (closed forms lose
 
 
 # ---------------------------------------------------------------------------------------------- scalar helpers
-@_jit
+@_hjit
 def _horner(c, x):
     r = 0.0
     for i in range(c.shape[0] - 1, -1, -1):
@@ -75,9 +85,10 @@ def _horner(c, x):
     return r
 
 
-@_inl
+@_hjit
 def _poly_sin(x):
-    """sin(x) for |x| <= pi/4 (Taylor to x^17, error below 1 ulp); inlined, so it vectorises in the block loops."""
+    """sin(x) for |x| <= pi/4 (Taylor to x^17, error below 1 ulp). A compiled helper, not an inlined one (each
+    inlined use is typed again when its caller compiles); LLVM inlines it, so it still vectorises in the block loops."""
     z = x * x
     p = 1.0 / 355687428096000.0
     p = p * z - 1.0 / 1307674368000.0
@@ -90,9 +101,9 @@ def _poly_sin(x):
     return x + x * z * p
 
 
-@_inl
+@_hjit
 def _poly_cos(x):
-    """cos(x) for |x| <= pi/4 (Taylor to x^18); inlined."""
+    """cos(x) for |x| <= pi/4 (Taylor to x^18); as _poly_sin."""
     z = x * x
     p = -1.0 / 6402373705728000.0
     p = p * z + 1.0 / 20922789888000.0
@@ -105,7 +116,7 @@ def _poly_cos(x):
     return 1.0 - 0.5 * z + z * z * p
 
 
-@_jit
+@_hjit
 def _sin(x):
     a = abs(x)
     if a <= _QUARTER_PI:
@@ -116,7 +127,7 @@ def _sin(x):
     return math.sin(x)
 
 
-@_jit
+@_hjit
 def _sin_cos(x):
     a = abs(x)
     if a <= _QUARTER_PI:
@@ -128,7 +139,7 @@ def _sin_cos(x):
     return math.sin(x), math.cos(x)
 
 
-@_jit
+@_hjit
 def _atan01(x):
     """atan(x) for 0 <= x <= 1 (Cephes)."""
     if x > 0.66:
@@ -141,7 +152,7 @@ def _atan01(x):
     return y + (x + x * atan_poly(x * x) + mb)
 
 
-@_jit
+@_hjit
 def _angle4(aw, ax, ay, az, bw, bx, by, bz):
     """Angle between two unit 4-vectors, 2 atan2(|a - b|, |a + b|), accurate at both ends of [0, pi]."""
     m = math.sqrt((aw - bw) ** 2 + (ax - bx) ** 2 + (ay - by) ** 2 + (az - bz) ** 2)
@@ -151,7 +162,7 @@ def _angle4(aw, ax, ay, az, bw, bx, by, bz):
     return 2.0 * math.atan2(m, p)
 
 
-@_jit
+@_hjit
 def _slerp_coefs(phi, t):
     """(sin((1-t) phi), sin(t phi)) / sin(phi): slerp weights for an arc of angle phi (0 <= phi < pi)."""
     if t == 0.0:
@@ -172,7 +183,7 @@ def _slerp_coefs(phi, t):
 _BLOCK = 1024
 
 
-@_inl
+@_hjit
 def _atan01_sel(x):
     """Branch-free Cephes atan on [0, 1] (the reduction is selected, not branched)."""
     big = x > 0.66
@@ -182,7 +193,7 @@ def _atan01_sel(x):
     return y + (x + x * atan_poly(x * x))
 
 
-@_jit
+@_hjit
 def _gather(q0, q1, t, lo, m, A, B, T):
     for i in range(m):
         for j in range(4):
@@ -191,7 +202,7 @@ def _gather(q0, q1, t, lo, m, A, B, T):
         T[i] = t[lo + i]
 
 
-@_jit
+@_hjit
 def _normalise_block(A, B, T, m, F, tiny, huge, unit_tol):
     """Normalise A, B in place (columns within unit_tol of unit norm are kept bit for bit), flip B to A's
     hemisphere; F[i] = 1 for invalid input, 2 for t outside [0, 1], else 0; returns the sign in S."""
@@ -214,7 +225,7 @@ def _normalise_block(A, B, T, m, F, tiny, huge, unit_tol):
         F[i] = 1.0 if not ok else F[i]
 
 
-@_jit
+@_hjit
 def _slerp_block(A, B, T, m, C0, C1):
     for i in range(m):
         aw, ax, ay, az = A[0, i], A[1, i], A[2, i], A[3, i]
@@ -241,7 +252,7 @@ def _slerp_block(A, B, T, m, C0, C1):
         C1[i] = c1
 
 
-@_jit
+@_hjit
 def _nlerp_block(A, B, T, m, C0, C1):
     for i in range(m):
         ti = T[i]
@@ -261,7 +272,7 @@ def _nlerp_block(A, B, T, m, C0, C1):
         C1[i] = c1
 
 
-@_jit
+@_hjit
 def _pairs(q0, q1, t, out, tiny, huge, unit_tol, is_slerp):
     n = q0.shape[0]
     A = np.empty((4, _BLOCK))
@@ -297,17 +308,17 @@ def _pairs(q0, q1, t, out, tiny, huge, unit_tol, is_slerp):
     return bad
 
 
-@_jit
+@_kjit
 def slerp_pairs(q0, q1, t, out, tiny, huge, unit_tol):
     return _pairs(q0, q1, t, out, tiny, huge, unit_tol, True)
 
 
-@_jit
+@_kjit
 def nlerp_pairs(q0, q1, t, out, tiny, huge, unit_tol):
     return _pairs(q0, q1, t, out, tiny, huge, unit_tol, False)
 
 
-@_jit
+@_kjit
 def lerp_pass(q0, q1, t, out):
     """Reference memory pass for the benchmark: reads the same data as slerp_pairs, writes q0 + t (q1 - q0)."""
     for i in range(q0.shape[0]):
@@ -318,7 +329,7 @@ def lerp_pass(q0, q1, t, out):
 
 
 # ---------------------------------------------------------------------------------------------- tuples & jets
-@_jit
+@_hjit
 def _qmul(a, b):
     aw, ax, ay, az = a
     bw, bx, by, bz = b
@@ -330,22 +341,22 @@ def _qmul(a, b):
     )
 
 
-@_jit
+@_hjit
 def _qconj(a):
     return (a[0], -a[1], -a[2], -a[3])
 
 
-@_jit
+@_hjit
 def _qadd(a, b):
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3])
 
 
-@_jit
+@_hjit
 def _qscale(a, s):
     return (a[0] * s, a[1] * s, a[2] * s, a[3] * s)
 
 
-@_jit
+@_hjit
 def _jmul(a0, a1, a2, b0, b1, b2, second):
     """Product rule to second order: (a b)' = a' b + a b', (a b)'' = a'' b + 2 a' b' + a b''.
 
@@ -358,7 +369,7 @@ def _jmul(a0, a1, a2, b0, b1, b2, second):
     return c0, c1, c2
 
 
-@_jit
+@_hjit
 def _sinc_fns(s):
     """cos(x), sinc(x), d sinc/ds, d2 sinc/ds2 at s = x^2 >= 0."""
     x = math.sqrt(s)
@@ -373,7 +384,7 @@ def _sinc_fns(s):
     return cx, sn, sn1, sn2
 
 
-@_jit
+@_hjit
 def _jexp(v0, v1, v2, second):
     """Jet of exp((0, v)) = (cos|v|, sinc|v| v) for a 3-vector jet v (value, first, second derivative)."""
     s = v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2]
@@ -397,7 +408,7 @@ def _jexp(v0, v1, v2, second):
     return e0, e1, e2
 
 
-@_jit
+@_hjit
 def _jlog(x0, x1, x2, second):
     """Jet of log of a unit quaternion jet: log(w, v) = g(w) v, g = theta / sin(theta), w = cos(theta)."""
     w = x0[0]
@@ -423,7 +434,7 @@ def _jlog(x0, x1, x2, second):
     return l0, l1, l2
 
 
-@_jit
+@_hjit
 def _write_rates(out, i, s0, s1, s2, deriv, scale):
     """out[i] = body angular velocity 2 vec(s* s') (deriv 1) or acceleration 2 vec(s* s'') (deriv 2), times scale."""
     if deriv == 1:
@@ -436,7 +447,7 @@ def _write_rates(out, i, s0, s1, s2, deriv, scale):
 
 
 # ---------------------------------------------------------------------------------------------- intervals
-@_jit
+@_kjit
 def make_grid(times, grid):
     """grid[b] = segment containing the bin edge t_0 + b (t_last - t_0) / (len(grid) - 1): a bucket index that
     turns the interval search for unsorted queries into one table look-up plus a short binary search."""
@@ -452,7 +463,7 @@ def make_grid(times, grid):
         grid[b] = j
 
 
-@_jit
+@_inl
 def _bsearch(times, x, lo, hi):
     """Largest j in [lo, hi] with times[j] <= x (assumes times[lo] <= x)."""
     while lo < hi:
@@ -464,7 +475,7 @@ def _bsearch(times, x, lo, hi):
     return lo
 
 
-@_jit
+@_hjit
 def _locate(times, grid, x):
     """Segment index j in [0, n-2] with times[j] <= x < times[j+1] (clamped at both ends): the bucket grid, then
     a binary search over the few segments of the bucket. No state is carried from one query to the next, so
@@ -475,16 +486,20 @@ def _locate(times, grid, x):
     if x >= times[last]:
         return last
     nb_ = grid.shape[0] - 1
-    b = int((x - times[0]) * (nb_ / (times[-1] - times[0])))
-    b = min(max(b, 0), nb_ - 1)
-    lo = max(grid[b] - 1, 0)
-    hi = min(grid[b + 1] + 1, last)
-    if times[lo] <= x and (hi == last or x < times[hi + 1]):
-        return _bsearch(times, x, lo, hi)
-    return _bsearch(times, x, 1, last)
+    # int/min/max spelled out: numba compiles builtins such as these as functions of their own, at every start
+    b = np.int64((x - times[0]) * (nb_ / (times[-1] - times[0])))
+    b = 0 if 0 > b else b
+    b = nb_ - 1 if nb_ - 1 < b else b
+    lo = grid[b] - 1
+    lo = 0 if 0 > lo else lo
+    hi = grid[b + 1] + 1
+    hi = last if last < hi else hi
+    if not (times[lo] <= x and (hi == last or x < times[hi + 1])):
+        lo, hi = 1, last  # one call site: a literal argument would compile a second _bsearch
+    return _bsearch(times, x, lo, hi)
 
 
-@_jit
+@_inl
 def _check_query(x, lo, hi, extrapolate):
     if not (abs(x) < np.inf):
         return False
@@ -492,7 +507,7 @@ def _check_query(x, lo, hi, extrapolate):
 
 
 # ---------------------------------------------------------------------------------------------- Slerp curve
-@_jit
+@_kjit
 def slerp_curve(times, grid, q, phi, lvec, x, out, deriv, extrapolate):
     bad = -1
     lo, hi = times[0], times[-1]
@@ -524,7 +539,7 @@ def slerp_curve(times, grid, q, phi, lvec, x, out, deriv, extrapolate):
 _QBLOCK = 256
 
 
-@_jit
+@_inl
 def _blocked_locate(times, grid, x, lo, m, lo_t, hi_t, extrapolate, K):
     """K[i] = segment of query x[lo + i], or -1 for an invalid one; returns the first invalid index or -1."""
     bad = -1
@@ -539,7 +554,7 @@ def _blocked_locate(times, grid, x, lo, m, lo_t, hi_t, extrapolate, K):
     return bad
 
 
-@_jit
+@_inl
 def _gather_rows(seg, K, m, buf):
     for i in range(m):
         k = K[i]
@@ -548,7 +563,7 @@ def _gather_rows(seg, K, m, buf):
                 buf[i, j] = seg[k, j]
 
 
-@_inl
+@_hjit
 def _coefs_fast(phi, inv_sin, t):
     """Slerp weights (sin((1-t) phi), sin(t phi)) / sin(phi) for 0 <= phi <= pi/2 and 0 <= t <= 1 (so that
     every half angle is within [0, pi/4] and the polynomials apply directly): sin(2y) = 2 sin(y) cos(y)."""
@@ -564,53 +579,68 @@ def _coefs_fast(phi, inv_sin, t):
     return c0, c1
 
 
+@_hjit
+def _tan_coefs(x, u):
+    """Slerp weights for an arc of angle 4 atan(x) (x = tan of a quarter of it, 0 <= x <= 1) at 0 <= u <= 1/2: the
+    two-key slerp's branch-free formula (see _slerp_block)."""
+    psi = _atan01_sel(x)
+    y1 = u * psi
+    y0 = psi - y1
+    rr = (1.0 + x * x) / x
+    c1 = rr * _poly_sin(y1) * _poly_cos(y1)
+    c0 = rr * _poly_sin(y0) * _poly_cos(y0)
+    c0 = 1.0 - u if x == 0.0 else c0
+    c1 = u if x == 0.0 else c1
+    c0 = 1.0 if u == 0.0 else c0
+    c1 = 0.0 if u == 0.0 else c1
+    return c0, c1
+
+
 @_inl
-def _squad_one(buf, row, xi, out, i, deriv):
+def _squad_value(buf, row, xi, out, i):
+    """out[i] = the squad value at xi from the gathered segment record buf[row]."""
     r = buf[row]
     dt = r[25]
     h = (xi - r[24]) / dt
     u = 2.0 * h * (1.0 - h)
-    if deriv == 0:
-        inside = h >= 0.0 and h <= 1.0
-        if inside:
-            c0, c1 = _coefs_fast(r[16], r[26], h)
-        else:
-            c0, c1 = _slerp_coefs(r[16], h)
-        aw = c0 * r[0] + c1 * r[4]
-        ax = c0 * r[1] + c1 * r[5]
-        ay = c0 * r[2] + c1 * r[6]
-        az = c0 * r[3] + c1 * r[7]
-        if inside and r[17] <= _HALF_PI:
-            c0, c1 = _coefs_fast(r[17], r[27], h)
-        else:
-            c0, c1 = _slerp_coefs(r[17], h)
-        bw = c0 * r[8] + c1 * r[12]
-        bx = c0 * r[9] + c1 * r[13]
-        by = c0 * r[10] + c1 * r[14]
-        bz = c0 * r[11] + c1 * r[15]
-        dw, dx, dy, dz = aw - bw, ax - bx, ay - by, az - bz
-        ew, ex, ey, ez = aw + bw, ax + bx, ay + by, az + bz
-        m2 = dw * dw + dx * dx + dy * dy + dz * dz
-        p2 = ew * ew + ex * ex + ey * ey + ez * ez
-        if inside and m2 <= p2:  # angle between A and B at most pi/2; u in [0, 1/2]
-            x = math.sqrt(m2 / p2)
-            psi = _atan01_sel(x)
-            y1 = u * psi
-            y0 = psi - y1
-            rr = (1.0 + x * x) / x
-            c1 = rr * _poly_sin(y1) * _poly_cos(y1)
-            c0 = rr * _poly_sin(y0) * _poly_cos(y0)
-            c0 = 1.0 - u if x == 0.0 else c0
-            c1 = u if x == 0.0 else c1
-            c0 = 1.0 if u == 0.0 else c0
-            c1 = 0.0 if u == 0.0 else c1
-        else:
-            c0, c1 = _slerp_coefs(2.0 * math.atan2(math.sqrt(m2), math.sqrt(p2)), u)
-        out[i, 0] = c0 * aw + c1 * bw
-        out[i, 1] = c0 * ax + c1 * bx
-        out[i, 2] = c0 * ay + c1 * by
-        out[i, 3] = c0 * az + c1 * bz
-        return
+    inside = h >= 0.0 and h <= 1.0
+    if inside:
+        c0, c1 = _coefs_fast(r[16], r[26], h)
+    else:
+        c0, c1 = _slerp_coefs(r[16], h)
+    aw = c0 * r[0] + c1 * r[4]
+    ax = c0 * r[1] + c1 * r[5]
+    ay = c0 * r[2] + c1 * r[6]
+    az = c0 * r[3] + c1 * r[7]
+    if inside and r[17] <= _HALF_PI:
+        c0, c1 = _coefs_fast(r[17], r[27], h)
+    else:
+        c0, c1 = _slerp_coefs(r[17], h)
+    bw = c0 * r[8] + c1 * r[12]
+    bx = c0 * r[9] + c1 * r[13]
+    by = c0 * r[10] + c1 * r[14]
+    bz = c0 * r[11] + c1 * r[15]
+    dw, dx, dy, dz = aw - bw, ax - bx, ay - by, az - bz
+    ew, ex, ey, ez = aw + bw, ax + bx, ay + by, az + bz
+    m2 = dw * dw + dx * dx + dy * dy + dz * dz
+    p2 = ew * ew + ex * ex + ey * ey + ez * ez
+    if inside and m2 <= p2:  # angle between A and B at most pi/2; u in [0, 1/2]
+        c0, c1 = _tan_coefs(math.sqrt(m2 / p2), u)
+    else:
+        c0, c1 = _slerp_coefs(2.0 * math.atan2(math.sqrt(m2), math.sqrt(p2)), u)
+    out[i, 0] = c0 * aw + c1 * bw
+    out[i, 1] = c0 * ax + c1 * bx
+    out[i, 2] = c0 * ay + c1 * by
+    out[i, 3] = c0 * az + c1 * bz
+
+
+@_inl
+def _squad_rate(buf, row, xi, out, i, deriv):
+    """out[i] = the body angular velocity (deriv 1) or acceleration (deriv 2) at xi from buf[row]."""
+    r = buf[row]
+    dt = r[25]
+    h = (xi - r[24]) / dt
+    u = 2.0 * h * (1.0 - h)
     second = deriv == 2
     lv = (r[18], r[19], r[20])
     mv = (r[21], r[22], r[23])
@@ -643,7 +673,6 @@ def _squad_one(buf, row, xi, out, i, deriv):
             out[i, j] = out[i, j] / dt
 
 
-@_jit
 def squad_curve(times, grid, seg, x, out, deriv, extrapolate):
     """Segment k: S(h) = slerp(slerp(q_k, q_k+1, h), slerp(a_k, b_k, h), 2h(1-h)), without sign flips.
 
@@ -652,14 +681,26 @@ def squad_curve(times, grid, seg, x, out, deriv, extrapolate):
     ``L = log(q_k* q_k+1)``, ``M = log(a_k* b_k)`` and their norms; ``b_k`` is the incoming control point of key
     k+1. Queries go in blocks: locate all, gather their records (independent loads that overlap), then evaluate
     from the gathered copy (polynomial sin/cos on the usual path, see _coefs_fast).
+
+    Values (``deriv`` 0) and rates (1, 2) are two kernels, :func:`squad_values` and :func:`squad_rates`, so that
+    a run that only samples the curve never compiles the jets of the rates.
     """
+    K = np.empty(_QBLOCK, dtype=np.int64)  # scratch of the kernels (allocated here: numba compiles np.empty)
+    buf = np.empty((_QBLOCK, seg.shape[1]))
+    if deriv == 0:
+        return squad_values(times, grid, seg, x, out, extrapolate, K, buf)
+    return squad_rates(times, grid, seg, x, out, deriv, extrapolate, K, buf)
+
+
+@_kjit
+def squad_values(times, grid, seg, x, out, extrapolate, K, buf):
+    """:func:`squad_curve` for ``deriv = 0``: unit quaternions ``out (n, 4)``; ``K (_QBLOCK,)`` int64 and ``buf
+    (_QBLOCK, 28)`` are scratch."""
     bad = -1
     n = x.shape[0]
-    K = np.empty(_QBLOCK, dtype=np.int64)
-    buf = np.empty((_QBLOCK, seg.shape[1]))
     lo_t, hi_t = times[0], times[-1]
     for lo in range(0, n, _QBLOCK):
-        m = min(n - lo, _QBLOCK)
+        m = n - lo if n - lo < _QBLOCK else _QBLOCK
         b = _blocked_locate(times, grid, x, lo, m, lo_t, hi_t, extrapolate, K)
         if bad < 0:
             bad = b
@@ -669,12 +710,34 @@ def squad_curve(times, grid, seg, x, out, deriv, extrapolate):
                 for j in range(out.shape[1]):
                     out[lo + i, j] = 0.0
             else:
-                _squad_one(buf, i, x[lo + i], out, lo + i, deriv)
+                _squad_value(buf, i, x[lo + i], out, lo + i)
+    return bad
+
+
+@_kjit
+def squad_rates(times, grid, seg, x, out, deriv, extrapolate, K, buf):
+    """:func:`squad_curve` for ``deriv`` 1 or 2: body angular velocity or acceleration ``out (n, 3)``; scratch as
+    :func:`squad_values`."""
+    bad = -1
+    n = x.shape[0]
+    lo_t, hi_t = times[0], times[-1]
+    for lo in range(0, n, _QBLOCK):
+        m = n - lo if n - lo < _QBLOCK else _QBLOCK
+        b = _blocked_locate(times, grid, x, lo, m, lo_t, hi_t, extrapolate, K)
+        if bad < 0:
+            bad = b
+        _gather_rows(seg, K, m, buf)
+        for i in range(m):
+            if K[i] < 0:
+                for j in range(out.shape[1]):
+                    out[lo + i, j] = 0.0
+            else:
+                _squad_rate(buf, i, x[lo + i], out, lo + i, deriv)
     return bad
 
 
 # ---------------------------------------------------------------------------------------------- rotation spline
-@_jit
+@_hjit
 def _rv_fns(s):
     """A, B, E, A'(s), B'(s) of the rotation-vector Jacobians at s = phi^2."""
     if s < _SERIES_S:
@@ -690,12 +753,12 @@ def _rv_fns(s):
     return fa, fb, fe, (0.5 * sn - fa) / s, (-sn1 - fb) / s
 
 
-@_jit
+@_hjit
 def _cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-@_jit
+@_hjit
 def _jr_mats(r, jr, jinv, kfn):
     """Right Jacobian J_r(r) (maps d r/dt to body angular velocity), its inverse, and k1, k2, k3 of the
     angular-acceleration term, for each rotation vector r[k]."""
@@ -717,7 +780,7 @@ def _jr_mats(r, jr, jinv, kfn):
         kfn[k, 2] = fb
 
 
-@_jit
+@_hjit
 def _nonlin(r0, r1, r2, p0, p1, p2, k1, k2, k3):
     """Angular-acceleration term (d/dt J_r(r)) rdot for rdot = p:
     k1 (r.p)(r x p) + k2 (r.p) r x (r x p) + k3 p x (r x p)."""
@@ -732,7 +795,7 @@ def _nonlin(r0, r1, r2, p0, p1, p2, k1, k2, k3):
     )
 
 
-@_jit
+@_hjit
 def _inv3(m, out):
     a, b, c = m[0, 0], m[0, 1], m[0, 2]
     d, e, f = m[1, 0], m[1, 1], m[1, 2]
@@ -748,7 +811,7 @@ def _inv3(m, out):
     return det
 
 
-@_jit
+@_hjit
 def _spline_residual(dt, r, jr, jinv, kfn, diag, rhs0, omega, F):
     """F = M omega + N(omega) - b (see spline_rates); returns |F|^2."""
     n = omega.shape[0]
@@ -782,7 +845,7 @@ def _spline_residual(dt, r, jr, jinv, kfn, diag, rhs0, omega, F):
     return total
 
 
-@_jit
+@_hjit
 def _nonlin_jacobian(r0, r1, r2, p0, p1, p2, k1, k2, k3, jinv_c, out):
     """out = (dN/dp)(r, p) @ J_r(r)^-1: the Newton diagonal-block term of row k (p = J_r^-1 omega_k)."""
     g = np.empty((3, 3))
@@ -806,7 +869,7 @@ def _nonlin_jacobian(r0, r1, r2, p0, p1, p2, k1, k2, k3, jinv_c, out):
             out[i, j] = g[i, 0] * jinv_c[0, j] + g[i, 1] * jinv_c[1, j] + g[i, 2] * jinv_c[2, j]
 
 
-@_jit
+@_kjit
 def spline_rates(dt, r, omega, max_iter, tol, damped):
     """Body angular velocities ``omega`` (N, 3) at the keys of the C2 rotation spline; returns the number of
     Newton steps taken, or -1 if ``max_iter`` steps did not reach ``tol``.
@@ -933,7 +996,7 @@ def spline_rates(dt, r, omega, max_iter, tol, damped):
     return -1
 
 
-@_jit
+@_kjit
 def spline_coefs(dt, r, omega, coef):
     """coef[k] = (c1, c2, c3): theta_k(tau) = c1 tau + c2 tau^2 + c3 tau^3 (Hermite form, see spline_rates)."""
     m = r.shape[0]
@@ -950,7 +1013,7 @@ def spline_coefs(dt, r, omega, coef):
             coef[k, 2, j] = (-2.0 * r[k, j] + d * omega[k, j] + d * rho) / (d * d * d)
 
 
-@_jit
+@_kjit
 def spline_curve(times, grid, q, coef, x, out, deriv, extrapolate, inv_unit):
     """Evaluate the C2 spline; ``coef`` is in time units of ``1 / inv_unit`` seconds (a power of two near the key
     spacing, so that the polynomials neither under- nor overflow whatever the spacing in seconds)."""
@@ -997,7 +1060,7 @@ def spline_curve(times, grid, q, coef, x, out, deriv, extrapolate, inv_unit):
 
 
 # ---------------------------------------------------------------------------------------------- positions
-@_jit
+@_kjit
 def natural_second_derivs(dt, p, m2):
     """Second derivatives m2 (N, D) of the natural cubic spline through p (N, D) (m2[0] = m2[-1] = 0), by the
     Thomas algorithm on  dt[k-1] m_{k-1} + 2 (dt[k-1] + dt[k]) m_k + dt[k] m_{k+1} = 6 (slope_k - slope_{k-1})."""
@@ -1026,9 +1089,17 @@ def natural_second_derivs(dt, p, m2):
             m2[k, j] = dp[k, j] - cp[k] * m2[k + 1, j]
 
 
-@_jit
 def hermite_curve(times, grid, p, m0, m1, x, out, deriv, extrapolate):
-    """Cubic Hermite segments: p_k, p_k+1 with end tangents m0[k], m1[k] (units per second)."""
+    """Cubic Hermite segments: p_k, p_k+1 with end tangents m0[k], m1[k] (units per second). Values (``deriv`` 0)
+    and rates (1, 2) are two kernels, :func:`hermite_values` and :func:`hermite_rates` (compiled on first use)."""
+    if deriv == 0:
+        return hermite_values(times, grid, p, m0, m1, x, out, extrapolate)
+    return hermite_rates(times, grid, p, m0, m1, x, out, deriv, extrapolate)
+
+
+@_kjit
+def hermite_values(times, grid, p, m0, m1, x, out, extrapolate):
+    """:func:`hermite_curve` for ``deriv = 0``: positions ``out (n, D)``."""
     bad = -1
     lo, hi = times[0], times[-1]
     dim = p.shape[1]
@@ -1043,16 +1114,35 @@ def hermite_curve(times, grid, p, m0, m1, x, out, deriv, extrapolate):
         k = _locate(times, grid, xi)
         d = times[k + 1] - times[k]
         s = (xi - times[k]) / d
-        if deriv == 0:
-            s2 = s * s
-            s3 = s2 * s
-            h00 = 2.0 * s3 - 3.0 * s2 + 1.0
-            h10 = s3 - 2.0 * s2 + s
-            h01 = -2.0 * s3 + 3.0 * s2
-            h11 = s3 - s2
+        s2 = s * s
+        s3 = s2 * s
+        h00 = 2.0 * s3 - 3.0 * s2 + 1.0
+        h10 = s3 - 2.0 * s2 + s
+        h01 = -2.0 * s3 + 3.0 * s2
+        h11 = s3 - s2
+        for j in range(dim):
+            out[i, j] = h00 * p[k, j] + h01 * p[k + 1, j] + d * (h10 * m0[k, j] + h11 * m1[k, j])
+    return bad
+
+
+@_kjit
+def hermite_rates(times, grid, p, m0, m1, x, out, deriv, extrapolate):
+    """:func:`hermite_curve` for ``deriv`` 1 (velocities) or 2 (accelerations): ``out (n, D)``."""
+    bad = -1
+    lo, hi = times[0], times[-1]
+    dim = p.shape[1]
+    for i in range(x.shape[0]):
+        xi = x[i]
+        if not _check_query(xi, lo, hi, extrapolate):
+            if bad < 0:
+                bad = i
             for j in range(dim):
-                out[i, j] = h00 * p[k, j] + h01 * p[k + 1, j] + d * (h10 * m0[k, j] + h11 * m1[k, j])
-        elif deriv == 1:
+                out[i, j] = 0.0
+            continue
+        k = _locate(times, grid, xi)
+        d = times[k + 1] - times[k]
+        s = (xi - times[k]) / d
+        if deriv == 1:
             s2 = s * s
             g00 = (6.0 * s2 - 6.0 * s) / d
             g10 = 3.0 * s2 - 4.0 * s + 1.0

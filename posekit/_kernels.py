@@ -20,6 +20,16 @@ from numba.extending import intrinsic
 from ._batch import jit as _jit
 
 _inline = njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
+# The public kernels (called from Python): the one numba decorator of _batch, without the C-callable wrapper
+# (nothing takes their address), which numba would otherwise build, optimise and compile for each of them.
+_kjit = njit(  # type: ignore[call-overload]  # numba's stubs lack the wrapper options
+    cache=True, nogil=True, fastmath=False, error_model="numpy", no_cfunc_wrapper=True)
+# Helpers that only compiled code calls, built without the two wrappers (a Python-callable one and a C-callable
+# one) that numba otherwise generates, optimises and compiles for every function: about two thirds of the compile
+# time of a small helper. Their machine code, and the code of their callers, is the same. Calling one of these from
+# Python crashes the interpreter, so they are private (leading underscore) and only kernels call them.
+_hjit = njit(  # type: ignore[call-overload]  # numba's stubs lack the wrapper options
+    cache=True, nogil=True, fastmath=False, error_model="numpy", no_cpython_wrapper=True, no_cfunc_wrapper=True)
 # a few large element-wise passes run on numba's threads (one in batch workers, which set it so)
 _pjit = njit(cache=True, nogil=True, parallel=True, fastmath=False, error_model="numpy")
 
@@ -51,7 +61,7 @@ def atan_poly(z):
     return z * p / q
 
 
-@_jit
+@_hjit
 def _atan_parts(s, c):
     """Range reduction of atan2(s, c) for s, c >= 0: (y0, more, x, r) with atan2 = y0 + ((x + x r) + more)."""
     big = s > _T3P8 * c
@@ -71,7 +81,7 @@ def atan_pos(s, c):
     return y0 + ((x + x * r) + more)
 
 
-@_jit
+@_inline
 def atan_div(s, c):
     """atan2(s, c) / s for s, c >= 0 (and 1 / c at s = 0), without cancellation at tiny s."""
     small = not (s > 0.66 * c)
@@ -200,7 +210,7 @@ def _store_fence(typingctx):
     return types.none(), codegen
 
 
-@_jit
+@_kjit
 def multiply(a, b, out):
     """``out = a ⊗ b`` per quaternion; returns the number of elements whose product has a non-finite ``w``.
 
@@ -384,11 +394,14 @@ def from_matrix_project(m, out, exact_tol):
         out[j], out[j + 1], out[j + 2], out[j + 3] = w, x, y, z
 
 
-@_jit
+@_kjit
 def angle_between(a, b, out, tiny, huge):
-    # conj(a) * b gives the angle as 2 atan2(|v|, |w|), which does not depend on the scale of a or b. When both
-    # |a|² and |b|² lie in (sqrt(tiny), sqrt(huge)), the product's squares stay in range and no scaling is needed
-    # (one vectorised pass, the common case); the others are redone scaled by 1 / (|a| |b|) before squaring.
+    """Returns (bad, far): the counts of invalid inputs and of elements left for :func:`angle_between_far`.
+
+    conj(a) * b gives the angle as 2 atan2(|v|, |w|), which does not depend on the scale of a or b. When both
+    |a|² and |b|² lie in (sqrt(tiny), sqrt(huge)), the product's squares stay in range and no scaling is needed
+    (one vectorised pass, the common case); the others are redone scaled by 1 / (|a| |b|) before squaring, by
+    angle_between_far (a kernel of its own, compiled only when a batch has such elements)."""
     nbad = 0
     nfar = 0
     lo, hi = math.sqrt(tiny), math.sqrt(huge)
@@ -407,22 +420,27 @@ def angle_between(a, b, out, tiny, huge):
         y = aw * by + ax * bz - ay * bw - az * bx
         z = aw * bz - ax * by + ay * bx - az * bw
         out[i] = 2.0 * atan_pos(math.sqrt(x * x + y * y + z * z), abs(w))
-    if nfar:
-        for i in range(out.shape[0]):
-            k = 4 * i
-            aw, ax, ay, az = a[k], a[k + 1], a[k + 2], a[k + 3]
-            bw, bx, by, bz = b[k], b[k + 1], b[k + 2], b[k + 3]
-            na = aw * aw + ax * ax + ay * ay + az * az
-            nb = bw * bw + bx * bx + by * by + bz * bz
-            if (na > lo) & (na < hi) & (nb > lo) & (nb < hi):
-                continue
-            s = 1.0 / (math.sqrt(na) * math.sqrt(nb))
-            w = (aw * bw + ax * bx + ay * by + az * bz) * s
-            x = (aw * bx - ax * bw - ay * bz + az * by) * s
-            y = (aw * by + ax * bz - ay * bw - az * bx) * s
-            z = (aw * bz - ax * by + ay * bx - az * bw) * s
-            out[i] = 2.0 * atan_pos(math.sqrt(x * x + y * y + z * z), abs(w))
-    return nbad
+    return nbad, nfar
+
+
+@_kjit
+def angle_between_far(a, b, out, tiny, huge):
+    """The elements of :func:`angle_between` outside (sqrt(tiny), sqrt(huge)), redone scaled by 1 / (|a| |b|)."""
+    lo, hi = math.sqrt(tiny), math.sqrt(huge)
+    for i in range(out.shape[0]):
+        k = 4 * i
+        aw, ax, ay, az = a[k], a[k + 1], a[k + 2], a[k + 3]
+        bw, bx, by, bz = b[k], b[k + 1], b[k + 2], b[k + 3]
+        na = aw * aw + ax * ax + ay * ay + az * az
+        nb = bw * bw + bx * bx + by * by + bz * bz
+        if (na > lo) & (na < hi) & (nb > lo) & (nb < hi):
+            continue
+        s = 1.0 / (math.sqrt(na) * math.sqrt(nb))
+        w = (aw * bw + ax * bx + ay * by + az * bz) * s
+        x = (aw * bx - ax * bw - ay * bz + az * by) * s
+        y = (aw * by + ax * bz - ay * bw - az * bx) * s
+        z = (aw * bz - ax * by + ay * bx - az * bw) * s
+        out[i] = 2.0 * atan_pos(math.sqrt(x * x + y * y + z * z), abs(w))
 
 
 @_jit
@@ -438,7 +456,7 @@ def angle(q, out, tiny, huge):
     return nbad
 
 
-@_jit
+@_kjit
 def normalize(q, out, tiny, huge):
     nbad = 0
     for i in range(q.shape[0] // 4):
@@ -469,7 +487,7 @@ def to_rotvec(q, out, tiny, huge):
     return nbad
 
 
-@_jit
+@_hjit
 def _sinc(n):
     """sin(n) / n with its series for small n."""
     if n < 1e-3:
@@ -483,7 +501,7 @@ def _sinc(n):
 _SQ_LO, _SQ_HI = 1e-290, 1e290
 
 
-@_jit
+@_inline
 def norm3(x, y, z):
     """``(m, r)`` with ``|(x, y, z)| = m · r`` and ``(x, y, z) / m`` finite (``r`` in [1, √3]): rescaled before
     squaring when the squares would under- or overflow, so any finite vector has a finite, exact-to-an-ulp norm
@@ -492,7 +510,9 @@ def norm3(x, y, z):
     n2 = x * x + y * y + z * z
     if n2 >= _SQ_LO and n2 <= _SQ_HI:
         return math.sqrt(n2), 1.0
-    m = max(abs(x), abs(y), abs(z))
+    m = abs(x)  # max(|x|, |y|, |z|) spelled out as numba evaluates it (its max() compiles a function)
+    m = abs(y) if abs(y) > m else m
+    m = abs(z) if abs(z) > m else m
     if not (m > 0.0 and m < math.inf):  # zero (or not finite: the wrapper raises)
         return m, 1.0
     a, b, c = x / m, y / m, z / m
@@ -519,7 +539,7 @@ def from_rotvec(v, out):
     return nbad
 
 
-@_jit
+@_hjit
 def _log_vec(w, x, y, z):
     """Vector part of log(q) for q = (w, v): atan2(|v|, w) v / |v|; the x axis times pi for a negative real.
 
@@ -531,7 +551,9 @@ def _log_vec(w, x, y, z):
         n = math.sqrt(n2)
         s = atan_div(n, w) if w >= 0.0 else math.atan2(n, w) / n
         return s * x, s * y, s * z
-    m = max(abs(x), abs(y), abs(z))
+    m = abs(x)  # max(|x|, |y|, |z|) spelled out as numba evaluates it (its max() compiles a function)
+    m = abs(y) if abs(y) > m else m
+    m = abs(z) if abs(z) > m else m
     if m > 0.0:
         a, b, c = x / m, y / m, z / m
         r = math.sqrt(a * a + b * b + c * c)
@@ -542,7 +564,7 @@ def _log_vec(w, x, y, z):
     return math.pi, 0.0, 0.0
 
 
-@_jit
+@_kjit
 def log(q, out, tiny, huge):
     """General quaternion logarithm (ln|q|, atan2(|v|, w) v/|v|)."""
     nbad = 0
@@ -557,7 +579,7 @@ def log(q, out, tiny, huge):
     return nbad
 
 
-@_jit
+@_hjit
 def _exp_parts(w, x, y, z):
     """e^w (cos|v|, sin|v| v/|v|) of q = (w, v), with |v| rescaled against overflow and the unit direction
     formed before the scaling by e^w (so a tiny e^w times a large sin|v|/|v| · v does not underflow early)."""
@@ -571,7 +593,7 @@ def _exp_parts(w, x, y, z):
     return e * math.cos(n), s * (x / m), s * (y / m), s * (z / m)
 
 
-@_jit
+@_kjit
 def exp(q, out):
     """General quaternion exponential e^w (cos|v|, sin|v| v/|v|). Counts inputs that are not finite and
     outputs that overflowed (e^w beyond the float range)."""

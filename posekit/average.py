@@ -146,7 +146,9 @@ class _Grouped:
         q = np.moveaxis(arr, ax, -2)
         self.gshape = q.shape[:-2]
         self.n = q.shape[-2]
-        self.q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, self.n, 4)  # float32 is computed in float64
+        # float32 is computed in float64; writable (read-only input is copied): numba compiles a kernel once per array
+        # type, and read-only arrays are a type of their own
+        self.q = np.require(q, np.float64, ["C", "W"]).reshape(-1, self.n, 4)
         self.w = _grouped_weights(weights, batch, ax)
         self.use_w = self.w is not None
         self.qf = self.q.reshape(-1)
@@ -401,7 +403,7 @@ def average_poses(
     t = poses.translation
     batch = t.shape[:-1]
     ax = _group_axis(t.shape, axis, 1, "poses")
-    tt = np.ascontiguousarray(np.moveaxis(t, ax, -2), dtype=np.float64)
+    tt = np.require(np.moveaxis(t, ax, -2), np.float64, ["C", "W"])  # writable, as in _Grouped
     gshape, n = tt.shape[:-2], tt.shape[-2]
     t3 = tt.reshape(-1, n, 3)
     w = _grouped_weights(weights, batch, ax)
@@ -409,14 +411,13 @@ def average_poses(
     mean = (np.einsum("gn,gnk->gk", w, t3) / w.sum(axis=1)[:, None]) if w is not None else t3.mean(axis=1)
     if method in ("median", "robust"):
         G = t3.shape[0]
-        dist = np.empty((G, n))
-        AK.distances(t3, mean, dist)
+        dist = _distances(t3, mean)
         rms = np.sqrt(np.mean(dist**2, axis=1)) if w is None else np.sqrt((w * dist**2).sum(1) / w.sum(1))
         tol_abs = tol * (np.linalg.norm(mean, axis=1) + rms)
         mean = _vec_iterate(t3, wk, w is not None, mean, AK.L1, np.ones(G), tol_abs, max_iter, gshape, "median")
         if method == "robust":
             if t_scale is None:
-                AK.distances(t3, mean, dist)
+                dist = _distances(t3, mean)
                 floor = 1e-12 * (1.0 + np.linalg.norm(mean, axis=1))
                 s = np.maximum(_wmedian(dist, w), floor)
             else:
@@ -424,6 +425,24 @@ def average_poses(
             mean = _vec_iterate(t3, wk, w is not None, mean, _LOSS_CODE[loss], s, tol_abs, max_iter, gshape, "robust")
     pose = Pose(rot, mean.reshape(gshape + (3,)).astype(rot.dtype, copy=False))
     return (pose, spr) if return_spread else pose
+
+
+# Up to this many points the distances are computed with numpy (the same operations in the same order, so the same
+# values): a short run then does not compile the kernel, and at this size numpy is as quick.
+DISTANCES_NUMPY_MAX = 10_000
+
+
+def _distances(t3: np.ndarray, mean: np.ndarray) -> np.ndarray:
+    """``(G, N)`` Euclidean distances ``|t3[g, i] − mean[g]|`` of the ``(G, N, 3)`` points from the ``(G, 3)`` means."""
+    G, n = t3.shape[:2]
+    if G * n <= DISTANCES_NUMPY_MAX:
+        dx = t3[:, :, 0] - mean[:, None, 0]
+        dy = t3[:, :, 1] - mean[:, None, 1]
+        dz = t3[:, :, 2] - mean[:, None, 2]
+        return np.sqrt(dx * dx + dy * dy + dz * dz)
+    dist = np.empty((G, n))
+    AK.distances(t3, mean, dist)
+    return dist
 
 
 def _vec_iterate(t3, wk, use_w, start, code, scale, tol_abs, max_iter, gshape, name):

@@ -39,7 +39,6 @@ import numpy as np
 
 from . import _batch as B
 from . import _interp_kernels as IK
-from . import _kernels as K
 from . import quat as Q
 from ._checks import as_count, as_flag, as_float_array, as_quat, as_timestamps, check_finite, float_dtype, where
 from .errors import ConvergenceError, PosekitError
@@ -143,9 +142,23 @@ def _raise_query(x: np.ndarray, shape: tuple[int, ...], bad: int, times: np.ndar
     )
 
 
+# Up to this many keys the bucket grid is built with numpy (the same grid, from the same edges): a short run then
+# does not compile make_grid, and at this size numpy's searchsorted is as quick.
+GRID_NUMPY_MAX = 4096
+
+
 def _grid(times: np.ndarray) -> np.ndarray:
-    """Bucket index for the interval search: one bin per segment, uniform over the key range."""
-    grid = np.empty(times.shape[0], dtype=np.int64)
+    """Bucket index for the interval search: one bin per segment, uniform over the key range (see
+    :func:`posekit._interp_kernels.make_grid`; ``times`` strictly increasing, at least 2)."""
+    n = times.shape[0]
+    if n <= GRID_NUMPY_MAX:
+        # grid[b] = the segment holding edge e_b = t_0 + b w: the number of times[1:] at or below e_b, at most n - 2
+        nb_ = n - 1
+        t0 = times[0]
+        w = (times[-1] - t0) / nb_
+        edges = t0 + np.arange(nb_ + 1) * w
+        return np.minimum(np.searchsorted(times[1:], edges, side="right"), n - 2).astype(np.int64)
+    grid = np.empty(n, dtype=np.int64)
     IK.make_grid(times, grid)
     return grid
 
@@ -163,7 +176,9 @@ class _KeyCurve:
             raise PosekitError(f"quats: expected shape ({n}, 4) to match the {n} times, got {q.shape}")
         self._dtype = float_dtype(q)  # float32 keys give float32 values (computed in float64)
         self._as_quaternion = isinstance(quats, Quaternion)  # Quaternion keys give Quaternion values (derivative=0)
-        q = B.unary(K.normalize, q.astype(np.float64, copy=False), "quats", (4,))
+        # writable (a copy of read-only keys, a Trajectory's say): numba compiles a kernel once per array type, and
+        # read-only arrays are a type of their own
+        q = Q._normalized(np.require(q, np.float64, "W"), "quats")
         self.times: np.ndarray = t
         self.quats: np.ndarray = np.ascontiguousarray(Q.unwrap(q))
         self.extrapolate = as_flag(extrapolate, "extrapolate")
@@ -377,7 +392,7 @@ class PositionCurve:
             raise PosekitError(f"points: expected shape ({t.shape[0]}, D) to match the times, got {p.shape}")
         check_finite(p, "points")
         self.times = t
-        self.points = np.ascontiguousarray(p)
+        self.points = np.require(p, np.float64, ["C", "W"])  # writable (see _KeyCurve): one kernel signature
         self.kind = kind
         self.extrapolate = as_flag(extrapolate, "extrapolate")
         self._grid = _grid(t)

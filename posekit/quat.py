@@ -18,13 +18,14 @@ and the index of the first bad element. The hot loops are compiled with numba (:
 
 from __future__ import annotations
 
+import os
 import warnings
 from typing import Any
 
 import numpy as np
 
 from . import _kernels as K
-from ._batch import broadcast_batch, check_output, check_result, flatten, limits, safe_norm, unary
+from ._batch import HUGE64, TINY64, broadcast_batch, check_output, check_result, flatten, limits, safe_norm, unary
 from ._checks import (
     as_flag,
     as_float_array,
@@ -89,6 +90,49 @@ def identity(shape: int | tuple[int, ...] = (), dtype: Any = np.float64) -> np.n
     return out
 
 
+# Up to this many float64 quaternions, multiply and _normalized run the kernels' operations in numpy (elementwise IEEE
+# arithmetic in the same order: the same bits), unless this process has the kernel already or the disk cache holds
+# it: a short run (a small file's first command) then does not compile them. tests/test_issue30_compile_paths.py
+# checks both sides bit for bit.
+NUMPY_MAX = 2000
+
+
+def _numpy_side(kernel: Any, n: int, dtype: Any) -> bool:
+    if dtype != np.float64 or n > NUMPY_MAX or kernel.signatures:
+        return False
+    try:  # numba's index file of the kernel (an earlier run compiled it: loading it costs milliseconds)
+        return not os.path.exists(kernel._cache._cache_file._index_path)
+    except AttributeError:  # another numba's internals: the numpy side, the same bits
+        return True
+
+
+def _multiply_numpy(a: np.ndarray, b: np.ndarray, batch: tuple[int, ...]) -> np.ndarray:
+    """:func:`posekit._kernels.multiply`'s product in numpy (float64), term by term in the kernel's order."""
+    a = np.broadcast_to(a.astype(np.float64, copy=False), batch + (4,))
+    b = np.broadcast_to(b.astype(np.float64, copy=False), batch + (4,))
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(batch + (4,))
+    with np.errstate(all="ignore"):
+        out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+        out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+        out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+        out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
+
+
+def _normalize_numpy(arr: np.ndarray) -> tuple[np.ndarray, int]:
+    """:func:`posekit._kernels.normalize` in numpy (float64): ``(q / |q|, count of invalid quaternions)``."""
+    q = arr.astype(np.float64, copy=False)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape)
+    with np.errstate(all="ignore"):
+        n2 = w * w + x * x + y * y + z * z
+        s = 1.0 / np.sqrt(n2)
+        out[..., 0], out[..., 1], out[..., 2], out[..., 3] = w * s, x * s, y * s, z * s
+    return out, int(np.count_nonzero(~((n2 > TINY64) & (n2 < HUGE64))))
+
+
 def multiply(a: Any, b: Any) -> np.ndarray:
     """Hamilton product ``a ⊗ b`` of ``(..., 4)`` arrays (broadcasting): the rotation "apply b, then a".
 
@@ -99,9 +143,13 @@ def multiply(a: Any, b: Any) -> np.ndarray:
     b = as_quat(b, "b")
     batch = broadcast_batch("a", a, 1, "b", b, 1)
     dtype = float_dtype(a, b)
-    fa, fb = flatten(a, batch, (4,), dtype), flatten(b, batch, (4,), dtype)
-    out = np.empty(batch + (4,), dtype=dtype)
-    nbad = K.multiply(fa, fb, out.reshape(-1))
+    if _numpy_side(K.multiply, int(np.prod(batch)), dtype):
+        out = _multiply_numpy(a, b, batch)
+        nbad = int(np.count_nonzero(~np.isfinite(out[..., 0])))  # as the kernel: w holds all eight inputs
+    else:
+        fa, fb = flatten(a, batch, (4,), dtype), flatten(b, batch, (4,), dtype)
+        out = np.empty(batch + (4,), dtype=dtype)
+        nbad = K.multiply(fa, fb, out.reshape(-1))
     check_result(nbad, [(a, "a", 1, False), (b, "b", 1, False)], batch)
     if nbad:
         check_output(out, 1, batch, lambda i: f"a, b: the product overflows {dtype}{where(batch, i)}")
@@ -164,6 +212,17 @@ def dot(a: Any, b: Any) -> np.ndarray:
 def normalize(q: Any) -> np.ndarray:
     """``q / |q|``; a zero or non-finite quaternion raises."""
     return unary(K.normalize, q, "q", (4,))
+
+
+def _normalized(q: Any, name: str) -> np.ndarray:
+    """:func:`normalize`, with ``name`` in its messages, on the numpy side for short float64 batches (the curves'
+    keys; see NUMPY_MAX)."""
+    arr = as_quat(q, name)
+    if _numpy_side(K.normalize, arr.size // 4, float_dtype(arr)):
+        out, nbad = _normalize_numpy(arr)
+        check_result(nbad, [(arr, name, 1, True)], arr.shape[:-1])
+        return out
+    return unary(K.normalize, arr, name, (4,))
 
 
 def inverse(q: Any) -> np.ndarray:
@@ -273,7 +332,9 @@ def angle_between(a: Any, b: Any) -> np.ndarray:
     dtype = float_dtype(a, b)
     fa, fb = flatten(a, batch, (4,), dtype), flatten(b, batch, (4,), dtype)
     out = np.empty(batch, dtype=dtype)
-    nbad = K.angle_between(fa, fb, out.reshape(-1), *limits(dtype))
+    nbad, nfar = K.angle_between(fa, fb, out.reshape(-1), *limits(dtype))
+    if nfar:  # elements whose squares leave the float range: redone scaled (a kernel compiled only when needed)
+        K.angle_between_far(fa, fb, out.reshape(-1), *limits(dtype))
     check_result(nbad, [(a, "a", 1, True), (b, "b", 1, True)], batch)
     return out
 
