@@ -211,7 +211,7 @@ def dot(a: Any, b: Any) -> np.ndarray:
 
 def normalize(q: Any) -> np.ndarray:
     """``q / |q|``; a zero or non-finite quaternion raises."""
-    return unary(K.normalize, q, "q", (4,))
+    return _normalized(q, "q")
 
 
 def _normalized(q: Any, name: str) -> np.ndarray:

@@ -26,7 +26,7 @@ PROBE = """
 import json, sys
 import posekit.quat as Q
 from posekit import _kernels as K
-Q.normalize([[1.0, 2.0, 3.0, 4.0]])
+Q.inverse([[1.0, 2.0, 3.0, 4.0]])  # runs the normalize kernel (Q.normalize of one quaternion runs numpy)
 st = K.normalize.stats
 print(json.dumps({"path": st.cache_path, "hits": sum(st.cache_hits.values()),
                   "misses": sum(st.cache_misses.values()), "file": Q.__file__}))
@@ -165,7 +165,7 @@ def test_the_user_cache_root(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) ->
 def test_a_command_process_starts_numba_without_the_scipy_probe() -> None:
     """The CLI's processes skip numba's import of scipy.linalg (0.25 s); numba's np.dot still compiles there."""
     code = ("import sys, importlib.util, numpy as np, numba; import posekit.cli._batch; import posekit.quat as Q; "
-            "Q.normalize([1.0, 0.0, 0.0, 0.0]); skipped = 'scipy.linalg' not in sys.modules; "
+            "Q.inverse([1.0, 0.0, 0.0, 0.0]); skipped = 'scipy.linalg' not in sys.modules; "
             "has = importlib.util.find_spec('scipy') is not None; "
             "dot = numba.njit(lambda a: np.dot(a, a))(np.ones(3)) if has else 3.0; "
             "print(skipped, has, dot)")
@@ -175,7 +175,7 @@ def test_a_command_process_starts_numba_without_the_scipy_probe() -> None:
     skipped, has, dot = done.stdout.split()
     assert skipped == "True" and float(dot) == 3.0
     # a library user's process (no CLI) keeps numba's probe
-    code = ("import sys, importlib.util; import posekit.quat as Q; Q.normalize([1.0, 0.0, 0.0, 0.0]); "
+    code = ("import sys, importlib.util; import posekit.quat as Q; Q.inverse([1.0, 0.0, 0.0, 0.0]); "
             "print(importlib.util.find_spec('scipy') is None or 'scipy.linalg' in sys.modules)")
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and done.stdout.split() == ["True"], done.stderr[-2000:]
