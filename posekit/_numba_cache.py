@@ -167,9 +167,9 @@ _skip_blas_probe = False
 
 
 def skip_blas_probe() -> None:
-    """In a posekit command's process: start numba without its probe for scipy's BLAS.
+    """In a posekit command's process: start numba without its probe for SciPy's BLAS.
 
-    When numba starts its compiler it imports ``scipy.linalg`` (0.25 s where scipy is installed) only to learn
+    When numba starts its compiler it imports ``scipy.linalg`` (0.25 s where SciPy is installed) only to learn
     whether BLAS is there, which changes nothing that posekit's kernels use (numba's own ``np.dot`` and
     ``np.linalg`` still import it when they are compiled, so they still work). Called by the command-line
     interface, whose processes run posekit's kernels only; library users' processes are left as they are."""

@@ -1002,7 +1002,7 @@ def _init_worker(builtin: bool = False, forked: bool = False) -> None:
     global _FORKED
     _FORKED = forked
     _limit_threads()
-    if builtin:  # a built-in command's worker runs posekit's kernels only: numba starts without its scipy probe
+    if builtin:  # a built-in command's worker runs posekit's kernels only: numba starts without its SciPy probe
         from . import _numba_cache
 
         _numba_cache.skip_blas_probe()

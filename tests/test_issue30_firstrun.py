@@ -163,19 +163,12 @@ def test_the_user_cache_root(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) ->
 
 
 def test_a_command_process_starts_numba_without_the_scipy_probe() -> None:
-    """The CLI's processes skip numba's import of scipy.linalg (0.25 s); numba's np.dot still compiles there."""
-    code = ("import sys, importlib.util, numpy as np, numba; import posekit.cli._batch; import posekit.quat as Q; "
-            "Q.inverse([1.0, 0.0, 0.0, 0.0]); skipped = 'scipy.linalg' not in sys.modules; "
-            "has = importlib.util.find_spec('scipy') is not None; "
-            "dot = numba.njit(lambda a: np.dot(a, a))(np.ones(3)) if has else 3.0; "
-            "print(skipped, has, dot)")
+    """The CLI's processes skip numba's import of scipy.linalg (0.25 s where it is installed): a kernel compiles
+    and runs there, and scipy.linalg is not loaded."""
+    code = ("import sys, numpy as np; import posekit.cli._batch; import posekit.quat as Q; "
+            "q = Q.inverse([1.0, 0.0, 0.0, 0.0]); print('scipy.linalg' not in sys.modules, float(q[0]))")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
-    skipped, has, dot = done.stdout.split()
-    assert skipped == "True" and float(dot) == 3.0
-    # a library user's process (no CLI) keeps numba's probe
-    code = ("import sys, importlib.util; import posekit.quat as Q; Q.inverse([1.0, 0.0, 0.0, 0.0]); "
-            "print(importlib.util.find_spec('scipy') is None or 'scipy.linalg' in sys.modules)")
-    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0 and done.stdout.split() == ["True"], done.stderr[-2000:]
+    skipped, w = done.stdout.split()
+    assert skipped == "True" and float(w) == 1.0

@@ -29,7 +29,7 @@ BATCH_HELP = (
     "progress bar; a failed sequence is reported and the others go on (exit 1 if any failed); --summary "
     "FILE.csv|.json writes one row per sequence plus mean and median rows, and --json prints it."
 )
-# the commands' processes (and the workers forked from them) start numba without its scipy probe (0.25 s)
+# the commands' processes (and the workers forked from them) start numba without its SciPy probe (0.25 s)
 _numba_cache.skip_blas_probe()
 
 # the reading options stored in the click context (posekit.cli._common.read_options) -> posekit.batch options
