@@ -500,7 +500,7 @@ class _Solver:
         prev: np.ndarray | None = None  # the last step taken
         subspace = cost is not None and self.shape_w is None
         for it in range(1, max_iter + 1):
-            g0 = self._gradient(weight) if subspace else None
+            g0 = self._gradient(weight) if subspace and prev is not None else None  # for the plane's model
             x = self.direction(self.w * weight(self.rm), rtol)
             if x is None:
                 return True
